@@ -1,0 +1,27 @@
+# Two commands on a fresh machine: `make run` (a whole SITL mission) and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test,cluster]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/otter-sitl run missions/thesis.waypoints --scenario missions/thesis_case1.toml --controller stc --out out/thesis_case1
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/pytest -q -n 2
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_plant.py
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,1 @@
+"""The autopilot: navigation, guidance, control, vehicle logic and the MAVLink node."""

@@ -1,0 +1,1 @@
+"""The ground station: mission files, MAVLink client, SITL runner, Monte-Carlo."""
