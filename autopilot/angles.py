@@ -1,0 +1,43 @@
+"""Angle wrapping for the whole project: the smallest signed angle, in (-pi, pi].
+
+Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped angle in
+otter-sitl (course, heading, course errors) uses this one function so that the half-open
+convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics and Motion
+Control, 2nd ed., "ssa", the smallest signed angle).
+"""
+
+from __future__ import annotations
+
+import math
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+
+
+def ssa(angle: float) -> float:
+    """Wrap an angle to the smallest signed angle in (-pi, pi].
+
+    Parameters
+    ----------
+    angle : float
+        Any finite angle [rad].
+
+    Returns
+    -------
+    float
+        The equivalent angle [rad] in (-pi, pi]; -pi maps to +pi. A NaN passes through as NaN
+        (callers check their outputs); an infinite angle raises ``ValueError`` (from ``math.fmod``).
+
+    Examples
+    --------
+    >>> ssa(3.0 * math.pi) == math.pi
+    True
+    >>> round(ssa(math.radians(350.0)), 12) == round(math.radians(-10.0), 12)
+    True
+    """
+    # fmod keeps the sign of its first argument: shift so that the result of fmod lies in
+    # (-2 pi, 2 pi), fold non-positive values up, shift back. -pi + 2 pi k lands on +pi.
+    a = math.fmod(angle + _PI, _TWO_PI)
+    if a <= 0.0:
+        a += _TWO_PI
+    return a - _PI

@@ -1,0 +1,235 @@
+"""Linear design models and pole placement for the surge and course controllers.
+
+Thesis section 4.5.1, equations (4.8)-(4.10), and section 3.6 (3.42)-(3.43): surge and course are
+treated as decoupled first-order (surge speed) and mass-damper (course) systems,
+
+    m_u u_dot + d_u u = tau_1,            m_u   = m + m_p - X_udot,  d_u   = -X_u     (4.8)
+    m_chi chi_ddot + d_chi chi_dot = tau_6, m_chi = I_z - N_rdot,     d_chi = -N_r     (4.9)
+
+with the bandwidth omega_b = 1 / T = d / m. The damping is written positive (d = -X_u > 0,
+d = -N_r > 0): the text's (3.42) and (3.44) write "+X_u u" and "+N_r chi_dot" with X_u, N_r < 0,
+which would be negative damping; the Matlab listing (Appendix C) uses the positive values in its
+feed-forward, which is the physically right sign, so d > 0 is used throughout.
+
+The gains are derived here from the plant model at run time, so that a change of payload retunes
+them; nothing below copies a number from Table 4.2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+
+class DesignError(ValueError):
+    """A design-model, gain or actuator quantity is out of its valid range."""
+
+
+class ControllerInputError(ValueError):
+    """A controller step got a non-finite input or a negative time step."""
+
+
+class HullModel(Protocol):
+    """The plant-model attributes the controller design reads (``plant.otter.OtterModel``)."""
+
+    mass_kg: float  # m + m_p [kg]
+    X_u: float  # linear surge damping [N s/m], < 0
+    X_udot: float  # surge added mass [kg], < 0
+    N_r: float  # linear yaw damping [N m s/rad], < 0
+    N_rdot: float  # yaw added inertia [kg m^2], < 0
+    Iz_kgm2: float  # yaw moment of inertia used by the thesis' design [kg m^2], > 0
+    y_pont: float  # lateral distance of each propeller from the centre line [m], > 0
+
+
+class PropellerModel(Protocol):
+    """The thruster attributes the allocation reads (``plant.thrusters.ThrusterParameters``)."""
+
+    k_pos: float  # thrust coefficient for n > 0 [N s^2 / rad^2], > 0
+    k_neg: float  # thrust coefficient for n < 0 [N s^2 / rad^2], > 0
+    n_max: float  # maximum shaft speed [rad/s], > 0
+    n_min: float  # minimum (most negative) shaft speed [rad/s], < 0
+
+
+def require_positive(owner: str, name: str, value: float, unit: str) -> float:
+    """Return ``float(value)`` if finite and > 0, else raise DesignError naming the field."""
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise DesignError(f"{owner}.{name} must be finite and > 0 {unit}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class LinearDesignModel:
+    """Decoupled linear surge and course models (4.8), (4.9).
+
+    Parameters
+    ----------
+    m_u : float
+        Surge mass including added mass, m + m_p - X_udot [kg], > 0.
+    d_u : float
+        Linear surge damping, -X_u [N s/m], > 0.
+    m_chi : float
+        Yaw inertia including added inertia, I_z - N_rdot [kg m^2], > 0.
+    d_chi : float
+        Linear yaw damping, -N_r [N m s/rad], > 0.
+    """
+
+    m_u: float = 60.5
+    d_u: float = 77.55
+    m_chi: float = 72.24
+    d_chi: float = 90.53
+
+    def __post_init__(self) -> None:
+        require_positive("LinearDesignModel", "m_u", self.m_u, "[kg]")
+        require_positive("LinearDesignModel", "d_u", self.d_u, "[N s/m]")
+        require_positive("LinearDesignModel", "m_chi", self.m_chi, "[kg m^2]")
+        require_positive("LinearDesignModel", "d_chi", self.d_chi, "[N m s/rad]")
+
+    @classmethod
+    def from_model(cls, model: HullModel) -> LinearDesignModel:
+        """Build (4.8) and (4.9) from a plant model.
+
+        Parameters
+        ----------
+        model : HullModel
+            Typically ``plant.otter.OtterModel.from_parameters(...)``.
+
+        Notes
+        -----
+        m_chi = I_z - N_rdot with I_z = ``model.Iz_kgm2`` (= M[5, 5], about 45.27 kg m^2). The
+        thesis hard-codes I_z = 45.126 kg m^2 in its init, which already contains the added
+        inertia, so I_z - N_rdot counts the added inertia twice; it is kept on purpose because it
+        reproduces m_chi = 72.24 and the gains of Table 4.2 (within 0.4 %).
+        """
+        return cls(
+            m_u=model.mass_kg - model.X_udot,  # (4.8a)
+            d_u=-model.X_u,  # (4.8b), positive damping
+            m_chi=model.Iz_kgm2 - model.N_rdot,  # (4.9a), see Notes
+            d_chi=-model.N_r,  # (4.9b)
+        )
+
+    @property
+    def omega_b_u(self) -> float:
+        """Surge control bandwidth 1 / T_u = d_u / m_u (4.8c) [rad/s]."""
+        return self.d_u / self.m_u
+
+    @property
+    def omega_b_chi(self) -> float:
+        """Course control bandwidth 1 / T_chi = d_chi / m_chi (4.9c) [rad/s]."""
+        return self.d_chi / self.m_chi
+
+    @property
+    def T_chi(self) -> float:
+        """Nomoto time constant T = m_chi / d_chi of (3.58)-(3.59) [s]."""
+        return self.m_chi / self.d_chi
+
+    @property
+    def K_chi(self) -> float:
+        """Nomoto gain K = 1 / d_chi of (3.58)-(3.59) [rad / (N m s)]."""
+        return 1.0 / self.d_chi
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """Gains from pole placement (4.10).
+
+    Attributes
+    ----------
+    K_p, K_i, K_d : float
+        Proportional [unit/err], integral [unit/(err s)] and derivative [unit s/err] gains.
+    omega_n : float
+        Closed-loop natural frequency (4.10a) [rad/s].
+    """
+
+    K_p: float
+    K_i: float
+    K_d: float
+    omega_n: float
+
+
+def pole_placement(m: float, d: float, omega_b: float, zeta: float = 1.0) -> PidGains:
+    """PID gains by pole placement, Fossen (2021) p. 374, thesis (4.10).
+
+    Parameters
+    ----------
+    m : float
+        Mass or inertia of the design model [kg] or [kg m^2], > 0.
+    d : float
+        Linear damping of the design model [N s/m] or [N m s/rad], > 0.
+    omega_b : float
+        Desired control bandwidth [rad/s], > 0.
+    zeta : float, default 1.0
+        Relative damping ratio, > 0 (1 = critical damping, as the thesis).
+
+    Returns
+    -------
+    PidGains
+        ``K_p = m omega_n^2`` (4.10b), ``K_d = 2 zeta omega_n m - d`` (4.10c),
+        ``K_i = omega_n / 10 K_p`` (4.10d), with ``omega_n`` from (4.10a). A PI controller uses
+        K_p and K_i only.
+    """
+    require_positive("pole_placement", "m", m, "")
+    require_positive("pole_placement", "d", d, "")
+    require_positive("pole_placement", "omega_b", omega_b, "[rad/s]")
+    require_positive("pole_placement", "zeta", zeta, "[-]")
+    z2 = zeta * zeta
+    omega_n = omega_b / math.sqrt(1.0 - 2.0 * z2 + math.sqrt(4.0 * z2 * z2 - 4.0 * z2 + 2.0))
+    K_p = m * omega_n**2  # (4.10b)
+    K_d = 2.0 * zeta * omega_n * m - d  # (4.10c)
+    K_i = omega_n / 10.0 * K_p  # (4.10d)
+    return PidGains(K_p=K_p, K_i=K_i, K_d=K_d, omega_n=omega_n)
+
+
+@dataclass(frozen=True)
+class ActuatorAuthority:
+    """What the two fixed propellers can deliver, for controller output limits and anti-windup.
+
+    Parameters
+    ----------
+    thrust_max_N : float
+        Largest thrust of one propeller, k_pos n_max^2 [N], > 0 ((3.30a): 0.5 * 24.4 g).
+    thrust_min_N : float
+        Most negative thrust of one propeller, -k_neg n_min^2 [N], < 0 ((3.30b): 0.5 * 13.6 g).
+    y_pont_m : float
+        Lever arm of each propeller [m], > 0.
+
+    Notes
+    -----
+    tau_1 lies in [2 thrust_min_N, 2 thrust_max_N]; the largest yaw moment (at the common-mode
+    thrust thrust_max_N + thrust_min_N) is ``tau_6_max = y_pont (thrust_max_N - thrust_min_N)``
+    [N m], about 73.6 N m for the Otter.
+    """
+
+    thrust_max_N: float = 119.682
+    thrust_min_N: float = -66.708
+    y_pont_m: float = 0.395
+
+    def __post_init__(self) -> None:
+        require_positive("ActuatorAuthority", "thrust_max_N", self.thrust_max_N, "[N]")
+        require_positive("ActuatorAuthority", "thrust_min_N (negated)", -self.thrust_min_N, "[N]")
+        require_positive("ActuatorAuthority", "y_pont_m", self.y_pont_m, "[m]")
+
+    @classmethod
+    def from_model(cls, model: HullModel, thrusters: PropellerModel) -> ActuatorAuthority:
+        """Authority from the hull (lever arm) and thruster parameters ((3.30) limits)."""
+        return cls(
+            thrust_max_N=thrusters.k_pos * thrusters.n_max**2,
+            thrust_min_N=-thrusters.k_neg * thrusters.n_min**2,
+            y_pont_m=model.y_pont,
+        )
+
+    @property
+    def tau_1_max(self) -> float:
+        """Largest surge force [N] (both propellers at n_max)."""
+        return 2.0 * self.thrust_max_N
+
+    @property
+    def tau_1_min(self) -> float:
+        """Most negative surge force [N] (both propellers at n_min)."""
+        return 2.0 * self.thrust_min_N
+
+    @property
+    def tau_6_max(self) -> float:
+        """Largest yaw moment magnitude [N m] (one propeller at n_max, the other at n_min)."""
+        return self.y_pont_m * (self.thrust_max_N - self.thrust_min_N)

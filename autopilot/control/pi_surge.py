@@ -1,0 +1,184 @@
+"""PI surge controller with reference feed-forward, thesis 3.6, (3.44a), gains (4.8), (4.10).
+
+    tau_1 = m_u u_d_dot + d_u u_d - K_p,u u_tilde - K_i,u int_0^t u_tilde dt,   u_tilde = u - u_d
+
+d_u = -X_u > 0: the text writes "+X_u u_d" with X_u < 0; the listing (Appendix C) uses the
+positive damping in the feed-forward, which is the physically right sign (see design.py).
+
+Anti-windup, two layers: (1) conditional integration, the integral is frozen while the output is
+clipped to the propellers' surge authority and the error would drive it further into the limit;
+(2) clamping, |K_i,u z| <= the larger magnitude of the surge authority, so the integral alone can
+never ask for more than the propellers give. The listing integrates u_tilde without a limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.control.design import (
+    ActuatorAuthority,
+    ControllerInputError,
+    DesignError,
+    HullModel,
+    LinearDesignModel,
+    PropellerModel,
+    pole_placement,
+    require_positive,
+)
+
+
+@dataclass(frozen=True)
+class SurgeGains:
+    """Gains and limits of the PI surge controller (3.44a).
+
+    Parameters
+    ----------
+    m_u : float
+        Feed-forward mass m + m_p - X_udot [kg], > 0 (4.8a).
+    d_u : float
+        Feed-forward damping -X_u [N s/m], > 0 (4.8b).
+    K_p : float
+        Proportional gain [N / (m/s)], > 0 (Table 4.2: 239.30).
+    K_i : float
+        Integral gain [N / m], > 0 (Table 4.2: 47.59).
+    tau_1_min, tau_1_max : float
+        Output range [N], tau_1_min < 0 < tau_1_max (both propellers at n_min / n_max).
+    dt_max : float
+        Largest time step integrated in one call [s], > 0; longer steps are clamped.
+    """
+
+    m_u: float = 60.5
+    d_u: float = 77.55
+    K_p: float = 239.30
+    K_i: float = 47.59
+    tau_1_min: float = -133.416
+    tau_1_max: float = 239.364
+    dt_max: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, unit in (("m_u", "[kg]"), ("d_u", "[N s/m]"), ("K_p", "[N s/m]")):
+            require_positive("SurgeGains", name, getattr(self, name), unit)
+        require_positive("SurgeGains", "K_i", self.K_i, "[N/m]")
+        require_positive("SurgeGains", "tau_1_max", self.tau_1_max, "[N]")
+        require_positive("SurgeGains", "dt_max", self.dt_max, "[s]")
+        if not self.tau_1_min < 0.0:
+            raise DesignError(f"SurgeGains.tau_1_min must be < 0 [N], got {self.tau_1_min!r}")
+
+    @classmethod
+    def from_model(
+        cls, model: HullModel, thrusters: PropellerModel, *, zeta: float = 1.0, dt_max: float = 0.1
+    ) -> SurgeGains:
+        """Derive the gains by pole placement (4.10) on the surge model (4.8).
+
+        Parameters
+        ----------
+        model : HullModel
+            Plant model (``plant.otter.OtterModel``).
+        thrusters : PropellerModel
+            Thruster parameters (``plant.thrusters.ThrusterParameters``), for the output range.
+        zeta : float, default 1.0
+            Relative damping of the closed loop (thesis: critical damping).
+        dt_max : float, default 0.1
+            Step clamp [s].
+        """
+        design = LinearDesignModel.from_model(model)
+        pid = pole_placement(design.m_u, design.d_u, design.omega_b_u, zeta)
+        authority = ActuatorAuthority.from_model(model, thrusters)
+        return cls(
+            m_u=design.m_u,
+            d_u=design.d_u,
+            K_p=pid.K_p,
+            K_i=pid.K_i,
+            tau_1_min=authority.tau_1_min,
+            tau_1_max=authority.tau_1_max,
+            dt_max=dt_max,
+        )
+
+
+class PiSurgeController:
+    """PI surge controller with reference feed-forward (3.44a).
+
+    Parameters
+    ----------
+    gains : SurgeGains
+        Gains and limits; ``SurgeGains.from_model(model, thrusters)`` derives the thesis' tuning.
+
+    Notes
+    -----
+    Output range: tau_1 in [gains.tau_1_min, gains.tau_1_max] [N], positive forward (body x).
+    The integral is advanced by forward Euler after the output is formed (thesis (4.6): the
+    listing integrates at the end of its loop).
+    """
+
+    __slots__ = ("_K_i", "_K_p", "_d_u", "_dt_max", "_hi", "_lo", "_m_u", "_z", "_z_max", "gains")
+
+    def __init__(self, gains: SurgeGains) -> None:
+        self.gains = gains
+        self._m_u = gains.m_u
+        self._d_u = gains.d_u
+        self._K_p = gains.K_p
+        self._K_i = gains.K_i
+        self._lo = gains.tau_1_min
+        self._hi = gains.tau_1_max
+        self._dt_max = gains.dt_max
+        # clamping anti-windup: the integral term alone never exceeds the surge authority
+        self._z_max = max(gains.tau_1_max, -gains.tau_1_min) / gains.K_i
+        self._z = 0.0
+
+    @property
+    def integral(self) -> float:
+        """int u_tilde dt [m], clamped to +-(surge authority)/K_i."""
+        return self._z
+
+    def reset(self) -> None:
+        """Clear the integral (call on every mode change or when the controller was inactive)."""
+        self._z = 0.0
+
+    def step(self, u: float, u_d: float, u_d_dot: float, dt: float) -> float:
+        """One control step.
+
+        Parameters
+        ----------
+        u : float
+            Measured surge speed [m/s], body x (relative to water, or over ground as measured).
+        u_d : float
+            Desired surge speed from the reference model [m/s].
+        u_d_dot : float
+            Desired surge acceleration [m/s^2].
+        dt : float
+            Control period [s], >= 0; clamped to gains.dt_max; 0 leaves the integral unchanged.
+
+        Returns
+        -------
+        float
+            tau_1 [N] in [tau_1_min, tau_1_max].
+
+        Raises
+        ------
+        ControllerInputError
+            If dt is negative or NaN, or any input is not finite.
+        """
+        if not dt >= 0.0:
+            raise ControllerInputError(f"PiSurgeController.step: dt must be >= 0 [s], got {dt!r}")
+        if dt > self._dt_max:
+            dt = self._dt_max
+        u_tilde = u - u_d
+        # (3.44a)
+        tau = self._m_u * u_d_dot + self._d_u * u_d - self._K_p * u_tilde - self._K_i * self._z
+        if tau - tau != 0.0:  # NaN or inf somewhere in the inputs
+            raise ControllerInputError(
+                f"PiSurgeController.step: non-finite input u={u!r}, u_d={u_d!r}, "
+                f"u_d_dot={u_d_dot!r}"
+            )
+        integrate = True
+        if tau > self._hi:
+            tau = self._hi
+            integrate = u_tilde > 0.0  # only integrate when it pulls tau back down
+        elif tau < self._lo:
+            tau = self._lo
+            integrate = u_tilde < 0.0
+        if integrate:
+            z = self._z + dt * u_tilde
+            z_max = self._z_max
+            self._z = z_max if z > z_max else (-z_max if z < -z_max else z)
+        return tau

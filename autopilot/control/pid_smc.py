@@ -1,0 +1,220 @@
+"""PID sliding-mode course controller (PID-SMC), thesis section 3.8, (3.57)-(3.66), Table 4.3.
+
+    s     = r_tilde + 2 lambda chi_tilde + lambda^2 z,          z = int chi_tilde dt     (3.57)
+    v     = r_d - 2 lambda chi_tilde - lambda^2 z                                      (3.60a)
+    v_dot = r_d_dot - 2 lambda r_tilde - lambda^2 chi_tilde                            (3.60b)
+    tau_6 = (T/K) v_dot + (1/K) v - K_d s - eta sgn_eps(s)                              (3.64)
+    eta   = r_1 (T/K) |v_dot| + r_2 (1/K) |v|                                          (3.65)
+
+with the Nomoto model (3.58) T r_dot + r = K tau_6, so T/K = m_chi and 1/K = d_chi > 0 (positive
+damping, see design.py), r_d = chi_d_dot, r_d_dot = chi_d_ddot, chi_tilde = ssa(chi - chi_d),
+r_tilde = r - chi_d_dot (the listing's yaw rate for chi_dot). sgn_eps is the boundary-layer
+replacement of sign(s): the sigmoid (3.55) s / (|s| + eps), as the listing, or the saturation
+(3.56) sat(s / eps); selectable.
+
+Tuning (4.11), Table 4.3: lambda = omega_b,chi (1.25), K_d = m_chi (K_d / m_chi = 1, 72), eps 0.1,
+r_1 = r_2 = 1.1 (10 % uncertainty); lambda and K_d are derived from the model here.
+
+With a constant disturbance moment the surface settles at s* != 0 (inside the boundary layer) and
+z absorbs it, so chi_tilde -> 0: the integral term gives zero steady course error. Anti-windup: z
+is frozen while the output is saturated and chi_tilde drives it further in, and clamped to
+|lambda^2 z| (d_chi + K_d) <= tau_6_max, the largest moment the integral can balance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.angles import ssa
+from autopilot.control.design import (
+    ActuatorAuthority,
+    ControllerInputError,
+    DesignError,
+    HullModel,
+    LinearDesignModel,
+    PropellerModel,
+    require_positive,
+)
+
+BOUNDARY_LAYERS = ("sigmoid", "saturation")
+
+
+@dataclass(frozen=True)
+class PidSmcGains:
+    """Gains of the PID-SMC (Table 4.3).
+
+    Parameters
+    ----------
+    m_chi : float
+        T/K = I_z - N_rdot [kg m^2], > 0.
+    d_chi : float
+        1/K = -N_r [N m s/rad], > 0.
+    lambda_ : float
+        Surface bandwidth lambda [rad/s], > 0 (Table 4.3: 1.25 = omega_b,chi).
+    K_d : float
+        Surface gain [N m s/rad], > 0 (Table 4.3: 72 = m_chi by (4.11)).
+    r_1, r_2 : float
+        Uncertainty factors of (3.65) [-], >= 1 (1.1 = 10 % uncertainty).
+    eps : float
+        Boundary-layer width [rad/s], > 0 (Table 4.3: 0.1).
+    boundary_layer : str
+        "sigmoid" (3.55) s/(|s|+eps), as the listing, or "saturation" (3.56) sat(s/eps).
+    tau_6_max : float
+        Output range +-tau_6_max [N m], > 0.
+    dt_max : float
+        Step clamp [s], > 0.
+    """
+
+    m_chi: float = 72.24
+    d_chi: float = 90.53
+    lambda_: float = 1.25
+    K_d: float = 72.24
+    r_1: float = 1.1
+    r_2: float = 1.1
+    eps: float = 0.1
+    boundary_layer: str = "sigmoid"
+    tau_6_max: float = 73.62
+    dt_max: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("m_chi", "d_chi", "lambda_", "K_d", "eps", "tau_6_max", "dt_max"):
+            require_positive("PidSmcGains", name, getattr(self, name), "")
+        for name in ("r_1", "r_2"):
+            value = getattr(self, name)
+            if not value >= 1.0:
+                raise DesignError(f"PidSmcGains.{name} must be >= 1 [-], got {value!r}")
+        if self.boundary_layer not in BOUNDARY_LAYERS:
+            raise DesignError(
+                f"PidSmcGains.boundary_layer must be one of {BOUNDARY_LAYERS}, "
+                f"got {self.boundary_layer!r}"
+            )
+
+    @classmethod
+    def from_model(
+        cls,
+        model: HullModel,
+        thrusters: PropellerModel,
+        *,
+        eps: float = 0.1,
+        r_1: float = 1.1,
+        r_2: float = 1.1,
+        boundary_layer: str = "sigmoid",
+        dt_max: float = 0.1,
+    ) -> PidSmcGains:
+        """Table 4.3 tuning: lambda = omega_b,chi (4.9c), K_d = m_chi (4.11)."""
+        design = LinearDesignModel.from_model(model)
+        return cls(
+            m_chi=design.m_chi,
+            d_chi=design.d_chi,
+            lambda_=design.omega_b_chi,
+            K_d=design.m_chi,  # (4.11): K_d / (I_z - N_rdot) = 1
+            r_1=r_1,
+            r_2=r_2,
+            eps=eps,
+            boundary_layer=boundary_layer,
+            tau_6_max=ActuatorAuthority.from_model(model, thrusters).tau_6_max,
+            dt_max=dt_max,
+        )
+
+
+class PidSmcController:
+    """PID sliding-mode course controller (3.57)-(3.66).
+
+    Parameters
+    ----------
+    gains : PidSmcGains
+        ``PidSmcGains.from_model(model, thrusters)`` derives Table 4.3.
+
+    Notes
+    -----
+    Output range: tau_6 in [-tau_6_max, tau_6_max] [N m], positive = turn to starboard.
+    """
+
+    __slots__ = (
+        "_K_d",
+        "_d",
+        "_dt_max",
+        "_eps",
+        "_lam",
+        "_lam2",
+        "_m",
+        "_r_1",
+        "_r_2",
+        "_sat",
+        "_tau_max",
+        "_z",
+        "_z_max",
+        "gains",
+        "s",
+    )
+
+    def __init__(self, gains: PidSmcGains) -> None:
+        self.gains = gains
+        self._m = gains.m_chi
+        self._d = gains.d_chi
+        self._lam = gains.lambda_
+        self._lam2 = gains.lambda_**2
+        self._K_d = gains.K_d
+        self._r_1 = gains.r_1
+        self._r_2 = gains.r_2
+        self._eps = gains.eps
+        self._sat = gains.boundary_layer == "saturation"
+        self._tau_max = gains.tau_6_max
+        self._z_max = gains.tau_6_max / ((gains.d_chi + gains.K_d) * self._lam2)
+        self._dt_max = gains.dt_max
+        self._z = 0.0
+        self.s = 0.0  # last sliding variable [rad/s], for telemetry and tests
+
+    @property
+    def integral(self) -> float:
+        """z = int chi_tilde dt [rad s]."""
+        return self._z
+
+    def reset(self) -> None:
+        """Clear the integral and the stored surface."""
+        self._z = 0.0
+        self.s = 0.0
+
+    def step(
+        self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
+    ) -> float:
+        """One control step; see ``autopilot.control.course_controller.CourseController``."""
+        if not dt >= 0.0:
+            raise ControllerInputError(f"PidSmcController.step: dt must be >= 0 [s], got {dt!r}")
+        if dt > self._dt_max:
+            dt = self._dt_max
+        lam = self._lam
+        lam2 = self._lam2
+        chi_tilde = ssa(chi - chi_d)
+        r_tilde = r - chi_d_dot
+        iz = lam2 * self._z
+        s = r_tilde + 2.0 * lam * chi_tilde + iz  # (3.57)
+        v = chi_d_dot - 2.0 * lam * chi_tilde - iz  # (3.60a)
+        v_dot = chi_d_ddot - 2.0 * lam * r_tilde - lam2 * chi_tilde  # (3.60b)
+        m_v_dot = self._m * v_dot
+        d_v = self._d * v
+        eta = self._r_1 * abs(m_v_dot) + self._r_2 * abs(d_v)  # (3.65)
+        if self._sat:
+            x = s / self._eps  # (3.56)
+            sgn = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+        else:
+            sgn = s / (abs(s) + self._eps)  # (3.55)
+        tau = m_v_dot + d_v - self._K_d * s - eta * sgn  # (3.64)
+        if tau - tau != 0.0:
+            raise ControllerInputError(
+                f"PidSmcController.step: non-finite input chi={chi!r}, r={r!r}, chi_d={chi_d!r}, "
+                f"chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
+            )
+        self.s = s
+        integrate = True
+        if tau > self._tau_max:
+            tau = self._tau_max
+            integrate = chi_tilde > 0.0
+        elif tau < -self._tau_max:
+            tau = -self._tau_max
+            integrate = chi_tilde < 0.0
+        if integrate:
+            z = self._z + dt * chi_tilde
+            z_max = self._z_max
+            self._z = z_max if z > z_max else (-z_max if z < -z_max else z)
+        return tau

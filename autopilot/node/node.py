@@ -1,0 +1,757 @@
+"""The autopilot's MAVLink node as a pure core: messages in, messages out.
+
+Two sides, as in PX4's SITL (``shared/reference/mavlink_interop.md``):
+
+- the plant (HIL): HIL_GPS and ATTITUDE feed the navigation filter, every HIL_SENSOR is one
+  control step answered by one HIL_ACTUATOR_CONTROLS with the same ``time_usec``. The node's
+  clock is that ``time_usec``; telemetry streams are due in simulated time.
+- the ground stations: heartbeat, commands (COMMAND_LONG/COMMAND_INT, each ACKed), the
+  mission protocol (``autopilot.vehicle.mission_transfer``), the parameter protocol
+  (``autopilot.vehicle.parameter_protocol``), MANUAL_CONTROL, SET_POSITION_TARGET_GLOBAL_INT.
+  Protocol timers run on a *link* clock given by the caller (the shell's monotonic clock, or
+  a virtual clock in the in-process Monte-Carlo).
+
+Lockstep pause: while the vehicle is disarmed and its navigation is ready, the answer to the
+plant's step is withheld (``release_actuator`` hands it out once armed), so simulated time
+stands still while a ground station uploads and arms: every run of a seed is identical.
+
+The same node runs in the ``otter-autopilot`` process (UDP) and in the in-process
+Monte-Carlo (message objects), so both paths execute identical code.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.angles import ssa
+from autopilot.navigation.measurements import AttitudeSample, ImuSample
+from autopilot.node.protocol_version import (
+    MAVLINK_MSG_ID_PROTOCOL_VERSION,
+    protocol_version_message,
+)
+from autopilot.node.telemetry import MessageIntervalError, TelemetrySchedule
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+from autopilot.vehicle.mission_items import MissionItem, MissionPlan
+from autopilot.vehicle.mission_transfer import MissionTransfer
+from autopilot.vehicle.modes import Mode, UnknownModeError, mode_from_number
+from autopilot.vehicle.parameter_protocol import (
+    Outgoing,
+    ParameterChanged,
+    ParameterProtocol,
+    ParameterRefused,
+    ParameterUnknown,
+)
+from autopilot.vehicle.parameters import ParameterTable
+from autopilot.vehicle.state_store import StateStore, StateStoreError
+from autopilot.vehicle.vehicle import (
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_UNSUPPORTED,
+    SEVERITY_INFO,
+    SEVERITY_WARNING,
+    CommandResult,
+    ItemReached,
+    MissionCurrentChanged,
+    StatusText,
+    TimeMark,
+    Vehicle,
+)
+
+COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 official
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+#: Sensor bits reported in SYS_STATUS (present, enabled and healthy when working).
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_GEOFENCE
+    | mavlink.MAV_SYS_STATUS_AHRS
+)
+_NAV_SENSORS = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
+#: Streams that need a navigation solution.
+_NEEDS_POSITION = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        mavlink.MAVLINK_MSG_ID_ATTITUDE,
+        mavlink.MAVLINK_MSG_ID_VFR_HUD,
+        mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
+        mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+    }
+)
+_FLOAT32 = struct.Struct("<ff")
+_UINT16_MAX = 65535
+_INT16_MAX = 32767
+#: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
+_REQUEST_COMMAND_MESSAGES = {
+    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+    mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: MAVLINK_MSG_ID_PROTOCOL_VERSION,
+    mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+}
+_FTP_NAK = 129
+_FTP_ERR_FILE_NOT_FOUND = 10
+_FTP_ERR_UNKNOWN_COMMAND = 7
+_FTP_OPEN_OPCODES = {4, 6, 7, 11}  # OpenFileRO, CreateFile, OpenFileWO, ... (mavlink FTP)
+
+
+def _float32_pair(a: float, b: float) -> tuple[float, float]:
+    """Round two values to float32, what the wire carries (in-process == UDP, bit for bit)."""
+    return _FLOAT32.unpack(_FLOAT32.pack(a, b))
+
+
+def _cdeg(angle_rad: float) -> int:
+    """Heading in centidegrees 0..35999."""
+    return round(math.degrees(angle_rad) * 100.0) % 36000
+
+
+def _deg_int(angle_rad: float) -> int:
+    return round(math.degrees(angle_rad)) % 360
+
+
+@dataclass
+class NodeCounters:
+    """What the node ignored, for the shell's diagnostics."""
+
+    stale_sensor: int = 0
+    bad_sensor: int = 0
+    foreign: int = 0
+    unsupported_commands: int = 0
+    gnss_fixes: int = 0
+    first_pause_usec: int = -1
+
+
+class AutopilotNode:
+    """MAVLink node core of the autopilot.
+
+    Parameters
+    ----------
+    vessel : VesselModel
+        The boat the controllers are designed for.
+    table : ParameterTable, optional
+        Parameter values; defaults derived from ``vessel``.
+    store : StateStore, optional
+        Persistence of parameters and plans (``--state-dir``); None keeps them in memory.
+    pause_when_disarmed : bool
+        Withhold the actuator answer while disarmed and ready (lockstep determinism).
+    """
+
+    def __init__(
+        self,
+        vessel: VesselModel | None = None,
+        table: ParameterTable | None = None,
+        *,
+        store: StateStore | None = None,
+        pause_when_disarmed: bool = True,
+    ) -> None:
+        self.vessel = vessel or VesselModel.otter()
+        self.store = store
+        self.pause_when_disarmed = pause_when_disarmed
+        self.notices: list[str] = []
+        table = table or default_parameter_table(self.vessel)
+        plans: dict[int, MissionPlan] = {}
+        if store is not None:
+            table, plans = self._load_state(store, table)
+        self.vehicle = Vehicle(self.vessel, table)
+        self.system_id = int(table.get("SYSID_THISMAV"))
+        self.params = ParameterProtocol(
+            table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
+        )
+        self.missions = MissionTransfer(
+            self.system_id, COMPONENT_ID, plans=plans, on_plan_changed=self._on_plan_changed
+        )
+        self.vehicle.set_plan(self.missions.plan(mavlink.MAV_MISSION_TYPE_MISSION))
+        self.vehicle.drain_events()
+        self.schedule = TelemetrySchedule()
+        self._builders: dict[int, Callable[[], object]] = {
+            mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            mavlink.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
+            mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
+            MAVLINK_MSG_ID_PROTOCOL_VERSION: protocol_version_message,
+            mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
+            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
+            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
+            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position_ned,
+            mavlink.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            mavlink.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
+            mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self._nav_controller_output,
+            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._named_values,
+            mavlink.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+        }
+        self.counters = NodeCounters()
+        self.time_usec = -1
+        self._answered_usec = -1
+        self._answer: mavlink.MAVLink_message | None = None
+        self._outbox: list[Outgoing] = []
+        self._pending_events: list[Outgoing] = []
+        self._last_gps: mavlink.MAVLink_message | None = None
+        self._last_heartbeat_link_s = -math.inf
+        self._heartbeat_sent_since_tick = False
+        self._time_mark_due = False
+        for text in self.notices:
+            self._status(text, SEVERITY_WARNING)
+
+    # ------------------------------------------------------------------ persistence
+    def _load_state(
+        self, store: StateStore, table: ParameterTable
+    ) -> tuple[ParameterTable, dict[int, MissionPlan]]:
+        try:
+            restored = table.restore(store.load_parameters())
+            table = restored.table
+            for name in restored.unknown:
+                self.notices.append(f"Stored parameter {name} is unknown, ignored")
+            for name in restored.rejected:
+                self.notices.append(f"Stored parameter {name} out of range, default kept")
+        except StateStoreError as err:
+            self.notices.append(f"Parameters not loaded: {err}")
+        plans: dict[int, MissionPlan] = {}
+        for mission_type in (0, 1, 2):
+            try:
+                items = [MissionItem(**d) for d in store.load_plan(mission_type)]
+                plans[mission_type] = MissionPlan(mission_type, tuple(items))
+            except (StateStoreError, ValueError, TypeError) as err:
+                self.notices.append(f"Plan type {mission_type} not loaded: {err}")
+        return table, plans
+
+    def _on_plan_changed(self, plan: MissionPlan) -> None:
+        if self.store is not None:
+            self.store.save_plan(
+                plan.mission_type,
+                [{f: getattr(i, f) for f in MissionItem.__dataclass_fields__} for i in plan],
+            )
+        if plan.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
+            self.vehicle.set_plan(plan)
+
+    def _on_param(self, event: object) -> None:
+        if isinstance(event, ParameterChanged):
+            if self.store is not None:
+                self.store.save_parameters(event.table.to_dict())
+            self.vehicle.apply_parameters(event.table)
+            self._status(f"{event.name} set to {event.new_value:g}")
+        elif isinstance(event, ParameterRefused):
+            self._status(f"{event.name}: {event.reason}"[:50], SEVERITY_WARNING)
+        elif isinstance(event, ParameterUnknown):
+            self._status(f"Unknown parameter {event.name or event.index}"[:50], SEVERITY_WARNING)
+
+    # ------------------------------------------------------------------ plant side
+    def handle_plant(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
+        """Process a message from the plant; returns the actuator answer, if one is due."""
+        kind = msg.get_type()
+        if kind == "HIL_SENSOR":
+            return self._on_sensor(msg)
+        if kind == "HIL_GPS":
+            self._on_gps(msg)
+        elif kind == "ATTITUDE":
+            self.vehicle.handle_attitude(
+                AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
+            )
+        else:
+            self.counters.foreign += 1
+        return None
+
+    def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
+        if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+            return
+        heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
+        self._last_gps = msg
+        self.counters.gnss_fixes += 1
+        self.vehicle.handle_gnss(
+            msg.time_usec * 1e-6,
+            math.radians(msg.lat * 1e-7),
+            math.radians(msg.lon * 1e-7),
+            msg.alt * 1e-3,
+            (msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01),
+            heading,
+        )
+
+    def _on_sensor(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
+        t_usec = int(msg.time_usec)
+        if t_usec == self.time_usec:
+            # The plant repeated a step (lost answer, or we paused): answer once released.
+            if self._answered_usec == t_usec:
+                return self._answer
+            return self.release_actuator()
+        if t_usec < self.time_usec:
+            self.counters.stale_sensor += 1
+            return None
+        values = (msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro)
+        if not all(math.isfinite(v) for v in values):
+            self.counters.bad_sensor += 1
+            return None
+        self.time_usec = t_usec
+        self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, values[0:3], values[3:6]))
+        return self.release_actuator()
+
+    def release_actuator(self) -> mavlink.MAVLink_message | None:
+        """The answer to the current step, unless the lockstep pause holds it back."""
+        if self.time_usec < 0 or self._answered_usec == self.time_usec:
+            return None
+        if self.pause_when_disarmed and self.vehicle.lockstep_paused:
+            if self.counters.first_pause_usec < 0:
+                self.counters.first_pause_usec = self.time_usec
+            self._collect_events()
+            return None
+        c_left, c_right = _float32_pair(*self.vehicle.control_step())
+        controls = [0.0] * 16
+        controls[0] = c_left
+        controls[1] = c_right
+        base_mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.vehicle.armed else 0
+        answer = mavlink.MAVLink_hil_actuator_controls_message(
+            self.time_usec,
+            controls,
+            base_mode | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+        )
+        self._answer = answer
+        self._answered_usec = self.time_usec
+        self._collect_events()
+        if self._time_mark_due:
+            self._time_mark_due = False
+            self._outbox.append(Outgoing(self._system_time(), None))
+        self._stream(self.time_usec)
+        return answer
+
+    # ------------------------------------------------------------------ telemetry out
+    def drain(self) -> list[Outgoing]:
+        """Messages for the ground stations produced since the last call."""
+        out, self._outbox = self._outbox, []
+        return out
+
+    def _status(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        self._outbox.append(
+            Outgoing(mavlink.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0), None)
+        )
+
+    def _collect_events(self) -> None:
+        for event in self.vehicle.drain_events():
+            if isinstance(event, StatusText):
+                self._status(event.text, event.severity)
+            elif isinstance(event, ItemReached):
+                self._outbox.append(
+                    Outgoing(mavlink.MAVLink_mission_item_reached_message(event.seq), None)
+                )
+            elif isinstance(event, MissionCurrentChanged):
+                self._outbox.append(Outgoing(self._mission_current(), None))
+            elif isinstance(event, TimeMark):
+                # Stamped with the next control step: that is when the event takes effect,
+                # whether the command arrived just before the step (UDP) or just after the
+                # previous one (in process).
+                self._time_mark_due = True
+
+    def _stream(self, now_usec: int) -> None:
+        for msg_id in self.schedule.due(now_usec):
+            self._outbox.extend(Outgoing(m, None) for m in self.build(msg_id))
+
+    def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
+        """The messages of one stream (or REQUEST_MESSAGE) for the current state; [] if the
+        state has nothing to say yet (e.g. no position before the first fix)."""
+        builder = self._builders.get(msg_id)
+        if builder is None:
+            return []
+        v = self.vehicle
+        if msg_id in _NEEDS_POSITION and not v.nav.initialized:
+            return []
+        if msg_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT and self._last_gps is None:
+            return []
+        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION and (v.home is None or v.origin is None):
+            return []
+        result = builder()
+        return result if isinstance(result, list) else [result]
+
+    @property
+    def time_boot_ms(self) -> int:
+        """Simulated time [ms] (uint32 wrap)."""
+        return (max(self.time_usec, 0) // 1000) & 0xFFFFFFFF
+
+    def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        """HEARTBEAT: boat, ArduPilot numbering (see autopilot.vehicle.modes)."""
+        v = self.vehicle
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if v.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if v.mode is Mode.MANUAL:
+            base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif v.mode in (Mode.AUTO, Mode.RTL):
+            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif v.mode is Mode.GUIDED:
+            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED if v.mode is not Mode.MANUAL else 0
+        if not v.nav.initialized:
+            status = mavlink.MAV_STATE_BOOT
+        elif v._gcs_failsafe or v._ekf_failsafe:
+            status = mavlink.MAV_STATE_CRITICAL
+        else:
+            status = mavlink.MAV_STATE_ACTIVE if v.armed else mavlink.MAV_STATE_STANDBY
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_SURFACE_BOAT,
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base,
+            int(v.mode),
+            status,
+            3,
+        )
+
+    def _sys_status(self) -> mavlink.MAVLink_sys_status_message:
+        v = self.vehicle
+        health = SENSORS if v.nav.initialized and v.nav.trustworthy else SENSORS & ~_NAV_SENSORS
+        return mavlink.MAVLink_sys_status_message(
+            SENSORS, SENSORS, health, 0, _UINT16_MAX, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+
+    def _system_time(self) -> mavlink.MAVLink_system_time_message:
+        return mavlink.MAVLink_system_time_message(0, self.time_boot_ms)
+
+    def _mission_current(self) -> mavlink.MAVLink_mission_current_message:
+        v = self.vehicle
+        return mavlink.MAVLink_mission_current_message(
+            v.mission_seq, v.plan.count, int(v.mission_state), 1 if v.mode is Mode.AUTO else 0
+        )
+
+    def _extended_sys_state(self) -> mavlink.MAVLink_extended_sys_state_message:
+        return mavlink.MAVLink_extended_sys_state_message(
+            mavlink.MAV_VTOL_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_UNDEFINED
+        )
+
+    def _battery_status(self) -> mavlink.MAVLink_battery_status_message:
+        # No battery model: every field says "unknown", as the spec defines it.
+        return mavlink.MAVLink_battery_status_message(
+            0, 0, 0, _INT16_MAX, [_UINT16_MAX] * 10, -1, -1, -1, -1, 0, 0, [0, 0, 0, 0], 0, 0
+        )
+
+    def _autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
+        return mavlink.MAVLink_autopilot_version_message(
+            CAPABILITIES,
+            FLIGHT_SW_VERSION,
+            0,
+            0,
+            0,
+            [0] * 8,
+            [0] * 8,
+            [0] * 8,
+            0,
+            0,
+            0x4F54544552000000 + self.system_id,
+            [0] * 18,
+        )
+
+    def _servo_output_raw(self) -> mavlink.MAVLink_servo_output_raw_message:
+        c1, c2 = self.vehicle.commands
+        return mavlink.MAVLink_servo_output_raw_message(
+            max(self.time_usec, 0) & 0xFFFFFFFF,
+            0,
+            round(1500 + 500 * c1),
+            round(1500 + 500 * c2),
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def _gps_raw_int(self) -> mavlink.MAVLink_gps_raw_int_message:
+        g = self._last_gps
+        return mavlink.MAVLink_gps_raw_int_message(
+            g.time_usec,
+            g.fix_type,
+            g.lat,
+            g.lon,
+            g.alt,
+            g.eph,
+            g.epv,
+            g.vel,
+            g.cog,
+            g.satellites_visible,
+            g.alt,
+            20,
+            40,
+            3,
+            20,
+            g.yaw,
+        )
+
+    def _global_position_int(self) -> mavlink.MAVLink_global_position_int_message:
+        v = self.vehicle
+        nav = v.nav
+        lat, lon, alt = v.position_geodetic()
+        home_alt = v.home[2] if v.home else alt
+        return mavlink.MAVLink_global_position_int_message(
+            self.time_boot_ms,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            round(alt * 1000),
+            round((alt - home_alt) * 1000),
+            round(nav.vel_n * 100),
+            round(nav.vel_e * 100),
+            0,
+            _cdeg(nav.psi_rad),
+        )
+
+    def _local_position_ned(self) -> mavlink.MAVLink_local_position_ned_message:
+        nav = self.vehicle.nav
+        return mavlink.MAVLink_local_position_ned_message(
+            self.time_boot_ms, nav.north_m, nav.east_m, 0.0, nav.vel_n, nav.vel_e, 0.0
+        )
+
+    def _attitude(self) -> mavlink.MAVLink_attitude_message:
+        est = self.vehicle.nav.estimate()
+        return mavlink.MAVLink_attitude_message(
+            self.time_boot_ms, est.roll_rad, est.pitch_rad, est.psi_rad, 0.0, 0.0, est.r_radps
+        )
+
+    def _vfr_hud(self) -> mavlink.MAVLink_vfr_hud_message:
+        v = self.vehicle
+        throttle = round(50.0 * (v.commands[0] + v.commands[1]))
+        return mavlink.MAVLink_vfr_hud_message(
+            max(v.nav.u_mps, 0.0), v.nav.sog_mps, _deg_int(v.nav.psi_rad), throttle, 0.0, 0.0
+        )
+
+    def _nav_controller_output(self) -> mavlink.MAVLink_nav_controller_output_message:
+        v = self.vehicle
+        los, out = v.last_los, v.last_output
+        if los is None or out is None:
+            return mavlink.MAVLink_nav_controller_output_message(
+                0.0, 0.0, _deg_int(v.nav.chi_rad) if v.nav.initialized else 0, 0, 0, 0.0, 0.0, 0.0
+            )
+        bearing = 0
+        if v._los is not None:
+            n, e = v._los.waypoints[v._los.active_index]
+            bearing = _deg_int(math.atan2(e - v.nav.east_m, n - v.nav.north_m))
+        return mavlink.MAVLink_nav_controller_output_message(
+            0.0,
+            0.0,
+            round(math.degrees(ssa(out.chi_d))),
+            bearing,
+            min(int(los.distance_to_waypoint_m), _UINT16_MAX),
+            0.0,
+            out.u_d - v.nav.u_mps,
+            los.e,
+        )
+
+    def _named_values(self) -> list[mavlink.MAVLink_message]:
+        v = self.vehicle
+        t = self.time_boot_ms
+        values = [("u", v.nav.u_mps), ("chi", v.nav.chi_rad)]
+        if v.last_output is not None:
+            values += [("u_d", v.last_output.u_d), ("chi_d", v.last_output.chi_d)]
+        return [
+            mavlink.MAVLink_named_value_float_message(t, name.encode(), x) for name, x in values
+        ]
+
+    def _home_position(self) -> mavlink.MAVLink_home_position_message:
+        v = self.vehicle
+        lat, lon, alt = v.home
+        n, e = v.home_ne()
+        return mavlink.MAVLink_home_position_message(
+            round(lat * 1e7),
+            round(lon * 1e7),
+            round(alt * 1000),
+            n,
+            e,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            max(self.time_usec, 0),
+        )
+
+    # ------------------------------------------------------------------ GCS side
+    def handle_gcs(self, msg: mavlink.MAVLink_message, link_time_s: float) -> list[Outgoing]:
+        """Process one message from a ground station; returns the replies (and any events)."""
+        kind = msg.get_type()
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        out: list[Outgoing] = []
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.vehicle.gcs_heard(link_time_s)
+        elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_us(msg):
+                out.extend(self._command(msg, sender))
+        elif kind.startswith("PARAM_"):
+            out.extend(self.params.handle(msg, link_time_s))
+        elif kind == "MISSION_SET_CURRENT":
+            if self._for_us(msg):
+                result = self.vehicle.set_mission_current(msg.seq)
+                if result.text:
+                    self._status(result.text, SEVERITY_WARNING)
+                out.append(Outgoing(self._mission_current(), sender))
+        elif kind.startswith("MISSION_"):
+            out.extend(self.missions.handle(msg, link_time_s))
+        elif kind == "MANUAL_CONTROL":
+            if msg.target == self.system_id:
+                self.vehicle.manual_input(msg.x / 1000.0, msg.r / 1000.0)
+        elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
+            if self._for_us(msg) and not (msg.type_mask & 0b111):
+                result = self.vehicle.go_to(msg.lat_int * 1e-7, msg.lon_int * 1e-7)
+                if result.text:
+                    self._status(result.text, SEVERITY_WARNING)
+        elif kind == "FILE_TRANSFER_PROTOCOL" and msg.target_system in (0, self.system_id):
+            out.append(self._ftp_nak(msg, sender))
+        out.extend(self._events_now())
+        return out
+
+    def tick(self, link_time_s: float) -> list[Outgoing]:
+        """Timers on the link clock: protocol retries, GCS failsafe, a heartbeat when the
+        simulation stands still (paused or no plant) so ground stations see the boat."""
+        out = self.missions.tick(link_time_s)
+        self.vehicle.check_link(link_time_s)
+        if link_time_s - self._last_heartbeat_link_s >= 1.0:
+            self._last_heartbeat_link_s = link_time_s
+            if not self._heartbeat_sent_since_tick:
+                out.append(Outgoing(self.heartbeat(), None))
+            self._heartbeat_sent_since_tick = False
+        out.extend(self._events_now())
+        return out
+
+    def note_heartbeat_sent(self) -> None:
+        """The shell saw a streamed heartbeat go out (no extra wall-clock one needed)."""
+        self._heartbeat_sent_since_tick = True
+
+    def _events_now(self) -> list[Outgoing]:
+        self._collect_events()
+        return self.drain()
+
+    def _for_us(self, msg: mavlink.MAVLink_message) -> bool:
+        if msg.target_system not in (0, self.system_id):
+            return False
+        return msg.target_component in (0, COMPONENT_ID)
+
+    def _ftp_nak(self, msg: mavlink.MAVLink_message, sender: tuple[int, int]) -> Outgoing:
+        # We do not implement MAVFTP; answering NAK lets MAVProxy fall back to the parameter
+        # protocol at once instead of waiting ~11 s for a timeout.
+        payload = bytearray(msg.payload)
+        seq = payload[0] | (payload[1] << 8)
+        opcode = payload[3]
+        error = _FTP_ERR_FILE_NOT_FOUND if opcode in _FTP_OPEN_OPCODES else _FTP_ERR_UNKNOWN_COMMAND
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2] = payload[2]
+        reply[3] = _FTP_NAK
+        reply[4] = 1
+        reply[5] = opcode
+        reply[12] = error
+        return Outgoing(
+            mavlink.MAVLink_file_transfer_protocol_message(0, sender[0], sender[1], list(reply)),
+            sender,
+        )
+
+    # ------------------------------------------------------------------ commands
+    def _command(self, msg: mavlink.MAVLink_message, sender: tuple[int, int]) -> list[Outgoing]:
+        is_int = msg.get_type() == "COMMAND_INT"
+        cmd = msg.command
+        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        if is_int:
+            x_deg, y_deg, z = msg.x * 1e-7, msg.y * 1e-7, msg.z
+        else:
+            x_deg, y_deg, z = msg.param5, msg.param6, msg.param7
+        extra: list[mavlink.MAVLink_message] = []
+        v = self.vehicle
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = abs(p[1] - 21196.0) < 0.5
+            result = v.arm(force=force) if p[0] >= 0.5 else v.disarm(force=force)
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            result = self._set_mode(p[0], p[1])
+        elif cmd == mavlink.MAV_CMD_MISSION_START:
+            result = v.mission_start(int(p[0]), int(p[1]))
+        elif cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            result = v.set_mission_current(int(p[0]))
+        elif cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            result = v.change_speed(float(p[1]))
+        elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            result = v.set_mode(Mode.RTL)
+        elif cmd == mavlink.MAV_CMD_DO_SET_HOME:
+            result = v.set_home_here() if p[0] >= 0.5 else v.set_home(x_deg, y_deg, z)
+        elif cmd == mavlink.MAV_CMD_DO_REPOSITION:
+            speed = None if p[0] <= 0 or math.isnan(p[0]) else float(p[0])
+            result = v.go_to(x_deg, y_deg, speed)
+        elif cmd in (
+            mavlink.MAV_CMD_REQUEST_MESSAGE,
+            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+            mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
+            mavlink.MAV_CMD_GET_HOME_POSITION,
+        ):
+            msg_id = _REQUEST_COMMAND_MESSAGES.get(cmd, int(p[0]))
+            extra = self.build(msg_id)
+            result = CommandResult(MAV_RESULT_ACCEPTED if extra else MAV_RESULT_DENIED)
+        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            try:
+                self.schedule.set_interval(int(p[0]), int(p[1]), max(self.time_usec, 0))
+                result = CommandResult(MAV_RESULT_ACCEPTED)
+            except MessageIntervalError as err:
+                result = CommandResult(MAV_RESULT_DENIED, str(err)[:50])
+        elif cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0])
+            extra = [
+                mavlink.MAVLink_message_interval_message(msg_id, self.schedule.interval_us(msg_id))
+            ]
+            result = CommandResult(MAV_RESULT_ACCEPTED)
+        elif cmd == mavlink.MAV_CMD_PREFLIGHT_STORAGE:
+            result = self._preflight_storage(int(p[0]))
+        else:
+            self.counters.unsupported_commands += 1
+            result = CommandResult(MAV_RESULT_UNSUPPORTED)
+        if result.text:
+            self._status(result.text, SEVERITY_WARNING if result.result else SEVERITY_INFO)
+        ack = mavlink.MAVLink_command_ack_message(cmd, result.result, 0, 0, sender[0], sender[1])
+        return [Outgoing(ack, sender), *(Outgoing(m, sender) for m in extra)]
+
+    def _set_mode(self, base_mode: float, custom_mode: float) -> CommandResult:
+        if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return CommandResult(MAV_RESULT_UNSUPPORTED, "Set mode: only custom modes")
+        try:
+            mode = mode_from_number(int(custom_mode))
+        except UnknownModeError:
+            return CommandResult(MAV_RESULT_UNSUPPORTED, f"Set mode: no mode {int(custom_mode)}")
+        # GUIDED without a target stops the propellers until SET_POSITION_TARGET/DO_REPOSITION.
+        return self.vehicle.set_mode(mode)
+
+    def _preflight_storage(self, action: int) -> CommandResult:
+        table = self.params.table
+        if action == 0:  # read from storage
+            if self.store is None:
+                return CommandResult(MAV_RESULT_FAILED, "No state directory")
+            restored = table.restore(self.store.load_parameters())
+            self._replace_table(restored.table)
+            return CommandResult(MAV_RESULT_ACCEPTED, "Parameters loaded")
+        if action == 1:  # write to storage
+            if self.store is None:
+                return CommandResult(MAV_RESULT_FAILED, "No state directory")
+            self.store.save_parameters(table.to_dict())
+            return CommandResult(MAV_RESULT_ACCEPTED, "Parameters saved")
+        if action == 2:  # reset to defaults
+            self._replace_table(table.defaults())
+            if self.store is not None:
+                self.store.save_parameters(self.params.table.to_dict())
+            return CommandResult(MAV_RESULT_ACCEPTED, "Parameters reset to defaults")
+        return CommandResult(MAV_RESULT_UNSUPPORTED, f"Storage action {action} unsupported")
+
+    def _replace_table(self, table: ParameterTable) -> None:
+        self.params = ParameterProtocol(
+            table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
+        )
+        self.vehicle.apply_parameters(table)

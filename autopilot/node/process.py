@@ -1,0 +1,219 @@
+"""``otter-autopilot``: the autopilot process, a thin shell around :class:`AutopilotNode`.
+
+It owns the sockets, the wall clock and the command line; everything the boat decides is in
+the node core. One UDP link to the plant (``--plant``, default ``udpout:127.0.0.1:4560``, the
+PX4 simulator port) and one or more links to ground stations (``--gcs``, default
+``udpout:127.0.0.1:14550``, where QGroundControl and MAVProxy listen; ``udpin:HOST:PORT`` for
+ground stations that connect to us; repeat the option for several).
+
+The plant learns our address from our first packet, so until it talks we send it a
+HEARTBEAT once a second. Replies to a ground station go to the link where its system id was
+heard; telemetry goes to every link. SIGINT/SIGTERM stop cleanly (sockets closed; parameters
+and plans are already on disk, written atomically when they changed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import select
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from autopilot.node.node import AutopilotNode
+from autopilot.node.udp_link import LinkUrlError, UdpLink
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+from autopilot.vehicle.parameter_protocol import Outgoing
+from autopilot.vehicle.parameters import ParameterError, ParameterTable
+from autopilot.vehicle.state_store import StateStore, StateStoreError
+
+HEARTBEAT_ID = 0
+#: Wall-clock period of the node's link timers [s].
+TICK_S = 0.05
+#: Longest wait in select() [s]; also the resolution of stop requests.
+SELECT_TIMEOUT_S = 0.02
+
+
+class _Stop:
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+
+def _parse_param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--param {text!r}: expected NAME=VALUE")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--param {text!r}: {value!r} is not a number") from None
+
+
+def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="otter-autopilot", description="Otter USV autopilot (MAVLink 2, HIL lockstep)."
+    )
+    parser.add_argument(
+        "--plant", default="udpout:127.0.0.1:4560", help="plant link URL (udpout:127.0.0.1:4560)"
+    )
+    parser.add_argument(
+        "--gcs",
+        action="append",
+        default=None,
+        help="ground-station link URL, repeatable (default udpout:127.0.0.1:14550)",
+    )
+    parser.add_argument("--state-dir", type=Path, default=None, help="persist params and plans")
+    parser.add_argument(
+        "--param",
+        action="append",
+        type=_parse_param,
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter at start (after the stored values), repeatable",
+    )
+    parser.add_argument(
+        "--no-lockstep-pause",
+        action="store_true",
+        help="answer the plant while disarmed too (simulated time never stands still)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="exit after S seconds of wall time"
+    )
+    return parser.parse_args(argv)
+
+
+class AutopilotProcess:
+    """The event loop: sockets <-> node core."""
+
+    def __init__(self, node: AutopilotNode, plant: UdpLink, gcs: list[UdpLink]) -> None:
+        self.node = node
+        self.plant = plant
+        self.gcs = gcs
+        self._plant_heard = False
+        self._last_tick = -1.0
+        self._last_plant_hello = -10.0
+
+    def route(self, outgoing: list[Outgoing]) -> None:
+        """Send node output: replies to the link that knows the target, the rest to all."""
+        for item in outgoing:
+            msg = item.message
+            if msg.get_msgId() == HEARTBEAT_ID:
+                self.node.note_heartbeat_sent()
+            target = item.target[0] if item.target else None
+            links = self.gcs
+            if target:
+                links = [link for link in self.gcs if link.knows_system(target)] or self.gcs
+            for link in links:
+                link.send(msg, target_system=target)
+
+    def _plant_answer(self, answer: object) -> None:
+        if answer is not None:
+            self.plant.send(answer)
+
+    def step_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
+        """Wait for input once and handle everything that arrived."""
+        now = time.monotonic()
+        if not self._plant_heard and now - self._last_plant_hello >= 1.0:
+            # The plant (udpin) learns our address from our first packet.
+            self.plant.send(self.node.heartbeat())
+            self._last_plant_hello = now
+        readable, _, _ = select.select([self.plant, *self.gcs], [], [], timeout_s)
+        if self.plant in readable:
+            for msg, _address in self.plant.receive():
+                self._plant_heard = True
+                self._plant_answer(self.node.handle_plant(msg))
+            self.route(self.node.drain())
+        now = time.monotonic()
+        for link in self.gcs:
+            if link in readable:
+                for msg, _address in link.receive():
+                    self.route(self.node.handle_gcs(msg, now))
+                self._plant_answer(self.node.release_actuator())
+                self.route(self.node.drain())
+        if now - self._last_tick >= TICK_S:
+            self._last_tick = now
+            self.route(self.node.tick(now))
+            self._plant_answer(self.node.release_actuator())
+            self.route(self.node.drain())
+
+    def close(self) -> None:
+        """Close every socket."""
+        self.plant.close()
+        for link in self.gcs:
+            link.close()
+
+
+def build_node(args: argparse.Namespace) -> AutopilotNode:
+    """The node core from the command line (state directory and parameter overrides).
+
+    Raises
+    ------
+    ParameterError, StateStoreError
+        A bad --param or an unusable state directory.
+    """
+    vessel = VesselModel.otter()
+    store = None if args.state_dir is None else StateStore(args.state_dir)
+    node = AutopilotNode(
+        vessel,
+        default_parameter_table(vessel),
+        store=store,
+        pause_when_disarmed=not args.no_lockstep_pause,
+    )
+    if args.param:
+        table: ParameterTable = node.params.table
+        table = table.update(dict(args.param))
+        node._replace_table(table)
+        node.system_id = int(table.get("SYSID_THISMAV"))
+    return node
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
+    args = _parse_args(argv)
+    try:
+        node = build_node(args)
+    except (ParameterError, StateStoreError) as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
+    for text in node.notices:
+        print(f"otter-autopilot: {text}", file=sys.stderr)
+    sysid = node.system_id
+    try:
+        plant = UdpLink(args.plant, source_system=sysid, source_component=1)
+        gcs = [
+            UdpLink(url, source_system=sysid, source_component=1)
+            for url in (args.gcs or ["udpout:127.0.0.1:14550"])
+        ]
+    except (LinkUrlError, OSError) as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
+    process = AutopilotProcess(node, plant, gcs)
+    stop = _Stop()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    deadline = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        while not stop.requested and (deadline is None or time.monotonic() < deadline):
+            process.step_once()
+    finally:
+        process.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        c = node.counters
+        print(
+            f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; ignored: "
+            f"{c.gnss_fixes} fixes, first pause at {c.first_pause_usec} us; "
+            f"{c.stale_sensor} stale, {c.bad_sensor} bad sensor, {c.foreign} foreign plant "
+            f"messages, {c.unsupported_commands} unsupported commands; bad packets: "
+            f"plant {plant.bad_packets}, gcs {sum(link.bad_packets for link in gcs)}",
+            file=sys.stderr,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,187 @@
+"""UDP MAVLink links of the autopilot shell, with more than one peer per link.
+
+pymavlink's ``udpin`` connection answers only the last address it heard from, so two ground
+stations on one port would steal each other's replies. This link keeps every peer heard within
+``peer_timeout_s`` (wall clock), parses each peer's byte stream with its own parser (a corrupt
+datagram from one peer cannot desynchronise another), sends telemetry to all peers and a reply
+to the peer where its target system was last heard.
+
+URLs follow pymavlink: ``udpin:HOST:PORT`` (bind and wait for peers) and ``udpout:HOST:PORT``
+(send to a fixed address; replies come back to our ephemeral port).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+
+Address = tuple[str, int]
+
+
+class LinkUrlError(ValueError):
+    """A link URL that is not ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``."""
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    """A parsed ``udpin:``/``udpout:`` URL."""
+
+    listen: bool
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, url: str) -> LinkUrl:
+        """Parse ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``."""
+        scheme, _, rest = url.partition(":")
+        host, _, port_text = rest.rpartition(":")
+        if scheme not in ("udpin", "udpout") or not host or not port_text.isdigit():
+            raise LinkUrlError(
+                f"link URL {url!r} is not understood; expected udpin:HOST:PORT or udpout:HOST:PORT"
+            )
+        port = int(port_text)
+        if not 0 <= port <= 65535:
+            raise LinkUrlError(f"link URL {url!r}: port {port} is outside 0..65535")
+        return cls(listen=scheme == "udpin", host=host, port=port)
+
+
+@dataclass
+class _Peer:
+    parser: mavlink.MAVLink
+    last_heard_s: float
+    systems: set[int] = field(default_factory=set)
+
+
+class UdpLink:
+    """One UDP socket speaking MAVLink 2 to one or more peers.
+
+    Parameters
+    ----------
+    url : str
+        ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``.
+    source_system, source_component : int
+        Our MAVLink identity for outgoing packets.
+    peer_timeout_s : float
+        A listening link forgets a peer not heard for this long [s, wall clock].
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        source_system: int,
+        source_component: int,
+        peer_timeout_s: float = 10.0,
+    ) -> None:
+        self.url = LinkUrl.parse(url)
+        self.peer_timeout_s = peer_timeout_s
+        self._packer = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._peers: dict[Address, _Peer] = {}
+        self._fixed: Address | None = None
+        if self.url.listen:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._sock.bind((self.url.host, self.url.port))
+        else:
+            self._fixed = (socket.gethostbyname(self.url.host), self.url.port)
+            self._sock.bind(("0.0.0.0", 0))
+            self._peers[self._fixed] = self._new_peer()
+        self._sock.setblocking(False)
+        self.bad_packets = 0
+        self.sent_packets = 0
+
+    @staticmethod
+    def _new_peer() -> _Peer:
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        return _Peer(parser=parser, last_heard_s=time.monotonic())
+
+    def fileno(self) -> int:
+        """The socket's file descriptor, for ``select``."""
+        return self._sock.fileno()
+
+    @property
+    def local_address(self) -> Address:
+        """The bound (host, port)."""
+        return self._sock.getsockname()
+
+    def set_source_system(self, system_id: int) -> None:
+        """Change our MAVLink system id (the SYSID_THISMAV parameter)."""
+        self._packer.srcSystem = system_id
+
+    def receive(self, max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, Address]]:
+        """Read every waiting datagram and return the messages parsed from them."""
+        out: list[tuple[mavlink.MAVLink_message, Address]] = []
+        now = time.monotonic()
+        for _ in range(max_datagrams):
+            try:
+                data, address = self._sock.recvfrom(65535)
+            except BlockingIOError:
+                break
+            except ConnectionRefusedError:
+                # ICMP port unreachable from a udpout peer that is not up yet.
+                continue
+            peer = self._peers.get(address)
+            if peer is None:
+                if not self.url.listen:
+                    self.bad_packets += 1  # a stranger writing to our ephemeral port
+                    continue
+                peer = self._peers[address] = self._new_peer()
+            peer.last_heard_s = now
+            try:
+                messages = peer.parser.parse_buffer(data) or []
+            except mavlink.MAVError:
+                self.bad_packets += 1
+                continue
+            for msg in messages:
+                if msg.get_type() == "BAD_DATA":
+                    self.bad_packets += 1
+                    continue
+                peer.systems.add(msg.get_srcSystem())
+                out.append((msg, address))
+        if self.url.listen:
+            for address in [
+                a for a, p in self._peers.items() if now - p.last_heard_s > self.peer_timeout_s
+            ]:
+                del self._peers[address]
+        return out
+
+    def knows_system(self, system_id: int) -> bool:
+        """True if a peer of this link has sent messages as ``system_id``."""
+        return any(system_id in peer.systems for peer in self._peers.values())
+
+    def pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        """Encode a message with our identity and this link's sequence numbers."""
+        return msg.pack(self._packer)
+
+    def send(self, msg: mavlink.MAVLink_message, *, target_system: int | None = None) -> None:
+        """Send to the peer where ``target_system`` was heard, or to every peer."""
+        data = self.pack(msg)
+        self.send_bytes(data, target_system=target_system)
+
+    def send_bytes(self, data: bytes, *, target_system: int | None = None) -> None:
+        """Send an encoded packet (see :meth:`send`)."""
+        addresses = list(self._peers)
+        if target_system:
+            matching = [a for a, p in self._peers.items() if target_system in p.systems]
+            if matching:
+                addresses = matching
+        for address in addresses:
+            try:
+                self._sock.sendto(data, address)
+                self.sent_packets += 1
+            except (ConnectionRefusedError, BlockingIOError):
+                # Nobody listening yet (udpout before the GCS starts) or a full buffer: UDP
+                # telemetry is best effort; protocols above retry.
+                continue
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()

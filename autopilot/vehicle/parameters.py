@@ -1,0 +1,897 @@
+"""The autopilot's parameter table: every tunable declared once, validated, immutable.
+
+A parameter is what a ground station can read and write with the MAVLink parameter
+protocol (https://mavlink.io/en/services/parameter.html): a name of at most 16 characters
+(ArduPilot style, upper case with underscores), a MAV_PARAM_TYPE and a value carried in a
+float32 field. The declared set is fixed when the table is built, because QGroundControl,
+MAVProxy and MAVSDK cache the list (count and indices) after the first download; only values
+change afterwards, and every new value is checked against the declaration first.
+
+Controller gains default to the thesis' tuning (Tables 4.2-4.5, section 4.5-4.6) unless the
+control code passes model-derived defaults (pole placement (4.10) from the vessel model) to
+:func:`default_parameter_specs`. All units are SI with angles in radians (rad, rad/s,
+rad/s^2); unlike ArduPilot, no parameter here is in degrees or centi-units.
+
+Run ``python -m autopilot.vehicle.parameters --markdown`` to print the documentation table
+(saved as ``docs/parameters.md``; a test keeps the two equal).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import IntEnum
+from types import MappingProxyType
+
+import numpy as np
+
+__all__ = [
+    "MODEL_DERIVED_NAMES",
+    "MavParamType",
+    "ParameterError",
+    "ParameterSpec",
+    "ParameterTable",
+    "RestoredParameters",
+    "default_parameter_specs",
+    "main",
+    "render_markdown",
+]
+
+NAME_MAX_LEN = 16  # MAVLink param_id is char[16], not NUL-terminated at 16 characters
+_NAME_PATTERN = re.compile(r"^[A-Z][A-Z0-9_]*$")
+
+# Integers travel C-cast in the float32 field (ArduPilot encoding), so INT32 values are
+# exact only up to 2**24; larger magnitudes are refused at declaration.
+_FLOAT32_EXACT_INT = 2**24
+
+
+class MavParamType(IntEnum):
+    """The MAV_PARAM_TYPE values this table uses (values as in MAVLink common.xml)."""
+
+    UINT8 = 1
+    INT8 = 2
+    INT32 = 6
+    REAL32 = 9
+
+
+_INT_LIMITS: dict[MavParamType, tuple[int, int]] = {
+    MavParamType.UINT8: (0, 255),
+    MavParamType.INT8: (-128, 127),
+    MavParamType.INT32: (-_FLOAT32_EXACT_INT, _FLOAT32_EXACT_INT),
+}
+
+
+class ParameterError(ValueError):
+    """A parameter declaration or value is invalid; the message names the parameter,
+    the expected and the actual value."""
+
+
+def as_float32(value: float) -> float:
+    """Round ``value`` to the nearest float32 and return it as a Python float.
+
+    REAL32 values are stored this way so that the PARAM_VALUE echo of a PARAM_SET is
+    bit-equal to what the ground station sent.
+    """
+    return float(np.float32(value))
+
+
+def _format_number(value: float | int) -> str:
+    if isinstance(value, int):
+        return str(value)
+    return f"{value:.7g}"
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """The declaration of one parameter.
+
+    Parameters
+    ----------
+    name : str
+        1..16 characters, ``[A-Z][A-Z0-9_]*`` (the MAVLink param_id).
+    mav_type : MavParamType
+        Wire type; integer types are C-cast into the float32 field.
+    default, minimum, maximum : float
+        Default and inclusive range, in ``unit``. Integral for integer types; REAL32 values
+        are rounded to float32 on construction.
+    unit : str
+        SI unit ("m", "m/s", "rad/s", ...), "" for dimensionless values and enums.
+    description : str
+        What the parameter does, where in the thesis it comes from, what 0 means.
+    values : Mapping[int, str] or None
+        For enumerations: every allowed value and its meaning; the range is then
+        ``min(values)..max(values)`` and only listed values are accepted.
+    reboot_required : bool
+        The value is read at start-up only (for example the system id).
+    """
+
+    name: str
+    mav_type: MavParamType
+    default: float
+    minimum: float
+    maximum: float
+    unit: str
+    description: str
+    values: Mapping[int, str] | None = None
+    reboot_required: bool = False
+    _allowed: frozenset[int] | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not 1 <= len(self.name) <= NAME_MAX_LEN:
+            raise ParameterError(
+                f"parameter name: expected 1..{NAME_MAX_LEN} characters, got {self.name!r}"
+                f" ({len(self.name) if isinstance(self.name, str) else type(self.name).__name__})"
+            )
+        if not _NAME_PATTERN.match(self.name):
+            raise ParameterError(
+                f"parameter name: expected upper case letters, digits and '_' starting with a"
+                f" letter, got {self.name!r}"
+            )
+        try:
+            mav_type = MavParamType(self.mav_type)
+        except ValueError:
+            raise ParameterError(
+                f"parameter {self.name} mav_type: expected one of"
+                f" {[t.name for t in MavParamType]}, got {self.mav_type!r}"
+            ) from None
+        object.__setattr__(self, "mav_type", mav_type)
+        if not self.description.strip():
+            raise ParameterError(
+                f"parameter {self.name} description: expected text, got {self.description!r}"
+            )
+        if self.values is not None:
+            self._declare_enumeration()
+        for field_name in ("default", "minimum", "maximum"):
+            object.__setattr__(
+                self, field_name, self._declared_number(field_name, getattr(self, field_name))
+            )
+        if not self.minimum <= self.maximum:
+            raise ParameterError(
+                f"parameter {self.name} range: expected minimum <= maximum,"
+                f" got [{self.minimum}, {self.maximum}]"
+            )
+        if not self.minimum <= self.default <= self.maximum:
+            raise ParameterError(
+                f"parameter {self.name} default: expected a value in"
+                f" [{_format_number(self.minimum)}, {_format_number(self.maximum)}],"
+                f" got {_format_number(self.default)}"
+            )
+        if self._allowed is not None and self.default not in self._allowed:
+            raise ParameterError(
+                f"parameter {self.name} default: expected one of {sorted(self._allowed)},"
+                f" got {self.default}"
+            )
+
+    def _declare_enumeration(self) -> None:
+        if self.mav_type is MavParamType.REAL32:
+            raise ParameterError(
+                f"parameter {self.name} values: expected an integer mav_type for an"
+                f" enumeration, got REAL32"
+            )
+        if not self.values:
+            raise ParameterError(f"parameter {self.name} values: expected at least one entry")
+        for key, label in self.values.items():
+            if not isinstance(key, int) or isinstance(key, bool) or not str(label).strip():
+                raise ParameterError(
+                    f"parameter {self.name} values: expected int -> non-empty label,"
+                    f" got {key!r} -> {label!r}"
+                )
+        frozen = MappingProxyType(dict(sorted(self.values.items())))
+        object.__setattr__(self, "values", frozen)
+        object.__setattr__(self, "_allowed", frozenset(frozen))
+        if self.minimum != min(frozen) or self.maximum != max(frozen):
+            raise ParameterError(
+                f"parameter {self.name} range: expected [{min(frozen)}, {max(frozen)}] to match"
+                f" the enumeration, got [{self.minimum}, {self.maximum}]"
+            )
+
+    def _declared_number(self, field_name: str, value: object) -> float | int:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(
+                f"parameter {self.name} {field_name}: expected a number,"
+                f" got {type(value).__name__} {value!r}"
+            )
+        if not math.isfinite(value):
+            raise ParameterError(
+                f"parameter {self.name} {field_name}: expected a finite number, got {value}"
+            )
+        if self.mav_type is MavParamType.REAL32:
+            return as_float32(value)
+        if value != int(value):
+            raise ParameterError(
+                f"parameter {self.name} {field_name}: expected an integer for"
+                f" {self.mav_type.name}, got {value}"
+            )
+        low, high = _INT_LIMITS[self.mav_type]
+        if not low <= value <= high:
+            raise ParameterError(
+                f"parameter {self.name} {field_name}: expected {low}..{high} for"
+                f" {self.mav_type.name}, got {int(value)}"
+            )
+        return int(value)
+
+    @property
+    def is_integer(self) -> bool:
+        """True for UINT8, INT8 and INT32 parameters."""
+        return self.mav_type is not MavParamType.REAL32
+
+    def coerce(self, value: object) -> float | int:
+        """Check ``value`` against this declaration and return it as stored.
+
+        Parameters
+        ----------
+        value : float or int
+            Requested value in ``unit`` (for example the float32 field of a PARAM_SET).
+
+        Returns
+        -------
+        int or float
+            An ``int`` for integer types, the float32-rounded value for REAL32.
+
+        Raises
+        ------
+        ParameterError
+            Not a number, NaN or infinite, not integral for an integer type, outside
+            ``[minimum, maximum]`` or not one of ``values``.
+        """
+        if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+            raise ParameterError(
+                f"parameter {self.name}: expected a number, got {type(value).__name__} {value!r}"
+            )
+        number = float(value)
+        if not math.isfinite(number):
+            raise ParameterError(f"parameter {self.name}: expected a finite number, got {number}")
+        if self.is_integer:
+            if number != math.floor(number):
+                raise ParameterError(
+                    f"parameter {self.name}: expected an integer ({self.mav_type.name}),"
+                    f" got {number:g}"
+                )
+            stored: float | int = int(number)
+        else:
+            stored = as_float32(number)
+        if not self.minimum <= stored <= self.maximum:
+            raise ParameterError(
+                f"parameter {self.name}: expected a value in [{_format_number(self.minimum)},"
+                f" {_format_number(self.maximum)}] {self.unit}".rstrip()
+                + f", got {_format_number(stored)}"
+            )
+        if self._allowed is not None and stored not in self._allowed:
+            allowed = ", ".join(f"{k} {v}" for k, v in self.values.items())  # type: ignore[union-attr]
+            raise ParameterError(f"parameter {self.name}: expected one of {allowed}, got {stored}")
+        return stored
+
+
+@dataclass(frozen=True)
+class RestoredParameters:
+    """What :meth:`ParameterTable.restore` made of a stored parameter file.
+
+    Attributes
+    ----------
+    table : ParameterTable
+        Declared defaults overlaid with every stored value that is still valid.
+    unknown : tuple[str, ...]
+        Stored names this version does not declare (renamed or removed), sorted.
+    rejected : Mapping[str, str]
+        Declared names whose stored value is invalid now (range changed), with the reason;
+        these keep their default.
+    """
+
+    table: ParameterTable
+    unknown: tuple[str, ...]
+    rejected: Mapping[str, str]
+
+
+class ParameterTable:
+    """An immutable set of declared parameters and their current values.
+
+    Index order is alphabetical by name (as ArduPilot sends its list), stable for a given
+    set of specs. :meth:`set` and :meth:`update` return a new table and leave this one
+    unchanged, so a refused value can never leave a half-changed table behind.
+
+    Parameters
+    ----------
+    specs : iterable of ParameterSpec
+        The declared set; at least one, names unique.
+    values : Mapping[str, float] or None
+        Initial values overriding the defaults; every name must be declared.
+
+    Raises
+    ------
+    ParameterError
+        Empty or duplicate declarations, an unknown name or an invalid value.
+    """
+
+    __slots__ = ("_index", "_specs", "_values")
+
+    def __init__(
+        self, specs: Iterable[ParameterSpec], values: Mapping[str, float] | None = None
+    ) -> None:
+        ordered = tuple(sorted(specs, key=lambda s: s.name))
+        if not ordered:
+            raise ParameterError("parameter table: expected at least one spec, got none")
+        seen: set[str] = set()
+        for spec in ordered:
+            if not isinstance(spec, ParameterSpec):
+                raise ParameterError(
+                    f"parameter table: expected ParameterSpec items, got {type(spec).__name__}"
+                )
+            if spec.name in seen:
+                raise ParameterError(
+                    f"parameter table: expected unique names, got {spec.name} twice"
+                )
+            seen.add(spec.name)
+        self._specs: tuple[ParameterSpec, ...] = ordered
+        self._index: Mapping[str, int] = MappingProxyType(
+            {spec.name: i for i, spec in enumerate(ordered)}
+        )
+        defaults = {spec.name: spec.default for spec in ordered}
+        self._values: Mapping[str, float | int] = MappingProxyType(defaults)
+        if values:
+            self._values = self._validated_overlay(values)
+
+    @classmethod
+    def _from_parts(
+        cls,
+        specs: tuple[ParameterSpec, ...],
+        index: Mapping[str, int],
+        values: Mapping[str, float | int],
+    ) -> ParameterTable:
+        table = cls.__new__(cls)
+        table._specs = specs
+        table._index = index
+        table._values = values
+        return table
+
+    def _validated_overlay(self, changes: Mapping[str, object]) -> Mapping[str, float | int]:
+        unknown = sorted(name for name in changes if name not in self._index)
+        if unknown:
+            raise ParameterError(
+                f"unknown parameter(s) {', '.join(map(str, unknown))}: expected names declared"
+                f" in the table ({len(self._specs)} parameters)"
+            )
+        merged = dict(self._values)
+        for name, value in changes.items():
+            merged[name] = self._specs[self._index[name]].coerce(value)
+        return MappingProxyType(merged)
+
+    # -- the declared set ----------------------------------------------------------------
+
+    @property
+    def specs(self) -> tuple[ParameterSpec, ...]:
+        """The declarations in index order."""
+        return self._specs
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names in index order (0..N-1)."""
+        return tuple(spec.name for spec in self._specs)
+
+    def __len__(self) -> int:
+        return len(self._specs)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, ParameterTable):
+            return NotImplemented
+        return self._specs == other._specs and dict(self._values) == dict(other._values)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"ParameterTable({len(self._specs)} parameters)"
+
+    def spec(self, name: str) -> ParameterSpec:
+        """The declaration of ``name``; raises ParameterError if it is not declared."""
+        return self._specs[self.index_of(name)]
+
+    def index_of(self, name: str) -> int:
+        """The param_index of ``name`` (0..N-1); raises ParameterError if undeclared."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise ParameterError(
+                f"unknown parameter {name!r}: expected a name declared in the table"
+                f" ({len(self._specs)} parameters)"
+            ) from None
+
+    def name_at(self, index: int) -> str:
+        """The name at param_index ``index``; raises ParameterError outside 0..N-1."""
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(self):
+            raise ParameterError(f"parameter index: expected 0..{len(self) - 1}, got {index!r}")
+        return self._specs[index].name
+
+    # -- values --------------------------------------------------------------------------
+
+    def get(self, name: str) -> float | int:
+        """The current value of ``name`` (int for integer types, float32-exact float)."""
+        return self._values[self.spec(name).name]
+
+    def set(self, name: str, value: float) -> ParameterTable:
+        """A new table with ``name`` set to ``value``; this table is unchanged.
+
+        Raises
+        ------
+        ParameterError
+            Unknown name, NaN/inf, non-integer for an integer type, out of range.
+        """
+        spec = self.spec(name)
+        stored = spec.coerce(value)
+        values = dict(self._values)
+        values[name] = stored
+        return self._from_parts(self._specs, self._index, MappingProxyType(values))
+
+    def update(self, changes: Mapping[str, float]) -> ParameterTable:
+        """A new table with every value in ``changes`` set, all or nothing."""
+        return self._from_parts(self._specs, self._index, self._validated_overlay(changes))
+
+    def defaults(self) -> ParameterTable:
+        """A table with the same declarations and every value at its default."""
+        values = {spec.name: spec.default for spec in self._specs}
+        return self._from_parts(self._specs, self._index, MappingProxyType(values))
+
+    def to_dict(self) -> dict[str, float | int]:
+        """Name -> value for persistence, in index order."""
+        return {spec.name: self._values[spec.name] for spec in self._specs}
+
+    @classmethod
+    def from_dict(
+        cls, specs: Iterable[ParameterSpec], values: Mapping[str, float]
+    ) -> ParameterTable:
+        """A table from ``specs`` with ``values`` applied strictly (unknown names raise)."""
+        return cls(specs, values)
+
+    def restore(self, stored: Mapping[str, object]) -> RestoredParameters:
+        """Overlay values read back from storage, reporting what could not be applied.
+
+        Unlike :meth:`update` this does not refuse the whole file for one stale entry: a file
+        written by an older version may name a parameter that no longer exists or hold a
+        value outside a narrowed range. Those are returned in ``unknown`` / ``rejected`` so
+        the caller can say so; they are never silently dropped.
+        """
+        unknown = tuple(sorted(str(name) for name in stored if name not in self._index))
+        rejected: dict[str, str] = {}
+        accepted: dict[str, float | int] = {}
+        for name, value in stored.items():
+            if name not in self._index:
+                continue
+            try:
+                accepted[name] = self.spec(name).coerce(value)
+            except ParameterError as error:
+                rejected[name] = str(error)
+        values = dict(self._values)
+        values.update(accepted)
+        table = self._from_parts(self._specs, self._index, MappingProxyType(values))
+        return RestoredParameters(table, unknown, MappingProxyType(rejected))
+
+
+# -- the declared table ------------------------------------------------------------------
+
+_R = MavParamType.REAL32
+_I8 = MavParamType.INT8
+_U8 = MavParamType.UINT8
+
+_DISABLED_ENABLED = {0: "disabled", 1: "enabled"}
+
+
+def _system_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "SYSID_THISMAV", _U8, 1, 1, 255, "",
+            "MAVLink system id of this vehicle, used in every message it sends.",
+            reboot_required=True,
+        ),
+        ParameterSpec(
+            "SYSID_MYGCS", _U8, 255, 1, 255, "",
+            "System id of the ground station whose HEARTBEAT keeps the GCS failsafe from"
+            " triggering (as ArduPilot's SYSID_MYGCS); heartbeats of other systems do not.",
+        ),
+        ParameterSpec(
+            "ARMING_CHECK", _I8, 1, 0, 1, "",
+            "Pre-arm checks (navigation filter trusted, valid mission) before arming;"
+            " 0 skips them (bench tests only).",
+            values=_DISABLED_ENABLED,
+        ),
+    ]  # fmt: skip
+
+
+def _guidance_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "LOS_MODE", _I8, 0, 0, 1, "",
+            "Path-following law: lookahead LOS (thesis 3.3, (3.31)) or integral LOS, which"
+            " removes the steady cross-track offset caused by a current.",
+            values={0: "LOS", 1: "ILOS"},
+        ),
+        ParameterSpec(
+            "LOS_LOOKAHEAD", _R, 4.0, 0.5, 50.0, "m",
+            "Lookahead distance Delta of the LOS law (3.31a); the thesis uses 4 m, about two"
+            " boat lengths.",
+        ),
+        ParameterSpec(
+            "LOS_ILOS_SIGMA", _R, 0.2, 0.0, 2.0, "",
+            "ILOS integral gain (dimensionless) on the cross-track error; 0 makes ILOS"
+            " equal to LOS. Used only when LOS_MODE = 1.",
+        ),
+        ParameterSpec(
+            "WP_RADIUS", _R, 4.0, 0.5, 100.0, "m",
+            "Waypoint acceptance radius R: the next leg starts once the boat is within R of"
+            " the waypoint (thesis: 4 m).",
+        ),
+        ParameterSpec(
+            "WP_SPEED", _R, 1.0, 0.2, 3.0, "m/s",
+            "Cruise surge speed along the mission legs (thesis: 1 m/s).",
+        ),
+        ParameterSpec(
+            "DOCK_RADIUS", _R, 25.0, 1.0, 200.0, "m",
+            "Distance to the final waypoint / berth inside which the boat slows from"
+            " WP_SPEED to DOCK_SPEED (docking phase).",
+        ),
+        ParameterSpec(
+            "DOCK_SPEED", _R, 0.2, 0.05, 1.0, "m/s",
+            "Surge speed of the final approach to the berth (thesis: 0.2 m/s).",
+        ),
+        ParameterSpec(
+            "MIS_DONE_BEHAVE", _I8, 0, 0, 1, "",
+            "What the boat does when the mission is complete: hold position with the"
+            " thrusters active, or hold and disarm (thrusters off).",
+            values={0: "HOLD", 1: "HOLD and disarm"},
+        ),
+    ]  # fmt: skip
+
+
+def _surge_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "SPD_KP", _R, 239.3, 0.0, 5000.0, "N/(m/s)",
+            "Surge PI proportional gain K_p,u (4.10b, Table 4.2).",
+        ),
+        ParameterSpec(
+            "SPD_KI", _R, 47.59, 0.0, 2000.0, "N/m",
+            "Surge PI integral gain K_i,u (4.10d, Table 4.2); 0 disables the integrator.",
+        ),
+        ParameterSpec(
+            "SPD_IMAX", _R, 120.0, 0.0, 500.0, "N",
+            "Anti-windup limit of the surge integral term; default about one propeller's"
+            " maximum thrust (0.5 * 24.4 kg * g).",
+        ),
+    ]  # fmt: skip
+
+
+def _course_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "CRS_CTRL", _I8, 2, 0, 2, "",
+            "Course controller: PID (3.44), PID-SMC (3.64) or adaptive-gain STC (3.72)."
+            " Its integrators are reset when it changes.",
+            values={0: "PID", 1: "PID-SMC", 2: "STC"},
+        ),
+        ParameterSpec(
+            "CRS_PID_KP", _R, 272.5, 0.0, 5000.0, "N.m/rad",
+            "Course PID proportional gain K_p,chi (4.10b, Table 4.2).",
+        ),
+        ParameterSpec(
+            "CRS_PID_KI", _R, 52.93, 0.0, 2000.0, "N.m/(rad.s)",
+            "Course PID integral gain K_i,chi (4.10d, Table 4.2); 0 disables the integrator.",
+        ),
+        ParameterSpec(
+            "CRS_PID_KD", _R, 190.08, 0.0, 5000.0, "N.m.s/rad",
+            "Course PID derivative gain K_d,chi (4.10c, Table 4.2).",
+        ),
+        ParameterSpec(
+            "CRS_PID_IMAX", _R, 50.0, 0.0, 300.0, "N.m",
+            "Anti-windup limit of the course integral term; the two propellers give at most"
+            " about 2 * 120 N * 0.395 m = 95 N.m of yaw moment.",
+        ),
+        ParameterSpec(
+            "SMC_LAMBDA", _R, 1.25, 0.01, 10.0, "1/s",
+            "PID-SMC sliding-surface weight lambda (3.57), near the course bandwidth"
+            " (Table 4.3).",
+        ),
+        ParameterSpec(
+            "SMC_KD", _R, 72.0, 0.0, 1000.0, "N.m.s/rad",
+            "PID-SMC gain K_d on the sliding variable s (3.64); K_d / (I_z - N_rdot) near 1"
+            " (4.11, Table 4.3).",
+        ),
+        ParameterSpec(
+            "SMC_EPS", _R, 0.1, 0.0001, 10.0, "rad/s",
+            "PID-SMC boundary-layer thickness epsilon of the smoothed sign(s) (3.55)/(3.56),"
+            " Table 4.3.",
+        ),
+        ParameterSpec(
+            "SMC_R1", _R, 1.1, 1.0, 3.0, "",
+            "PID-SMC uncertainty factor r_1 on T/K in the switching gain bound (3.65);"
+            " 1.1 = 10 % model uncertainty.",
+        ),
+        ParameterSpec(
+            "SMC_R2", _R, 1.1, 1.0, 3.0, "",
+            "PID-SMC uncertainty factor r_2 on 1/K in the switching gain bound (3.65).",
+        ),
+        ParameterSpec(
+            "SMC_BLAYER", _I8, 0, 0, 1, "",
+            "PID-SMC replacement of sign(s): sigmoid s/(|s|+eps) (3.55) or saturation"
+            " sat(s/eps) (3.56).",
+            values={0: "sigmoid", 1: "saturation"},
+        ),
+        ParameterSpec(
+            "STC_OMEGA", _R, 17.0, 0.01, 200.0, "",
+            "STC adaptation rate omega of the gain alpha (3.73a)/(3.74a), Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_GAMMA", _R, 1.0, 0.01, 100.0, "",
+            "STC adaptation constant gamma (3.73a), Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_EPS", _R, 0.08, 0.0, 10.0, "",
+            "STC constant epsilon in beta = 2 eps alpha + lambda_2 + 4 eps^2 (3.73b),"
+            " Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_ALPHA_M", _R, 0.005, 0.0, 1.0, "rad/s",
+            "STC boundary layer alpha_m: alpha stops growing while |s| <= alpha_m (3.74a),"
+            " Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_ALPHA_MAX", _R, 200.0, 1.0, 5000.0, "",
+            "Upper limit of the adaptive STC gain alpha (anti-windup of (3.74a); not in the"
+            " thesis, which lets alpha grow without bound).",
+        ),
+        ParameterSpec(
+            "STC_LAMBDA1", _R, 1.6, 0.01, 10.0, "1/s",
+            "STC sliding-surface weight lambda_1 in s = r~ + lambda_1 chi~ (3.71), Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_LAMBDA2", _R, 8.0, 0.0, 1000.0, "",
+            "STC constant lambda_2 in beta (3.73b), Table 4.4.",
+        ),
+        ParameterSpec(
+            "STC_EPS_SAT", _R, 0.005, 0.00001, 1.0, "rad/s",
+            "STC sigmoid constant replacing sign(s) by s/(|s|+eps_sat) (3.55), Table 4.4.",
+        ),
+    ]  # fmt: skip
+
+
+def _reference_model_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "CRS_REF_WN", _R, 1.94, 0.05, 10.0, "rad/s",
+            "Course reference model natural frequency omega_n (3.77), Table 4.5.",
+        ),
+        ParameterSpec(
+            "CRS_REF_ZETA", _R, 0.9, 0.1, 2.0, "",
+            "Course reference model relative damping zeta (3.77), Table 4.5.",
+        ),
+        ParameterSpec(
+            "CRS_REF_RMAX", _R, 1.0, 0.01, 3.0, "rad/s",
+            "Course reference model rate limit r_d,max. Table 4.5 prints deg/s, but its"
+            " 0-to-90 deg turn in 5 s needs rad/s.",
+        ),
+        ParameterSpec(
+            "CRS_REF_AMAX", _R, 0.9, 0.01, 10.0, "rad/s^2",
+            "Course reference model acceleration limit a_d,max (Table 4.5, read as rad/s^2).",
+        ),
+        ParameterSpec(
+            "SPD_REF_WN", _R, 1.8, 0.05, 10.0, "rad/s",
+            "Surge reference model natural frequency omega_n (3.76), Table 4.5.",
+        ),
+        ParameterSpec(
+            "SPD_REF_ZETA", _R, 1.0, 0.1, 2.0, "",
+            "Surge reference model relative damping zeta (3.76), Table 4.5.",
+        ),
+        ParameterSpec(
+            "SPD_REF_RMAX", _R, 1.0, 0.01, 5.0, "m/s^2",
+            "Surge reference model limit on the desired acceleration du_d/dt (Table 4.5's"
+            " r_d,max).",
+        ),
+        ParameterSpec(
+            "SPD_REF_AMAX", _R, 0.5, 0.01, 10.0, "m/s^3",
+            "Surge reference model limit on the desired jerk (Table 4.5's a_d,max).",
+        ),
+    ]  # fmt: skip
+
+
+def _navigation_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "NAV_ACC_NSE", _R, 0.05, 0.0001, 5.0, "m/s^2",
+            "Navigation filter: accelerometer white-noise standard deviation (process noise).",
+        ),
+        ParameterSpec(
+            "NAV_ACCB_NSE", _R, 0.001, 0.0, 1.0, "m/s^3",
+            "Navigation filter: accelerometer bias random-walk rate; 0 freezes the bias.",
+        ),
+        ParameterSpec(
+            "NAV_GYR_NSE", _R, 0.005, 0.00001, 1.0, "rad/s",
+            "Navigation filter: gyro white-noise standard deviation (process noise).",
+        ),
+        ParameterSpec(
+            "NAV_GYRB_NSE", _R, 0.0001, 0.0, 0.1, "rad/s^2",
+            "Navigation filter: gyro bias random-walk rate; 0 freezes the bias.",
+        ),
+        ParameterSpec(
+            "NAV_GPS_P_NSE", _R, 0.02, 0.001, 50.0, "m",
+            "Navigation filter: GNSS horizontal position noise standard deviation"
+            " (thesis Table 4.1: 2 cm).",
+        ),
+        ParameterSpec(
+            "NAV_GPS_V_NSE", _R, 0.03, 0.001, 10.0, "m/s",
+            "Navigation filter: GNSS velocity noise standard deviation (Table 4.1: 0.03 m/s).",
+        ),
+        ParameterSpec(
+            "NAV_HDG_NSE", _R, math.radians(0.2), 0.00001, 1.0, "rad",
+            "Navigation filter: dual-antenna heading noise standard deviation"
+            " (Table 4.1: 0.2 deg = 0.00349 rad).",
+        ),
+        ParameterSpec(
+            "NAV_POS_SIGMAX", _R, 3.0, 0.1, 100.0, "m",
+            "Navigation filter: the position is no longer trusted once its 1-sigma"
+            " horizontal uncertainty exceeds this (for example in a long GNSS gap).",
+        ),
+    ]  # fmt: skip
+
+
+def _failsafe_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "FS_GCS_ENABLE", _I8, 0, 0, 1, "",
+            "GCS failsafe: act (FS_ACTION) when no HEARTBEAT from SYSID_MYGCS arrived for"
+            " FS_GCS_TIMEOUT while armed (default off, as in ArduPilot Rover).",
+            values=_DISABLED_ENABLED,
+        ),
+        ParameterSpec(
+            "FS_GCS_TIMEOUT", _R, 5.0, 1.0, 120.0, "s",
+            "GCS failsafe timeout: time without a HEARTBEAT from SYSID_MYGCS.",
+        ),
+        ParameterSpec(
+            "FS_ACTION", _I8, 0, 0, 1, "",
+            "Action of the GCS failsafe: hold position or return to launch.",
+            values={0: "HOLD", 1: "RTL"},
+        ),
+        ParameterSpec(
+            "FS_EKF_ACTION", _I8, 1, 0, 1, "",
+            "Action when the navigation filter is no longer trusted (NAV_POS_SIGMAX):"
+            " report only, or switch to HOLD.",
+            values={0: "none (report only)", 1: "HOLD"},
+        ),
+    ]  # fmt: skip
+
+
+# The gains the control code may derive from the vessel model (pole placement (4.10) etc.)
+# and pass to default_parameter_specs; their declared ranges stay as written above.
+MODEL_DERIVED_NAMES: frozenset[str] = frozenset(
+    spec.name
+    for group in (_surge_specs, _course_specs, _reference_model_specs)
+    for spec in group()
+    if spec.mav_type is MavParamType.REAL32
+)
+
+
+def default_parameter_specs(model_defaults: Mapping[str, float]) -> tuple[ParameterSpec, ...]:
+    """Declare the whole parameter table.
+
+    Parameters
+    ----------
+    model_defaults : Mapping[str, float]
+        Defaults derived from the vessel model by the control code, by parameter name, in
+        the parameter's unit. Keys must be in :data:`MODEL_DERIVED_NAMES` (the REAL32
+        surge, course and reference-model parameters); a gain not given keeps the thesis'
+        value (Tables 4.2-4.5), which is the documented default.
+
+    Returns
+    -------
+    tuple of ParameterSpec
+        Sorted by name (index order).
+
+    Raises
+    ------
+    ParameterError
+        A key that is not a model-derived gain, or a value outside the declared range.
+    """
+    unexpected = sorted(set(model_defaults) - MODEL_DERIVED_NAMES)
+    if unexpected:
+        raise ParameterError(
+            f"model_defaults: expected names among {sorted(MODEL_DERIVED_NAMES)}, got {unexpected}"
+        )
+    specs: list[ParameterSpec] = []
+    for group in (
+        _system_specs,
+        _guidance_specs,
+        _surge_specs,
+        _course_specs,
+        _reference_model_specs,
+        _navigation_specs,
+        _failsafe_specs,
+    ):
+        for spec in group():
+            if spec.name in model_defaults:
+                spec = ParameterSpec(
+                    spec.name,
+                    spec.mav_type,
+                    model_defaults[spec.name],
+                    spec.minimum,
+                    spec.maximum,
+                    spec.unit,
+                    spec.description,
+                    values=spec.values,
+                    reboot_required=spec.reboot_required,
+                )
+            specs.append(spec)
+    return tuple(sorted(specs, key=lambda s: s.name))
+
+
+# -- documentation -----------------------------------------------------------------------
+
+
+def _markdown_cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def render_markdown(specs: Sequence[ParameterSpec]) -> str:
+    """The documentation table of ``specs`` as Markdown (the content of docs/parameters.md).
+
+    Parameters
+    ----------
+    specs : sequence of ParameterSpec
+        Rendered in index (alphabetical) order.
+    """
+    lines = [
+        "# Autopilot parameters",
+        "",
+        "Generated by `python -m autopilot.vehicle.parameters --markdown`; do not edit by hand.",
+        "",
+        "Units are SI with angles in radians (no degrees, unlike many ArduPilot parameters)."
+        " Integer parameters travel C-cast in the float field of PARAM_VALUE / PARAM_SET"
+        " (ArduPilot encoding); REAL32 values are stored rounded to float32. Controller gains"
+        " show the thesis' tuning; the vehicle may replace these defaults with values derived"
+        " from its model. Index order (param_index) is the alphabetical order below.",
+        "",
+        "| Index | Name | Type | Default | Range | Unit | Description |",
+        "|---:|---|---|---:|---|---|---|",
+    ]
+    for index, spec in enumerate(sorted(specs, key=lambda s: s.name)):
+        description = spec.description
+        if spec.values is not None:
+            listed = ", ".join(f"{key} = {label}" for key, label in spec.values.items())
+            description = f"{description} Values: {listed}."
+        if spec.reboot_required:
+            description = f"{description} Takes effect after a restart."
+        cells = [
+            str(index),
+            f"`{spec.name}`",
+            spec.mav_type.name,
+            _format_number(spec.default),
+            f"{_format_number(spec.minimum)} .. {_format_number(spec.maximum)}",
+            spec.unit or "-",
+            description,
+        ]
+        lines.append("| " + " | ".join(_markdown_cell(cell) for cell in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``--markdown`` writes the documentation table to stdout."""
+    parser = argparse.ArgumentParser(
+        prog="python -m autopilot.vehicle.parameters",
+        description="Print the autopilot parameter table.",
+    )
+    parser.add_argument(
+        "--markdown", action="store_true", help="write the Markdown table to stdout"
+    )
+    args = parser.parse_args(argv)
+    if not args.markdown:
+        parser.error("nothing to do: pass --markdown")
+    sys.stdout.write(render_markdown(default_parameter_specs({})))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

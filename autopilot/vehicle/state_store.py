@@ -1,0 +1,261 @@
+"""Persistence of the vehicle's parameters and plans in the ``--state-dir`` directory.
+
+What a real autopilot keeps in flash across reboots: the parameter values and the three
+plans (mission, fence, rally). Each lives in its own JSON file with a format name and
+version, written atomically (temporary file in the same directory, fsync, ``os.replace``,
+fsync of the directory), so a crash mid-write leaves the previous file intact.
+
+Reading never guesses: a corrupt, partial or foreign file raises :class:`StateStoreError`
+naming the file; the node decides whether to start with defaults and says so. Parameter
+names a newer build no longer declares are returned as stored, for
+:meth:`autopilot.vehicle.parameters.ParameterTable.restore` to report.
+
+JSON notes: plan items may hold NaN (MAVSDK sends param4 = NaN for "no yaw"); they are
+written with Python's ``NaN`` / ``Infinity`` tokens, which :mod:`json` reads back exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["FORMAT_VERSION", "PLAN_NAMES", "StateStore", "StateStoreError"]
+
+FORMAT_VERSION = 1
+
+PLAN_NAMES: Mapping[int, str] = {0: "mission", 1: "fence", 2: "rally"}
+"""MAV_MISSION_TYPE value -> file stem (MISSION 0, FENCE 1, RALLY 2)."""
+
+_PARAMETERS_FORMAT = "otter-sitl/parameters"
+_PLAN_FORMAT = "otter-sitl/plan"
+
+
+class StateStoreError(ValueError):
+    """A state file is unreadable, corrupt, of another format or version, or a value to be
+    saved cannot be stored; the message names the file."""
+
+
+class StateStore:
+    """The state directory.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Directory for the state files; created (with parents) if missing.
+
+    Raises
+    ------
+    StateStoreError
+        ``path`` exists and is not a directory.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self._path = Path(path)
+        if self._path.exists() and not self._path.is_dir():
+            raise StateStoreError(f"state directory {self._path}: expected a directory, got a file")
+        self._path.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def path(self) -> Path:
+        """The state directory."""
+        return self._path
+
+    @property
+    def parameters_path(self) -> Path:
+        """The parameter file, ``<dir>/parameters.json``."""
+        return self._path / "parameters.json"
+
+    def plan_path(self, mission_type: int) -> Path:
+        """The plan file of ``mission_type`` (0 mission, 1 fence, 2 rally)."""
+        return self._path / f"{PLAN_NAMES[_check_mission_type(mission_type)]}.json"
+
+    # -- parameters ------------------------------------------------------------------------
+
+    def save_parameters(self, values: Mapping[str, float | int]) -> None:
+        """Write every parameter value atomically.
+
+        Parameters
+        ----------
+        values : Mapping[str, float | int]
+            Name -> value as stored by the table (finite numbers).
+
+        Raises
+        ------
+        StateStoreError
+            A name that is not a string or a value that is not a finite number; nothing is
+            written then.
+        """
+        target = self.parameters_path
+        checked: dict[str, float | int] = {}
+        for name, value in values.items():
+            if not isinstance(name, str) or not name:
+                raise StateStoreError(f"{target}: expected parameter names as text, got {name!r}")
+            if not _is_finite_number(value):
+                raise StateStoreError(
+                    f"{target}: parameter {name}: expected a finite number, got {value!r}"
+                )
+            checked[name] = value
+        document = {
+            "format": _PARAMETERS_FORMAT,
+            "version": FORMAT_VERSION,
+            "parameters": dict(sorted(checked.items())),
+        }
+        _write_atomically(target, json.dumps(document, indent=2, allow_nan=False) + "\n")
+
+    def load_parameters(self) -> dict[str, float | int]:
+        """The stored parameter values; an empty dict if none were ever saved.
+
+        Names are returned as stored, including names this build does not declare (pass
+        the result to ``ParameterTable.restore`` to apply it and report those).
+
+        Raises
+        ------
+        StateStoreError
+            The file is corrupt, partial, of another format or version, or holds a value
+            that is not a finite number.
+        """
+        target = self.parameters_path
+        document = _read_document(target, _PARAMETERS_FORMAT)
+        if document is None:
+            return {}
+        parameters = document.get("parameters")
+        if not isinstance(parameters, dict):
+            raise StateStoreError(
+                f"{target}: expected a 'parameters' object, got {type(parameters).__name__}"
+            )
+        for name, value in parameters.items():
+            if not _is_finite_number(value):
+                raise StateStoreError(
+                    f"{target}: parameter {name}: expected a finite number, got {value!r}"
+                )
+        return dict(parameters)
+
+    # -- plans -----------------------------------------------------------------------------
+
+    def save_plan(self, mission_type: int, items: Sequence[Mapping[str, Any]]) -> None:
+        """Write one plan (its items as dicts, in sequence order) atomically.
+
+        Parameters
+        ----------
+        mission_type : int
+            MAV_MISSION_TYPE: 0 mission, 1 fence, 2 rally.
+        items : sequence of Mapping[str, Any]
+            JSON-serialisable item dicts (numbers, text, NaN allowed); an empty
+            sequence stores an empty (cleared) plan.
+
+        Raises
+        ------
+        StateStoreError
+            Unknown mission type, an item that is not a mapping with text keys, or a value
+            JSON cannot hold; nothing is written then.
+        """
+        target = self.plan_path(mission_type)
+        plain_items: list[dict[str, Any]] = []
+        for seq, item in enumerate(items):
+            if not isinstance(item, Mapping) or not all(isinstance(k, str) for k in item):
+                raise StateStoreError(
+                    f"{target}: item {seq}: expected a mapping with text keys, got {item!r}"
+                )
+            plain_items.append(dict(item))
+        document = {
+            "format": _PLAN_FORMAT,
+            "version": FORMAT_VERSION,
+            "mission_type": mission_type,
+            "items": plain_items,
+        }
+        try:
+            text = json.dumps(document, indent=2, allow_nan=True)
+        except (TypeError, ValueError) as error:
+            raise StateStoreError(f"{target}: cannot store the plan as JSON: {error}") from None
+        _write_atomically(target, text + "\n")
+
+    def load_plan(self, mission_type: int) -> list[dict[str, Any]]:
+        """The stored items of one plan; an empty list if it was never saved.
+
+        Raises
+        ------
+        StateStoreError
+            The file is corrupt, partial, of another format, version or mission type.
+        """
+        target = self.plan_path(mission_type)
+        document = _read_document(target, _PLAN_FORMAT)
+        if document is None:
+            return []
+        if document.get("mission_type") != mission_type:
+            raise StateStoreError(
+                f"{target}: expected mission_type {mission_type},"
+                f" got {document.get('mission_type')!r}"
+            )
+        items = document.get("items")
+        if not isinstance(items, list) or not all(isinstance(item, dict) for item in items):
+            raise StateStoreError(f"{target}: expected 'items' as a list of objects")
+        return items
+
+
+def _check_mission_type(mission_type: int) -> int:
+    if isinstance(mission_type, bool) or mission_type not in PLAN_NAMES:
+        raise StateStoreError(
+            f"mission_type: expected one of {dict(PLAN_NAMES)}, got {mission_type!r}"
+        )
+    return int(mission_type)
+
+
+def _is_finite_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _read_document(target: Path, expected_format: str) -> dict[str, Any] | None:
+    """The parsed file, None if it does not exist; raises StateStoreError if unusable."""
+    try:
+        text = target.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError) as error:
+        raise StateStoreError(f"{target}: cannot read: {error}") from None
+    try:
+        document = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise StateStoreError(
+            f"{target}: corrupt or partial JSON ({error.msg} at line {error.lineno},"
+            f" column {error.colno})"
+        ) from None
+    if not isinstance(document, dict):
+        raise StateStoreError(f"{target}: expected a JSON object, got {type(document).__name__}")
+    if document.get("format") != expected_format:
+        raise StateStoreError(
+            f"{target}: expected format {expected_format!r}, got {document.get('format')!r}"
+        )
+    if document.get("version") != FORMAT_VERSION:
+        raise StateStoreError(
+            f"{target}: expected format version {FORMAT_VERSION}, got {document.get('version')!r}"
+        )
+    return document
+
+
+def _write_atomically(target: Path, text: str) -> None:
+    """Replace ``target`` by ``text`` so that readers see the old or the new file, whole."""
+    descriptor, temporary = tempfile.mkstemp(
+        dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+    )
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+    # the rename itself is durable only once the directory entry is on disk
+    directory = os.open(target.parent, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)

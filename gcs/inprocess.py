@@ -1,0 +1,165 @@
+"""One mission run in one process: plant core, autopilot node, ground-station sequence.
+
+The three programs' cores, wired by an in-memory MAVLink link: message objects instead of
+UDP datagrams, nothing of the autopilot bypassed (the node's HIL handling, mission and
+parameter protocols, navigation filter, guidance and controllers all run). This is what the
+Monte-Carlo runs, hundreds of times faster than the three processes over UDP, and it gives
+the same summary for the same seed (``tests/gcs/test_inprocess.py`` checks it against
+``otter-sitl``):
+
+- the plant's messages are built by ``plant.hil`` with their floats rounded to float32, as
+  the wire does; the node rounds its actuator commands the same way;
+- messages from the ground station to the vehicle are packed and parsed
+  (``gcs.mavlink_wire.as_received``), exactly what the UDP path delivers; they are few;
+- messages from the vehicle to the ground station only get a header (the ground station
+  reads them, the flight does not depend on them);
+- the link clock is simulated time plus 1 ms for every exchange while the simulation is
+  paused, so protocol timers behave as they would on a fast link.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from autopilot.node.node import COMPONENT_ID, AutopilotNode  # noqa: E402
+from autopilot.vehicle.configuration import VesselModel  # noqa: E402
+from gcs.mavlink_wire import as_received  # noqa: E402
+from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence  # noqa: E402
+from plant.hil import sensor_messages  # noqa: E402
+from plant.scenario import Scenario  # noqa: E402
+from plant.sim import PlantSim  # noqa: E402
+
+#: Exchanges allowed while the simulation is paused before the run is declared stuck.
+MAX_PAUSED_EXCHANGES = 200_000
+_PAUSE_TICK_S = 1e-3
+
+
+class InProcessError(RuntimeError):
+    """The in-process run could not go on (the ground station and vehicle stopped talking)."""
+
+
+@dataclass
+class InProcessRun:
+    """Outcome of :func:`run_in_process`.
+
+    Attributes
+    ----------
+    sequence : RunSequence
+        The ground station's sequence, with its ``result``.
+    truth : ndarray, shape (N, 17)
+        True state every step (TRUTH_COLUMNS order), t = 0 first.
+    wall_s : float
+        Wall time of the run [s].
+    node : AutopilotNode
+        The autopilot core at the end (for inspection in tests).
+    """
+
+    sequence: RunSequence
+    truth: np.ndarray
+    wall_s: float
+    node: AutopilotNode
+
+
+def _with_header(
+    msg: mavlink.MAVLink_message, system: int, component: int
+) -> mavlink.MAVLink_message:
+    msg._header = mavlink.MAVLink_header(msg.get_msgId(), 0, 0, 0, 0, system, component)
+    return msg
+
+
+def run_in_process(
+    scenario: Scenario,
+    plan: RunPlan,
+    *,
+    seed: int | None = None,
+    vessel: VesselModel | None = None,
+    max_sim_s: float | None = None,
+) -> InProcessRun:
+    """Fly ``plan`` in ``scenario`` with the plant, the autopilot and the ground station in
+    this process.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The world (its seed unless ``seed`` is given).
+    plan : RunPlan
+        Mission, parameters (e.g. CRS_CTRL) and streams, as for ``otter-gcs run``.
+    seed : int, optional
+        Overrides the scenario seed.
+    vessel : VesselModel, optional
+        The autopilot's design model (default: the thesis' Otter).
+    max_sim_s : float, optional
+        Hard stop [s of simulated time]; default: plan.timeout_s + 60 s.
+
+    Raises
+    ------
+    InProcessError
+        If the simulation stays paused without the ground station making progress.
+    """
+    wall0 = time.perf_counter()
+    plant = PlantSim(scenario)
+    out = plant.reset(seed)
+    node = AutopilotNode(vessel, pause_when_disarmed=True)
+    sequence = RunSequence(plan)
+    limit_usec = round(((plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s) * 1e6)
+    rows = [plant.truth_row()]
+    pause_offset = 0.0
+    vehicle_id = (node.system_id, COMPONENT_ID)
+
+    def to_gcs(outgoing: list, link_t: float) -> None:
+        """Vehicle output to the ground station, its answers back, until both are quiet."""
+        while outgoing:
+            replies: list = []
+            for item in outgoing:
+                replies += sequence.handle(_with_header(item.message, *vehicle_id), link_t)
+            outgoing = []
+            for msg in replies:
+                outgoing += node.handle_gcs(
+                    as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
+                )
+
+    def to_vehicle(messages: list, link_t: float) -> None:
+        outgoing: list = []
+        for msg in messages:
+            outgoing += node.handle_gcs(as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t)
+        to_gcs(outgoing, link_t)
+
+    while not sequence.finished:
+        answer = None
+        for msg in sensor_messages(out.imu, out.gnss):
+            reply = node.handle_plant(msg)
+            if reply is not None:
+                answer = reply
+        link_t = plant.time_s + pause_offset
+        to_gcs(node.drain(), link_t)
+        to_vehicle(sequence.tick(link_t), link_t)
+        paused = 0
+        while answer is None and not sequence.finished:
+            paused += 1
+            if paused > MAX_PAUSED_EXCHANGES:
+                raise InProcessError(
+                    f"simulation paused at t={plant.time_s:.2f} s and the ground station is "
+                    f"stuck in phase {sequence.phase.value}"
+                )
+            pause_offset += _PAUSE_TICK_S
+            link_t = plant.time_s + pause_offset
+            to_gcs(node.tick(link_t), link_t)
+            to_vehicle(sequence.tick(link_t), link_t)
+            answer = node.release_actuator()
+            to_gcs(node.drain(), link_t)
+        if sequence.finished or answer is None:
+            break
+        if plant.time_usec >= limit_usec:
+            sequence.result.reason = sequence.result.reason or "simulation time limit"
+            break
+        out = plant.step_commands(answer.controls[0], answer.controls[1])
+        rows.append(plant.truth_row())
+    return InProcessRun(sequence, np.array(rows), time.perf_counter() - wall0, node)

@@ -1,0 +1,384 @@
+"""What the ground station does to fly one mission, as one explicit state machine.
+
+Used by ``otter-gcs run`` over UDP and by the in-process Monte-Carlo (``gcs.inprocess``), so
+both paths send the vehicle exactly the same messages in the same order::
+
+    CONNECT   wait for the autopilot's HEARTBEAT
+    PARAMS    PARAM_SET each requested parameter (e.g. CRS_CTRL), echo checked
+    STREAMS   SET_MESSAGE_INTERVAL for each requested stream (the Monte-Carlo turns off
+              what it does not read)
+    UPLOAD    mission, then fence and rally if given (the mission protocol client)
+    START     MAV_CMD_MISSION_START (selects AUTO; the boat is still disarmed)
+    ARM       MAV_CMD_COMPONENT_ARM_DISARM, repeated while TEMPORARILY_REJECTED (navigation
+              not ready yet); arming releases the lockstep pause
+    RUNNING   until MISSION_CURRENT says COMPLETE, or the mission timeout
+    DISARM    so that the simulation pauses again and the logs end
+    DONE | FAILED
+
+Times of the events come from the vehicle: it sends SYSTEM_TIME (simulated ``time_boot_ms``)
+right after arming and after completing the mission, so the result's ``t_start_s`` and
+``t_complete_s`` are simulated times, identical in every run of a seed.
+
+Pure core: ``handle(msg, now_s)`` and ``tick(now_s)`` return the messages to send; ``now_s``
+is the caller's monotonic link clock.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from autopilot.vehicle.mission_items import MissionItem  # noqa: E402
+from gcs.mission_client import MissionClient, MissionTransferError  # noqa: E402
+from gcs.parameter_client import Outcome, ParameterClient  # noqa: E402
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+MISSION_STATE_COMPLETE = 5
+
+
+class Phase(Enum):
+    """States of :class:`RunSequence`."""
+
+    CONNECT = "connect"
+    PARAMS = "params"
+    STREAMS = "streams"
+    UPLOAD = "upload"
+    START = "start"
+    ARM = "arm"
+    RUNNING = "running"
+    DISARM = "disarm"
+    DONE = "done"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What to fly and how.
+
+    Parameters
+    ----------
+    mission, fence, rally : sequence of MissionItem
+        The plans to upload (fence and rally only when not empty).
+    parameters : mapping of str to float
+        Parameters to set before the start (name -> value).
+    streams : mapping of int to int
+        SET_MESSAGE_INTERVAL requests (message id -> interval [us], -1 off).
+    timeout_s : float
+        Longest mission [s of simulated time] from arming.
+    command_timeout_s : float
+        Wait for a COMMAND_ACK before re-sending [s of link time].
+    command_retries : int
+        Re-sends of an unanswered command.
+    arm_retry_s : float
+        Pause between arming attempts while navigation is not ready [s of link time].
+    arm_attempts : int
+        Arming attempts before giving up.
+    """
+
+    mission: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...] = ()
+    rally: tuple[MissionItem, ...] = ()
+    parameters: Mapping[str, float] = field(default_factory=dict)
+    streams: Mapping[int, int] = field(default_factory=dict)
+    timeout_s: float = 600.0
+    command_timeout_s: float = 1.0
+    command_retries: int = 5
+    arm_retry_s: float = 0.25
+    arm_attempts: int = 200
+
+    def __post_init__(self) -> None:
+        if not self.mission:
+            raise ValueError("RunPlan.mission: expected at least one item, got none")
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ValueError(f"RunPlan.timeout_s: expected > 0 s, got {self.timeout_s!r}")
+
+
+@dataclass
+class RunResult:
+    """How the run went.
+
+    Attributes
+    ----------
+    completed : bool
+        The vehicle reported the mission COMPLETE.
+    reason : str
+        Why the run ended ("mission complete", "timeout after 600 s", an error).
+    t_start_s, t_complete_s : float or None
+        Simulated times of arming and of completion [s].
+    reached : list of int
+        MISSION_ITEM_REACHED sequence numbers, in order.
+    statustexts : list of str
+        Every STATUSTEXT the vehicle sent.
+    """
+
+    completed: bool = False
+    reason: str = ""
+    t_start_s: float | None = None
+    t_complete_s: float | None = None
+    reached: list[int] = field(default_factory=list)
+    statustexts: list[str] = field(default_factory=list)
+
+
+class RunSequence:
+    """The ground station's side of one mission run (see module docstring).
+
+    Parameters
+    ----------
+    plan : RunPlan
+        What to fly.
+    target_system, target_component : int
+        The autopilot (1, 1).
+    """
+
+    def __init__(self, plan: RunPlan, *, target_system: int = 1, target_component: int = 1):
+        self.plan = plan
+        self.target = (target_system, target_component)
+        self.phase = Phase.CONNECT
+        self.result = RunResult()
+        self._params = ParameterClient(
+            target_system=target_system, target_component=target_component
+        )
+        self._missions = MissionClient(
+            GCS_SYSTEM_ID, GCS_COMPONENT_ID, target_system, target_component
+        )
+        self._param_queue = list(plan.parameters.items())
+        self._stream_queue = list(plan.streams.items())
+        self._upload_queue = [
+            (mavlink.MAV_MISSION_TYPE_MISSION, plan.mission),
+            *((mavlink.MAV_MISSION_TYPE_FENCE, plan.fence) for _ in [0] if plan.fence),
+            *((mavlink.MAV_MISSION_TYPE_RALLY, plan.rally) for _ in [0] if plan.rally),
+        ]
+        self._command: mavlink.MAVLink_command_long_message | None = None
+        self._command_deadline = math.inf
+        self._command_tries = 0
+        self._arm_attempts = 0
+        self._arm_retry_at = math.inf
+        self._time_mark_pending: str | None = None
+        self.sim_time_s = 0.0
+
+    @property
+    def finished(self) -> bool:
+        """True in DONE or FAILED."""
+        return self.phase in (Phase.DONE, Phase.FAILED)
+
+    # ------------------------------------------------------------------ helpers
+    def _fail(self, reason: str) -> list[mavlink.MAVLink_message]:
+        self.result.reason = reason
+        if self.phase in (Phase.RUNNING, Phase.ARM):
+            self.phase = Phase.DISARM
+            self.result.reason = reason
+            return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)
+        self.phase = Phase.FAILED
+        return []
+
+    def _send_command(self, command: int, *params: float, now_s: float = 0.0) -> list:
+        p = [*params, *[0.0] * (7 - len(params))]
+        self._command = mavlink.MAVLink_command_long_message(
+            self.target[0], self.target[1], command, 0, *p
+        )
+        self._command_tries = 0
+        self._command_deadline = now_s + self.plan.command_timeout_s
+        return [self._command]
+
+    def _next(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Advance through the phases that need no answer, start the next request."""
+        while True:
+            if self.phase is Phase.PARAMS:
+                if self._param_queue:
+                    name, value = self._param_queue.pop(0)
+                    return list(self._params.start_set(name, value, now_s).send)
+                self.phase = Phase.STREAMS
+            if self.phase is Phase.STREAMS:
+                if self._stream_queue:
+                    msg_id, interval = self._stream_queue.pop(0)
+                    return self._send_command(
+                        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval, now_s=now_s
+                    )
+                self.phase = Phase.UPLOAD
+            if self.phase is Phase.UPLOAD:
+                if self._upload_queue:
+                    mission_type, items = self._upload_queue.pop(0)
+                    return [
+                        o.message for o in self._missions.start_upload(items, mission_type, now_s)
+                    ]
+                self.phase = Phase.START
+                return self._send_command(mavlink.MAV_CMD_MISSION_START, 0.0, 0.0, now_s=now_s)
+            return []
+
+    # ------------------------------------------------------------------ inputs
+    def start(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Nothing to send before the vehicle's heartbeat; kept for symmetry."""
+        return []
+
+    def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
+        """One message from the vehicle."""
+        if msg.get_srcSystem() != self.target[0] or msg.get_srcComponent() != self.target[1]:
+            return []
+        kind = msg.get_type()
+        out: list[mavlink.MAVLink_message] = []
+        time_ms = getattr(msg, "time_boot_ms", None)
+        if time_ms is not None:
+            self.sim_time_s = time_ms * 1e-3
+        if kind == "STATUSTEXT":
+            self.result.statustexts.append(msg.text)
+        elif kind == "SYSTEM_TIME" and self._time_mark_pending is not None:
+            if self._time_mark_pending == "start" and self.result.t_start_s is None:
+                self.result.t_start_s = self.sim_time_s
+            elif self._time_mark_pending == "complete":
+                self.result.t_complete_s = self.sim_time_s
+            self._time_mark_pending = None
+        elif kind == "MISSION_ITEM_REACHED" and self.phase in (Phase.RUNNING, Phase.ARM):
+            self.result.reached.append(msg.seq)
+        if self.phase is Phase.CONNECT:
+            if kind == "HEARTBEAT":
+                self.phase = Phase.PARAMS
+                out += self._next(now_s)
+            return out
+        if self.phase is Phase.PARAMS and kind == "PARAM_VALUE":
+            step = self._params.handle(msg, now_s)
+            out += step.send
+            if step.finished is not None:
+                if step.finished.outcome is not Outcome.DONE:
+                    return out + self._fail(
+                        f"parameter {step.finished.name}: {step.finished.outcome.name} "
+                        f"{step.finished.reason}"
+                    )
+                out += self._next(now_s)
+            return out
+        if self.phase is Phase.UPLOAD and kind.startswith("MISSION_"):
+            out += [o.message for o in self._missions.handle(msg, now_s)]
+            if self._missions.finished:
+                try:
+                    self._missions.result()
+                except MissionTransferError as err:
+                    return out + self._fail(str(err))
+                out += self._next(now_s)
+            return out
+        if (
+            kind == "COMMAND_ACK"
+            and self._command is not None
+            and msg.command == self._command.command
+        ):
+            out += self._on_ack(msg, now_s)
+            return out
+        if self.phase is Phase.RUNNING:
+            if kind == "MISSION_CURRENT" and msg.mission_state == MISSION_STATE_COMPLETE:
+                self.result.completed = True
+                self.result.reason = "mission complete"
+                self._time_mark_pending = "complete"
+                self.phase = Phase.DISARM
+                out += self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, now_s=now_s)
+            elif (
+                self.result.t_start_s is not None
+                and self.sim_time_s - self.result.t_start_s > self.plan.timeout_s
+            ):
+                out += self._fail(f"timeout after {self.plan.timeout_s:g} s")
+        return out
+
+    def _on_ack(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
+        command = self._command.command
+        result = msg.result
+        self._command = None
+        self._command_deadline = math.inf
+        if self.phase is Phase.STREAMS:
+            return self._next(now_s)  # a refused interval only costs speed
+        if self.phase is Phase.START:
+            if result != mavlink.MAV_RESULT_ACCEPTED:
+                return self._fail(f"mission start refused ({_result_name(result)})")
+            self.phase = Phase.ARM
+            self._arm_attempts = 1
+            return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, now_s=now_s)
+        if self.phase is Phase.ARM and command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if result == mavlink.MAV_RESULT_ACCEPTED:
+                self.phase = Phase.RUNNING
+                self._time_mark_pending = "start"
+                return []
+            if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
+                if self._arm_attempts >= self.plan.arm_attempts:
+                    return self._fail(f"arming rejected {self._arm_attempts} times")
+                self._arm_retry_at = now_s + self.plan.arm_retry_s
+                return []
+            return self._fail(f"arming refused ({_result_name(result)})")
+        if self.phase is Phase.DISARM:
+            self.phase = Phase.DONE if self.result.completed else Phase.FAILED
+            return []
+        return []
+
+    def tick(self, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Timers: command re-sends, arming retries, protocol-client timeouts."""
+        out: list[mavlink.MAVLink_message] = []
+        if self.phase is Phase.PARAMS:
+            step = self._params.tick(now_s)
+            out += step.send
+            if step.finished is not None:
+                if step.finished.outcome is not Outcome.DONE:
+                    return out + self._fail(
+                        f"parameter {step.finished.name}: {step.finished.reason}"
+                    )
+                out += self._next(now_s)
+        elif self.phase is Phase.UPLOAD:
+            out += [o.message for o in self._missions.tick(now_s)]
+            if self._missions.finished:
+                try:
+                    self._missions.result()
+                except MissionTransferError as err:
+                    return out + self._fail(str(err))
+                out += self._next(now_s)
+        if self._command is not None and now_s >= self._command_deadline:
+            if self._command_tries >= self.plan.command_retries:
+                name = _command_name(self._command.command)
+                self._command = None
+                if self.phase is Phase.DISARM:
+                    self.phase = Phase.DONE if self.result.completed else Phase.FAILED
+                    return out
+                return out + self._fail(f"no COMMAND_ACK for {name}")
+            self._command_tries += 1
+            self._command.confirmation = min(self._command_tries, 255)
+            self._command_deadline = now_s + self.plan.command_timeout_s
+            out.append(self._command)
+        if self.phase is Phase.ARM and self._command is None and now_s >= self._arm_retry_at:
+            self._arm_retry_at = math.inf
+            self._arm_attempts += 1
+            out += self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, now_s=now_s)
+        return out
+
+
+def _result_name(result: int) -> str:
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry else str(result)
+
+
+def _command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name if entry else str(command)
+
+
+def quiet_streams() -> dict[int, int]:
+    """SET_MESSAGE_INTERVAL requests that stop every stream a mission run does not read
+    (the in-process Monte-Carlo uses them: fewer messages, same flight)."""
+    from autopilot.node.telemetry import DEFAULT_INTERVALS_US
+
+    keep = {
+        mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+        mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+    }
+    return {msg_id: -1 for msg_id in DEFAULT_INTERVALS_US if msg_id not in keep}
+
+
+def run_plan_from_file(
+    mission: Sequence[MissionItem],
+    fence: Sequence[MissionItem] = (),
+    rally: Sequence[MissionItem] = (),
+    **kwargs: object,
+) -> RunPlan:
+    """RunPlan from the items of a mission file."""
+    return RunPlan(tuple(mission), tuple(fence), tuple(rally), **kwargs)

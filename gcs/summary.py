@@ -1,0 +1,160 @@
+"""The figures of one mission run (``summary.json``), from the plant's true state.
+
+Both the UDP SITL (``otter-sitl``, truth from the plant's CSV) and the in-process
+Monte-Carlo (truth rows in memory) call :func:`summarize`; the CSV stores floats with
+``repr``, so the two give bit-identical summaries for one seed.
+
+The path the errors are measured against is the autopilot's: the mission's targets converted
+about the *scenario* origin (the truth's frame), preceded by the boat's true position when the
+mission started, unless the first target was already within the acceptance radius there (then
+the path starts at that target, as ``autopilot.vehicle.mission_runner`` does).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from autopilot.vehicle.mission_items import MissionItem, split_home
+from autopilot.vehicle.mission_runner import (
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_WAYPOINT,
+)
+from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
+from gcs.run_sequence import RunResult
+from plant.geodesy import geodetic_to_ned
+from plant.scenario import Scenario
+
+#: Keys of summary.json besides the metrics, and what they mean.
+SUMMARY_KEYS = (
+    "mission",
+    "scenario",
+    "controller",
+    "seed",
+    "completed",
+    "reason",
+    "duration_s",
+    "cross_track_median_m",
+    "cross_track_max_m",
+    "course_error_median_deg",
+    "energy",
+    "waypoints_reached",
+    "real_time_factor",
+)
+
+
+def mission_targets_ne(
+    items: Sequence[MissionItem], scenario: Scenario, home_ne: tuple[float, float]
+) -> list[tuple[float, float]]:
+    """The mission's target positions (north, east) [m] about the scenario origin."""
+    _, nav = split_home(items)
+    targets: list[tuple[float, float]] = []
+    for item in nav:
+        if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            targets.append(home_ne)
+            break
+        if item.command not in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND):
+            continue
+        n, e, _ = geodetic_to_ned(
+            math.radians(item.latitude_deg),
+            math.radians(item.longitude_deg),
+            scenario.origin_alt_m,
+            scenario.origin_lat_rad,
+            scenario.origin_lon_rad,
+            scenario.origin_alt_m,
+        )
+        targets.append((float(n), float(e)))
+        if item.command == MAV_CMD_NAV_LAND:
+            break
+    return targets
+
+
+def truth_between(rows: np.ndarray, t0: float, t1: float | None, source: str) -> TruthLog:
+    """TruthLog of the rows with t0 <= t <= t1 (rows as (N, 17) in TRUTH_COLUMNS order)."""
+    t = rows[:, 0]
+    keep = t >= t0
+    if t1 is not None:
+        keep &= t <= t1 + 1e-9
+    sel = rows[keep]
+    return TruthLog(**{c: sel[:, i] for i, c in enumerate(TRUTH_COLUMNS)}, source=source)
+
+
+def summarize(
+    *,
+    mission_name: str,
+    mission_items: Sequence[MissionItem],
+    scenario: Scenario,
+    controller: str,
+    seed: int,
+    result: RunResult,
+    truth_rows: np.ndarray,
+    wall_s: float,
+    acceptance_radius_m: float = 4.0,
+) -> dict[str, object]:
+    """summary.json of a run.
+
+    Parameters
+    ----------
+    truth_rows : ndarray, shape (N, 17)
+        The truth log, columns as TRUTH_COLUMNS.
+    wall_s : float
+        Wall time of the run [s], for ``real_time_factor``.
+    """
+    summary: dict[str, object] = {
+        "mission": mission_name,
+        "scenario": scenario.name,
+        "controller": controller,
+        "seed": seed,
+        "completed": bool(result.completed),
+        "reason": result.reason,
+        "waypoints_reached": list(result.reached),
+    }
+    t0 = result.t_start_s
+    if t0 is None or len(truth_rows) < 2:
+        summary.update(
+            duration_s=0.0,
+            cross_track_median_m=None,
+            cross_track_max_m=None,
+            course_error_median_deg=None,
+            energy=None,
+            real_time_factor=None,
+        )
+        return summary
+    t1 = result.t_complete_s
+    truth = truth_between(truth_rows, t0, t1, scenario.name)
+    start = (float(truth.x[0]), float(truth.y[0]))
+    home = (float(truth_rows[0, 7]), float(truth_rows[0, 8]))
+    targets = mission_targets_ne(mission_items, scenario, home)
+    path = list(targets)
+    while len(path) > 1 and math.dist(start, path[0]) <= acceptance_radius_m:
+        path.pop(0)
+        if len(path) == 1:
+            break
+    if len(targets) > len(path):
+        path.insert(0, targets[len(targets) - len(path) - 1])
+    else:
+        path.insert(0, start)
+    metrics = compute_metrics(truth, path, acceptance_radius_m=acceptance_radius_m)
+    figures = metrics.summary()
+    duration = float(truth.t[-1] - truth.t[0])
+    summary.update(
+        duration_s=duration,
+        cross_track_median_m=figures["cross_track_median_m"],
+        cross_track_max_m=figures["cross_track_max_m"],
+        course_error_median_deg=figures["course_error_median_deg"],
+        energy=figures["energy_tau2"],
+        path_length_m=figures["path_length_m"],
+        final_distance_m=figures["final_distance_m"],
+        legs_completed=figures["legs_completed"],
+        legs_total=figures["legs_total"],
+        real_time_factor=(duration / wall_s) if wall_s > 0 else None,
+    )
+    return summary
+
+
+def comparable(summary: dict[str, object]) -> dict[str, object]:
+    """The summary without the fields that depend on the machine (real-time factor)."""
+    return {k: v for k, v in summary.items() if k != "real_time_factor"}

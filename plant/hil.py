@@ -1,0 +1,360 @@
+"""MAVLink HIL messages from and to plant readings (pure conversion, no sockets).
+
+The plant talks to the autopilot as PX4's simulators do (shared/reference/mavlink_interop.md):
+
+- HIL_SENSOR for every IMU sample (accelerometer, gyro, magnetometer, barometer fields);
+- HIL_GPS at the GNSS rate: position, velocity, course and the dual-antenna heading (``yaw``);
+- ATTITUDE at the GNSS rate, right after HIL_GPS with the same time: roll, pitch and heading
+  of the Ellipse-D INS (thesis Table 4.1: roll/pitch 0.1 deg) with the IMU angular rates.
+  HIL_GPS has no roll/pitch fields and HIL_STATE_QUATERNION is by convention the simulator's
+  *truth*; ATTITUDE is the message MAVLink uses for an attitude estimate, which is what a
+  GNSS/INS outputs. ``time_boot_ms`` is the simulated time (time_usec // 1000).
+- the answer, HIL_ACTUATOR_CONTROLS: controls[0] = left, controls[1] = right propeller,
+  normalized to [-1, 1] (1 = n_max, -1 = n_min, see :mod:`plant.thrusters`), flags with
+  HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP when the autopilot runs in lockstep.
+
+Field units follow the MAVLink common dialect. Resolution of the wire format, compared with
+Table 4.1: lat/lon 1e-7 deg (1.1 cm north, 0.5 cm east at 63 deg N; rounding error sd
+3 mm < 2 cm), velocity 1 cm/s (sd 0.3 cm/s < 3 cm/s), heading 0.01 deg (< 0.2 deg).
+Magnetometer: the constant Earth field of :class:`plant.sensors.ImuParameters` rotated into the
+body frame. Barometer: the ISA pressure at the given altitude, 15 degC; the boat is on the
+water surface, so these are constants for the autopilot's sake, not a sensor model.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from plant.sensors import GnssReading, ImuReading
+
+HIL_SENSOR_FIELDS_UPDATED = (
+    mavlink2.HIL_SENSOR_UPDATED_XACC
+    | mavlink2.HIL_SENSOR_UPDATED_YACC
+    | mavlink2.HIL_SENSOR_UPDATED_ZACC
+    | mavlink2.HIL_SENSOR_UPDATED_XGYRO
+    | mavlink2.HIL_SENSOR_UPDATED_YGYRO
+    | mavlink2.HIL_SENSOR_UPDATED_ZGYRO
+    | mavlink2.HIL_SENSOR_UPDATED_XMAG
+    | mavlink2.HIL_SENSOR_UPDATED_YMAG
+    | mavlink2.HIL_SENSOR_UPDATED_ZMAG
+    | mavlink2.HIL_SENSOR_UPDATED_ABS_PRESSURE
+    | mavlink2.HIL_SENSOR_UPDATED_DIFF_PRESSURE
+    | mavlink2.HIL_SENSOR_UPDATED_PRESSURE_ALT
+    | mavlink2.HIL_SENSOR_UPDATED_TEMPERATURE
+)
+"""Every HIL_SENSOR field is filled: 0x1FFF."""
+
+LOCKSTEP_FLAG = mavlink2.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+LEFT_CHANNEL = 0
+"""HIL_ACTUATOR_CONTROLS.controls index of the left (port) propeller."""
+RIGHT_CHANNEL = 1
+"""HIL_ACTUATOR_CONTROLS.controls index of the right (starboard) propeller."""
+
+_FLOAT32_X12 = struct.Struct("<12f")
+_FLOAT32_X6 = struct.Struct("<6f")
+_ISA_P0_HPA = 1013.25
+_ISA_T0_DEGC = 15.0
+_UINT16_MAX = 65535
+_INT16_MAX = 32767
+
+
+class ActuatorControlsError(ValueError):
+    """A HIL_ACTUATOR_CONTROLS message cannot be used (NaN, out of range, wrong type)."""
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """A decoded HIL_ACTUATOR_CONTROLS.
+
+    Attributes
+    ----------
+    time_usec : int
+        The sensor time this command answers [us].
+    c_left, c_right : float
+        Normalized propeller commands [-], in [-1, 1]; 1 = n_max, -1 = n_min.
+    lockstep : bool
+        HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP was set.
+    """
+
+    time_usec: int
+    c_left: float
+    c_right: float
+    lockstep: bool
+
+
+def isa_pressure_hPa(alt_m: float) -> float:
+    """ISA (troposphere) static pressure [hPa] at altitude ``alt_m`` [m] above MSL."""
+    return _ISA_P0_HPA * (1.0 - 2.25577e-5 * alt_m) ** 5.25588
+
+
+def hil_sensor_from_imu(
+    reading: ImuReading,
+    *,
+    pressure_alt_m: float = 0.0,
+    temperature_degC: float = _ISA_T0_DEGC,
+    sensor_id: int = 0,
+) -> mavlink2.MAVLink_hil_sensor_message:
+    """HIL_SENSOR from one IMU reading.
+
+    Parameters
+    ----------
+    reading : ImuReading
+        accel_b [m/s^2] (specific force, FRD), gyro_b [rad/s], mag_b [gauss].
+    pressure_alt_m : float
+        Altitude for the barometer fields [m] (abs_pressure is the ISA pressure there).
+    temperature_degC : float
+        Temperature field [degC].
+    sensor_id : int
+        HIL_SENSOR.id, 0 for the first IMU.
+    """
+    a, w, m = reading.accel_b, reading.gyro_b, reading.mag_b
+    # Round to float32 here, as the wire does, so that a message handed over in memory (the
+    # in-process Monte-Carlo) carries exactly what the autopilot would parse from UDP.
+    ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, p_alt, temp = _FLOAT32_X12.unpack(
+        _FLOAT32_X12.pack(
+            a[0], a[1], a[2], w[0], w[1], w[2], m[0], m[1], m[2],
+            isa_pressure_hPa(pressure_alt_m), pressure_alt_m, temperature_degC,
+        )
+    )  # fmt: skip
+    return mavlink2.MAVLink_hil_sensor_message(
+        time_usec=int(reading.time_usec),
+        xacc=ax,
+        yacc=ay,
+        zacc=az,
+        xgyro=wx,
+        ygyro=wy,
+        zgyro=wz,
+        xmag=mx,
+        ymag=my,
+        zmag=mz,
+        abs_pressure=p_abs,
+        diff_pressure=0.0,
+        pressure_alt=p_alt,
+        temperature=temp,
+        fields_updated=HIL_SENSOR_FIELDS_UPDATED,
+        id=sensor_id,
+    )
+
+
+def _cdeg_0_35999(angle_rad: float) -> int:
+    return round(math.degrees(angle_rad) % 360.0 * 100.0) % 36000
+
+
+def _clamp_int16(value_cm: float) -> int:
+    return max(-_INT16_MAX, min(_INT16_MAX, round(value_cm)))
+
+
+def hil_gps_from_gnss(
+    reading: GnssReading,
+    *,
+    fix_type: int = mavlink2.GPS_FIX_TYPE_RTK_FIXED,
+    eph: int = 80,
+    epv: int = 120,
+    satellites_visible: int = 20,
+    gps_id: int = 0,
+) -> mavlink2.MAVLink_hil_gps_message:
+    """HIL_GPS from one GNSS/INS reading.
+
+    Parameters
+    ----------
+    reading : GnssReading
+        Position [rad, rad, m], velocity NED [m/s], course and heading [rad].
+    fix_type : int
+        GPS_FIX_TYPE; 6 = RTK fixed (the Ellipse-D's RTK mode), 3 = 3-D fix.
+    eph, epv : int
+        HDOP and VDOP times 100 (0.8 and 1.2: typical open-sky figures).
+    satellites_visible : int
+        Number of satellites.
+    gps_id : int
+        HIL_GPS.id, 0 for the first receiver.
+
+    Notes
+    -----
+    ``cog`` is in centidegrees 0..35999; ``yaw`` (the dual-antenna heading) likewise, except
+    that north is sent as 36000 because 0 means "not available".
+    """
+    yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
+    v = reading.vel_ned
+    return mavlink2.MAVLink_hil_gps_message(
+        time_usec=int(reading.time_usec),
+        fix_type=fix_type,
+        lat=round(math.degrees(reading.lat_rad) * 1e7),
+        lon=round(math.degrees(reading.lon_rad) * 1e7),
+        alt=round(reading.alt_m * 1e3),
+        eph=eph,
+        epv=epv,
+        vel=min(_UINT16_MAX - 1, round(reading.sog_mps * 100.0)),
+        vn=_clamp_int16(v[0] * 100.0),
+        ve=_clamp_int16(v[1] * 100.0),
+        vd=_clamp_int16(v[2] * 100.0),
+        cog=_cdeg_0_35999(reading.cog_rad),
+        satellites_visible=satellites_visible,
+        id=gps_id,
+        yaw=yaw_cdeg if yaw_cdeg != 0 else 36000,
+    )
+
+
+def attitude_from_ins(
+    reading: GnssReading, gyro_b: np.ndarray
+) -> mavlink2.MAVLink_attitude_message:
+    """ATTITUDE carrying the INS roll, pitch and heading of a GNSS/INS reading.
+
+    Parameters
+    ----------
+    reading : GnssReading
+        roll_rad, pitch_rad, heading_rad [rad], (-pi, pi].
+    gyro_b : ndarray, shape (3,)
+        Body rates p, q, r [rad/s] for rollspeed/pitchspeed/yawspeed (the IMU sample of the
+        same time).
+    """
+    roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
+        _FLOAT32_X6.pack(
+            reading.roll_rad,
+            reading.pitch_rad,
+            reading.heading_rad,
+            gyro_b[0],
+            gyro_b[1],
+            gyro_b[2],
+        )
+    )  # float32 as on the wire (see hil_sensor_from_imu)
+    return mavlink2.MAVLink_attitude_message(
+        time_boot_ms=(int(reading.time_usec) // 1000) & 0xFFFFFFFF,
+        roll=roll,
+        pitch=pitch,
+        yaw=yaw,
+        rollspeed=p,
+        pitchspeed=q,
+        yawspeed=r,
+    )
+
+
+def sensor_messages(
+    imu: ImuReading | None,
+    gnss: GnssReading | None,
+    *,
+    pressure_alt_m: float = 0.0,
+) -> list[mavlink2.MAVLink_message]:
+    """Every message due for one plant step, in sending order.
+
+    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading). ATTITUDE
+    needs body rates: it takes them from the IMU reading of the same step, or zeros when the
+    GNSS sample falls between IMU samples.
+    """
+    out: list[mavlink2.MAVLink_message] = []
+    if imu is not None:
+        out.append(hil_sensor_from_imu(imu, pressure_alt_m=pressure_alt_m))
+    if gnss is not None:
+        out.append(hil_gps_from_gnss(gnss))
+        gyro = imu.gyro_b if imu is not None else np.zeros(3)
+        out.append(attitude_from_ins(gnss, gyro))
+    return out
+
+
+def actuator_controls_message(
+    time_usec: int, c_left: float, c_right: float, *, lockstep: bool = True, mode: int = 0
+) -> mavlink2.MAVLink_hil_actuator_controls_message:
+    """HIL_ACTUATOR_CONTROLS answering the sensors of ``time_usec`` (the autopilot's side).
+
+    Parameters
+    ----------
+    time_usec : int
+        time_usec of the HIL_SENSOR being answered [us].
+    c_left, c_right : float
+        Normalized propeller commands in [-1, 1].
+    lockstep : bool
+        Set HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP.
+    mode : int
+        MAV_MODE_FLAG bits (arming state).
+    """
+    for name, c in (("c_left", c_left), ("c_right", c_right)):
+        if not (math.isfinite(c) and -1.0 <= c <= 1.0):
+            raise ActuatorControlsError(f"{name}: expected a number in [-1, 1], got {c!r}")
+    controls = [0.0] * 16
+    controls[LEFT_CHANNEL] = float(c_left)
+    controls[RIGHT_CHANNEL] = float(c_right)
+    return mavlink2.MAVLink_hil_actuator_controls_message(
+        time_usec=int(time_usec),
+        controls=controls,
+        mode=mode,
+        flags=LOCKSTEP_FLAG if lockstep else 0,
+    )
+
+
+def decode_actuator_controls(msg: mavlink2.MAVLink_message) -> ActuatorCommand:
+    """Left/right propeller commands from a HIL_ACTUATOR_CONTROLS message.
+
+    Raises
+    ------
+    ActuatorControlsError
+        Not a HIL_ACTUATOR_CONTROLS, or a NaN/inf or out-of-range [-1, 1] left/right command.
+    """
+    if msg.get_type() != "HIL_ACTUATOR_CONTROLS":
+        raise ActuatorControlsError(
+            f"expected a HIL_ACTUATOR_CONTROLS message, got {msg.get_type()}"
+        )
+    c_left = float(msg.controls[LEFT_CHANNEL])
+    c_right = float(msg.controls[RIGHT_CHANNEL])
+    for name, c in (("controls[0] (left)", c_left), ("controls[1] (right)", c_right)):
+        if not (math.isfinite(c) and -1.0 <= c <= 1.0):
+            raise ActuatorControlsError(f"{name}: expected a number in [-1, 1], got {c!r}")
+    return ActuatorCommand(
+        time_usec=int(msg.time_usec),
+        c_left=c_left,
+        c_right=c_right,
+        lockstep=bool(int(msg.flags) & LOCKSTEP_FLAG),
+    )
+
+
+def imu_from_hil_sensor(msg: mavlink2.MAVLink_message) -> ImuReading:
+    """ImuReading from a HIL_SENSOR (the autopilot's side; float32 resolution)."""
+    if msg.get_type() != "HIL_SENSOR":
+        raise ValueError(f"expected a HIL_SENSOR message, got {msg.get_type()}")
+    return ImuReading(
+        int(msg.time_usec),
+        np.array([msg.xacc, msg.yacc, msg.zacc], dtype=np.float64),
+        np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=np.float64),
+        np.array([msg.xmag, msg.ymag, msg.zmag], dtype=np.float64),
+    )
+
+
+def gnss_from_hil_gps(
+    gps: mavlink2.MAVLink_message, attitude: mavlink2.MAVLink_message
+) -> GnssReading:
+    """GnssReading from a HIL_GPS and the ATTITUDE of the same time (the autopilot's side).
+
+    Raises ValueError for other message types, a HIL_GPS without heading (yaw 0) or an
+    ATTITUDE whose time_boot_ms is not the HIL_GPS time_usec // 1000.
+    """
+    if gps.get_type() != "HIL_GPS" or attitude.get_type() != "ATTITUDE":
+        raise ValueError(
+            f"expected HIL_GPS and ATTITUDE, got {gps.get_type()} and {attitude.get_type()}"
+        )
+    if gps.yaw == 0:
+        raise ValueError("HIL_GPS.yaw: expected a heading 1..36000 cdeg, got 0 (not available)")
+    if attitude.time_boot_ms != (int(gps.time_usec) // 1000) & 0xFFFFFFFF:
+        raise ValueError(
+            f"ATTITUDE.time_boot_ms: expected {int(gps.time_usec) // 1000} (HIL_GPS time), "
+            f"got {attitude.time_boot_ms}"
+        )
+    vel = np.array([gps.vn, gps.ve, gps.vd], dtype=np.float64) / 100.0
+
+    def wrap(a: float) -> float:
+        return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+    return GnssReading(
+        int(gps.time_usec),
+        math.radians(gps.lat * 1e-7),
+        math.radians(gps.lon * 1e-7),
+        gps.alt / 1000.0,
+        vel,
+        gps.vel / 100.0,
+        wrap(math.radians(gps.cog / 100.0)),
+        wrap(math.radians(gps.yaw / 100.0)),
+        float(attitude.roll),
+        float(attitude.pitch),
+    )

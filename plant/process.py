@@ -1,0 +1,382 @@
+"""``otter-plant``: the plant as a MAVLink process on UDP (the shell around :mod:`plant.sim`).
+
+Design (shared/DESIGN.md, "Time"; PX4's simulator link):
+
+- The plant listens (default ``udpin:127.0.0.1:4560``). It sends nothing until it has heard
+  a MAVLink message from the autopilot's system id (UDP: the autopilot, connecting with
+  ``udpout:127.0.0.1:4560``, must send first, e.g. its HEARTBEAT; pymavlink's ``udpin`` learns
+  the peer's address from it). Then it starts.
+- Lockstep (default): for each IMU sample k it sends HIL_SENSOR (+ HIL_GPS and ATTITUDE when
+  the GNSS is due, see :mod:`plant.hil`), then waits for a HIL_ACTUATOR_CONTROLS whose
+  ``time_usec`` equals that HIL_SENSOR's and which has the LOCKSTEP flag, then integrates to
+  k + 1. Without an answer for 100 ms (wall) it resends the *same bytes* of step k (UDP loses
+  packets; the autopilot must answer duplicates idempotently) and keeps waiting, forever: the
+  autopilot may pause the simulation by not answering. Resending identical bytes (same
+  MAVLink sequence numbers) keeps the stream a function of the seed alone.
+- Real time (``--speed X``): steps on the wall clock at X times real time, holds the last
+  valid command, and uses zero thrust after 0.5 s of simulated time without one.
+
+Identity: system id 1 (the boat's, shared with its autopilot), component 200
+(MAV_COMP_ID_IMU, as PX4's Gazebo plugin sends HIL_SENSOR). The plant sends no HEARTBEAT, so
+nothing can mistake it for an autopilot. Accepted input: messages from the autopilot system id
+(``--autopilot-system-id``, default 1) other than the plant's own component. Other systems,
+undecodable bytes, other message types, invalid or stale controls are counted, ignored and
+reported on stderr at exit.
+
+SIGINT/SIGTERM stop it cleanly: the truth log (one row per simulated state, t = 0 first) is
+flushed and closed and the socket closed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import TextIO
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
+from plant.scenario import ScenarioError, load_scenario
+from plant.sim import TRUTH_COLUMNS, PlantSim, StepOutput
+
+DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "missions" / "default.toml"
+PLANT_COMPONENT_ID = mavutil.mavlink.MAV_COMP_ID_IMU
+RESEND_PERIOD_S = 0.1
+"""Wall time without an answer before the sensors of a step are sent again [s]."""
+STALE_COMMAND_S = 0.5
+"""Real-time mode: simulated time without a command before thrust is zeroed [s]."""
+_POLL_S = 0.05
+
+
+class _StopRequested:
+    """Set by the SIGINT/SIGTERM handler; read by every wait loop."""
+
+    def __init__(self) -> None:
+        self.flag = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.flag = True
+
+
+class TruthLog:
+    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state."""
+
+    def __init__(self, path: Path | None) -> None:
+        self._fh: TextIO | None = None
+        if path is not None:
+            self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
+            self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
+
+    def write(self, sim: PlantSim) -> None:
+        if self._fh is None:
+            return
+        # repr() is the shortest text that reads back as the same float: metrics computed
+        # from this file equal those computed in memory, bit for bit.
+        self._fh.write(",".join(map(repr, sim.truth_row().tolist())) + "\n")
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.flush()
+            self._fh.close()
+            self._fh = None
+
+
+class PlantLink:
+    """The plant's MAVLink shell: one connection, the sim, counters, the lockstep protocol.
+
+    Parameters
+    ----------
+    conn : pymavlink mavfile
+        The connection (``mavutil.mavlink_connection``), source ids set to the plant's.
+    sim : PlantSim
+        The simulation core, in its reset state.
+    truth : TruthLog
+        Where every state goes.
+    autopilot_sysid : int
+        System id whose messages are accepted.
+    stop : _StopRequested
+        Polled by every wait.
+    """
+
+    def __init__(
+        self,
+        conn,
+        sim: PlantSim,
+        truth: TruthLog,
+        *,
+        autopilot_sysid: int,
+        stop: _StopRequested,
+    ) -> None:
+        self.conn = conn
+        self.sim = sim
+        self.truth = truth
+        self.autopilot_sysid = autopilot_sysid
+        self.stop = stop
+        self.counts: Counter[str] = Counter()
+        self.ignored_types: Counter[str] = Counter()
+        # udpin learns the peer from its first datagram; other connection kinds know it.
+        self.peer_heard = not getattr(conn, "udp_server", False)
+        self._own = (conn.mav.srcSystem, conn.mav.srcComponent)
+        self._pressure_alt_m = sim.scenario.origin_alt_m
+
+    # -- sending -----------------------------------------------------------------------------
+
+    def pack(self, out: StepOutput) -> list[bytes]:
+        """Encode the messages due for ``out`` once (each takes the next sequence number)."""
+        mav = self.conn.mav
+        bufs = []
+        for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
+            bufs.append(msg.pack(mav))
+            mav.seq = (mav.seq + 1) % 256
+        return bufs
+
+    def send(self, bufs: list[bytes]) -> None:
+        if not self.peer_heard:
+            return
+        for buf in bufs:
+            self.conn.write(buf)
+        self.counts["datagrams_sent"] += len(bufs)
+
+    # -- receiving ---------------------------------------------------------------------------
+
+    def receive(self, deadline: float):
+        """The next usable message from the autopilot before ``deadline`` (monotonic), or None.
+
+        Everything else is counted and dropped here.
+        """
+        while not self.stop.flag:
+            try:
+                msg = self.conn.recv_msg()
+            except mavutil.mavlink.MAVError:
+                self.counts["malformed"] += 1
+                continue
+            if msg is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0.0:
+                    return None
+                self.conn.select(min(remaining, _POLL_S))
+                continue
+            mtype = msg.get_type()
+            if mtype == "BAD_DATA":
+                self.counts["malformed"] += 1
+                continue
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            if src[0] != self.autopilot_sysid or src == self._own:
+                self.counts["foreign_system"] += 1
+                continue
+            self.peer_heard = True
+            if mtype != "HIL_ACTUATOR_CONTROLS":
+                self.ignored_types[mtype] += 1
+                continue
+            return msg
+        return None
+
+    def _decode(self, msg):
+        try:
+            return decode_actuator_controls(msg)
+        except ActuatorControlsError:
+            self.counts["invalid_controls"] += 1
+            return None
+
+    # -- the two modes -----------------------------------------------------------------------
+
+    def wait_for_peer(self) -> bool:
+        """Block until the autopilot has been heard; False if stopped first."""
+        while not self.peer_heard and not self.stop.flag:
+            msg = self.receive(time.monotonic() + RESEND_PERIOD_S)
+            if msg is not None:
+                self.counts["controls_before_start"] += 1
+        return not self.stop.flag
+
+    def run_lockstep(self, out: StepOutput, end_usec: int | None) -> None:
+        """Lockstep until stopped or ``end_usec`` [us] is reached."""
+        sim = self.sim
+        command = (0.0, 0.0)
+        while not self.stop.flag:
+            if end_usec is not None and out.time_usec >= end_usec:
+                return
+            bufs = self.pack(out)
+            self.send(bufs)
+            if out.imu is not None:
+                answer = self._await_answer(out.imu.time_usec, bufs)
+                if answer is None:
+                    return  # stopped while waiting
+                command = answer
+            out = sim.step_commands(*command)
+            self.counts["steps"] += 1
+            self.truth.write(sim)
+
+    def _await_answer(self, time_usec: int, bufs: list[bytes]) -> tuple[float, float] | None:
+        deadline = time.monotonic() + RESEND_PERIOD_S
+        while not self.stop.flag:
+            msg = self.receive(deadline)
+            if msg is None:
+                if time.monotonic() >= deadline:
+                    self.send(bufs)
+                    self.counts["resends"] += 1
+                    deadline = time.monotonic() + RESEND_PERIOD_S
+                continue
+            cmd = self._decode(msg)
+            if cmd is None:
+                continue
+            if cmd.time_usec < time_usec:
+                self.counts["stale_controls"] += 1
+            elif cmd.time_usec > time_usec:
+                self.counts["future_controls"] += 1
+            elif not cmd.lockstep:
+                self.counts["controls_without_lockstep_flag"] += 1
+            else:
+                return cmd.c_left, cmd.c_right
+        return None
+
+    def run_realtime(self, out: StepOutput, speed: float, end_usec: int | None) -> None:
+        """Step on the wall clock at ``speed`` x real time until stopped or ``end_usec``."""
+        sim = self.sim
+        wall_per_step = sim.h_s / speed
+        start = time.monotonic()
+        command = (0.0, 0.0)
+        last_command_usec: int | None = None
+        k = 0
+        while not self.stop.flag:
+            if end_usec is not None and out.time_usec >= end_usec:
+                return
+            self.send(self.pack(out))
+            k += 1
+            target = start + k * wall_per_step
+            while True:
+                msg = self.receive(target)
+                if msg is None:
+                    break
+                cmd = self._decode(msg)
+                if cmd is None:
+                    continue
+                if cmd.time_usec > sim.time_usec:
+                    self.counts["future_controls"] += 1
+                    continue
+                command = (cmd.c_left, cmd.c_right)
+                last_command_usec = sim.time_usec
+            if self.stop.flag:
+                return
+            stale = last_command_usec is None or sim.time_usec - last_command_usec > round(
+                STALE_COMMAND_S * 1e6
+            )
+            if stale and last_command_usec is not None:
+                self.counts["stale_command_steps"] += 1
+            out = sim.step_commands(*((0.0, 0.0) if stale else command))
+            self.counts["steps"] += 1
+            self.truth.write(sim)
+
+    def report(self) -> str:
+        parts = [f"{k}={v}" for k, v in sorted(self.counts.items())]
+        if self.ignored_types:
+            ignored = ",".join(f"{k}:{v}" for k, v in sorted(self.ignored_types.items()))
+            parts.append(f"ignored_types={ignored}")
+        return f"otter-plant: t={self.sim.time_s:.3f} s " + " ".join(parts)
+
+
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="otter-plant", description="Otter USV plant simulator (MAVLink HIL over UDP)."
+    )
+    parser.add_argument(
+        "--listen",
+        default="udpin:127.0.0.1:4560",
+        help="pymavlink connection URL (default udpin:127.0.0.1:4560)",
+    )
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        default=DEFAULT_SCENARIO,
+        help=f"scenario TOML file (default {DEFAULT_SCENARIO})",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="override the scenario seed (>= 0)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--lockstep",
+        action="store_true",
+        default=True,
+        help="lockstep with the autopilot (default)",
+    )
+    mode.add_argument(
+        "--speed", type=float, default=None, help="real-time factor X > 0 instead of lockstep"
+    )
+    parser.add_argument("--truth-log", type=Path, default=None, help="truth CSV, every step")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="stop after S simulated seconds"
+    )
+    parser.add_argument("--system-id", type=int, default=1, help="plant MAVLink system id (1)")
+    parser.add_argument(
+        "--component-id",
+        type=int,
+        default=PLANT_COMPONENT_ID,
+        help=f"plant MAVLink component id ({PLANT_COMPONENT_ID}, MAV_COMP_ID_IMU)",
+    )
+    parser.add_argument(
+        "--autopilot-system-id", type=int, default=1, help="accept messages from this system (1)"
+    )
+    args = parser.parse_args(argv)
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0.0):
+        parser.error(f"--speed: expected a real-time factor > 0, got {args.speed!r}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0.0):
+        parser.error(f"--duration: expected seconds >= 0, got {args.duration!r}")
+    if args.seed is not None and args.seed < 0:
+        parser.error(f"--seed: expected an integer >= 0, got {args.seed!r}")
+    for name in ("system_id", "component_id", "autopilot_system_id"):
+        value = getattr(args, name)
+        if not 1 <= value <= 255:
+            parser.error(f"--{name.replace('_', '-')}: expected 1..255, got {value!r}")
+    if args.component_id == mavutil.mavlink.MAV_COMP_ID_AUTOPILOT1:
+        parser.error("--component-id: 1 is the autopilot's; the plant must not claim it")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the plant; returns the exit status (0 clean stop, 2 bad arguments/scenario)."""
+    args = _parse_args(argv)
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.seed is not None:
+            scenario = scenario.with_overrides(seed=args.seed)
+    except ScenarioError as exc:
+        print(f"otter-plant: {exc}", file=sys.stderr)
+        return 2
+    sim = PlantSim(scenario)
+    out = sim.initial_output
+
+    stop = _StopRequested()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    truth = TruthLog(args.truth_log)
+    conn = mavutil.mavlink_connection(
+        args.listen,
+        source_system=args.system_id,
+        source_component=args.component_id,
+        dialect="common",
+    )
+    link = PlantLink(conn, sim, truth, autopilot_sysid=args.autopilot_system_id, stop=stop)
+    end_usec = None if args.duration is None else round(args.duration * 1e6)
+    try:
+        truth.write(sim)
+        if link.wait_for_peer():
+            if args.speed is None:
+                link.run_lockstep(out, end_usec)
+            else:
+                link.run_realtime(out, args.speed, end_usec)
+    finally:
+        truth.close()
+        conn.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        print(link.report(), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
