@@ -27,15 +27,15 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.node.node import COMPONENT_ID, AutopilotNode  # noqa: E402
-from autopilot.vehicle.configuration import VesselModel  # noqa: E402
-from gcs.mavlink_wire import as_received  # noqa: E402
-from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence  # noqa: E402
-from plant.hil import sensor_messages  # noqa: E402
-from plant.scenario import Scenario  # noqa: E402
-from plant.sim import PlantSim  # noqa: E402
+from autopilot.node.node import COMPONENT_ID, AutopilotNode
+from autopilot.vehicle.configuration import VesselModel
+from gcs.mavlink_wire import as_received
+from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence
+from plant.hil import sensor_messages
+from plant.scenario import Scenario
+from plant.sim import PlantSim
 
 #: Exchanges allowed while the simulation is paused before the run is declared stuck.
 MAX_PAUSED_EXCHANGES = 200_000

@@ -33,11 +33,11 @@ from enum import Enum
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.vehicle.mission_items import MissionItem  # noqa: E402
-from gcs.mission_client import MissionClient, MissionTransferError  # noqa: E402
-from gcs.parameter_client import Outcome, ParameterClient  # noqa: E402
+from autopilot.vehicle.mission_items import MissionItem
+from gcs.mission_client import MissionClient, MissionTransferError
+from gcs.parameter_client import Outcome, ParameterClient
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
@@ -125,6 +125,14 @@ class RunResult:
     t_complete_s: float | None = None
     reached: list[int] = field(default_factory=list)
     statustexts: list[str] = field(default_factory=list)
+    link_t_start_s: float | None = None
+    link_t_complete_s: float | None = None
+
+    def link_duration_s(self) -> float | None:
+        """Link-clock time from arming to completion [s] (wall time over UDP)."""
+        if self.link_t_start_s is None or self.link_t_complete_s is None:
+            return None
+        return self.link_t_complete_s - self.link_t_start_s
 
 
 class RunSequence:
@@ -232,8 +240,10 @@ class RunSequence:
         elif kind == "SYSTEM_TIME" and self._time_mark_pending is not None:
             if self._time_mark_pending == "start" and self.result.t_start_s is None:
                 self.result.t_start_s = self.sim_time_s
+                self.result.link_t_start_s = now_s
             elif self._time_mark_pending == "complete":
                 self.result.t_complete_s = self.sim_time_s
+                self.result.link_t_complete_s = now_s
             self._time_mark_pending = None
         elif kind == "MISSION_ITEM_REACHED" and self.phase in (Phase.RUNNING, Phase.ARM):
             self.result.reached.append(msg.seq)

@@ -32,6 +32,12 @@ floor + (1 - floor) * d / decay_radius_m, d being the distance to the nearest sh
 d = 0 it is ``floor_fraction`` of the open-water speed, from decay_radius_m on it is unscaled.
 The scaling is applied before the low-pass filter, so the speed falls smoothly as the boat
 approaches. 25 m is where the thesis' docking phase starts (ch. 5).
+
+Speed: one step is the allocation-free kernel :func:`gauss_markov_step` on a packed state
+(``CUR_*`` layout) and packed coefficients (``CC_*``), with the held noise taken from a block of
+standard normals drawn ``CURRENT_NOISE_ROWS`` draws at a time from the Generator.
+:class:`GaussMarkovCurrent` wraps it for Python; :mod:`plant.sim` calls the same kernel inside
+its fused plant step, so that the current costs no extra call from Python.
 """
 
 from __future__ import annotations
@@ -41,14 +47,57 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 __all__ = [
+    "CC_FLOOR",
+    "CC_N",
+    "CC_RADIUS",
+    "CURRENT_NOISE_ROWS",
+    "CUR_BETA_C",
+    "CUR_N",
+    "CUR_V_C",
     "CurrentParameters",
     "EnvironmentParameterError",
     "GaussMarkovCurrent",
     "WindParameters",
+    "gauss_markov_step",
     "shore_decay_factor",
+    "shore_decay_kernel",
 ]
+
+CURRENT_NOISE_ROWS = 64
+"""Held-noise draws (w_V, w_beta) taken from the Generator at a time [-] (128 s at hold 2 s)."""
+
+# Layout of the packed current state (see GaussMarkovCurrent.kernel_state).
+CUR_V_GM = 0  # Gauss-Markov speed (4.4), saturated (4.5), before the filter [m/s]
+CUR_BETA_GM = 1  # Gauss-Markov direction, unwrapped [rad]
+CUR_V_F = 2  # low-pass filter states (4.1) [m/s], [rad] (unwrapped)
+CUR_BETA_F = 3
+CUR_W_V = 4  # held noise w_V [m/s^2], w_beta [rad/s]
+CUR_W_BETA = 5
+CUR_HOLD_LEFT = 6  # time left before the next noise draw [s]
+CUR_ROW = 7  # next unused row of the noise block [-]
+CUR_V_C = 8  # output: V_c = V_f [m/s]
+CUR_BETA_C = 9  # output: beta_c = beta_f wrapped to (-pi, pi] [rad]
+CUR_N = 10
+
+# Layout of the packed coefficients (see GaussMarkovCurrent.kernel_constants).
+CC_E_V = 0  # (4.4) exact step x(t+h) = e x + g w, speed ...
+CC_G_V = 1
+CC_E_BETA = 2  # ... and direction
+CC_G_BETA = 3
+CC_A_LP = 4  # (4.1) low-pass gain per step [-]
+CC_SIGMA_V = 5  # [m/s^2]
+CC_SIGMA_BETA = 6  # [rad/s]
+CC_V_MIN = 7  # (4.5) [m/s]
+CC_V_MAX = 8
+CC_HOLD = 9  # hold_s [s]
+CC_H = 10  # step h [s]
+CC_FIXED = 11  # 1.0: fixed current (no Gauss-Markov process)
+CC_FLOOR = 12  # shore decay floor_fraction [-]
+CC_RADIUS = 13  # shore decay_radius_m [m]
+CC_N = 14
 
 
 class EnvironmentParameterError(ValueError):
@@ -61,10 +110,22 @@ def _finite(owner: str, name: str, value: object) -> float:
     return float(value)
 
 
+@njit(cache=True)
 def _wrap_pi(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
+    """Wrap an angle [rad] to (-pi, pi]; angles already inside are returned bit for bit."""
+    if -math.pi < angle <= math.pi:
+        return angle
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+@njit(cache=True)
+def shore_decay_kernel(d_m: float, floor_fraction: float, decay_radius_m: float) -> float:
+    """Speed scale floor + (1 - floor) min(d / decay_radius_m, 1) [-], d_m >= 0 unchecked.
+
+    The compiled core of :func:`shore_decay_factor` (see the module docstring), callable from
+    the fused plant kernel.
+    """
+    return floor_fraction + (1.0 - floor_fraction) * min(d_m / decay_radius_m, 1.0)
 
 
 @dataclass(frozen=True)
@@ -159,8 +220,57 @@ def shore_decay_factor(distance_to_shore_m: float | None, params: CurrentParamet
         raise EnvironmentParameterError(
             f"distance_to_shore_m must be a finite number >= 0 m, got {distance_to_shore_m!r}"
         )
-    a = params.floor_fraction
-    return a + (1.0 - a) * min(d / params.decay_radius_m, 1.0)
+    return shore_decay_kernel(d, params.floor_fraction, params.decay_radius_m)
+
+
+@njit(cache=True)
+def gauss_markov_step(x: np.ndarray, c: np.ndarray, noise: np.ndarray, decay: float) -> bool:
+    """Advance the packed current state by one step h (allocation-free kernel).
+
+    Parameters
+    ----------
+    x : (CUR_N,) float64 array
+        Current state (``CUR_*`` layout), updated in place; x[CUR_V_C], x[CUR_BETA_C] receive
+        V_c [m/s] and beta_c [rad, (-pi, pi]] after the step.
+    c : (CC_N,) float64 array
+        Coefficients for the step h (``CC_*`` layout).
+    noise : (rows, 2) float64 array
+        Standard normal samples for (w_V, w_beta); row x[CUR_ROW] is the next one used.
+    decay : float
+        Shore scale of the speed target [-], in [floor_fraction, 1] (1 in open water).
+
+    Returns
+    -------
+    bool
+        True when this step used the last row of ``noise``: refill it before the next step
+        (x[CUR_ROW] is already back at 0).
+    """
+    exhausted = False
+    if c[CC_FIXED] == 0.0:
+        # Noise is drawn at hold boundaries, i.e. at steps, so hold_s should be a multiple
+        # of h; otherwise a sample lasts until the first step boundary past hold_s.
+        if x[CUR_HOLD_LEFT] <= 1e-9 * c[CC_HOLD]:
+            row = int(x[CUR_ROW])
+            x[CUR_W_V] = c[CC_SIGMA_V] * noise[row, 0]
+            x[CUR_W_BETA] = c[CC_SIGMA_BETA] * noise[row, 1]
+            row += 1
+            if row == noise.shape[0]:
+                row = 0
+                exhausted = True
+            x[CUR_ROW] = row
+            x[CUR_HOLD_LEFT] += c[CC_HOLD]
+        x[CUR_HOLD_LEFT] -= c[CC_H]
+        # (4.4) exact step with held w; (4.5) saturation of the speed
+        V = c[CC_E_V] * x[CUR_V_GM] + c[CC_G_V] * x[CUR_W_V]
+        x[CUR_V_GM] = min(max(V, c[CC_V_MIN]), c[CC_V_MAX])
+        x[CUR_BETA_GM] = c[CC_E_BETA] * x[CUR_BETA_GM] + c[CC_G_BETA] * x[CUR_W_BETA]
+    # (4.1) low-pass filter, exact for an input held over h
+    a = c[CC_A_LP]
+    x[CUR_V_F] += a * (x[CUR_V_GM] * decay - x[CUR_V_F])
+    x[CUR_BETA_F] += a * (x[CUR_BETA_GM] - x[CUR_BETA_F])
+    x[CUR_V_C] = x[CUR_V_F]
+    x[CUR_BETA_C] = _wrap_pi(x[CUR_BETA_F])
+    return exhausted
 
 
 class GaussMarkovCurrent:
@@ -181,15 +291,11 @@ class GaussMarkovCurrent:
             )
         self._p = params
         self._rng = rng
-        self._V_gm = params.V_c0  # Gauss-Markov states (4.4), before the filter
-        self._beta_gm = params.beta_c0  # unwrapped
-        self._V_f = params.V_c0  # low-pass filter states (4.1)
-        self._beta_f = params.beta_c0
-        self._w_V = 0.0
-        self._w_beta = 0.0
-        self._hold_left_s = 0.0  # draws the first noise sample on the first step
+        self._x = self.kernel_state()
+        self._noise = np.empty((CURRENT_NOISE_ROWS, 2))
+        self._noise_drawn = False  # the first block is drawn on the first step
         self._h_s = math.nan  # step of the cached coefficients (NaN: none yet)
-        self._e_V = self._g_V = self._e_beta = self._g_beta = self._a_lp = math.nan
+        self._c = np.full(CC_N, math.nan)
 
     @property
     def params(self) -> CurrentParameters:
@@ -199,12 +305,53 @@ class GaussMarkovCurrent:
     @property
     def V_c(self) -> float:
         """Current speed [m/s], in [0, V_max]."""
-        return self._V_f
+        return float(self._x[CUR_V_C])
 
     @property
     def beta_c(self) -> float:
         """Direction the current flows toward, NED [rad], in (-pi, pi]."""
-        return _wrap_pi(self._beta_f)
+        return float(self._x[CUR_BETA_C])
+
+    def kernel_state(self) -> np.ndarray:
+        """The initial packed state for :func:`gauss_markov_step`, (CUR_N,) float64 (new).
+
+        Both Gauss-Markov and filter states start at (V_c0, beta_c0); the first step draws the
+        first noise sample (hold time left 0, noise row 0).
+        """
+        p = self._p
+        x = np.zeros(CUR_N)
+        x[CUR_V_GM] = x[CUR_V_F] = x[CUR_V_C] = p.V_c0
+        x[CUR_BETA_GM] = x[CUR_BETA_F] = p.beta_c0
+        x[CUR_BETA_C] = _wrap_pi(p.beta_c0)
+        return x
+
+    def kernel_constants(self, h_s: float) -> np.ndarray:
+        """Packed coefficients of one step h_s [s] (> 0) for :func:`gauss_markov_step` (new)."""
+        h = float(h_s)
+        if not math.isfinite(h) or h <= 0.0:
+            raise EnvironmentParameterError(f"h_s must be a finite number > 0 s, got {h_s!r}")
+        p = self._p
+        c = np.empty(CC_N)
+        c[CC_E_V], c[CC_G_V] = _gauss_markov_coefficients(p.mu_V, h)
+        c[CC_E_BETA], c[CC_G_BETA] = _gauss_markov_coefficients(p.mu_beta, h)
+        c[CC_A_LP] = -math.expm1(-h / p.T_lp_s) if p.T_lp_s > 0.0 else 1.0
+        c[CC_SIGMA_V] = p.sigma_V
+        c[CC_SIGMA_BETA] = p.sigma_beta
+        c[CC_V_MIN] = p.V_min
+        c[CC_V_MAX] = p.V_max
+        c[CC_HOLD] = p.hold_s
+        c[CC_H] = h
+        c[CC_FIXED] = 1.0 if p.fixed else 0.0
+        c[CC_FLOOR] = p.floor_fraction
+        c[CC_RADIUS] = p.decay_radius_m
+        return c
+
+    def fill_noise(self, out: np.ndarray) -> None:
+        """Fill ``out`` (rows, 2), C-contiguous float64, with standard normals from the Generator.
+
+        Column 0 feeds w_V, column 1 w_beta (one row per hold interval).
+        """
+        self._rng.standard_normal(out=out)
 
     def step(self, h_s: float, distance_to_shore_m: float | None = None) -> tuple[float, float]:
         """Advance the current by h_s and return (V_c [m/s], beta_c [rad, (-pi, pi]]).
@@ -217,38 +364,15 @@ class GaussMarkovCurrent:
             Boat's distance to the nearest shore point [m], >= 0; None = open water.
         """
         if h_s != self._h_s:  # per-step coefficients, recomputed only when h changes
-            self._set_step(h_s)
-        p = self._p
-        decay = 1.0 if distance_to_shore_m is None else shore_decay_factor(distance_to_shore_m, p)
-
-        if not p.fixed:
-            # Noise is drawn at hold boundaries, i.e. at steps, so hold_s should be a multiple
-            # of h; otherwise a sample lasts until the first step boundary past hold_s.
-            if self._hold_left_s <= 1e-9 * p.hold_s:
-                self._w_V = p.sigma_V * self._rng.standard_normal()
-                self._w_beta = p.sigma_beta * self._rng.standard_normal()
-                self._hold_left_s += p.hold_s
-            self._hold_left_s -= h_s
-            # (4.4) exact step with held w; (4.5) saturation of the speed
-            V = self._e_V * self._V_gm + self._g_V * self._w_V
-            self._V_gm = min(max(V, p.V_min), p.V_max)
-            self._beta_gm = self._e_beta * self._beta_gm + self._g_beta * self._w_beta
-
-        # (4.1) low-pass filter, exact for an input held over h
-        a = self._a_lp
-        self._V_f += a * (self._V_gm * decay - self._V_f)
-        self._beta_f += a * (self._beta_gm - self._beta_f)
-        return self._V_f, _wrap_pi(self._beta_f)
-
-    def _set_step(self, h_s: float) -> None:
-        h = float(h_s)
-        if not math.isfinite(h) or h <= 0.0:
-            raise EnvironmentParameterError(f"h_s must be a finite number > 0 s, got {h_s!r}")
-        p = self._p
-        self._e_V, self._g_V = _gauss_markov_coefficients(p.mu_V, h)
-        self._e_beta, self._g_beta = _gauss_markov_coefficients(p.mu_beta, h)
-        self._a_lp = -math.expm1(-h / p.T_lp_s) if p.T_lp_s > 0.0 else 1.0
-        self._h_s = h_s
+            self._c = self.kernel_constants(h_s)
+            self._h_s = h_s
+        decay = shore_decay_factor(distance_to_shore_m, self._p)
+        if not self._noise_drawn:
+            self.fill_noise(self._noise)
+            self._noise_drawn = True
+        if gauss_markov_step(self._x, self._c, self._noise, decay):
+            self.fill_noise(self._noise)
+        return float(self._x[CUR_V_C]), float(self._x[CUR_BETA_C])
 
 
 def _gauss_markov_coefficients(mu: float, h: float) -> tuple[float, float]:

@@ -21,6 +21,8 @@ drag |v|v is only once differentiable). It costs four derivative evaluations ins
 benchmarks/bench_dynamics.py measured 2.7 us per rk4_step call from Python (with ``out=``;
 1.1 us of it compute, the rest numba dispatch) against 2.5 us for euler_step, on a machine where
 np.add of two 14-vectors takes 1.0 us (about 2.5x slower than a current desktop).
+:func:`rk4_step_into` is the same scheme without allocations (scratch passed in), for the fused
+one-call plant step of :mod:`plant.sim`.
 
 Shaft dynamics: with T_n = 0 (the thesis) the shaft speed is the saturated command and s[12:14]
 is simply set to it; with T_n > 0 the lag n_dot = (sat(n_cmd) - n) / T_n is integrated with the

@@ -27,6 +27,12 @@ not need a second evaluation of the physics. At rest and level f_b = [0, 0, -g].
 
 Noise comes from one ``numpy.random.Generator`` per sensor, drawn in blocks of
 ``NOISE_BLOCK`` samples, so that results depend only on the seed.
+
+Both sensors are allocation-free compiled kernels on packed constants (:func:`imu_kernel`,
+:func:`gnss_kernel`, layouts ``IMU_*`` and ``GNSS_*``); :class:`Imu` and :class:`Gnss` wrap them
+for Python, and :mod:`plant.sim` calls the same kernels inside its fused plant step. The GNSS
+latitude/longitude use the flat-Earth map of :mod:`plant.geodesy` with the same operations, so
+they equal ``ned_to_geodetic`` bit for bit.
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from plant.geodesy import ned_to_geodetic
+from plant.geodesy import ned_to_geodetic, radii_of_curvature
 
 GRAVITY_MPS2 = 9.81
 """Acceleration of gravity g [m/s^2], as in the thesis' Otter listing (Appendix C)."""
@@ -303,50 +309,110 @@ def imu_kernel(s_prev, s_next, h_s, c, noise, row, out):
     out[8] = R02 * m0 + R12 * m1 + R22 * m2
 
 
+# Layout of Gnss.constants, the packed float64 input of gnss_kernel.
+GNSS_SIGMA = 0  # (9) white noise [x_n, y_e, z_d m, v_n, v_e, v_d m/s, psi, phi, theta rad]
+GNSS_LAT0 = 9  # origin latitude [rad], longitude [rad], height [m]
+GNSS_LON0 = 10
+GNSS_H0 = 11
+GNSS_M_PER_RAD_LAT = 12  # flat-Earth scales at the origin [m/rad] (plant.geodesy)
+GNSS_M_PER_RAD_LON = 13
+GNSS_N_CONSTANTS = 14
+
+# Layout of the output of gnss_kernel: the GnssReading floats in field order, then vel_ned.
+GNSS_OUT_LAT = 0  # [lat, lon rad, alt m, sog m/s, cog, heading, roll, pitch rad]
+GNSS_OUT_VEL = 8  # (3) v_n, v_e, v_d [m/s]
+GNSS_N_OUT = 11
+
+
 @njit(cache=True)
-def _gnss_kernel(s, sigma, noise, row):
-    """Noisy [x_n, y_e, z_d, v_n, v_e, v_d, psi, phi, theta, sog, cog] at state s, (11,)."""
+def _wrap_pi(angle: float) -> float:
+    """(-pi, pi]; angles already inside stay bit-exact (as plant.geodesy does)."""
+    if -math.pi < angle <= math.pi:
+        return angle
+    return math.pi - (math.pi - angle) % (2.0 * math.pi)
+
+
+@njit(cache=True)
+def gnss_kernel(s, c, noise, row, out):
+    """Noisy GNSS/INS reading at plant state ``s`` (allocation-free kernel).
+
+    Parameters
+    ----------
+    s : (14,) float64 array
+        Plant state [u v w p q r x y z phi theta psi n1 n2].
+    c : (GNSS_N_CONSTANTS,) float64 array
+        ``Gnss.constants`` (layout GNSS_*).
+    noise : (rows, 9) float64 array, row : int
+        Standard normal samples; row ``row`` is used.
+    out : (GNSS_N_OUT,) float64 array
+        Receives [lat, lon rad, alt m, sog m/s, cog, heading, roll, pitch rad, v_n, v_e, v_d
+        m/s] (layout GNSS_OUT_*); angles in (-pi, pi].
+    """
     u, v, w = s[0], s[1], s[2]
     cphi, sphi = math.cos(s[9]), math.sin(s[9])
     cth, sth = math.cos(s[10]), math.sin(s[10])
     cpsi, spsi = math.cos(s[11]), math.sin(s[11])
-    out = np.empty(11)
-    out[0] = s[6]
-    out[1] = s[7]
-    out[2] = s[8]
+    sig = c[GNSS_SIGMA : GNSS_SIGMA + 9]
+    x_n = s[6] + sig[0] * noise[row, 0]
+    y_e = s[7] + sig[1] * noise[row, 1]
+    z_d = s[8] + sig[2] * noise[row, 2]
     # p_dot = R_nb nu_1 (Fossen 2011, (2.40))
-    out[3] = cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v
-    out[3] += (spsi * sphi + cpsi * cphi * sth) * w
-    out[4] = spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v
-    out[4] += (-cpsi * sphi + sth * spsi * cphi) * w
-    out[5] = -sth * u + cth * sphi * v + cth * cphi * w
-    out[6] = s[11]
-    out[7] = s[9]
-    out[8] = s[10]
-    for i in range(9):
-        out[i] += sigma[i] * noise[row, i]
-    out[9] = math.hypot(out[3], out[4])
-    out[10] = math.atan2(out[4], out[3])
-    for i in (6, 7, 8, 10):
-        # (-pi, pi]; angles already inside stay bit-exact
-        if not -math.pi < out[i] <= math.pi:
-            out[i] = math.pi - (math.pi - out[i]) % (2.0 * math.pi)
-    return out
+    v_n = cpsi * cth * u + (-spsi * cphi + cpsi * sth * sphi) * v
+    v_n += (spsi * sphi + cpsi * cphi * sth) * w
+    v_e = spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v
+    v_e += (-cpsi * sphi + sth * spsi * cphi) * w
+    v_d = -sth * u + cth * sphi * v + cth * cphi * w
+    v_n += sig[3] * noise[row, 3]
+    v_e += sig[4] * noise[row, 4]
+    v_d += sig[5] * noise[row, 5]
+    # flat Earth about the origin: the map of plant.geodesy.ned_to_geodetic, same operations
+    out[GNSS_OUT_LAT] = c[GNSS_LAT0] + x_n / c[GNSS_M_PER_RAD_LAT]
+    out[GNSS_OUT_LAT + 1] = _wrap_pi(c[GNSS_LON0] + y_e / c[GNSS_M_PER_RAD_LON])
+    out[GNSS_OUT_LAT + 2] = c[GNSS_H0] - z_d
+    out[GNSS_OUT_LAT + 3] = math.hypot(v_n, v_e)
+    out[GNSS_OUT_LAT + 4] = math.atan2(v_e, v_n)
+    out[GNSS_OUT_LAT + 5] = _wrap_pi(s[11] + sig[6] * noise[row, 6])
+    out[GNSS_OUT_LAT + 6] = _wrap_pi(s[9] + sig[7] * noise[row, 7])
+    out[GNSS_OUT_LAT + 7] = _wrap_pi(s[10] + sig[8] * noise[row, 8])
+    out[GNSS_OUT_VEL] = v_n
+    out[GNSS_OUT_VEL + 1] = v_e
+    out[GNSS_OUT_VEL + 2] = v_d
 
 
 class NoiseStream:
-    """Standard normal samples from one Generator, drawn NOISE_BLOCK rows at a time."""
+    """Standard normal samples from one Generator, drawn NOISE_BLOCK rows at a time.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator or None
+        The source; None gives zeros (noise off) and never draws.
+    channels : int
+        Samples per row (one per noisy output channel), >= 1.
+
+    Notes
+    -----
+    The first block is drawn on the first :meth:`next_row`, so a stream that is never read
+    (the sensor used through the fused kernel of :mod:`plant.sim`, which draws into its own
+    buffer with :meth:`fill`) takes nothing from the Generator.
+    """
 
     __slots__ = ("_block", "_channels", "_rng", "row")
 
     def __init__(self, rng: np.random.Generator | None, channels: int) -> None:
         self._rng = rng
         self._channels = channels
-        if rng is None:
-            self._block = np.zeros((1, channels))
+        self._block = np.zeros((1 if rng is None else NOISE_BLOCK, channels))
+        self.row = -1 if rng is None else NOISE_BLOCK - 1  # the first next_row() draws
+
+    def fill(self, out: np.ndarray) -> None:
+        """Fill ``out`` (rows, channels), C-contiguous float64, with the next samples.
+
+        Zeros when the stream has no Generator (noise off).
+        """
+        if self._rng is None:
+            out[...] = 0.0
         else:
-            self._block = rng.standard_normal((NOISE_BLOCK, channels))
-        self.row = -1
+            self._rng.standard_normal(out=out)
 
     def next_row(self) -> tuple[np.ndarray, int]:
         """The block and the index of the next unused row in it."""
@@ -354,7 +420,7 @@ class NoiseStream:
             return self._block, 0
         self.row += 1
         if self.row == NOISE_BLOCK:
-            self._block = self._rng.standard_normal((NOISE_BLOCK, self._channels))
+            self.fill(self._block)
             self.row = 0
         return self._block, self.row
 
@@ -451,24 +517,28 @@ class Gnss:
         ned_to_geodetic(0.0, 0.0, 0.0, *self._origin)  # validates the origin once
         self._outages_usec = tuple((round(a * 1e6), round(b * 1e6)) for a, b in params.outages_s)
         p = params
+        c = np.zeros(GNSS_N_CONSTANTS)
         if p.noise:
-            self._sigma = np.array(
-                [
-                    p.position_sigma_m,
-                    p.position_sigma_m,
-                    p.altitude_sigma_m,
-                    p.velocity_sigma_mps,
-                    p.velocity_sigma_mps,
-                    p.velocity_sigma_mps,
-                    p.heading_sigma_rad,
-                    p.roll_pitch_sigma_rad,
-                    p.roll_pitch_sigma_rad,
-                ]
-            )
-            self.noise = NoiseStream(rng, 9)
-        else:
-            self._sigma = np.zeros(9)
-            self.noise = NoiseStream(None, 9)
+            c[GNSS_SIGMA : GNSS_SIGMA + 9] = [
+                p.position_sigma_m,
+                p.position_sigma_m,
+                p.altitude_sigma_m,
+                p.velocity_sigma_mps,
+                p.velocity_sigma_mps,
+                p.velocity_sigma_mps,
+                p.heading_sigma_rad,
+                p.roll_pitch_sigma_rad,
+                p.roll_pitch_sigma_rad,
+            ]
+        lat0, lon0, h0 = self._origin
+        R_N, R_M = radii_of_curvature(lat0)
+        c[GNSS_LAT0], c[GNSS_LON0], c[GNSS_H0] = lat0, lon0, h0
+        # the scales of plant.geodesy.ned_to_geodetic (metres per radian at height h0)
+        c[GNSS_M_PER_RAD_LAT] = R_M + h0
+        c[GNSS_M_PER_RAD_LON] = (R_N + h0) * math.cos(lat0)
+        self.constants = c
+        """Packed float64 constants for :func:`gnss_kernel` (layout GNSS_*)."""
+        self.noise = NoiseStream(rng if p.noise else None, 9)
 
     def in_outage(self, time_usec: int) -> bool:
         """True inside an outage window (start inclusive, end exclusive)."""
@@ -479,10 +549,10 @@ class Gnss:
     def sample(self, time_usec: int, s: np.ndarray) -> GnssReading:
         """The GNSS/INS reading for plant state ``s`` (14,) at ``time_usec`` [us]."""
         block, row = self.noise.next_row()
-        out = _gnss_kernel(s, self._sigma, block, row)
-        x_n, y_e, z_d, _, _, _, psi, phi, theta, sog, cog = out.tolist()
-        lat, lon, alt = ned_to_geodetic(x_n, y_e, z_d, *self._origin)
+        out = np.empty(GNSS_N_OUT)
+        gnss_kernel(s, self.constants, block, row, out)
+        lat, lon, alt, sog, cog, psi, phi, theta = out[:GNSS_OUT_VEL].tolist()
         # tuple.__new__: skips the NamedTuple's Python-level __new__ on this hot path
         return tuple.__new__(
-            GnssReading, (time_usec, lat, lon, alt, out[3:6], sog, cog, psi, phi, theta)
+            GnssReading, (time_usec, lat, lon, alt, out[GNSS_OUT_VEL:], sog, cog, psi, phi, theta)
         )

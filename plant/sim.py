@@ -16,24 +16,63 @@ Order within a step k -> k+1: physics with V_c(t_k), beta_c(t_k); then the curre
 to t_k+1 with the distance from the new position to the shore point; then the sensors sample
 the state at t_k+1. The truth row of t_k+1 therefore holds the current that acts over the next
 step. At reset the readings of t = 0 are produced with nu_dot taken as zero.
+
+Speed (issue 2: at most 5 us per step from Python on a machine where a numba call costs
+~0.4 us plus ~0.1 us per array argument and creating a numpy view ~0.3 us). One step is one
+compiled call, :func:`_plant_step`: RK4, current, IMU and GNSS on four packed float64 arrays
+(mutable state ``W_*``, constants ``C_*``, noise, output block ``O_*``), returning a bit code of
+what it produced. The rest is the cost of handing out Python objects, kept down by two
+choices:
+
+- noise is drawn from each Generator in blocks into the noise array (refilled when the kernel
+  reports a block used up), so no step calls a Generator;
+- readings are rows of an output block of ``BLOCK_STEPS`` steps that is never written again
+  once its step is past: a reading owns its arrays as if they were fresh, even if the caller
+  keeps it. The views and the IMU readings of a block (whose times are known in advance) are
+  made in bulk when the block is allocated, which costs half as much as slicing per step;
+  only the GNSS reading, whose floats are not known in advance, is built at its step.
 """
 
 from __future__ import annotations
 
 import math
+from itertools import repeat
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from plant.environment import GaussMarkovCurrent
-from plant.integrator import rk4_step
+from plant.environment import (
+    CC_FLOOR,
+    CC_N,
+    CC_RADIUS,
+    CUR_BETA_C,
+    CUR_N,
+    CUR_V_C,
+    CURRENT_NOISE_ROWS,
+    GaussMarkovCurrent,
+    gauss_markov_step,
+    shore_decay_kernel,
+)
+from plant.integrator import N_STATE, RK4_WORK, rk4_step_into
 from plant.otter import OtterModel
 from plant.scenario import Scenario
-from plant.sensors import Gnss, GnssReading, Imu, ImuReading, imu_kernel
+from plant.sensors import (
+    GNSS_N_CONSTANTS,
+    GNSS_N_OUT,
+    GNSS_OUT_VEL,
+    IMU_N_CONSTANTS,
+    NOISE_BLOCK,
+    Gnss,
+    GnssReading,
+    Imu,
+    ImuReading,
+    gnss_kernel,
+    imu_kernel,
+)
 from plant.thrusters import ThrusterParameters
 
-__all__ = ["TRUTH_COLUMNS", "PlantSim", "StepOutput"]
+__all__ = ["BLOCK_STEPS", "TRUTH_COLUMNS", "PlantSim", "StepOutput"]
 
 TRUTH_COLUMNS = (
     "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
@@ -41,26 +80,161 @@ TRUTH_COLUMNS = (
 )  # fmt: skip
 """Columns of :meth:`PlantSim.truth_row` and of the truth log."""
 
+BLOCK_STEPS = 256
+"""Steps per output block [-] (a kept reading keeps its block alive: 256 x 160 B = 40 kB)."""
+
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS = 0, 1, 2
+_N_STREAMS = 3
 # NamedTuple construction through tuple.__new__ skips the generated Python __new__ (0.4 us a
 # reading on the hot path); the field count is fixed by construction here.
 _tuple_new = tuple.__new__
-_N_STREAMS = 3
+
+# Mutable kernel state, one float64 array (W_*).
+W_S = 0  # (14) plant state [u v w p q r x y z phi theta psi n1 n2]
+W_S_IMU = W_S + N_STATE  # (14) state at the previous IMU sample (nu_dot over the interval)
+W_RK4 = W_S_IMU + N_STATE  # RK4 scratch
+W_CUR = W_RK4 + RK4_WORK  # (CUR_N) Gauss-Markov current, plant.environment CUR_* layout
+W_ROW_IMU = W_CUR + CUR_N  # next unused row of the IMU / GNSS noise blocks
+W_ROW_GNSS = W_ROW_IMU + 1
+W_N = W_ROW_GNSS + 1
+
+# Constants, one float64 array (C_*); the model's K and the outage windows follow at C_K.
+C_H = 0  # step h [s]
+C_H_USEC = 1  # step [us]
+C_IMU_EVERY = 2  # IMU / GNSS period [steps]
+C_GNSS_EVERY = 3
+C_N_MAX = 4  # shaft speed of command +1 / -1 [rad/s] (n_min < 0)
+C_N_MIN = 5
+C_HAS_SHORE = 6  # 1.0: the current decays toward the shore point (north, east) [m]
+C_SHORE_N = 7
+C_SHORE_E = 8
+C_THR = 9  # (5) ThrusterParameters.kernel_constants()
+C_IMU = C_THR + 5  # Imu.constants
+C_GNSS = C_IMU + IMU_N_CONSTANTS  # Gnss.constants
+C_CUR = C_GNSS + GNSS_N_CONSTANTS  # GaussMarkovCurrent.kernel_constants(h)
+C_N_K = C_CUR + CC_N  # length of K
+C_K = C_N_K + 1  # (n_K) OtterModel.kernel_constants(), then (2 n) outages [start, end) [us]
+
+# Noise, one float64 array: the standard normals of each stream, refilled block by block.
+N_IMU = 0  # (NOISE_BLOCK, 6)
+N_GNSS = N_IMU + 6 * NOISE_BLOCK  # (NOISE_BLOCK, 9)
+N_CUR = N_GNSS + 9 * NOISE_BLOCK  # (CURRENT_NOISE_ROWS, 2)
+N_N = N_CUR + 2 * CURRENT_NOISE_ROWS
+
+# Output block (BLOCK_STEPS, O_N): row j holds the readings of step k0 + j.
+O_IMU = 0  # (9) imu_kernel output: accel_b, gyro_b, mag_b
+O_GNSS = 9  # (GNSS_N_OUT) gnss_kernel output
+O_N = O_GNSS + GNSS_N_OUT
+
+# Bits of the code returned by _plant_step.
+_IMU_DUE, _GNSS_DUE = 1, 2
+_REFILL_IMU, _REFILL_GNSS, _REFILL_CURRENT = 4, 8, 16
+_REFUSED = -1  # non-finite command: nothing was changed
 
 
-@njit(cache=True)
-def _advance(
-    s_prev, s_next, n_cmd, V_c, beta_c, h, K, thr, s_ref, imu_h, imu_c, noise, row, imu_out
-):
-    """One RK4 step s_prev -> s_next and, if row >= 0, the IMU sample at s_next.
+_PLANT_STEP_SIGNATURE = (
+    "int64(float64[::1], float64[::1], float64[::1], float64[:, ::1], int64, int64,"
+    " float64, float64, boolean)"
+)
 
-    Fused so that a step costs one call from Python (see :func:`plant.integrator.rk4_step`
-    and :func:`plant.sensors.imu_kernel` for the arguments; s_ref is the state of the previous
-    IMU sample, imu_h the time since it).
+
+@njit(_PLANT_STEP_SIGNATURE, cache=True)
+def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
+    """Step k-1 -> k of the whole plant in one call (k = 0: only the readings of the reset).
+
+    Parameters
+    ----------
+    work, consts, noise : float64 arrays
+        Kernel state (W_*), constants (C_*), noise (N_*), see the module.
+    block : (BLOCK_STEPS, O_N) float64 array
+        Output block; row ``j`` receives the readings due at step k.
+    k : int
+        Step number after this step, >= 0.
+    j : int
+        Row of step k in ``block``.
+    a_left, a_right : float
+        Propeller commands: shaft speeds [rad/s] (saturated by the integrator), or, when
+        ``normalized``, HIL commands in [-1, 1] (clamped; 1 = n_max, -1 = n_min).
+    normalized : bool
+        Which of the two the commands are.
+
+    Returns
+    -------
+    int
+        _REFUSED (-1) for a non-finite command (nothing changed), else the bits _IMU_DUE and
+        _GNSS_DUE (what row j now holds) and _REFILL_* (a noise block used up: refill it
+        before the next step).
     """
-    rk4_step(s_prev, n_cmd, V_c, beta_c, h, K, thr, s_next)
-    if row >= 0:
-        imu_kernel(s_ref, s_next, imu_h, imu_c, noise, row, imu_out)
+    if not (math.isfinite(a_left) and math.isfinite(a_right)):
+        return _REFUSED
+    s = work[W_S : W_S + N_STATE]
+    x_cur = work[W_CUR : W_CUR + CUR_N]
+    n_K = int(consts[C_N_K])
+    K = consts[C_K : C_K + n_K]
+    thr = consts[C_THR : C_THR + 5]
+    cur_c = consts[C_CUR : C_CUR + CC_N]
+    h = consts[C_H]
+    code = 0
+    if k > 0:
+        n1, n2 = a_left, a_right
+        if normalized:
+            # the map of ThrusterParameters.command_to_shaft_speed
+            n1 = min(1.0, max(-1.0, n1))
+            n2 = min(1.0, max(-1.0, n2))
+            n1 *= consts[C_N_MAX] if n1 >= 0.0 else -consts[C_N_MIN]
+            n2 *= consts[C_N_MAX] if n2 >= 0.0 else -consts[C_N_MIN]
+        # physics over the step with the current of its start held (zero-order hold)
+        V_c, beta_c = x_cur[CUR_V_C], x_cur[CUR_BETA_C]
+        rk4_step_into(s, n1, n2, V_c, beta_c, h, K, thr, work[W_RK4 : W_RK4 + RK4_WORK], s)
+        decay = 1.0
+        if consts[C_HAS_SHORE] != 0.0:
+            d = math.hypot(s[6] - consts[C_SHORE_N], s[7] - consts[C_SHORE_E])
+            decay = shore_decay_kernel(d, cur_c[CC_FLOOR], cur_c[CC_RADIUS])
+        noise_cur = noise[N_CUR:N_N].reshape((CURRENT_NOISE_ROWS, 2))
+        if gauss_markov_step(x_cur, cur_c, noise_cur, decay):
+            code |= _REFILL_CURRENT
+
+    imu_every = int(consts[C_IMU_EVERY])
+    if k % imu_every == 0:
+        s_ref = work[W_S_IMU : W_S_IMU + N_STATE]
+        row = int(work[W_ROW_IMU])
+        noise_imu = noise[N_IMU:N_GNSS].reshape((NOISE_BLOCK, 6))
+        imu_c = consts[C_IMU : C_IMU + IMU_N_CONSTANTS]
+        imu_kernel(s_ref, s, imu_every * h, imu_c, noise_imu, row, block[j, O_IMU : O_IMU + 9])
+        for i in range(N_STATE):
+            s_ref[i] = s[i]
+        work[W_ROW_IMU] = (row + 1) % NOISE_BLOCK
+        code |= _IMU_DUE if row + 1 < NOISE_BLOCK else _IMU_DUE | _REFILL_IMU
+
+    if k % int(consts[C_GNSS_EVERY]) == 0:
+        t_usec = k * consts[C_H_USEC]  # exact: integers below 2^53
+        outages = consts[C_K + n_K :]
+        in_outage = False
+        for i in range(0, outages.size, 2):
+            in_outage |= outages[i] <= t_usec < outages[i + 1]  # [start, end)
+        if not in_outage:
+            row = int(work[W_ROW_GNSS])
+            noise_gnss = noise[N_GNSS:N_CUR].reshape((NOISE_BLOCK, 9))
+            gnss_c = consts[C_GNSS : C_GNSS + GNSS_N_CONSTANTS]
+            gnss_kernel(s, gnss_c, noise_gnss, row, block[j, O_GNSS : O_GNSS + GNSS_N_OUT])
+            work[W_ROW_GNSS] = (row + 1) % NOISE_BLOCK
+            code |= _GNSS_DUE if row + 1 < NOISE_BLOCK else _GNSS_DUE | _REFILL_GNSS
+    return code
+
+
+def _native_entry(dispatcher):
+    """The compiled entry point of a numba dispatcher built for exactly one signature.
+
+    Calling it skips the dispatcher's type resolution of every argument (0.4 us of a 2.5 us
+    call on the reference machine). The signature then fixes the argument types: the arrays
+    passed are always the private C-contiguous float64 arrays of PlantSim, and an argument of
+    a wrong type still raises TypeError while it is unboxed.
+    """
+    (signature,) = dispatcher.signatures
+    return dispatcher.overloads[signature].entry_point
+
+
+_plant_step_native = _native_entry(_plant_step)
 
 
 class StepOutput(NamedTuple):
@@ -99,23 +273,41 @@ class PlantSim:
         self.scenario = scenario
         self.model = OtterModel.from_parameters()
         self.thrusters = ThrusterParameters(T_n_s=scenario.thruster_T_n_s)
-        self._K = self.model.kernel_constants()
-        self._thr = self.thrusters.kernel_constants()
-        self._n_max = self.thrusters.n_max
-        self._n_min_abs = -self.thrusters.n_min
         self._h = scenario.h_s
         self._h_usec = scenario.h_usec
         self._imu_every = scenario.imu_period_steps
         self._gnss_every = scenario.gnss_period_steps
-        shore = scenario.shore_point
-        self._shore = None if shore is None else (shore.north_m, shore.east_m)
-        self._n_cmd = np.zeros(2)
-        self._s = np.zeros(14)
-        self._s_spare = np.zeros(14)
-        self._s_last_imu = np.zeros(14)
+        self._work = np.zeros(W_N)
+        self._noise = np.zeros(N_N)
+        # Views of the noise array in the shape each stream draws into (C-contiguous).
+        self._noise_imu = self._noise[N_IMU:N_GNSS].reshape(NOISE_BLOCK, 6)
+        self._noise_gnss = self._noise[N_GNSS:N_CUR].reshape(NOISE_BLOCK, 9)
+        self._noise_cur = self._noise[N_CUR:N_N].reshape(CURRENT_NOISE_ROWS, 2)
+        self._consts = self._constants()
         G, g_0 = self.model.G, self.model.g_0
         self._eta_trim = tuple(float(v) for v in np.linalg.solve(G[2:5, 2:5], -g_0[2:5]))
         self.initial_output = self.reset()
+
+    def _constants(self) -> np.ndarray:
+        """The C_* array; the IMU and current parts are filled at each reset."""
+        sc = self.scenario
+        K = self.model.kernel_constants()
+        outages = [round(t * 1e6) for window in sc.gnss.outages_s for t in window]
+        c = np.zeros(C_K + K.size + len(outages))
+        c[C_H] = self._h
+        c[C_H_USEC] = self._h_usec
+        c[C_IMU_EVERY] = self._imu_every
+        c[C_GNSS_EVERY] = self._gnss_every
+        c[C_N_MAX] = self.thrusters.n_max
+        c[C_N_MIN] = self.thrusters.n_min
+        shore = sc.shore_point
+        if shore is not None:
+            c[C_HAS_SHORE], c[C_SHORE_N], c[C_SHORE_E] = 1.0, shore.north_m, shore.east_m
+        c[C_THR : C_THR + 5] = self.thrusters.kernel_constants()
+        c[C_N_K] = K.size
+        c[C_K : C_K + K.size] = K
+        c[C_K + K.size :] = outages
+        return c
 
     # -- state -----------------------------------------------------------------------------
 
@@ -141,17 +333,17 @@ class PlantSim:
         Body FRD velocities [m/s, rad/s], NED position [m], Euler angles [rad] (psi not
         wrapped), shaft speeds [rad/s].
         """
-        return self._s.copy()
+        return self._work[W_S : W_S + N_STATE].copy()
 
     @property
     def V_c(self) -> float:
         """Current speed acting over the next step [m/s]."""
-        return self._V_c
+        return float(self._work[W_CUR + CUR_V_C])
 
     @property
     def beta_c(self) -> float:
         """Direction the current flows toward [rad], NED, (-pi, pi]."""
-        return self._beta_c
+        return float(self._work[W_CUR + CUR_BETA_C])
 
     @property
     def h_s(self) -> float:
@@ -165,9 +357,9 @@ class PlantSim:
         """
         row = np.empty(17)
         row[0] = self.time_s
-        row[1:15] = self._s
-        row[15] = self._V_c
-        row[16] = self._beta_c
+        row[1:15] = self._work[W_S : W_S + N_STATE]
+        row[15] = self._work[W_CUR + CUR_V_C]
+        row[16] = self._work[W_CUR + CUR_BETA_C]
         return row
 
     # -- stepping --------------------------------------------------------------------------
@@ -195,9 +387,16 @@ class PlantSim:
         self._current = GaussMarkovCurrent(sc.current, rngs[_SEED_CURRENT])
         self._imu = Imu(sc.imu, rngs[_SEED_IMU] if sc.imu.noise else None)
         self._gnss = Gnss(sc.gnss, sc.origin, rngs[_SEED_GNSS] if sc.gnss.noise else None)
-        self._k = 0
-        s = self._s
-        s[:] = 0.0
+        c = self._consts
+        c[C_IMU : C_IMU + IMU_N_CONSTANTS] = self._imu.constants  # this run's turn-on bias
+        c[C_GNSS : C_GNSS + GNSS_N_CONSTANTS] = self._gnss.constants
+        c[C_CUR : C_CUR + CC_N] = self._current.kernel_constants(self._h)
+        self._imu.noise.fill(self._noise_imu)
+        self._gnss.noise.fill(self._noise_gnss)
+        self._current.fill_noise(self._noise_cur)
+        w = self._work
+        w[:] = 0.0
+        s = w[W_S : W_S + N_STATE]
         s[0] = sc.initial.surge_mps
         s[6] = sc.initial.north_m
         s[7] = sc.initial.east_m
@@ -205,14 +404,11 @@ class PlantSim:
         # Start floating at rest in heave, roll and pitch: G eta + g_0 = 0 (3.19), so that a
         # run does not begin with the transient of a hull dropped onto the water.
         s[8], s[9], s[10] = self._eta_trim
-        self._s_last_imu[:] = s
-        self._V_c = self._current.V_c
-        self._beta_c = self._current.beta_c
-        # A fixed current in open water never changes: skip the call (the same values).
-        self._current_varies = not (sc.current.fixed and self._shore is None)
-        imu = self._imu.sample(0, s, s, self._h)
-        gnss = None if self._gnss.in_outage(0) else self._gnss.sample(0, s)
-        return StepOutput(0, imu, gnss)
+        w[W_S_IMU : W_S_IMU + N_STATE] = s
+        w[W_CUR : W_CUR + CUR_N] = self._current.kernel_state()
+        self._k = -1
+        self._new_block(0)
+        return self._advance(0.0, 0.0, False)  # k = 0: the readings only, no physics
 
     def step(self, n_cmd_left: float, n_cmd_right: float) -> StepOutput:
         """Advance one step h with the commanded shaft speeds held.
@@ -228,54 +424,7 @@ class PlantSim:
         StepOutput
             Time after the step and the readings due at that time.
         """
-        if not (math.isfinite(n_cmd_left) and math.isfinite(n_cmd_right)):
-            raise ValueError(
-                f"n_cmd: expected finite shaft speeds [rad/s], got {n_cmd_left!r}, {n_cmd_right!r}"
-            )
-        n = self._n_cmd
-        n[0] = n_cmd_left
-        n[1] = n_cmd_right
-        s_prev, s_next = self._s, self._s_spare
-        self._s, self._s_spare = s_next, s_prev
-        self._k = k = self._k + 1
-        t = k * self._h_usec
-        imu_every = self._imu_every
-        if k % imu_every == 0:
-            block, row = self._imu.noise.next_row()
-            out = np.empty(9)
-            s_ref = s_prev if imu_every == 1 else self._s_last_imu
-            _advance(
-                s_prev,
-                s_next,
-                n,
-                self._V_c,
-                self._beta_c,
-                self._h,
-                self._K,
-                self._thr,
-                s_ref,
-                imu_every * self._h,
-                self._imu.constants,
-                block,
-                row,
-                out,
-            )
-            imu = _tuple_new(ImuReading, (t, out[0:3], out[3:6], out[6:9]))
-            if imu_every != 1:
-                self._s_last_imu[:] = s_next
-        else:
-            rk4_step(s_prev, n, self._V_c, self._beta_c, self._h, self._K, self._thr, s_next)
-            imu = None
-        if self._current_varies:
-            if self._shore is None:
-                d_shore = None
-            else:
-                d_shore = math.hypot(s_next[6] - self._shore[0], s_next[7] - self._shore[1])
-            self._V_c, self._beta_c = self._current.step(self._h, d_shore)
-        gnss = None
-        if k % self._gnss_every == 0 and not self._gnss.in_outage(t):
-            gnss = self._gnss.sample(t, s_next)
-        return _tuple_new(StepOutput, (t, imu, gnss))
+        return self._advance(n_cmd_left, n_cmd_right, False)
 
     def step_commands(self, c_left: float, c_right: float) -> StepOutput:
         """Advance one step with normalized HIL commands.
@@ -285,13 +434,63 @@ class PlantSim:
         c_left, c_right : float
             Propeller commands in [-1, 1] (clamped): 1 = n_max, -1 = n_min, 0 = stopped.
         """
-        if not (math.isfinite(c_left) and math.isfinite(c_right)):
-            raise ValueError(f"commands: expected finite values, got {c_left!r}, {c_right!r}")
-        return self.step(
-            self._command_to_shaft_speed(c_left), self._command_to_shaft_speed(c_right)
-        )
+        return self._advance(c_left, c_right, True)
 
-    def _command_to_shaft_speed(self, c: float) -> float:
-        # Same map as ThrusterParameters.command_to_shaft_speed, without the array machinery.
-        c = min(1.0, max(-1.0, c))
-        return c * self._n_max if c >= 0.0 else c * self._n_min_abs
+    def _advance(self, a_left: float, a_right: float, normalized: bool) -> StepOutput:
+        k = self._k + 1
+        j = k - self._k0
+        if j == BLOCK_STEPS:
+            self._new_block(k)
+            j = 0
+        code = _plant_step_native(
+            self._work, self._consts, self._noise, self._block, k, j, a_left, a_right, normalized
+        )
+        if code < 0:
+            if normalized:
+                raise ValueError(f"commands: expected finite values, got {a_left!r}, {a_right!r}")
+            raise ValueError(
+                f"n_cmd: expected finite shaft speeds [rad/s], got {a_left!r}, {a_right!r}"
+            )
+        self._k = k
+        if code >= _REFILL_IMU:  # any of the _REFILL_* bits
+            self._refill(code)
+        gnss = None
+        if code & _GNSS_DUE:
+            lat, lon, alt, sog, cog, psi, phi, theta = self._gnss_floats[j].tolist()
+            gnss = _tuple_new(
+                GnssReading,
+                (k * self._h_usec, lat, lon, alt, self._gnss_vel[j], sog, cog, psi, phi, theta),
+            )
+        # the pool holds the IMU reading of every step the IMU samples at, None elsewhere
+        return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss))
+
+    def _new_block(self, k0: int) -> None:
+        """A fresh output block for steps k0 .. k0 + BLOCK_STEPS - 1, with its views."""
+        block = np.empty((BLOCK_STEPS, O_N))
+        self._block = block
+        self._k0 = k0
+        h_usec = self._h_usec
+        p = self._imu_every
+        first = -k0 % p  # first row whose step is an IMU step
+        rows = block[first::p, O_IMU : O_IMU + 9]
+        times = range((k0 + first) * h_usec, (k0 + BLOCK_STEPS) * h_usec, p * h_usec)
+        pool = [None] * BLOCK_STEPS
+        fields = zip(times, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9], strict=True)
+        pool[first::p] = map(_tuple_new, repeat(ImuReading), fields)
+        self._imu_pool = pool
+        p = self._gnss_every
+        first = -k0 % p
+        rows = block[first::p, O_GNSS : O_GNSS + GNSS_N_OUT]
+        self._gnss_floats = [None] * BLOCK_STEPS
+        self._gnss_floats[first::p] = rows[:, :GNSS_OUT_VEL]
+        self._gnss_vel = [None] * BLOCK_STEPS
+        self._gnss_vel[first::p] = rows[:, GNSS_OUT_VEL:]
+
+    def _refill(self, code: int) -> None:
+        """Draw the noise blocks the kernel used up (in place, before the next step)."""
+        if code & _REFILL_IMU:
+            self._imu.noise.fill(self._noise_imu)
+        if code & _REFILL_GNSS:
+            self._gnss.noise.fill(self._noise_gnss)
+        if code & _REFILL_CURRENT:
+            self._current.fill_noise(self._noise_cur)

@@ -27,6 +27,8 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -210,8 +212,9 @@ class AutopilotNode:
         self._pending_events: list[Outgoing] = []
         self._last_gps: mavlink.MAVLink_message | None = None
         self._last_heartbeat_link_s = -math.inf
-        self._heartbeat_sent_since_tick = False
+        self._heartbeat_streamed = False  # a sim-time heartbeat went out since the last tick
         self._time_mark_due = False
+        self._statustext_id = 0
         for text in self.notices:
             self._status(text, SEVERITY_WARNING)
 
@@ -253,9 +256,9 @@ class AutopilotNode:
             self.vehicle.apply_parameters(event.table)
             self._status(f"{event.name} set to {event.new_value:g}")
         elif isinstance(event, ParameterRefused):
-            self._status(f"{event.name}: {event.reason}"[:50], SEVERITY_WARNING)
+            self._status(f"{event.name}: {event.reason}", SEVERITY_WARNING)
         elif isinstance(event, ParameterUnknown):
-            self._status(f"Unknown parameter {event.name or event.index}"[:50], SEVERITY_WARNING)
+            self._status(f"Unknown parameter {event.name or event.index}", SEVERITY_WARNING)
 
     # ------------------------------------------------------------------ plant side
     def handle_plant(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
@@ -284,7 +287,7 @@ class AutopilotNode:
             math.radians(msg.lat * 1e-7),
             math.radians(msg.lon * 1e-7),
             msg.alt * 1e-3,
-            (msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01),
+            np.array((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)),
             heading,
         )
 
@@ -303,7 +306,9 @@ class AutopilotNode:
             self.counters.bad_sensor += 1
             return None
         self.time_usec = t_usec
-        self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, values[0:3], values[3:6]))
+        self.vehicle.handle_imu(
+            ImuSample(t_usec * 1e-6, np.array(values[0:3]), np.array(values[3:6]))
+        )
         return self.release_actuator()
 
     def release_actuator(self) -> mavlink.MAVLink_message | None:
@@ -342,9 +347,23 @@ class AutopilotNode:
         return out
 
     def _status(self, text: str, severity: int = SEVERITY_INFO) -> None:
-        self._outbox.append(
-            Outgoing(mavlink.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0), None)
-        )
+        """STATUSTEXT; longer than 50 characters it is sent in chunks with a common id, as
+        MAVLink 2 defines (clients that do not reassemble still see the first 50)."""
+        data = text.encode("utf-8", errors="replace")
+        if len(data) <= 50:
+            self._outbox.append(
+                Outgoing(mavlink.MAVLink_statustext_message(severity, data, 0, 0), None)
+            )
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        for chunk, start in enumerate(range(0, len(data), 50)):
+            part = data[start : start + 50]
+            self._outbox.append(
+                Outgoing(
+                    mavlink.MAVLink_statustext_message(severity, part, self._statustext_id, chunk),
+                    None,
+                )
+            )
 
     def _collect_events(self) -> None:
         for event in self.vehicle.drain_events():
@@ -364,6 +383,8 @@ class AutopilotNode:
 
     def _stream(self, now_usec: int) -> None:
         for msg_id in self.schedule.due(now_usec):
+            if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+                self._heartbeat_streamed = True
             self._outbox.extend(Outgoing(m, None) for m in self.build(msg_id))
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
@@ -525,7 +546,8 @@ class AutopilotNode:
 
     def _vfr_hud(self) -> mavlink.MAVLink_vfr_hud_message:
         v = self.vehicle
-        throttle = round(50.0 * (v.commands[0] + v.commands[1]))
+        # VFR_HUD.throttle is uint16 percent: reversing propellers read as 0.
+        throttle = min(100, max(0, round(50.0 * (v.commands[0] + v.commands[1]))))
         return mavlink.MAVLink_vfr_hud_message(
             max(v.nav.u_mps, 0.0), v.nav.sog_mps, _deg_int(v.nav.psi_rad), throttle, 0.0, 0.0
         )
@@ -622,15 +644,11 @@ class AutopilotNode:
         self.vehicle.check_link(link_time_s)
         if link_time_s - self._last_heartbeat_link_s >= 1.0:
             self._last_heartbeat_link_s = link_time_s
-            if not self._heartbeat_sent_since_tick:
+            if not self._heartbeat_streamed:
                 out.append(Outgoing(self.heartbeat(), None))
-            self._heartbeat_sent_since_tick = False
+            self._heartbeat_streamed = False
         out.extend(self._events_now())
         return out
-
-    def note_heartbeat_sent(self) -> None:
-        """The shell saw a streamed heartbeat go out (no extra wall-clock one needed)."""
-        self._heartbeat_sent_since_tick = True
 
     def _events_now(self) -> list[Outgoing]:
         self._collect_events()

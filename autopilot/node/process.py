@@ -17,19 +17,19 @@ from __future__ import annotations
 import argparse
 import select
 import signal
+import struct
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from autopilot.node.node import AutopilotNode
+from autopilot.node.node import AutopilotNode, mavlink
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.parameter_protocol import Outgoing
 from autopilot.vehicle.parameters import ParameterError, ParameterTable
 from autopilot.vehicle.state_store import StateStore, StateStoreError
 
-HEARTBEAT_ID = 0
 #: Wall-clock period of the node's link timers [s].
 TICK_S = 0.05
 #: Longest wait in select() [s]; also the resolution of stop requests.
@@ -97,19 +97,27 @@ class AutopilotProcess:
         self._plant_heard = False
         self._last_tick = -1.0
         self._last_plant_hello = -10.0
+        self.unsendable = 0
 
     def route(self, outgoing: list[Outgoing]) -> None:
         """Send node output: replies to the link that knows the target, the rest to all."""
         for item in outgoing:
             msg = item.message
-            if msg.get_msgId() == HEARTBEAT_ID:
-                self.node.note_heartbeat_sent()
             target = item.target[0] if item.target else None
             links = self.gcs
             if target:
                 links = [link for link in self.gcs if link.knows_system(target)] or self.gcs
             for link in links:
-                link.send(msg, target_system=target)
+                try:
+                    link.send(msg, target_system=target)
+                except (struct.error, mavlink.MAVError) as err:
+                    # A message that does not encode is a bug to report, not a reason to
+                    # leave the boat without its autopilot.
+                    self.unsendable += 1
+                    if self.unsendable <= 10:
+                        print(
+                            f"otter-autopilot: cannot send {msg.get_type()}: {err}", file=sys.stderr
+                        )
 
     def _plant_answer(self, answer: object) -> None:
         if answer is not None:

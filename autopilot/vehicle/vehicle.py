@@ -27,6 +27,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple
 
+import numpy as np
+
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.guidance.los import LosGuidance, LosOutput
 from autopilot.navigation.estimator import NavigationFilter
@@ -161,6 +163,8 @@ class Vehicle:
         self._gcs_failsafe = False
         self._ekf_failsafe = False
         self._entering: Mode | None = None
+        self._speed_profile = None
+        self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
 
@@ -175,6 +179,8 @@ class Vehicle:
             )
         self.config = config
         self.cruise_speed_mps = config.cruise_speed_mps
+        self._speed_profile = None
+        self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self.loop = ControlLoop(config)
         if self._los is not None:
             self._los = LosGuidance(
@@ -194,7 +200,7 @@ class Vehicle:
         lat_rad: float,
         lon_rad: float,
         alt_m: float,
-        vel_ned: tuple[float, float, float],
+        vel_ned: np.ndarray,
         heading_rad: float | None,
     ) -> None:
         """A GNSS fix; the first one sets the local NED origin (and home if none)."""
@@ -529,7 +535,7 @@ class Vehicle:
         if self.mode is Mode.HOLD or self._los is None:
             self.commands = (0.0, 0.0)
             return self.commands
-        if not self.nav.trustworthy and self.table.get("FS_EKF_ACTION") == 1:
+        if not self.nav.trustworthy and self._ekf_action_hold:
             if not self._ekf_failsafe:
                 self._ekf_failsafe = True
                 self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
@@ -551,7 +557,10 @@ class Vehicle:
             self._engaged = True
         u_r = self.cruise_speed_mps
         if self._berth:
-            u_r = self.config.speed_profile(u_r).surge_reference(los.distance_to_final_m)
+            profile = self._speed_profile
+            if profile is None or profile.u_cruise_mps != u_r:
+                profile = self._speed_profile = self.config.speed_profile(u_r)
+            u_r = profile.surge_reference(los.distance_to_final_m)
         out = self.loop.step(chi, r, u, los.chi_r, u_r, dt)
         self.last_output = out
         self.commands = (self._command(out.n1), self._command(out.n2))

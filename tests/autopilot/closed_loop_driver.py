@@ -79,9 +79,7 @@ class SensorFrame(NamedTuple):
 
 def sensor_frame(imu: ImuReading | None, gnss: GnssReading | None) -> SensorFrame:
     """Convert one step's plant readings to the Vehicle's inputs (SI, radians, sim time [s])."""
-    imu_sample = (
-        None if imu is None else ImuSample(imu.time_usec * 1e-6, imu.accel_b, imu.gyro_b)
-    )
+    imu_sample = None if imu is None else ImuSample(imu.time_usec * 1e-6, imu.accel_b, imu.gyro_b)
     if gnss is None:
         return SensorFrame(imu_sample, None, None)
     t_s = gnss.time_usec * 1e-6
@@ -251,7 +249,10 @@ def run_closed_loop(
             frames.append(frame)
         deliver(vehicle, frame)
         if t_start is None and vehicle.nav_ready:
-            for what, result in (("mission start", vehicle.mission_start()), ("arm", vehicle.arm())):
+            for what, result in (
+                ("mission start", vehicle.mission_start()),
+                ("arm", vehicle.arm()),
+            ):
                 if result.result != 0:
                     raise DriverError(f"{what} refused at t = {plant.time_s} s: {result.text}")
             t_start = plant.time_s

@@ -8,6 +8,14 @@ import numpy as np
 import pytest
 
 from plant.environment import (
+    CC_A_LP,
+    CC_FIXED,
+    CC_H,
+    CC_N,
+    CUR_BETA_C,
+    CUR_N,
+    CUR_V_C,
+    CURRENT_NOISE_ROWS,
     CurrentParameters,
     EnvironmentParameterError,
     GaussMarkovCurrent,
@@ -121,3 +129,34 @@ def test_wind_must_stay_off() -> None:
         WindParameters(enabled=True, speed_mps=5.0)
     with pytest.raises(EnvironmentParameterError, match=r"WindParameters\.speed_mps must be >= 0"):
         WindParameters(speed_mps=-1.0)
+
+
+def test_block_drawn_noise_equals_scalar_draws_of_the_listing_order() -> None:
+    # The held noise comes from blocks of CURRENT_NOISE_ROWS (w_V, w_beta) draws; it must be
+    # the same Gauss-Markov path as drawing w_V then w_beta from the Generator every hold_s.
+    p = CurrentParameters(V_c0=0.25, sigma_V=0.01, sigma_beta=0.05, T_lp_s=0.0)
+    steps = round(2.0 * (CURRENT_NOISE_ROWS + 3) / H)  # past the first refill
+    out = _run(p, 8, steps * H)
+    rng = np.random.default_rng(8)
+    V, beta, w_V, w_beta = p.V_c0, p.beta_c0, 0.0, 0.0
+    e_V, e_b = math.exp(-p.mu_V * H), math.exp(-p.mu_beta * H)
+    for k in range(steps):
+        if k % 100 == 0:  # hold_s = 2 s = 100 steps
+            w_V, w_beta = p.sigma_V * rng.standard_normal(), p.sigma_beta * rng.standard_normal()
+        V = min(max(e_V * V - math.expm1(-p.mu_V * H) / p.mu_V * w_V, p.V_min), p.V_max)
+        beta = e_b * beta - math.expm1(-p.mu_beta * H) / p.mu_beta * w_beta
+        assert out[k, 0] == pytest.approx(V, abs=1e-12)
+        assert out[k, 1] == pytest.approx(math.remainder(beta, 2 * math.pi), abs=1e-12)
+
+
+def test_kernel_state_and_constants() -> None:
+    p = CurrentParameters(V_c0=0.3, beta_c0=-4.0, fixed=True)
+    cur = GaussMarkovCurrent(p, np.random.default_rng(0))
+    x = cur.kernel_state()
+    assert x.shape == (CUR_N,) and x[CUR_V_C] == 0.3
+    assert x[CUR_BETA_C] == pytest.approx(-4.0 + 2 * math.pi)
+    c = cur.kernel_constants(0.02)
+    assert c.shape == (CC_N,) and c[CC_FIXED] == 1.0 and c[CC_H] == 0.02
+    assert c[CC_A_LP] == pytest.approx(1 - math.exp(-0.02))  # (4.1) with T = 1 s
+    with pytest.raises(EnvironmentParameterError, match=r"h_s must be a finite number > 0 s"):
+        cur.kernel_constants(math.nan)

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from plant.integrator import euler_step, plant_derivative_into, rk4_step
+from plant.integrator import (
+    RK4_WORK,
+    euler_step,
+    plant_derivative_into,
+    rk4_step,
+    rk4_step_into,
+)
 from plant.otter import OtterModel, otter_derivative
 from plant.thrusters import ThrusterParameters, thrust_N
 
@@ -124,3 +130,15 @@ def test_plant_derivative_uses_thrust_of_the_state_shaft_speed_when_lagged() -> 
     m_inv = OtterModel.from_parameters().M_inv
     assert d[0] - d_stopped[0] == pytest.approx(m_inv[0, 0] * thrust, rel=1e-12)
     assert d[12] == pytest.approx(-250.0)
+
+
+def test_allocation_free_step_equals_rk4_step_also_in_place() -> None:
+    for thr in (THR, ThrusterParameters(T_n_s=0.1).kernel_constants()):
+        s = np.array([1.2, 0.1, 0.01, 0.02, -0.01, 0.15, 5.0, -3.0, 0.05, 0.03, -0.02, 2.0, 40, 30])
+        expected = rk4_step(s, np.array([150.0, -20.0]), V_C, BETA_C, H, K, thr)
+        work, out = np.full(RK4_WORK, np.nan), np.empty(14)
+        rk4_step_into(s, 150.0, -20.0, V_C, BETA_C, H, K, thr, work, out)
+        np.testing.assert_array_equal(out, expected)
+        rk4_step_into(s, 150.0, -20.0, V_C, BETA_C, H, K, thr, work, s)  # s is also out
+        np.testing.assert_array_equal(s, expected)
+    assert expected[12] == pytest.approx(40.0 + (TP.n_max - 40.0) * (1 - math.exp(-0.2)), rel=0.01)

@@ -18,6 +18,7 @@ from plant.sensors import (
     GnssParameters,
     Imu,
     ImuParameters,
+    NoiseStream,
     SensorParameterError,
 )
 from plant.sim import PlantSim
@@ -251,3 +252,28 @@ def test_noise_off_plant_sensors_equal_truth():
     assert g.heading_rad == pytest.approx(math.remainder(s[11], 2 * math.pi), abs=1e-15)
     north, east, _ = geodetic_to_ned(g.lat_rad, g.lon_rad, g.alt_m, *sc.origin)
     assert (north, east) == pytest.approx((s[6], s[7]), abs=1e-9)
+
+
+def test_gnss_position_is_the_geodesy_map_bit_for_bit():
+    gnss = Gnss(GnssParameters(noise=False), (LAT0, LON0, 25.0), None)
+    for x, y, z in [(0.0, 0.0, 0.0), (1234.5, -987.25, 0.3), (-4000.0, 4000.0, -1.5)]:
+        g = gnss.sample(0, _state(x=x, y=y, z=z))
+        assert (g.lat_rad, g.lon_rad, g.alt_m) == ned_to_geodetic(x, y, z, LAT0, LON0, 25.0)
+    assert all(isinstance(v, float) for v in g[1:4] + g[5:])
+
+
+def test_noise_stream_draws_lazily_and_fills_in_order():
+    rng_a, rng_b = np.random.default_rng(4), np.random.default_rng(4)
+    stream = NoiseStream(rng_a, 3)
+    assert rng_a.bit_generator.state == rng_b.bit_generator.state  # nothing drawn yet
+    block, row = stream.next_row()
+    assert row == 0 and block.shape == (NOISE_BLOCK, 3)
+    np.testing.assert_array_equal(block, rng_b.standard_normal((NOISE_BLOCK, 3)))
+    out = np.empty((5, 3))
+    stream.fill(out)  # the next samples of the same Generator
+    np.testing.assert_array_equal(out, rng_b.standard_normal((5, 3)))
+    silent = NoiseStream(None, 2)
+    ones = np.ones((5, 2))
+    silent.fill(ones)  # noise off: zeros, no Generator
+    assert not ones.any()
+    assert silent.next_row()[0].tolist() == [[0.0, 0.0]] and silent.next_row()[1] == 0

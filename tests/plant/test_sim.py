@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plant.environment import GaussMarkovCurrent
 from plant.otter import Rzyx
 from plant.scenario import Scenario, load_scenario
-from plant.sensors import GnssParameters, ImuParameters
-from plant.sim import TRUTH_COLUMNS, PlantSim
+from plant.sensors import Gnss, GnssParameters, Imu, ImuParameters
+from plant.sim import BLOCK_STEPS, TRUTH_COLUMNS, PlantSim
 from plant.thrusters import ThrusterParameters
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -177,3 +178,79 @@ def test_current_carries_the_boat_and_decays_toward_the_shore():
     for _ in range(500):
         near.step(0.0, 0.0)
     assert near.V_c < 0.5 * sim.V_c  # within the decay radius of the shore
+
+
+def test_kept_readings_are_never_overwritten_and_own_their_memory(case1):
+    # Readings are rows of output blocks of BLOCK_STEPS steps: run past several blocks and a
+    # reset, keeping every reading, and check that none changed afterwards.
+    sim = PlantSim(case1)
+    kept, copies = [], []
+    for k in range(3 * BLOCK_STEPS + 7):
+        # a reset in the middle of a block
+        out = sim.reset(seed=5) if k == 2 * BLOCK_STEPS + 3 else sim.step(60.0, 20.0)
+        kept.append(out)
+        imu, g = out.imu, out.gnss
+        copies.append([a.copy() for a in imu[1:]] + ([] if g is None else [g.vel_ned.copy()]))
+    for out, saved in zip(kept, copies, strict=True):
+        arrays = list(out.imu[1:]) + ([] if out.gnss is None else [out.gnss.vel_ned])
+        for a, b in zip(arrays, saved, strict=True):
+            np.testing.assert_array_equal(a, b)
+            assert a.shape == (3,) and a.dtype == np.float64 and a.flags.writeable
+    a, b = kept[10].imu, kept[11].imu
+    assert not np.shares_memory(a.accel_b, a.gyro_b)
+    assert not np.shares_memory(a.accel_b, b.accel_b)
+    a.accel_b[:] = 99.0  # a caller writing into its reading changes no other reading
+    assert not np.any(b.accel_b == 99.0) and not np.any(a.gyro_b == 99.0)
+
+
+def test_fused_step_matches_the_standalone_current_and_sensor_models(case1):
+    # The one-call kernel must give exactly what the Python-level models give for the same
+    # Generators: GaussMarkovCurrent.step (with the shore distance), Imu.sample, Gnss.sample.
+    # 6500 steps use up a current noise block (64 draws x 100 steps), 6 IMU and 1 GNSS block.
+    sc = case1.with_overrides(initial=dataclasses.replace(case1.initial, north_m=170.0))
+    sim = PlantSim(sc)
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(3)]
+    current = GaussMarkovCurrent(sc.current, rngs[0])
+    imu = Imu(sc.imu, rngs[1])
+    gnss = Gnss(sc.gnss, sc.origin, rngs[2])
+    shore = sc.shore_point
+    s_prev = sim.state
+    assert_readings_equal(sim.initial_output.imu, imu.sample(0, s_prev, s_prev, 0.02))
+    assert_readings_equal(sim.initial_output.gnss, gnss.sample(0, s_prev))
+    decayed = False
+    for k in range(1, 6501):
+        out = sim.step(30.0 + 10.0 * math.sin(0.01 * k), 35.0)
+        s = sim.state
+        d = math.hypot(s[6] - shore.north_m, s[7] - shore.east_m)
+        decayed |= d < sc.current.decay_radius_m
+        # approx: numba's hypot and Python's math.hypot may differ in the last bit
+        assert (sim.V_c, sim.beta_c) == pytest.approx(current.step(0.02, d), rel=1e-12)
+        assert_readings_equal(out.imu, imu.sample(out.time_usec, s_prev, s, 0.02))
+        if k % 5 == 0:
+            assert_readings_equal(out.gnss, gnss.sample(out.time_usec, s))
+        else:
+            assert out.gnss is None
+        s_prev = s
+    assert decayed  # the shore decay was exercised
+
+
+def assert_readings_equal(a, b) -> None:
+    assert type(a) is type(b)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_step_commands_nan_changes_nothing_and_bad_types_raise():
+    sim = PlantSim(Scenario())
+    sim.step_commands(0.5, 0.5)
+    before = sim.truth_row()
+    with pytest.raises(ValueError, match=r"commands: expected finite values, got nan, 0\.5"):
+        sim.step_commands(float("nan"), 0.5)
+    with pytest.raises(ValueError, match=r"n_cmd: expected finite shaft speeds \[rad/s\]"):
+        sim.step(10.0, -float("inf"))
+    with pytest.raises(TypeError):
+        sim.step("fast", 10.0)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(sim.truth_row(), before)
+    assert sim.step_count == 1
+    # integer commands are accepted as numbers
+    assert sim.step(50, 50).time_usec == 40_000

@@ -1,0 +1,323 @@
+"""The report of a Monte-Carlo study: Table B.1, rates, Figs. 5.12-5.14 (thesis 5.3, App. B).
+
+Aggregation. Per run the thesis' ``RunSimulations`` listing (Appendix C) computes
+``median_e(i) = median(|e|)`` and ``median_chi_e(i) = median(|chi_e|)`` of the run, and the
+energy ``tau_1_int(end) + tau_6_int(end)`` (4.7); its returned "totals" (``cross_track``,
+``course_error``, ``mean_energy``) are *means* over runs of per-run *means*. Table B.1 however
+is headed "Total median e", "Total median chi~" and "Median energy consumption", and 5.4.1
+explains that medians were chosen over means. This report therefore uses, per controller,
+the **median over runs of the per-run medians** (and the median over runs of the energy),
+over the runs that completed (a run that timed out has no comparable figures; their count is
+given beside). The per-run figures come from :mod:`gcs.summary` (true state, LOS course as
+the course reference; see ``gcs.metrics``).
+
+Rates: success = completed runs / runs; collision = runs whose TRUE track entered an
+obstacle's safe circle R_o / runs with obstacles (the autopilot does not avoid obstacles
+yet, so this is what avoidance will have to bring down); docking: n/a until docking exists.
+
+Outputs in ``out_dir``: ``report.md``, ``table_b1.csv``, ``fig_5_12_iterations.png``,
+``fig_5_13_histograms.png``, ``fig_5_14_boxplots.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import statistics
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from gcs.montecarlo.database import ResultsDatabase
+
+__all__ = ["THESIS_TABLE_B1", "TableB1Row", "table_b1", "write_report"]
+
+#: Thesis Table B.1: controller -> (total median e [m], total median chi~ [deg], median energy).
+THESIS_TABLE_B1: dict[str, tuple[float, float, float]] = {
+    "pid": (0.111, 1.36, 1_270_548.0),
+    "pidsmc": (0.044, 0.46, 1_260_208.0),
+    "stc": (0.027, 0.21, 1_256_567.0),
+}
+_LABELS = {"pid": "PID", "pidsmc": "PID-SMC", "stc": "STC"}
+_ORDER = ("pid", "pidsmc", "stc")
+
+
+@dataclass(frozen=True)
+class TableB1Row:
+    """One controller's line of Table B.1 and its rates, for one mission.
+
+    Attributes
+    ----------
+    mission, controller : str
+        Names.
+    runs, completed, failed, errors : int
+        Rows by status.
+    median_cross_track_m : float or None
+        Median over completed runs of the per-run median |e| [m].
+    median_course_error_deg : float or None
+        Median over completed runs of the per-run median |chi~| [deg].
+    median_energy : float or None
+        Median over completed runs of the energy (4.7) [-].
+    median_duration_s : float or None
+        Median over completed runs of the mission time [s].
+    success_rate : float
+        completed / runs, in [0, 1].
+    collision_rate : float or None
+        Runs with a collision / runs with obstacles (flown, not error), None if none.
+    """
+
+    mission: str
+    controller: str
+    runs: int
+    completed: int
+    failed: int
+    errors: int
+    median_cross_track_m: float | None
+    median_course_error_deg: float | None
+    median_energy: float | None
+    median_duration_s: float | None
+    success_rate: float
+    collision_rate: float | None
+
+
+def _median(values: Sequence[object]) -> float | None:
+    kept = [float(v) for v in values if v is not None]
+    return statistics.median(kept) if kept else None
+
+
+def _controller_key(controller: str) -> tuple[int, str]:
+    return (_ORDER.index(controller) if controller in _ORDER else len(_ORDER), controller)
+
+
+def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
+    """Table B.1 and the rates per (mission, controller), from database rows."""
+    groups: dict[tuple[str, str], list[Mapping[str, object]]] = {}
+    for row in rows:
+        groups.setdefault((str(row["mission"]), str(row["controller"])), []).append(row)
+    table = []
+    for (mission, controller), group in sorted(
+        groups.items(), key=lambda kv: (kv[0][0], _controller_key(kv[0][1]))
+    ):
+        ok = [r for r in group if r["status"] == "completed"]
+        with_obstacles = [r for r in group if r["collided"] is not None]
+        table.append(
+            TableB1Row(
+                mission=mission,
+                controller=controller,
+                runs=len(group),
+                completed=len(ok),
+                failed=sum(r["status"] == "failed" for r in group),
+                errors=sum(r["status"] == "error" for r in group),
+                median_cross_track_m=_median([r["cross_track_median_m"] for r in ok]),
+                median_course_error_deg=_median([r["course_error_median_deg"] for r in ok]),
+                median_energy=_median([r["energy"] for r in ok]),
+                median_duration_s=_median([r["duration_s"] for r in ok]),
+                success_rate=len(ok) / len(group),
+                collision_rate=(
+                    sum(int(r["collided"]) for r in with_obstacles) / len(with_obstacles)
+                    if with_obstacles
+                    else None
+                ),
+            )
+        )
+    return table
+
+
+def _fmt(value: float | None, spec: str, suffix: str = "") -> str:
+    return "n/a" if value is None else f"{format(value, spec)}{suffix}"
+
+
+def _energy(value: float | None) -> str:
+    # The thesis prints energies with thin-space thousands: 1 270 548.
+    return "n/a" if value is None else f"{value:,.0f}".replace(",", " ")
+
+
+def _series(rows: Sequence[Mapping[str, object]], mission: str, controller: str, column: str):
+    """(run_index, value) of completed runs, sorted by run."""
+    pairs = sorted(
+        (int(r["run_index"]), float(r[column]))
+        for r in rows
+        if r["mission"] == mission
+        and r["controller"] == controller
+        and r["status"] == "completed"
+        and r[column] is not None
+    )
+    if not pairs:
+        return np.empty(0), np.empty(0)
+    runs, values = zip(*pairs, strict=True)
+    return np.asarray(runs), np.asarray(values)
+
+
+_PANELS = (
+    ("cross_track_median_m", "Median cross-track error [m]"),
+    ("course_error_median_deg", "Median course error [deg]"),
+    ("energy", "Energy consumption (4.7) [-]"),
+    ("duration_s", "Time used [s]"),
+)
+
+
+def _figures(
+    rows: Sequence[Mapping[str, object]],
+    mission: str,
+    controllers: list[str],
+    out: Path,
+    suffix: str,
+) -> dict[str, Path]:
+    paths = {}
+    # Fig. 5.12: the per-iteration figures.
+    fig = Figure(figsize=(10, 8), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    for ax, (column, title) in zip(axes, _PANELS, strict=True):
+        for c in controllers:
+            x, y = _series(rows, mission, c, column)
+            ax.plot(x, y, lw=0.6, label=_LABELS.get(c, c))
+        ax.set_ylabel(title, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("Iteration (run index)")
+    fig.suptitle(f"Monte-Carlo results at given iterations ({mission}), cf. thesis Fig. 5.12")
+    paths["fig_5_12"] = out / f"fig_5_12_iterations{suffix}.png"
+    fig.savefig(paths["fig_5_12"], dpi=110)
+
+    # Fig. 5.13: bar-chart (histogram) representation.
+    fig = Figure(figsize=(10, 7), layout="constrained")
+    axes = fig.subplots(2, 2).ravel()
+    for ax, (column, title) in zip(axes, _PANELS, strict=True):
+        data = [_series(rows, mission, c, column)[1] for c in controllers]
+        finite = np.concatenate([d for d in data if d.size] or [np.zeros(1)])
+        bins = np.histogram_bin_edges(finite, bins=40)
+        for c, d in zip(controllers, data, strict=True):
+            ax.hist(d, bins=bins, alpha=0.5, label=_LABELS.get(c, c))
+        ax.set_xlabel(title, fontsize=8)
+        ax.set_ylabel("Runs", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Monte-Carlo results as histograms ({mission}), cf. thesis Fig. 5.13")
+    paths["fig_5_13"] = out / f"fig_5_13_histograms{suffix}.png"
+    fig.savefig(paths["fig_5_13"], dpi=110)
+
+    # Fig. 5.14: box plots of the per-run median errors.
+    fig = Figure(figsize=(10, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, (column, title) in zip(axes, _PANELS[:2], strict=True):
+        data = [_series(rows, mission, c, column)[1] for c in controllers]
+        ax.boxplot(data, tick_labels=[_LABELS.get(c, c) for c in controllers])
+        ax.set_ylabel(title, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Box plots of the per-run median errors ({mission}), cf. thesis Fig. 5.14")
+    paths["fig_5_14"] = out / f"fig_5_14_boxplots{suffix}.png"
+    fig.savefig(paths["fig_5_14"], dpi=110)
+    return paths
+
+
+def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
+    """Write the report of the study in ``db_path`` to ``out_dir``; the path of report.md.
+
+    Raises
+    ------
+    gcs.montecarlo.database.StudyMismatchError
+        The database holds no study.
+    ValueError
+        The database holds no rows.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with ResultsDatabase(db_path) as db:
+        study = db.study()
+        versions = db.code_versions()
+        rows = db.rows()
+    if not rows:
+        raise ValueError(f"{db_path}: the study has no rows yet; nothing to report")
+    table = table_b1(rows)
+    with open(out / "table_b1.csv", "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        fields = list(TableB1Row.__dataclass_fields__)
+        writer.writerow(fields)
+        for t in table:
+            writer.writerow(
+                ["" if getattr(t, f) is None else repr(getattr(t, f)) if isinstance(
+                    getattr(t, f), float) else getattr(t, f) for f in fields]
+            )  # fmt: skip
+
+    d = study.distributions
+    lines = [
+        "# Monte-Carlo study report",
+        "",
+        f"Database `{Path(db_path).name}`: {len(rows)} rows; study seed {study.seed}, "
+        f"{study.runs} runs requested per mission and controller, mission timeout "
+        f"{study.timeout_s:g} s. Code: {', '.join(f'`{v}`' for v in versions)}.",
+        "",
+        "Scenario per run (thesis 4.3, 4.7.2, 5): initial current "
+        f"V_c ~ U[{d.V_c0_min_mps:g}, {d.V_c0_max_mps:g}] m/s, "
+        f"beta_c ~ U[{np.degrees(d.beta_c0_min_rad):g}, {np.degrees(d.beta_c0_max_rad):g}] deg, "
+        f"{'Gauss-Markov evolution (4.4)' if d.gauss_markov else 'constant current'}; "
+        f"{d.obstacles_min}..{d.obstacles_max} obstacles on the path with "
+        f"R_o ~ U[{d.R_o_min_m:g}, {d.R_o_max_m:g}] m. The same scenario for every controller.",
+        "",
+        "Aggregation: median over completed runs of the per-run median |e| and |course error|, "
+        "and of the energy (4.7) (see `gcs/montecarlo/report.py` for why the median of medians "
+        "and how the thesis' listing differs).",
+        "",
+    ]
+    missions = sorted({t.mission for t in table})
+    for mission in missions:
+        mrows = [t for t in table if t.mission == mission]
+        lines += [
+            f"## Mission `{mission}`",
+            "",
+            "### Table B.1 (ours beside the thesis')",
+            "",
+            "| Controller | runs (completed) | Total median e | thesis | Total median chi~ | "
+            "thesis | Median energy | thesis |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for t in mrows:
+            th = THESIS_TABLE_B1.get(t.controller)
+            lines.append(
+                f"| {_LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
+                f"{_fmt(t.median_cross_track_m, '.4f', ' m')} | "
+                f"{'' if th is None else f'{th[0]:.3f} m'} | "
+                f"{_fmt(t.median_course_error_deg, '.3f', '°')} | "
+                f"{'' if th is None else f'{th[1]:.2f}°'} | "
+                f"{_energy(t.median_energy)} | {'' if th is None else _energy(th[2])} |"
+            )
+        lines += [
+            "",
+            "### Rates",
+            "",
+            "| Controller | success | failed | errors | collision | docking | median time |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in mrows:
+            collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
+            lines.append(
+                f"| {_LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
+                f"{t.failed} | {t.errors} | {collision} | n/a | "
+                f"{_fmt(t.median_duration_s, '.1f', ' s')} |"
+            )
+        lines += [
+            "",
+            "Collision: the TRUE track entered an obstacle's safe circle R_o. Obstacle "
+            "avoidance is not implemented yet, so the boat flies through them; docking is not "
+            "implemented yet (n/a).",
+            "",
+        ]
+        controllers = sorted({t.controller for t in mrows}, key=_controller_key)
+        paths = _figures(
+            rows, mission, controllers, out, "" if len(missions) == 1 else f"_{mission}"
+        )
+        lines += [
+            "### Figures",
+            "",
+            f"![Fig. 5.12]({paths['fig_5_12'].name})",
+            "",
+            f"![Fig. 5.13]({paths['fig_5_13'].name})",
+            "",
+            f"![Fig. 5.14]({paths['fig_5_14'].name})",
+            "",
+        ]
+    report = out / "report.md"
+    report.write_text("\n".join(lines), encoding="utf-8")
+    return report

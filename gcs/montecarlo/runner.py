@@ -1,0 +1,379 @@
+"""Execution of a Monte-Carlo study: one run, and the whole study on a pool or a Dask cluster.
+
+One run (:func:`run_one`) is a pure function of (study, mission index, run index, controller):
+it draws the run's scenario (:mod:`gcs.montecarlo.scenarios`), flies the mission in one process
+through the real code paths (:func:`gcs.inprocess.run_in_process`: plant core, autopilot node,
+ground-station sequence with the real mission and parameter protocols) and summarizes it from
+the plant's truth (:func:`gcs.summary.summarize`, thesis 4.5 and 5.3). So the rows are the
+same whatever executes them: one worker or many, a local process pool or Dask workers.
+
+:func:`run_study` is the shell: it submits the missing runs (a bounded number in flight, so
+memory stays flat in the number of runs), writes each row to the database as soon as it comes
+back, and reports progress. A run that raises becomes an "error" row with its traceback and the
+study goes on. Ctrl-C stops submitting, waits for the runs in flight and records them (a second
+Ctrl-C aborts at once); every recorded row stays committed. A worker that dies takes its runs
+with it: they are retried once on a fresh pool, then recorded as errors.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import signal
+import traceback
+from collections import Counter, deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
+from gcs.inprocess import run_in_process
+from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
+from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed
+from gcs.montecarlo.study import Study, StudyError, code_version
+from gcs.run_sequence import RunPlan, quiet_streams
+from gcs.summary import summarize
+
+__all__ = ["StudyOutcome", "default_workers", "run_one", "run_study"]
+
+#: Runs in flight per worker: enough to keep workers busy, few enough to lose little on a kill.
+IN_FLIGHT_PER_WORKER = 2
+#: Times a run is submitted again after its worker died, before it is recorded as an error.
+WORKER_DEATH_RETRIES = 1
+
+
+def default_workers() -> int:
+    """Workers by default: the cores this process may run on, >= 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _empty_row(study: Study, mission_index: int, run_index: int, controller: str) -> dict:
+    row = dict.fromkeys(RUN_COLUMNS)
+    row.update(
+        mission_index=mission_index,
+        mission=study.missions[mission_index].name,
+        run_index=run_index,
+        controller=controller,
+        seed=plant_seed(study.seed, mission_index, run_index),
+    )
+    return row
+
+
+def error_row(
+    study: Study, mission_index: int, run_index: int, controller: str, error: str
+) -> dict[str, object]:
+    """The row of a run that raised (or whose worker died): status "error" and the text."""
+    row = _empty_row(study, mission_index, run_index, controller)
+    row.update(status="error", error=error)
+    return row
+
+
+def _plan(study: Study, mission_index: int, controller: str) -> RunPlan:
+    spec = study.missions[mission_index]
+    return RunPlan(
+        spec.mission,
+        spec.fence,
+        spec.rally,
+        parameters={"CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
+        streams=quiet_streams(),
+        timeout_s=study.timeout_s,
+    )
+
+
+def run_one(study: Study, mission_index: int, run_index: int, controller: str) -> dict:
+    """Fly run ``run_index`` of mission ``mission_index`` with ``controller``; its row.
+
+    Parameters
+    ----------
+    study : Study
+        The study.
+    mission_index : int
+        Index into ``study.missions``.
+    run_index : int
+        Run number, >= 0.
+    controller : str
+        One of ``study.controllers``.
+
+    Returns
+    -------
+    dict
+        Values of :data:`gcs.montecarlo.database.RUN_COLUMNS`. Status "completed" if the
+        vehicle reported the mission complete, "failed" if it did not (timeout), "error"
+        (with the traceback in ``error``) if anything raised: the draw, the run or the
+        summary. Never raises for a failing run, so one bad run cannot stop a study.
+    """
+    if controller not in study.controllers:
+        raise StudyError(
+            f"run_one: controller: expected one of {', '.join(study.controllers)}, "
+            f"got {controller!r}"
+        )
+    row = _empty_row(study, mission_index, run_index, controller)
+    try:
+        drawn = draw_scenario(study, mission_index, run_index)
+        row.update(
+            V_c0_mps=drawn.V_c0_mps,
+            beta_c0_deg=math.degrees(drawn.beta_c0_rad),
+            n_obstacles=len(drawn.obstacles),
+            obstacles=json.dumps([[o.north_m, o.east_m, o.radius_m] for o in drawn.obstacles]),
+        )
+        spec = study.missions[mission_index]
+        run = run_in_process(drawn.scenario, _plan(study, mission_index, controller))
+        summary = summarize(
+            mission_name=spec.name,
+            mission_items=spec.mission,
+            scenario=drawn.scenario,
+            controller=controller,
+            seed=drawn.seed,
+            result=run.sequence.result,
+            truth_rows=run.truth,
+            wall_s=run.wall_s,
+        )
+        clearance = obstacle_clearance_m(run.truth, drawn.obstacles)
+    except Exception as exc:  # recorded with its traceback: the study goes on without it
+        row.update(status="error", error="".join(traceback.format_exception(exc)))
+        return row
+    row.update(
+        status="completed" if summary["completed"] else "failed",
+        completed=int(bool(summary["completed"])),
+        reason=summary["reason"],
+        duration_s=summary["duration_s"],
+        cross_track_median_m=summary["cross_track_median_m"],
+        cross_track_max_m=summary["cross_track_max_m"],
+        course_error_median_deg=summary["course_error_median_deg"],
+        energy=summary["energy"],
+        path_length_m=summary.get("path_length_m"),
+        final_distance_m=summary.get("final_distance_m"),
+        legs_completed=summary.get("legs_completed"),
+        legs_total=summary.get("legs_total"),
+        waypoints_reached=json.dumps(summary["waypoints_reached"]),
+        obstacle_clearance_m=clearance,
+        collided=None if clearance is None else int(clearance < 0.0),
+        docked=None,  # docking is a later issue: no berth-reached signal to record yet
+        wall_s=run.wall_s,
+        real_time_factor=summary["real_time_factor"],
+    )
+    return row
+
+
+@dataclass(frozen=True)
+class StudyOutcome:
+    """What :func:`run_study` did.
+
+    Attributes
+    ----------
+    submitted : int
+        Runs submitted in this call (the missing ones).
+    recorded : int
+        Rows written in this call.
+    skipped : int
+        Runs that had a row already (resume).
+    interrupted : bool
+        True if Ctrl-C stopped the study before every run was recorded.
+    statuses : dict of str to int
+        Rows written in this call by status.
+    """
+
+    submitted: int
+    recorded: int
+    skipped: int
+    interrupted: bool
+    statuses: dict[str, int]
+
+
+def _ignore_sigint() -> None:
+    # Workers leave Ctrl-C to the parent, which drains the runs in flight before stopping.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+Task = tuple[int, int, str]
+
+
+def _execute_pool(
+    study: Study,
+    tasks: Iterable[Task],
+    workers: int,
+    on_row: Callable[[dict], None],
+    run_function: Callable[..., dict],
+) -> bool:
+    """Run ``tasks`` on a process pool; True if interrupted by Ctrl-C."""
+    pending = deque(tasks)
+    deaths: Counter[Task] = Counter()
+    stopping = False
+    context = _pool_context()
+    while pending and not stopping:
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
+        in_flight: dict = {}
+        broken = False
+        try:
+            while in_flight or (pending and not broken and not stopping):
+                while pending and not broken and not stopping:
+                    if len(in_flight) >= IN_FLIGHT_PER_WORKER * workers:
+                        break
+                    task = pending.popleft()
+                    in_flight[pool.submit(run_function, study, *task)] = task
+                try:
+                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                except KeyboardInterrupt:
+                    if stopping:
+                        raise
+                    stopping = True
+                    continue
+                for future in done:
+                    task = in_flight.pop(future)
+                    try:
+                        row = future.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        deaths[task] += 1
+                        if deaths[task] > WORKER_DEATH_RETRIES:
+                            on_row(error_row(study, *task, "worker process died during the run"))
+                        else:
+                            pending.appendleft(task)
+                        continue
+                    on_row(row)
+        finally:
+            pool.shutdown(wait=not in_flight, cancel_futures=True)
+    return stopping
+
+
+def _execute_dask(
+    study: Study,
+    tasks: Iterable[Task],
+    scheduler: str,
+    on_row: Callable[[dict], None],
+    run_function: Callable[..., dict],
+) -> bool:
+    """Run ``tasks`` on the Dask scheduler at ``scheduler``; True if interrupted."""
+    from distributed import Client, as_completed
+
+    pending = deque(tasks)
+    with Client(scheduler) as client:
+        workers = max(1, len(client.scheduler_info()["workers"]))
+        study_future = client.scatter(study, broadcast=True)
+        token = code_version().split(":")[-1]
+        in_flight: dict = {}
+
+        def submit() -> None:
+            task = pending.popleft()
+            m, i, c = task
+            future = client.submit(
+                run_function, study_future, m, i, c, key=f"otter-run-{token}-{m}-{i}-{c}"
+            )
+            in_flight[future] = task
+            completed.add(future)
+
+        completed = as_completed()
+        while pending and len(in_flight) < IN_FLIGHT_PER_WORKER * workers:
+            submit()
+        stopping = False
+        iterator = iter(completed)
+        while in_flight:
+            try:
+                future = next(iterator)
+            except KeyboardInterrupt:
+                if stopping:
+                    raise
+                stopping = True
+                pending.clear()
+                continue
+            task = in_flight.pop(future)
+            if future.status == "error":
+                # The run function never raises; this is the cluster losing the task
+                # (KilledWorker after the scheduler's retries).
+                exc = future.exception()
+                on_row(error_row(study, *task, f"dask: {type(exc).__name__}: {exc}"))
+            else:
+                on_row(future.result())
+            future.release()
+            if pending and not stopping:
+                submit()
+    return stopping
+
+
+def run_study(
+    study: Study,
+    db_path: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    allow_code_change: bool = False,
+    progress: Callable[[dict], None] | None = None,
+    run_function: Callable[..., dict] = run_one,
+) -> StudyOutcome:
+    """Run every missing (mission, run, controller) of ``study`` into the database.
+
+    Parameters
+    ----------
+    study : Study
+        The study; recorded in the database on first use, checked on resume.
+    db_path : str or Path
+        The SQLite file (created if missing).
+    workers : int, optional
+        Worker processes of the local pool, >= 1 (default: all cores). Ignored with
+        ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask ``distributed`` scheduler (``tcp://HOST:PORT``): run there instead
+        of on a local pool.
+    resume : bool
+        Continue a study already in the database (only the missing runs are flown).
+    allow_code_change : bool
+        Resume even if the code version differs from the recorded one.
+    progress : callable, optional
+        Called with every row as it is recorded (e.g. :class:`gcs.montecarlo.progress
+        .ProgressBar`).
+    run_function : callable
+        ``f(study, mission_index, run_index, controller) -> row``, picklable by reference;
+        :func:`run_one` unless a caller wraps it.
+
+    Raises
+    ------
+    gcs.montecarlo.database.StudyMismatchError
+        The database holds another study, or one already and ``resume`` is False.
+    StudyError
+        ``workers`` < 1.
+    """
+    if workers is None:
+        workers = default_workers()
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise StudyError(f"run_study: workers: expected an integer >= 1, got {workers!r}")
+    # One BLAS thread per worker: the runs are small, and more threads only compete for cores.
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
+    statuses: Counter[str] = Counter()
+    with ResultsDatabase(db_path) as db:
+        db.record_study(study, code_version(), resume=resume, allow_code_change=allow_code_change)
+        done = db.done()
+        tasks = [t for t in study.tasks() if t not in done]
+
+        def on_row(row: dict) -> None:
+            db.insert(row)
+            statuses[row["status"]] += 1
+            if progress is not None:
+                progress(row)
+
+        if not tasks:
+            interrupted = False
+        elif scheduler is not None:
+            interrupted = _execute_dask(study, tasks, scheduler, on_row, run_function)
+        else:
+            interrupted = _execute_pool(study, tasks, workers, on_row, run_function)
+    return StudyOutcome(
+        submitted=len(tasks),
+        recorded=sum(statuses.values()),
+        skipped=len(study.tasks()) - len(tasks),
+        interrupted=interrupted,
+        statuses=dict(statuses),
+    )

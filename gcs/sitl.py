@@ -1,0 +1,251 @@
+"""``otter-sitl``: one mission in software-in-the-loop, the three programs over real UDP.
+
+``otter-sitl run MISSION --scenario SCENARIO --controller pid|pidsmc|stc --out DIR`` starts
+``otter-plant`` and ``otter-autopilot`` as subprocesses on free UDP ports of 127.0.0.1, runs
+the ground station's mission sequence (``gcs.run_mission.run_mission_udp``: set the course
+controller, upload, MISSION_START, arm, log until complete or timeout, disarm), stops both
+and writes into DIR:
+
+- ``run.tlog``: every MAVLink message the ground station received;
+- ``truth.csv``: the plant's true state every step;
+- ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
+- the plots of :func:`gcs.plot.plot_run`;
+- ``plant.log``, ``autopilot.log``: the two programs' stderr.
+
+Exit status 0 only when the mission completed. Lockstep by default (as fast as the CPU
+allows, deterministic: the same seed gives the same summary); ``--speed X`` runs the plant
+at X times real time, for watching with QGroundControl attached (``--gcs`` adds a link).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
+from gcs.metrics import TRUTH_COLUMNS, load_truth
+from gcs.mission_file import MissionFileError, read_mission_file
+from gcs.plot import plot_run
+from gcs.run_sequence import RunPlan
+from gcs.summary import mission_targets_ne, summarize
+from plant.scenario import Scenario, ScenarioError, load_scenario
+
+#: Wall-clock grace for a subprocess to stop after SIGTERM [s].
+STOP_GRACE_S = 5.0
+
+
+class SitlError(RuntimeError):
+    """The SITL run could not be carried out (a program failed to start, bad input)."""
+
+
+def free_udp_port() -> int:
+    """A UDP port of 127.0.0.1 that nobody is bound to right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _stop(process: subprocess.Popen) -> int:
+    """SIGTERM, wait, SIGKILL if needed; returns the exit status."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=STOP_GRACE_S)
+    return process.returncode
+
+
+def truth_rows(path: Path) -> np.ndarray:
+    """The truth CSV as an (N, 17) array in TRUTH_COLUMNS order (exact floats)."""
+    truth = load_truth(path)
+    return np.column_stack([getattr(truth, c) for c in TRUTH_COLUMNS])
+
+
+def run_sitl(
+    mission_path: str | os.PathLike[str],
+    scenario: str | os.PathLike[str],
+    controller: str,
+    out_dir: str | os.PathLike[str],
+    *,
+    seed: int | None = None,
+    speed: float | None = None,
+    timeout_s: float = 600.0,
+    extra_gcs: Sequence[str] = (),
+    params: dict[str, float] | None = None,
+    quiet: bool = False,
+) -> dict[str, object]:
+    """Fly one mission in SITL over UDP; returns the summary (also written to summary.json).
+
+    Parameters
+    ----------
+    mission_path : path
+        ``.waypoints`` or ``.plan`` file.
+    scenario : path
+        Scenario TOML.
+    controller : str
+        "pid", "pidsmc" or "stc".
+    out_dir : path
+        Output folder (created).
+    seed : int, optional
+        Overrides the scenario seed.
+    speed : float, optional
+        Real-time factor for the plant; None = lockstep.
+    timeout_s : float
+        Longest mission [s of simulated time].
+    extra_gcs : sequence of str
+        More ground-station links for the autopilot (e.g. ``udpout:127.0.0.1:14550`` for QGC).
+    params : dict, optional
+        Further parameters to set before the start.
+
+    Raises
+    ------
+    SitlError
+        Bad controller, file or scenario, or a program that would not start.
+    """
+    from gcs.run_mission import run_mission_udp  # the UDP ground-station driver
+
+    if controller not in COURSE_CONTROLLER_VALUES:
+        raise SitlError(
+            f"controller {controller!r}: expected one of {', '.join(COURSE_CONTROLLER_VALUES)}"
+        )
+    try:
+        mission = read_mission_file(mission_path)
+        scen: Scenario = load_scenario(scenario)
+    except (MissionFileError, ScenarioError, OSError) as err:
+        raise SitlError(str(err)) from err
+    if seed is not None:
+        scen = scen.with_overrides(seed=seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plant_port, gcs_port = free_udp_port(), free_udp_port()
+    truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
+    plant_cmd = [
+        sys.executable, "-m", "plant.process",
+        "--listen", f"udpin:127.0.0.1:{plant_port}",
+        "--scenario", str(scenario),
+        "--truth-log", str(truth_path),
+        "--seed", str(scen.seed),
+    ]  # fmt: skip
+    if speed is not None:
+        plant_cmd += ["--speed", str(speed)]
+    autopilot_cmd = [
+        sys.executable, "-m", "autopilot.node.process",
+        "--plant", f"udpout:127.0.0.1:{plant_port}",
+        "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+    ]  # fmt: skip
+    for url in extra_gcs:
+        autopilot_cmd += ["--gcs", url]
+    parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
+    plan = RunPlan(
+        tuple(mission.mission),
+        tuple(mission.fence),
+        tuple(mission.rally),
+        parameters=parameters,
+        timeout_s=timeout_s,
+    )
+    with open(out / "plant.log", "w") as plant_log, open(out / "autopilot.log", "w") as ap_log:
+        plant = subprocess.Popen(plant_cmd, stdout=plant_log, stderr=subprocess.STDOUT)
+        autopilot = subprocess.Popen(autopilot_cmd, stdout=ap_log, stderr=subprocess.STDOUT)
+        try:
+            wall0 = time.perf_counter()
+            status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
+            result = run_mission_udp(
+                f"udpin:127.0.0.1:{gcs_port}", plan, tlog_path=tlog_path, status=status
+            )
+            wall = result.link_duration_s() or (time.perf_counter() - wall0)
+        finally:
+            _stop(autopilot)
+            _stop(plant)
+    rows = truth_rows(truth_path)
+    summary = summarize(
+        mission_name=Path(mission_path).name,
+        mission_items=mission.mission,
+        scenario=scen,
+        controller=controller,
+        seed=scen.seed,
+        result=result,
+        truth_rows=rows,
+        wall_s=wall,
+    )
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plots(out, mission.mission, scen, rows, result, tlog_path)
+    return summary
+
+
+def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path) -> None:
+    from gcs.summary import truth_between
+
+    if result.t_start_s is None or len(rows) < 2:
+        return
+    truth = truth_between(rows, result.t_start_s, result.t_complete_s, scenario.name)
+    home = (float(rows[0, 7]), float(rows[0, 8]))
+    waypoints = [(float(truth.x[0]), float(truth.y[0])), *mission_targets_ne(items, scenario, home)]
+    obstacles = [(o.north_m, o.east_m, o.radius_m) for o in scenario.obstacles]
+    plot_run(
+        out,
+        truth=truth,
+        tlog_path=tlog_path,
+        waypoints_ne=waypoints,
+        obstacles=obstacles,
+        title=f"{scenario.name}",
+    )
+
+
+def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="otter-sitl", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly one mission in SITL")
+    run.add_argument("mission", type=Path, help=".waypoints or .plan file")
+    run.add_argument("--scenario", type=Path, default=Path("missions/default.toml"))
+    run.add_argument("--controller", default="stc", choices=sorted(COURSE_CONTROLLER_VALUES))
+    run.add_argument("--out", type=Path, default=Path("out/sitl"))
+    run.add_argument("--seed", type=int, default=None)
+    run.add_argument(
+        "--speed", type=float, default=None, help="real-time factor (default lockstep)"
+    )
+    run.add_argument("--timeout", type=float, default=600.0, help="mission timeout [sim s]")
+    run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; 0 when the mission completed, 1 when it did not, 2 for bad input."""
+    args = _parse_args(argv)
+    try:
+        summary = run_sitl(
+            args.mission,
+            args.scenario,
+            args.controller,
+            args.out,
+            seed=args.seed,
+            speed=args.speed,
+            timeout_s=args.timeout,
+            extra_gcs=args.gcs,
+        )
+    except SitlError as err:
+        print(f"otter-sitl: {err}", file=sys.stderr)
+        return 2
+    print(
+        f"otter-sitl: {'completed' if summary['completed'] else 'NOT completed'} "
+        f"({summary['reason']}); median cross-track {summary['cross_track_median_m']} m, "
+        f"median course error {summary['course_error_median_deg']} deg, "
+        f"real-time factor {summary['real_time_factor']}; outputs in {args.out}",
+        file=sys.stderr,
+    )
+    return 0 if summary["completed"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,324 @@
+"""Monte-Carlo study: draws, database, executors, resume, errors, report (thesis 5.3)."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import itertools
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study, export_csv
+from gcs.montecarlo.database import METRIC_COLUMNS, ResultsDatabase, StudyMismatchError
+from gcs.montecarlo.report import table_b1, write_report
+from gcs.montecarlo.runner import run_study
+from gcs.montecarlo.scenarios import (
+    draw_scenario,
+    obstacle_clearance_m,
+    path_points_ne,
+    scenario_to_toml,
+)
+from gcs.montecarlo.study import StudyDistributions, StudyError
+from plant.scenario import ScenarioError, load_scenario
+
+ORIGIN_LAT, ORIGIN_LON = 63.4389, 10.3985
+M_PER_DEG_LAT = 111_200.0
+
+# A short mission (about 55 m, 60 s simulated) so that a run costs a fraction of a second.
+SHORT_NE = [(0.0, 0.0), (30.0, 0.0), (45.0, 12.0)]
+CONTROLLERS = ("pid", "stc")
+RUNS = 3
+SEED = 3
+
+
+def _write_short_mission(path: Path) -> Path:
+    lines = ["QGC WPL 110"]
+    points = [SHORT_NE[0], *SHORT_NE]  # home, then the waypoints; the last is the berth (21)
+    for seq, (n, e) in enumerate(points):
+        lat = ORIGIN_LAT + n / M_PER_DEG_LAT
+        lon = ORIGIN_LON + e / (M_PER_DEG_LAT * math.cos(math.radians(ORIGIN_LAT)))
+        command = 21 if seq == len(points) - 1 else 16
+        frame = 0 if seq == 0 else 3
+        lines.append(
+            f"{seq}\t{int(seq == 0)}\t{frame}\t{command}\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t0\t1"
+        )
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def mission_path(tmp_path_factory) -> Path:
+    return _write_short_mission(tmp_path_factory.mktemp("mission") / "short.waypoints")
+
+
+def _study(mission_path: Path, **changes):
+    kwargs = dict(
+        controllers=CONTROLLERS,
+        seed=SEED,
+        runs=RUNS,
+        distributions=StudyDistributions(),
+        timeout_s=300.0,
+    )
+    kwargs.update(changes)
+    return build_study([mission_path], [DEFAULT_SCENARIO], **kwargs)
+
+
+def _metric_rows(db_path: Path) -> list[tuple]:
+    with ResultsDatabase(db_path) as db:
+        return [tuple(r[c] for c in METRIC_COLUMNS) for r in db.rows()]
+
+
+@pytest.fixture(scope="module")
+def reference_db(mission_path, tmp_path_factory) -> Path:
+    """The study flown uninterrupted by one worker."""
+    db = tmp_path_factory.mktemp("ref") / "ref.sqlite"
+    outcome = run_study(_study(mission_path), db, workers=1)
+    assert outcome.recorded == RUNS * len(CONTROLLERS)
+    return db
+
+
+# --------------------------------------------------------------------------- draws
+def test_draws_within_the_distributions_and_on_the_path(mission_path):
+    study = _study(mission_path, runs=1)
+    points = path_points_ne(study, 0)
+    counts = set()
+    for i in range(200):
+        d = draw_scenario(study, 0, i)
+        assert 0.0 <= d.V_c0_mps <= 0.5
+        assert -math.pi <= d.beta_c0_rad <= math.pi
+        assert d.scenario.current.V_c0 == d.V_c0_mps and not d.scenario.current.fixed
+        assert 1 <= len(d.obstacles) <= 3
+        counts.add(len(d.obstacles))
+        for o in d.obstacles:
+            assert 2.0 <= o.radius_m <= 3.0
+            # on the polyline: distance to the nearest leg is zero (to rounding)
+            centre = (o.north_m, o.east_m)
+            dist = min(_distance_to_segment(centre, a, b) for a, b in itertools.pairwise(points))
+            assert dist < 1e-9
+            # at least obstacle_end_clearance_m (10 m) of path from either end
+            assert math.dist((o.north_m, o.east_m), points[0]) >= 10.0 - 1e-9
+        # the boat starts on the first waypoint heading for the second; shore at the last
+        assert (d.scenario.initial.north_m, d.scenario.initial.east_m) == tuple(points[0])
+        assert d.scenario.initial.heading_rad == pytest.approx(0.0, abs=1e-6)
+        assert (d.scenario.shore.north_m, d.scenario.shore.east_m) == tuple(points[-1])
+    assert counts == {1, 2, 3}
+
+
+def _distance_to_segment(p, a, b) -> float:
+    p, a, b = (np.asarray(v, dtype=float) for v in (p, a, b))
+    t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * (b - a))))
+
+
+def test_run_draw_depends_only_on_seed_and_run_index(mission_path):
+    small, large = _study(mission_path, runs=2), _study(mission_path, runs=500)
+    assert draw_scenario(small, 0, 7) == draw_scenario(large, 0, 7)
+    assert draw_scenario(small, 0, 7) != draw_scenario(small, 0, 8)
+    other_seed = _study(mission_path, seed=SEED + 1)
+    assert draw_scenario(other_seed, 0, 7).V_c0_mps != draw_scenario(small, 0, 7).V_c0_mps
+
+
+def test_scenario_toml_round_trip_is_bit_exact(mission_path, tmp_path):
+    study = _study(mission_path)
+    for i in range(20):
+        scenario = draw_scenario(study, 0, i).scenario
+        path = tmp_path / f"s{i}.toml"
+        path.write_text(scenario_to_toml(scenario))
+        assert load_scenario(path) == dataclasses.replace(scenario, source=str(path))
+
+
+def test_invalid_distributions_name_the_field():
+    with pytest.raises(StudyError, match=r"V_c0_max_mps: expected 0 <= V_c0_min_mps"):
+        StudyDistributions(V_c0_min_mps=0.4, V_c0_max_mps=0.1)
+    with pytest.raises(StudyError, match=r"R_o_max_m: expected 0 < R_o_min_m"):
+        StudyDistributions(R_o_min_m=0.0)
+    with pytest.raises(StudyError, match=r"obstacles_max: expected >= obstacles_min = 3, got 1"):
+        StudyDistributions(obstacles_min=3, obstacles_max=1)
+
+
+def test_obstacle_clearance_is_signed_distance_to_the_safe_circle():
+    from plant.scenario import Obstacle
+
+    rows = np.zeros((3, 17))
+    rows[:, 7] = [0.0, 5.0, 10.0]  # north
+    rows[:, 8] = 0.0
+    assert obstacle_clearance_m(rows, ()) is None
+    assert obstacle_clearance_m(rows, (Obstacle(5.0, 4.0, 2.5),)) == pytest.approx(1.5)
+    assert obstacle_clearance_m(rows, (Obstacle(5.0, 1.0, 2.5),)) == pytest.approx(-1.5)
+
+
+# --------------------------------------------------------------------------- execution
+@pytest.mark.slow
+def test_one_two_workers_and_dask_give_identical_rows(mission_path, reference_db, tmp_path):
+    from distributed import LocalCluster
+
+    reference = _metric_rows(reference_db)
+    assert len(reference) == RUNS * len(CONTROLLERS)
+    with ResultsDatabase(reference_db) as db:
+        statuses = {r["status"] for r in db.rows()}
+    assert statuses == {"completed"}
+
+    two = tmp_path / "two.sqlite"
+    run_study(_study(mission_path), two, workers=2)
+    assert _metric_rows(two) == reference
+
+    dask_db = tmp_path / "dask.sqlite"
+    with LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
+        run_study(_study(mission_path), dask_db, scheduler=cluster.scheduler_address)
+    assert _metric_rows(dask_db) == reference
+
+
+@pytest.mark.slow
+def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference_db, tmp_path):
+    db = tmp_path / "killed.sqlite"
+    cmd = [
+        sys.executable, "-m", "gcs.montecarlo",
+        "--missions", str(mission_path),
+        "--runs", str(RUNS), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
+        "--workers", "1", "--db", str(db),
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 60.0
+        rows = 0
+        while time.monotonic() < deadline and rows < 2:
+            time.sleep(0.1)
+            if db.exists():
+                try:
+                    with sqlite3.connect(db) as conn:
+                        rows = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+                except sqlite3.OperationalError:  # the table is not created yet
+                    rows = 0
+        assert rows >= 2, "the study recorded no rows within 60 s"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the study, its forkserver and its workers
+        proc.wait(timeout=10)
+    with ResultsDatabase(db) as d:
+        before = len(d.done())
+    assert 2 <= before < RUNS * len(CONTROLLERS)
+
+    with pytest.raises(StudyMismatchError, match="pass --resume"):
+        run_study(_study(mission_path), db, workers=1)
+    outcome = run_study(_study(mission_path), db, workers=2, resume=True)
+    assert outcome.skipped == before
+    assert outcome.recorded == RUNS * len(CONTROLLERS) - before
+    assert _metric_rows(db) == _metric_rows(reference_db)
+
+
+def test_resume_refuses_another_study(mission_path, tmp_path):
+    db = tmp_path / "a.sqlite"
+    with ResultsDatabase(db) as d:
+        d.record_study(_study(mission_path), "code-1", resume=False)
+    other = _study(mission_path, seed=SEED + 1)
+    with ResultsDatabase(db) as d:
+        with pytest.raises(StudyMismatchError, match=r"another study \(differs in: seed\)"):
+            d.record_study(other, "code-1", resume=True)
+        with pytest.raises(StudyMismatchError, match="would mix results of two code versions"):
+            d.record_study(_study(mission_path), "code-2", resume=True)
+        # more runs of the same study is a resume, not another study
+        d.record_study(_study(mission_path, runs=RUNS + 5), "code-1", resume=True)
+        assert d.study().runs == RUNS + 5
+
+
+@pytest.mark.slow
+def test_a_run_that_raises_is_recorded_and_the_rest_complete(mission_path, tmp_path):
+    # V_c(0) drawn up to 0.8 m/s while the scenario saturates at V_max = 0.5 m/s (4.5): the
+    # runs drawing more are invalid and raise inside the run function.
+    study = _study(
+        mission_path,
+        controllers=("stc",),
+        runs=4,
+        seed=11,
+        distributions=StudyDistributions(V_c0_max_mps=0.8),
+    )
+    bad = {i for i in range(4) if draw_scenario_raises(study, i)}
+    assert bad and len(bad) < 4, "seed 11 should draw both valid and invalid runs"
+    db = tmp_path / "err.sqlite"
+    outcome = run_study(study, db, workers=2)
+    assert outcome.recorded == 4
+    with ResultsDatabase(db) as d:
+        rows = {r["run_index"]: r for r in d.rows()}
+    for i, row in rows.items():
+        if i in bad:
+            assert row["status"] == "error"
+            assert "ScenarioError" in row["error"] and "V_c0 must be in [V_min, V_max]" in row[
+                "error"]  # fmt: skip
+            assert row["cross_track_median_m"] is None
+            assert row["seed"] == draw_scenario_seed(study, 0, i)
+        else:
+            assert row["status"] == "completed" and row["error"] is None
+            assert 0.0 < row["cross_track_median_m"] < 1.0
+
+
+def draw_scenario_raises(study, run_index: int) -> bool:
+    try:
+        draw_scenario(study, 0, run_index)
+    except ScenarioError:
+        return True
+    return False
+
+
+def draw_scenario_seed(study, mission_index: int, run_index: int) -> int:
+    from gcs.montecarlo.scenarios import plant_seed
+
+    return plant_seed(study.seed, mission_index, run_index)
+
+
+# --------------------------------------------------------------------------- outputs
+@pytest.mark.slow
+def test_report_tables_match_the_rows(reference_db, tmp_path):
+    report = write_report(reference_db, tmp_path / "report")
+    with ResultsDatabase(reference_db) as db:
+        rows = db.rows()
+    with open(tmp_path / "report" / "table_b1.csv") as fh:
+        table = {r["controller"]: r for r in csv.DictReader(fh)}
+    assert set(table) == set(CONTROLLERS)
+    text = report.read_text()
+    for c in CONTROLLERS:
+        mine = [r for r in rows if r["controller"] == c and r["status"] == "completed"]
+        assert len(mine) == RUNS
+        e = float(np.median([r["cross_track_median_m"] for r in mine]))
+        chi = float(np.median([r["course_error_median_deg"] for r in mine]))
+        energy = float(np.median([r["energy"] for r in mine]))
+        assert float(table[c]["median_cross_track_m"]) == e
+        assert float(table[c]["median_course_error_deg"]) == chi
+        assert float(table[c]["median_energy"]) == energy
+        assert float(table[c]["success_rate"]) == 1.0
+        collided = [r["collided"] for r in mine]
+        assert float(table[c]["collision_rate"]) == sum(collided) / len(collided)
+        assert f"{e:.4f} m" in text and f"{chi:.3f}°" in text
+    assert "| 0.111 m |" in text and "| 1 256 567 |" in text  # the thesis' numbers beside
+    for name in ("fig_5_12_iterations", "fig_5_13_histograms", "fig_5_14_boxplots"):
+        png = tmp_path / "report" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+        assert f"({name}.png)" in text
+    assert [t.controller for t in table_b1(rows)] == list(CONTROLLERS)
+
+
+@pytest.mark.slow
+def test_export_writes_every_row_bit_for_bit(reference_db, tmp_path):
+    out = tmp_path / "rows.csv"
+    assert export_csv(reference_db, out) == RUNS * len(CONTROLLERS)
+    with ResultsDatabase(reference_db) as db:
+        rows = db.rows()
+    with open(out) as fh:
+        exported = list(csv.DictReader(fh))
+    for row, line in zip(rows, exported, strict=True):
+        assert float(line["cross_track_median_m"]) == row["cross_track_median_m"]
+        assert float(line["energy"]) == row["energy"]
+        assert int(line["seed"]) == row["seed"]
+        assert json.loads(line["obstacles"]) == json.loads(row["obstacles"])
