@@ -51,6 +51,7 @@ from gcs.connection import (
 )
 from gcs.mission_client import DownloadDone, MissionClient, MissionTransferError
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file, write_mission_file
+from gcs.montecarlo.cli import add_montecarlo_parsers, add_report_parser
 from gcs.parameter_client import Outcome, ParameterClient, ParameterClientError, ParamValue
 from gcs.run_sequence import RunPlan, RunResult
 from gcs.tlog import TlogError
@@ -502,6 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("tlog")
     p.add_argument("--out", default=None, metavar="DIR", help="folder (default TLOG_plots)")
     p.set_defaults(handler=_cmd_plot)
+    # Offline commands on a results database (no vehicle link): thesis 5.3.
+    add_montecarlo_parsers(sub)
+    add_report_parser(sub)
     return parser
 
 
@@ -509,6 +513,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one ``otter-gcs`` subcommand; 0 on success, 1 on a failure (message on stderr),
     2 for bad arguments (argparse)."""
     args = build_parser().parse_args(argv)
+    if getattr(args, "func", None) is not None:  # montecarlo / report
+        return args.func(args)
     try:
         return args.handler(args, sys.stdout)
     except (

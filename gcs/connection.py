@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.vehicle.mission_transfer import Outgoing
 from gcs.mission_client import ClearDone, DownloadDone, MissionClient, UploadDone
 from gcs.parameter_client import ClientStep, ParameterClient, ParameterResult
+from gcs.statustext import StatusTextAssembler
 from gcs.tlog import TlogWriter
 
 __all__ = [
@@ -158,6 +159,7 @@ class VehicleConnection:
         self.received = 0
         self.bad_data = 0
         self.last_statustext: str | None = None
+        self._statustexts = StatusTextAssembler()
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
         try:
             self._link = mavutil.mavlink_connection(
@@ -263,7 +265,9 @@ class VehicleConnection:
                 if self._tlog is not None:
                     self._tlog.write(msg, time.time_ns() // 1000)
                 if msg.get_type() == "STATUSTEXT" and self.is_from_vehicle(msg):
-                    self.last_statustext = msg.text
+                    text = self._statustexts.add(msg)
+                    if text is not None:
+                        self.last_statustext = text
                 return msg
             now = time.monotonic()
             if now >= deadline:

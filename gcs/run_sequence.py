@@ -38,6 +38,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.vehicle.mission_items import MissionItem
 from gcs.mission_client import MissionClient, MissionTransferError
 from gcs.parameter_client import Outcome, ParameterClient
+from gcs.statustext import StatusTextAssembler
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
@@ -171,6 +172,7 @@ class RunSequence:
         self._arm_retry_at = math.inf
         self._time_mark_pending: str | None = None
         self.sim_time_s = 0.0
+        self._statustexts = StatusTextAssembler()
 
     @property
     def finished(self) -> bool:
@@ -236,7 +238,9 @@ class RunSequence:
         if time_ms is not None:
             self.sim_time_s = time_ms * 1e-3
         if kind == "STATUSTEXT":
-            self.result.statustexts.append(msg.text)
+            text = self._statustexts.add(msg)
+            if text is not None:
+                self.result.statustexts.append(text)
         elif kind == "SYSTEM_TIME" and self._time_mark_pending is not None:
             if self._time_mark_pending == "start" and self.result.t_start_s is None:
                 self.result.t_start_s = self.sim_time_s

@@ -356,7 +356,8 @@ class AutopilotNode:
             )
             return
         self._statustext_id = self._statustext_id % 65535 + 1
-        for chunk, start in enumerate(range(0, len(data), 50)):
+        # The last chunk is the short one; a multiple of 50 ends with an empty chunk.
+        for chunk, start in enumerate(range(0, len(data) + 1, 50)):
             part = data[start : start + 50]
             self._outbox.append(
                 Outgoing(

@@ -1,0 +1,106 @@
+"""Whole missions in SITL: otter-plant and otter-autopilot as real processes over real UDP.
+
+The thesis mission (Torvund 2020, ch. 5) with each course controller must complete with
+every waypoint reached in order and the thesis' requirements (1.7) met, judged from the
+plant's true state; the same seed must give the same summary twice, and the in-process
+Monte-Carlo path must give the same summary as the UDP path.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
+from gcs.inprocess import run_in_process
+from gcs.mission_file import read_mission_file
+from gcs.run_sequence import RunPlan
+from gcs.sitl import run_sitl
+from gcs.summary import comparable, summarize
+from plant.scenario import load_scenario
+
+MISSION = Path("missions/thesis.waypoints")
+SCENARIO = Path("missions/thesis_case2.toml")  # strong current: the harder case
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def sitl_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+    out = tmp_path_factory.mktemp("sitl")
+    runs = {}
+    for name in ("pid", "pidsmc", "stc"):
+        runs[name] = run_sitl(MISSION, SCENARIO, name, out / name, quiet=True)
+    runs["stc_again"] = run_sitl(MISSION, SCENARIO, "stc", out / "stc_again", quiet=True)
+    runs["_dir"] = out
+    return runs
+
+
+@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+def test_thesis_mission_completes_and_meets_the_requirements(
+    sitl_runs: dict, controller: str
+) -> None:
+    s = sitl_runs[controller]
+    assert s["completed"], s["reason"]
+    assert s["waypoints_reached"] == [1, 2, 3, 4, 5, 6]  # in order, home (seq 0) not driven
+    assert s["legs_completed"] == s["legs_total"] == 5
+    assert s["cross_track_median_m"] < 0.5  # requirement (1.7)
+    assert s["course_error_median_deg"] < 6.2  # requirement (1.7)
+    assert 100.0 < s["duration_s"] < 250.0
+    files = {p.name for p in (sitl_runs["_dir"] / controller).iterdir()}
+    assert {"run.tlog", "truth.csv", "summary.json", "track.png", "cross_track.png"} <= files
+    on_disk = json.loads((sitl_runs["_dir"] / controller / "summary.json").read_text())
+    assert on_disk["controller"] == controller and on_disk["seed"] == s["seed"]
+
+
+def test_same_seed_gives_identical_summaries(sitl_runs: dict) -> None:
+    assert comparable(sitl_runs["stc"]) == comparable(sitl_runs["stc_again"])
+
+
+def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
+    scenario = load_scenario(SCENARIO)
+    mission = read_mission_file(MISSION)
+    plan = RunPlan(
+        tuple(mission.mission),
+        parameters={"CRS_CTRL": float(COURSE_CONTROLLER_VALUES["stc"])},
+        timeout_s=600.0,
+    )
+    run = run_in_process(scenario, plan)
+    summary = summarize(
+        mission_name=MISSION.name,
+        mission_items=mission.mission,
+        scenario=scenario,
+        controller="stc",
+        seed=scenario.seed,
+        result=run.sequence.result,
+        truth_rows=run.truth,
+        wall_s=run.wall_s,
+    )
+    assert comparable(summary) == comparable(sitl_runs["stc"])
+
+
+def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:
+    # A mission that cannot complete in the time given exits 1; a bad controller exits 2.
+    bad = subprocess.run(
+        [sys.executable, "-m", "gcs.sitl", "run", str(MISSION), "--controller", "lqr"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2
+    short = subprocess.run(
+        [
+            sys.executable, "-m", "gcs.sitl", "run", str(MISSION),
+            "--scenario", str(SCENARIO), "--timeout", "20", "--out", str(tmp_path / "short"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert short.returncode == 1, short.stderr[-2000:]
+    summary = json.loads((tmp_path / "short" / "summary.json").read_text())
+    assert not summary["completed"] and "timeout" in summary["reason"]
