@@ -35,7 +35,7 @@ import os
 import signal
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from pathlib import Path
 from typing import TextIO
 
@@ -44,6 +44,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
+from plant.hil_wire import HilDecoder, encode
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim import TRUTH_COLUMNS, PlantSim, StepOutput
 
@@ -67,23 +68,46 @@ class _StopRequested:
 
 
 class TruthLog:
-    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state."""
+    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state.
 
-    def __init__(self, path: Path | None) -> None:
+    A row costs some 16 us to format (17 shortest-repr floats), as much as a plant step. The
+    rows are therefore kept as numbers when a step ends and formatted while the plant waits
+    for the autopilot (:meth:`write_pending`), off the lockstep's critical path; at most
+    ``max_pending`` rows wait, and :meth:`close` writes every one.
+    """
+
+    def __init__(self, path: Path | None, *, max_pending: int = 4096) -> None:
         self._fh: TextIO | None = None
+        self._pending: deque[list[float]] = deque()
+        self._max_pending = max_pending
         if path is not None:
             self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
             self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
 
+    @property
+    def pending(self) -> int:
+        """Rows taken but not yet formatted."""
+        return len(self._pending)
+
     def write(self, sim: PlantSim) -> None:
+        """Take the current state of ``sim`` as the next row."""
         if self._fh is None:
             return
-        # repr() is the shortest text that reads back as the same float: metrics computed
-        # from this file equal those computed in memory, bit for bit.
-        self._fh.write(",".join(map(repr, sim.truth_row().tolist())) + "\n")
+        self._pending.append(sim.truth_row().tolist())
+        if len(self._pending) > self._max_pending:
+            self.write_pending(len(self._pending))
+
+    def write_pending(self, rows: int = 1) -> None:
+        """Format and write up to ``rows`` of the waiting rows, oldest first."""
+        pending, fh = self._pending, self._fh
+        for _ in range(min(rows, len(pending))):
+            # repr() is the shortest text that reads back as the same float: metrics computed
+            # from this file equal those computed in memory, bit for bit.
+            fh.write(",".join(map(repr, pending.popleft())) + "\n")
 
     def close(self) -> None:
         if self._fh is not None:
+            self.write_pending(len(self._pending))
             self._fh.flush()
             self._fh.close()
             self._fh = None
@@ -125,24 +149,44 @@ class PlantLink:
         # udpin learns the peer from its first datagram; other connection kinds know it.
         self.peer_heard = not getattr(conn, "udp_server", False)
         self._own = (conn.mav.srcSystem, conn.mav.srcComponent)
+        self._seq = 0
+        self._decoder = HilDecoder()
+        self._pending: deque = deque()
+        is_udpin = isinstance(conn, mavutil.mavudp) and conn.udp_server
+        self._sock = conn.port if is_udpin else None
+        self._clients: set | None = conn.clients if is_udpin else None
         self._pressure_alt_m = sim.scenario.origin_alt_m
 
     # -- sending -----------------------------------------------------------------------------
 
     def pack(self, out: StepOutput) -> list[bytes]:
         """Encode the messages due for ``out`` once (each takes the next sequence number)."""
-        mav = self.conn.mav
         bufs = []
         for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
-            bufs.append(msg.pack(mav))
-            mav.seq = (mav.seq + 1) % 256
+            bufs.append(
+                encode(msg, seq=self._seq, system_id=self._own[0], component_id=self._own[1])
+            )
+            self._seq = (self._seq + 1) & 0xFF
         return bufs
 
     def send(self, bufs: list[bytes]) -> None:
         if not self.peer_heard:
             return
-        for buf in bufs:
-            self.conn.write(buf)
+        if self._clients is None:
+            for buf in bufs:
+                self.conn.write(buf)
+        else:
+            # udpin: straight to every peer heard, as mavudp.write does without its per-call
+            # clock reads; the plant's peers never time out (mavudp's default timeout 0).
+            sendto = self._sock.sendto
+            for address in self._clients:
+                for buf in bufs:
+                    try:
+                        sendto(buf, address)
+                    except OSError:
+                        # ICMP "unreachable" from a peer gone away, or a full buffer: UDP is
+                        # best effort, the lockstep resends.
+                        self.counts["send_errors"] += 1
         self.counts["datagrams_sent"] += len(bufs)
 
     # -- receiving ---------------------------------------------------------------------------
@@ -152,18 +196,26 @@ class PlantLink:
 
         Everything else is counted and dropped here.
         """
+        pending = self._pending
         while not self.stop.flag:
-            try:
-                msg = self.conn.recv_msg()
-            except mavutil.mavlink.MAVError:
-                self.counts["malformed"] += 1
+            if not pending:
+                data = self.conn.recv()
+                if not data:
+                    if self.truth.pending:
+                        # Idle until the answer comes: format a truth row meanwhile.
+                        self.truth.write_pending()
+                        continue
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0.0:
+                        return None
+                    self.conn.select(min(remaining, _POLL_S))
+                    continue
+                pending.extend(self._decoder.decode(data))
+                if self._decoder.bad_crc:
+                    self.counts["malformed"] += self._decoder.bad_crc
+                    self._decoder.bad_crc = 0
                 continue
-            if msg is None:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    return None
-                self.conn.select(min(remaining, _POLL_S))
-                continue
+            msg = pending.popleft()
             mtype = msg.get_type()
             if mtype == "BAD_DATA":
                 self.counts["malformed"] += 1

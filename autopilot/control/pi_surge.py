@@ -43,6 +43,9 @@ class SurgeGains:
         Integral gain [N / m], > 0 (Table 4.2: 47.59).
     tau_1_min, tau_1_max : float
         Output range [N], tau_1_min < 0 < tau_1_max (both propellers at n_min / n_max).
+    integral_limit_N : float or None
+        Bound of the integral force |K_i int u_tilde| [N], > 0 (parameter SPD_IMAX); None =
+        the surge authority max(tau_1_max, -tau_1_min).
     dt_max : float
         Largest time step integrated in one call [s], > 0; longer steps are clamped.
     """
@@ -54,6 +57,7 @@ class SurgeGains:
     tau_1_min: float = -133.416
     tau_1_max: float = 239.364
     dt_max: float = 0.1
+    integral_limit_N: float | None = None
 
     def __post_init__(self) -> None:
         for name, unit in (("m_u", "[kg]"), ("d_u", "[N s/m]"), ("K_p", "[N s/m]")):
@@ -63,6 +67,8 @@ class SurgeGains:
         require_positive("SurgeGains", "dt_max", self.dt_max, "[s]")
         if not self.tau_1_min < 0.0:
             raise DesignError(f"SurgeGains.tau_1_min must be < 0 [N], got {self.tau_1_min!r}")
+        if self.integral_limit_N is not None:
+            require_positive("SurgeGains", "integral_limit_N", self.integral_limit_N, "[N]")
 
     @classmethod
     def from_model(
@@ -122,7 +128,10 @@ class PiSurgeController:
         self._hi = gains.tau_1_max
         self._dt_max = gains.dt_max
         # clamping anti-windup: the integral term alone never exceeds the surge authority
-        self._z_max = max(gains.tau_1_max, -gains.tau_1_min) / gains.K_i
+        limit = gains.integral_limit_N
+        if limit is None:
+            limit = max(gains.tau_1_max, -gains.tau_1_min)
+        self._z_max = limit / gains.K_i
         self._z = 0.0
 
     @property

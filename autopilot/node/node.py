@@ -610,7 +610,10 @@ class AutopilotNode:
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         out: list[Outgoing] = []
         if kind == "HEARTBEAT":
-            if msg.type == mavlink.MAV_TYPE_GCS:
+            # The GCS failsafe watches the ground station of SYSID_MYGCS, as ArduPilot does.
+            if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == self.vehicle.table.get(
+                "SYSID_MYGCS"
+            ):
                 self.vehicle.gcs_heard(link_time_s)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):

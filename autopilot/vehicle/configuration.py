@@ -82,6 +82,7 @@ def model_derived_defaults(vessel: VesselModel) -> dict[str, float]:
     return {
         "SPD_KP": surge.K_p,
         "SPD_KI": surge.K_i,
+        "SPD_IMAX": max(surge.tau_1_max, -surge.tau_1_min),
         "CRS_PID_KP": pid.K_p,
         "CRS_PID_KI": pid.K_i,
         "CRS_PID_KD": pid.K_d,
@@ -125,7 +126,10 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
     """
     p = table.get
     surge = dataclasses.replace(
-        SurgeGains.from_model(vessel.hull, vessel.thrusters), K_p=p("SPD_KP"), K_i=p("SPD_KI")
+        SurgeGains.from_model(vessel.hull, vessel.thrusters),
+        K_p=p("SPD_KP"),
+        K_i=p("SPD_KI"),
+        integral_limit_N=max(p("SPD_IMAX"), 1e-6),
     )
     pid = dataclasses.replace(
         PidCourseGains.from_model(vessel.hull, vessel.thrusters),

@@ -29,6 +29,8 @@ from types import MappingProxyType
 
 import numpy as np
 
+from autopilot.navigation.estimator import NavigationParameters
+
 __all__ = [
     "MODEL_DERIVED_NAMES",
     "MavParamType",
@@ -560,9 +562,9 @@ def _surge_specs() -> list[ParameterSpec]:
             "Surge PI integral gain K_i,u (4.10d, Table 4.2); 0 disables the integrator.",
         ),
         ParameterSpec(
-            "SPD_IMAX", _R, 120.0, 0.0, 500.0, "N",
-            "Anti-windup limit of the surge integral term; default about one propeller's"
-            " maximum thrust (0.5 * 24.4 kg * g).",
+            "SPD_IMAX", _R, 239.364, 0.0, 500.0, "N",
+            "Anti-windup limit of the surge integral force |K_i int u_tilde|; the model-derived"
+            " default is the surge authority (both propellers at n_max).",
         ),
     ]  # fmt: skip
 
@@ -663,12 +665,13 @@ def _course_specs() -> list[ParameterSpec]:
 def _reference_model_specs() -> list[ParameterSpec]:
     return [
         ParameterSpec(
-            "CRS_REF_WN", _R, 1.94, 0.05, 10.0, "rad/s",
-            "Course reference model natural frequency omega_n (3.77), Table 4.5.",
+            "CRS_REF_WN", _R, 1.3, 0.05, 10.0, "rad/s",
+            "Course reference model natural frequency omega_n (3.77); the listing's 1.3, not"
+            " Table 4.5's 1.94: it reproduces the text's 0-to-90 deg in about 5 s.",
         ),
         ParameterSpec(
             "CRS_REF_ZETA", _R, 0.9, 0.1, 2.0, "",
-            "Course reference model relative damping zeta (3.77), Table 4.5.",
+            "Course reference model relative damping zeta (3.77), Table 4.5 and listing.",
         ),
         ParameterSpec(
             "CRS_REF_RMAX", _R, 1.0, 0.01, 3.0, "rad/s",
@@ -676,8 +679,8 @@ def _reference_model_specs() -> list[ParameterSpec]:
             " 0-to-90 deg turn in 5 s needs rad/s.",
         ),
         ParameterSpec(
-            "CRS_REF_AMAX", _R, 0.9, 0.01, 10.0, "rad/s^2",
-            "Course reference model acceleration limit a_d,max (Table 4.5, read as rad/s^2).",
+            "CRS_REF_AMAX", _R, 0.5, 0.01, 10.0, "rad/s^2",
+            "Course reference model acceleration limit a_d,max (the listing's 0.5 rad/s^2).",
         ),
         ParameterSpec(
             "SPD_REF_WN", _R, 1.8, 0.05, 10.0, "rad/s",
@@ -699,22 +702,26 @@ def _reference_model_specs() -> list[ParameterSpec]:
     ]  # fmt: skip
 
 
+#: The filter's own defaults (one source: autopilot.navigation.estimator).
+_NAV = NavigationParameters()
+
+
 def _navigation_specs() -> list[ParameterSpec]:
     return [
         ParameterSpec(
-            "NAV_ACC_NSE", _R, 0.05, 0.0001, 5.0, "m/s^2",
+            "NAV_ACC_NSE", _R, _NAV.accel_noise_mps2, 0.0001, 5.0, "m/s^2",
             "Navigation filter: accelerometer white-noise standard deviation (process noise).",
         ),
         ParameterSpec(
-            "NAV_ACCB_NSE", _R, 0.001, 0.0, 1.0, "m/s^3",
+            "NAV_ACCB_NSE", _R, _NAV.accel_bias_rw_mps2_sqrts, 0.0, 1.0, "m/s^3",
             "Navigation filter: accelerometer bias random-walk rate; 0 freezes the bias.",
         ),
         ParameterSpec(
-            "NAV_GYR_NSE", _R, 0.005, 0.00001, 1.0, "rad/s",
+            "NAV_GYR_NSE", _R, _NAV.gyro_noise_radps, 0.00001, 1.0, "rad/s",
             "Navigation filter: gyro white-noise standard deviation (process noise).",
         ),
         ParameterSpec(
-            "NAV_GYRB_NSE", _R, 0.0001, 0.0, 0.1, "rad/s^2",
+            "NAV_GYRB_NSE", _R, _NAV.gyro_bias_rw_radps_sqrts, 0.0, 0.1, "rad/s^2",
             "Navigation filter: gyro bias random-walk rate; 0 freezes the bias.",
         ),
         ParameterSpec(
@@ -732,7 +739,7 @@ def _navigation_specs() -> list[ParameterSpec]:
             " (Table 4.1: 0.2 deg = 0.00349 rad).",
         ),
         ParameterSpec(
-            "NAV_POS_SIGMAX", _R, 3.0, 0.1, 100.0, "m",
+            "NAV_POS_SIGMAX", _R, _NAV.pos_sigma_max_m, 0.1, 100.0, "m",
             "Navigation filter: the position is no longer trusted once its 1-sigma"
             " horizontal uncertainty exceeds this (for example in a long GNSS gap).",
         ),
@@ -889,7 +896,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.markdown:
         parser.error("nothing to do: pass --markdown")
-    sys.stdout.write(render_markdown(default_parameter_specs({})))
+    # The defaults the autopilot really starts with: gains derived from the Otter model.
+    from autopilot.vehicle.configuration import VesselModel, model_derived_defaults
+
+    specs = default_parameter_specs(model_derived_defaults(VesselModel.otter()))
+    sys.stdout.write(render_markdown(specs))
     return 0
 
 

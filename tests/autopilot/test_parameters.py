@@ -283,7 +283,10 @@ def test_restore_reports_unknown_and_rejected(table):
 
 
 def test_docs_table_is_generated_from_the_declarations():
-    assert DOCS.read_text(encoding="utf-8") == render_markdown(default_parameter_specs({}))
+    from autopilot.vehicle.configuration import VesselModel, model_derived_defaults
+
+    specs = default_parameter_specs(model_derived_defaults(VesselModel.otter()))
+    assert DOCS.read_text(encoding="utf-8") == render_markdown(specs)
 
 
 def test_markdown_command_prints_every_parameter(capsys):
