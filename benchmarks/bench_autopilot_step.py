@@ -6,7 +6,7 @@ every 5th step also ``handle_gnss`` + ``handle_attitude`` (10 Hz filter update),
 controller, allocation, energy meter). Issue 3's target: <= 15 us.
 
 Method: the thesis Case 2 mission is sailed once in closed loop (plant + Vehicle,
-``tests/autopilot/closed_loop_driver.py``) recording the converted sensor frames, start ->
+``gcs/closed_loop.py``) recording the converted sensor frames, start ->
 mission complete. A fresh Vehicle then replays the frames; only the Vehicle calls are inside the
 timed loop (the plant does not run; the replay gives the same commands since the Vehicle is
 deterministic). Best of ``--repeat`` replays. The breakdown replays each part alone on its
@@ -29,24 +29,19 @@ Run: .venv/bin/python benchmarks/bench_autopilot_step.py [--case 2] [--repeat 7]
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "autopilot"))
-
-from closed_loop_driver import (
+from autopilot.control.control_loop import ControlLoop
+from autopilot.guidance.los import LosGuidance
+from autopilot.vehicle.mission_runner import first_nav_seq, route_from
+from autopilot.vehicle.vehicle import MissionState, Vehicle
+from gcs.closed_loop import (
     CONTROLLERS,
     SensorFrame,
     deliver,
     make_vehicle,
     run_closed_loop,
 )
-
-from autopilot.control.control_loop import ControlLoop
-from autopilot.guidance.los import LosGuidance
-from autopilot.vehicle.mission_runner import first_nav_seq, route_from
-from autopilot.vehicle.vehicle import MissionState, Vehicle
 
 TARGET_US = 15.0
 H_S = 0.02

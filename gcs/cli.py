@@ -32,6 +32,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import (
     MAV_MISSION_TYPE_ALL,
     MAV_MISSION_TYPE_FENCE,
@@ -67,10 +68,6 @@ CLEAR_TYPES = {
     "rally": MAV_MISSION_TYPE_RALLY,
     "all": MAV_MISSION_TYPE_ALL,
 }
-#: ``run --controller`` names: the keys of CRS_CTRL's table
-#: (autopilot.vehicle.configuration.COURSE_CONTROLLER_VALUES, imported only by ``run``: it
-#: pulls in the navigation filter, a second of start-up for every other subcommand).
-CONTROLLER_NAMES = ("pid", "pidsmc", "stc")
 _PLAN_TYPES = (
     ("mission", MAV_MISSION_TYPE_MISSION),
     ("fence", MAV_MISSION_TYPE_FENCE),
@@ -353,7 +350,6 @@ def _parse_assignment(text: str) -> tuple[str, float]:
 
 
 def _cmd_run(args: argparse.Namespace, out: TextIO) -> int:
-    from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
     from gcs.run_mission import run_mission_udp
 
     path = Path(args.file)
@@ -487,7 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="mission time limit [s of simulated time from arming] (600)",
     )
-    p.add_argument("--controller", choices=CONTROLLER_NAMES, default=None)
+    p.add_argument("--controller", choices=sorted(COURSE_CONTROLLER_VALUES), default=None)
     p.add_argument(
         "--param",
         action="append",

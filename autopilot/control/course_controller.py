@@ -21,6 +21,8 @@ from autopilot.control.super_twisting import StcGains, SuperTwistingController
 
 #: Names accepted by :func:`make_course_controller`.
 COURSE_CONTROLLERS = ("pid", "pidsmc", "stc")
+#: The CRS_CTRL parameter's value of each controller.
+COURSE_CONTROLLER_VALUES = {"pid": 0, "pidsmc": 1, "stc": 2}
 
 
 class UnknownControllerError(ValueError):

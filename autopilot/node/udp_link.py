@@ -2,9 +2,13 @@
 
 pymavlink's ``udpin`` connection answers only the last address it heard from, so two ground
 stations on one port would steal each other's replies. This link keeps every peer heard within
-``peer_timeout_s`` (wall clock), parses each peer's byte stream with its own parser (a corrupt
+``peer_timeout_s`` (wall clock), parses each peer's byte stream with its own decoder (a corrupt
 datagram from one peer cannot desynchronise another), sends telemetry to all peers and a reply
 to the peer where its target system was last heard.
+
+The lockstep messages (HIL_SENSOR, HIL_GPS, ATTITUDE in, HIL_ACTUATOR_CONTROLS out) go through
+:mod:`plant.hil_wire`, byte-for-byte pymavlink's encoding at a fraction of its cost; everything
+else through pymavlink. Every packet sent takes the link's next sequence number (0..255).
 
 URLs follow pymavlink: ``udpin:HOST:PORT`` (bind and wait for peers) and ``udpout:HOST:PORT``
 (send to a fixed address; replies come back to our ephemeral port).
@@ -20,6 +24,8 @@ from dataclasses import dataclass, field
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from plant.hil_wire import HOT_MESSAGE_IDS, HilDecoder, encode
 
 Address = tuple[str, int]
 
@@ -53,7 +59,7 @@ class LinkUrl:
 
 @dataclass
 class _Peer:
-    parser: mavlink.MAVLink
+    parser: HilDecoder
     last_heard_s: float
     systems: set[int] = field(default_factory=set)
 
@@ -82,6 +88,7 @@ class UdpLink:
         self.url = LinkUrl.parse(url)
         self.peer_timeout_s = peer_timeout_s
         self._packer = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._seq = 0
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._peers: dict[Address, _Peer] = {}
@@ -99,9 +106,7 @@ class UdpLink:
 
     @staticmethod
     def _new_peer() -> _Peer:
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
-        return _Peer(parser=parser, last_heard_s=time.monotonic())
+        return _Peer(parser=HilDecoder(), last_heard_s=time.monotonic())
 
     def fileno(self) -> int:
         """The socket's file descriptor, for ``select``."""
@@ -135,11 +140,15 @@ class UdpLink:
                     continue
                 peer = self._peers[address] = self._new_peer()
             peer.last_heard_s = now
+            decoder = peer.parser
             try:
-                messages = peer.parser.parse_buffer(data) or []
+                messages = decoder.decode(data)
             except mavlink.MAVError:
                 self.bad_packets += 1
                 continue
+            if decoder.bad_crc:
+                self.bad_packets += decoder.bad_crc
+                decoder.bad_crc = 0
             for msg in messages:
                 if msg.get_type() == "BAD_DATA":
                     self.bad_packets += 1
@@ -158,8 +167,20 @@ class UdpLink:
         return any(system_id in peer.systems for peer in self._peers.values())
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        """Encode a message with our identity and this link's sequence numbers."""
-        return msg.pack(self._packer)
+        """Encode a message with our identity and this link's next sequence number."""
+        packer = self._packer
+        if type(msg).id in HOT_MESSAGE_IDS:
+            data = encode(
+                msg,
+                seq=self._seq,
+                system_id=packer.srcSystem,
+                component_id=packer.srcComponent,
+            )
+        else:
+            packer.seq = self._seq
+            data = msg.pack(packer)
+        self._seq = (self._seq + 1) & 0xFF
+        return data
 
     def send(self, msg: mavlink.MAVLink_message, *, target_system: int | None = None) -> None:
         """Send to the peer where ``target_system`` was heard, or to every peer."""

@@ -13,6 +13,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from autopilot.control.allocation import AllocationParameters
+from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.control.pi_surge import SurgeGains
 from autopilot.control.pid_course import PidCourseGains
 from autopilot.control.pid_smc import PidSmcGains
@@ -26,8 +27,7 @@ from plant.otter import OtterModel
 from plant.thrusters import ThrusterParameters
 
 #: CRS_CTRL value -> course controller name of ``make_course_controller``.
-COURSE_CONTROLLER_NAMES = {0: "pid", 1: "pidsmc", 2: "stc"}
-COURSE_CONTROLLER_VALUES = {name: value for value, name in COURSE_CONTROLLER_NAMES.items()}
+COURSE_CONTROLLER_NAMES = {value: name for name, value in COURSE_CONTROLLER_VALUES.items()}
 
 
 @dataclass(frozen=True)

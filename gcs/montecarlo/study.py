@@ -22,7 +22,7 @@ from dataclasses import dataclass, fields
 from importlib import metadata
 from pathlib import Path
 
-from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import MissionItem
 from plant.scenario import Scenario
 

@@ -10,16 +10,12 @@ when the goal is reached.
 from __future__ import annotations
 
 import itertools
-import sys
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from closed_loop_driver import (
+from gcs.closed_loop import (
     CASES,
     CONTROLLERS,
     THESIS_WAYPOINT_SEQS,
@@ -28,7 +24,6 @@ from closed_loop_driver import (
     reach_distances_m,
     run_closed_loop,
 )
-
 from gcs.metrics import RunMetrics, compute_metrics
 
 pytestmark = pytest.mark.slow

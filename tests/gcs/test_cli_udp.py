@@ -7,7 +7,6 @@ HEARTBEAT shows it, ``watch`` lines, and a ``log`` tlog that pymavlink's mavlogd
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import re
 import subprocess
@@ -20,9 +19,7 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.modes import Mode
-from gcs.cli import CONTROLLER_NAMES
 from gcs.connection import VehicleConnection
 from gcs.tlog import iter_tlog
 
@@ -32,20 +29,7 @@ START_TIMEOUT_S = 20.0
 MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"
 
 
-def _load_sitl_fixtures():
-    # tests/sitl/conftest.py holds the process fixtures; with --import-mode=importlib a
-    # conftest is only visible below its folder, so load it by path.
-    name = "otter_sitl_process_fixtures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "tests/sitl/conftest.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_sitl = _load_sitl_fixtures()
-module_sitl_processes = _sitl.module_sitl_processes
+import sitl_support as _sitl  # noqa: E402 - tests/support is on sys.path (pyproject.toml)
 
 
 def _gcs(url: str, *args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
@@ -209,11 +193,6 @@ def test_log_writes_a_tlog_that_mavlogdump_reads(vehicle, tmp_path):
     assert any("type : 11" in line and "autopilot : 3" in line for line in beats)
 
 
-def test_run_controller_choices_are_the_crs_ctrl_names():
-    assert set(CONTROLLER_NAMES) == set(COURSE_CONTROLLER_VALUES)
-
-
-@pytest.mark.slow
 def test_run_ends_with_link_lost_when_the_autopilot_dies(module_sitl_processes):
     from gcs.mission_file import read_mission_file
     from gcs.run_mission import run_mission_udp

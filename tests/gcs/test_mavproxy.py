@@ -41,21 +41,7 @@ pytestmark = [
 ]
 
 
-def _load_sitl_fixtures():
-    # tests/sitl/conftest.py holds the process fixtures; with --import-mode=importlib a
-    # conftest is only visible below its folder, so load it by path.
-    name = "otter_sitl_process_fixtures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "tests/sitl/conftest.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_sitl = _load_sitl_fixtures()
-sitl_processes = _sitl.sitl_processes
-start_autopilot = _sitl.start_autopilot
+import sitl_support as _sitl  # noqa: E402 - tests/support is on sys.path (pyproject.toml)
 
 
 class MavproxyConsole:

@@ -9,7 +9,6 @@ navigation) serves the whole module on a ``udpin`` GCS link, so several clients 
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import os
 import subprocess
 import sys
@@ -33,20 +32,7 @@ MISSION, FENCE, RALLY = 0, 1, 2
 START_TIMEOUT_S = 20.0
 
 
-def _load_sitl_fixtures():
-    # tests/sitl/conftest.py holds the process fixtures; with --import-mode=importlib a
-    # conftest is only visible below its folder, so load it by path.
-    name = "otter_sitl_process_fixtures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "tests/sitl/conftest.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_sitl = _load_sitl_fixtures()
-module_sitl_processes = _sitl.module_sitl_processes
+import sitl_support as _sitl  # noqa: E402 - tests/support is on sys.path (pyproject.toml)
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,8 @@ streams every index with the right count.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import struct
-import sys
 import time
 from pathlib import Path
 
@@ -26,24 +24,6 @@ from gcs.parameter_client import ParameterClient
 
 REPO = Path(__file__).resolve().parents[2]
 START_TIMEOUT_S = 20.0
-
-
-def _load_sitl_fixtures():
-    # tests/sitl/conftest.py holds the process fixtures; with --import-mode=importlib a
-    # conftest is only visible below its folder, so load it by path.
-    name = "otter_sitl_process_fixtures"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "tests/sitl/conftest.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_sitl = _load_sitl_fixtures()
-sitl_processes = _sitl.sitl_processes
-start_autopilot = _sitl.start_autopilot
-module_sitl_processes = _sitl.module_sitl_processes
 
 
 def _float32(value: float) -> float:

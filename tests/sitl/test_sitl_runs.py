@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.vehicle.configuration import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.mission_file import read_mission_file
 from gcs.run_sequence import RunPlan

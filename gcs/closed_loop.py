@@ -8,7 +8,7 @@ mission, navigation filter, LOS guidance, reference models, controller and alloc
 MAVLink encoding of :class:`autopilot.node.node.AutopilotNode` is left out.
 
 Shared by ``tests/autopilot/test_closed_loop.py`` and the scripts ``benchmarks/thesis_cases.py``
-and ``benchmarks/bench_autopilot_step.py`` (which add this folder to ``sys.path``).
+and ``benchmarks/bench_autopilot_step.py``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from plant.scenario import load_scenario
 from plant.sensors import GnssReading, ImuReading
 from plant.sim import PlantSim
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+REPO_ROOT = Path(__file__).resolve().parents[1]  # the checkout: missions/ beside gcs/
 MISSION_FILE = REPO_ROOT / "missions" / "thesis.waypoints"
 #: The thesis path (Appendix C listing) in local NED about the scenario origin, (north, east) [m].
 THESIS_WAYPOINTS_NE = ((0.0, 30.0), (20.0, 30.0), (70.0, 20.0), (110.0, 20.0), (130.0, 10.0),
