@@ -394,6 +394,7 @@ def plot_run(
     obstacles: Sequence[tuple[float, float, float]] = (),
     title: str = "",
     metrics: RunMetrics | None = None,
+    origin_rad: tuple[float, float] | None = None,
 ) -> list[Path]:
     """Write the run's PNG figures.
 
@@ -418,6 +419,10 @@ def plot_run(
         Prefix of every figure title.
     metrics : RunMetrics, optional
         Metrics already computed for ``truth`` (saves recomputing them).
+    origin_rad : (lat, lon) [rad], optional
+        The truth's origin (the scenario's). Given, the estimated track is the tlog's
+        GLOBAL_POSITION_INT converted about it, so that it lies in the truth's frame; else it
+        is LOCAL_POSITION_NED, about the autopilot's own origin (its first fix).
 
     Returns
     -------
@@ -448,7 +453,15 @@ def plot_run(
     tracks = []
     if truth is not None:
         tracks.append((truth.x, truth.y, "true track", "-"))
-    if tlog is not None and tlog.local_t.size:
+    if tlog is not None and origin_rad is not None and tlog.global_lat.size:
+        zeros = np.zeros_like(tlog.global_lat)
+        north, east, _ = geodetic_to_ned(
+            tlog.global_lat, tlog.global_lon, zeros, origin_rad[0], origin_rad[1], 0.0
+        )
+        tracks.append(
+            (np.asarray(north), np.asarray(east), "estimated (GLOBAL_POSITION_INT)", "--")
+        )
+    elif tlog is not None and tlog.local_t.size:
         tracks.append((tlog.local_x, tlog.local_y, "estimated (LOCAL_POSITION_NED)", "--"))
     written = [_plot_track(out / "track.png", title, tracks, wp, obs)]
     for p in (

@@ -200,6 +200,7 @@ def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_
         waypoints_ne=waypoints,
         obstacles=obstacles,
         title=f"{scenario.name}",
+        origin_rad=(scenario.origin_lat_rad, scenario.origin_lon_rad),
     )
 
 
