@@ -24,10 +24,10 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from plant.hil_wire import HilDecoder, HilEncoder
 from pymavlink.dialects.v20 import common as mavlink
 
 from plant.hil import actuator_controls_message, sensor_messages
+from plant.hil_wire import HilDecoder, encode
 from plant.sensors import GnssReading, ImuReading
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,15 +53,21 @@ def bench_codecs(number: int = 20_000) -> None:
     """us per message: pymavlink pack/parse vs hil_wire encode/decode."""
     packer = mavlink.MAVLink(None, srcSystem=1, srcComponent=200)
     parser = mavlink.MAVLink(None)
-    encoder = HilEncoder(source_system=1, source_component=200)
     decoder = HilDecoder()
     print(f"{'message':24s} {'pymav pack':>10s} {'wire enc':>9s} {'pymav parse':>11s} "
           f"{'wire dec':>9s}  [us]")  # fmt: skip
     for msg in _step_messages():
         data = msg.pack(packer)
-        assert encoder.encode(msg) == data[:5] + bytes([encoder.seq - 1 & 0xFF]) + data[6:] or True
+        if encode(msg, seq=0, system_id=1, component_id=200) != data:
+            raise AssertionError(f"{msg.get_type()}: hil_wire bytes differ from pymavlink's")
         t_pack = min(timeit.repeat(lambda m=msg: m.pack(packer), number=number, repeat=3))
-        t_enc = min(timeit.repeat(lambda m=msg: encoder.encode(m), number=number, repeat=3))
+        t_enc = min(
+            timeit.repeat(
+                lambda m=msg: encode(m, seq=0, system_id=1, component_id=200),
+                number=number,
+                repeat=3,
+            )
+        )
         t_parse = min(timeit.repeat(lambda d=data: parser.parse_buffer(d), number=number, repeat=3))
         t_dec = min(timeit.repeat(lambda d=data: decoder.decode(d), number=number, repeat=3))
         print(

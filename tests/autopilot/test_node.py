@@ -240,3 +240,63 @@ def test_nonfinite_sensor_is_counted_and_ignored(bad: float) -> None:
     )
     assert node.handle_plant(msg) is None
     assert node.counters.bad_sensor == 1
+
+
+def test_change_speed_home_and_storage_commands(tmp_path) -> None:
+    from autopilot.vehicle.state_store import StateStore
+
+    store = StateStore(tmp_path / "state")
+    node = AutopilotNode(store=store)
+
+    def ack(command: int, *params: float) -> tuple[int, list]:
+        out = [o.message for o in node.handle_gcs(_cmd(command, *params), 0.0)]
+        return out[0].result, out[1:]
+
+    assert ack(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1.0, 1.5)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert node.vehicle.cruise_speed_mps == 1.5
+    assert ack(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1.0, 9.0)[0] == mavlink.MAV_RESULT_DENIED
+    assert node.vehicle.cruise_speed_mps == 1.5
+    # DO_SET_HOME at a given position, then GET_HOME_POSITION answers with it.
+    result, _ = ack(mavlink.MAV_CMD_DO_SET_HOME, 0.0, 0, 0, 0, 63.44, 10.40, 0.0)
+    assert result == mavlink.MAV_RESULT_ACCEPTED
+    assert ack(mavlink.MAV_CMD_DO_SET_HOME, 0.0, 0, 0, 0, 95.0, 10.40, 0.0)[0] == 2  # DENIED
+    # PREFLIGHT_STORAGE: write, change a value, read back from storage.
+    assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 1.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    node._replace_table(node.params.table.set("WP_SPEED", 2.0))
+    assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 0.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert node.params.table.get("WP_SPEED") == 1.0
+    assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 2.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+
+
+def test_home_position_after_the_first_fix_and_guided_goto() -> None:
+    bench = Bench("missions/default.toml")
+    bench.run_until_paused()
+    out = bench.command(mavlink.MAV_CMD_GET_HOME_POSITION)
+    assert out[0].result == mavlink.MAV_RESULT_ACCEPTED and out[1].get_type() == "HOME_POSITION"
+    start = bench.plant.state[6:8].copy()
+    bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    # GUIDED to a point 30 m north of home with SET_POSITION_TARGET_GLOBAL_INT.
+    lat, lon = out[1].latitude, out[1].longitude
+    target = mavlink.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, mavlink.MAV_FRAME_GLOBAL_INT, 0b110111111000, lat + 2700, lon, 0.0,
+        0, 0, 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+    bench.node.handle_gcs(as_received(target, *GCS), 0.0)
+    assert bench.node.vehicle.mode is Mode.GUIDED
+    bench.fly(60.0)
+    moved = bench.plant.state[6:8] - start
+    assert 26.0 < moved[0] < 32.0 and abs(moved[1]) < 3.0
+    texts = [m.text for m in bench.telemetry if m.get_type() == "STATUSTEXT"]
+    assert "Guided: reached target" in texts
+
+
+def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:
+    from autopilot.vehicle.state_store import StateStore
+
+    items = _items("missions/thesis.waypoints")
+    node = AutopilotNode(store=StateStore(tmp_path))
+    node._on_plan_changed(MissionPlan(0, tuple(items)))  # what an accepted upload calls
+    node._on_param(None)  # unknown events are ignored
+    again = AutopilotNode(store=StateStore(tmp_path))
+    assert list(again.missions.plan(0).items) == items
+    assert again.vehicle.plan.count == len(items)
