@@ -194,7 +194,9 @@ def test_malformed_and_foreign_input_is_counted_not_fatal():
     assert int(counts["malformed"]) >= 1
     assert int(counts["foreign_system"]) >= 1
     assert int(counts["invalid_controls"]) == 1
-    assert int(counts["steps"]) == 19
+    # 19 answered steps, or 20 when the plant steps on the last answer before the SIGTERM
+    # the test sends right after it lands.
+    assert int(counts["steps"]) in (19, 20)
 
 
 def test_sigterm_flushes_the_truth_log_and_unanswered_steps_are_resent(tmp_path):
