@@ -91,6 +91,8 @@ SENSORS = (
     | mavlink.MAV_SYS_STATUS_AHRS
 )
 _NAV_SENSORS = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
+#: Pre-arm checks (MAVSDK's is_armable): present and enabled always, healthy when they pass.
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 #: Streams that need a navigation solution.
 _NEEDS_POSITION = frozenset(
     {
@@ -211,8 +213,9 @@ class AutopilotNode:
         self._outbox: list[Outgoing] = []
         self._pending_events: list[Outgoing] = []
         self._last_gps: mavlink.MAVLink_message | None = None
-        self._last_heartbeat_link_s = -math.inf
-        self._heartbeat_streamed = False  # a sim-time heartbeat went out since the last tick
+        # Streams on the link clock while simulated time stands still (see tick).
+        self._link_schedule = TelemetrySchedule()
+        self._time_usec_at_tick = -2
         self._time_mark_due = False
         self._statustext_id = 0
         for text in self.notices:
@@ -382,10 +385,8 @@ class AutopilotNode:
                 # previous one (in process).
                 self._time_mark_due = True
 
-    def _stream(self, now_usec: int) -> None:
-        for msg_id in self.schedule.due(now_usec):
-            if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-                self._heartbeat_streamed = True
+    def _stream(self, now_usec: int, schedule: TelemetrySchedule | None = None) -> None:
+        for msg_id in (schedule or self.schedule).due(now_usec):
             self._outbox.extend(Outgoing(m, None) for m in self.build(msg_id))
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
@@ -440,8 +441,10 @@ class AutopilotNode:
     def _sys_status(self) -> mavlink.MAVLink_sys_status_message:
         v = self.vehicle
         health = SENSORS if v.nav.initialized and v.nav.trustworthy else SENSORS & ~_NAV_SENSORS
+        if v.nav_ready or v.armed:
+            health |= _PREARM
         return mavlink.MAVLink_sys_status_message(
-            SENSORS, SENSORS, health, 0, _UINT16_MAX, -1, -1, 0, 0, 0, 0, 0, 0
+            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, 0, 0, 0, 0
         )
 
     def _system_time(self) -> mavlink.MAVLink_system_time_message:
@@ -642,15 +645,16 @@ class AutopilotNode:
         return out
 
     def tick(self, link_time_s: float) -> list[Outgoing]:
-        """Timers on the link clock: protocol retries, GCS failsafe, a heartbeat when the
-        simulation stands still (paused or no plant) so ground stations see the boat."""
+        """Timers on the link clock: protocol retries, the GCS failsafe, and telemetry while
+        simulated time stands still (lockstep pause, or no plant yet): the streams then run
+        on the link clock from the current state, so that ground stations see the boat, its
+        position and its status before it is armed (MAVSDK waits for a position)."""
         out = self.missions.tick(link_time_s)
         self.vehicle.check_link(link_time_s)
-        if link_time_s - self._last_heartbeat_link_s >= 1.0:
-            self._last_heartbeat_link_s = link_time_s
-            if not self._heartbeat_streamed:
-                out.append(Outgoing(self.heartbeat(), None))
-            self._heartbeat_streamed = False
+        stalled = self.time_usec == self._time_usec_at_tick
+        self._time_usec_at_tick = self.time_usec
+        if stalled:
+            self._stream(round(link_time_s * 1e6), self._link_schedule)
         out.extend(self._events_now())
         return out
 
@@ -723,6 +727,7 @@ class AutopilotNode:
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             try:
                 self.schedule.set_interval(int(p[0]), int(p[1]), max(self.time_usec, 0))
+                self._link_schedule.set_interval(int(p[0]), int(p[1]), 0)
                 result = CommandResult(MAV_RESULT_ACCEPTED)
             except MessageIntervalError as err:
                 result = CommandResult(MAV_RESULT_DENIED, str(err)[:50])
