@@ -180,12 +180,12 @@ class RunSequence:
         return self.phase in (Phase.DONE, Phase.FAILED)
 
     # ------------------------------------------------------------------ helpers
-    def _fail(self, reason: str) -> list[mavlink.MAVLink_message]:
+    def _fail(self, reason: str, now_s: float) -> list[mavlink.MAVLink_message]:
+        """End the run with ``reason``; a boat that may be armed is disarmed first."""
         self.result.reason = reason
         if self.phase in (Phase.RUNNING, Phase.ARM):
             self.phase = Phase.DISARM
-            self.result.reason = reason
-            return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0)
+            return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0, now_s=now_s)
         self.phase = Phase.FAILED
         return []
 
@@ -263,7 +263,8 @@ class RunSequence:
                 if step.finished.outcome is not Outcome.DONE:
                     return out + self._fail(
                         f"parameter {step.finished.name}: {step.finished.outcome.name} "
-                        f"{step.finished.reason}"
+                        f"{step.finished.reason}",
+                        now_s,
                     )
                 out += self._next(now_s)
             return out
@@ -273,7 +274,7 @@ class RunSequence:
                 try:
                     self._missions.result()
                 except MissionTransferError as err:
-                    return out + self._fail(str(err))
+                    return out + self._fail(str(err), now_s)
                 out += self._next(now_s)
             return out
         if (
@@ -294,7 +295,7 @@ class RunSequence:
                 self.result.t_start_s is not None
                 and self.sim_time_s - self.result.t_start_s > self.plan.timeout_s
             ):
-                out += self._fail(f"timeout after {self.plan.timeout_s:g} s")
+                out += self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
         return out
 
     def _on_ack(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
@@ -306,7 +307,7 @@ class RunSequence:
             return self._next(now_s)  # a refused interval only costs speed
         if self.phase is Phase.START:
             if result != mavlink.MAV_RESULT_ACCEPTED:
-                return self._fail(f"mission start refused ({_result_name(result)})")
+                return self._fail(f"mission start refused ({_result_name(result)})", now_s)
             self.phase = Phase.ARM
             self._arm_attempts = 1
             return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, now_s=now_s)
@@ -317,10 +318,10 @@ class RunSequence:
                 return []
             if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED:
                 if self._arm_attempts >= self.plan.arm_attempts:
-                    return self._fail(f"arming rejected {self._arm_attempts} times")
+                    return self._fail(f"arming rejected {self._arm_attempts} times", now_s)
                 self._arm_retry_at = now_s + self.plan.arm_retry_s
                 return []
-            return self._fail(f"arming refused ({_result_name(result)})")
+            return self._fail(f"arming refused ({_result_name(result)})", now_s)
         if self.phase is Phase.DISARM:
             self.phase = Phase.DONE if self.result.completed else Phase.FAILED
             return []
@@ -335,7 +336,7 @@ class RunSequence:
             if step.finished is not None:
                 if step.finished.outcome is not Outcome.DONE:
                     return out + self._fail(
-                        f"parameter {step.finished.name}: {step.finished.reason}"
+                        f"parameter {step.finished.name}: {step.finished.reason}", now_s
                     )
                 out += self._next(now_s)
         elif self.phase is Phase.UPLOAD:
@@ -344,7 +345,7 @@ class RunSequence:
                 try:
                     self._missions.result()
                 except MissionTransferError as err:
-                    return out + self._fail(str(err))
+                    return out + self._fail(str(err), now_s)
                 out += self._next(now_s)
         if self._command is not None and now_s >= self._command_deadline:
             if self._command_tries >= self.plan.command_retries:
@@ -353,7 +354,7 @@ class RunSequence:
                 if self.phase is Phase.DISARM:
                     self.phase = Phase.DONE if self.result.completed else Phase.FAILED
                     return out
-                return out + self._fail(f"no COMMAND_ACK for {name}")
+                return out + self._fail(f"no COMMAND_ACK for {name}", now_s)
             self._command_tries += 1
             self._command.confirmation = min(self._command_tries, 255)
             self._command_deadline = now_s + self.plan.command_timeout_s
