@@ -9,6 +9,7 @@ receiver, exactly as over UDP (CRC, MAVLink 2 payload truncation, param_id paddi
 
 from __future__ import annotations
 
+import copy
 import os
 
 os.environ["MAVLINK20"] = "1"
@@ -25,7 +26,7 @@ def as_received(
     Parameters
     ----------
     msg : pymavlink MAVLink_message
-        The message to send; packing sets its header fields too.
+        The message to send; left unchanged.
     src_system : int
         Sender system id, 0..255.
     src_component : int
@@ -46,7 +47,7 @@ def as_received(
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
             raise ValueError(f"{label}: expected an integer 0..255, got {value!r}")
     sender = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=src_component)
-    data = msg.pack(sender)
+    data = copy.copy(msg).pack(sender)  # a copy: packing writes the header into the object
     receiver = mavlink.MAVLink(None)
     parsed = receiver.parse_buffer(data) or []
     if len(parsed) != 1:

@@ -27,7 +27,6 @@ and sends the returned :class:`Outgoing` messages.
 
 from __future__ import annotations
 
-import copy
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -44,6 +43,7 @@ from autopilot.vehicle.mission_items import (
     MissionPlan,
     MissionRejected,
 )
+from autopilot.vehicle.outgoing import Outgoing
 
 __all__ = [
     "HANDLED_MESSAGE_TYPES",
@@ -53,7 +53,6 @@ __all__ = [
     "Receiving",
     "Sending",
     "TransferTiming",
-    "as_received_from",
     "is_addressed_to",
 ]
 
@@ -72,14 +71,6 @@ HANDLED_MESSAGE_TYPES = frozenset(
 )
 
 _STATUSTEXT_LEN = 50
-
-
-@dataclass(frozen=True)
-class Outgoing:
-    """A message to send and the (sysid, compid) it answers or is addressed to."""
-
-    message: mavlink.MAVLink_message
-    target: tuple[int, int]
 
 
 @dataclass(frozen=True)
@@ -130,26 +121,6 @@ class TransferTiming:
     def download_idle_timeout_s(self) -> float:
         """How long a download with no request from its partner stays open [s]."""
         return self.default_timeout_s * (self.max_retries + 1)
-
-
-def as_received_from(
-    msg: mavlink.MAVLink_message, system_id: int, component_id: int
-) -> mavlink.MAVLink_message:
-    """The message as a receiver would see it when sent by (system_id, component_id).
-
-    Packs a copy with a pymavlink MAVLink 2 encoder of that identity and parses the bytes
-    back, so the result has a real header (``get_srcSystem()`` etc.) and wire precision.
-
-    Parameters
-    ----------
-    msg : pymavlink message
-        Built with a ``MAVLink_<name>_message`` constructor; left unchanged.
-    system_id, component_id : int
-        Sender identity, 1..255 / 0..255.
-    """
-    encoder = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-    wire = copy.copy(msg).pack(encoder)
-    return mavlink.MAVLink(None).decode(bytearray(wire))
 
 
 def is_addressed_to(msg: mavlink.MAVLink_message, system_id: int, component_id: int) -> bool:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.vehicle.outgoing import Address, Outgoing
 from autopilot.vehicle.parameters import ParameterError, ParameterTable
 
 __all__ = [
@@ -40,26 +41,6 @@ __all__ = [
     "ParameterUnknown",
     "decode_param_id",
 ]
-
-Address = tuple[int, int]
-"""(system id, component id) of a MAVLink component."""
-
-
-@dataclass(frozen=True)
-class Outgoing:
-    """A message for the node shell to send.
-
-    Attributes
-    ----------
-    message : pymavlink MAVLink_message
-        The message, not yet packed (the shell packs it with the vehicle's ids).
-    target : tuple[int, int] or None
-        (system, component) that asked, so the shell can reply on that link;
-        None means broadcast on every GCS link.
-    """
-
-    message: mavlink.MAVLink_message
-    target: Address | None
 
 
 @dataclass(frozen=True)

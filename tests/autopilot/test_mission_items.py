@@ -19,7 +19,7 @@ from autopilot.vehicle.mission_items import (
     split_home,
     validate_plan,
 )
-from autopilot.vehicle.mission_transfer import as_received_from
+from gcs.mavlink_wire import as_received
 
 LAT0 = 634_300_000  # 63.43 deg N (Trondheim harbour), degE7
 LON0 = 103_900_000  # 10.39 deg E
@@ -59,7 +59,7 @@ def rejected_code(items, mission_type=mavlink.MAV_MISSION_TYPE_MISSION, **limits
 # ------------------------------------------------------------------ MissionItem
 def test_item_round_trips_through_the_wire_as_mission_item_int():
     item = wp(7, param1=0.5, param2=2.0, param4=math.nan, z=-1.25, autocontinue=0)
-    received = as_received_from(item.to_message(255, 190), 1, 1)
+    received = as_received(item.to_message(255, 190), 1, 1)
     assert received.get_type() == "MISSION_ITEM_INT"
     assert (received.target_system, received.target_component) == (255, 190)
     assert MissionItem.from_message(received) == item
@@ -71,7 +71,7 @@ def test_legacy_mission_item_degrees_become_degE7():
         1, 1, 2, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, 16, 0, 1, 0, 2, 0, 0,
         63.4312345, 10.3954321, 5.0, 0,
     )  # fmt: skip
-    item = MissionItem.from_message(as_received_from(legacy, 255, 190))
+    item = MissionItem.from_message(as_received(legacy, 255, 190))
     # float32 on the wire keeps ~7 significant digits: 63.43123 deg is within 4e-6 deg
     assert abs(item.x - 634_312_345) < 50
     assert abs(item.y - 103_954_321) < 50

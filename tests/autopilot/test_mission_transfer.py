@@ -1,6 +1,6 @@
 """Tests of the vehicle's mission-protocol state machine, driven by a scripted GCS.
 
-Every message goes through ``as_received_from`` (packed and parsed by pymavlink), so the
+Every message goes through ``as_received`` (packed and parsed by pymavlink), so the
 vehicle sees real headers and wire precision.
 """
 
@@ -19,8 +19,8 @@ from autopilot.vehicle.mission_transfer import (
     Receiving,
     Sending,
     TransferTiming,
-    as_received_from,
 )
+from gcs.mavlink_wire import as_received
 
 GCS = (255, 230)  # MAVProxy's identity
 OTHER = (254, 190)
@@ -49,8 +49,8 @@ class Gcs:
 
     def send(self, msg, dt=0.01):
         self.now += dt
-        out = self.vehicle.handle(as_received_from(msg, *self.ident), self.now)
-        return [as_received_from(o.message, *VEHICLE) for o in out], [o.target for o in out]
+        out = self.vehicle.handle(as_received(msg, *self.ident), self.now)
+        return [as_received(o.message, *VEHICLE) for o in out], [o.target for o in out]
 
     def count(self, n, mission_type=MISSION):
         return self.send(mavlink.MAVLink_mission_count_message(1, 1, n, mission_type))[0]
@@ -374,9 +374,9 @@ def test_initial_plans_and_bad_configuration():
         TransferTiming(max_retries=-1)
 
 
-def test_as_received_from_gives_a_real_header_and_leaves_the_original_alone():
+def test_as_received_gives_a_real_header_and_leaves_the_original_alone():
     msg = mavlink.MAVLink_mission_count_message(1, 1, 4, 2)
-    received = as_received_from(msg, 42, 7)
+    received = as_received(msg, 42, 7)
     assert (received.get_srcSystem(), received.get_srcComponent()) == (42, 7)
     assert (received.count, received.mission_type) == (4, 2)
     assert received is not msg and msg.get_srcSystem() != 42

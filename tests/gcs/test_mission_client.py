@@ -15,7 +15,8 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.mission_items import MissionItem
-from autopilot.vehicle.mission_transfer import MissionTransfer, as_received_from
+from autopilot.vehicle.mission_transfer import MissionTransfer
+from gcs.mavlink_wire import as_received
 from gcs.mission_client import (
     ClearDone,
     DownloadDone,
@@ -50,7 +51,7 @@ class Link:
                 if self.rng.random() < self.loss:
                     continue
                 when = now_s + self.rng.uniform(*self.delay_s)
-                wire = as_received_from(out.message, *source)
+                wire = as_received(out.message, *source)
                 self.queue.append((when, self.sent, out.target, wire))
 
     def due(self, now_s):
@@ -261,7 +262,7 @@ def test_no_vehicle_means_a_timeout_after_5_retries_of_1_5_s():
 
 
 def vehicle_says(msg):
-    return as_received_from(msg, *VEHICLE)
+    return as_received(msg, *VEHICLE)
 
 
 def test_requests_are_answered_in_any_order_and_a_stale_ack_is_ignored():
@@ -280,7 +281,7 @@ def test_requests_are_answered_in_any_order_and_a_stale_ack_is_ignored():
     # a reply of another mission type or from another system is ignored
     wrong_type = mavlink.MAVLink_mission_request_int_message(*GCS, 3, FENCE)
     assert client.handle(vehicle_says(wrong_type), 0.4) == []
-    other = as_received_from(mavlink.MAVLink_mission_request_int_message(*GCS, 3, 0), 7, 1)
+    other = as_received(mavlink.MAVLink_mission_request_int_message(*GCS, 3, 0), 7, 1)
     assert client.handle(other, 0.4) == []
     for seq in (4, 3):
         client.handle(
