@@ -131,8 +131,6 @@ def summarize(
     path = list(targets)
     while len(path) > 1 and math.dist(start, path[0]) <= acceptance_radius_m:
         path.pop(0)
-        if len(path) == 1:
-            break
     if len(targets) > len(path):
         path.insert(0, targets[len(targets) - len(path) - 1])
     else:

@@ -468,14 +468,14 @@ class Vehicle:
             reached_at_start.append(route[0])
             route = route[1:]
             points = points[1:]
-            if len(points) == 1:
-                break
         if reached_at_start:
             last = reached_at_start[-1]
             path = [(last.north_m, last.east_m), *points]
         else:
             path = [here, *points]
         if math.dist(path[0], path[1]) < 1e-3:
+            # A repeated waypoint would be a zero-length leg (LOS refuses it): steer from
+            # where the boat is, or, if it is on the target too, from 1 m south of it.
             path[0] = here if math.dist(here, path[1]) >= 1e-3 else (path[1][0] - 1.0, path[1][1])
         self._route = route
         self._route_offset = 1
