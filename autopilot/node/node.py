@@ -425,7 +425,7 @@ class AutopilotNode:
         base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED if v.mode is not Mode.MANUAL else 0
         if not v.nav.initialized:
             status = mavlink.MAV_STATE_BOOT
-        elif v._gcs_failsafe or v._ekf_failsafe:
+        elif v.in_failsafe:
             status = mavlink.MAV_STATE_CRITICAL
         else:
             status = mavlink.MAV_STATE_ACTIVE if v.armed else mavlink.MAV_STATE_STANDBY
@@ -564,8 +564,9 @@ class AutopilotNode:
                 0.0, 0.0, _deg_int(v.nav.chi_rad) if v.nav.initialized else 0, 0, 0, 0.0, 0.0, 0.0
             )
         bearing = 0
-        if v._los is not None:
-            n, e = v._los.waypoints[v._los.active_index]
+        target = v.target_ne
+        if target is not None:
+            n, e = target
             bearing = _deg_int(math.atan2(e - v.nav.east_m, n - v.nav.north_m))
         return mavlink.MAVLink_nav_controller_output_message(
             0.0,
@@ -763,7 +764,7 @@ class AutopilotNode:
             if self.store is None:
                 return CommandResult(MAV_RESULT_FAILED, "No state directory")
             restored = table.restore(self.store.load_parameters())
-            self._replace_table(restored.table)
+            self.replace_parameters(restored.table)
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters loaded")
         if action == 1:  # write to storage
             if self.store is None:
@@ -771,13 +772,14 @@ class AutopilotNode:
             self.store.save_parameters(table.to_dict())
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters saved")
         if action == 2:  # reset to defaults
-            self._replace_table(table.defaults())
+            self.replace_parameters(table.defaults())
             if self.store is not None:
                 self.store.save_parameters(self.params.table.to_dict())
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters reset to defaults")
         return CommandResult(MAV_RESULT_UNSUPPORTED, f"Storage action {action} unsupported")
 
-    def _replace_table(self, table: ParameterTable) -> None:
+    def replace_parameters(self, table: ParameterTable) -> None:
+        """Install a whole parameter table (start-up overrides, PREFLIGHT_STORAGE)."""
         self.params = ParameterProtocol(
             table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
         )

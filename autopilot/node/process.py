@@ -175,7 +175,7 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     if args.param:
         table: ParameterTable = node.params.table
         table = table.update(dict(args.param))
-        node._replace_table(table)
+        node.replace_parameters(table)
         node.system_id = int(table.get("SYSID_THISMAV"))
     return node
 

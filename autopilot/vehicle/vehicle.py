@@ -234,6 +234,18 @@ class Vehicle:
         """
         return not self.armed and self.nav_ready
 
+    @property
+    def in_failsafe(self) -> bool:
+        """A GCS or navigation failsafe has acted and not cleared (HEARTBEAT: CRITICAL)."""
+        return self._gcs_failsafe or self._ekf_failsafe
+
+    @property
+    def target_ne(self) -> tuple[float, float] | None:
+        """The point guidance steers to (north, east) [m], None when not following a path."""
+        if self._los is None:
+            return None
+        return self._los.waypoints[self._los.active_index]
+
     def position_ne(self) -> tuple[float, float]:
         """Estimated (north, east) [m]."""
         return self.nav.north_m, self.nav.east_m

@@ -262,7 +262,7 @@ def test_change_speed_home_and_storage_commands(tmp_path) -> None:
     assert ack(mavlink.MAV_CMD_DO_SET_HOME, 0.0, 0, 0, 0, 95.0, 10.40, 0.0)[0] == 2  # DENIED
     # PREFLIGHT_STORAGE: write, change a value, read back from storage.
     assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 1.0)[0] == mavlink.MAV_RESULT_ACCEPTED
-    node._replace_table(node.params.table.set("WP_SPEED", 2.0))
+    node.replace_parameters(node.params.table.set("WP_SPEED", 2.0))
     assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 0.0)[0] == mavlink.MAV_RESULT_ACCEPTED
     assert node.params.table.get("WP_SPEED") == 1.0
     assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 2.0)[0] == mavlink.MAV_RESULT_ACCEPTED
