@@ -479,9 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--timeout",
         type=_positive,
-        default=600.0,
+        default=1800.0,
         metavar="S",
-        help="mission time limit [s of simulated time from arming] (600)",
+        help="mission time limit [s of simulated time from arming] (1800)",
     )
     p.add_argument("--controller", choices=sorted(COURSE_CONTROLLER_VALUES), default=None)
     p.add_argument(

@@ -81,7 +81,7 @@ def run_sitl(
     *,
     seed: int | None = None,
     speed: float | None = None,
-    timeout_s: float = 600.0,
+    timeout_s: float = 1800.0,
     extra_gcs: Sequence[str] = (),
     params: dict[str, float] | None = None,
     quiet: bool = False,
@@ -216,7 +216,7 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     run.add_argument(
         "--speed", type=float, default=None, help="real-time factor (default lockstep)"
     )
-    run.add_argument("--timeout", type=float, default=600.0, help="mission timeout [sim s]")
+    run.add_argument("--timeout", type=float, default=1800.0, help="mission timeout [sim s] (1800)")
     run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
     return parser.parse_args(argv)
 
