@@ -1,9 +1,14 @@
 """Angle wrapping for the whole project: the smallest signed angle, in (-pi, pi].
 
-Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped angle in
-otter-sitl (course, heading, course errors) uses this one function so that the half-open
-convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics and Motion
-Control, 2nd ed., "ssa", the smallest signed angle).
+Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped angle of the
+autopilot's Python code (course, heading, course errors) uses this function so that the
+half-open convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics
+and Motion Control, 2nd ed., "ssa", the smallest signed angle). Its twins, where this scalar
+Python function cannot run: ``autopilot.navigation.kalman.wrap_angle`` inside numba kernels
+(tests/autopilot/test_kalman.py checks it against ``ssa``, edges included) and
+``gcs.metrics.wrap_pi`` for numpy arrays. The plant keeps its own (``plant/geodesy.py``,
+``plant/sensors.py``, ``plant/environment.py``): the simulated world does not import the
+autopilot.
 """
 
 from __future__ import annotations
