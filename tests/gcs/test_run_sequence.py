@@ -1,0 +1,49 @@
+"""The ground station's mission sequence against the real autopilot node, in process."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from autopilot.vehicle.modes import Mode
+from gcs.inprocess import run_in_process
+from gcs.mission_file import read_mission_file
+from gcs.run_sequence import Phase, RunPlan, quiet_streams
+from plant.scenario import load_scenario
+
+SCENARIO = "missions/thesis_case1.toml"
+
+
+def _mission():
+    return tuple(read_mission_file("missions/thesis.waypoints").mission)
+
+
+def test_a_rejected_upload_ends_the_run_with_the_result_code_in_words() -> None:
+    items = list(_mission())
+    items[3] = dataclasses.replace(items[3], command=183)  # DO_SET_SERVO: not supported
+    run = run_in_process(load_scenario(SCENARIO), RunPlan(tuple(items), streams=quiet_streams()))
+    assert run.sequence.phase is Phase.FAILED
+    assert "MAV_MISSION_UNSUPPORTED" in run.sequence.result.reason
+    assert not run.sequence.result.completed
+    assert not run.node.vehicle.armed
+    assert run.node.missions.plan(0).count == 0  # the old (empty) plan stays
+
+
+def test_a_mission_timeout_disarms_and_says_so() -> None:
+    plan = RunPlan(_mission(), streams=quiet_streams(), timeout_s=20.0)
+    run = run_in_process(load_scenario(SCENARIO), plan)
+    result = run.sequence.result
+    assert run.sequence.phase is Phase.FAILED
+    assert result.reason == "timeout after 20 s"
+    assert not run.node.vehicle.armed
+    assert result.t_start_s is not None and 20.0 < run.truth[-1, 0] - result.t_start_s < 21.0
+
+
+@pytest.mark.parametrize("bad", [{"WP_SPEED": 9.0}, {"NO_SUCH_PARAM": 1.0}])
+def test_a_refused_parameter_stops_before_the_upload(bad: dict) -> None:
+    run = run_in_process(load_scenario(SCENARIO), RunPlan(_mission(), parameters=bad))
+    assert run.sequence.phase is Phase.FAILED
+    assert "parameter" in run.sequence.result.reason
+    assert run.node.missions.plan(0).count == 0
+    assert run.node.vehicle.mode is Mode.HOLD
