@@ -51,6 +51,34 @@ class PropellerModel(Protocol):
     n_min: float  # minimum (most negative) shaft speed [rad/s], < 0
 
 
+def saturate_and_integrate(
+    tau: float, lo: float, hi: float, z: float, error: float, dt: float, z_max: float
+) -> tuple[float, float]:
+    """Clamp a controller output and advance its integral with conditional integration.
+
+    The output tau is clipped to [lo, hi]; the integral z of ``error`` is advanced by
+    ``dt * error`` (clamped to +-z_max) unless the output is saturated and the error would
+    drive it further in (anti-windup, STYLE rule 5). The controllers use ``- K_i z``, so a
+    positive error lowers tau: at the upper limit only a positive error integrates.
+
+    Returns
+    -------
+    (tau, z) : (float, float)
+        The clipped output and the new integral.
+    """
+    integrate = True
+    if tau > hi:
+        tau = hi
+        integrate = error > 0.0
+    elif tau < lo:
+        tau = lo
+        integrate = error < 0.0
+    if integrate:
+        z = z + dt * error
+        z = z_max if z > z_max else (-z_max if z < -z_max else z)
+    return tau, z
+
+
 def require_positive(owner: str, name: str, value: float, unit: str) -> float:
     """Return ``float(value)`` if finite and > 0, else raise DesignError naming the field."""
     value = float(value)

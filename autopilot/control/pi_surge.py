@@ -24,6 +24,7 @@ from autopilot.control.design import (
     PropellerModel,
     pole_placement,
     require_positive,
+    saturate_and_integrate,
 )
 
 
@@ -179,15 +180,7 @@ class PiSurgeController:
                 f"PiSurgeController.step: non-finite input u={u!r}, u_d={u_d!r}, "
                 f"u_d_dot={u_d_dot!r}"
             )
-        integrate = True
-        if tau > self._hi:
-            tau = self._hi
-            integrate = u_tilde > 0.0  # only integrate when it pulls tau back down
-        elif tau < self._lo:
-            tau = self._lo
-            integrate = u_tilde < 0.0
-        if integrate:
-            z = self._z + dt * u_tilde
-            z_max = self._z_max
-            self._z = z_max if z > z_max else (-z_max if z < -z_max else z)
+        tau, self._z = saturate_and_integrate(
+            tau, self._lo, self._hi, self._z, u_tilde, dt, self._z_max
+        )
         return tau

@@ -27,6 +27,7 @@ from autopilot.control.design import (
     PropellerModel,
     pole_placement,
     require_positive,
+    saturate_and_integrate,
 )
 
 
@@ -162,15 +163,7 @@ class PidCourseController:
                 f"PidCourseController.step: non-finite input chi={chi!r}, r={r!r}, "
                 f"chi_d={chi_d!r}, chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
             )
-        integrate = True
-        if tau > self._tau_max:
-            tau = self._tau_max
-            integrate = chi_tilde > 0.0
-        elif tau < -self._tau_max:
-            tau = -self._tau_max
-            integrate = chi_tilde < 0.0
-        if integrate:
-            z = self._z + dt * chi_tilde
-            z_max = self._z_max
-            self._z = z_max if z > z_max else (-z_max if z < -z_max else z)
+        tau, self._z = saturate_and_integrate(
+            tau, -self._tau_max, self._tau_max, self._z, chi_tilde, dt, self._z_max
+        )
         return tau

@@ -34,6 +34,7 @@ from autopilot.control.design import (
     LinearDesignModel,
     PropellerModel,
     require_positive,
+    saturate_and_integrate,
 )
 
 BOUNDARY_LAYERS = ("sigmoid", "saturation")
@@ -206,15 +207,7 @@ class PidSmcController:
                 f"chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
             )
         self.s = s
-        integrate = True
-        if tau > self._tau_max:
-            tau = self._tau_max
-            integrate = chi_tilde > 0.0
-        elif tau < -self._tau_max:
-            tau = -self._tau_max
-            integrate = chi_tilde < 0.0
-        if integrate:
-            z = self._z + dt * chi_tilde
-            z_max = self._z_max
-            self._z = z_max if z > z_max else (-z_max if z < -z_max else z)
+        tau, self._z = saturate_and_integrate(
+            tau, -self._tau_max, self._tau_max, self._z, chi_tilde, dt, self._z_max
+        )
         return tau
