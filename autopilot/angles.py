@@ -4,16 +4,20 @@ Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped
 autopilot's Python code (course, heading, course errors) uses this function so that the
 half-open convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics
 and Motion Control, 2nd ed., "ssa", the smallest signed angle). Its twins, where this scalar
-Python function cannot run: ``autopilot.navigation.kalman.wrap_angle`` inside numba kernels
-(tests/autopilot/test_kalman.py checks it against ``ssa``, edges included) and
-``gcs.metrics.wrap_pi`` for numpy arrays. The plant keeps its own (``plant/geodesy.py``,
-``plant/sensors.py``, ``plant/environment.py``): the simulated world does not import the
-autopilot.
+Python function cannot run: :func:`ssa_jit` below in the controllers' numba kernels (the same C
+``fmod``, so bit-identical: tests/autopilot/test_angles.py);
+``autopilot.navigation.kalman.wrap_angle`` in the filter's kernels (floor-based, equal to ``ssa``
+within 1e-12, edges included: tests/autopilot/test_kalman.py); ``gcs.metrics.wrap_pi`` for numpy
+arrays. The plant keeps its own (``plant/geodesy.py``, ``plant/sensors.py``,
+``plant/environment.py``): the simulated world does not import the autopilot.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
+from numba import njit
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -43,6 +47,16 @@ def ssa(angle: float) -> float:
     # fmod keeps the sign of its first argument: shift so that the result of fmod lies in
     # (-2 pi, 2 pi), fold non-positive values up, shift back. -pi + 2 pi k lands on +pi.
     a = math.fmod(angle + _PI, _TWO_PI)
+    if a <= 0.0:
+        a += _TWO_PI
+    return a - _PI
+
+
+@njit(cache=True)
+def ssa_jit(angle: float) -> float:
+    """:func:`ssa` for numba kernels, bit for bit (numba has no ``math.fmod``; ``np.fmod`` on
+    scalars is the same C function). Called from Python it costs a dispatch: use ``ssa`` there."""
+    a = np.fmod(angle + _PI, _TWO_PI)
     if a <= 0.0:
         a += _TWO_PI
     return a - _PI

@@ -28,10 +28,23 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.control.design import DesignError, HullModel, PropellerModel, require_positive
+import numpy as np
+from numba import njit
 
-_sqrt = math.sqrt
+from autopilot.control.design import (
+    DesignError,
+    HullModel,
+    PropellerModel,
+    kernel_buffer,
+    require_positive,
+)
+
 _new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+
+# Layout of the allocation's float64 buffer (parameters only: the allocation has no state).
+AL_K_POS, AL_K_NEG, AL_N_MAX, AL_N_MIN, AL_Y, AL_T_HI, AL_T_LO, AL_D_MAX = range(8)
+#: Length of the allocation's buffer.
+AL_SIZE = 8
 
 
 class AllocationInputError(ValueError):
@@ -102,6 +115,48 @@ class ShaftSpeeds(NamedTuple):
     saturated: bool
 
 
+@njit(cache=True)
+def allocate_yaw_first(b: np.ndarray, tau_1: float, tau_6: float) -> tuple[float, float, bool]:
+    """(n1, n2, saturated) [rad/s] for a finite (tau_1 [N], tau_6 [N m]), yaw first (module
+    doc), with the parameters in buffer ``b`` (layout ``AL_*``)."""
+    diff = tau_6 / b[AL_Y]  # D = T_1 - T_2, from (3.26)
+    common = tau_1  # C = T_1 + T_2
+    saturated = False
+    diff_max = b[AL_D_MAX]
+    if diff > diff_max:
+        diff = diff_max
+        saturated = True
+    elif diff < -diff_max:
+        diff = -diff_max
+        saturated = True
+    abs_diff = diff if diff >= 0.0 else -diff
+    common_lo = 2.0 * b[AL_T_LO] + abs_diff
+    common_hi = 2.0 * b[AL_T_HI] - abs_diff
+    if common > common_hi:
+        common = common_hi
+        saturated = True
+    elif common < common_lo:
+        common = common_lo
+        saturated = True
+    T_1 = 0.5 * (common + diff)  # (3.29): T_1 = tau_1 - T_2
+    T_2 = 0.5 * (common - diff)  # (3.29): T_2 = (tau_6 + l_1 tau_1) / (l_1 - l_2)
+    n_max = b[AL_N_MAX]
+    n_min = b[AL_N_MIN]
+    if T_1 > 0.0:
+        n1 = math.sqrt(T_1 / b[AL_K_POS])
+        n1 = n_max if n1 > n_max else n1  # rounding guard only
+    else:
+        n1 = -math.sqrt(-T_1 / b[AL_K_NEG])
+        n1 = n_min if n1 < n_min else n1
+    if T_2 > 0.0:
+        n2 = math.sqrt(T_2 / b[AL_K_POS])
+        n2 = n_max if n2 > n_max else n2
+    else:
+        n2 = -math.sqrt(-T_2 / b[AL_K_NEG])
+        n2 = n_min if n2 < n_min else n2
+    return n1, n2, saturated
+
+
 class ControlAllocation:
     """tau = (tau_1, tau_6) -> propeller shaft speeds (n1, n2), and back (3.26)-(3.30).
 
@@ -109,25 +164,29 @@ class ControlAllocation:
     ----------
     params : AllocationParameters
         ``AllocationParameters.from_model(model, thrusters)``.
+    buffer : ndarray, optional
+        Float64 view of length ``AL_SIZE`` for the parameters (the control chain's shared
+        buffer); a new array by default.
     """
 
-    __slots__ = ("_D_max", "_T_hi", "_T_lo", "_k_neg", "_k_pos", "_n_max", "_n_min", "_y", "params")
+    __slots__ = ("_b", "params")
 
-    def __init__(self, params: AllocationParameters) -> None:
+    def __init__(self, params: AllocationParameters, buffer: np.ndarray | None = None) -> None:
         self.params = params
-        self._k_pos = params.k_pos
-        self._k_neg = params.k_neg
-        self._n_max = params.n_max
-        self._n_min = params.n_min
-        self._y = params.y_pont_m
-        self._T_hi = params.k_pos * params.n_max**2  # (3.30a)
-        self._T_lo = -params.k_neg * params.n_min**2  # (3.30b)
-        self._D_max = self._T_hi - self._T_lo
+        b = self._b = kernel_buffer("ControlAllocation", AL_SIZE, buffer)
+        b[AL_K_POS] = params.k_pos
+        b[AL_K_NEG] = params.k_neg
+        b[AL_N_MAX] = params.n_max
+        b[AL_N_MIN] = params.n_min
+        b[AL_Y] = params.y_pont_m
+        b[AL_T_HI] = params.k_pos * params.n_max**2  # (3.30a)
+        b[AL_T_LO] = -params.k_neg * params.n_min**2  # (3.30b)
+        b[AL_D_MAX] = b[AL_T_HI] - b[AL_T_LO]
 
     @property
     def tau_6_max(self) -> float:
         """Largest deliverable yaw moment magnitude [N m]."""
-        return self._y * self._D_max
+        return float(self._b[AL_Y] * self._b[AL_D_MAX])
 
     def allocate(self, tau_1: float, tau_6: float) -> ShaftSpeeds:
         """Shaft speeds for a surge force and yaw moment, yaw first under saturation.
@@ -154,48 +213,14 @@ class ControlAllocation:
                 f"ControlAllocation.allocate: tau_1 and tau_6 must be finite, "
                 f"got tau_1={tau_1!r}, tau_6={tau_6!r}"
             )
-        diff = tau_6 / self._y  # D = T_1 - T_2, from (3.26)
-        common = tau_1  # C = T_1 + T_2
-        saturated = False
-        diff_max = self._D_max
-        if diff > diff_max:
-            diff = diff_max
-            saturated = True
-        elif diff < -diff_max:
-            diff = -diff_max
-            saturated = True
-        abs_diff = diff if diff >= 0.0 else -diff
-        common_lo = 2.0 * self._T_lo + abs_diff
-        common_hi = 2.0 * self._T_hi - abs_diff
-        if common > common_hi:
-            common = common_hi
-            saturated = True
-        elif common < common_lo:
-            common = common_lo
-            saturated = True
-        T_1 = 0.5 * (common + diff)  # (3.29): T_1 = tau_1 - T_2
-        T_2 = 0.5 * (common - diff)  # (3.29): T_2 = (tau_6 + l_1 tau_1) / (l_1 - l_2)
-        n_max = self._n_max
-        n_min = self._n_min
-        if T_1 > 0.0:
-            n1 = _sqrt(T_1 / self._k_pos)
-            n1 = n_max if n1 > n_max else n1  # rounding guard only
-        else:
-            n1 = -_sqrt(-T_1 / self._k_neg)
-            n1 = n_min if n1 < n_min else n1
-        if T_2 > 0.0:
-            n2 = _sqrt(T_2 / self._k_pos)
-            n2 = n_max if n2 > n_max else n2
-        else:
-            n2 = -_sqrt(-T_2 / self._k_neg)
-            n2 = n_min if n2 < n_min else n2
-        return _new_tuple(ShaftSpeeds, (n1, n2, saturated))
+        return _new_tuple(ShaftSpeeds, allocate_yaw_first(self._b, float(tau_1), float(tau_6)))
 
     def thrust(self, n: float) -> float:
         """Thrust T = k n |n| (3.24), (3.27b) [N] of one propeller at shaft speed n [rad/s]."""
+        p = self.params
         if n > 0.0:
-            return self._k_pos * n * n
-        return -self._k_neg * n * n
+            return p.k_pos * n * n
+        return -p.k_neg * n * n
 
     def forces(self, n1: float, n2: float) -> tuple[float, float]:
         """(tau_1 [N], tau_6 [N m]) produced by shaft speeds n1 (left), n2 (right) [rad/s] (3.26).
@@ -211,4 +236,4 @@ class ControlAllocation:
             )
         T_1 = self.thrust(n1)
         T_2 = self.thrust(n2)
-        return T_1 + T_2, self._y * (T_1 - T_2)
+        return T_1 + T_2, self.params.y_pont_m * (T_1 - T_2)

@@ -9,21 +9,78 @@ turns them into the two shaft speeds. The energy figures (4.7) accumulate on the
 The chain is engaged with :meth:`ControlLoop.engage`, which restarts the reference models from
 the measured course and speed and clears every integrator and adaptive gain, as PX4 and
 ArduPilot do when a controller becomes active (STYLE rule 5).
+
+Speed: each part keeps its gains and state in a view of one float64 buffer and has its step as
+a numba function; :func:`control_chain_step` calls them all in one compiled call (about 1 us
+instead of 9 us for six Python calls at 50 Hz). The parts' classes stay the interface for
+reading their state (integrals, sliding variables, energy) and for using one part alone; they
+run the very same functions, so there is one implementation of each equation.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-from autopilot.control.allocation import ControlAllocation
-from autopilot.control.course_controller import CourseController
-from autopilot.control.energy import EnergyMeter
-from autopilot.control.pi_surge import PiSurgeController
-from autopilot.control.pid_course import PidCourseController
-from autopilot.control.pid_smc import PidSmcController
-from autopilot.control.super_twisting import SuperTwistingController
-from autopilot.guidance.reference_model import ThirdOrderReferenceModel
+import numpy as np
+from numba import njit
+
+from autopilot.control.allocation import AL_SIZE, ControlAllocation, allocate_yaw_first
+from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES, CourseController
+from autopilot.control.design import ControllerInputError
+from autopilot.control.energy import EN_SIZE, EnergyMeter, energy_add
+from autopilot.control.pi_surge import SU_SIZE, PiSurgeController, pi_surge_step
+from autopilot.control.pid_course import PC_SIZE, PidCourseController, pid_course_step
+from autopilot.control.pid_smc import PS_SIZE, PidSmcController, pid_smc_step
+from autopilot.control.super_twisting import ST_SIZE, SuperTwistingController, stc_step
+from autopilot.guidance.reference_model import RM_SIZE, ThirdOrderReferenceModel, reference_step
 from autopilot.vehicle.configuration import AutopilotConfiguration
+
+_new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+
+# Blocks of the chain's buffer, in order: course and surge reference models, surge controller,
+# course controller (room for the largest), allocation, energy meter, then which course
+# controller runs (COURSE_CONTROLLER_VALUES).
+O_COURSE_REF = 0
+O_SURGE_REF = O_COURSE_REF + RM_SIZE
+O_SURGE = O_SURGE_REF + RM_SIZE
+O_COURSE = O_SURGE + SU_SIZE
+O_ALLOCATION = O_COURSE + max(PC_SIZE, PS_SIZE, ST_SIZE)
+O_ENERGY = O_ALLOCATION + AL_SIZE
+O_KIND = O_ENERGY + EN_SIZE
+#: Length of the chain's buffer.
+CHAIN_SIZE = O_KIND + 1
+
+_KIND_PID = float(COURSE_CONTROLLER_VALUES["pid"])
+_KIND_PIDSMC = float(COURSE_CONTROLLER_VALUES["pidsmc"])
+
+
+@njit(cache=True)
+def control_chain_step(
+    buf: np.ndarray, chi: float, r: float, u: float, chi_r: float, u_r: float, dt: float
+) -> tuple[bool, float, float, float, float, float, float, bool]:
+    """One period of the chain on buffer ``buf`` (layout ``O_*``), see ControlLoop.step.
+
+    Returns (ok, n1, n2, tau_1, tau_6, chi_d, u_d, saturated); ok is False, with nothing
+    changed, if an input is not finite or dt is negative or NaN.
+    """
+    if not dt >= 0.0 or (chi - chi) + (r - r) + (u - u) + (chi_r - chi_r) + (u_r - u_r) != 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False
+    chi_d, chi_d_dot, chi_d_ddot = reference_step(buf[O_COURSE_REF:O_SURGE_REF], chi_r, dt)
+    u_d, u_d_dot, _ = reference_step(buf[O_SURGE_REF:O_SURGE], u_r, dt)
+    tau_1 = pi_surge_step(buf[O_SURGE:O_COURSE], u, u_d, u_d_dot, dt)
+    kind = buf[O_KIND]
+    if kind == _KIND_PID:
+        course = buf[O_COURSE : O_COURSE + PC_SIZE]
+        tau_6 = pid_course_step(course, chi, r, chi_d, chi_d_dot, chi_d_ddot, dt)
+    elif kind == _KIND_PIDSMC:
+        course = buf[O_COURSE : O_COURSE + PS_SIZE]
+        tau_6 = pid_smc_step(course, chi, r, chi_d, chi_d_dot, chi_d_ddot, dt)
+    else:
+        course = buf[O_COURSE : O_COURSE + ST_SIZE]
+        tau_6 = stc_step(course, chi, r, chi_d, chi_d_dot, chi_d_ddot, dt)
+    n1, n2, saturated = allocate_yaw_first(buf[O_ALLOCATION:O_ENERGY], tau_1, tau_6)
+    energy_add(buf[O_ENERGY:O_KIND], tau_1, tau_6, n1, n2, u, dt)
+    return True, n1, n2, tau_1, tau_6, chi_d, u_d, saturated
 
 
 class ControlOutput(NamedTuple):
@@ -54,12 +111,13 @@ class ControlOutput(NamedTuple):
     saturated: bool
 
 
-def _course_controller(config: AutopilotConfiguration) -> CourseController:
+def _course_controller(config: AutopilotConfiguration, buf: np.ndarray) -> CourseController:
+    buf[O_KIND] = COURSE_CONTROLLER_VALUES[config.course_controller]
     if config.course_controller == "pid":
-        return PidCourseController(config.pid)
+        return PidCourseController(config.pid, buf[O_COURSE : O_COURSE + PC_SIZE])
     if config.course_controller == "pidsmc":
-        return PidSmcController(config.pidsmc)
-    return SuperTwistingController(config.stc)
+        return PidSmcController(config.pidsmc, buf[O_COURSE : O_COURSE + PS_SIZE])
+    return SuperTwistingController(config.stc, buf[O_COURSE : O_COURSE + ST_SIZE])
 
 
 class ControlLoop:
@@ -73,12 +131,17 @@ class ControlLoop:
 
     def __init__(self, config: AutopilotConfiguration) -> None:
         self.config = config
-        self._course_ref = ThirdOrderReferenceModel(config.course_reference, wrap=True)
-        self._surge_ref = ThirdOrderReferenceModel(config.surge_reference)
-        self._surge = PiSurgeController(config.surge)
-        self._course = _course_controller(config)
-        self._allocation = ControlAllocation(config.allocation)
-        self.energy = EnergyMeter(config.allocation)
+        buf = self._buf = np.zeros(CHAIN_SIZE)
+        self._course_ref = ThirdOrderReferenceModel(
+            config.course_reference, wrap=True, buffer=buf[O_COURSE_REF:O_SURGE_REF]
+        )
+        self._surge_ref = ThirdOrderReferenceModel(
+            config.surge_reference, buffer=buf[O_SURGE_REF:O_SURGE]
+        )
+        self._surge = PiSurgeController(config.surge, buf[O_SURGE:O_COURSE])
+        self._course = _course_controller(config, buf)
+        self._allocation = ControlAllocation(config.allocation, buf[O_ALLOCATION:O_ENERGY])
+        self.energy = EnergyMeter(config.allocation, buf[O_ENERGY:O_KIND])
 
     @property
     def course_controller(self) -> CourseController:
@@ -111,11 +174,16 @@ class ControlLoop:
             Surge reference from guidance [m/s].
         dt : float
             Period [s], >= 0 (clamped by each core).
+
+        Raises
+        ------
+        ControllerInputError
+            If an input is not finite or dt is negative or NaN (nothing is changed).
         """
-        chi_d, chi_d_dot, chi_d_ddot = self._course_ref.step(chi_r, dt)
-        u_d, u_d_dot, _ = self._surge_ref.step(u_r, dt)
-        tau_1 = self._surge.step(u, u_d, u_d_dot, dt)
-        tau_6 = self._course.step(chi, r, chi_d, chi_d_dot, chi_d_ddot, dt)
-        n1, n2, saturated = self._allocation.allocate(tau_1, tau_6)
-        self.energy.add(tau_1, tau_6, n1, n2, u, dt)
-        return ControlOutput(n1, n2, tau_1, tau_6, chi_d, u_d, saturated)
+        out = control_chain_step(self._buf, chi, r, u, chi_r, u_r, dt)
+        if not out[0]:
+            raise ControllerInputError(
+                f"ControlLoop.step: inputs must be finite and dt >= 0, got chi={chi!r}, "
+                f"r={r!r}, u={u!r}, chi_r={chi_r!r}, u_r={u_r!r}, dt={dt!r}"
+            )
+        return _new_tuple(ControlOutput, out[1:])

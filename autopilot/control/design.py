@@ -21,6 +21,9 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+from numba import njit
+
 
 class DesignError(ValueError):
     """A design-model, gain or actuator quantity is out of its valid range."""
@@ -51,6 +54,7 @@ class PropellerModel(Protocol):
     n_min: float  # minimum (most negative) shaft speed [rad/s], < 0
 
 
+@njit(cache=True)
 def saturate_and_integrate(
     tau: float, lo: float, hi: float, z: float, error: float, dt: float, z_max: float
 ) -> tuple[float, float]:
@@ -59,7 +63,8 @@ def saturate_and_integrate(
     The output tau is clipped to [lo, hi]; the integral z of ``error`` is advanced by
     ``dt * error`` (clamped to +-z_max) unless the output is saturated and the error would
     drive it further in (anti-windup, STYLE rule 5). The controllers use ``- K_i z``, so a
-    positive error lowers tau: at the upper limit only a positive error integrates.
+    positive error lowers tau: at the upper limit only a positive error integrates. Compiled:
+    the controllers' kernels call it.
 
     Returns
     -------
@@ -77,6 +82,35 @@ def saturate_and_integrate(
         z = z + dt * error
         z = z_max if z > z_max else (-z_max if z < -z_max else z)
     return tau, z
+
+
+def kernel_buffer(owner: str, size: int, buffer: np.ndarray | None) -> np.ndarray:
+    """The float64 array of ``size`` a controller keeps its gains and state in.
+
+    The control chain (``autopilot.control.control_loop``) gives each of its parts a view into
+    one shared buffer, so that one compiled call steps them all; a part built on its own gets
+    a new zeroed array (``buffer=None``).
+
+    Raises
+    ------
+    DesignError
+        If ``buffer`` is not a writable C-contiguous float64 array of shape (size,).
+    """
+    if buffer is None:
+        return np.zeros(size)
+    if (
+        not isinstance(buffer, np.ndarray)
+        or buffer.dtype != np.float64
+        or buffer.shape != (size,)
+        or not buffer.flags.c_contiguous
+        or not buffer.flags.writeable
+    ):
+        raise DesignError(
+            f"{owner}: buffer must be a writable contiguous float64 array of shape ({size},), "
+            f"got {getattr(buffer, 'dtype', type(buffer).__name__)} "
+            f"{getattr(buffer, 'shape', '')}"
+        )
+    return buffer
 
 
 def require_positive(owner: str, name: str, value: float, unit: str) -> float:

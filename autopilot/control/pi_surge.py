@@ -13,7 +13,11 @@ never ask for more than the propellers give. The listing integrates u_tilde with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
 
 from autopilot.control.design import (
     ActuatorAuthority,
@@ -22,10 +26,16 @@ from autopilot.control.design import (
     HullModel,
     LinearDesignModel,
     PropellerModel,
+    kernel_buffer,
     pole_placement,
     require_positive,
     saturate_and_integrate,
 )
+
+# Layout of the controller's float64 buffer (gains, limits, then the integral z).
+SU_M, SU_D, SU_KP, SU_KI, SU_LO, SU_HI, SU_DT_MAX, SU_Z_MAX, SU_Z = range(9)
+#: Length of the PI surge controller's buffer.
+SU_SIZE = 9
 
 
 @dataclass(frozen=True)
@@ -102,6 +112,23 @@ class SurgeGains:
         )
 
 
+@njit(cache=True)
+def pi_surge_step(b: np.ndarray, u: float, u_d: float, u_d_dot: float, dt: float) -> float:
+    """(3.44a) on buffer ``b`` (layout ``SU_*``); dt >= 0 is clamped to dt_max here.
+
+    Returns NaN, with the state untouched, if an input is not finite.
+    """
+    if dt > b[SU_DT_MAX]:
+        dt = b[SU_DT_MAX]
+    u_tilde = u - u_d
+    z = b[SU_Z]
+    tau = b[SU_M] * u_d_dot + b[SU_D] * u_d - b[SU_KP] * u_tilde - b[SU_KI] * z  # (3.44a)
+    if tau - tau != 0.0:  # NaN or inf somewhere in the inputs
+        return math.nan
+    tau, b[SU_Z] = saturate_and_integrate(tau, b[SU_LO], b[SU_HI], z, u_tilde, dt, b[SU_Z_MAX])
+    return tau
+
+
 class PiSurgeController:
     """PI surge controller with reference feed-forward (3.44a).
 
@@ -109,6 +136,9 @@ class PiSurgeController:
     ----------
     gains : SurgeGains
         Gains and limits; ``SurgeGains.from_model(model, thrusters)`` derives the thesis' tuning.
+    buffer : ndarray, optional
+        Float64 view of length ``SU_SIZE`` for gains and state (the control chain's shared
+        buffer); a new array by default.
 
     Notes
     -----
@@ -117,32 +147,33 @@ class PiSurgeController:
     listing integrates at the end of its loop).
     """
 
-    __slots__ = ("_K_i", "_K_p", "_d_u", "_dt_max", "_hi", "_lo", "_m_u", "_z", "_z_max", "gains")
+    __slots__ = ("_b", "gains")
 
-    def __init__(self, gains: SurgeGains) -> None:
+    def __init__(self, gains: SurgeGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
-        self._m_u = gains.m_u
-        self._d_u = gains.d_u
-        self._K_p = gains.K_p
-        self._K_i = gains.K_i
-        self._lo = gains.tau_1_min
-        self._hi = gains.tau_1_max
-        self._dt_max = gains.dt_max
+        b = self._b = kernel_buffer("PiSurgeController", SU_SIZE, buffer)
+        b[SU_M] = gains.m_u
+        b[SU_D] = gains.d_u
+        b[SU_KP] = gains.K_p
+        b[SU_KI] = gains.K_i
+        b[SU_LO] = gains.tau_1_min
+        b[SU_HI] = gains.tau_1_max
+        b[SU_DT_MAX] = gains.dt_max
         # clamping anti-windup: the integral term alone never exceeds the surge authority
         limit = gains.integral_limit_N
         if limit is None:
             limit = max(gains.tau_1_max, -gains.tau_1_min)
-        self._z_max = limit / gains.K_i
-        self._z = 0.0
+        b[SU_Z_MAX] = limit / gains.K_i
+        b[SU_Z] = 0.0
 
     @property
     def integral(self) -> float:
         """int u_tilde dt [m], clamped to +-(surge authority)/K_i."""
-        return self._z
+        return float(self._b[SU_Z])
 
     def reset(self) -> None:
         """Clear the integral (call on every mode change or when the controller was inactive)."""
-        self._z = 0.0
+        self._b[SU_Z] = 0.0
 
     def step(self, u: float, u_d: float, u_d_dot: float, dt: float) -> float:
         """One control step.
@@ -166,21 +197,14 @@ class PiSurgeController:
         Raises
         ------
         ControllerInputError
-            If dt is negative or NaN, or any input is not finite.
+            If dt is negative or NaN, or any input is not finite (the state is left unchanged).
         """
         if not dt >= 0.0:
             raise ControllerInputError(f"PiSurgeController.step: dt must be >= 0 [s], got {dt!r}")
-        if dt > self._dt_max:
-            dt = self._dt_max
-        u_tilde = u - u_d
-        # (3.44a)
-        tau = self._m_u * u_d_dot + self._d_u * u_d - self._K_p * u_tilde - self._K_i * self._z
-        if tau - tau != 0.0:  # NaN or inf somewhere in the inputs
+        tau = pi_surge_step(self._b, float(u), float(u_d), float(u_d_dot), float(dt))
+        if tau - tau != 0.0:
             raise ControllerInputError(
                 f"PiSurgeController.step: non-finite input u={u!r}, u_d={u_d!r}, "
                 f"u_d_dot={u_d_dot!r}"
             )
-        tau, self._z = saturate_and_integrate(
-            tau, self._lo, self._hi, self._z, u_tilde, dt, self._z_max
-        )
         return tau

@@ -16,19 +16,29 @@ while the output is saturated and the error drives it further in (conditional in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from autopilot.angles import ssa
+import numpy as np
+from numba import njit
+
+from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
     ControllerInputError,
     HullModel,
     LinearDesignModel,
     PropellerModel,
+    kernel_buffer,
     pole_placement,
     require_positive,
     saturate_and_integrate,
 )
+
+# Layout of the controller's float64 buffer (gains, limits, then the integral z).
+PC_M, PC_D, PC_KP, PC_KI, PC_KD, PC_TAU_MAX, PC_Z_MAX, PC_DT_MAX, PC_Z = range(9)
+#: Length of the PID course controller's buffer.
+PC_SIZE = 9
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,39 @@ class PidCourseGains:
         )
 
 
+@njit(cache=True)
+def pid_course_step(
+    b: np.ndarray,
+    chi: float,
+    r: float,
+    chi_d: float,
+    chi_d_dot: float,
+    chi_d_ddot: float,
+    dt: float,
+) -> float:
+    """(3.44b) on buffer ``b`` (layout ``PC_*``); dt >= 0 is clamped to dt_max here.
+
+    Returns NaN, with the state untouched, if an input is not finite.
+    """
+    if dt > b[PC_DT_MAX]:
+        dt = b[PC_DT_MAX]
+    chi_tilde = ssa_jit(chi - chi_d)
+    r_tilde = r - chi_d_dot  # listing: r stands for chi_dot
+    z = b[PC_Z]
+    tau = (
+        b[PC_M] * chi_d_ddot
+        + b[PC_D] * chi_d_dot
+        - b[PC_KP] * chi_tilde
+        - b[PC_KD] * r_tilde
+        - b[PC_KI] * z
+    )  # (3.44b)
+    if tau - tau != 0.0:
+        return math.nan
+    tau_max = b[PC_TAU_MAX]
+    tau, b[PC_Z] = saturate_and_integrate(tau, -tau_max, tau_max, z, chi_tilde, dt, b[PC_Z_MAX])
+    return tau
+
+
 class PidCourseController:
     """PID course controller (3.44b).
 
@@ -101,45 +144,38 @@ class PidCourseController:
     ----------
     gains : PidCourseGains
         ``PidCourseGains.from_model(model, thrusters)`` derives the thesis' tuning.
+    buffer : ndarray, optional
+        Float64 view of length ``PC_SIZE`` for gains and state (the control chain's shared
+        buffer); a new array by default.
 
     Notes
     -----
     Output range: tau_6 in [-tau_6_max, tau_6_max] [N m], positive = turn to starboard (NED yaw).
     """
 
-    __slots__ = (
-        "_K_d",
-        "_K_i",
-        "_K_p",
-        "_d",
-        "_dt_max",
-        "_m",
-        "_tau_max",
-        "_z",
-        "_z_max",
-        "gains",
-    )
+    __slots__ = ("_b", "gains")
 
-    def __init__(self, gains: PidCourseGains) -> None:
+    def __init__(self, gains: PidCourseGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
-        self._m = gains.m_chi
-        self._d = gains.d_chi
-        self._K_p = gains.K_p
-        self._K_i = gains.K_i
-        self._K_d = gains.K_d
-        self._tau_max = gains.tau_6_max
-        self._z_max = gains.integral_limit_Nm / gains.K_i
-        self._dt_max = gains.dt_max
-        self._z = 0.0
+        b = self._b = kernel_buffer("PidCourseController", PC_SIZE, buffer)
+        b[PC_M] = gains.m_chi
+        b[PC_D] = gains.d_chi
+        b[PC_KP] = gains.K_p
+        b[PC_KI] = gains.K_i
+        b[PC_KD] = gains.K_d
+        b[PC_TAU_MAX] = gains.tau_6_max
+        b[PC_Z_MAX] = gains.integral_limit_Nm / gains.K_i
+        b[PC_DT_MAX] = gains.dt_max
+        b[PC_Z] = 0.0
 
     @property
     def integral(self) -> float:
         """int chi_tilde dt [rad s]."""
-        return self._z
+        return float(self._b[PC_Z])
 
     def reset(self) -> None:
         """Clear the integral."""
-        self._z = 0.0
+        self._b[PC_Z] = 0.0
 
     def step(
         self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
@@ -147,23 +183,18 @@ class PidCourseController:
         """One control step; see ``autopilot.control.course_controller.CourseController``."""
         if not dt >= 0.0:
             raise ControllerInputError(f"PidCourseController.step: dt must be >= 0 [s], got {dt!r}")
-        if dt > self._dt_max:
-            dt = self._dt_max
-        chi_tilde = ssa(chi - chi_d)
-        r_tilde = r - chi_d_dot  # listing: r stands for chi_dot
-        tau = (
-            self._m * chi_d_ddot
-            + self._d * chi_d_dot
-            - self._K_p * chi_tilde
-            - self._K_d * r_tilde
-            - self._K_i * self._z
-        )  # (3.44b)
+        tau = pid_course_step(
+            self._b,
+            float(chi),
+            float(r),
+            float(chi_d),
+            float(chi_d_dot),
+            float(chi_d_ddot),
+            float(dt),
+        )
         if tau - tau != 0.0:
             raise ControllerInputError(
                 f"PidCourseController.step: non-finite input chi={chi!r}, r={r!r}, "
                 f"chi_d={chi_d!r}, chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
             )
-        tau, self._z = saturate_and_integrate(
-            tau, -self._tau_max, self._tau_max, self._z, chi_tilde, dt, self._z_max
-        )
         return tau

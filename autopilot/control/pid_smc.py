@@ -23,9 +23,13 @@ is frozen while the output is saturated and chi_tilde drives it further in, and 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from autopilot.angles import ssa
+import numpy as np
+from numba import njit
+
+from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
     ControllerInputError,
@@ -33,9 +37,31 @@ from autopilot.control.design import (
     HullModel,
     LinearDesignModel,
     PropellerModel,
+    kernel_buffer,
     require_positive,
     saturate_and_integrate,
 )
+
+# Layout of the controller's float64 buffer: gains and limits, then the integral z and the
+# last sliding variable s.
+(
+    PS_M,
+    PS_D,
+    PS_LAM,
+    PS_LAM2,
+    PS_KD,
+    PS_R1,
+    PS_R2,
+    PS_EPS,
+    PS_SAT,
+    PS_TAU_MAX,
+    PS_Z_MAX,
+    PS_DT_MAX,
+    PS_Z,
+    PS_S,
+) = range(14)
+#: Length of the PID-SMC's buffer.
+PS_SIZE = 14
 
 BOUNDARY_LAYERS = ("sigmoid", "saturation")
 
@@ -118,6 +144,49 @@ class PidSmcGains:
         )
 
 
+@njit(cache=True)
+def pid_smc_step(
+    b: np.ndarray,
+    chi: float,
+    r: float,
+    chi_d: float,
+    chi_d_dot: float,
+    chi_d_ddot: float,
+    dt: float,
+) -> float:
+    """(3.57)-(3.66) on buffer ``b`` (layout ``PS_*``); dt >= 0 is clamped to dt_max here.
+
+    Returns NaN, with the state untouched, if an input is not finite.
+    """
+    if dt > b[PS_DT_MAX]:
+        dt = b[PS_DT_MAX]
+    lam = b[PS_LAM]
+    lam2 = b[PS_LAM2]
+    chi_tilde = ssa_jit(chi - chi_d)
+    r_tilde = r - chi_d_dot
+    z = b[PS_Z]
+    iz = lam2 * z
+    s = r_tilde + 2.0 * lam * chi_tilde + iz  # (3.57)
+    v = chi_d_dot - 2.0 * lam * chi_tilde - iz  # (3.60a)
+    v_dot = chi_d_ddot - 2.0 * lam * r_tilde - lam2 * chi_tilde  # (3.60b)
+    m_v_dot = b[PS_M] * v_dot
+    d_v = b[PS_D] * v
+    eta = b[PS_R1] * abs(m_v_dot) + b[PS_R2] * abs(d_v)  # (3.65)
+    eps = b[PS_EPS]
+    if b[PS_SAT] != 0.0:
+        x = s / eps  # (3.56)
+        sgn = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+    else:
+        sgn = s / (abs(s) + eps)  # (3.55)
+    tau = m_v_dot + d_v - b[PS_KD] * s - eta * sgn  # (3.64)
+    if tau - tau != 0.0:
+        return math.nan
+    b[PS_S] = s
+    tau_max = b[PS_TAU_MAX]
+    tau, b[PS_Z] = saturate_and_integrate(tau, -tau_max, tau_max, z, chi_tilde, dt, b[PS_Z_MAX])
+    return tau
+
+
 class PidSmcController:
     """PID sliding-mode course controller (3.57)-(3.66).
 
@@ -125,56 +194,49 @@ class PidSmcController:
     ----------
     gains : PidSmcGains
         ``PidSmcGains.from_model(model, thrusters)`` derives Table 4.3.
+    buffer : ndarray, optional
+        Float64 view of length ``PS_SIZE`` for gains and state (the control chain's shared
+        buffer); a new array by default.
 
     Notes
     -----
     Output range: tau_6 in [-tau_6_max, tau_6_max] [N m], positive = turn to starboard.
     """
 
-    __slots__ = (
-        "_K_d",
-        "_d",
-        "_dt_max",
-        "_eps",
-        "_lam",
-        "_lam2",
-        "_m",
-        "_r_1",
-        "_r_2",
-        "_sat",
-        "_tau_max",
-        "_z",
-        "_z_max",
-        "gains",
-        "s",
-    )
+    __slots__ = ("_b", "gains")
 
-    def __init__(self, gains: PidSmcGains) -> None:
+    def __init__(self, gains: PidSmcGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
-        self._m = gains.m_chi
-        self._d = gains.d_chi
-        self._lam = gains.lambda_
-        self._lam2 = gains.lambda_**2
-        self._K_d = gains.K_d
-        self._r_1 = gains.r_1
-        self._r_2 = gains.r_2
-        self._eps = gains.eps
-        self._sat = gains.boundary_layer == "saturation"
-        self._tau_max = gains.tau_6_max
-        self._z_max = gains.tau_6_max / ((gains.d_chi + gains.K_d) * self._lam2)
-        self._dt_max = gains.dt_max
-        self._z = 0.0
-        self.s = 0.0  # last sliding variable [rad/s], for telemetry and tests
+        b = self._b = kernel_buffer("PidSmcController", PS_SIZE, buffer)
+        lam2 = gains.lambda_**2
+        b[PS_M] = gains.m_chi
+        b[PS_D] = gains.d_chi
+        b[PS_LAM] = gains.lambda_
+        b[PS_LAM2] = lam2
+        b[PS_KD] = gains.K_d
+        b[PS_R1] = gains.r_1
+        b[PS_R2] = gains.r_2
+        b[PS_EPS] = gains.eps
+        b[PS_SAT] = 1.0 if gains.boundary_layer == "saturation" else 0.0
+        b[PS_TAU_MAX] = gains.tau_6_max
+        b[PS_Z_MAX] = gains.tau_6_max / ((gains.d_chi + gains.K_d) * lam2)
+        b[PS_DT_MAX] = gains.dt_max
+        self.reset()
 
     @property
     def integral(self) -> float:
         """z = int chi_tilde dt [rad s]."""
-        return self._z
+        return float(self._b[PS_Z])
+
+    @property
+    def s(self) -> float:
+        """The last sliding variable (3.57) [rad/s], for telemetry and tests."""
+        return float(self._b[PS_S])
 
     def reset(self) -> None:
         """Clear the integral and the stored surface."""
-        self._z = 0.0
-        self.s = 0.0
+        self._b[PS_Z] = 0.0
+        self._b[PS_S] = 0.0
 
     def step(
         self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
@@ -182,32 +244,18 @@ class PidSmcController:
         """One control step; see ``autopilot.control.course_controller.CourseController``."""
         if not dt >= 0.0:
             raise ControllerInputError(f"PidSmcController.step: dt must be >= 0 [s], got {dt!r}")
-        if dt > self._dt_max:
-            dt = self._dt_max
-        lam = self._lam
-        lam2 = self._lam2
-        chi_tilde = ssa(chi - chi_d)
-        r_tilde = r - chi_d_dot
-        iz = lam2 * self._z
-        s = r_tilde + 2.0 * lam * chi_tilde + iz  # (3.57)
-        v = chi_d_dot - 2.0 * lam * chi_tilde - iz  # (3.60a)
-        v_dot = chi_d_ddot - 2.0 * lam * r_tilde - lam2 * chi_tilde  # (3.60b)
-        m_v_dot = self._m * v_dot
-        d_v = self._d * v
-        eta = self._r_1 * abs(m_v_dot) + self._r_2 * abs(d_v)  # (3.65)
-        if self._sat:
-            x = s / self._eps  # (3.56)
-            sgn = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-        else:
-            sgn = s / (abs(s) + self._eps)  # (3.55)
-        tau = m_v_dot + d_v - self._K_d * s - eta * sgn  # (3.64)
+        tau = pid_smc_step(
+            self._b,
+            float(chi),
+            float(r),
+            float(chi_d),
+            float(chi_d_dot),
+            float(chi_d_ddot),
+            float(dt),
+        )
         if tau - tau != 0.0:
             raise ControllerInputError(
                 f"PidSmcController.step: non-finite input chi={chi!r}, r={r!r}, chi_d={chi_d!r}, "
                 f"chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
             )
-        self.s = s
-        tau, self._z = saturate_and_integrate(
-            tau, -self._tau_max, self._tau_max, self._z, chi_tilde, dt, self._z_max
-        )
         return tau

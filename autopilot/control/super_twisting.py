@@ -27,15 +27,40 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.angles import ssa
+import numpy as np
+from numba import njit
+
+from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
     ControllerInputError,
     DesignError,
     HullModel,
     PropellerModel,
+    kernel_buffer,
     require_positive,
 )
+
+# Layout of the controller's float64 buffer: gains and limits, then the state (alpha, v_stc)
+# and the last sliding variable s.
+(
+    ST_ALPHA_DOT,
+    ST_ALPHA_M,
+    ST_ALPHA_MAX,
+    ST_EPS,
+    ST_EPS2,
+    ST_LAM1,
+    ST_LAM2,
+    ST_EPS_SAT,
+    ST_TAU_MAX,
+    ST_DT_MAX,
+    ST_ALPHA_0,
+    ST_ALPHA,
+    ST_V,
+    ST_S,
+) = range(14)
+#: Length of the STC's buffer.
+ST_SIZE = 14
 
 #: |s| [rad/s] at which the bounded proportional STC term reaches the yaw authority (alpha_max).
 S_REF_ALPHA_MAX = 0.1
@@ -120,6 +145,52 @@ class StcGains:
         )
 
 
+@njit(cache=True)
+def stc_step(
+    b: np.ndarray,
+    chi: float,
+    r: float,
+    chi_d: float,
+    chi_d_dot: float,
+    chi_d_ddot: float,
+    dt: float,
+) -> float:
+    """(3.71)-(3.74) on buffer ``b`` (layout ``ST_*``); dt >= 0 is clamped to dt_max here.
+
+    chi_d_ddot is not used (no feed-forward in the thesis' STC); it is taken for the common
+    course-controller signature. Returns NaN, with the state untouched, if an input is not
+    finite.
+    """
+    if dt > b[ST_DT_MAX]:
+        dt = b[ST_DT_MAX]
+    s = r - chi_d_dot + b[ST_LAM1] * ssa_jit(chi - chi_d)  # (3.71)
+    abs_s = abs(s)
+    sig = s / (abs_s + b[ST_EPS_SAT])  # (3.55)
+    alpha = b[ST_ALPHA]
+    v_old = b[ST_V]
+    tau = -alpha * math.sqrt(abs_s) * sig + v_old  # (3.72a)
+    if tau - tau != 0.0:
+        return math.nan
+    b[ST_S] = s
+    tau_max = b[ST_TAU_MAX]
+    beta = 2.0 * b[ST_EPS] * alpha + b[ST_LAM2] + b[ST_EPS2]  # (3.74b)
+    v_stc = v_old - dt * beta * sig  # (3.72b)
+    if tau > tau_max:
+        tau = tau_max
+        if v_stc > v_old:  # saturated high: do not let the integral part grow further
+            v_stc = v_old
+    elif tau < -tau_max:
+        tau = -tau_max
+        if v_stc < v_old:
+            v_stc = v_old
+    b[ST_V] = tau_max if v_stc > tau_max else (-tau_max if v_stc < -tau_max else v_stc)
+    if abs_s > b[ST_ALPHA_M]:  # (3.74a) boundary layer of the adaptation
+        alpha += dt * b[ST_ALPHA_DOT]
+        a_max = b[ST_ALPHA_MAX]
+        b[ST_ALPHA] = a_max if alpha > a_max else alpha
+    return tau
+
+
 class SuperTwistingController:
     """Adaptive-gain super-twisting course controller (3.71)-(3.74).
 
@@ -127,6 +198,9 @@ class SuperTwistingController:
     ----------
     gains : StcGains
         ``StcGains.from_model(model, thrusters)`` gives Table 4.4 with derived bounds.
+    buffer : ndarray, optional
+        Float64 view of length ``ST_SIZE`` for gains and state (the control chain's shared
+        buffer); a new array by default.
 
     Notes
     -----
@@ -134,44 +208,45 @@ class SuperTwistingController:
     alpha and v_stc advance by forward Euler after the output is formed (thesis (4.6)).
     """
 
-    __slots__ = (
-        "_a_max",
-        "_alpha_dot",
-        "_alpha_m",
-        "_dt_max",
-        "_eps",
-        "_eps2",
-        "_eps_sat",
-        "_lam1",
-        "_lam2",
-        "_tau_max",
-        "alpha",
-        "gains",
-        "s",
-        "v_stc",
-    )
+    __slots__ = ("_b", "gains")
 
-    def __init__(self, gains: StcGains) -> None:
+    def __init__(self, gains: StcGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
-        self._alpha_dot = gains.omega * math.sqrt(0.5 * gains.gamma)  # (3.74a)
-        self._alpha_m = gains.alpha_m
-        self._a_max = gains.alpha_max
-        self._eps = gains.eps
-        self._eps2 = 4.0 * gains.eps * gains.eps  # (3.74b): text 4 eps^2, listing 2 eps^2
-        self._lam1 = gains.lambda_1
-        self._lam2 = gains.lambda_2
-        self._eps_sat = gains.eps_sat
-        self._tau_max = gains.tau_6_max
-        self._dt_max = gains.dt_max
-        self.alpha = gains.alpha_0  # adaptive gain [N m/(rad/s)^0.5]
-        self.v_stc = 0.0  # integral part of (3.72) [N m]
-        self.s = 0.0  # last sliding variable [rad/s]
+        b = self._b = kernel_buffer("SuperTwistingController", ST_SIZE, buffer)
+        b[ST_ALPHA_DOT] = gains.omega * math.sqrt(0.5 * gains.gamma)  # (3.74a)
+        b[ST_ALPHA_M] = gains.alpha_m
+        b[ST_ALPHA_MAX] = gains.alpha_max
+        b[ST_EPS] = gains.eps
+        b[ST_EPS2] = 4.0 * gains.eps * gains.eps  # (3.74b): text 4 eps^2, listing 2 eps^2
+        b[ST_LAM1] = gains.lambda_1
+        b[ST_LAM2] = gains.lambda_2
+        b[ST_EPS_SAT] = gains.eps_sat
+        b[ST_TAU_MAX] = gains.tau_6_max
+        b[ST_DT_MAX] = gains.dt_max
+        b[ST_ALPHA_0] = gains.alpha_0
+        self.reset()
+
+    @property
+    def alpha(self) -> float:
+        """Adaptive gain alpha [N m/(rad/s)^0.5]."""
+        return float(self._b[ST_ALPHA])
+
+    @property
+    def v_stc(self) -> float:
+        """Integral part of (3.72) [N m]."""
+        return float(self._b[ST_V])
+
+    @property
+    def s(self) -> float:
+        """The last sliding variable (3.71) [rad/s]."""
+        return float(self._b[ST_S])
 
     def reset(self) -> None:
         """Return alpha to alpha_0 and clear v_stc and s."""
-        self.alpha = self.gains.alpha_0
-        self.v_stc = 0.0
-        self.s = 0.0
+        b = self._b
+        b[ST_ALPHA] = b[ST_ALPHA_0]
+        b[ST_V] = 0.0
+        b[ST_S] = 0.0
 
     def step(
         self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
@@ -185,33 +260,18 @@ class SuperTwistingController:
             raise ControllerInputError(
                 f"SuperTwistingController.step: dt must be >= 0 [s], got {dt!r}"
             )
-        if dt > self._dt_max:
-            dt = self._dt_max
-        s = r - chi_d_dot + self._lam1 * ssa(chi - chi_d)  # (3.71)
-        abs_s = abs(s)
-        sig = s / (abs_s + self._eps_sat)  # (3.55)
-        alpha = self.alpha
-        v_stc = self.v_stc
-        tau = -alpha * math.sqrt(abs_s) * sig + v_stc  # (3.72a)
+        tau = stc_step(
+            self._b,
+            float(chi),
+            float(r),
+            float(chi_d),
+            float(chi_d_dot),
+            float(chi_d_ddot),
+            float(dt),
+        )
         if tau - tau != 0.0:
             raise ControllerInputError(
                 f"SuperTwistingController.step: non-finite input chi={chi!r}, r={r!r}, "
                 f"chi_d={chi_d!r}, chi_d_dot={chi_d_dot!r}"
             )
-        self.s = s
-        tau_max = self._tau_max
-        beta = 2.0 * self._eps * alpha + self._lam2 + self._eps2  # (3.74b)
-        v_stc -= dt * beta * sig  # (3.72b)
-        if tau > tau_max:
-            tau = tau_max
-            if v_stc > self.v_stc:  # saturated high: do not let the integral part grow further
-                v_stc = self.v_stc
-        elif tau < -tau_max:
-            tau = -tau_max
-            if v_stc < self.v_stc:
-                v_stc = self.v_stc
-        self.v_stc = tau_max if v_stc > tau_max else (-tau_max if v_stc < -tau_max else v_stc)
-        if abs_s > self._alpha_m:  # (3.74a) boundary layer of the adaptation
-            alpha += dt * self._alpha_dot
-            self.alpha = self._a_max if alpha > self._a_max else alpha
         return tau

@@ -44,10 +44,21 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.angles import ssa
+import numpy as np
+from numba import njit
+
+from autopilot.angles import ssa, ssa_jit
+from autopilot.control.design import kernel_buffer
 
 _PI = math.pi
 _new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+
+# Layout of a model's float64 buffer: gains and limits, then the state (x_d, x_d_dot, x_d_ddot).
+# The control chain (autopilot.control.control_loop) keeps every block of one step in one
+# buffer and steps them in one compiled call; a model on its own gets a buffer of its own.
+RM_K1, RM_K2, RM_A3, RM_R_MAX, RM_A_MAX, RM_DT_MAX, RM_WRAP, RM_X, RM_R, RM_A = range(10)
+#: Length of a reference model's buffer.
+RM_SIZE = 10
 
 
 class ReferenceModelError(ValueError):
@@ -115,6 +126,43 @@ class ReferenceOutput(NamedTuple):
     x_d_ddot: float
 
 
+@njit(cache=True)
+def reference_step(b: np.ndarray, x_r: float, dt: float) -> tuple[float, float, float]:
+    """Return the desired state, then advance buffer ``b`` (layout ``RM_*``) by dt towards x_r.
+
+    Inputs are checked by the caller (x_r finite, dt >= 0); dt is clamped to dt_max here.
+    """
+    if dt > b[RM_DT_MAX]:
+        dt = b[RM_DT_MAX]
+    x = b[RM_X]
+    r = b[RM_R]
+    a = b[RM_A]
+    out = (x, r, a)
+    e = x_r - x
+    wrap = b[RM_WRAP] != 0.0
+    if wrap and (e > _PI or e <= -_PI):
+        e = ssa_jit(e)
+    a_dot = -b[RM_K1] * a - b[RM_K2] * r + b[RM_A3] * e  # (3.77c)
+    x += dt * r  # (3.77a), forward Euler (4.6)
+    r += dt * a  # (3.77b)
+    a += dt * a_dot
+    r_max = b[RM_R_MAX]
+    a_max = b[RM_A_MAX]
+    a = a_max if a > a_max else (-a_max if a < -a_max else a)  # (3.78) on the state
+    if r >= r_max:
+        r = r_max
+        if a > 0.0:
+            a = 0.0  # the rate is pinned: x_d_ddot must be its true derivative
+    elif r <= -r_max:
+        r = -r_max
+        if a < 0.0:
+            a = 0.0
+    b[RM_X] = ssa_jit(x) if wrap and (x > _PI or x <= -_PI) else x
+    b[RM_R] = r
+    b[RM_A] = a
+    return out
+
+
 class ThirdOrderReferenceModel:
     """Rate- and acceleration-limited third-order reference model (3.76)/(3.77).
 
@@ -126,23 +174,32 @@ class ThirdOrderReferenceModel:
         True for angles (course): the error x_r - x_d is wrapped and x_d kept in (-pi, pi].
     x0 : float, keyword-only, default 0.0
         Initial desired value [unit].
+    buffer : ndarray, keyword-only, optional
+        A float64 view of length ``RM_SIZE`` to keep gains and state in (the control chain's
+        shared buffer); a new array by default.
     """
 
-    __slots__ = ("_a", "_a3", "_a_max", "_dt_max", "_k1", "_k2", "_r", "_r_max", "_wrap", "_x")
+    __slots__ = ("_b", "params", "wrap")
 
     def __init__(
-        self, params: ReferenceModelParameters, *, wrap: bool = False, x0: float = 0.0
+        self,
+        params: ReferenceModelParameters,
+        *,
+        wrap: bool = False,
+        x0: float = 0.0,
+        buffer: np.ndarray | None = None,
     ) -> None:
-        self._k1 = (2.0 * params.zeta + 1.0) * params.omega_n
-        self._k2 = (2.0 * params.zeta + 1.0) * params.omega_n**2
-        self._a3 = params.omega_n**3
-        self._r_max = params.rate_max
-        self._a_max = params.accel_max
-        self._dt_max = params.dt_max
-        self._wrap = wrap
-        self._x = 0.0
-        self._r = 0.0
-        self._a = 0.0
+        self.params = params
+        self.wrap = wrap
+        b = kernel_buffer("ThirdOrderReferenceModel", RM_SIZE, buffer)
+        b[RM_K1] = (2.0 * params.zeta + 1.0) * params.omega_n
+        b[RM_K2] = (2.0 * params.zeta + 1.0) * params.omega_n**2
+        b[RM_A3] = params.omega_n**3
+        b[RM_R_MAX] = params.rate_max
+        b[RM_A_MAX] = params.accel_max
+        b[RM_DT_MAX] = params.dt_max
+        b[RM_WRAP] = 1.0 if wrap else 0.0
+        self._b = b
         self.reset(x0)
 
     def reset(self, x_d: float, x_d_dot: float = 0.0, x_d_ddot: float = 0.0) -> None:
@@ -165,14 +222,17 @@ class ThirdOrderReferenceModel:
                 f"ThirdOrderReferenceModel.reset: state must be finite, got "
                 f"x_d={x_d!r}, x_d_dot={x_d_dot!r}, x_d_ddot={x_d_ddot!r}"
             )
-        self._x = ssa(x_d) if self._wrap else float(x_d)
-        self._r = max(-self._r_max, min(self._r_max, float(x_d_dot)))
-        self._a = max(-self._a_max, min(self._a_max, float(x_d_ddot)))
+        p = self.params
+        b = self._b
+        b[RM_X] = ssa(x_d) if self.wrap else float(x_d)
+        b[RM_R] = max(-p.rate_max, min(p.rate_max, float(x_d_dot)))
+        b[RM_A] = max(-p.accel_max, min(p.accel_max, float(x_d_ddot)))
 
     @property
     def state(self) -> ReferenceOutput:
         """Current (x_d, x_d_dot, x_d_ddot) without stepping."""
-        return ReferenceOutput(self._x, self._r, self._a)
+        b = self._b
+        return ReferenceOutput(float(b[RM_X]), float(b[RM_R]), float(b[RM_A]))
 
     def step(self, x_r: float, dt: float) -> ReferenceOutput:
         """Return the current desired state, then advance it by dt towards x_r.
@@ -204,32 +264,4 @@ class ThirdOrderReferenceModel:
             raise ReferenceModelError(
                 f"ThirdOrderReferenceModel.step: x_r must be finite, got {x_r!r}"
             )
-        if dt > self._dt_max:
-            dt = self._dt_max
-        x = self._x
-        r = self._r
-        a = self._a
-        out = _new_tuple(ReferenceOutput, (x, r, a))
-        e = x_r - x
-        wrap = self._wrap
-        if wrap and (e > _PI or e <= -_PI):
-            e = ssa(e)
-        a_dot = -self._k1 * a - self._k2 * r + self._a3 * e  # (3.77c)
-        x += dt * r  # (3.77a), forward Euler (4.6)
-        r += dt * a  # (3.77b)
-        a += dt * a_dot
-        r_max = self._r_max
-        a_max = self._a_max
-        a = a_max if a > a_max else (-a_max if a < -a_max else a)  # (3.78) on the state
-        if r >= r_max:
-            r = r_max
-            if a > 0.0:
-                a = 0.0  # the rate is pinned: x_d_ddot must be its true derivative
-        elif r <= -r_max:
-            r = -r_max
-            if a < 0.0:
-                a = 0.0
-        self._x = ssa(x) if wrap and (x > _PI or x <= -_PI) else x
-        self._r = r
-        self._a = a
-        return out
+        return _new_tuple(ReferenceOutput, reference_step(self._b, float(x_r), float(dt)))
