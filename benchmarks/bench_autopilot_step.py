@@ -2,22 +2,22 @@
 
 One step is what the Vehicle core does for one HIL_SENSOR: ``handle_imu`` (filter predict),
 every 5th step also ``handle_gnss`` + ``handle_attitude`` (10 Hz filter update), then
-``control_step`` (mission logic, LOS guidance, the two reference models, PI surge + course
-controller, allocation, energy meter). Issue 3's target: <= 15 us.
+``control_step`` (mission logic, then LOS guidance, the two reference models, PI surge + course
+controller, allocation and energy meter in one compiled call,
+``autopilot.vehicle.path_following``). Issue 3's target: <= 15 us.
 
 Method: the thesis Case 2 mission is sailed once in closed loop (plant + Vehicle,
 ``gcs/closed_loop.py``) recording the converted sensor frames, start ->
 mission complete. A fresh Vehicle then replays the frames; only the Vehicle calls are inside the
 timed loop (the plant does not run; the replay gives the same commands since the Vehicle is
-deterministic). Best of ``--repeat`` replays. The breakdown replays each part alone on its
-recorded inputs:
+deterministic). Best of ``--repeat`` replays. The breakdown:
 
 - filter: the same frames into a fresh Vehicle without ``control_step`` (includes the
   lat/lon -> NED conversion of ``handle_gnss``);
-- guidance: ``LosGuidance.update`` on the filter positions the Vehicle used;
-- control chain: ``ControlLoop.step`` (reference models, surge and course controllers,
-  allocation, energy) on the inputs the Vehicle gave it;
-- the rest (Vehicle mode/mission logic, property reads, command scaling) = total - parts.
+- control: total - filter (mission logic, filter output reads, the compiled step);
+- for reference, the parts' classes called one at a time from Python on the recorded inputs:
+  ``LosGuidance.update`` and ``ControlLoop.step`` (the same compiled functions plus one
+  Python call each; the Vehicle does not go through them on a normal step).
 
 The parts cost more inside the full loop than alone (caches and branch predictors shared with
 the other parts; the filter's derived outputs are converted on the first read after each
@@ -166,8 +166,8 @@ def main() -> None:
 
     print(f"thesis case {args.case}, 50 Hz steps (GNSS/INS at 10 Hz), best of {args.repeat}")
     print(
-        f"{'controller':10s} {'steps':>6s} {'total':>8s} {'filter':>8s} {'guidance':>9s} "
-        f"{'chain':>8s} {'rest':>7s}   [us/step]  target <= {TARGET_US:.0f} us"
+        f"{'controller':10s} {'steps':>6s} {'total':>8s} {'filter':>8s} {'control':>8s}   "
+        f"[us/step]  target <= {TARGET_US:.0f} us   (alone: LosGuidance.update, ControlLoop.step)"
     )
     for controller in CONTROLLERS:
         t0 = time.perf_counter()
@@ -185,13 +185,13 @@ def main() -> None:
         chain = _best(lambda v=v, x=chain_inputs: _time_chain(v, x), args.repeat) / len(
             chain_inputs
         )
-        rest = total - filt - guid - chain
+        control = total - filt
         splits = [_time_split(controller, frames) for _ in range(args.repeat)]
         in_filter, in_control = min(splits, key=sum)
         flag = "ok" if total * 1e6 <= TARGET_US else "OVER"
         print(
-            f"{controller:10s} {n:6d} {total * 1e6:8.2f} {filt * 1e6:8.2f} {guid * 1e6:9.2f} "
-            f"{chain * 1e6:8.2f} {rest * 1e6:7.2f}   {flag}"
+            f"{controller:10s} {n:6d} {total * 1e6:8.2f} {filt * 1e6:8.2f} {control * 1e6:8.2f}   "
+            f"{flag:4s}       (alone: {guid * 1e6:.2f}, {chain * 1e6:.2f})"
         )
         print(
             f"{'':10s} inside the full loop: filter calls {in_filter / n * 1e6:.2f} us, "

@@ -144,6 +144,12 @@ class ControlLoop:
         self.energy = EnergyMeter(config.allocation, buf[O_ENERGY:O_KIND])
 
     @property
+    def buffer(self) -> np.ndarray:
+        """The chain's buffer (layout ``O_*``), for a caller that compiles the chain into a
+        larger step (``autopilot.vehicle.path_following``)."""
+        return self._buf
+
+    @property
     def course_controller(self) -> CourseController:
         """The active course controller."""
         return self._course

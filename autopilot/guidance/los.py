@@ -37,12 +37,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.angles import ssa
+import numpy as np
+from numba import njit
 
-_atan = math.atan
-_hypot = math.hypot
-_sqrt = math.sqrt
+from autopilot.angles import ssa_jit
+
 _new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+
+# Layout of the follower's float64 buffer: tuning, then the state (active leg k, final reached,
+# ILOS integral). The legs are a separate (n_legs, 8) array of
+# (x_k, y_k, x_k+1, y_k+1, cos alpha_k, sin alpha_k, alpha_k, length).
+LOS_DELTA, LOS_R2, LOS_INTEGRAL, LOS_SIGMA, LOS_DT_MAX, LOS_K, LOS_FINAL, LOS_E_INT = range(8)
+#: Length of the follower's buffer.
+LOS_SIZE = 8
 
 #: Legs shorter than this are rejected as degenerate [m].
 MIN_LEG_LENGTH_M = 1e-3
@@ -126,6 +133,59 @@ class LosOutput(NamedTuple):
 _NO_EVENTS: tuple[int, ...] = ()
 
 
+@njit(cache=True)
+def los_step(
+    b: np.ndarray, legs: np.ndarray, north_m: float, east_m: float, dt: float
+) -> tuple[float, float, float, float, float, int, bool]:
+    """Advance the follower (buffer ``b``, layout ``LOS_*``) with a finite position [m] and
+    dt >= 0 [s]; (chi_r, e, along, distance to waypoint, distance to final, k, final_reached).
+
+    The waypoints reached in this call are those from the old k + 1 to the new k, plus the
+    final one if final_reached became true (LosGuidance.update lists them).
+    """
+    last = legs.shape[0] - 1
+    k = int(b[LOS_K])
+    final = b[LOS_FINAL] != 0.0
+    R2 = b[LOS_R2]
+    while True:
+        x0 = legs[k, 0]
+        y0 = legs[k, 1]
+        c = legs[k, 4]
+        s_ = legs[k, 5]
+        alpha = legs[k, 6]
+        dx = north_m - x0
+        dy = east_m - y0
+        along = dx * c + dy * s_
+        e = -dx * s_ + dy * c  # (3.31c)
+        wx = north_m - legs[k, 2]
+        wy = east_m - legs[k, 3]
+        d2 = wx * wx + wy * wy
+        if final or not (d2 <= R2 or along >= legs[k, 7]):
+            break
+        # waypoint k+1 reached (inside R) or passed (across its normal plane)
+        if k == last:
+            final = True
+            break
+        k += 1
+        b[LOS_E_INT] = 0.0  # the integral belongs to one line
+    b[LOS_K] = k
+    b[LOS_FINAL] = 1.0 if final else 0.0
+    delta = b[LOS_DELTA]
+    if final:
+        chi_r = alpha
+    elif b[LOS_INTEGRAL] != 0.0:
+        e_int = b[LOS_E_INT]
+        e_eff = e + b[LOS_SIGMA] * e_int
+        chi_r = ssa_jit(alpha + math.atan(-e_eff / delta))
+        if dt > b[LOS_DT_MAX]:
+            dt = b[LOS_DT_MAX]
+        b[LOS_E_INT] = e_int + dt * delta * e / (delta * delta + e_eff * e_eff)
+    else:
+        chi_r = ssa_jit(alpha + math.atan(-e / delta))  # (3.31a)
+    d_final = math.hypot(north_m - legs[last, 2], east_m - legs[last, 3])
+    return chi_r, e, along, math.sqrt(d2), d_final, k, final
+
+
 class LosGuidance:
     """Path follower over local NED waypoints with LOS or ILOS steering.
 
@@ -146,19 +206,7 @@ class LosGuidance:
         an active_index outside [1, len(waypoints) - 1].
     """
 
-    __slots__ = (
-        "_R2",
-        "_delta",
-        "_dt_max",
-        "_final_reached",
-        "_integral",
-        "_k",
-        "_legs",
-        "_sigma",
-        "_waypoints",
-        "e_int",
-        "params",
-    )
+    __slots__ = ("_b", "_final_reached", "_k", "_legs", "_waypoints", "params")
 
     def __init__(
         self,
@@ -167,23 +215,36 @@ class LosGuidance:
         *,
         active_index: int = 1,
     ) -> None:
-        self.params = params if params is not None else LosParameters()
-        self._delta = self.params.lookahead_m
-        self._R2 = self.params.acceptance_radius_m**2
-        self._integral = self.params.integral
-        self._sigma = self.params.sigma
-        self._dt_max = self.params.dt_max
+        self.params = p = params if params is not None else LosParameters()
+        b = self._b = np.zeros(LOS_SIZE)
+        b[LOS_DELTA] = p.lookahead_m
+        b[LOS_R2] = p.acceptance_radius_m**2
+        b[LOS_INTEGRAL] = 1.0 if p.integral else 0.0
+        b[LOS_SIGMA] = p.sigma
+        b[LOS_DT_MAX] = p.dt_max
         self._waypoints: tuple[tuple[float, float], ...] = ()
-        self._legs: tuple[tuple[float, ...], ...] = ()
+        self._legs = np.zeros((0, 8))
+        # Python-side copies of the buffer's k and final flag, to list reached waypoints
         self._k = 0
         self._final_reached = False
-        self.e_int = 0.0  # ILOS integral state [m]
         self.set_path(waypoints, active_index)
+
+    @property
+    def e_int(self) -> float:
+        """ILOS integral state e_int [m]; 0 for plain LOS, reset on every leg change."""
+        return float(self._b[LOS_E_INT])
 
     @property
     def waypoints(self) -> tuple[tuple[float, float], ...]:
         """The current path, ((north_m, east_m), ...)."""
         return self._waypoints
+
+    @property
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(buffer, legs): the arrays :func:`los_step` advances, for a caller that compiles
+        guidance into a larger step (``autopilot.vehicle.path_following``); after such a step
+        :meth:`output` turns its result into a LosOutput."""
+        return self._b, self._legs
 
     @property
     def active_index(self) -> int:
@@ -239,10 +300,13 @@ class LosGuidance:
             alpha = math.atan2(y1 - y0, x1 - x0)  # (3.31b)
             legs.append((x0, y0, x1, y1, math.cos(alpha), math.sin(alpha), alpha, length))
         self._waypoints = tuple(points)
-        self._legs = tuple(legs)
+        self._legs = np.array(legs, dtype=np.float64)
         self._k = active_index - 1
         self._final_reached = False
-        self.e_int = 0.0
+        b = self._b
+        b[LOS_K] = self._k
+        b[LOS_FINAL] = 0.0
+        b[LOS_E_INT] = 0.0
 
     def update(self, north_m: float, east_m: float, dt: float) -> LosOutput:
         """Advance the follower with a new position and return the course reference.
@@ -269,51 +333,18 @@ class LosGuidance:
             )
         if not dt >= 0.0:
             raise PathError(f"LosGuidance.update: dt must be >= 0 [s], got {dt!r}")
-        legs = self._legs
-        last = len(legs) - 1
-        k = self._k
+        return self.output(los_step(self._b, self._legs, float(north_m), float(east_m), float(dt)))
+
+    def output(self, raw: tuple[float, float, float, float, float, int, bool]) -> LosOutput:
+        """The LosOutput of a :func:`los_step` result on this follower's arrays, listing the
+        waypoints reached since the previous output."""
+        k = raw[5]
+        final = raw[6]
         reached = _NO_EVENTS
-        while True:
-            x0, y0, x1, y1, c, s_, alpha, length = legs[k]
-            dx = north_m - x0
-            dy = east_m - y0
-            along = dx * c + dy * s_
-            e = -dx * s_ + dy * c  # (3.31c)
-            wx = north_m - x1
-            wy = east_m - y1
-            d2 = wx * wx + wy * wy
-            if self._final_reached or not (d2 <= self._R2 or along >= length):
-                break
-            # waypoint k+1 reached (inside R) or passed (across its normal plane)
-            reached = (*reached, k + 1)
-            if k == last:
-                self._final_reached = True
-                break
-            k += 1
-            self.e_int = 0.0
-        self._k = k
-        delta = self._delta
-        if self._final_reached:
-            chi_r = alpha
-        elif self._integral:
-            e_eff = e + self._sigma * self.e_int
-            chi_r = ssa(alpha + _atan(-e_eff / delta))
-            if dt > self._dt_max:
-                dt = self._dt_max
-            self.e_int += dt * delta * e / (delta * delta + e_eff * e_eff)
-        else:
-            chi_r = ssa(alpha + _atan(-e / delta))  # (3.31a)
-        final = legs[last]
-        return _new_tuple(
-            LosOutput,
-            (
-                chi_r,
-                e,
-                along,
-                _sqrt(d2),
-                _hypot(north_m - final[2], east_m - final[3]),
-                k,
-                reached,
-                self._final_reached,
-            ),
-        )
+        if k != self._k or final != self._final_reached:
+            reached = tuple(range(self._k + 1, k + 1))
+            if final and not self._final_reached:
+                reached = (*reached, k + 1)
+            self._k = k
+            self._final_reached = final
+        return _new_tuple(LosOutput, (*raw[:6], reached, final))

@@ -16,9 +16,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from numba import njit
+
 
 class SpeedProfileError(ValueError):
     """Invalid speed-profile parameter or input."""
+
+
+def surge_ramp(u_cruise: float, u_dock: float, approach_radius: float, distance: float) -> float:
+    """u_r = clip(u_cruise d / R_approach, u_dock, u_cruise) [m/s] for a distance d >= 0 [m].
+
+    :func:`surge_ramp_jit` is this very function compiled, for the 50 Hz kernel
+    (``autopilot.vehicle.path_following``).
+    """
+    u = u_cruise * distance / approach_radius
+    if u > u_cruise:
+        return u_cruise
+    if u < u_dock:
+        return u_dock
+    return u
+
+
+surge_ramp_jit = njit(cache=True)(surge_ramp)
 
 
 @dataclass(frozen=True)
@@ -66,9 +85,6 @@ class SpeedProfile:
                 f"SpeedProfile.surge_reference: distance must be finite and >= 0 [m], "
                 f"got {distance_to_final_m!r}"
             )
-        u = self.u_cruise_mps * distance_to_final_m / self.approach_radius_m
-        if u > self.u_cruise_mps:
-            return self.u_cruise_mps
-        if u < self.u_dock_mps:
-            return self.u_dock_mps
-        return u
+        return surge_ramp(
+            self.u_cruise_mps, self.u_dock_mps, self.approach_radius_m, distance_to_final_m
+        )

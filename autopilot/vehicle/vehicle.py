@@ -30,7 +30,9 @@ from typing import NamedTuple
 import numpy as np
 
 from autopilot.control.control_loop import ControlLoop, ControlOutput
-from autopilot.guidance.los import LosGuidance, LosOutput
+from autopilot.control.design import ControllerInputError
+from autopilot.guidance.los import LosGuidance, LosOutput, PathError
+from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.navigation.measurements import AttitudeSample, GnssSample, ImuSample
 from autopilot.vehicle.configuration import (
@@ -48,6 +50,13 @@ from autopilot.vehicle.mission_runner import (
 )
 from autopilot.vehicle.modes import Mode
 from autopilot.vehicle.parameters import ParameterTable
+from autopilot.vehicle.path_following import (
+    BAD_POSITION,
+    F_SIZE,
+    OK,
+    REACHED,
+    path_following_step,
+)
 from plant.geodesy import geodetic_to_ned, ned_to_geodetic
 
 # MAV_RESULT values (common.xml)
@@ -68,6 +77,10 @@ SEVERITY_INFO = 6
 MANUAL_TIMEOUT_S = 1.0
 #: Heading uncertainty below which navigation is ready to arm [rad].
 READY_HEADING_SIGMA_RAD = math.radians(2.0)
+_STOPPED = (0.0, 0.0)
+_MANUAL = Mode.MANUAL
+_HOLD = Mode.HOLD
+
 #: A GUIDED/RTL target closer than this is "there" [m] (the waypoint acceptance radius is used
 #: when larger).
 ARRIVAL_RADIUS_M = 2.0
@@ -149,9 +162,14 @@ class Vehicle:
         self.cruise_speed_mps = self.config.cruise_speed_mps
         self.events: list[Event] = []
         self.t_s = 0.0
-        self.last_output: ControlOutput | None = None
-        self.last_los: LosOutput | None = None
         self.commands = (0.0, 0.0)
+        # The compiled step leaves its outputs in _follow_out; last_los / last_output are
+        # built from it only when read (telemetry rates), else they are the objects below.
+        self._follow_out = np.zeros(F_SIZE)
+        self._los_in_out = False
+        self._output_in_out = False
+        self._last_los: LosOutput | None = None
+        self._last_output: ControlOutput | None = None
         self._los: LosGuidance | None = None
         self._route: tuple[Target, ...] = ()
         self._route_offset = 0  # path index of _route[0]
@@ -238,6 +256,24 @@ class Vehicle:
     def in_failsafe(self) -> bool:
         """A GCS or navigation failsafe has acted and not cleared (HEARTBEAT: CRITICAL)."""
         return self._gcs_failsafe or self._ekf_failsafe
+
+    @property
+    def last_los(self) -> LosOutput | None:
+        """The guidance output of the latest step that followed a path (None before any)."""
+        if self._los_in_out:
+            o = self._follow_out.tolist()
+            self._last_los = LosOutput(*o[:5], int(o[5]), (), o[6] != 0.0)
+            self._los_in_out = False
+        return self._last_los
+
+    @property
+    def last_output(self) -> ControlOutput | None:
+        """The control chain's output of the latest step, None if it did not run."""
+        if self._output_in_out:
+            o = self._follow_out.tolist()
+            self._last_output = ControlOutput(*o[7:13], o[13] != 0.0)
+            self._output_in_out = False
+        return self._last_output
 
     @property
     def target_ne(self) -> tuple[float, float] | None:
@@ -528,60 +564,125 @@ class Vehicle:
 
     # ------------------------------------------------------------------ the step
     def control_step(self) -> tuple[float, float]:
-        """Propeller commands in [-1, 1] (left, right) for the latest sensor time."""
+        """Propeller commands in [-1, 1] (left, right) for the latest sensor time.
+
+        Raises
+        ------
+        autopilot.guidance.los.PathError
+            If the estimated position is not finite.
+        autopilot.control.design.ControllerInputError
+            If the estimated course, yaw rate or speed is not finite.
+        """
+        # The 50 Hz path: locals instead of repeated attribute and enum lookups, and guidance
+        # + chain in one compiled call (autopilot.vehicle.path_following).
         t = self.t_s
-        dt = 0.0 if self._last_control_t is None else max(0.0, t - self._last_control_t)
+        last = self._last_control_t
+        dt = 0.0 if last is None or not t > last else t - last
         self._last_control_t = t
-        self.last_output = None
-        if not self.armed or not self.nav.initialized:
-            self.commands = (0.0, 0.0)
-            return self.commands
+        self._output_in_out = False
+        self._last_output = None
+        nav = self.nav
+        if not self.armed or not nav.initialized:
+            self.commands = _STOPPED
+            return _STOPPED
         if self._entering is not None:
             self._enter_now()
-        if self.mode is Mode.MANUAL:
+        mode = self.mode
+        if mode is _MANUAL:
             x, r, t_in = self._manual
             if t - t_in > MANUAL_TIMEOUT_S:
                 x = r = 0.0
             self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
             return self.commands
-        if self.mode is Mode.HOLD or self._los is None:
-            self.commands = (0.0, 0.0)
-            return self.commands
-        if not self.nav.trustworthy and self._ekf_action_hold:
+        follower = self._los
+        if mode is _HOLD or follower is None:
+            self.commands = _STOPPED
+            return _STOPPED
+        if self._ekf_action_hold and not nav.trustworthy:
             if not self._ekf_failsafe:
                 self._ekf_failsafe = True
                 self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
                 self.mode = Mode.HOLD
                 self._enter(Mode.HOLD)
-            self.commands = (0.0, 0.0)
-            return self.commands
-        nav = self.nav
-        los = self._los.update(nav.north_m, nav.east_m, dt)
-        self.last_los = los
-        if los.reached:
-            self._on_reached(los.reached)
-            if self._los is None:
-                self.commands = (0.0, 0.0)
-                return self.commands
+            self.commands = _STOPPED
+            return _STOPPED
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
+        north, east = nav.north_m, nav.east_m
+        loop = self.loop
         if not self._engaged:
-            self.loop.engage(chi, r, u)
+            loop.engage(chi, r, u)
             self._engaged = True
+        los_b, legs = follower.kernel_arrays
+        out = self._follow_out
+        u_cruise = self.cruise_speed_mps
+        berth = self._berth
+        u_dock = radius = 0.0
+        if berth:
+            profile = self._berth_profile(u_cruise)
+            u_dock, radius = profile.u_dock_mps, profile.approach_radius_m
+        status, c1, c2 = path_following_step(
+            los_b,
+            legs,
+            loop.buffer,
+            out,
+            north,
+            east,
+            chi,
+            r,
+            u,
+            u_cruise,
+            berth,
+            u_dock,
+            radius,
+            dt,
+            self._inv_n_max,
+            self._inv_n_min_abs,
+        )
+        if status == OK:
+            self._los_in_out = self._output_in_out = True
+            self.commands = commands = (c1, c2)
+            return commands
+        if status == REACHED:
+            return self._finish_reached_step(follower, chi, r, u, dt)
+        if status == BAD_POSITION:
+            raise PathError(
+                f"Vehicle.control_step: position must be finite and dt >= 0, got "
+                f"({north!r}, {east!r}), dt={dt!r}"
+            )
+        raise ControllerInputError(
+            f"Vehicle.control_step: chi={chi!r}, r={r!r}, u={u!r}, cruise speed "
+            f"{u_cruise!r} must be finite"
+        )
+
+    def _berth_profile(self, u_cruise: float) -> SpeedProfile:
+        profile = self._speed_profile
+        if profile is None or profile.u_cruise_mps != u_cruise:
+            profile = self._speed_profile = self.config.speed_profile(u_cruise)
+        return profile
+
+    def _finish_reached_step(
+        self, follower: LosGuidance, chi: float, r: float, u: float, dt: float
+    ) -> tuple[float, float]:
+        """The rest of a step in which waypoints were reached: the mission logic first (it may
+        change speed, berth or route, or end the mission), then the chain."""
+        o = self._follow_out.tolist()
+        los = follower.output((*o[:5], int(o[5]), o[6] != 0.0))
+        self._los_in_out = False
+        self._last_los = los
+        self._on_reached(los.reached)
+        if self._los is None:
+            self.commands = _STOPPED
+            return _STOPPED
         u_r = self.cruise_speed_mps
         if self._berth:
-            profile = self._speed_profile
-            if profile is None or profile.u_cruise_mps != u_r:
-                profile = self._speed_profile = self.config.speed_profile(u_r)
-            u_r = profile.surge_reference(los.distance_to_final_m)
+            u_r = self._berth_profile(u_r).surge_reference(los.distance_to_final_m)
         out = self.loop.step(chi, r, u, los.chi_r, u_r, dt)
-        self.last_output = out
+        self._last_output = out
         self.commands = (self._command(out.n1), self._command(out.n2))
         return self.commands
 
     def _command(self, n: float) -> float:
-        """Shaft speed [rad/s] -> HIL command in [-1, 1] (1 = n_max, -1 = n_min), the inverse
-        of the plant's map; scalar because ``ThrusterParameters.shaft_speed_to_command``
-        handles arrays and costs 50x more."""
+        """Shaft speed [rad/s] -> HIL command in [-1, 1], as path_following_step scales it."""
         c = n * self._inv_n_max if n >= 0.0 else n * self._inv_n_min_abs
         return 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
 
