@@ -212,12 +212,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         c = node.counters
+        nav = node.vehicle.nav
         print(
-            f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; ignored: "
-            f"{c.gnss_fixes} fixes, first pause at {c.first_pause_usec} us; "
-            f"{c.stale_sensor} stale, {c.bad_sensor} bad sensor, {c.foreign} foreign plant "
-            f"messages, {c.unsupported_commands} unsupported commands; bad packets: "
-            f"plant {plant.bad_packets}, gcs {sum(link.bad_packets for link in gcs)}",
+            f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
+            f"fixes, first pause at {c.first_pause_usec} us; ignored: {c.stale_sensor} stale, "
+            f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
+            f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
+            f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: plant {plant.bad_packets}, "
+            f"gcs {sum(link.bad_packets for link in gcs)}",
             file=sys.stderr,
         )
     return 0
