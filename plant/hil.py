@@ -112,33 +112,26 @@ def hil_sensor_from_imu(
     sensor_id : int
         HIL_SENSOR.id, 0 for the first IMU.
     """
-    a, w, m = reading.accel_b, reading.gyro_b, reading.mag_b
     # Round to float32 here, as the wire does, so that a message handed over in memory (the
-    # in-process Monte-Carlo) carries exactly what the autopilot would parse from UDP.
+    # in-process Monte-Carlo) carries exactly what the autopilot would parse from UDP. tolist()
+    # hands struct Python floats (same values; indexing the arrays would make numpy scalars).
     ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, p_alt, temp = _FLOAT32_X12.unpack(
         _FLOAT32_X12.pack(
-            a[0], a[1], a[2], w[0], w[1], w[2], m[0], m[1], m[2],
-            isa_pressure_hPa(pressure_alt_m), pressure_alt_m, temperature_degC,
+            *reading.accel_b.tolist(),
+            *reading.gyro_b.tolist(),
+            *reading.mag_b.tolist(),
+            isa_pressure_hPa(pressure_alt_m),
+            pressure_alt_m,
+            temperature_degC,
         )
-    )  # fmt: skip
-    return mavlink2.MAVLink_hil_sensor_message(
-        time_usec=int(reading.time_usec),
-        xacc=ax,
-        yacc=ay,
-        zacc=az,
-        xgyro=wx,
-        ygyro=wy,
-        zgyro=wz,
-        xmag=mx,
-        ymag=my,
-        zmag=mz,
-        abs_pressure=p_abs,
-        diff_pressure=0.0,
-        pressure_alt=p_alt,
-        temperature=temp,
-        fields_updated=HIL_SENSOR_FIELDS_UPDATED,
-        id=sensor_id,
     )
+    # Positional, in the dialect's field order (a third cheaper than keywords on the 50 Hz path):
+    # time_usec, acc, gyro, mag, abs_pressure, diff_pressure, pressure_alt, temperature,
+    # fields_updated, id.
+    return mavlink2.MAVLink_hil_sensor_message(
+        int(reading.time_usec), ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, 0.0, p_alt, temp,
+        HIL_SENSOR_FIELDS_UPDATED, sensor_id,
+    )  # fmt: skip
 
 
 def _cdeg_0_35999(angle_rad: float) -> int:
@@ -179,23 +172,25 @@ def hil_gps_from_gnss(
     that north is sent as 36000 because 0 means "not available".
     """
     yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
-    v = reading.vel_ned
+    # Python floats: round() of a numpy scalar costs ten times more (same result).
+    v = reading.vel_ned.tolist()
+    # Positional, in the dialect's field order (keywords cost a third more).
     return mavlink2.MAVLink_hil_gps_message(
-        time_usec=int(reading.time_usec),
-        fix_type=fix_type,
-        lat=round(math.degrees(reading.lat_rad) * 1e7),
-        lon=round(math.degrees(reading.lon_rad) * 1e7),
-        alt=round(reading.alt_m * 1e3),
-        eph=eph,
-        epv=epv,
-        vel=min(_UINT16_MAX - 1, round(reading.sog_mps * 100.0)),
-        vn=_clamp_int16(v[0] * 100.0),
-        ve=_clamp_int16(v[1] * 100.0),
-        vd=_clamp_int16(v[2] * 100.0),
-        cog=_cdeg_0_35999(reading.cog_rad),
-        satellites_visible=satellites_visible,
-        id=gps_id,
-        yaw=yaw_cdeg if yaw_cdeg != 0 else 36000,
+        int(reading.time_usec),  # time_usec
+        fix_type,
+        round(math.degrees(reading.lat_rad) * 1e7),  # lat
+        round(math.degrees(reading.lon_rad) * 1e7),  # lon
+        round(reading.alt_m * 1e3),  # alt
+        eph,
+        epv,
+        min(_UINT16_MAX - 1, round(reading.sog_mps * 100.0)),  # vel
+        _clamp_int16(v[0] * 100.0),  # vn
+        _clamp_int16(v[1] * 100.0),  # ve
+        _clamp_int16(v[2] * 100.0),  # vd
+        _cdeg_0_35999(reading.cog_rad),  # cog
+        satellites_visible,
+        gps_id,  # id
+        yaw_cdeg if yaw_cdeg != 0 else 36000,  # yaw
     )
 
 
@@ -213,23 +208,11 @@ def attitude_from_ins(
         same time).
     """
     roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
-        _FLOAT32_X6.pack(
-            reading.roll_rad,
-            reading.pitch_rad,
-            reading.heading_rad,
-            gyro_b[0],
-            gyro_b[1],
-            gyro_b[2],
-        )
+        _FLOAT32_X6.pack(reading.roll_rad, reading.pitch_rad, reading.heading_rad, *gyro_b)
     )  # float32 as on the wire (see hil_sensor_from_imu)
+    # time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed (dialect order)
     return mavlink2.MAVLink_attitude_message(
-        time_boot_ms=(int(reading.time_usec) // 1000) & 0xFFFFFFFF,
-        roll=roll,
-        pitch=pitch,
-        yaw=yaw,
-        rollspeed=p,
-        pitchspeed=q,
-        yawspeed=r,
+        (int(reading.time_usec) // 1000) & 0xFFFFFFFF, roll, pitch, yaw, p, q, r
     )
 
 
