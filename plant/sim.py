@@ -30,7 +30,10 @@ choices:
   once its step is past: a reading owns its arrays as if they were fresh, even if the caller
   keeps it. The views and the IMU readings of a block (whose times are known in advance) are
   made in bulk when the block is allocated, which costs half as much as slicing per step;
-  only the GNSS reading, whose floats are not known in advance, is built at its step.
+  only the GNSS reading, whose floats are not known in advance, is built at its step. The
+  kernel writes the truth row of the step into the same block row, so that
+  :meth:`PlantSim.truth_row` is a view made in bulk too (a fresh array filled from Python
+  cost 2.4 us a step).
 """
 
 from __future__ import annotations
@@ -81,7 +84,7 @@ TRUTH_COLUMNS = (
 """Columns of :meth:`PlantSim.truth_row` and of the truth log."""
 
 BLOCK_STEPS = 256
-"""Steps per output block [-] (a kept reading keeps its block alive: 256 x 160 B = 40 kB)."""
+"""Steps per output block [-] (a kept reading keeps its block alive: 256 x 296 B = 74 kB)."""
 
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS = 0, 1, 2
 _N_STREAMS = 3
@@ -121,10 +124,11 @@ N_GNSS = N_IMU + 6 * NOISE_BLOCK  # (NOISE_BLOCK, 9)
 N_CUR = N_GNSS + 9 * NOISE_BLOCK  # (CURRENT_NOISE_ROWS, 2)
 N_N = N_CUR + 2 * CURRENT_NOISE_ROWS
 
-# Output block (BLOCK_STEPS, O_N): row j holds the readings of step k0 + j.
+# Output block (BLOCK_STEPS, O_N): row j holds the readings and the truth of step k0 + j.
 O_IMU = 0  # (9) imu_kernel output: accel_b, gyro_b, mag_b
 O_GNSS = 9  # (GNSS_N_OUT) gnss_kernel output
-O_N = O_GNSS + GNSS_N_OUT
+O_TRUTH = O_GNSS + GNSS_N_OUT  # (17) truth row, TRUTH_COLUMNS order
+O_N = O_TRUTH + len(TRUTH_COLUMNS)
 
 # Bits of the code returned by _plant_step.
 _IMU_DUE, _GNSS_DUE = 1, 2
@@ -147,7 +151,7 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
     work, consts, noise : float64 arrays
         Kernel state (W_*), constants (C_*), noise (N_*), see the module.
     block : (BLOCK_STEPS, O_N) float64 array
-        Output block; row ``j`` receives the readings due at step k.
+        Output block; row ``j`` receives the readings due at step k and its truth row.
     k : int
         Step number after this step, >= 0.
     j : int
@@ -219,6 +223,14 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
             gnss_kernel(s, gnss_c, noise_gnss, row, block[j, O_GNSS : O_GNSS + GNSS_N_OUT])
             work[W_ROW_GNSS] = (row + 1) % NOISE_BLOCK
             code |= _GNSS_DUE if row + 1 < NOISE_BLOCK else _GNSS_DUE | _REFILL_GNSS
+
+    # the truth row of step k (PlantSim.truth_row): t [s] as PlantSim.time_s computes it
+    truth = block[j, O_TRUTH : O_TRUTH + 17]
+    truth[0] = k * consts[C_H_USEC] * 1e-6
+    for i in range(N_STATE):
+        truth[1 + i] = s[i]
+    truth[15] = x_cur[CUR_V_C]
+    truth[16] = x_cur[CUR_BETA_C]
     return code
 
 
@@ -353,14 +365,11 @@ class PlantSim:
     def truth_row(self) -> np.ndarray:
         """The true state for the log: (17,) float array in :data:`TRUTH_COLUMNS` order.
 
-        t [s], the 14 states (psi unwrapped), V_c [m/s], beta_c [rad].
+        t [s], the 14 states (psi unwrapped), V_c [m/s], beta_c [rad]. Written by the step
+        kernel into the output block, which the plant never writes again once the step is
+        past: the row can be kept as if it were a fresh copy (and costs no copy at 50 Hz).
         """
-        row = np.empty(17)
-        row[0] = self.time_s
-        row[1:15] = self._work[W_S : W_S + N_STATE]
-        row[15] = self._work[W_CUR + CUR_V_C]
-        row[16] = self._work[W_CUR + CUR_BETA_C]
-        return row
+        return self._truth
 
     # -- stepping --------------------------------------------------------------------------
 
@@ -452,6 +461,7 @@ class PlantSim:
                 f"n_cmd: expected finite shaft speeds [rad/s], got {a_left!r}, {a_right!r}"
             )
         self._k = k
+        self._truth = self._truth_pool[j]
         if code >= _REFILL_IMU:  # any of the _REFILL_* bits
             self._refill(code)
         gnss = None
@@ -469,6 +479,7 @@ class PlantSim:
         block = np.empty((BLOCK_STEPS, O_N))
         self._block = block
         self._k0 = k0
+        self._truth_pool = list(block[:, O_TRUTH:])  # row views, made in bulk
         h_usec = self._h_usec
         p = self._imu_every
         first = -k0 % p  # first row whose step is an IMU step
