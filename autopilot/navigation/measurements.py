@@ -30,13 +30,18 @@ def _check_finite(name: str, value: float) -> None:
         raise MeasurementError(f"{name} must be finite, got {value!r}")
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _as_vector3(owner: object, name: str, value: object) -> None:
-    arr = value
-    if not (isinstance(arr, np.ndarray) and arr.dtype == np.float64 and arr.shape == (3,)):
-        arr = np.asarray(value, dtype=np.float64)
-        if arr.shape != (3,):
-            raise MeasurementError(f"{name} must have shape (3,), got shape {arr.shape}")
-        object.__setattr__(owner, name, arr)
+    # Fast path (50 Hz): a float64 ndarray of shape (3,) is kept as given. numpy's builtin
+    # dtypes are singletons, so ``is`` is exact here; any other value takes the slow path.
+    if type(value) is np.ndarray and value.dtype is _FLOAT64 and value.shape == (3,):
+        return
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,):
+        raise MeasurementError(f"{name} must have shape (3,), got shape {arr.shape}")
+    object.__setattr__(owner, name, arr)
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,7 +99,8 @@ class GnssSample:
         _check_finite("east_m", self.east_m)
         _check_finite("down_m", self.down_m)
         _as_vector3(self, "vel_ned", self.vel_ned)
-        if not np.isfinite(self.vel_ned).all():
+        v_n, v_e, v_d = self.vel_ned.tolist()  # math on Python floats: 10x cheaper than numpy's
+        if not (math.isfinite(v_n) and math.isfinite(v_e) and math.isfinite(v_d)):
             raise MeasurementError(f"vel_ned must be finite, got {self.vel_ned!r}")
         if self.heading_rad is not None:
             _check_finite("heading_rad", self.heading_rad)
