@@ -305,13 +305,15 @@ class AutopilotNode:
             self.counters.stale_sensor += 1
             return None
         values = (msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro)
-        if not all(math.isfinite(v) for v in values):
+        # The fields are float32 on the wire (|x| < 3.5e38; the in-process plant rounds them
+        # the same way), so their sum is finite exactly when all six are: one check, not six.
+        if not math.isfinite(sum(values)):
             self.counters.bad_sensor += 1
             return None
         self.time_usec = t_usec
-        self.vehicle.handle_imu(
-            ImuSample(t_usec * 1e-6, np.array(values[0:3]), np.array(values[3:6]))
-        )
+        # One array for both vectors: a numpy array costs ~0.8 us to make, a view 0.3 us.
+        imu = np.array(values)
+        self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
         return self.release_actuator()
 
     def release_actuator(self) -> mavlink.MAVLink_message | None:
