@@ -252,8 +252,6 @@ class NavigationFilter:
         self._min_speed = p.min_speed_for_course_mps
         self._ins_stale_s = p.ins_stale_s
         self._imu_dt_max_s = p.imu_dt_max_s
-        self._last_dt = math.nan
-        self._last_model = np.zeros(0)
         self._buf = kf.new_state_buffer()
         # views into the buffer: x, P, roll/pitch side filters + measured heading rate, outputs
         self._x, self._P, self._att, self._d = kf.state_views(self._buf)
@@ -396,22 +394,18 @@ class NavigationFilter:
         self._estimate = None
 
     # -------------------------------------------------------------- internals
-    def _model(self, dt: float) -> np.ndarray:
-        key = round(dt * 1e6)  # sample times come from MAVLink time_usec: whole microseconds
-        model = self._models.get(key)
-        if model is None:
-            p = self.params
-            model = kf.build_process_model(
-                dt,
-                accel_noise_mps2=p.accel_noise_mps2,
-                accel_bias_rw_mps2_sqrts=p.accel_bias_rw_mps2_sqrts,
-                gyro_noise_radps=p.gyro_noise_radps,
-                gyro_bias_rw_radps_sqrts=p.gyro_bias_rw_radps_sqrts,
-            )
-            if len(self._models) < 64:  # jittery clocks must not grow the cache forever
-                self._models[key] = model
-        self._last_dt = dt
-        self._last_model = model
+    def _build_model(self, dt: float, key: int) -> np.ndarray:
+        """The process model for an interval of ``dt`` [s], cached under ``key``."""
+        p = self.params
+        model = kf.build_process_model(
+            dt,
+            accel_noise_mps2=p.accel_noise_mps2,
+            accel_bias_rw_mps2_sqrts=p.accel_bias_rw_mps2_sqrts,
+            gyro_noise_radps=p.gyro_noise_radps,
+            gyro_bias_rw_radps_sqrts=p.gyro_bias_rw_radps_sqrts,
+        )
+        if len(self._models) < 64:  # jittery clocks must not grow the cache forever
+            self._models[key] = model
         return model
 
     def _propagate(self, sample: ImuSample, dt: float) -> None:
@@ -420,7 +414,13 @@ class NavigationFilter:
             self.imu_gap_count += 1
             steps = math.ceil(dt / self._imu_dt_max_s)
             dt = dt / steps
-        model = self._last_model if dt == self._last_dt else self._model(dt)
+        # Sample times come from MAVLink time_usec: whole microseconds. The float interval
+        # between two of them jitters in its last bits (15 values for 0.02 s over 200 s), so
+        # the models are keyed on the interval in microseconds.
+        key = round(dt * 1e6)
+        model = self._models.get(key)
+        if model is None:
+            model = self._build_model(dt, key)
         if not self._have_attitude:
             mode = _ATT_FROM_GRAVITY
         elif self._t - self._t_att > self._ins_stale_s:
