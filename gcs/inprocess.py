@@ -139,8 +139,12 @@ def run_in_process(
             if reply is not None:
                 answer = reply
         link_t = plant.time_s + pause_offset
-        to_gcs(node.drain(), link_t)
-        to_vehicle(sequence.tick(link_t), link_t)
+        outgoing = node.drain()
+        if outgoing:
+            to_gcs(outgoing, link_t)
+        messages = sequence.tick(link_t)
+        if messages:
+            to_vehicle(messages, link_t)
         paused = 0
         while answer is None and not sequence.finished:
             paused += 1

@@ -60,6 +60,10 @@ class Phase(Enum):
     FAILED = "failed"
 
 
+#: The phases in which a run has ended.
+_ENDED = frozenset((Phase.DONE, Phase.FAILED))
+
+
 @dataclass(frozen=True)
 class RunPlan:
     """What to fly and how.
@@ -177,7 +181,7 @@ class RunSequence:
     @property
     def finished(self) -> bool:
         """True in DONE or FAILED."""
-        return self.phase in (Phase.DONE, Phase.FAILED)
+        return self.phase in _ENDED
 
     # ------------------------------------------------------------------ helpers
     def _fail(self, reason: str, now_s: float) -> list[mavlink.MAVLink_message]:

@@ -372,6 +372,8 @@ class AutopilotNode:
             )
 
     def _collect_events(self) -> None:
+        if not self.vehicle.events:  # the usual 50 Hz case
+            return
         for event in self.vehicle.drain_events():
             if isinstance(event, StatusText):
                 self._status(event.text, event.severity)
