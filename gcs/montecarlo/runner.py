@@ -22,6 +22,7 @@ import math
 import multiprocessing
 import os
 import signal
+import threading
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
@@ -193,7 +194,17 @@ def _ignore_sigint() -> None:
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
+    """fork while this process has no other thread, else forkserver (or spawn).
+
+    A forked worker starts with the autopilot, plant and pymavlink already imported (2 s of
+    imports, filterpy's scipy most of it, that a forkserver or spawned worker pays again: it
+    cost 5 % of a 75-run benchmark and the 2-worker speed-up). fork is unsafe only with other
+    threads alive (a lock held by one would stay held in the child), hence the check; a
+    ProcessPoolExecutor with the fork method launches all its workers before its own thread.
+    """
     methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 

@@ -172,6 +172,21 @@ def test_one_two_workers_and_dask_give_identical_rows(mission_path, reference_db
     run_study(_study(mission_path), two, workers=2)
     assert _metric_rows(two) == reference
 
+    # The command line: a process without other threads, whose pool forks its workers.
+    cli_db = tmp_path / "cli.sqlite"
+    subprocess.run(
+        [
+            sys.executable, "-m", "gcs.montecarlo",
+            "--missions", str(mission_path),
+            "--runs", str(RUNS), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
+            "--workers", "2", "--db", str(cli_db),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )  # fmt: skip
+    assert _metric_rows(cli_db) == reference
+
     dask_db = tmp_path / "dask.sqlite"
     with LocalCluster(
         n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
