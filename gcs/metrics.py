@@ -42,7 +42,6 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 TRUTH_COLUMNS: tuple[str, ...] = (
@@ -418,54 +417,43 @@ def _check_waypoints(waypoints_ne: ArrayLike) -> NDArray[np.float64]:
     return wp
 
 
-@njit(cache=True)
-def _leg_sequence(
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    wp: NDArray[np.float64],
-    ux: NDArray[np.float64],
-    uy: NDArray[np.float64],
-    leg_len: NDArray[np.float64],
-    r2: float,
-    leg: NDArray[np.int64],
-) -> bool:
-    # compiled: one pass over every truth sample of a run (33 ms a run in Python)
-    n_legs = wp.shape[0] - 1
-    k = 0
-    last_done = False
-    for i in range(x.size):
-        xi = x[i]
-        yi = y[i]
-        while True:
-            dx_end = xi - wp[k + 1, 0]
-            dy_end = yi - wp[k + 1, 1]
-            along = (xi - wp[k, 0]) * ux[k] + (yi - wp[k, 1]) * uy[k]
-            reached = dx_end * dx_end + dy_end * dy_end <= r2 or along >= leg_len[k]
-            if not reached:
-                break
-            if k == n_legs - 1:
-                last_done = True
-                break
-            k += 1
-        leg[i] = k
-    return last_done
-
-
 def _active_legs(
     x: NDArray[np.float64],
     y: NDArray[np.float64],
     wp: NDArray[np.float64],
     acceptance_radius_m: float,
 ) -> tuple[NDArray[np.int64], int]:
-    """Leg index per sample and the number of legs completed (LOS switching, thesis 3.3)."""
+    """Leg index per sample and the number of legs completed (LOS switching, thesis 3.3).
+
+    Leg k ends at the first sample inside the acceptance radius of waypoint k+1 or past its
+    normal plane; that sample is then tested against leg k+1. Vectorized leg by leg (a loop
+    over the samples cost 33 ms a run; numba would make the ground station load its compiler).
+    """
+    n_legs = wp.shape[0] - 1
     d = np.diff(wp, axis=0)
     leg_len = np.hypot(d[:, 0], d[:, 1])
     ux, uy = d[:, 0] / leg_len, d[:, 1] / leg_len
+    r2 = acceptance_radius_m**2
     leg = np.empty(x.size, dtype=np.int64)
-    x = np.ascontiguousarray(x, dtype=np.float64)
-    y = np.ascontiguousarray(y, dtype=np.float64)
-    wp = np.ascontiguousarray(wp, dtype=np.float64)
-    last_done = _leg_sequence(x, y, wp, ux, uy, leg_len, float(acceptance_radius_m**2), leg)
+    k = 0
+    start = 0
+    last_done = False
+    while True:
+        xs, ys = x[start:], y[start:]
+        dx_end, dy_end = xs - wp[k + 1, 0], ys - wp[k + 1, 1]
+        along = (xs - wp[k, 0]) * ux[k] + (ys - wp[k, 1]) * uy[k]
+        hits = np.flatnonzero((dx_end * dx_end + dy_end * dy_end <= r2) | (along >= leg_len[k]))
+        if hits.size == 0:
+            leg[start:] = k
+            break
+        i = start + int(hits[0])
+        leg[start:i] = k
+        if k == n_legs - 1:
+            last_done = True
+            leg[i:] = k
+            break
+        k += 1
+        start = i
     legs_completed = int(leg[-1]) + (1 if last_done else 0)
     return leg, legs_completed
 
