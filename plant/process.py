@@ -170,24 +170,25 @@ class PlantLink:
         return bufs
 
     def send(self, bufs: list[bytes]) -> None:
-        if not self.peer_heard:
+        """Send one step's messages as one datagram (MAVLink over UDP allows several packets
+        per datagram; pymavlink, MAVProxy and MAVSDK parse them all): a GNSS step's three
+        messages cost one system call and one wake-up of the autopilot instead of three."""
+        if not self.peer_heard or not bufs:
             return
+        data = bufs[0] if len(bufs) == 1 else b"".join(bufs)
         if self._clients is None:
-            for buf in bufs:
-                self.conn.write(buf)
+            self.conn.write(data)
         else:
             # udpin: straight to every peer heard, as mavudp.write does without its per-call
             # clock reads; the plant's peers never time out (mavudp's default timeout 0).
-            sendto = self._sock.sendto
             for address in self._clients:
-                for buf in bufs:
-                    try:
-                        sendto(buf, address)
-                    except OSError:
-                        # ICMP "unreachable" from a peer gone away, or a full buffer: UDP is
-                        # best effort, the lockstep resends.
-                        self.counts["send_errors"] += 1
-        self.counts["datagrams_sent"] += len(bufs)
+                try:
+                    self._sock.sendto(data, address)
+                except OSError:
+                    # ICMP "unreachable" from a peer gone away, or a full buffer: UDP is
+                    # best effort, the lockstep resends.
+                    self.counts["send_errors"] += 1
+        self.counts["datagrams_sent"] += 1
 
     # -- receiving ---------------------------------------------------------------------------
 

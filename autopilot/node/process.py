@@ -34,6 +34,9 @@ from autopilot.vehicle.state_store import StateStore, StateStoreError
 TICK_S = 0.05
 #: Longest wait in select() [s]; also the resolution of stop requests.
 SELECT_TIMEOUT_S = 0.02
+#: Largest datagram of batched messages to a ground station [bytes]: one 1500-byte MTU less the
+#: IPv4 and UDP headers, with room for IP options.
+MAX_DATAGRAM_BYTES = 1400
 
 
 class _Stop:
@@ -100,24 +103,48 @@ class AutopilotProcess:
         self.unsendable = 0
 
     def route(self, outgoing: list[Outgoing]) -> None:
-        """Send node output: replies to the link that knows the target, the rest to all."""
+        """Send node output: replies to the link that knows the target, the rest to all.
+
+        Consecutive messages for the same destination leave in one datagram (MAVLink over UDP
+        allows several packets per datagram, as ArduPilot sends them; pymavlink, MAVProxy,
+        MAVSDK and QGroundControl parse them all): the 5 Hz streams fall due on the same step,
+        and eight system calls and ground-station wake-ups become one. A datagram stays under
+        ``MAX_DATAGRAM_BYTES`` so that it is not fragmented on an Ethernet or Wi-Fi link.
+        """
+        batch: list[list[bytes]] = []  # per message, its packet for each link of destination
+        size = 0
+        destination: tuple[int | None, list[UdpLink]] | None = None
         for item in outgoing:
             msg = item.message
             target = item.target[0] if item.target else None
             links = self.gcs
             if target:
                 links = [link for link in self.gcs if link.knows_system(target)] or self.gcs
-            for link in links:
-                try:
-                    link.send(msg, target_system=target)
-                except (struct.error, mavlink.MAVError) as err:
-                    # A message that does not encode is a bug to report, not a reason to
-                    # leave the boat without its autopilot.
-                    self.unsendable += 1
-                    if self.unsendable <= 10:
-                        print(
-                            f"otter-autopilot: cannot send {msg.get_type()}: {err}", file=sys.stderr
-                        )
+            if batch and destination != (target, links):
+                self._send_batch(batch, *destination)
+                batch, size = [], 0
+            destination = (target, links)
+            try:
+                packed = [link.pack(msg) for link in links]
+            except (struct.error, mavlink.MAVError) as err:
+                # A message that does not encode is a bug to report, not a reason to leave the
+                # boat without its autopilot.
+                self.unsendable += 1
+                if self.unsendable <= 10:
+                    print(f"otter-autopilot: cannot send {msg.get_type()}: {err}", file=sys.stderr)
+                continue
+            if batch and size + len(packed[0]) > MAX_DATAGRAM_BYTES:
+                self._send_batch(batch, *destination)
+                batch, size = [], 0
+            batch.append(packed)
+            size += len(packed[0])
+        if batch:
+            self._send_batch(batch, *destination)
+
+    @staticmethod
+    def _send_batch(batch: list[list[bytes]], target: int | None, links: list[UdpLink]) -> None:
+        for i, link in enumerate(links):
+            link.send_bytes(b"".join(packed[i] for packed in batch), target_system=target)
 
     def _plant_answer(self, answer: object) -> None:
         if answer is not None:

@@ -8,6 +8,7 @@ streams every index with the right count.
 from __future__ import annotations
 
 import os
+import socket
 import struct
 import time
 from pathlib import Path
@@ -16,7 +17,9 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink
+from sitl_support import free_udp_port
 
+from autopilot.node.process import MAX_DATAGRAM_BYTES
 from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from gcs.cli import GcsError, list_parameters, set_parameter
 from gcs.connection import VehicleConnection
@@ -143,3 +146,37 @@ def test_param_request_list_returns_every_index_with_the_right_count(link):
     values = list_parameters(link, ParameterClient())
     assert list(values) == list(table.names)
     assert values["WP_SPEED"].value == pytest.approx(1.0)
+
+
+def test_the_list_arrives_in_few_datagrams_that_fit_an_mtu(start_autopilot):
+    """The autopilot batches consecutive messages for one ground station into one datagram
+    (under MAX_DATAGRAM_BYTES); a raw socket sees every PARAM_VALUE, parsed by pymavlink."""
+    port = free_udp_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(START_TIMEOUT_S)
+    start_autopilot(gcs_urls=[f"udpout:127.0.0.1:{port}"])
+    try:
+        _, vehicle = sock.recvfrom(65535)  # its first datagram: it is up
+        packer = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        sock.sendto(mavlink.MAVLink_param_request_list_message(1, 1).pack(packer), vehicle)
+        parser = mavlink.MAVLink(None)
+        table = default_parameter_table(VesselModel.otter())
+        seen: set[int] = set()
+        sizes: list[int] = []
+        per_datagram: list[int] = []
+        sock.settimeout(5.0)
+        while len(seen) < len(table):
+            data, _ = sock.recvfrom(65535)
+            msgs = parser.parse_buffer(data) or []
+            values = [m for m in msgs if m.get_type() == "PARAM_VALUE"]
+            if values:
+                sizes.append(len(data))
+                per_datagram.append(len(values))
+            seen.update(m.param_index for m in values)
+    finally:
+        sock.close()
+    assert seen == set(range(len(table)))
+    assert max(sizes) <= MAX_DATAGRAM_BYTES
+    assert max(per_datagram) > 1
+    assert len(sizes) < len(table) / 10

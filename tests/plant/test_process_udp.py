@@ -146,7 +146,9 @@ def test_same_seed_same_bytes_different_seed_different(run_seed_7):
     again, _, _ = _lockstep_run(7)
     other, _, _ = _lockstep_run(8)
     n = min(len(first), len(again))
-    assert n >= 200 + 2 * 40
+    assert n >= 200  # one datagram a step: a GNSS step's three messages travel together
+    mav = mavutil.mavlink.MAVLink(None)
+    assert sum(len(mav.parse_buffer(d) or []) for d in first[:200]) == 200 + 2 * 40
     assert first[:n] == again[:n]
     assert first[:n] != other[:n]
 
