@@ -18,6 +18,7 @@ them; nothing below copies a number from Table 4.2.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -111,6 +112,40 @@ def kernel_buffer(owner: str, size: int, buffer: np.ndarray | None) -> np.ndarra
             f"{getattr(buffer, 'shape', '')}"
         )
     return buffer
+
+
+class CompiledCourseController:
+    """The Python face of a course controller whose step is a numba function.
+
+    Subclasses set ``_kernel`` (``step(b, chi, r, chi_d, chi_d_dot, chi_d_ddot, dt) -> tau_6``,
+    NaN on a non-finite input, state untouched) and keep their gains and state in ``_b``.
+    """
+
+    __slots__ = ("_b", "gains")
+    _kernel: Callable[..., float]
+
+    def step(
+        self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
+    ) -> float:
+        """One control step; see ``autopilot.control.course_controller.CourseController``."""
+        name = type(self).__name__
+        if not dt >= 0.0:
+            raise ControllerInputError(f"{name}.step: dt must be >= 0 [s], got {dt!r}")
+        tau = self._kernel(
+            self._b,
+            float(chi),
+            float(r),
+            float(chi_d),
+            float(chi_d_dot),
+            float(chi_d_ddot),
+            float(dt),
+        )
+        if tau - tau != 0.0:
+            raise ControllerInputError(
+                f"{name}.step: non-finite input chi={chi!r}, r={r!r}, chi_d={chi_d!r}, "
+                f"chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
+            )
+        return tau
 
 
 def require_positive(owner: str, name: str, value: float, unit: str) -> float:

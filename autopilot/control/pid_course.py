@@ -25,7 +25,7 @@ from numba import njit
 from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
-    ControllerInputError,
+    CompiledCourseController,
     HullModel,
     LinearDesignModel,
     PropellerModel,
@@ -137,7 +137,7 @@ def pid_course_step(
     return tau
 
 
-class PidCourseController:
+class PidCourseController(CompiledCourseController):
     """PID course controller (3.44b).
 
     Parameters
@@ -153,7 +153,8 @@ class PidCourseController:
     Output range: tau_6 in [-tau_6_max, tau_6_max] [N m], positive = turn to starboard (NED yaw).
     """
 
-    __slots__ = ("_b", "gains")
+    __slots__ = ()
+    _kernel = staticmethod(pid_course_step)
 
     def __init__(self, gains: PidCourseGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
@@ -176,25 +177,3 @@ class PidCourseController:
     def reset(self) -> None:
         """Clear the integral."""
         self._b[PC_Z] = 0.0
-
-    def step(
-        self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
-    ) -> float:
-        """One control step; see ``autopilot.control.course_controller.CourseController``."""
-        if not dt >= 0.0:
-            raise ControllerInputError(f"PidCourseController.step: dt must be >= 0 [s], got {dt!r}")
-        tau = pid_course_step(
-            self._b,
-            float(chi),
-            float(r),
-            float(chi_d),
-            float(chi_d_dot),
-            float(chi_d_ddot),
-            float(dt),
-        )
-        if tau - tau != 0.0:
-            raise ControllerInputError(
-                f"PidCourseController.step: non-finite input chi={chi!r}, r={r!r}, "
-                f"chi_d={chi_d!r}, chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
-            )
-        return tau

@@ -32,7 +32,7 @@ from numba import njit
 from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
-    ControllerInputError,
+    CompiledCourseController,
     DesignError,
     HullModel,
     LinearDesignModel,
@@ -187,7 +187,7 @@ def pid_smc_step(
     return tau
 
 
-class PidSmcController:
+class PidSmcController(CompiledCourseController):
     """PID sliding-mode course controller (3.57)-(3.66).
 
     Parameters
@@ -203,7 +203,8 @@ class PidSmcController:
     Output range: tau_6 in [-tau_6_max, tau_6_max] [N m], positive = turn to starboard.
     """
 
-    __slots__ = ("_b", "gains")
+    __slots__ = ()
+    _kernel = staticmethod(pid_smc_step)
 
     def __init__(self, gains: PidSmcGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
@@ -237,25 +238,3 @@ class PidSmcController:
         """Clear the integral and the stored surface."""
         self._b[PS_Z] = 0.0
         self._b[PS_S] = 0.0
-
-    def step(
-        self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
-    ) -> float:
-        """One control step; see ``autopilot.control.course_controller.CourseController``."""
-        if not dt >= 0.0:
-            raise ControllerInputError(f"PidSmcController.step: dt must be >= 0 [s], got {dt!r}")
-        tau = pid_smc_step(
-            self._b,
-            float(chi),
-            float(r),
-            float(chi_d),
-            float(chi_d_dot),
-            float(chi_d_ddot),
-            float(dt),
-        )
-        if tau - tau != 0.0:
-            raise ControllerInputError(
-                f"PidSmcController.step: non-finite input chi={chi!r}, r={r!r}, chi_d={chi_d!r}, "
-                f"chi_d_dot={chi_d_dot!r}, chi_d_ddot={chi_d_ddot!r}"
-            )
-        return tau

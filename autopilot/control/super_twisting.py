@@ -33,7 +33,7 @@ from numba import njit
 from autopilot.angles import ssa_jit
 from autopilot.control.design import (
     ActuatorAuthority,
-    ControllerInputError,
+    CompiledCourseController,
     DesignError,
     HullModel,
     PropellerModel,
@@ -191,7 +191,7 @@ def stc_step(
     return tau
 
 
-class SuperTwistingController:
+class SuperTwistingController(CompiledCourseController):
     """Adaptive-gain super-twisting course controller (3.71)-(3.74).
 
     Parameters
@@ -208,7 +208,8 @@ class SuperTwistingController:
     alpha and v_stc advance by forward Euler after the output is formed (thesis (4.6)).
     """
 
-    __slots__ = ("_b", "gains")
+    __slots__ = ()
+    _kernel = staticmethod(stc_step)
 
     def __init__(self, gains: StcGains, buffer: np.ndarray | None = None) -> None:
         self.gains = gains
@@ -247,31 +248,3 @@ class SuperTwistingController:
         b[ST_ALPHA] = b[ST_ALPHA_0]
         b[ST_V] = 0.0
         b[ST_S] = 0.0
-
-    def step(
-        self, chi: float, r: float, chi_d: float, chi_d_dot: float, chi_d_ddot: float, dt: float
-    ) -> float:
-        """One control step; see ``autopilot.control.course_controller.CourseController``.
-
-        chi_d_ddot is not used by (3.72) (no feed-forward in the thesis' STC); it is accepted for
-        the common interface.
-        """
-        if not dt >= 0.0:
-            raise ControllerInputError(
-                f"SuperTwistingController.step: dt must be >= 0 [s], got {dt!r}"
-            )
-        tau = stc_step(
-            self._b,
-            float(chi),
-            float(r),
-            float(chi_d),
-            float(chi_d_dot),
-            float(chi_d_ddot),
-            float(dt),
-        )
-        if tau - tau != 0.0:
-            raise ControllerInputError(
-                f"SuperTwistingController.step: non-finite input chi={chi!r}, r={r!r}, "
-                f"chi_d={chi_d!r}, chi_d_dot={chi_d_dot!r}"
-            )
-        return tau
