@@ -56,6 +56,7 @@ from autopilot.vehicle.path_following import (
     OK,
     REACHED,
     path_following_step,
+    shaft_speed_to_command,
 )
 from plant.geodesy import geodetic_to_ned, ned_to_geodetic
 
@@ -678,13 +679,12 @@ class Vehicle:
             u_r = self._berth_profile(u_r).surge_reference(los.distance_to_final_m)
         out = self.loop.step(chi, r, u, los.chi_r, u_r, dt)
         self._last_output = out
-        self.commands = (self._command(out.n1), self._command(out.n2))
+        inv_max, inv_min = self._inv_n_max, self._inv_n_min_abs
+        self.commands = (
+            shaft_speed_to_command(out.n1, inv_max, inv_min),
+            shaft_speed_to_command(out.n2, inv_max, inv_min),
+        )
         return self.commands
-
-    def _command(self, n: float) -> float:
-        """Shaft speed [rad/s] -> HIL command in [-1, 1], as path_following_step scales it."""
-        c = n * self._inv_n_max if n >= 0.0 else n * self._inv_n_min_abs
-        return 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
 
     def _on_reached(self, reached: Iterable[int]) -> None:
         for path_index in reached:
