@@ -159,7 +159,9 @@ class AutopilotProcess:
             self._last_plant_hello = now
         readable, _, _ = select.select([self.plant, *self.gcs], [], [], timeout_s)
         if self.plant in readable:
-            for msg, _address in self.plant.receive():
+            # One datagram per wake-up: the plant sends one a step and waits, so a second read
+            # would almost always be a failed system call (a resend is read on the next pass).
+            for msg, _address in self.plant.receive(max_datagrams=1):
                 self._plant_heard = True
                 self._plant_answer(self.node.handle_plant(msg))
             self.route(self.node.drain())
