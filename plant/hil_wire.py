@@ -1,10 +1,12 @@
-"""MAVLink 2 wire codec for the four messages of the HIL lockstep loop (shared/DESIGN.md, "Time").
+"""MAVLink 2 wire codec: fast packing of any message, fast parsing of the HIL lockstep four.
 
 Every simulated step crosses the plant <-> autopilot link as HIL_SENSOR (+ HIL_GPS and ATTITUDE
-at the GNSS rate) one way and HIL_ACTUATOR_CONTROLS the other. pymavlink's generic packer and
-parser spend most of their time in per-byte Python bookkeeping (some 8 us to pack and 19 us to
-parse a message); this module does the same work for those four ids with one precompiled
-``struct.Struct`` per payload and one CRC call, and leaves everything else to pymavlink.
+at the GNSS rate) one way and HIL_ACTUATOR_CONTROLS the other, and the autopilot streams its
+telemetry to the ground stations. pymavlink's generic packer and parser spend most of their
+time in per-message Python bookkeeping (some 8 us to pack and 19 us to parse a message); this
+module packs with the message class's precompiled ``struct.Struct``, one field getter and one
+CRC call (any message of the dialect, :func:`encode`), parses the four HIL ids the same way
+(:class:`HilDecoder`), and leaves everything else to pymavlink.
 
 Wire format (MAVLink 2, https://mavlink.io/en/guide/serialization.html):
 
@@ -26,6 +28,7 @@ BAD_DATA.
 
 from __future__ import annotations
 
+import operator
 import os
 import struct
 from collections.abc import Callable
@@ -45,10 +48,6 @@ _HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")  # len, incompat, compat, seq, 
 _CHECKSUM = struct.Struct("<H")
 
 Message = mavlink.MAVLink_message
-
-
-class HilWireError(ValueError):
-    """A message that this codec does not encode (an id outside :data:`HOT_MESSAGE_IDS`)."""
 
 
 @dataclass(frozen=True)
@@ -76,19 +75,39 @@ class _WireSpec:
     build: Callable[[tuple], Message]
 
 
-def _hil_sensor_fields(m: Message) -> tuple:
-    return (
-        m.time_usec, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag,
-        m.abs_pressure, m.diff_pressure, m.pressure_alt, m.temperature, m.fields_updated, m.id,
-    )  # fmt: skip
+def payload_fields(cls: type) -> Callable[[Message], tuple]:
+    """A getter of a message class's payload values in wire order, flat.
 
+    From the class's generated metadata: fields in ``ordered_fieldnames`` (wire) order, char
+    arrays as their raw bytes (pymavlink keeps them in ``_<name>_raw``), numeric arrays
+    expanded; what the class's own ``pack`` hands its ``unpacker``.
+    """
+    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    names = []
+    arrays = []
+    for i, (name, length) in enumerate(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True)):
+        if length and types[name] == "char":
+            names.append(f"_{name}_raw")
+        else:
+            names.append(name)
+            if length:
+                arrays.append(i)
+    get = operator.attrgetter(*names)
+    if len(names) == 1:
+        single = names[0]
+        if arrays:
+            return lambda m: tuple(getattr(m, single))
+        return lambda m: (getattr(m, single),)
+    if not arrays:
+        return get
 
-def _hil_gps_fields(m: Message) -> tuple:
-    # uint64, 3 x int32, 3 x uint16, 3 x int16, uint16 (cog), 3 x uint8, then the extension yaw
-    return (
-        m.time_usec, m.lat, m.lon, m.alt, m.eph, m.epv, m.vel, m.vn, m.ve, m.vd, m.cog,
-        m.fix_type, m.satellites_visible, m.id, m.yaw,
-    )  # fmt: skip
+    def flat(m: Message) -> tuple:
+        values = list(get(m))
+        for i in reversed(arrays):
+            values[i : i + 1] = values[i]
+        return tuple(values)
+
+    return flat
 
 
 def _hil_gps_build(v: tuple) -> Message:
@@ -98,54 +117,36 @@ def _hil_gps_build(v: tuple) -> Message:
     )  # fmt: skip
 
 
-def _attitude_fields(m: Message) -> tuple:
-    return (m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
-
-
-def _actuator_fields(m: Message) -> tuple:
-    # uint64 time_usec, uint64 flags, float[16] controls, uint8 mode
-    return (m.time_usec, m.flags, *m.controls[:16], m.mode)
-
-
 def _actuator_build(v: tuple) -> Message:
     return mavlink.MAVLink_hil_actuator_controls_message(v[0], list(v[2:18]), v[18], v[1])
 
 
-_SPECS: dict[int, _WireSpec] = {
-    mavlink.MAVLINK_MSG_ID_HIL_SENSOR: _WireSpec(
-        mavlink.MAVLink_hil_sensor_message,
-        struct.Struct("<QfffffffffffffIB"),
-        bytes((108,)),
-        _hil_sensor_fields,
-        lambda v: mavlink.MAVLink_hil_sensor_message(*v),
-    ),
-    mavlink.MAVLINK_MSG_ID_HIL_GPS: _WireSpec(
-        mavlink.MAVLink_hil_gps_message,
-        struct.Struct("<QiiiHHHhhhHBBBH"),
-        bytes((124,)),
-        _hil_gps_fields,
-        _hil_gps_build,
-    ),
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: _WireSpec(
-        mavlink.MAVLink_attitude_message,
-        struct.Struct("<Iffffff"),
-        bytes((39,)),
-        _attitude_fields,
-        lambda v: mavlink.MAVLink_attitude_message(*v),
-    ),
-    mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS: _WireSpec(
-        mavlink.MAVLink_hil_actuator_controls_message,
-        struct.Struct("<QQ16fB"),
-        bytes((47,)),
-        _actuator_fields,
-        _actuator_build,
-    ),
-}
+def _spec(cls: type, build: Callable[[tuple], Message]) -> _WireSpec:
+    return _WireSpec(cls, cls.unpacker, bytes((cls.crc_extra,)), payload_fields(cls), build)
 
-_SPECS_BY_CLASS: dict[type, _WireSpec] = {spec.cls: spec for spec in _SPECS.values()}
+
+_SPECS: dict[int, _WireSpec] = {
+    spec.cls.id: spec
+    for spec in (
+        _spec(mavlink.MAVLink_hil_sensor_message, lambda v: mavlink.MAVLink_hil_sensor_message(*v)),
+        _spec(mavlink.MAVLink_hil_gps_message, _hil_gps_build),
+        _spec(mavlink.MAVLink_attitude_message, lambda v: mavlink.MAVLink_attitude_message(*v)),
+        _spec(mavlink.MAVLink_hil_actuator_controls_message, _actuator_build),
+    )
+}
 
 HOT_MESSAGE_IDS = frozenset(_SPECS)
 """HIL_SENSOR (107), HIL_GPS (113), ATTITUDE (30), HIL_ACTUATOR_CONTROLS (93)."""
+
+
+_PACKERS: dict[type, tuple[struct.Struct, bytes, Callable[[Message], tuple]]] = {}
+
+
+def _packer(cls: type) -> tuple[struct.Struct, bytes, Callable[[Message], tuple]]:
+    packer = _PACKERS.get(cls)
+    if packer is None:
+        packer = _PACKERS[cls] = (cls.unpacker, bytes((cls.crc_extra,)), payload_fields(cls))
+    return packer
 
 
 def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> bytes:
@@ -154,7 +155,7 @@ def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> byte
     Parameters
     ----------
     msg : pymavlink message
-        HIL_SENSOR, HIL_GPS, ATTITUDE or HIL_ACTUATOR_CONTROLS.
+        Any message of the dialect (or a class generated the same way).
     seq : int
         Packet sequence number, 0..255.
     system_id, component_id : int
@@ -162,28 +163,26 @@ def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> byte
 
     Raises
     ------
-    HilWireError
-        ``msg`` is of another type.
     struct.error
         A field out of its wire type's range (as pymavlink's packer raises).
+
+    Notes
+    -----
+    Unlike ``msg.pack``, the message object is left as it is (no header or buffer is stored
+    on it).
     """
-    # By class: HIL_SENSOR and HIL_GPS have a field named ``id`` that hides the class's.
-    spec = _SPECS_BY_CLASS.get(type(msg))
-    if spec is None:
-        raise HilWireError(
-            f"encode: expected one of HIL_SENSOR, HIL_GPS, ATTITUDE, HIL_ACTUATOR_CONTROLS, "
-            f"got {msg.get_type()}"
-        )
+    payload_struct, crc_extra, fields = _packer(type(msg))
     # MAVLink 2 drops trailing zero bytes of the payload but sends at least one.
-    payload = spec.payload.pack(*spec.fields(msg)).rstrip(b"\x00") or b"\x00"
-    msgid = spec.cls.id
+    payload = payload_struct.pack(*fields(msg)).rstrip(b"\x00") or b"\x00"
+    # By class: HIL_SENSOR and HIL_GPS have a field named ``id`` that hides the class's.
+    msgid = type(msg).id
     core = (
         _HEADER_AFTER_MAGIC.pack(
             len(payload), 0, 0, seq, system_id, component_id, msgid & 0xFFFF, msgid >> 16
         )
         + payload
     )
-    return b"\xfd" + core + _CHECKSUM.pack(mcrf4xx(core + spec.crc_extra))
+    return b"\xfd" + core + _CHECKSUM.pack(mcrf4xx(core + crc_extra))
 
 
 class HilDecoder:

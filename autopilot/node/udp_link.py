@@ -25,7 +25,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from plant.hil_wire import HOT_MESSAGE_IDS, HilDecoder, encode
+from plant.hil_wire import HilDecoder, encode
 
 Address = tuple[str, int]
 
@@ -167,18 +167,12 @@ class UdpLink:
         return any(system_id in peer.systems for peer in self._peers.values())
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        """Encode a message with our identity and this link's next sequence number."""
+        """Encode a message with our identity and this link's next sequence number
+        (``plant.hil_wire.encode``: pymavlink's bytes at a quarter of its cost)."""
         packer = self._packer
-        if type(msg).id in HOT_MESSAGE_IDS:
-            data = encode(
-                msg,
-                seq=self._seq,
-                system_id=packer.srcSystem,
-                component_id=packer.srcComponent,
-            )
-        else:
-            packer.seq = self._seq
-            data = msg.pack(packer)
+        data = encode(
+            msg, seq=self._seq, system_id=packer.srcSystem, component_id=packer.srcComponent
+        )
         self._seq = (self._seq + 1) & 0xFF
         return data
 

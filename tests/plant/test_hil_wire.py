@@ -10,7 +10,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
-from plant.hil_wire import _SPECS, HOT_MESSAGE_IDS, HilDecoder, HilWireError, encode
+from plant.hil_wire import HOT_MESSAGE_IDS, HilDecoder, encode
 
 
 def _f32(rng: np.random.Generator, n: int) -> list[float]:
@@ -67,13 +67,6 @@ def test_encode_is_pymavlinks_bytes_and_decode_is_pymavlinks_message(kind):
             seq,
         )
     assert decoder.fast == 300 and decoder.bad_crc == 0
-
-
-def test_payload_formats_are_the_wire_order_of_the_dialect():
-    for msgid, spec in _SPECS.items():
-        assert spec.cls.id == msgid
-        assert spec.payload.format == spec.cls.unpacker.format
-        assert spec.crc_extra == bytes((spec.cls.crc_extra,))
 
 
 def test_all_zero_payload_is_cut_to_one_byte_and_reads_back_as_zeros():
@@ -161,7 +154,54 @@ def test_garbage_comes_back_as_bad_data_not_as_an_exception():
     assert out[1].time_boot_ms == 5
 
 
-def test_encode_refuses_other_messages():
-    with pytest.raises(HilWireError, match="got HEARTBEAT"):
-        encode(mavlink.MAVLink_heartbeat_message(10, 8, 0, 0, 0, 3), seq=0, system_id=1,
-               component_id=1)  # fmt: skip
+_INT_RANGES = {
+    "int8_t": (-128, 127),
+    "uint8_t": (0, 255),
+    "int16_t": (-32768, 32767),
+    "uint16_t": (0, 65535),
+    "int32_t": (-(2**31), 2**31 - 1),
+    "uint32_t": (0, 2**32 - 1),
+    "int64_t": (-(2**63), 2**63 - 1),
+    "uint64_t": (0, 2**64 - 1),
+}
+
+
+def _random_scalar(rng: np.random.Generator, kind: str):
+    if rng.random() < 0.2:
+        return 0.0 if kind in ("float", "double") else 0  # zeros: trailing-byte truncation
+    if kind in ("float", "double"):
+        return float(np.float32(rng.normal(0.0, 100.0)))
+    lo, hi = _INT_RANGES[kind]
+    return int(rng.integers(lo, hi, endpoint=True, dtype=np.uint64 if lo == 0 else np.int64))
+
+
+def _random_value(rng: np.random.Generator, kind: str, length: int):
+    if kind == "char":
+        return bytes(rng.integers(65, 91, int(rng.integers(0, length + 1))).tolist())
+    if length:
+        return [_random_scalar(rng, kind) for _ in range(length)]
+    return _random_scalar(rng, kind)
+
+
+def test_encode_is_pymavlinks_packet_for_every_message_of_the_dialect():
+    """Any message the autopilot may stream or answer, the custom PROTOCOL_VERSION included."""
+    from autopilot.node.protocol_version import MAVLink_protocol_version_message
+
+    rng = np.random.default_rng(11)
+    classes = [*mavlink.mavlink_map.values(), MAVLink_protocol_version_message]
+    packer = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    checked = 0
+    for cls in classes:
+        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        for _ in range(3):
+            values = [
+                _random_value(rng, kind, lengths[name])
+                for name, kind in zip(cls.fieldnames, cls.fieldtypes, strict=True)
+            ]
+            msg = cls(*values)
+            seq = int(rng.integers(0, 256))
+            packer.seq = seq
+            expected = msg.pack(packer)
+            assert encode(msg, seq=seq, system_id=1, component_id=1) == expected, cls.msgname
+            checked += 1
+    assert checked == 3 * len(classes) > 600
