@@ -31,9 +31,12 @@ from __future__ import annotations
 import argparse
 import time
 
+import autopilot.vehicle.vehicle as vehicle_module
 from autopilot.control.control_loop import ControlLoop
 from autopilot.guidance.los import LosGuidance
+from autopilot.guidance.speed_profile import surge_ramp
 from autopilot.vehicle.mission_runner import first_nav_seq, route_from
+from autopilot.vehicle.path_following import F_CHI_R, F_D_FINAL, OK
 from autopilot.vehicle.vehicle import MissionState, Vehicle
 from gcs.closed_loop import (
     CONTROLLERS,
@@ -111,26 +114,46 @@ def _time_filter(controller: str, frames: tuple[SensorFrame, ...]) -> float:
 
 
 def _record_parts(controller: str, frames: tuple[SensorFrame, ...]):
-    """Replay once (untimed) and record the inputs of guidance and of the control chain."""
+    """Replay once (untimed) and record the inputs of guidance and of the control chain.
+
+    The chain's inputs come from both ways the Vehicle runs it: inside the compiled
+    path-following step (the usual step; chi_r and the ramped u_r are read back from its
+    output) and through ``ControlLoop.step`` (the steps in which a waypoint is reached).
+    """
     v = _started_vehicle(controller, frames)
     route = route_from(v.plan, first_nav_seq(v.plan), v.origin, v.home_ne())
     path = [(t.north_m, t.east_m) for t in route]
     positions: list[tuple[float, float, float]] = []
     chain_inputs: list[tuple[float, ...]] = []
     loop_step = v.loop.step
+    kernel = vehicle_module.path_following_step
 
     def recording_step(*args: float):
         chain_inputs.append(args)
         return loop_step(*args)
 
-    v.loop.step = recording_step  # this instance only, for the untimed recording pass
-    t_prev = v.t_s
-    for frame in frames[1:]:
-        deliver(v, frame)
-        if v.mission_state is MissionState.ACTIVE:
-            positions.append((v.nav.north_m, v.nav.east_m, v.t_s - t_prev))
+    def recording_kernel(los_b, legs, chain, out, north, east, chi, r, u, u_cruise, berth,
+                         u_dock, radius, dt, *scales):  # fmt: skip
+        result = kernel(los_b, legs, chain, out, north, east, chi, r, u, u_cruise, berth,
+                        u_dock, radius, dt, *scales)  # fmt: skip
+        if result[0] == OK:
+            u_r = surge_ramp(u_cruise, u_dock, radius, out[F_D_FINAL]) if berth else u_cruise
+            chain_inputs.append((chi, r, u, float(out[F_CHI_R]), float(u_r), dt))
+        return result
+
+    # this instance and this untimed recording pass only
+    v.loop.step = recording_step
+    vehicle_module.path_following_step = recording_kernel
+    try:
         t_prev = v.t_s
-        v.control_step()
+        for frame in frames[1:]:
+            deliver(v, frame)
+            if v.mission_state is MissionState.ACTIVE:
+                positions.append((v.nav.north_m, v.nav.east_m, v.t_s - t_prev))
+            t_prev = v.t_s
+            v.control_step()
+    finally:
+        vehicle_module.path_following_step = kernel
     return v, path, positions, chain_inputs
 
 
