@@ -62,8 +62,6 @@ class _WireSpec:
         The full (untruncated) payload in wire order.
     crc_extra : bytes
         CRC_EXTRA of the message definition, as one byte.
-    fields : callable
-        Message -> tuple of payload values in wire order.
     build : callable
         Tuple of payload values in wire order -> message (pymavlink's constructor).
     """
@@ -71,7 +69,6 @@ class _WireSpec:
     cls: type
     payload: struct.Struct
     crc_extra: bytes
-    fields: Callable[[Message], tuple]
     build: Callable[[tuple], Message]
 
 
@@ -122,7 +119,7 @@ def _actuator_build(v: tuple) -> Message:
 
 
 def _spec(cls: type, build: Callable[[tuple], Message]) -> _WireSpec:
-    return _WireSpec(cls, cls.unpacker, bytes((cls.crc_extra,)), payload_fields(cls), build)
+    return _WireSpec(cls, cls.unpacker, bytes((cls.crc_extra,)), build)
 
 
 _SPECS: dict[int, _WireSpec] = {
