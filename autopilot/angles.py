@@ -8,8 +8,8 @@ Python function cannot run: :func:`ssa_jit` below in the controllers' numba kern
 ``fmod``, so bit-identical: tests/autopilot/test_angles.py);
 ``autopilot.navigation.kalman.wrap_angle`` in the filter's kernels (floor-based, equal to ``ssa``
 within 1e-12, edges included: tests/autopilot/test_kalman.py); ``gcs.metrics.wrap_pi`` for numpy
-arrays. The plant keeps its own (``plant/geodesy.py``, ``plant/sensors.py``,
-``plant/environment.py``): the simulated world does not import the autopilot.
+arrays. The plant keeps its own (``plant.geodesy`` in Python, ``plant.environment.wrap_pi``
+compiled): the simulated world does not import the autopilot.
 """
 
 from __future__ import annotations

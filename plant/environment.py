@@ -111,8 +111,11 @@ def _finite(owner: str, name: str, value: object) -> float:
 
 
 @njit(cache=True)
-def _wrap_pi(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi]; angles already inside are returned bit for bit."""
+def wrap_pi(angle: float) -> float:
+    """Wrap an angle [rad] to (-pi, pi]; angles already inside are returned bit for bit.
+
+    Compiled, for the plant's kernels (current direction here, GNSS angles in
+    ``plant.sensors``); ``plant.geodesy`` has the Python twin that also takes arrays."""
     if -math.pi < angle <= math.pi:
         return angle
     return math.pi - (math.pi - angle) % (2.0 * math.pi)
@@ -269,7 +272,7 @@ def gauss_markov_step(x: np.ndarray, c: np.ndarray, noise: np.ndarray, decay: fl
     x[CUR_V_F] += a * (x[CUR_V_GM] * decay - x[CUR_V_F])
     x[CUR_BETA_F] += a * (x[CUR_BETA_GM] - x[CUR_BETA_F])
     x[CUR_V_C] = x[CUR_V_F]
-    x[CUR_BETA_C] = _wrap_pi(x[CUR_BETA_F])
+    x[CUR_BETA_C] = wrap_pi(x[CUR_BETA_F])
     return exhausted
 
 
@@ -322,7 +325,7 @@ class GaussMarkovCurrent:
         x = np.zeros(CUR_N)
         x[CUR_V_GM] = x[CUR_V_F] = x[CUR_V_C] = p.V_c0
         x[CUR_BETA_GM] = x[CUR_BETA_F] = p.beta_c0
-        x[CUR_BETA_C] = _wrap_pi(p.beta_c0)
+        x[CUR_BETA_C] = wrap_pi(p.beta_c0)
         return x
 
     def kernel_constants(self, h_s: float) -> np.ndarray:
