@@ -1,14 +1,20 @@
 """UDP SITL speed in lockstep (issue 4 "Speed": >= 200x real time), and the HIL wire codecs.
 
-    .venv/bin/python benchmarks/bench_sitl.py [--repeat 3] [--controller stc] [--codec-only]
+    .venv/bin/python benchmarks/bench_sitl.py [--repeat 3] [--controller stc]
+                                              [--plant udp,internal] [--codec-only]
 
 Flies ``otter-sitl run missions/thesis.waypoints --scenario missions/thesis_case1.toml
---controller stc`` (``gcs.sitl.run_sitl``: the plant, the autopilot and the ground station as
-three processes over UDP on 127.0.0.1) ``--repeat`` times into temporary folders and prints
-the real-time factor of each run (simulated time from arming to completion over the wall time
-of the same span, as in summary.json) and their median. It also prints microseconds per
-message of pymavlink's packer and parser against :mod:`plant.hil_wire` for the four hot
-messages, the per-step cost of the lockstep link before the numbers of the processes.
+--controller stc --plant P`` (``gcs.sitl.run_sitl``) ``--repeat`` times per plant mode into
+temporary folders and prints the real-time factor of each run (simulated time from arming to
+completion over the wall time of the same span, as in summary.json) and their median:
+
+- ``udp``: the plant, the autopilot and the ground station as three processes, HIL over UDP
+  on 127.0.0.1 every step (DESIGN.md's three programs);
+- ``internal``: the plant core inside ``otter-autopilot --sim``, the ground station over UDP
+  (ArduPilot's SITL arrangement, which its 200x is measured with).
+
+It also prints microseconds per message of pymavlink's packer and parser against
+:mod:`plant.hil_wire` for the four hot messages, the per-step cost of the lockstep link.
 """
 
 from __future__ import annotations
@@ -76,17 +82,19 @@ def bench_codecs(number: int = 20_000) -> None:
         )
 
 
-def bench_sitl(repeat: int, controller: str) -> list[float]:
+def bench_sitl(repeat: int, controller: str, plant: str) -> list[float]:
     """Real-time factors of ``repeat`` lockstep SITL runs of the thesis mission."""
     from gcs.sitl import run_sitl
 
     factors = []
     for k in range(repeat):
         with tempfile.TemporaryDirectory() as tmp:
-            summary = run_sitl(MISSION, SCENARIO, controller, Path(tmp) / "out", quiet=True)
+            summary = run_sitl(
+                MISSION, SCENARIO, controller, Path(tmp) / "out", quiet=True, plant=plant
+            )
         rtf = summary["real_time_factor"]
         print(
-            f"run {k + 1}: completed={summary['completed']} "
+            f"plant={plant} run {k + 1}: completed={summary['completed']} "
             f"duration={summary['duration_s']} s real_time_factor={rtf:.1f}x"
         )
         factors.append(float(rtf))
@@ -97,12 +105,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="SITL runs (3)")
     parser.add_argument("--controller", default="stc", help="course controller (stc)")
+    parser.add_argument(
+        "--plant", default="udp,internal", help="plant modes, comma-separated (udp,internal)"
+    )
     parser.add_argument("--codec-only", action="store_true", help="skip the SITL runs")
     args = parser.parse_args()
     bench_codecs()
     if not args.codec_only:
-        factors = bench_sitl(args.repeat, args.controller)
-        print(f"median real-time factor: {statistics.median(factors):.1f}x (target >= 200x)")
+        medians = {}
+        for plant in args.plant.split(","):
+            medians[plant] = statistics.median(bench_sitl(args.repeat, args.controller, plant))
+        for plant, median in medians.items():
+            print(f"median real-time factor, plant={plant}: {median:.1f}x (target >= 200x)")
 
 
 if __name__ == "__main__":

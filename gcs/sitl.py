@@ -15,6 +15,12 @@ and writes into DIR:
 Exit status 0 only when the mission completed. Lockstep by default (as fast as the CPU
 allows, deterministic: the same seed gives the same summary); ``--speed X`` runs the plant
 at X times real time, for watching with QGroundControl attached (``--gcs`` adds a link).
+
+``--plant internal`` runs the plant core inside ``otter-autopilot --sim`` instead of as its own
+process (no ``plant.log``; the autopilot writes ``truth.csv``): ArduPilot's SITL arrangement,
+physics in the autopilot binary and MAVLink to the ground stations only. The flight is the
+same, bit for bit; only the HIL round trip over UDP, which bounds the three programs at some
+65x real time, is gone.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +49,8 @@ from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
 STOP_GRACE_S = 5.0
+#: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
+PLANT_MODES = ("udp", "internal")
 
 
 class SitlError(RuntimeError):
@@ -85,6 +94,7 @@ def run_sitl(
     extra_gcs: Sequence[str] = (),
     params: dict[str, float] | None = None,
     quiet: bool = False,
+    plant: str = "udp",
 ) -> dict[str, object]:
     """Fly one mission in SITL over UDP; returns the summary (also written to summary.json).
 
@@ -108,6 +118,10 @@ def run_sitl(
         More ground-station links for the autopilot (e.g. ``udpout:127.0.0.1:14550`` for QGC).
     params : dict, optional
         Further parameters to set before the start.
+    plant : str
+        "udp": ``otter-plant`` as its own process, HIL over UDP (DESIGN.md's three programs);
+        "internal": the plant core inside ``otter-autopilot --sim`` (ArduPilot's SITL
+        arrangement; the same flight, some three times faster).
 
     Raises
     ------
@@ -127,6 +141,8 @@ def run_sitl(
         raise SitlError(str(err)) from err
     if seed is not None:
         scen = scen.with_overrides(seed=seed)
+    if plant not in PLANT_MODES:
+        raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
@@ -142,9 +158,14 @@ def run_sitl(
         plant_cmd += ["--speed", str(speed)]
     autopilot_cmd = [
         sys.executable, "-m", "autopilot.node.process",
-        "--plant", f"udpout:127.0.0.1:{plant_port}",
         "--gcs", f"udpout:127.0.0.1:{gcs_port}",
     ]  # fmt: skip
+    if plant == "udp":
+        autopilot_cmd += ["--plant", f"udpout:127.0.0.1:{plant_port}"]
+    else:
+        # The plant process's options, given to the autopilot that runs the plant core.
+        autopilot_cmd += plant_cmd[plant_cmd.index("--scenario") :]
+        autopilot_cmd[autopilot_cmd.index("--scenario")] = "--sim"
     for url in extra_gcs:
         autopilot_cmd += ["--gcs", url]
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
@@ -155,9 +176,17 @@ def run_sitl(
         parameters=parameters,
         timeout_s=timeout_s,
     )
-    with open(out / "plant.log", "w") as plant_log, open(out / "autopilot.log", "w") as ap_log:
-        plant = subprocess.Popen(plant_cmd, stdout=plant_log, stderr=subprocess.STDOUT)
-        autopilot = subprocess.Popen(autopilot_cmd, stdout=ap_log, stderr=subprocess.STDOUT)
+    with ExitStack() as logs:
+        ap_log = logs.enter_context(open(out / "autopilot.log", "w"))
+        processes = []
+        if plant == "udp":
+            plant_log = logs.enter_context(open(out / "plant.log", "w"))
+            processes.append(
+                subprocess.Popen(plant_cmd, stdout=plant_log, stderr=subprocess.STDOUT)
+            )
+        processes.insert(
+            0, subprocess.Popen(autopilot_cmd, stdout=ap_log, stderr=subprocess.STDOUT)
+        )
         try:
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
@@ -166,8 +195,8 @@ def run_sitl(
             )
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
-            _stop(autopilot)
-            _stop(plant)
+            for process in processes:  # the autopilot first: the plant waits for it
+                _stop(process)
     rows = truth_rows(truth_path)
     summary = summarize(
         mission_name=Path(mission_path).name,
@@ -218,6 +247,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     run.add_argument("--timeout", type=float, default=1800.0, help="mission timeout [sim s] (1800)")
     run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
+    run.add_argument(
+        "--plant",
+        default="udp",
+        choices=PLANT_MODES,
+        help="udp: otter-plant as its own process (default); internal: the plant core inside "
+        "otter-autopilot (--sim), the same flight some three times faster",
+    )
     return parser.parse_args(argv)
 
 
@@ -234,6 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             speed=args.speed,
             timeout_s=args.timeout,
             extra_gcs=args.gcs,
+            plant=args.plant,
         )
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)

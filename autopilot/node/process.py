@@ -4,7 +4,9 @@ It owns the sockets, the wall clock and the command line; everything the boat de
 the node core. One UDP link to the plant (``--plant``, default ``udpout:127.0.0.1:4560``, the
 PX4 simulator port) and one or more links to ground stations (``--gcs``, default
 ``udpout:127.0.0.1:14550``, where QGroundControl and MAVProxy listen; ``udpin:HOST:PORT`` for
-ground stations that connect to us; repeat the option for several).
+ground stations that connect to us; repeat the option for several). With ``--sim SCENARIO``
+the plant core runs in this process instead (:mod:`autopilot.node.internal_plant`, the
+arrangement of ArduPilot's SITL) and only the ground-station links exist.
 
 The plant learns our address from our first packet, so until it talks we send it a
 HEARTBEAT once a second. Replies to a ground station go to the link where its system id was
@@ -15,6 +17,7 @@ and plans are already on disk, written atomically when they changed).
 from __future__ import annotations
 
 import argparse
+import math
 import select
 import signal
 import struct
@@ -22,6 +25,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.node.node import AutopilotNode, mavlink
 from autopilot.node.udp_link import LinkUrlError, UdpLink
@@ -29,6 +33,9 @@ from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.parameter_protocol import Outgoing
 from autopilot.vehicle.parameters import ParameterError, ParameterTable
 from autopilot.vehicle.state_store import StateStore, StateStoreError
+
+if TYPE_CHECKING:  # the plant core is imported only by --sim
+    from autopilot.node.internal_plant import InternalPlant
 
 #: Wall-clock period of the node's link timers [s].
 TICK_S = 0.05
@@ -62,7 +69,18 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         prog="otter-autopilot", description="Otter USV autopilot (MAVLink 2, HIL lockstep)."
     )
     parser.add_argument(
-        "--plant", default="udpout:127.0.0.1:4560", help="plant link URL (udpout:127.0.0.1:4560)"
+        "--plant", default=None, help="plant link URL (default udpout:127.0.0.1:4560)"
+    )
+    sim = parser.add_argument_group(
+        "internal plant",
+        "run the plant core in this process instead of linking to otter-plant (as ArduPilot's "
+        "SITL --model does): the same flight, several times faster",
+    )
+    sim.add_argument("--sim", type=Path, default=None, metavar="SCENARIO", help="scenario TOML")
+    sim.add_argument("--seed", type=int, default=None, help="override the scenario seed (>= 0)")
+    sim.add_argument("--truth-log", type=Path, default=None, help="truth CSV, every step")
+    sim.add_argument(
+        "--speed", type=float, default=None, help="real-time factor X > 0 (default lockstep)"
     )
     parser.add_argument(
         "--gcs",
@@ -87,15 +105,38 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--duration", type=float, default=None, help="exit after S seconds of wall time"
     )
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.sim is None:
+        for name in ("seed", "truth_log", "speed"):
+            if getattr(args, name) is not None:
+                parser.error(f"--{name.replace('_', '-')} needs --sim SCENARIO")
+        args.plant = args.plant or "udpout:127.0.0.1:4560"
+    elif args.plant is not None:
+        parser.error("--plant and --sim exclude each other (--sim runs the plant here)")
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0.0):
+        parser.error(f"--speed: expected a real-time factor > 0, got {args.speed!r}")
+    if args.seed is not None and args.seed < 0:
+        parser.error(f"--seed: expected an integer >= 0, got {args.seed!r}")
+    return args
 
 
 class AutopilotProcess:
     """The event loop: sockets <-> node core."""
 
-    def __init__(self, node: AutopilotNode, plant: UdpLink, gcs: list[UdpLink]) -> None:
+    select_timeout_s = SELECT_TIMEOUT_S
+
+    def __init__(
+        self,
+        node: AutopilotNode,
+        plant: UdpLink | None,
+        gcs: list[UdpLink],
+        internal: InternalPlant | None = None,
+    ) -> None:
+        if (plant is None) == (internal is None):
+            raise ValueError("exactly one of a plant link and an internal plant is needed")
         self.node = node
         self.plant = plant
+        self.internal = internal
         self.gcs = gcs
         self._plant_heard = False
         self._last_tick = -1.0
@@ -147,7 +188,11 @@ class AutopilotProcess:
             link.send_bytes(b"".join(packed[i] for packed in batch), target_system=target)
 
     def _plant_answer(self, answer: object) -> None:
-        if answer is not None:
+        if answer is None:
+            return
+        if self.internal is not None:
+            self.internal.accept(answer)
+        else:
             self.plant.send(answer)
 
     def step_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
@@ -165,6 +210,18 @@ class AutopilotProcess:
                 self._plant_heard = True
                 self._plant_answer(self.node.handle_plant(msg))
             self.route(self.node.drain())
+        self.serve_gcs(readable)
+
+    def wait_gcs(self, timeout_s: float) -> list:
+        """The ground-station links with input, waiting at most ``timeout_s`` [s] (wall)."""
+        if not self.gcs:
+            if timeout_s > 0.0:
+                time.sleep(timeout_s)
+            return []
+        return select.select(self.gcs, [], [], timeout_s)[0]
+
+    def serve_gcs(self, readable: list) -> None:
+        """Handle what the ``readable`` ground-station links brought, and the link timers."""
         now = time.monotonic()
         for link in self.gcs:
             if link in readable:
@@ -179,8 +236,11 @@ class AutopilotProcess:
             self.route(self.node.drain())
 
     def close(self) -> None:
-        """Close every socket."""
-        self.plant.close()
+        """Close every socket (and write the internal plant's truth log)."""
+        if self.internal is not None:
+            self.internal.close()
+        else:
+            self.plant.close()
         for link in self.gcs:
             link.close()
 
@@ -220,22 +280,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     for text in node.notices:
         print(f"otter-autopilot: {text}", file=sys.stderr)
     sysid = node.system_id
+    plant = internal = None
     try:
-        plant = UdpLink(args.plant, source_system=sysid, source_component=1)
+        if args.sim is None:
+            plant = UdpLink(args.plant, source_system=sysid, source_component=1)
+        else:
+            from autopilot.node.internal_plant import build_internal_plant
+            from plant.scenario import ScenarioError
+
+            try:
+                internal = build_internal_plant(args.sim, args.seed, node, args.truth_log)
+            except ScenarioError as err:
+                print(f"otter-autopilot: {err}", file=sys.stderr)
+                return 2
         gcs = [
             UdpLink(url, source_system=sysid, source_component=1)
             for url in (args.gcs or ["udpout:127.0.0.1:14550"])
         ]
     except (LinkUrlError, OSError) as err:
         print(f"otter-autopilot: {err}", file=sys.stderr)
+        if internal is not None:
+            internal.close()
         return 2
-    process = AutopilotProcess(node, plant, gcs)
+    process = AutopilotProcess(node, plant, gcs, internal)
     stop = _Stop()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     deadline = None if args.duration is None else time.monotonic() + args.duration
+
+    def keep_going() -> bool:
+        return not stop.requested and (deadline is None or time.monotonic() < deadline)
+
     try:
-        while not stop.requested and (deadline is None or time.monotonic() < deadline):
-            process.step_once()
+        if internal is None:
+            while keep_going():
+                process.step_once()
+        else:
+            from autopilot.node.internal_plant import run_internal
+
+            run_internal(process, internal, speed=args.speed, keep_going=keep_going)
     finally:
         process.close()
         for sig, handler in previous.items():
@@ -247,10 +329,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"fixes, first pause at {c.first_pause_usec} us; ignored: {c.stale_sensor} stale, "
             f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
             f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
-            f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: plant {plant.bad_packets}, "
-            f"gcs {sum(link.bad_packets for link in gcs)}",
+            f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
+            + ("" if plant is None else f"plant {plant.bad_packets}, ")
+            + f"gcs {sum(link.bad_packets for link in gcs)}",
             file=sys.stderr,
         )
+        if internal is not None:
+            print(f"otter-autopilot: {internal.report()}", file=sys.stderr)
     return 0
 
 

@@ -3,7 +3,8 @@
 The thesis mission (Torvund 2020, ch. 5) with each course controller must complete with
 every waypoint reached in order and the thesis' requirements (1.7) met, judged from the
 plant's true state; the same seed must give the same summary twice, and the in-process
-Monte-Carlo path must give the same summary as the UDP path.
+Monte-Carlo path and the plant inside the autopilot (``--plant internal``) must give the same
+summary as the UDP path.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.mission_file import read_mission_file
 from gcs.run_sequence import RunPlan
-from gcs.sitl import run_sitl
+from gcs.sitl import run_sitl, truth_rows
 from gcs.summary import comparable, summarize
 from plant.scenario import load_scenario
 
@@ -36,6 +38,9 @@ def sitl_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     for name in ("pid", "pidsmc", "stc"):
         runs[name] = run_sitl(MISSION, SCENARIO, name, out / name, quiet=True)
     runs["stc_again"] = run_sitl(MISSION, SCENARIO, "stc", out / "stc_again", quiet=True)
+    runs["stc_internal"] = run_sitl(
+        MISSION, SCENARIO, "stc", out / "stc_internal", quiet=True, plant="internal"
+    )
     runs["_dir"] = out
     return runs
 
@@ -81,6 +86,25 @@ def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
         wall_s=run.wall_s,
     )
     assert comparable(summary) == comparable(sitl_runs["stc"])
+
+
+def test_plant_inside_the_autopilot_flies_the_udp_flight(sitl_runs: dict) -> None:
+    # Same summary, and the same true states bit for bit until the shorter log ends: after
+    # mission complete the boat goes on until the ground station's disarm pauses it, at a
+    # moment of the wall clock.
+    internal, udp = sitl_runs["stc_internal"], sitl_runs["stc"]
+    assert internal["completed"], internal["reason"]
+    assert comparable(internal) == comparable(udp)
+    folder = sitl_runs["_dir"] / "stc_internal"
+    rows_internal = truth_rows(folder / "truth.csv")
+    rows_udp = truth_rows(sitl_runs["_dir"] / "stc" / "truth.csv")
+    n = min(len(rows_internal), len(rows_udp))
+    assert rows_udp[n - 1, 0] > udp["duration_s"]  # the whole flight is compared
+    np.testing.assert_array_equal(rows_internal[:n], rows_udp[:n])
+    files = {p.name for p in folder.iterdir()}
+    assert {"run.tlog", "truth.csv", "summary.json", "track.png", "autopilot.log"} <= files
+    assert "plant.log" not in files
+    assert "internal plant: t=" in (folder / "autopilot.log").read_text()
 
 
 def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:

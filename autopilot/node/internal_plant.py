@@ -1,0 +1,203 @@
+"""The plant core inside the autopilot process: ``otter-autopilot --sim SCENARIO``.
+
+The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
+HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
+Python processes (two process switches, four system calls, cold caches on every switch) caps
+the lockstep at some 65x real time on a 2-core machine. ArduPilot's own SITL gets its speed
+by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover) and keeping
+MAVLink for the ground stations only; this is the same arrangement, opt-in:
+
+- the plant core (:class:`plant.sim.PlantSim`, the scenario, its seed) steps inside this
+  process, and its sensors reach the node as the very HIL message objects the in-process
+  Monte-Carlo uses (:func:`plant.hil.sensor_messages`: floats rounded to float32 as on the
+  wire), so the node, vehicle, filter, guidance and controllers run exactly as over UDP and
+  the flight is bit for bit the one of the three programs (``tests/gcs/test_sitl_internal.py``);
+- the ground stations talk to it over UDP as to any ``otter-autopilot``;
+- lockstep: the plant steps as soon as the node answers and stands still while the node
+  withholds its answer (disarmed), as the UDP plant does; ``--speed X`` steps on the wall clock
+  and holds the last command, zero after 0.5 s of simulated time without one, as
+  ``otter-plant --speed`` does;
+- the truth log is the plant's (:class:`plant.process.TruthLog`); its rows are formatted
+  while the simulation stands still and at exit, not between steps.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from autopilot.node.node import AutopilotNode
+from plant.hil import sensor_messages
+from plant.process import STALE_COMMAND_S, TruthLog
+from plant.scenario import Scenario
+from plant.sim import PlantSim, StepOutput
+
+#: Wall time between two looks at the ground-station sockets while the simulation runs [s].
+#: The flight does not depend on the ground station while it runs (commands that change it,
+#: a mode switch say, arrive at a wall-clock instant in any SITL); a look is a system call, so
+#: it is made every 2 ms, not every 20 ms step (at 200x a step lasts 0.1 ms).
+GCS_POLL_S = 0.002
+#: Rows of the truth log kept unformatted while the simulation runs (16 384 rows: 328 s of
+#: simulated time, some 10 MB); beyond that they are written between steps.
+MAX_PENDING_ROWS = 16_384
+#: Truth rows formatted per look at the sockets while the simulation stands still.
+IDLE_ROWS = 64
+
+
+class InternalPlant:
+    """The plant core wired to an :class:`AutopilotNode` by message objects.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The world, with its seed.
+    node : AutopilotNode
+        The autopilot core that gets the sensors and answers them.
+    truth_path : Path, optional
+        Truth CSV (``plant.process.TruthLog`` format: one row per simulated state, t = 0
+        first).
+    """
+
+    def __init__(self, scenario: Scenario, node: AutopilotNode, truth_path: Path | None) -> None:
+        self.sim = PlantSim(scenario)
+        self.node = node
+        self.truth = TruthLog(truth_path, max_pending=MAX_PENDING_ROWS)
+        self.truth.write(self.sim)
+        self._pressure_alt_m = scenario.origin_alt_m
+        self._out: StepOutput = self.sim.initial_output
+        self._answer = self._deliver()
+        self._command = (0.0, 0.0)
+        self._command_usec: int | None = None
+        self.steps = 0
+        self.stale_command_steps = 0
+
+    @property
+    def answer_due(self) -> bool:
+        """True when the node has answered the current step (lockstep may go on)."""
+        return self._answer is not None
+
+    def _deliver(self):
+        """The current step's sensors to the node, in the UDP plant's sending order; the
+        node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
+        answer = None
+        node = self.node
+        out = self._out
+        for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
+            reply = node.handle_plant(msg)
+            if reply is not None:
+                answer = reply
+        return answer
+
+    def accept(self, answer) -> None:
+        """An answer the node released outside :meth:`_deliver` (after a ground-station
+        message armed the boat, or on a link timer)."""
+        if answer is not None:
+            self._answer = answer
+
+    def step_lockstep(self) -> None:
+        """Integrate one step with the node's answer and deliver the next sensors.
+
+        Raises
+        ------
+        RuntimeError
+            If called without an answer (see :attr:`answer_due`).
+        """
+        answer = self._answer
+        if answer is None:
+            raise RuntimeError("lockstep step without the autopilot's answer")
+        self._advance(answer.controls[0], answer.controls[1])
+
+    def step_realtime(self) -> None:
+        """Integrate one step with the last command (zero once stale), deliver the sensors."""
+        if self._answer is not None:
+            self._command = (self._answer.controls[0], self._answer.controls[1])
+            self._command_usec = self.sim.time_usec
+        stale = self._command_usec is None or self.sim.time_usec - self._command_usec > round(
+            STALE_COMMAND_S * 1e6
+        )
+        if stale and self._command_usec is not None:
+            self.stale_command_steps += 1
+        self._advance(*((0.0, 0.0) if stale else self._command))
+
+    def _advance(self, c_left: float, c_right: float) -> None:
+        self._out = self.sim.step_commands(c_left, c_right)
+        self.steps += 1
+        self.truth.write(self.sim)
+        self._answer = self._deliver()
+
+    def idle(self) -> None:
+        """Use a pause of the simulation: format some waiting truth rows (about 1 ms)."""
+        self.truth.write_pending(IDLE_ROWS)
+
+    def close(self) -> None:
+        """Write every truth row and close the log."""
+        self.truth.close()
+
+    def report(self) -> str:
+        return (
+            f"internal plant: t={self.sim.time_s:.3f} s steps={self.steps} "
+            f"stale_command_steps={self.stale_command_steps}"
+        )
+
+
+def run_internal(process, plant: InternalPlant, *, speed: float | None, keep_going) -> None:
+    """The event loop of ``otter-autopilot --sim``: the plant steps here, the ground stations
+    are served over UDP.
+
+    Parameters
+    ----------
+    process : AutopilotProcess
+        The shell (its ground-station links, routing and link timers).
+    plant : InternalPlant
+        The plant core.
+    speed : float or None
+        None for lockstep, else the real-time factor (> 0).
+    keep_going : callable () -> bool
+        False once a stop was requested or the wall-clock duration is over.
+    """
+    wall_per_step = None if speed is None else plant.sim.h_s / speed
+    start = time.monotonic()
+    next_poll = start
+    process.route(plant.node.drain())
+    while keep_going():
+        now = time.monotonic()
+        if wall_per_step is None:
+            if plant.answer_due:
+                plant.step_lockstep()
+                process.route(plant.node.drain())
+                if now < next_poll:
+                    continue
+                timeout = 0.0
+            else:
+                timeout = 0.0 if plant.truth.pending else process.select_timeout_s
+        else:
+            target = start + (plant.steps + 1) * wall_per_step
+            if now >= target:
+                plant.step_realtime()
+                process.route(plant.node.drain())
+                if now < next_poll:
+                    continue
+            timeout = max(0.0, min(target - now, process.select_timeout_s))
+        next_poll = now + GCS_POLL_S
+        readable = process.wait_gcs(timeout)
+        if not readable and not plant.answer_due and plant.truth.pending:
+            plant.idle()
+        process.serve_gcs(readable)
+
+
+def build_internal_plant(
+    scenario_path: Path, seed: int | None, node: AutopilotNode, truth_path: Path | None
+) -> InternalPlant:
+    """The internal plant from the command line's scenario file and seed.
+
+    Raises
+    ------
+    plant.scenario.ScenarioError
+        An unreadable or invalid scenario.
+    """
+    from plant.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    if seed is not None:
+        scenario = scenario.with_overrides(seed=seed)
+    return InternalPlant(scenario, node, truth_path)
