@@ -23,6 +23,7 @@ water surface, so these are constants for the autopilot's sake, not a sensor mod
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
 from dataclasses import dataclass
@@ -55,7 +56,8 @@ LEFT_CHANNEL = 0
 RIGHT_CHANNEL = 1
 """HIL_ACTUATOR_CONTROLS.controls index of the right (starboard) propeller."""
 
-_FLOAT32_X12 = struct.Struct("<12f")
+_FLOAT32_X9 = struct.Struct("<9f")
+_FLOAT32_X3 = struct.Struct("<3f")
 _FLOAT32_X6 = struct.Struct("<6f")
 _ISA_P0_HPA = 1013.25
 _ISA_T0_DEGC = 15.0
@@ -92,6 +94,15 @@ def isa_pressure_hPa(alt_m: float) -> float:
     return _ISA_P0_HPA * (1.0 - 2.25577e-5 * alt_m) ** 5.25588
 
 
+@functools.lru_cache(maxsize=16)
+def _barometer_fields(pressure_alt_m: float, temperature_degC: float) -> tuple[float, ...]:
+    """abs_pressure [hPa], pressure_alt [m] and temperature [degC], rounded to float32: the
+    same for every sample of a run (the boat is on the surface), so computed once."""
+    return _FLOAT32_X3.unpack(
+        _FLOAT32_X3.pack(isa_pressure_hPa(pressure_alt_m), pressure_alt_m, temperature_degC)
+    )
+
+
 def hil_sensor_from_imu(
     reading: ImuReading,
     *,
@@ -115,16 +126,12 @@ def hil_sensor_from_imu(
     # Round to float32 here, as the wire does, so that a message handed over in memory (the
     # in-process Monte-Carlo) carries exactly what the autopilot would parse from UDP. tolist()
     # hands struct Python floats (same values; indexing the arrays would make numpy scalars).
-    ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, p_alt, temp = _FLOAT32_X12.unpack(
-        _FLOAT32_X12.pack(
-            *reading.accel_b.tolist(),
-            *reading.gyro_b.tolist(),
-            *reading.mag_b.tolist(),
-            isa_pressure_hPa(pressure_alt_m),
-            pressure_alt_m,
-            temperature_degC,
+    ax, ay, az, wx, wy, wz, mx, my, mz = _FLOAT32_X9.unpack(
+        _FLOAT32_X9.pack(
+            *reading.accel_b.tolist(), *reading.gyro_b.tolist(), *reading.mag_b.tolist()
         )
     )
+    p_abs, p_alt, temp = _barometer_fields(pressure_alt_m, temperature_degC)
     # Positional, in the dialect's field order (a third cheaper than keywords on the 50 Hz path):
     # time_usec, acc, gyro, mag, abs_pressure, diff_pressure, pressure_alt, temperature,
     # fields_updated, id.
@@ -139,7 +146,11 @@ def _cdeg_0_35999(angle_rad: float) -> int:
 
 
 def _clamp_int16(value_cm: float) -> int:
-    return max(-_INT16_MAX, min(_INT16_MAX, round(value_cm)))
+    # Comparisons, not min(max()): this runs three times per fix and the builtins cost 1 us.
+    c = round(value_cm)
+    if c > _INT16_MAX:
+        return _INT16_MAX
+    return c if c >= -_INT16_MAX else -_INT16_MAX
 
 
 def hil_gps_from_gnss(
@@ -208,8 +219,8 @@ def attitude_from_ins(
         same time).
     """
     roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
-        _FLOAT32_X6.pack(reading.roll_rad, reading.pitch_rad, reading.heading_rad, *gyro_b)
-    )  # float32 as on the wire (see hil_sensor_from_imu)
+        _FLOAT32_X6.pack(reading.roll_rad, reading.pitch_rad, reading.heading_rad, *gyro_b.tolist())
+    )  # float32 as on the wire (see hil_sensor_from_imu); tolist: Python floats, not scalars
     # time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed (dialect order)
     return mavlink2.MAVLink_attitude_message(
         (int(reading.time_usec) // 1000) & 0xFFFFFFFF, roll, pitch, yaw, p, q, r
