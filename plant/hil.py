@@ -219,8 +219,14 @@ def attitude_from_ins(
         same time).
     """
     roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
-        _FLOAT32_X6.pack(reading.roll_rad, reading.pitch_rad, reading.heading_rad, *gyro_b.tolist())
-    )  # float32 as on the wire (see hil_sensor_from_imu); tolist: Python floats, not scalars
+        _FLOAT32_X6.pack(
+            reading.roll_rad,
+            reading.pitch_rad,
+            reading.heading_rad,
+            # Python floats from an array: unpacking it would make numpy scalars, slowly
+            *(gyro_b.tolist() if type(gyro_b) is np.ndarray else gyro_b),
+        )
+    )  # float32 as on the wire (see hil_sensor_from_imu)
     # time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed (dialect order)
     return mavlink2.MAVLink_attitude_message(
         (int(reading.time_usec) // 1000) & 0xFFFFFFFF, roll, pitch, yaw, p, q, r

@@ -33,6 +33,8 @@ import argparse
 import math
 import os
 import signal
+import socket
+import struct
 import sys
 import time
 from collections import Counter, deque
@@ -55,6 +57,10 @@ RESEND_PERIOD_S = 0.1
 STALE_COMMAND_S = 0.5
 """Real-time mode: simulated time without a command before thrust is zeroed [s]."""
 _POLL_S = 0.05
+RECV_TIMEOUT_S = 0.02
+"""Lockstep, udpin: longest blocking read [s] before the stop flag and the resend deadline
+are looked at again."""
+_RECV_TIMEOUT = struct.pack("ll", 0, round(RECV_TIMEOUT_S * 1e6))  # struct timeval
 
 
 class _StopRequested:
@@ -155,6 +161,7 @@ class PlantLink:
         is_udpin = isinstance(conn, mavutil.mavudp) and conn.udp_server
         self._sock = conn.port if is_udpin else None
         self._clients: set | None = conn.clients if is_udpin else None
+        self._blocking = False  # the udpin socket switched to blocking reads (lockstep)
         self._pressure_alt_m = sim.scenario.origin_alt_m
 
     # -- sending -----------------------------------------------------------------------------
@@ -192,15 +199,23 @@ class PlantLink:
 
     # -- receiving ---------------------------------------------------------------------------
 
-    def receive(self, deadline: float):
+    def receive(self, deadline: float, *, block: bool = False):
         """The next usable message from the autopilot before ``deadline`` (monotonic), or None.
 
-        Everything else is counted and dropped here.
+        Everything else is counted and dropped here. ``block`` (the lockstep's wait, udpin
+        only): wait in one blocking read instead of a poll loop, see :meth:`_wait_datagram`.
         """
         pending = self._pending
         while not self.stop.flag:
             if not pending:
-                data = self.conn.recv()
+                if block and self._sock is not None:
+                    data = self._wait_datagram(deadline)
+                    if data is None:
+                        return None
+                    if not data:
+                        continue
+                else:
+                    data = self.conn.recv()
                 if not data:
                     if self.truth.pending:
                         # Idle until the answer comes: format a truth row meanwhile.
@@ -231,6 +246,34 @@ class PlantLink:
                 continue
             return msg
         return None
+
+    def _wait_datagram(self, deadline: float) -> bytes | None:
+        """One datagram from a peer, b"" to look again, None once ``deadline`` has passed.
+
+        The lockstep waits here for every step, so the wait is one system call: a read that
+        blocks for at most ``RECV_TIMEOUT_S`` (SO_RCVTIMEO), not a failed read, a select and a
+        read (system calls cost 10-30 us in a VM; the poll loop made five per step, this makes
+        two with the send). A waiting truth row is formatted first, while the autopilot works;
+        with a backlog of rows (after a pause) the read does not block.
+        """
+        sock = self._sock
+        truth = self.truth
+        flags = 0
+        if truth.pending:
+            truth.write_pending()
+            if truth.pending:
+                flags = socket.MSG_DONTWAIT
+        if not self._blocking:
+            sock.setblocking(True)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RECV_TIMEOUT)
+            self._blocking = True
+        try:
+            data, address = sock.recvfrom(65535, flags)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            # timed out (EAGAIN), a signal, or an ICMP "unreachable" from a peer gone away
+            return b"" if time.monotonic() < deadline else None
+        self._clients.add(address)
+        return data
 
     def _decode(self, msg):
         try:
@@ -270,7 +313,7 @@ class PlantLink:
     def _await_answer(self, time_usec: int, bufs: list[bytes]) -> tuple[float, float] | None:
         deadline = time.monotonic() + RESEND_PERIOD_S
         while not self.stop.flag:
-            msg = self.receive(deadline)
+            msg = self.receive(deadline, block=True)
             if msg is None:
                 if time.monotonic() >= deadline:
                     self.send(bufs)
