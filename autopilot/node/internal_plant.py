@@ -2,7 +2,7 @@
 
 The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
 HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
-Python processes (two process switches, four system calls, cold caches on every switch) caps
+Python processes (two process switches, five system calls, cold caches on every switch) caps
 the lockstep at some 65x real time on a 2-core machine. ArduPilot's own SITL gets its speed
 by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover) and keeping
 MAVLink for the ground stations only; this is the same arrangement, opt-in:
@@ -11,7 +11,7 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
   process, and its sensors reach the node as the very HIL message objects the in-process
   Monte-Carlo uses (:func:`plant.hil.sensor_messages`: floats rounded to float32 as on the
   wire), so the node, vehicle, filter, guidance and controllers run exactly as over UDP and
-  the flight is bit for bit the one of the three programs (``tests/gcs/test_sitl_internal.py``);
+  the flight is bit for bit the one of the three programs (``tests/sitl/test_sitl_runs.py``);
 - the ground stations talk to it over UDP as to any ``otter-autopilot``;
 - lockstep: the plant steps as soon as the node answers and stands still while the node
   withholds its answer (disarmed), as the UDP plant does; ``--speed X`` steps on the wall clock
@@ -24,13 +24,20 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from autopilot.node.node import AutopilotNode
+from autopilot.node.node import AutopilotNode, mavlink
 from plant.hil import sensor_messages
 from plant.process import STALE_COMMAND_S, TruthLog
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
+
+if TYPE_CHECKING:
+    from autopilot.node.process import AutopilotProcess
+
+_Answer = mavlink.MAVLink_hil_actuator_controls_message
 
 #: Wall time between two looks at the ground-station sockets while the simulation runs [s].
 #: The flight does not depend on the ground station while it runs (commands that change it,
@@ -76,7 +83,7 @@ class InternalPlant:
         """True when the node has answered the current step (lockstep may go on)."""
         return self._answer is not None
 
-    def _deliver(self):
+    def _deliver(self) -> _Answer | None:
         """The current step's sensors to the node, in the UDP plant's sending order; the
         node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
         answer = None
@@ -88,7 +95,7 @@ class InternalPlant:
                 answer = reply
         return answer
 
-    def accept(self, answer) -> None:
+    def accept(self, answer: _Answer | None) -> None:
         """An answer the node released outside :meth:`_deliver` (after a ground-station
         message armed the boat, or on a link timer)."""
         if answer is not None:
@@ -134,13 +141,20 @@ class InternalPlant:
         self.truth.close()
 
     def report(self) -> str:
+        """One line for the autopilot's exit report: simulated time and step counts."""
         return (
             f"internal plant: t={self.sim.time_s:.3f} s steps={self.steps} "
             f"stale_command_steps={self.stale_command_steps}"
         )
 
 
-def run_internal(process, plant: InternalPlant, *, speed: float | None, keep_going) -> None:
+def run_internal(
+    process: AutopilotProcess,
+    plant: InternalPlant,
+    *,
+    speed: float | None,
+    keep_going: Callable[[], bool],
+) -> None:
     """The event loop of ``otter-autopilot --sim``: the plant steps here, the ground stations
     are served over UDP.
 
