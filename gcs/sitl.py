@@ -15,6 +15,8 @@ and writes into DIR:
 Exit status 0 only when the mission completed. Lockstep by default (as fast as the CPU
 allows, deterministic: the same seed gives the same summary); ``--speed X`` runs the plant
 at X times real time, for watching with QGroundControl attached (``--gcs`` adds a link).
+The programs it starts get SIGTERM when it dies, even by SIGKILL (Linux), so none is left
+flying on its own.
 
 ``--plant internal`` runs the plant core inside ``otter-autopilot --sim`` instead of as its own
 process (no ``plant.log``; the autopilot writes ``truth.csv``): ArduPilot's SITL arrangement,
@@ -26,6 +28,7 @@ same, bit for bit; only the HIL round trip over UDP, which bounds the three prog
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import signal
@@ -51,6 +54,20 @@ from plant.scenario import Scenario, ScenarioError, load_scenario
 STOP_GRACE_S = 5.0
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
+_PR_SET_PDEATHSIG = 1  # <sys/prctl.h>
+
+
+def _load_prctl():
+    """libc's prctl, looked up once in the parent (the child only calls it), or None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _load_prctl()
 
 
 class SitlError(RuntimeError):
@@ -74,6 +91,17 @@ def _stop(process: subprocess.Popen) -> int:
             process.kill()
             process.wait(timeout=STOP_GRACE_S)
     return process.returncode
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: SIGTERM when otter-sitl dies (Linux PR_SET_PDEATHSIG).
+
+    Without it a killed ``otter-sitl`` (SIGKILL, a crashed terminal) leaves the autopilot
+    flying in lockstep as fast as the CPU allows, and the truth log grows by megabytes a
+    second. SIGTERM is the clean stop of both programs (logs flushed). Elsewhere a no-op.
+    """
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def truth_rows(path: Path) -> np.ndarray:
@@ -182,10 +210,21 @@ def run_sitl(
         if plant == "udp":
             plant_log = logs.enter_context(open(out / "plant.log", "w"))
             processes.append(
-                subprocess.Popen(plant_cmd, stdout=plant_log, stderr=subprocess.STDOUT)
+                subprocess.Popen(
+                    plant_cmd,
+                    stdout=plant_log,
+                    stderr=subprocess.STDOUT,
+                    preexec_fn=_die_with_parent,
+                )
             )
         processes.insert(
-            0, subprocess.Popen(autopilot_cmd, stdout=ap_log, stderr=subprocess.STDOUT)
+            0,
+            subprocess.Popen(
+                autopilot_cmd,
+                stdout=ap_log,
+                stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent,
+            ),
         )
         try:
             wall0 = time.perf_counter()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -128,3 +129,52 @@ def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:
     assert short.returncode == 1, short.stderr[-2000:]
     summary = json.loads((tmp_path / "short" / "summary.json").read_text())
     assert not summary["completed"] and "timeout" in summary["reason"]
+
+
+def _alive(pid: int) -> bool:
+    try:  # a zombie (state Z) has exited; whoever adopted it may not have reaped it yet
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found |= {int(c) for c in (task / "children").read_text().split()}
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@pytest.mark.parametrize("plant", ["udp", "internal"])
+def test_a_killed_otter_sitl_takes_its_programs_with_it(tmp_path: Path, plant: str) -> None:
+    # SIGKILL gives otter-sitl no chance to stop them: without the parent-death signal the
+    # autopilot flew on in lockstep and the truth log grew by 1.4 MB/s.
+    parent = subprocess.Popen(
+        [
+            sys.executable, "-m", "gcs.sitl", "run", "missions/harbour.waypoints",
+            "--scenario", "missions/default.toml", "--out", str(tmp_path / "out"),
+            "--plant", plant,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        truth = tmp_path / "out" / "truth.csv"
+        deadline = time.monotonic() + 60.0
+        while not (truth.exists() and truth.stat().st_size > 100_000):
+            assert time.monotonic() < deadline, "the mission never got going"
+            assert parent.poll() is None
+            time.sleep(0.1)
+        children = _children(parent.pid)
+        assert len(children) == (2 if plant == "udp" else 1)
+    finally:
+        parent.kill()
+        parent.wait()
+    deadline = time.monotonic() + 15.0
+    while any(_alive(pid) for pid in children):
+        assert time.monotonic() < deadline, "the programs outlived otter-sitl"
+        time.sleep(0.1)
+    size = truth.stat().st_size
+    time.sleep(0.5)
+    assert truth.stat().st_size == size
