@@ -22,7 +22,7 @@ flying on its own.
 process (no ``plant.log``; the autopilot writes ``truth.csv``): ArduPilot's SITL arrangement,
 physics in the autopilot binary and MAVLink to the ground stations only. The flight is the
 same, bit for bit; only the HIL round trip over UDP, which bounds the three programs at some
-65x real time, is gone.
+70x real time, is gone.
 """
 
 from __future__ import annotations

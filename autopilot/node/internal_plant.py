@@ -3,7 +3,7 @@
 The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
 HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
 Python processes (two process switches, five system calls, cold caches on every switch) caps
-the lockstep at some 65x real time on a 2-core machine. ArduPilot's own SITL gets its speed
+the lockstep at some 70x real time on a 2-core machine. ArduPilot's own SITL gets its speed
 by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover) and keeping
 MAVLink for the ground stations only; this is the same arrangement, opt-in:
 
