@@ -93,7 +93,7 @@ def _stop(process: subprocess.Popen) -> int:
     return process.returncode
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In the child, before exec: SIGTERM when otter-sitl dies (Linux PR_SET_PDEATHSIG).
 
     Without it a killed ``otter-sitl`` (SIGKILL, a crashed terminal) leaves the autopilot
@@ -214,7 +214,7 @@ def run_sitl(
                     plant_cmd,
                     stdout=plant_log,
                     stderr=subprocess.STDOUT,
-                    preexec_fn=_die_with_parent,
+                    preexec_fn=die_with_parent,
                 )
             )
         processes.insert(
@@ -223,7 +223,7 @@ def run_sitl(
                 autopilot_cmd,
                 stdout=ap_log,
                 stderr=subprocess.STDOUT,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
             ),
         )
         try:

@@ -33,6 +33,8 @@ from pathlib import Path
 
 import pytest
 
+from gcs.sitl import die_with_parent
+
 REPO = Path(__file__).resolve().parents[2]
 #: SIGTERM -> exit wait before SIGKILL [s].
 STOP_TIMEOUT_S = 5.0
@@ -157,6 +159,7 @@ def _launch(name: str, module: str, args: Sequence[str], log_path: Path) -> tupl
         stdout=log_file,
         stderr=subprocess.STDOUT,
         env=env,
+        preexec_fn=die_with_parent,  # a killed pytest leaves no program running
     )
     return proc, log_file
 
