@@ -205,28 +205,19 @@ def run_sitl(
         timeout_s=timeout_s,
     )
     with ExitStack() as logs:
-        ap_log = logs.enter_context(open(out / "autopilot.log", "w"))
-        processes = []
-        if plant == "udp":
-            plant_log = logs.enter_context(open(out / "plant.log", "w"))
-            processes.append(
-                subprocess.Popen(
-                    plant_cmd,
-                    stdout=plant_log,
-                    stderr=subprocess.STDOUT,
-                    preexec_fn=die_with_parent,
-                )
+
+        def start(cmd: list[str], log_name: str) -> subprocess.Popen:
+            log = logs.enter_context(open(out / log_name, "w"))
+            return subprocess.Popen(
+                cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
             )
-        processes.insert(
-            0,
-            subprocess.Popen(
-                autopilot_cmd,
-                stdout=ap_log,
-                stderr=subprocess.STDOUT,
-                preexec_fn=die_with_parent,
-            ),
-        )
+
+        processes: list[subprocess.Popen] = []
         try:
+            # The plant first (it listens), then the autopilot; stopped in the other order.
+            if plant == "udp":
+                processes.append(start(plant_cmd, "plant.log"))
+            processes.insert(0, start(autopilot_cmd, "autopilot.log"))
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
