@@ -9,7 +9,7 @@ and writes into DIR:
 - ``run.tlog``: every MAVLink message the ground station received;
 - ``truth.csv``: the plant's true state every step;
 - ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
-- the plots of :func:`gcs.plot.plot_run`;
+- the plots of :func:`gcs.plot.plot_run` (unless ``--no-plots``);
 - ``plant.log``, ``autopilot.log``: the two programs' stderr.
 
 Exit status 0 only when the mission completed. Lockstep by default (as fast as the CPU
@@ -123,6 +123,7 @@ def run_sitl(
     params: dict[str, float] | None = None,
     quiet: bool = False,
     plant: str = "udp",
+    plots: bool = True,
 ) -> dict[str, object]:
     """Fly one mission in SITL over UDP; returns the summary (also written to summary.json).
 
@@ -150,6 +151,9 @@ def run_sitl(
         "udp": ``otter-plant`` as its own process, HIL over UDP (DESIGN.md's three programs);
         "internal": the plant core inside ``otter-autopilot --sim`` (ArduPilot's SITL
         arrangement; the same flight, some three times faster).
+    plots : bool
+        Write the PNG figures (about 2.5 s; ``otter-gcs plot DIR/run.tlog`` draws them from
+        the log later).
 
     Raises
     ------
@@ -239,7 +243,8 @@ def run_sitl(
         wall_s=wall,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _plots(out, mission.mission, scen, rows, result, tlog_path)
+    if plots:
+        _plots(out, mission.mission, scen, rows, result, tlog_path)
     return summary
 
 
@@ -284,6 +289,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="udp: otter-plant as its own process (default); internal: the plant core inside "
         "otter-autopilot (--sim), the same flight some three times faster",
     )
+    run.add_argument(
+        "--no-plots",
+        action="store_true",
+        help="skip the PNG figures (about 2.5 s; otter-gcs plot DIR/run.tlog draws them from the "
+        "log later)",
+    )
     return parser.parse_args(argv)
 
 
@@ -301,6 +312,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout_s=args.timeout,
             extra_gcs=args.gcs,
             plant=args.plant,
+            plots=not args.no_plots,
         )
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)

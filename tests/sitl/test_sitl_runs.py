@@ -121,6 +121,7 @@ def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:
         [
             sys.executable, "-m", "gcs.sitl", "run", str(MISSION),
             "--scenario", str(SCENARIO), "--timeout", "20", "--out", str(tmp_path / "short"),
+            "--no-plots",
         ],
         capture_output=True,
         text=True,
@@ -129,6 +130,8 @@ def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:
     assert short.returncode == 1, short.stderr[-2000:]
     summary = json.loads((tmp_path / "short" / "summary.json").read_text())
     assert not summary["completed"] and "timeout" in summary["reason"]
+    assert (tmp_path / "short" / "run.tlog").is_file()
+    assert not list((tmp_path / "short").glob("*.png"))  # --no-plots
 
 
 def _alive(pid: int) -> bool:
