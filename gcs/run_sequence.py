@@ -36,8 +36,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.mission_items import MissionItem
+from autopilot.vehicle.mission_transfer import Outgoing
 from gcs.mission_client import MissionClient, MissionTransferError
-from gcs.parameter_client import Outcome, ParameterClient
+from gcs.parameter_client import ClientStep, Outcome, ParameterClient
 from gcs.statustext import StatusTextAssembler
 
 GCS_SYSTEM_ID = 255
@@ -261,26 +262,9 @@ class RunSequence:
                 out += self._next(now_s)
             return out
         if self.phase is Phase.PARAMS and kind == "PARAM_VALUE":
-            step = self._params.handle(msg, now_s)
-            out += step.send
-            if step.finished is not None:
-                if step.finished.outcome is not Outcome.DONE:
-                    return out + self._fail(
-                        f"parameter {step.finished.name}: {step.finished.outcome.name} "
-                        f"{step.finished.reason}",
-                        now_s,
-                    )
-                out += self._next(now_s)
-            return out
+            return out + self._param_progress(self._params.handle(msg, now_s), now_s)
         if self.phase is Phase.UPLOAD and kind.startswith("MISSION_"):
-            out += [o.message for o in self._missions.handle(msg, now_s)]
-            if self._missions.finished:
-                try:
-                    self._missions.result()
-                except MissionTransferError as err:
-                    return out + self._fail(str(err), now_s)
-                out += self._next(now_s)
-            return out
+            return out + self._upload_progress(self._missions.handle(msg, now_s), now_s)
         if (
             kind == "COMMAND_ACK"
             and self._command is not None
@@ -301,6 +285,33 @@ class RunSequence:
             ):
                 out += self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
         return out
+
+    def _param_progress(self, step: ClientStep, now_s: float) -> list[mavlink.MAVLink_message]:
+        """What a step of the parameter client sends; on its end, the next phase or the
+        failure (the parameter, the outcome and the reason in words)."""
+        out = list(step.send)
+        done = step.finished
+        if done is None:
+            return out
+        if done.outcome is not Outcome.DONE:
+            return out + self._fail(
+                f"parameter {done.name}: {done.outcome.name} {done.reason}", now_s
+            )
+        return out + self._next(now_s)
+
+    def _upload_progress(
+        self, outgoing: Sequence[Outgoing], now_s: float
+    ) -> list[mavlink.MAVLink_message]:
+        """What a step of the mission client sends; once the transfers end, the next phase or
+        the failure (the MISSION_ACK result in words)."""
+        out = [o.message for o in outgoing]
+        if not self._missions.finished:
+            return out
+        try:
+            self._missions.result()
+        except MissionTransferError as err:
+            return out + self._fail(str(err), now_s)
+        return out + self._next(now_s)
 
     def _on_ack(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
         command = self._command.command
@@ -335,22 +346,11 @@ class RunSequence:
         """Timers: command re-sends, arming retries, protocol-client timeouts."""
         out: list[mavlink.MAVLink_message] = []
         if self.phase is Phase.PARAMS:
-            step = self._params.tick(now_s)
-            out += step.send
-            if step.finished is not None:
-                if step.finished.outcome is not Outcome.DONE:
-                    return out + self._fail(
-                        f"parameter {step.finished.name}: {step.finished.reason}", now_s
-                    )
-                out += self._next(now_s)
+            out += self._param_progress(self._params.tick(now_s), now_s)
         elif self.phase is Phase.UPLOAD:
-            out += [o.message for o in self._missions.tick(now_s)]
-            if self._missions.finished:
-                try:
-                    self._missions.result()
-                except MissionTransferError as err:
-                    return out + self._fail(str(err), now_s)
-                out += self._next(now_s)
+            out += self._upload_progress(self._missions.tick(now_s), now_s)
+        if self.finished:
+            return out
         if self._command is not None and now_s >= self._command_deadline:
             if self._command_tries >= self.plan.command_retries:
                 name = _command_name(self._command.command)
