@@ -45,7 +45,6 @@ import numpy as np
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
-from gcs.plot import plot_run
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
 from plant.scenario import Scenario, ScenarioError, load_scenario
@@ -249,6 +248,7 @@ def run_sitl(
 
 
 def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path) -> None:
+    from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
     from gcs.summary import truth_between
 
     if result.t_start_s is None or len(rows) < 2:
