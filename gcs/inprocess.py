@@ -113,6 +113,7 @@ def run_in_process(
     rows = [plant.truth_row()]
     pause_offset = 0.0
     vehicle_id = (node.system_id, COMPONENT_ID)
+    pressure_alt_m = scenario.origin_alt_m  # the barometer fields otter-plant sends
 
     def to_gcs(outgoing: list, link_t: float) -> None:
         """Vehicle output to the ground station, its answers back, until both are quiet."""
@@ -133,11 +134,9 @@ def run_in_process(
         to_gcs(outgoing, link_t)
 
     while not sequence.finished:
-        answer = None
-        for msg in sensor_messages(out.imu, out.gnss):
-            reply = node.handle_plant(msg)
-            if reply is not None:
-                answer = reply
+        answer = node.handle_plant_messages(
+            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m)
+        )
         link_t = plant.time_s + pause_offset
         outgoing = node.drain()
         if outgoing:

@@ -56,11 +56,18 @@ RESEND_PERIOD_S = 0.1
 """Wall time without an answer before the sensors of a step are sent again [s]."""
 STALE_COMMAND_S = 0.5
 """Real-time mode: simulated time without a command before thrust is zeroed [s]."""
+_STALE_COMMAND_US = round(STALE_COMMAND_S * 1e6)
 _POLL_S = 0.05
 RECV_TIMEOUT_S = 0.02
 """Lockstep, udpin: longest blocking read [s] before the stop flag and the resend deadline
 are looked at again."""
 _RECV_TIMEOUT = struct.pack("ll", 0, round(RECV_TIMEOUT_S * 1e6))  # struct timeval
+
+
+def command_is_stale(command_usec: int | None, now_usec: int) -> bool:
+    """Real-time mode: True when no command came yet, or the last one is older than
+    ``STALE_COMMAND_S`` of simulated time (times in us): the plant then uses zero thrust."""
+    return command_usec is None or now_usec - command_usec > _STALE_COMMAND_US
 
 
 class _StopRequested:
@@ -161,7 +168,6 @@ class PlantLink:
         is_udpin = isinstance(conn, mavutil.mavudp) and conn.udp_server
         self._sock = conn.port if is_udpin else None
         self._clients: set | None = conn.clients if is_udpin else None
-        self._blocking = False  # the udpin socket switched to blocking reads (lockstep)
         self._pressure_alt_m = sim.scenario.origin_alt_m
 
     # -- sending -----------------------------------------------------------------------------
@@ -263,10 +269,6 @@ class PlantLink:
             truth.write_pending()
             if truth.pending:
                 flags = socket.MSG_DONTWAIT
-        if not self._blocking:
-            sock.setblocking(True)
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RECV_TIMEOUT)
-            self._blocking = True
         try:
             data, address = sock.recvfrom(65535, flags)
         except (BlockingIOError, InterruptedError, ConnectionRefusedError):
@@ -294,6 +296,10 @@ class PlantLink:
 
     def run_lockstep(self, out: StepOutput, end_usec: int | None) -> None:
         """Lockstep until stopped or ``end_usec`` [us] is reached."""
+        if self._sock is not None:
+            # The waits of :meth:`_wait_datagram`: blocking reads that time out.
+            self._sock.setblocking(True)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RECV_TIMEOUT)
         sim = self.sim
         command = (0.0, 0.0)
         while not self.stop.flag:
@@ -361,9 +367,7 @@ class PlantLink:
                 last_command_usec = sim.time_usec
             if self.stop.flag:
                 return
-            stale = last_command_usec is None or sim.time_usec - last_command_usec > round(
-                STALE_COMMAND_S * 1e6
-            )
+            stale = command_is_stale(last_command_usec, sim.time_usec)
             if stale and last_command_usec is not None:
                 self.counts["stale_command_steps"] += 1
             out = sim.step_commands(*((0.0, 0.0) if stale else command))

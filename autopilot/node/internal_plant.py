@@ -26,16 +26,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from autopilot.node.node import AutopilotNode, mavlink
+from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
 from plant.hil import sensor_messages
-from plant.process import STALE_COMMAND_S, TruthLog
+from plant.process import TruthLog, command_is_stale
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
-
-if TYPE_CHECKING:
-    from autopilot.node.process import AutopilotProcess
 
 _Answer = mavlink.MAVLink_hil_actuator_controls_message
 
@@ -86,14 +83,10 @@ class InternalPlant:
     def _deliver(self) -> _Answer | None:
         """The current step's sensors to the node, in the UDP plant's sending order; the
         node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
-        answer = None
-        node = self.node
         out = self._out
-        for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
-            reply = node.handle_plant(msg)
-            if reply is not None:
-                answer = reply
-        return answer
+        return self.node.handle_plant_messages(
+            sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m)
+        )
 
     def accept(self, answer: _Answer | None) -> None:
         """An answer the node released outside :meth:`_deliver` (after a ground-station
@@ -119,9 +112,7 @@ class InternalPlant:
         if self._answer is not None:
             self._command = (self._answer.controls[0], self._answer.controls[1])
             self._command_usec = self.sim.time_usec
-        stale = self._command_usec is None or self.sim.time_usec - self._command_usec > round(
-            STALE_COMMAND_S * 1e6
-        )
+        stale = command_is_stale(self._command_usec, self.sim.time_usec)
         if stale and self._command_usec is not None:
             self.stale_command_steps += 1
         self._advance(*((0.0, 0.0) if stale else self._command))
@@ -183,7 +174,7 @@ def run_internal(
                     continue
                 timeout = 0.0
             else:
-                timeout = 0.0 if plant.truth.pending else process.select_timeout_s
+                timeout = 0.0 if plant.truth.pending else SELECT_TIMEOUT_S
         else:
             target = start + (plant.steps + 1) * wall_per_step
             if now >= target:
@@ -191,7 +182,7 @@ def run_internal(
                 process.route(plant.node.drain())
                 if now < next_poll:
                     continue
-            timeout = max(0.0, min(target - now, process.select_timeout_s))
+            timeout = max(0.0, min(target - now, SELECT_TIMEOUT_S))
         next_poll = now + GCS_POLL_S
         readable = process.wait_gcs(timeout)
         if not readable and not plant.answer_due and plant.truth.pending:

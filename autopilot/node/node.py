@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import os
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,6 +278,18 @@ class AutopilotNode:
         else:
             self.counters.foreign += 1
         return None
+
+    def handle_plant_messages(
+        self, messages: Iterable[mavlink.MAVLink_message]
+    ) -> mavlink.MAVLink_message | None:
+        """The messages of one plant step, in order (what one plant datagram carries); the
+        actuator answer one of them produced, if any."""
+        answer = None
+        for msg in messages:
+            reply = self.handle_plant(msg)
+            if reply is not None:
+                answer = reply
+        return answer
 
     def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
         if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:

@@ -123,8 +123,6 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 class AutopilotProcess:
     """The event loop: sockets <-> node core."""
 
-    select_timeout_s = SELECT_TIMEOUT_S
-
     def __init__(
         self,
         node: AutopilotNode,
