@@ -53,6 +53,7 @@ from gcs.connection import (
 from gcs.mission_client import DownloadDone, MissionClient, MissionTransferError
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file, write_mission_file
 from gcs.montecarlo.cli import add_montecarlo_parsers, add_report_parser
+from gcs.param_option import add_param_option
 from gcs.parameter_client import Outcome, ParameterClient, ParameterClientError, ParamValue
 from gcs.run_sequence import RunPlan, RunResult
 from gcs.tlog import TlogError
@@ -336,19 +337,6 @@ def _cmd_log(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _parse_assignment(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
-    if not sep or not name.strip():
-        raise argparse.ArgumentTypeError(f"--param {text!r}: expected NAME=VALUE")
-    try:
-        number = float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--param {text!r}: {value!r} is not a number") from None
-    if not math.isfinite(number):
-        raise argparse.ArgumentTypeError(f"--param {text!r}: expected a finite value")
-    return name.strip().upper(), number
-
-
 def _cmd_run(args: argparse.Namespace, out: TextIO) -> int:
     from gcs.run_mission import run_mission_udp
 
@@ -484,14 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="mission time limit [s of simulated time from arming] (1800)",
     )
     p.add_argument("--controller", choices=sorted(COURSE_CONTROLLER_VALUES), default=None)
-    p.add_argument(
-        "--param",
-        action="append",
-        type=_parse_assignment,
-        default=[],
-        metavar="NAME=VALUE",
-        help="set a parameter before the start, repeatable",
-    )
+    add_param_option(p, "set a parameter before the start, repeatable")
     p.add_argument("--tlog", default=None, metavar="FILE", help="log the run to this .tlog")
     p.set_defaults(handler=_cmd_run)
 

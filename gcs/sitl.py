@@ -45,6 +45,7 @@ import numpy as np
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
+from gcs.param_option import add_param_option
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
 from plant.scenario import Scenario, ScenarioError, load_scenario
@@ -282,6 +283,7 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     run.add_argument("--timeout", type=float, default=1800.0, help="mission timeout [sim s] (1800)")
     run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
+    add_param_option(run, "set an autopilot parameter before the start, repeatable")
     run.add_argument(
         "--plant",
         default="udp",
@@ -311,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             speed=args.speed,
             timeout_s=args.timeout,
             extra_gcs=args.gcs,
+            params=dict(args.param),
             plant=args.plant,
             plots=not args.no_plots,
         )

@@ -7,9 +7,11 @@ each parser sets ``func`` so the caller runs ``sys.exit(args.func(args))``. Unti
     otter-gcs montecarlo --missions missions/thesis.waypoints --runs 1000 \\
         --controllers pid,pidsmc,stc --seed 1 --workers 2 --db results.sqlite [--resume]
         [--scheduler tcp://HOST:PORT] [--timeout 300] [--scenario missions/thesis_case1.toml]
+        [--param STC_LAMBDA1=2 ...]
     otter-gcs montecarlo export results.sqlite results.csv
     otter-gcs montecarlo replay results.sqlite --run 17 --controller stc --out replay17
     otter-gcs report results.sqlite --out report/
+    otter-gcs report results.sqlite lambda2.sqlite --out compare/   # changed vs baseline
 
 Degrees appear only here (``--beta-c0``); the study holds radians.
 """
@@ -21,11 +23,13 @@ import csv
 import dataclasses
 import math
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 from gcs.mission_file import MissionFile, format_plan, format_waypoints, read_mission_file
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase, StudyMismatchError
 from gcs.montecarlo.study import MissionSpec, Study, StudyDistributions, StudyError
+from gcs.param_option import add_param_option
 from plant.scenario import ScenarioError, load_scenario
 
 __all__ = [
@@ -50,6 +54,7 @@ def build_study(
     runs: int,
     distributions: StudyDistributions,
     timeout_s: float,
+    parameters: Mapping[str, float] | None = None,
 ) -> Study:
     """A :class:`Study` from mission files and base scenario files (one for all missions or
     one per mission).
@@ -57,7 +62,8 @@ def build_study(
     Raises
     ------
     StudyError
-        Mismatched counts, unreadable files (the message names them), an invalid study.
+        Mismatched counts, unreadable files (the message names them), an invalid study
+        (including a parameter the autopilot would refuse).
     """
     if len(scenario_paths) not in (1, len(mission_paths)):
         raise StudyError(
@@ -88,13 +94,17 @@ def build_study(
         runs=runs,
         distributions=distributions,
         timeout_s=timeout_s,
+        parameters=parameters or {},
     )
 
 
 def export_csv(db_path: str | Path, out_path: str | Path) -> int:
     """Write every row of the database to a CSV file (header :data:`RUN_COLUMNS`); rows
     written. Floats are written with ``repr`` so that they read back bit for bit."""
-    with ResultsDatabase(db_path) as db, open(out_path, "w", newline="", encoding="utf-8") as fh:
+    with (
+        ResultsDatabase(db_path, create=False) as db,
+        open(out_path, "w", newline="", encoding="utf-8") as fh,
+    ):
         writer = csv.writer(fh)
         writer.writerow(RUN_COLUMNS)
         n = 0
@@ -124,7 +134,7 @@ def replay_run(
     from gcs.montecarlo.scenarios import draw_scenario, scenario_to_toml
     from gcs.sitl import run_sitl
 
-    with ResultsDatabase(db_path) as db:
+    with ResultsDatabase(db_path, create=False) as db:
         study = db.study()
     m = 0 if mission is None else study.mission_index(mission)
     if controller not in study.controllers:
@@ -151,6 +161,7 @@ def replay_run(
         out,
         seed=drawn.seed,
         timeout_s=study.timeout_s,
+        params=dict(study.parameters),
     )
 
 
@@ -196,6 +207,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             runs=args.runs,
             distributions=distributions,
             timeout_s=args.timeout,
+            parameters=dict(args.param),
         )
     except (StudyError, ScenarioError) as exc:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
@@ -206,9 +218,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     total = len(study.tasks())
     bar = ProgressBar(total, min(already, total))
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
+    changed = "".join(f", {name}={value:g}" for name, value in study.parameters)
     print(
         f"otter-gcs montecarlo: {total} runs ({len(study.missions)} mission(s) x {study.runs}"
-        f" x {len(study.controllers)} controllers) on {where} -> {args.db}",
+        f" x {len(study.controllers)} controllers{changed}) on {where} -> {args.db}",
         file=sys.stderr,
     )
     try:
@@ -240,7 +253,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    n = export_csv(args.db, args.out)
+    try:
+        n = export_csv(args.db, args.out)
+    except OSError as exc:
+        print(f"otter-gcs montecarlo export: {exc}", file=sys.stderr)
+        return 2
     print(f"otter-gcs montecarlo export: {n} rows -> {args.out}", file=sys.stderr)
     return 0
 
@@ -249,7 +266,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     out = args.out or f"replay-run{args.run}-{args.controller}"
     try:
         summary = replay_run(args.db, args.run, args.controller, out, mission=args.mission)
-    except (StudyError, ScenarioError) as exc:
+    except (StudyError, ScenarioError, OSError) as exc:
         print(f"otter-gcs montecarlo replay: {exc}", file=sys.stderr)
         return 2
     print(
@@ -262,9 +279,17 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from gcs.montecarlo.comparison import write_comparison
     from gcs.montecarlo.report import write_report
 
-    path = write_report(args.db, args.out)
+    try:
+        if len(args.db) == 1:
+            path = write_report(args.db[0], args.out)
+        else:
+            path = write_comparison(args.db, args.out)
+    except (StudyMismatchError, ValueError, OSError) as exc:
+        print(f"otter-gcs report: {exc}", file=sys.stderr)
+        return 2
     print(f"otter-gcs report: {path}", file=sys.stderr)
     return 0
 
@@ -314,6 +339,9 @@ def add_montecarlo_parsers(subparsers: argparse._SubParsersAction) -> argparse.A
     p.add_argument(
         "--constant-current", action="store_true", help="no Gauss-Markov evolution (4.4)"
     )
+    add_param_option(
+        p, "autopilot parameter for every run (e.g. STC_LAMBDA1=2), repeatable; recorded"
+    )
     p.set_defaults(func=_cmd_run)
     sub = p.add_subparsers(dest="montecarlo_command", metavar="{export,replay}")
     e = sub.add_parser("export", help="write the rows to CSV")
@@ -331,11 +359,15 @@ def add_montecarlo_parsers(subparsers: argparse._SubParsersAction) -> argparse.A
 
 
 def add_report_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``report DB --out DIR`` to an ``add_subparsers()`` object."""
+    """Add ``report DB [DB ...] --out DIR`` to an ``add_subparsers()`` object."""
     p = subparsers.add_parser(
-        "report", help="Table B.1, rates and Figs. 5.12-5.14 of a Monte-Carlo database"
+        "report",
+        help="Table B.1, rates and Figs. 5.12-5.14 of a Monte-Carlo database; with more "
+        "databases, each compared with the first (gcs.montecarlo.comparison)",
     )
-    p.add_argument("db", help="results database")
+    p.add_argument(
+        "db", nargs="+", help="results database(s); the first is the baseline of a comparison"
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_cmd_report)
     return p

@@ -100,9 +100,11 @@ def study_definition(study: Study) -> dict:
     """The identity of a study as JSON-ready data (everything but ``runs``).
 
     Missions carry their items and base scenario (as the scenario file text), so the
-    database alone is enough to recompute or replay any run.
+    database alone is enough to recompute or replay any run. ``parameters`` is present only
+    when the study changes some (a database written before studies had parameters stays
+    resumable).
     """
-    return {
+    definition = {
         "seed": study.seed,
         "controllers": list(study.controllers),
         "timeout_s": study.timeout_s,
@@ -118,6 +120,9 @@ def study_definition(study: Study) -> dict:
             for m in study.missions
         ],
     }
+    if study.parameters:
+        definition["parameters"] = dict(study.parameters)
+    return definition
 
 
 def study_from_definition(definition: Mapping, runs: int) -> Study:
@@ -144,6 +149,7 @@ def study_from_definition(definition: Mapping, runs: int) -> Study:
         runs=runs,
         distributions=StudyDistributions(**definition["distributions"]),
         timeout_s=definition["timeout_s"],
+        parameters=tuple(definition.get("parameters", {}).items()),
     )
 
 
@@ -158,11 +164,21 @@ class ResultsDatabase:
     Parameters
     ----------
     path : str or Path
-        The ``.sqlite`` file; created if missing.
+        The ``.sqlite`` file; created if missing and ``create``.
+    create : bool
+        False for readers (report, export, replay): a missing file is an error instead of a
+        new empty database left behind by a typo.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` does not exist and ``create`` is False.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True) -> None:
         self.path = Path(path)
+        if not create and not self.path.is_file():
+            raise FileNotFoundError(f"{self.path}: no such results database")
         self._conn = sqlite3.connect(str(self.path), timeout=30.0)
         self._conn.execute("PRAGMA journal_mode=WAL")
         self._conn.execute("PRAGMA synchronous=FULL")
@@ -238,11 +254,12 @@ class ResultsDatabase:
                     f"choose another --db"
                 )
             if stored != definition:
-                differing = sorted(k for k in definition if definition[k] != stored.get(k))
+                keys = definition.keys() | stored.keys()
+                differing = sorted(k for k in keys if definition.get(k) != stored.get(k))
                 raise StudyMismatchError(
                     f"{self.path}: holds another study (differs in: {', '.join(differing)}); "
-                    f"expected the same missions, scenarios, controllers, seed, timeout and "
-                    f"distributions to resume"
+                    f"expected the same missions, scenarios, controllers, seed, timeout, "
+                    f"distributions and parameters to resume"
                 )
             versions = list(self._get("code_version") or [])
             if versions and versions[-1] != code and not allow_code_change:

@@ -32,7 +32,14 @@ from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
 
-__all__ = ["THESIS_TABLE_B1", "TableB1Row", "table_b1", "write_report"]
+__all__ = [
+    "LABELS",
+    "THESIS_TABLE_B1",
+    "TableB1Row",
+    "controller_key",
+    "table_b1",
+    "write_report",
+]
 
 #: Thesis Table B.1: controller -> (total median e [m], total median chi~ [deg], median energy).
 THESIS_TABLE_B1: dict[str, tuple[float, float, float]] = {
@@ -40,7 +47,8 @@ THESIS_TABLE_B1: dict[str, tuple[float, float, float]] = {
     "pidsmc": (0.044, 0.46, 1_260_208.0),
     "stc": (0.027, 0.21, 1_256_567.0),
 }
-_LABELS = {"pid": "PID", "pidsmc": "PID-SMC", "stc": "STC"}
+#: Controller names as the thesis prints them.
+LABELS = {"pid": "PID", "pidsmc": "PID-SMC", "stc": "STC"}
 _ORDER = ("pid", "pidsmc", "stc")
 
 
@@ -87,7 +95,8 @@ def _median(values: Sequence[object]) -> float | None:
     return statistics.median(kept) if kept else None
 
 
-def _controller_key(controller: str) -> tuple[int, str]:
+def controller_key(controller: str) -> tuple[int, str]:
+    """Sort key: the thesis' order (PID, PID-SMC, STC), other names after it."""
     return (_ORDER.index(controller) if controller in _ORDER else len(_ORDER), controller)
 
 
@@ -98,7 +107,7 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
         groups.setdefault((str(row["mission"]), str(row["controller"])), []).append(row)
     table = []
     for (mission, controller), group in sorted(
-        groups.items(), key=lambda kv: (kv[0][0], _controller_key(kv[0][1]))
+        groups.items(), key=lambda kv: (kv[0][0], controller_key(kv[0][1]))
     ):
         ok = [r for r in group if r["status"] == "completed"]
         with_obstacles = [r for r in group if r["collided"] is not None]
@@ -158,6 +167,13 @@ _PANELS = (
 )
 
 
+def _parameters_line(parameters: Sequence[tuple[str, float]]) -> str:
+    if not parameters:
+        return "Autopilot parameters: all at their defaults (docs/parameters.md)."
+    changed = ", ".join(f"`{name}={value:g}`" for name, value in parameters)
+    return f"Autopilot parameters set before every run (the rest at their defaults): {changed}."
+
+
 def _figures(
     rows: Sequence[Mapping[str, object]],
     mission: str,
@@ -172,7 +188,7 @@ def _figures(
     for ax, (column, title) in zip(axes, _PANELS, strict=True):
         for c in controllers:
             x, y = _series(rows, mission, c, column)
-            ax.plot(x, y, lw=0.6, label=_LABELS.get(c, c))
+            ax.plot(x, y, lw=0.6, label=LABELS.get(c, c))
         ax.set_ylabel(title, fontsize=8)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8)
@@ -189,7 +205,7 @@ def _figures(
         finite = np.concatenate([d for d in data if d.size] or [np.zeros(1)])
         bins = np.histogram_bin_edges(finite, bins=40)
         for c, d in zip(controllers, data, strict=True):
-            ax.hist(d, bins=bins, alpha=0.5, label=_LABELS.get(c, c))
+            ax.hist(d, bins=bins, alpha=0.5, label=LABELS.get(c, c))
         ax.set_xlabel(title, fontsize=8)
         ax.set_ylabel("Runs", fontsize=8)
         ax.grid(True, alpha=0.3)
@@ -203,7 +219,7 @@ def _figures(
     axes = fig.subplots(1, 2)
     for ax, (column, title) in zip(axes, _PANELS[:2], strict=True):
         data = [_series(rows, mission, c, column)[1] for c in controllers]
-        ax.boxplot(data, tick_labels=[_LABELS.get(c, c) for c in controllers])
+        ax.boxplot(data, tick_labels=[LABELS.get(c, c) for c in controllers])
         ax.set_ylabel(title, fontsize=8)
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"Box plots of the per-run median errors ({mission}), cf. thesis Fig. 5.14")
@@ -217,6 +233,8 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
 
     Raises
     ------
+    FileNotFoundError
+        A database does not exist.
     gcs.montecarlo.database.StudyMismatchError
         The database holds no study.
     ValueError
@@ -224,7 +242,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    with ResultsDatabase(db_path) as db:
+    with ResultsDatabase(db_path, create=False) as db:
         study = db.study()
         versions = db.code_versions()
         rows = db.rows()
@@ -256,6 +274,8 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
         f"{d.obstacles_min}..{d.obstacles_max} obstacles on the path with "
         f"R_o ~ U[{d.R_o_min_m:g}, {d.R_o_max_m:g}] m. The same scenario for every controller.",
         "",
+        _parameters_line(study.parameters),
+        "",
         "Aggregation: median over completed runs of the per-run median |e| and |course error|, "
         "and of the energy (4.7) (see `gcs/montecarlo/report.py` for why the median of medians "
         "and how the thesis' listing differs).",
@@ -276,7 +296,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
         for t in mrows:
             th = THESIS_TABLE_B1.get(t.controller)
             lines.append(
-                f"| {_LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
+                f"| {LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
                 f"{_fmt(t.median_cross_track_m, '.4f', ' m')} | "
                 f"{'' if th is None else f'{th[0]:.3f} m'} | "
                 f"{_fmt(t.median_course_error_deg, '.3f', '°')} | "
@@ -293,7 +313,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
         for t in mrows:
             collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
             lines.append(
-                f"| {_LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
+                f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
                 f"{t.failed} | {t.errors} | {collision} | n/a | "
                 f"{_fmt(t.median_duration_s, '.1f', ' s')} |"
             )
@@ -304,7 +324,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             "implemented yet (n/a).",
             "",
         ]
-        controllers = sorted({t.controller for t in mrows}, key=_controller_key)
+        controllers = sorted({t.controller for t in mrows}, key=controller_key)
         paths = _figures(
             rows, mission, controllers, out, "" if len(missions) == 1 else f"_{mission}"
         )

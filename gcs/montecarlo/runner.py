@@ -82,7 +82,7 @@ def _plan(study: Study, mission_index: int, controller: str) -> RunPlan:
         spec.mission,
         spec.fence,
         spec.rally,
-        parameters={"CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
+        parameters={**dict(study.parameters), "CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
         streams=quiet_streams(),
         timeout_s=study.timeout_s,
     )

@@ -11,13 +11,18 @@ The listing (Appendix C, ``MonteCarlo``) draws ``V_c = randi(50)/100`` and
 for uniform draws, which is what :class:`StudyDistributions` does.
 
 A :class:`Study` is a value: built once, recorded in the database (``gcs.montecarlo.database``),
-and compared on ``--resume`` so that a resumed study cannot silently mix two definitions.
+and compared on ``--resume`` so that a resumed study cannot silently mix two definitions. Its
+autopilot parameters are the "one thing changed" of a rerun (``--param STC_LAMBDA1=2``): set
+with the real parameter protocol before every run's start, checked against the autopilot's
+parameter table when the study is built so that a typo cannot become 30,000 error rows.
 """
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from importlib import metadata
 from pathlib import Path
@@ -26,7 +31,14 @@ from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import MissionItem
 from plant.scenario import Scenario
 
-__all__ = ["MissionSpec", "Study", "StudyDistributions", "StudyError", "code_version"]
+__all__ = [
+    "MissionSpec",
+    "Study",
+    "StudyDistributions",
+    "StudyError",
+    "checked_parameters",
+    "code_version",
+]
 
 _SOURCE_PACKAGES = ("plant", "autopilot", "gcs")
 
@@ -175,6 +187,11 @@ class Study:
     timeout_s : float
         Longest mission [s of simulated time] from arming, > 0; a run that does not complete
         in it is recorded as "failed".
+    parameters : tuple of (str, float)
+        Autopilot parameters set before every run's start, in addition to CRS_CTRL (which
+        the controller sets); a mapping is accepted. Stored sorted by name, each value as the
+        autopilot's table holds it (float32-rounded, int for integer types). Empty: every
+        parameter at its default.
     """
 
     missions: tuple[MissionSpec, ...]
@@ -183,6 +200,7 @@ class Study:
     runs: int = 1
     distributions: StudyDistributions = StudyDistributions()
     timeout_s: float = 300.0
+    parameters: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "missions", tuple(self.missions))
@@ -213,6 +231,7 @@ class Study:
             )
         if _finite("Study", "timeout_s", self.timeout_s) <= 0.0:
             raise StudyError(f"Study.timeout_s: expected > 0 s, got {self.timeout_s!r}")
+        object.__setattr__(self, "parameters", checked_parameters(self.parameters))
 
     def mission_index(self, name: str) -> int:
         """Index of the mission called ``name``; StudyError if there is none."""
@@ -233,6 +252,65 @@ class Study:
             for i in range(self.runs)
             for c in self.controllers
         ]
+
+
+def checked_parameters(
+    parameters: Mapping[str, float] | Iterable[tuple[str, float]],
+) -> tuple[tuple[str, float], ...]:
+    """``parameters`` as a study holds them: sorted by name, each value as the autopilot's
+    parameter table stores it.
+
+    Raises
+    ------
+    StudyError
+        A name the autopilot does not declare, a value its table refuses (out of range, not
+        an integer, not a listed enumeration value), a combination its configuration refuses,
+        CRS_CTRL (the study's controllers set it), a parameter read only at start-up
+        (``reboot_required``: setting it before a run would not take effect), or a name given
+        twice.
+    """
+    # The autopilot's table is imported here, not at module level: building the parameter
+    # table pulls in the estimator (1.4 s of imports) that reading a study does not need.
+    from autopilot.vehicle.configuration import (
+        VesselModel,
+        build_configuration,
+        default_parameter_table,
+    )
+    from autopilot.vehicle.parameters import ParameterError
+
+    pairs = list(parameters.items() if isinstance(parameters, Mapping) else parameters)
+    if not pairs:
+        return ()
+    names = [name for name, _ in pairs]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise StudyError(f"Study.parameters: {', '.join(twice)} given more than once")
+    if "CRS_CTRL" in names:
+        raise StudyError(
+            "Study.parameters: CRS_CTRL is set by the study's controllers (--controllers), "
+            "not as a parameter"
+        )
+    vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
+    for name in names:
+        if not isinstance(name, str) or name not in table:
+            close = difflib.get_close_matches(str(name), table.names, n=3)
+            hint = f"did you mean {' or '.join(close)}? " if close else ""
+            raise StudyError(
+                f"Study.parameters: {name!r} is not an autopilot parameter ({hint}see "
+                f"docs/parameters.md)"
+            )
+        if table.spec(name).reboot_required:
+            raise StudyError(
+                f"Study.parameters: {name} is read at start-up only, so setting it before a "
+                f"run would not take effect"
+            )
+    try:
+        changed = table.update(dict(pairs))
+        build_configuration(changed, vessel)
+    except (ParameterError, ValueError) as exc:
+        raise StudyError(f"Study.parameters: {exc}") from exc
+    return tuple((name, changed.get(name)) for name in sorted(names))
 
 
 def code_version() -> str:

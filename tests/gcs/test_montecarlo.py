@@ -337,3 +337,137 @@ def test_export_writes_every_row_bit_for_bit(reference_db, tmp_path):
         assert float(line["energy"]) == row["energy"]
         assert int(line["seed"]) == row["seed"]
         assert json.loads(line["obstacles"]) == json.loads(row["obstacles"])
+
+
+# --------------------------------------------------------------------------- one thing changed
+@pytest.fixture(scope="module")
+def fast_db(mission_path, tmp_path_factory) -> Path:
+    """The reference study with one parameter changed: cruise at 1.5 m/s instead of 1."""
+    db = tmp_path_factory.mktemp("fast") / "fast.sqlite"
+    outcome = run_study(_study(mission_path, parameters={"WP_SPEED": 1.5}), db, workers=2)
+    assert outcome.recorded == RUNS * len(CONTROLLERS)
+    return db
+
+
+def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, reference_db, fast_db):
+    with ResultsDatabase(reference_db) as d:
+        base = {(r["run_index"], r["controller"]): r for r in d.rows()}
+    with ResultsDatabase(fast_db) as d:
+        assert d.study().parameters == (("WP_SPEED", 1.5),)
+        rows = d.rows()
+        # the same study with another value, or without it, is another study
+        for other in ({"WP_SPEED": 1.2}, {}):
+            with pytest.raises(StudyMismatchError, match=r"differs in: parameters"):
+                d.record_study(_study(mission_path, parameters=other), "x", resume=True)
+    assert len(rows) == len(base)
+    for row in rows:
+        ref = base[(row["run_index"], row["controller"])]
+        assert row["status"] == ref["status"] == "completed"
+        assert row["seed"] == ref["seed"]  # the same scenario ...
+        assert row["duration_s"] < 0.8 * ref["duration_s"]  # ... flown half as fast again
+
+
+def test_a_parameter_the_autopilot_would_refuse_stops_the_study_before_any_run(
+    mission_path, tmp_path
+):
+    def study(*param: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [
+                sys.executable, "-m", "gcs.montecarlo", "montecarlo",
+                "--missions", str(mission_path), "--runs", "1", "--workers", "1",
+                "--db", str(tmp_path / "refused.sqlite"), *param,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )  # fmt: skip
+
+    for param, reason in (
+        ("STC_LAMBDA1=-1", "parameter STC_LAMBDA1: expected a value in [0.01, 10]"),
+        ("STC_LAMDA1=2", "'STC_LAMDA1' is not an autopilot parameter (did you mean STC_LAMBDA1"),
+        ("CRS_CTRL=2", "CRS_CTRL is set by the study's controllers"),
+        ("SYSID_THISMAV=3", "SYSID_THISMAV is read at start-up only"),
+        ("CRS_PID_KP=0", "K_p must be finite and > 0"),
+    ):
+        result = study("--param", param)
+        assert result.returncode == 2, result.stderr
+        assert reason in result.stderr
+    assert not (tmp_path / "refused.sqlite").exists()
+
+
+def test_comparison_pairs_the_runs_of_a_changed_study(
+    mission_path, reference_db, fast_db, tmp_path
+):
+    from gcs.montecarlo.comparison import write_comparison
+
+    reseeded = tmp_path / "reseeded.sqlite"
+    run_study(_study(mission_path, seed=SEED + 1, runs=1, controllers=("stc",)), reseeded)
+    out = tmp_path / "compare"
+    text = write_comparison([reference_db, fast_db, reseeded], out).read_text()
+    assert "parameter WP_SPEED: 1 (default) -> 1.5" in text
+    assert "`fast` (fast.sqlite, 6 rows; runs paired" in text
+    assert "`reseeded` (reseeded.sqlite, 1 row; runs NOT paired" in text
+    assert "seed: 3 -> 4" in text
+    assert "### `fast` run by run against `ref`" in text
+    assert "`reseeded` run by run" not in text  # different scenarios cannot be paired
+    for label in ("ref", "fast", "reseeded"):
+        assert (out / label / "report.md").is_file()
+
+    with ResultsDatabase(reference_db) as d:
+        base = {(r["run_index"], r["controller"]): r for r in d.rows()}
+    with ResultsDatabase(fast_db) as d:
+        fast = {(r["run_index"], r["controller"]): r for r in d.rows()}
+    with open(out / "compare.csv") as fh:
+        lines = list(csv.DictReader(fh))
+    assert {(r["controller"], r["column"]) for r in lines} == {
+        (c, f)
+        for c in CONTROLLERS
+        for f in ("cross_track_median_m", "course_error_median_deg", "energy")
+    }
+    for line in lines:
+        keys = [(i, line["controller"]) for i in range(RUNS)]
+        d = [fast[k][line["column"]] - base[k][line["column"]] for k in keys]
+        assert int(line["pairs"]) == RUNS
+        assert float(line["median_difference"]) == float(np.median(d))
+        assert float(line["lower_share"]) == sum(x < 0 for x in d) / RUNS
+        assert 0.0 < float(line["p_value"]) <= 1.0
+
+
+def test_report_of_a_missing_database_says_so_and_creates_nothing(tmp_path):
+    missing = tmp_path / "typo.sqlite"
+    for cmd in (["report", str(missing), "--out", str(tmp_path / "r")],
+                ["report", str(missing), str(missing), "--out", str(tmp_path / "r")],
+                ["montecarlo", "export", str(missing), str(tmp_path / "x.csv")]):  # fmt: skip
+        result = subprocess.run(
+            [sys.executable, "-m", "gcs.montecarlo", *cmd],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert result.returncode == 2
+        assert "typo.sqlite: no such results database" in result.stderr
+    assert not missing.exists()
+
+
+@pytest.mark.slow
+def test_replay_flies_the_recorded_run_again_over_udp(fast_db, tmp_path):
+    # The replay is a full SITL (three programs over UDP) of the run's world, with the study's
+    # parameters; it must give the figures the in-process run recorded.
+    out = tmp_path / "replay"
+    result = subprocess.run(
+        [sys.executable, "-m", "gcs.montecarlo", "montecarlo", "replay", str(fast_db),
+         "--run", "1", "--controller", "stc", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-2000:]
+    with ResultsDatabase(fast_db) as d:
+        row = next(r for r in d.rows() if r["run_index"] == 1 and r["controller"] == "stc")
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("duration_s", "cross_track_median_m", "course_error_median_deg", "energy"):
+        assert summary[key] == row[key], key
+    assert summary["seed"] == row["seed"]
+    assert {"run.tlog", "truth.csv", "scenario.toml", "short.waypoints"} <= {
+        p.name for p in out.iterdir()
+    }

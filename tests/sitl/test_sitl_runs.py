@@ -20,6 +20,7 @@ import pytest
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
+from gcs.metrics import load_truth
 from gcs.mission_file import read_mission_file
 from gcs.run_sequence import RunPlan
 from gcs.sitl import run_sitl, truth_rows
@@ -132,6 +133,38 @@ def test_otter_sitl_command_exit_status(tmp_path: Path) -> None:
     assert not summary["completed"] and "timeout" in summary["reason"]
     assert (tmp_path / "short" / "run.tlog").is_file()
     assert not list((tmp_path / "short").glob("*.png"))  # --no-plots
+
+
+def test_otter_sitl_param_is_set_on_the_vehicle_or_refused_by_it(tmp_path: Path) -> None:
+    # --param goes to the vehicle with PARAM_SET before the start: a value in range changes
+    # the flight (cruise at 2 m/s instead of 1), one out of range is refused by the vehicle
+    # and the run stops there, naming it.
+    def sitl(out: str, *param: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [
+                sys.executable, "-m", "gcs.sitl", "run", str(MISSION),
+                "--scenario", "missions/thesis_case1.toml", "--timeout", "20",
+                "--out", str(tmp_path / out), "--no-plots", "--plant", "internal", *param,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )  # fmt: skip
+
+    fast = sitl("fast", "--param", "wp_speed=2")
+    assert fast.returncode == 1, fast.stderr[-2000:]  # 20 s is too short to complete
+    assert "timeout" in json.loads((tmp_path / "fast" / "summary.json").read_text())["reason"]
+    truth = load_truth(tmp_path / "fast" / "truth.csv")
+    assert 1.8 < float(np.max(truth.u)) < 2.3
+
+    refused = sitl("refused", "--param", "WP_SPEED=9")
+    assert refused.returncode == 1
+    summary = json.loads((tmp_path / "refused" / "summary.json").read_text())
+    assert summary["reason"].startswith("parameter WP_SPEED: REFUSED")
+    assert summary["duration_s"] == 0.0
+
+    malformed = sitl("malformed", "--param", "WP_SPEED")
+    assert malformed.returncode == 2 and "expected NAME=VALUE" in malformed.stderr
 
 
 def _alive(pid: int) -> bool:
