@@ -4,12 +4,10 @@ Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped
 autopilot's Python code (course, heading, course errors) uses this function so that the
 half-open convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics
 and Motion Control, 2nd ed., "ssa", the smallest signed angle). Its twins, where this scalar
-Python function cannot run: :func:`ssa_jit` below in the controllers' numba kernels (the same C
-``fmod``, so bit-identical: tests/autopilot/test_angles.py);
-``autopilot.navigation.kalman.wrap_angle`` in the filter's kernels (floor-based, equal to ``ssa``
-within 1e-12, edges included: tests/autopilot/test_kalman.py); ``gcs.metrics.wrap_pi`` for numpy
-arrays. The plant keeps its own (``plant.geodesy`` in Python, ``plant.environment.wrap_pi``
-compiled): the simulated world does not import the autopilot.
+Python function cannot run: :func:`ssa_jit` below in the numba kernels of the filter, guidance
+and controllers (the same C ``fmod``, so bit-identical: tests/autopilot/test_angles.py);
+``gcs.metrics.wrap_pi`` for numpy arrays. The plant keeps its own (``plant.geodesy`` in Python,
+``plant.environment.wrap_pi`` compiled): the simulated world does not import the autopilot.
 """
 
 from __future__ import annotations

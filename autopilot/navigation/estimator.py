@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.angles import ssa
 from autopilot.navigation import kalman as kf
 from autopilot.navigation.measurements import (
     AttitudeSample,
@@ -460,7 +461,7 @@ class NavigationFilter:
         self._x[kf.IX_E] = sample.east_m
         self._x[kf.IX_VN] = v[0]
         self._x[kf.IX_VE] = v[1]
-        self._x[kf.IX_PSI] = kf.wrap_angle(psi0)
+        self._x[kf.IX_PSI] = ssa(psi0)
         self._P[:] = np.diag(
             [
                 p.gnss_pos_sigma_m**2,

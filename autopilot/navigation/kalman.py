@@ -89,6 +89,8 @@ from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
 from numba import njit
 from numpy.typing import NDArray
 
+from autopilot.angles import ssa_jit
+
 NX = 8
 """Number of states."""
 IX_N, IX_E, IX_VN, IX_VE, IX_BX, IX_BY, IX_PSI, IX_BG = range(NX)
@@ -135,9 +137,6 @@ STATUS_OK = 0
 STATUS_ACCEL_NOT_FINITE = 1
 STATUS_GYRO_NOT_FINITE = 2
 STATUS_VEL_NOT_FINITE = 3
-
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 
 def build_process_model(
@@ -231,18 +230,6 @@ def build_measurement_models(
         H_full[i, j] = 1.0
     R_full = np.diag(var)
     return H_full, R_full, H_full[:4].copy(), R_full[:4, :4].copy()
-
-
-@njit(cache=True)
-def wrap_angle(angle: float) -> float:
-    """Smallest signed angle in (-pi, pi] [rad]; the same convention as ``autopilot.angles.ssa``."""
-    # math.fmod is not available in numba: reduce with floor into [0, 2 pi) instead, then
-    # move 0 (i.e. -pi) to 2 pi so that the interval is half-open at -pi like ssa's.
-    a = angle + _PI
-    a -= _TWO_PI * math.floor(a / _TWO_PI)
-    if a <= 0.0:
-        a += _TWO_PI
-    return a - _PI
 
 
 @njit(cache=True)
@@ -510,7 +497,7 @@ def derive(
     """
     vn = x[IX_VN]
     ve = x[IX_VE]
-    psi = wrap_angle(x[IX_PSI])
+    psi = ssa_jit(x[IX_PSI])
     d[D_N] = x[IX_N]
     d[D_E] = x[IX_E]
     d[D_VN] = vn
@@ -534,7 +521,7 @@ def derive(
     psi_sigma = math.sqrt(P[IX_PSI, IX_PSI])
     d[D_PSI_SIGMA] = psi_sigma
     if sog >= min_speed_for_course_mps and sog > 0.0:
-        d[D_CHI] = wrap_angle(math.atan2(ve, vn))
+        d[D_CHI] = ssa_jit(math.atan2(ve, vn))
         # d chi / d(v_N, v_E) = (-v_E, v_N) / V^2
         gn = -ve / (sog * sog)
         ge = vn / (sog * sog)
@@ -641,7 +628,7 @@ def imu_predict(
     Qk[IX_BX, IX_BX] += GRAVITY_MPS2 * GRAVITY_MPS2 * growth_theta
     Qk[IX_BY, IX_BY] += GRAVITY_MPS2 * GRAVITY_MPS2 * growth_phi
     kf_predict(x, P, Fk, model[2], u, Qk, tmp)
-    x[IX_PSI] = wrap_angle(x[IX_PSI])
+    x[IX_PSI] = ssa_jit(x[IX_PSI])
     derive(x, P, u[2], min_speed_for_course_mps, d)
     return STATUS_OK
 
@@ -676,9 +663,9 @@ def gnss_update(
     z[2] = vel_n_mps
     z[3] = vel_e_mps
     if m > 4:
-        z[4] = x[IX_PSI] + wrap_angle(heading_rad - x[IX_PSI])
+        z[4] = x[IX_PSI] + ssa_jit(heading_rad - x[IX_PSI])
     kf_update(x, P, z, H, R, work[m:])
-    x[IX_PSI] = wrap_angle(x[IX_PSI])
+    x[IX_PSI] = ssa_jit(x[IX_PSI])
     derive(x, P, att[A_PSI_DOT], min_speed_for_course_mps, d)
 
 

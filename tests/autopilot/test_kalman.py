@@ -28,15 +28,6 @@ def _T(psi: float) -> np.ndarray:
     return T
 
 
-def test_wrap_angle_matches_ssa_including_the_pi_edges():
-    rng = np.random.default_rng(0)
-    for a in [*rng.uniform(-20.0, 20.0, 2000), 0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi]:
-        assert kf.wrap_angle(a) == pytest.approx(ssa(a), abs=1e-12)
-    assert kf.wrap_angle(-math.pi) == math.pi
-    assert kf.wrap_angle(math.pi) == math.pi
-    assert kf.wrap_angle(math.radians(181.0)) == pytest.approx(math.radians(-179.0))
-
-
 def test_process_model_blocks():
     dt = 0.02
     F, Q, B = kf.build_process_model(dt, **SIGMAS)
