@@ -233,7 +233,13 @@ def _execute_pool(
                     if len(in_flight) >= IN_FLIGHT_PER_WORKER * workers:
                         break
                     task = pending.popleft()
-                    in_flight[pool.submit(run_function, study, *task)] = task
+                    try:
+                        in_flight[pool.submit(run_function, study, *task)] = task
+                    except BrokenProcessPool:
+                        # A worker died since the last wait: the task never started, so it
+                        # costs no retry; the runs in flight fail below and are counted.
+                        pending.appendleft(task)
+                        broken = True
                 try:
                     done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                 except KeyboardInterrupt:

@@ -195,30 +195,42 @@ def test_one_two_workers_and_dask_give_identical_rows(mission_path, reference_db
     assert _metric_rows(dask_db) == reference
 
 
+def _study_command(mission_path: Path, db: Path, workers: int) -> list[str]:
+    """The CLI of the reference study."""
+    return [
+        sys.executable, "-m", "gcs.montecarlo", "montecarlo",
+        "--missions", str(mission_path),
+        "--runs", str(RUNS), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
+        "--workers", str(workers), "--db", str(db),
+    ]  # fmt: skip
+
+
+def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
+    """Poll the study's database until it holds ``rows`` rows; the count."""
+    deadline = time.monotonic() + timeout_s
+    count = 0
+    while time.monotonic() < deadline and count < rows and proc.poll() is None:
+        time.sleep(0.01)
+        if db.exists():
+            try:
+                with sqlite3.connect(db) as conn:
+                    count = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            except sqlite3.OperationalError:  # the table is not created yet
+                count = 0
+    return count
+
+
 @pytest.mark.slow
 def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
-    cmd = [
-        sys.executable, "-m", "gcs.montecarlo",
-        "--missions", str(mission_path),
-        "--runs", str(RUNS), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
-        "--workers", "1", "--db", str(db),
-    ]  # fmt: skip
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+        _study_command(mission_path, db, workers=1),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
     try:
-        deadline = time.monotonic() + 60.0
-        rows = 0
-        while time.monotonic() < deadline and rows < 2:
-            time.sleep(0.1)
-            if db.exists():
-                try:
-                    with sqlite3.connect(db) as conn:
-                        rows = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-                except sqlite3.OperationalError:  # the table is not created yet
-                    rows = 0
-        assert rows >= 2, "the study recorded no rows within 60 s"
+        assert _wait_for_rows(db, 2, proc) >= 2, "the study recorded no rows within 60 s"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the study, its forkserver and its workers
         proc.wait(timeout=10)
@@ -231,6 +243,80 @@ def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference
     outcome = run_study(_study(mission_path), db, workers=2, resume=True)
     assert outcome.skipped == before
     assert outcome.recorded == RUNS * len(CONTROLLERS) - before
+    assert _metric_rows(db) == _metric_rows(reference_db)
+
+
+@pytest.mark.slow
+def test_ctrl_c_records_the_runs_in_flight_and_resume_completes(
+    mission_path, reference_db, tmp_path
+):
+    # Ctrl-C in a terminal signals the whole foreground process group: the study and its
+    # workers. The workers ignore it and finish their runs; the study records them, stops
+    # submitting and exits 130.
+    db = tmp_path / "ctrl_c.sqlite"
+    proc = subprocess.Popen(
+        _study_command(mission_path, db, workers=1),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert _wait_for_rows(db, 1, proc) >= 1
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err[-2000:]
+    assert "recorded rows are kept, --resume continues" in err
+    with ResultsDatabase(db) as d:
+        rows = d.rows()
+    assert 1 <= len(rows) < RUNS * len(CONTROLLERS)
+    assert {r["status"] for r in rows} == {"completed"}  # drained, not cut off
+    run_study(_study(mission_path), db, workers=2, resume=True)
+    assert _metric_rows(db) == _metric_rows(reference_db)
+
+
+def _workers_of(pid: int) -> set[int]:
+    """Pool workers of process ``pid``: children running its command line (forked), not the
+    helpers multiprocessing starts with a command of their own (resource tracker)."""
+    cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            try:
+                if Path(f"/proc/{child}/cmdline").read_bytes() == cmdline:
+                    found.add(int(child))
+            except FileNotFoundError:
+                pass
+    return found
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_run(mission_path, reference_db, tmp_path):
+    # A worker killed mid-study (the OOM killer, a node going away) breaks the pool: its runs
+    # are flown again on a fresh pool, and the table is the uninterrupted one.
+    db = tmp_path / "worker.sqlite"
+    proc = subprocess.Popen(
+        _study_command(mission_path, db, workers=2),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert _wait_for_rows(db, 1, proc) >= 1
+        workers = _workers_of(proc.pid)
+        assert workers, "no pool worker found"
+        os.kill(min(workers), signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, err[-2000:]
+    with ResultsDatabase(db) as d:
+        assert {r["status"] for r in d.rows()} == {"completed"}
     assert _metric_rows(db) == _metric_rows(reference_db)
 
 
