@@ -28,7 +28,6 @@ same, bit for bit; only the HIL round trip over UDP, which bounds the three prog
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import signal
@@ -46,6 +45,7 @@ from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option
+from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
 from plant.scenario import Scenario, ScenarioError, load_scenario
@@ -54,20 +54,6 @@ from plant.scenario import Scenario, ScenarioError, load_scenario
 STOP_GRACE_S = 5.0
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
-_PR_SET_PDEATHSIG = 1  # <sys/prctl.h>
-
-
-def _load_prctl():
-    """libc's prctl, looked up once in the parent (the child only calls it), or None."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-
-
-_PRCTL = _load_prctl()
 
 
 class SitlError(RuntimeError):
@@ -91,17 +77,6 @@ def _stop(process: subprocess.Popen) -> int:
             process.kill()
             process.wait(timeout=STOP_GRACE_S)
     return process.returncode
-
-
-def die_with_parent() -> None:
-    """In the child, before exec: SIGTERM when otter-sitl dies (Linux PR_SET_PDEATHSIG).
-
-    Without it a killed ``otter-sitl`` (SIGKILL, a crashed terminal) leaves the autopilot
-    flying in lockstep as fast as the CPU allows, and the truth log grows by megabytes a
-    second. SIGTERM is the clean stop of both programs (logs flushed). Elsewhere a no-op.
-    """
-    if _PRCTL is not None:
-        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def truth_rows(path: Path) -> np.ndarray:

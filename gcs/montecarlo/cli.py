@@ -27,7 +27,12 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from gcs.mission_file import MissionFile, format_plan, format_waypoints, read_mission_file
-from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase, StudyMismatchError
+from gcs.montecarlo.database import (
+    RUN_COLUMNS,
+    DatabaseBusyError,
+    ResultsDatabase,
+    StudyMismatchError,
+)
 from gcs.montecarlo.study import MissionSpec, Study, StudyDistributions, StudyError
 from gcs.param_option import add_param_option
 from plant.scenario import ScenarioError, load_scenario
@@ -234,7 +239,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             allow_code_change=args.allow_code_change,
             progress=bar,
         )
-    except StudyMismatchError as exc:
+    except (StudyMismatchError, DatabaseBusyError) as exc:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

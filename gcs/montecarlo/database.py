@@ -7,7 +7,11 @@ the plant seed, the drawn current and obstacles, the status and, for an error, i
 Nothing finished is lost: a row is inserted and committed as soon as its run returns (only the
 main process writes), the database is in WAL mode with ``synchronous=FULL``, so Ctrl-C, a
 killed worker or a killed study keeps every committed row, and ``--resume`` runs only the
-(mission, run, controller) triples that have no row.
+(mission, run, controller) triples that have no row. The study that writes holds an exclusive
+``flock`` on the file (``writer=True``): a second study started on the same database (a
+``--resume`` in another terminal) is refused at once instead of flying the same runs and failing
+on the first duplicate row. The kernel drops the lock when the writer dies, however it dies;
+readers (report, export, a progress query) never wait for it.
 
 Tables
 ------
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sqlite3
 import tempfile
 from collections.abc import Iterator, Mapping
@@ -37,6 +42,7 @@ __all__ = [
     "METRIC_COLUMNS",
     "RUN_COLUMNS",
     "STATUSES",
+    "DatabaseBusyError",
     "ResultsDatabase",
     "StudyMismatchError",
     "study_definition",
@@ -89,6 +95,34 @@ _KEY = ("mission_index", "run_index", "controller")
 
 class StudyMismatchError(StudyError):
     """The database holds another study (or was written by other code)."""
+
+
+class DatabaseBusyError(StudyError):
+    """Another process is writing a study to the database."""
+
+
+def _lock_for_writing(path: Path) -> int | None:
+    """An exclusive flock on ``path`` (created empty if missing: SQLite takes an empty file as a
+    new database); the descriptor that holds it, None where flock does not exist.
+
+    Taken before SQLite opens the file and released after it closes it: closing any other
+    descriptor of a file drops the process's POSIX (fcntl) locks on it, SQLite's included, so
+    this descriptor must stay open for as long as the connection is.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no protection against a second writer
+        return None
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DatabaseBusyError(
+            f"{path}: another study is writing to this database (otter-gcs montecarlo still "
+            f"running?); wait for it to finish or stop it, then --resume"
+        ) from None
+    return fd
 
 
 # ------------------------------------------------------------------------------ definition
@@ -168,17 +202,22 @@ class ResultsDatabase:
     create : bool
         False for readers (report, export, replay): a missing file is an error instead of a
         new empty database left behind by a typo.
+    writer : bool
+        True for the study that runs: hold the database's writer lock until :meth:`close`.
 
     Raises
     ------
     FileNotFoundError
         ``path`` does not exist and ``create`` is False.
+    DatabaseBusyError
+        ``writer`` and another process holds the writer lock.
     """
 
-    def __init__(self, path: str | Path, *, create: bool = True) -> None:
+    def __init__(self, path: str | Path, *, create: bool = True, writer: bool = False) -> None:
         self.path = Path(path)
         if not create and not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: no such results database")
+        self._lock_fd = _lock_for_writing(self.path) if writer else None
         self._conn = sqlite3.connect(str(self.path), timeout=30.0)
         self._conn.execute("PRAGMA journal_mode=WAL")
         self._conn.execute("PRAGMA synchronous=FULL")
@@ -201,8 +240,11 @@ class ResultsDatabase:
         self.close()
 
     def close(self) -> None:
-        """Close the connection (every row is already committed)."""
+        """Close the connection (every row is already committed) and drop the writer lock."""
         self._conn.close()
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
     # -- study
     def _get(self, key: str) -> object | None:

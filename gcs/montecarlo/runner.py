@@ -36,6 +36,7 @@ from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
 from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed
 from gcs.montecarlo.study import Study, StudyError, code_version
+from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan, quiet_streams
 from gcs.summary import summarize
 
@@ -188,9 +189,11 @@ class StudyOutcome:
     statuses: dict[str, int]
 
 
-def _ignore_sigint() -> None:
-    # Workers leave Ctrl-C to the parent, which drains the runs in flight before stopping.
+def _init_worker() -> None:
+    # Workers leave Ctrl-C to the parent, which drains the runs in flight before stopping,
+    # and end with it: a worker outliving a killed study would hold its database lock.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
 
 
 def _pool_context() -> multiprocessing.context.BaseContext:
@@ -224,7 +227,7 @@ def _execute_pool(
     stopping = False
     context = _pool_context()
     while pending and not stopping:
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_ignore_sigint)
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
         in_flight: dict = {}
         broken = False
         try:
@@ -359,6 +362,8 @@ def run_study(
     ------
     gcs.montecarlo.database.StudyMismatchError
         The database holds another study, or one already and ``resume`` is False.
+    gcs.montecarlo.database.DatabaseBusyError
+        Another study is writing to the database.
     StudyError
         ``workers`` < 1.
     """
@@ -370,7 +375,7 @@ def run_study(
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     statuses: Counter[str] = Counter()
-    with ResultsDatabase(db_path) as db:
+    with ResultsDatabase(db_path, writer=True) as db:
         db.record_study(study, code_version(), resume=resume, allow_code_change=allow_code_change)
         done = db.done()
         tasks = [t for t in study.tasks() if t not in done]

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.sitl import die_with_parent
+from gcs.parent_death import die_with_parent
 
 REPO = Path(__file__).resolve().parents[2]
 #: SIGTERM -> exit wait before SIGKILL [s].
