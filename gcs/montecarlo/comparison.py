@@ -142,11 +142,16 @@ def definition_changes(base: Mapping, other: Mapping) -> list[str]:
             changes.append(f"distributions.{name}: {bd.get(name)} -> {od.get(name)}")
     bp, op = base.get("parameters", {}), other.get("parameters", {})
     defaults = _default_parameters(bp.keys() | op.keys())
+
+    def value(given: Mapping[str, float], name: str) -> str:
+        if name in given:
+            return f"{given[name]:g}"
+        # a name this code's table no longer declares (a study of older code) has no default
+        return f"{defaults[name]:g} (default)" if name in defaults else "its default"
+
     for name in sorted(bp.keys() | op.keys()):
         if bp.get(name) != op.get(name):
-            before = f"{bp[name]:g}" if name in bp else f"{defaults.get(name, 'n/a'):g} (default)"
-            after = f"{op[name]:g}" if name in op else f"{defaults.get(name, 'n/a'):g} (default)"
-            changes.append(f"parameter {name}: {before} -> {after}")
+            changes.append(f"parameter {name}: {value(bp, name)} -> {value(op, name)}")
     bm = {m["name"]: m for m in base.get("missions", [])}
     om = {m["name"]: m for m in other.get("missions", [])}
     for name in sorted(bm.keys() | om.keys()):
@@ -156,13 +161,13 @@ def definition_changes(base: Mapping, other: Mapping) -> list[str]:
             changes.append(f"mission {name}: not in the baseline")
         else:
             for part, words in (
-                ("mission", "items"),
-                ("fence", "fence"),
-                ("rally", "rally points"),
-                ("scenario_toml", "base scenario"),
+                ("mission", "the mission items differ"),
+                ("fence", "the fence differs"),
+                ("rally", "the rally points differ"),
+                ("scenario_toml", "the base scenario differs"),
             ):
                 if bm[name][part] != om[name][part]:
-                    changes.append(f"mission {name}: {words} differ")
+                    changes.append(f"mission {name}: {words}")
     return changes
 
 

@@ -598,3 +598,37 @@ def test_a_second_study_on_a_database_in_use_is_refused(mission_path, reference_
     assert first == _metric_rows(reference_db)
     # once the writer is gone the database is free again
     assert run_study(_study(mission_path, runs=runs), db, workers=1, resume=True).submitted == 0
+
+
+def test_definition_changes_name_what_a_rerun_changed(mission_path):
+    from gcs.montecarlo.comparison import definition_changes
+    from gcs.montecarlo.database import study_definition
+
+    base = study_definition(_study(mission_path))
+    assert definition_changes(base, base) == []
+    other = study_definition(
+        build_study(
+            [mission_path],
+            [Path("missions/thesis_case2.toml")],
+            controllers=("stc",),
+            seed=SEED,
+            runs=RUNS,
+            distributions=StudyDistributions(V_c0_max_mps=0.3, obstacles_max=2),
+            timeout_s=200.0,
+            parameters={"LOS_LOOKAHEAD": 4.0},
+        )
+    )
+    assert definition_changes(base, other) == [
+        "controllers: ['pid', 'stc'] -> ['stc']",
+        "timeout_s: 300.0 -> 200.0",
+        "distributions.V_c0_max_mps: 0.5 -> 0.3",
+        "distributions.obstacles_max: 3 -> 2",
+        f"parameter LOS_LOOKAHEAD: {_default('LOS_LOOKAHEAD'):g} (default) -> 4",
+        "mission short: the base scenario differs",
+    ]
+
+
+def _default(name: str) -> float:
+    from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+
+    return default_parameter_table(VesselModel.otter()).get(name)
