@@ -6,6 +6,10 @@ session, and the counts by status::
 
     [##########..........]  1510/3000  50.3%  1.43 runs/s  ETA 17m22s  ok 1498 failed 10 error 2
 
+On a terminal the bar is redrawn in place; into a file or a pipe (an overnight study with
+``2> study.log``, a CI job) it is written as whole lines, one every ``log_interval_s``, so that
+a three-hour study leaves a few hundred lines instead of megabytes of carriage returns.
+
 The final table gives, per mission and controller, the rows by status and the medians over
 runs of the per-run figures (as Table B.1 does).
 """
@@ -50,7 +54,9 @@ class ProgressBar:
     width : int
         Bar width in characters, >= 1.
     min_interval_s : float
-        Shortest time between redraws [s], >= 0.
+        Shortest time between redraws on a terminal [s], >= 0.
+    log_interval_s : float
+        Shortest time between lines when ``stream`` is not a terminal [s], >= 0.
     """
 
     def __init__(
@@ -61,6 +67,7 @@ class ProgressBar:
         stream: TextIO | None = None,
         width: int = 30,
         min_interval_s: float = 0.2,
+        log_interval_s: float = 30.0,
     ) -> None:
         if total < 0 or not 0 <= already <= total:
             raise ValueError(f"ProgressBar: expected 0 <= already <= total, got {already}/{total}")
@@ -70,7 +77,11 @@ class ProgressBar:
         self.statuses: Counter[str] = Counter()
         self.stream = sys.stderr if stream is None else stream
         self.width = width
-        self.min_interval_s = min_interval_s
+        try:
+            self.interactive = bool(self.stream.isatty())
+        except (AttributeError, ValueError):  # no isatty, or a closed stream
+            self.interactive = False
+        self.min_interval_s = min_interval_s if self.interactive else log_interval_s
         self._t0 = time.monotonic()
         self._last_draw = -float("inf")
 
@@ -81,7 +92,10 @@ class ProgressBar:
         now = time.monotonic()
         if now - self._last_draw >= self.min_interval_s or self.done == self.total:
             self._last_draw = now
-            self.stream.write("\r" + self.line(now - self._t0))
+            if self.interactive:
+                self.stream.write("\r" + self.line(now - self._t0))
+            else:
+                self.stream.write(self.line(now - self._t0) + "\n")
             self.stream.flush()
 
     @property
@@ -105,9 +119,10 @@ class ProgressBar:
         )
 
     def close(self) -> None:
-        """End the bar's line."""
-        self.stream.write("\n")
-        self.stream.flush()
+        """End the bar's line (on a terminal; in a log every line is ended already)."""
+        if self.interactive:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def _median(values: Iterable[object]) -> float | None:

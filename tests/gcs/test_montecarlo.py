@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import itertools
 import json
 import math
@@ -20,6 +21,7 @@ import pytest
 
 from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study, export_csv
 from gcs.montecarlo.database import METRIC_COLUMNS, ResultsDatabase, StudyMismatchError
+from gcs.montecarlo.progress import ProgressBar
 from gcs.montecarlo.report import table_b1, write_report
 from gcs.montecarlo.runner import run_study
 from gcs.montecarlo.scenarios import (
@@ -632,3 +634,42 @@ def _default(name: str) -> float:
     from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 
     return default_parameter_table(VesselModel.otter()).get(name)
+
+
+# --------------------------------------------------------------------------- progress
+def _feed(bar, statuses) -> None:
+    for status in statuses:
+        bar({"status": status})
+
+
+def test_progress_line_gives_the_rate_eta_and_counts_of_this_session():
+    bar = ProgressBar(40, already=5, stream=io.StringIO())
+    _feed(bar, ["completed"] * 8 + ["failed", "error"])
+    # 15 of 40 done, 10 of them in 4 s of this session: 2.5 runs/s, 25 left -> 10 s
+    assert bar.line(4.0) == (
+        "[###########...................]     15/40  37.5%  2.50 runs/s  ETA 10s"
+        "  ok 8 failed 1 error 1"
+    )
+
+
+def test_progress_into_a_log_is_whole_lines_at_the_log_interval():
+    log = io.StringIO()
+    bar = ProgressBar(500, stream=log, log_interval_s=3600.0)
+    _feed(bar, ["completed"] * 500)
+    bar.close()
+    lines = log.getvalue().split("\n")
+    assert "\r" not in log.getvalue()
+    # the first row, then nothing for an hour, then the last
+    assert [line.split("]")[1].split()[0] for line in lines[:-1]] == ["1/500", "500/500"]
+    assert lines[-1] == ""
+
+
+def test_progress_on_a_terminal_redraws_one_line():
+    master, slave = os.openpty()
+    with open(slave, "w") as terminal:
+        bar = ProgressBar(3, stream=terminal, min_interval_s=0.0)
+        _feed(bar, ["completed"] * 3)
+        bar.close()
+    drawn = os.read(master, 4096).decode()
+    os.close(master)
+    assert drawn.count("\r[") == 3 and drawn.rstrip().endswith("ok 3 failed 0 error 0")
