@@ -185,7 +185,7 @@ def _pair(text: str, option: str, cast: type = float) -> tuple:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from gcs.montecarlo.progress import ProgressBar, final_table
-    from gcs.montecarlo.runner import default_workers, run_study
+    from gcs.montecarlo.runner import WorkerCodeError, default_workers, run_study
 
     if not args.missions:
         print("otter-gcs montecarlo: --missions FILES is required", file=sys.stderr)
@@ -239,7 +239,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             allow_code_change=args.allow_code_change,
             progress=bar,
         )
-    except (StudyMismatchError, DatabaseBusyError) as exc:
+    except (StudyMismatchError, DatabaseBusyError, WorkerCodeError) as exc:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -10,13 +10,18 @@ same whatever executes them: one worker or many, a local process pool or Dask wo
 :func:`run_study` is the shell: it submits the missing runs (a bounded number in flight, so
 memory stays flat in the number of runs), writes each row to the database as soon as it comes
 back, and reports progress. A run that raises becomes an "error" row with its traceback and the
-study goes on. Ctrl-C stops submitting, waits for the runs in flight and records them (a second
-Ctrl-C aborts at once); every recorded row stays committed. A worker that dies takes its runs
-with it: they are retried once on a fresh pool, then recorded as errors.
+study goes on. Every task first checks that its worker runs the study's code
+(:func:`run_checked`): a cluster node with another otter-sitl install, or a worker started
+after the sources were edited, stops the study (:class:`WorkerCodeError`) instead of mixing
+rows of two versions into one table. Ctrl-C stops submitting, waits for the runs in flight and
+records them (a second Ctrl-C aborts at once); every recorded row stays committed. A worker
+that dies takes its runs with it: they are retried once on a fresh pool, then recorded as
+errors.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import multiprocessing
@@ -40,12 +45,56 @@ from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan, quiet_streams
 from gcs.summary import summarize
 
-__all__ = ["StudyOutcome", "default_workers", "run_one", "run_study"]
+__all__ = [
+    "StudyOutcome",
+    "WorkerCodeError",
+    "default_workers",
+    "run_checked",
+    "run_one",
+    "run_study",
+]
 
 #: Runs in flight per worker: enough to keep workers busy, few enough to lose little on a kill.
 IN_FLIGHT_PER_WORKER = 2
 #: Times a run is submitted again after its worker died, before it is recorded as an error.
 WORKER_DEATH_RETRIES = 1
+
+
+class WorkerCodeError(StudyError):
+    """A worker runs other code than the study (``code_version`` differs)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _code_of_this_process() -> str:
+    # Computed once per process: a forked worker inherits the parent's value, and runs the
+    # parent's modules whatever the files say now; a spawned or remote worker reads the
+    # files it imported.
+    return code_version()
+
+
+def run_checked(
+    expected_code: str,
+    run_function: Callable[..., dict],
+    study: Study,
+    mission_index: int,
+    run_index: int,
+    controller: str,
+) -> dict:
+    """``run_function(study, mission_index, run_index, controller)`` if this process runs
+    ``expected_code`` (:func:`gcs.montecarlo.study.code_version`); what the executors submit.
+
+    Raises
+    ------
+    WorkerCodeError
+        This process runs other code: its rows would not belong to the study.
+    """
+    mine = _code_of_this_process()
+    if mine != expected_code:
+        raise WorkerCodeError(
+            f"a worker runs {mine!r}, the study {expected_code!r}: install the same otter-sitl "
+            f"on every worker (or restart the workers after editing the sources), then --resume"
+        )
+    return run_function(study, mission_index, run_index, controller)
 
 
 def default_workers() -> int:
@@ -220,11 +269,19 @@ def _execute_pool(
     workers: int,
     on_row: Callable[[dict], None],
     run_function: Callable[..., dict],
+    code: str,
 ) -> bool:
-    """Run ``tasks`` on a process pool; True if interrupted by Ctrl-C."""
+    """Run ``tasks`` on a process pool; True if interrupted by Ctrl-C.
+
+    Raises
+    ------
+    WorkerCodeError
+        After the runs in flight are recorded, if a worker ran other code.
+    """
     pending = deque(tasks)
     deaths: Counter[Task] = Counter()
     stopping = False
+    mismatch: WorkerCodeError | None = None
     context = _pool_context()
     while pending and not stopping:
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
@@ -237,7 +294,8 @@ def _execute_pool(
                         break
                     task = pending.popleft()
                     try:
-                        in_flight[pool.submit(run_function, study, *task)] = task
+                        future = pool.submit(run_checked, code, run_function, study, *task)
+                        in_flight[future] = task
                     except BrokenProcessPool:
                         # A worker died since the last wait: the task never started, so it
                         # costs no retry; the runs in flight fail below and are counted.
@@ -254,6 +312,9 @@ def _execute_pool(
                     task = in_flight.pop(future)
                     try:
                         row = future.result()
+                    except WorkerCodeError as exc:
+                        mismatch, stopping = exc, True
+                        continue
                     except BrokenProcessPool:
                         broken = True
                         deaths[task] += 1
@@ -265,6 +326,8 @@ def _execute_pool(
                     on_row(row)
         finally:
             pool.shutdown(wait=not in_flight, cancel_futures=True)
+    if mismatch is not None:
+        raise mismatch
     return stopping
 
 
@@ -274,22 +337,37 @@ def _execute_dask(
     scheduler: str,
     on_row: Callable[[dict], None],
     run_function: Callable[..., dict],
+    code: str,
 ) -> bool:
-    """Run ``tasks`` on the Dask scheduler at ``scheduler``; True if interrupted."""
+    """Run ``tasks`` on the Dask scheduler at ``scheduler``; True if interrupted.
+
+    Raises
+    ------
+    WorkerCodeError
+        After the runs in flight are recorded, if a worker ran other code.
+    """
     from distributed import Client, as_completed
 
     pending = deque(tasks)
     with Client(scheduler) as client:
         workers = max(1, len(client.scheduler_info()["workers"]))
         study_future = client.scatter(study, broadcast=True)
-        token = code_version().split(":")[-1]
+        token = code.split(":")[-1]
         in_flight: dict = {}
+        mismatch: WorkerCodeError | None = None
 
         def submit() -> None:
             task = pending.popleft()
             m, i, c = task
             future = client.submit(
-                run_function, study_future, m, i, c, key=f"otter-run-{token}-{m}-{i}-{c}"
+                run_checked,
+                code,
+                run_function,
+                study_future,
+                m,
+                i,
+                c,
+                key=f"otter-run-{token}-{m}-{i}-{c}",
             )
             in_flight[future] = task
             completed.add(future)
@@ -310,15 +388,21 @@ def _execute_dask(
                 continue
             task = in_flight.pop(future)
             if future.status == "error":
-                # The run function never raises; this is the cluster losing the task
-                # (KilledWorker after the scheduler's retries).
                 exc = future.exception()
-                on_row(error_row(study, *task, f"dask: {type(exc).__name__}: {exc}"))
+                if isinstance(exc, WorkerCodeError):
+                    mismatch, stopping = exc, True
+                    pending.clear()
+                else:
+                    # The run function never raises; this is the cluster losing the task
+                    # (KilledWorker after the scheduler's retries).
+                    on_row(error_row(study, *task, f"dask: {type(exc).__name__}: {exc}"))
             else:
                 on_row(future.result())
             future.release()
             if pending and not stopping:
                 submit()
+    if mismatch is not None:
+        raise mismatch
     return stopping
 
 
@@ -364,6 +448,8 @@ def run_study(
         The database holds another study, or one already and ``resume`` is False.
     gcs.montecarlo.database.DatabaseBusyError
         Another study is writing to the database.
+    WorkerCodeError
+        A worker runs other code; the rows of the runs that finished are kept.
     StudyError
         ``workers`` < 1.
     """
@@ -375,8 +461,9 @@ def run_study(
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(name, "1")
     statuses: Counter[str] = Counter()
+    code = _code_of_this_process()
     with ResultsDatabase(db_path, writer=True) as db:
-        db.record_study(study, code_version(), resume=resume, allow_code_change=allow_code_change)
+        db.record_study(study, code, resume=resume, allow_code_change=allow_code_change)
         done = db.done()
         tasks = [t for t in study.tasks() if t not in done]
 
@@ -389,9 +476,9 @@ def run_study(
         if not tasks:
             interrupted = False
         elif scheduler is not None:
-            interrupted = _execute_dask(study, tasks, scheduler, on_row, run_function)
+            interrupted = _execute_dask(study, tasks, scheduler, on_row, run_function, code)
         else:
-            interrupted = _execute_pool(study, tasks, workers, on_row, run_function)
+            interrupted = _execute_pool(study, tasks, workers, on_row, run_function, code)
     return StudyOutcome(
         submitted=len(tasks),
         recorded=sum(statuses.values()),

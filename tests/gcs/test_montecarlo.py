@@ -9,7 +9,9 @@ import itertools
 import json
 import math
 import os
+import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -673,3 +675,65 @@ def test_progress_on_a_terminal_redraws_one_line():
     drawn = os.read(master, 4096).decode()
     os.close(master)
     assert drawn.count("\r[") == 3 and drawn.rstrip().endswith("ok 3 failed 0 error 0")
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_a_cluster_worker_with_other_code_stops_the_study(mission_path, tmp_path):
+    # A Dask worker on another otter-sitl (here: a copy of the sources with one line added,
+    # first on its PYTHONPATH) must not add its rows to the study.
+    from distributed import Client
+
+    from gcs.montecarlo.runner import WorkerCodeError
+
+    root = Path(__file__).resolve().parents[2]
+    other = tmp_path / "other"
+    for package in ("plant", "autopilot", "gcs"):
+        shutil.copytree(
+            root / package, other / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
+    summary = other / "gcs" / "summary.py"
+    summary.write_text(summary.read_text() + "\n# another version\n")
+    dask = str(Path(sys.executable).parent / "dask")
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    port = address.rsplit(":", 1)[1]
+    programs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"],
+            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        ),
+        subprocess.Popen(
+            [dask, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+            cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(other)},
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        ),
+    ]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60.0
+        while True:  # the scheduler takes a moment to listen
+            try:
+                with Client(address, timeout=5) as client:
+                    client.wait_for_workers(1, timeout=60)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "no Dask scheduler within 60 s"
+                time.sleep(0.5)
+        db = tmp_path / "mixed.sqlite"
+        with pytest.raises(WorkerCodeError, match=r"a worker runs 'otter-sitl .* src:[0-9a-f]+', "
+                           r"the study 'otter-sitl .* src:[0-9a-f]+'"):  # fmt: skip
+            run_study(_study(mission_path, runs=1, controllers=("stc",)), db, scheduler=address)
+        with ResultsDatabase(db) as d:
+            assert d.rows() == []
+    finally:
+        for program in reversed(programs):
+            program.terminate()
+        for program in programs:
+            try:
+                program.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                program.kill()
