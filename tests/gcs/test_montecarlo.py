@@ -209,6 +209,18 @@ def _study_command(mission_path: Path, db: Path, workers: int, runs: int = RUNS)
     ]  # fmt: skip
 
 
+def _start_study(mission_path: Path, db: Path, workers: int, runs: int = RUNS) -> subprocess.Popen:
+    """The reference study's CLI in its own process group (so that a test can signal the
+    study and its workers as a terminal would), stderr captured."""
+    return subprocess.Popen(
+        _study_command(mission_path, db, workers, runs),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
 def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
     """Poll the study's database until it holds ``rows`` rows; the count."""
     deadline = time.monotonic() + timeout_s
@@ -227,17 +239,12 @@ def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float
 @pytest.mark.slow
 def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
-    proc = subprocess.Popen(
-        _study_command(mission_path, db, workers=1),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    proc = _start_study(mission_path, db, workers=1)
     try:
         assert _wait_for_rows(db, 2, proc) >= 2, "the study recorded no rows within 60 s"
     finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the study, its forkserver and its workers
-        proc.wait(timeout=10)
+        proc.communicate(timeout=10)
     with ResultsDatabase(db) as d:
         before = len(d.done())
     assert 2 <= before < RUNS * len(CONTROLLERS)
@@ -258,13 +265,7 @@ def test_ctrl_c_records_the_runs_in_flight_and_resume_completes(
     # workers. The workers ignore it and finish their runs; the study records them, stops
     # submitting and exits 130.
     db = tmp_path / "ctrl_c.sqlite"
-    proc = subprocess.Popen(
-        _study_command(mission_path, db, workers=1),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start_study(mission_path, db, workers=1)
     try:
         assert _wait_for_rows(db, 1, proc) >= 1
         os.killpg(proc.pid, signal.SIGINT)
@@ -302,13 +303,7 @@ def test_a_killed_worker_loses_no_run(mission_path, reference_db, tmp_path):
     # A worker killed mid-study (the OOM killer, a node going away) breaks the pool: its runs
     # are flown again on a fresh pool, and the table is the uninterrupted one.
     db = tmp_path / "worker.sqlite"
-    proc = subprocess.Popen(
-        _study_command(mission_path, db, workers=2),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start_study(mission_path, db, workers=2)
     try:
         assert _wait_for_rows(db, 1, proc) >= 1
         workers = _workers_of(proc.pid)
@@ -569,13 +564,7 @@ def test_a_second_study_on_a_database_in_use_is_refused(mission_path, reference_
     # twice (and crash on the first duplicate row): it is refused, the first study goes on.
     db = tmp_path / "busy.sqlite"
     runs = 4 * RUNS  # long enough to still run while the second one starts
-    proc = subprocess.Popen(
-        _study_command(mission_path, db, workers=1, runs=runs),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _start_study(mission_path, db, workers=1, runs=runs)
     try:
         assert _wait_for_rows(db, 1, proc) >= 1
         second = subprocess.run(
