@@ -199,21 +199,21 @@ def test_one_two_workers_and_dask_give_identical_rows(mission_path, reference_db
     assert _metric_rows(dask_db) == reference
 
 
-def _study_command(mission_path: Path, db: Path, workers: int, runs: int = RUNS) -> list[str]:
-    """The CLI of the reference study (with ``runs`` runs)."""
+def _study_command(mission_path: Path, db: Path, workers: int) -> list[str]:
+    """The CLI of the reference study."""
     return [
         sys.executable, "-m", "gcs.montecarlo", "montecarlo",
         "--missions", str(mission_path),
-        "--runs", str(runs), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
+        "--runs", str(RUNS), "--controllers", ",".join(CONTROLLERS), "--seed", str(SEED),
         "--workers", str(workers), "--db", str(db),
     ]  # fmt: skip
 
 
-def _start_study(mission_path: Path, db: Path, workers: int, runs: int = RUNS) -> subprocess.Popen:
+def _start_study(mission_path: Path, db: Path, workers: int) -> subprocess.Popen:
     """The reference study's CLI in its own process group (so that a test can signal the
     study and its workers as a terminal would), stderr captured."""
     return subprocess.Popen(
-        _study_command(mission_path, db, workers, runs),
+        _study_command(mission_path, db, workers),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -562,35 +562,32 @@ def test_replay_flies_the_recorded_run_again_over_udp(fast_db, tmp_path):
 def test_a_second_study_on_a_database_in_use_is_refused(mission_path, reference_db, tmp_path):
     # A --resume typed in a second terminal while the study runs must not fly the same runs
     # twice (and crash on the first duplicate row): it is refused, the first study goes on.
+    # The first study is paused (SIGSTOP) meanwhile, so that it cannot finish first on a
+    # loaded machine; it holds its lock all the same.
     db = tmp_path / "busy.sqlite"
-    runs = 4 * RUNS  # long enough to still run while the second one starts
-    proc = _start_study(mission_path, db, workers=1, runs=runs)
+    proc = _start_study(mission_path, db, workers=1)
     try:
         assert _wait_for_rows(db, 1, proc) >= 1
+        os.killpg(proc.pid, signal.SIGSTOP)
         second = subprocess.run(
-            [*_study_command(mission_path, db, workers=1, runs=runs), "--resume"],
+            [*_study_command(mission_path, db, workers=1), "--resume"],
             capture_output=True,
             text=True,
             timeout=60,
         )
-        assert proc.poll() is None, "the first study ended before the second was refused"
         assert second.returncode == 2
         assert "another study is writing to this database" in second.stderr
         with ResultsDatabase(db) as d:  # readers do not wait for the writer
-            assert d.study().runs == runs
+            assert d.study().runs == RUNS
+        os.killpg(proc.pid, signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, err[-2000:]
-    with ResultsDatabase(db) as d:
-        rows = d.rows()
-    assert len(rows) == runs * len(CONTROLLERS)
-    assert {r["status"] for r in rows} == {"completed"}
-    first = [tuple(r[c] for c in METRIC_COLUMNS) for r in rows if r["run_index"] < RUNS]
-    assert first == _metric_rows(reference_db)
+    assert _metric_rows(db) == _metric_rows(reference_db)
     # once the writer is gone the database is free again
-    assert run_study(_study(mission_path, runs=runs), db, workers=1, resume=True).submitted == 0
+    assert run_study(_study(mission_path), db, workers=1, resume=True).submitted == 0
 
 
 def test_definition_changes_name_what_a_rerun_changed(mission_path):
