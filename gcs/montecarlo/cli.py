@@ -218,8 +218,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
         return 2
     workers = args.workers or default_workers()
+    resume = args.resume or args.retry_errors
     with ResultsDatabase(args.db) as db:
-        already = len(db.done()) if args.resume else 0
+        kept = db.done() if resume else set()
+        if args.retry_errors:
+            kept -= db.errors()
+    already = len(kept)
     total = len(study.tasks())
     bar = ProgressBar(total, min(already, total))
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
@@ -235,8 +239,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             args.db,
             workers=workers,
             scheduler=args.scheduler,
-            resume=args.resume,
+            resume=resume,
             allow_code_change=args.allow_code_change,
+            retry_errors=args.retry_errors,
             progress=bar,
         )
     except (StudyMismatchError, DatabaseBusyError, WorkerCodeError) as exc:
@@ -323,6 +328,11 @@ def add_montecarlo_parsers(subparsers: argparse._SubParsersAction) -> argparse.A
     p.add_argument("--resume", action="store_true", help="continue the study in --db")
     p.add_argument(
         "--allow-code-change", action="store_true", help="resume even if the code changed"
+    )
+    p.add_argument(
+        "--retry-errors",
+        action="store_true",
+        help="resume, and fly the runs recorded as errors again (their rows are replaced)",
     )
     p.add_argument("--timeout", type=float, default=300.0, help="mission timeout [s sim] [300]")
     p.add_argument(

@@ -331,20 +331,43 @@ class ResultsDatabase:
         """(mission_index, run_index, controller) of every stored row, whatever its status."""
         return {tuple(r) for r in self._conn.execute(f"SELECT {', '.join(_KEY)} FROM runs")}
 
-    def insert(self, row: Mapping[str, object]) -> None:
+    def errors(self) -> set[tuple[int, int, str]]:
+        """(mission_index, run_index, controller) of every row with status "error"."""
+        return {
+            tuple(r)
+            for r in self._conn.execute(
+                f"SELECT {', '.join(_KEY)} FROM runs WHERE status = 'error'"
+            )
+        }
+
+    def insert(self, row: Mapping[str, object], *, replace_error: bool = False) -> None:
         """Insert one run's row and commit it.
+
+        Parameters
+        ----------
+        row : mapping
+            Values of :data:`RUN_COLUMNS`.
+        replace_error : bool
+            The run was flown again after an error (``--retry-errors``): its "error" row, if
+            any, is replaced in the same transaction (so an interrupted retry keeps it).
 
         Raises
         ------
         KeyError
             ``row`` lacks a column of :data:`RUN_COLUMNS`.
         sqlite3.IntegrityError
-            The (mission, run, controller) has a row already, or the status is not one of
-            :data:`STATUSES`.
+            The (mission, run, controller) has a row already (one that is not an error, with
+            ``replace_error``), or the status is not one of :data:`STATUSES`.
         """
         values = [row[c] for c in RUN_COLUMNS]
         placeholders = ", ".join("?" for _ in RUN_COLUMNS)
         with self._conn:
+            if replace_error:
+                self._conn.execute(
+                    f"DELETE FROM runs WHERE {' AND '.join(f'{k} = ?' for k in _KEY)}"
+                    " AND status = 'error'",
+                    [row[k] for k in _KEY],
+                )
             self._conn.execute(
                 f"INSERT INTO runs ({', '.join(RUN_COLUMNS)}) VALUES ({placeholders})", values
             )

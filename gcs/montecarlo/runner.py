@@ -414,6 +414,7 @@ def run_study(
     scheduler: str | None = None,
     resume: bool = False,
     allow_code_change: bool = False,
+    retry_errors: bool = False,
     progress: Callable[[dict], None] | None = None,
     run_function: Callable[..., dict] = run_one,
 ) -> StudyOutcome:
@@ -435,6 +436,10 @@ def run_study(
         Continue a study already in the database (only the missing runs are flown).
     allow_code_change : bool
         Resume even if the code version differs from the recorded one.
+    retry_errors : bool
+        Fly again the runs recorded as "error" (a worker that died twice, a bug since fixed);
+        each error row is replaced when its new row arrives. "failed" runs (timeouts) are
+        results and stay.
     progress : callable, optional
         Called with every row as it is recorded (e.g. :class:`gcs.montecarlo.progress
         .ProgressBar`).
@@ -465,10 +470,12 @@ def run_study(
     with ResultsDatabase(db_path, writer=True) as db:
         db.record_study(study, code, resume=resume, allow_code_change=allow_code_change)
         done = db.done()
-        tasks = [t for t in study.tasks() if t not in done]
+        retry = db.errors() if retry_errors else set()
+        tasks = [t for t in study.tasks() if t not in done or t in retry]
 
         def on_row(row: dict) -> None:
-            db.insert(row)
+            key = (row["mission_index"], row["run_index"], row["controller"])
+            db.insert(row, replace_error=key in retry)
             statuses[row["status"]] += 1
             if progress is not None:
                 progress(row)

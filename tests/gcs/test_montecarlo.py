@@ -723,3 +723,24 @@ def test_a_cluster_worker_with_other_code_stops_the_study(mission_path, tmp_path
                 program.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 program.kill()
+
+
+def test_retry_errors_flies_the_error_rows_again_and_keeps_the_rest(
+    mission_path, reference_db, tmp_path
+):
+    # The state a flaky cluster node leaves: run 1 of stc recorded as an error (the row the
+    # runner writes when a run's worker died twice), everything else completed.
+    from gcs.montecarlo.runner import error_row
+
+    study = _study(mission_path)
+    db = tmp_path / "retry.sqlite"
+    with ResultsDatabase(reference_db) as ref, ResultsDatabase(db) as d:
+        d.record_study(study, ref.code_versions()[-1], resume=False)
+        for row in ref.rows():
+            if (row["run_index"], row["controller"]) == (1, "stc"):
+                row = error_row(study, 0, 1, "stc", "worker process died during the run")
+            d.insert(row)
+    assert run_study(study, db, workers=1, resume=True).submitted == 0  # errors stay by default
+    outcome = run_study(study, db, workers=1, resume=True, retry_errors=True)
+    assert outcome.submitted == 1 and outcome.statuses == {"completed": 1}
+    assert _metric_rows(db) == _metric_rows(reference_db)
