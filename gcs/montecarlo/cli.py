@@ -222,7 +222,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with ResultsDatabase(args.db) as db:
         kept = db.done() if resume else set()
         if args.retry_errors:
-            kept -= db.errors()
+            kept -= db.done("error")
     already = len(kept)
     total = len(study.tasks())
     bar = ProgressBar(total, min(already, total))

@@ -18,19 +18,28 @@ compared with it:
 
 Outputs in ``out_dir``: ``compare.md``, ``compare.csv`` (the paired figures, one line per
 study, mission, controller and figure) and each study's own report in ``out_dir/LABEL/``
-(:func:`gcs.montecarlo.report.write_report`), LABEL being the database's file stem.
+(:func:`gcs.montecarlo.report.write_study_report`), LABEL being the database's file stem.
 """
 
 from __future__ import annotations
 
 import csv
 import statistics
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from gcs.montecarlo.database import ResultsDatabase, study_definition
-from gcs.montecarlo.report import LABELS, TableB1Row, controller_key, table_b1, write_report
+from gcs.montecarlo.report import (
+    LABELS,
+    TableB1Row,
+    controller_key,
+    format_energy,
+    format_value,
+    table_b1,
+    write_study_report,
+)
+from gcs.montecarlo.study import Study
 
 __all__ = [
     "FIGURES",
@@ -41,17 +50,26 @@ __all__ = [
     "write_comparison",
 ]
 
-#: The figures compared run by run: database column -> (name, unit, format).
-FIGURES: dict[str, tuple[str, str, str]] = {
-    "cross_track_median_m": ("median e", "m", ".4f"),
-    "course_error_median_deg": ("median chi~", "deg", ".3f"),
-    "energy": ("energy (4.7)", "", ".0f"),
+
+def _metres(value: float | None) -> str:
+    return format_value(value, ".4f", " m")
+
+
+def _degrees(value: float | None) -> str:
+    return format_value(value, ".3f", " deg")
+
+
+#: The figures compared run by run: database column -> (name, formatter).
+FIGURES: dict[str, tuple[str, Callable[[float | None], str]]] = {
+    "cross_track_median_m": ("median e", _metres),
+    "course_error_median_deg": ("median chi~", _degrees),
+    "energy": ("energy (4.7)", format_energy),
 }
-# Table B.1's figures: TableB1Row attribute, format, unit.
+# Table B.1's figures: TableB1Row attribute, formatter.
 _TABLE_B1_CELLS = (
-    ("median_cross_track_m", ".4f", "m"),
-    ("median_course_error_deg", ".3f", "deg"),
-    ("median_energy", ".0f", ""),
+    ("median_cross_track_m", _metres),
+    ("median_course_error_deg", _degrees),
+    ("median_energy", format_energy),
 )
 # What makes run i draw the same scenario in two studies.
 _SCENARIO_KEYS = ("seed", "distributions", "missions")
@@ -67,6 +85,10 @@ class StudyResults:
         Name in the report: the file stem, made unique with a suffix.
     path : Path
         The database.
+    study : Study
+        The recorded study.
+    versions : list of str
+        Code versions that wrote its rows.
     definition : dict
         The recorded study definition (:func:`gcs.montecarlo.database.study_definition`).
     rows : list of dict
@@ -75,6 +97,8 @@ class StudyResults:
 
     label: str
     path: Path
+    study: Study
+    versions: list[str]
     definition: dict
     rows: list[dict]
 
@@ -112,13 +136,14 @@ def _load(paths: Sequence[str | Path]) -> list[StudyResults]:
     for path in paths:
         path = Path(path)
         with ResultsDatabase(path, create=False) as db:
-            definition = study_definition(db.study())
+            study = db.study()
+            versions = db.code_versions()
             rows = db.rows()
         label, k = path.stem, 2
         while label in labels:
             label, k = f"{path.stem}-{k}", k + 1
         labels.add(label)
-        results.append(StudyResults(label, path, definition, rows))
+        results.append(StudyResults(label, path, study, versions, study_definition(study), rows))
     return results
 
 
@@ -238,15 +263,6 @@ def _percent(value: float | None, base: float | None) -> str:
     return f"{100.0 * (value - base) / abs(base):+.1f} %"
 
 
-def _number(value: float | None, spec: str, unit: str = "") -> str:
-    if value is None:
-        return "n/a"
-    text = format(value, spec)
-    if spec == ".0f":
-        text = f"{value:,.0f}".replace(",", " ")
-    return f"{text} {unit}".rstrip()
-
-
 def _p(value: float | None) -> str:
     if value is None:
         return "n/a"
@@ -275,9 +291,15 @@ def write_comparison(db_paths: Sequence[str | Path], out_dir: str | Path) -> Pat
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for s in studies:
-        write_report(s.path, out / s.label)
+        write_study_report(s.study, s.versions, s.rows, s.path.name, out / s.label)
     base = studies[0]
     tables = {s.label: table_b1(s.rows) for s in studies}
+    # run by run against the baseline, for the studies that draw the baseline's scenarios
+    paired = {
+        s.label: paired_figures(base.rows, s.rows)
+        for s in studies[1:]
+        if _same_scenarios(base.definition, s.definition)
+    }
 
     lines = [
         "# Monte-Carlo studies compared",
@@ -292,7 +314,7 @@ def write_comparison(db_paths: Sequence[str | Path], out_dir: str | Path) -> Pat
         changes = definition_changes(base.definition, s.definition)
         pairing = (
             "runs paired with the baseline's: run i has the same scenario in both"
-            if _same_scenarios(base.definition, s.definition)
+            if s.label in paired
             else "runs NOT paired: the scenarios differ, so only the medians compare"
         )
         lines.append(f"- `{s.label}` ({s.path.name}, {_rows(s.rows)}; {pairing}):")
@@ -323,21 +345,21 @@ def write_comparison(db_paths: Sequence[str | Path], out_dir: str | Path) -> Pat
                 if t is None:
                     continue
                 cells = []
-                for attribute, spec, unit in _TABLE_B1_CELLS:
+                for attribute, formatted in _TABLE_B1_CELLS:
                     value = getattr(t, attribute)
                     change = (
                         "" if study is base or b is None else _percent(value, getattr(b, attribute))
                     )
-                    cells += [_number(value, spec, unit), change]
+                    cells += [formatted(value), change]
                 lines.append(
                     f"| {LABELS.get(c, c)} | `{study.label}` | {t.runs} ({t.completed}) | "
                     f"{' | '.join(cells)} | {100 * t.success_rate:.1f} % |"
                 )
         lines.append("")
         for s in studies[1:]:
-            if not _same_scenarios(base.definition, s.definition):
+            if s.label not in paired:
                 continue
-            figures = [f for f in paired_figures(base.rows, s.rows) if f.mission == mission]
+            figures = [f for f in paired[s.label] if f.mission == mission]
             lines += [
                 f"### `{s.label}` run by run against `{base.label}`",
                 "",
@@ -348,11 +370,11 @@ def write_comparison(db_paths: Sequence[str | Path], out_dir: str | Path) -> Pat
                 "|---|---|---|---|---|---|",
             ]
             for f in figures:
-                name, unit, spec = FIGURES[f.column]
+                name, formatted = FIGURES[f.column]
                 sign = "+" if f.median_difference is not None and f.median_difference > 0 else ""
                 lines.append(
                     f"| {LABELS.get(f.controller, f.controller)} | {name} | {f.pairs} | "
-                    f"{sign}{_number(f.median_difference, spec, unit)} | "
+                    f"{sign}{formatted(f.median_difference)} | "
                     f"{'n/a' if f.lower_share is None else f'{100 * f.lower_share:.0f} %'} | "
                     f"{_p(f.p_value)} |"
                 )

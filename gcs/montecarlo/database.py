@@ -327,18 +327,13 @@ class ResultsDatabase:
         return list(self._get("code_version") or [])
 
     # -- rows
-    def done(self) -> set[tuple[int, int, str]]:
-        """(mission_index, run_index, controller) of every stored row, whatever its status."""
-        return {tuple(r) for r in self._conn.execute(f"SELECT {', '.join(_KEY)} FROM runs")}
-
-    def errors(self) -> set[tuple[int, int, str]]:
-        """(mission_index, run_index, controller) of every row with status "error"."""
-        return {
-            tuple(r)
-            for r in self._conn.execute(
-                f"SELECT {', '.join(_KEY)} FROM runs WHERE status = 'error'"
-            )
-        }
+    def done(self, status: str | None = None) -> set[tuple[int, int, str]]:
+        """(mission_index, run_index, controller) of every stored row, or of those with
+        ``status`` ("error" for ``--retry-errors``)."""
+        query = f"SELECT {', '.join(_KEY)} FROM runs"
+        if status is None:
+            return {tuple(r) for r in self._conn.execute(query)}
+        return {tuple(r) for r in self._conn.execute(f"{query} WHERE status = ?", (status,))}
 
     def insert(self, row: Mapping[str, object], *, replace_error: bool = False) -> None:
         """Insert one run's row and commit it.

@@ -31,14 +31,18 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
+from gcs.montecarlo.study import Study
 
 __all__ = [
     "LABELS",
     "THESIS_TABLE_B1",
     "TableB1Row",
     "controller_key",
+    "format_energy",
+    "format_value",
     "table_b1",
     "write_report",
+    "write_study_report",
 ]
 
 #: Thesis Table B.1: controller -> (total median e [m], total median chi~ [deg], median energy).
@@ -134,12 +138,13 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
     return table
 
 
-def _fmt(value: float | None, spec: str, suffix: str = "") -> str:
+def format_value(value: float | None, spec: str, suffix: str = "") -> str:
+    """``value`` formatted with ``spec`` and ``suffix`` (e.g. " m"), "n/a" for None."""
     return "n/a" if value is None else f"{format(value, spec)}{suffix}"
 
 
-def _energy(value: float | None) -> str:
-    # The thesis prints energies with thin-space thousands: 1 270 548.
+def format_energy(value: float | None) -> str:
+    """An energy (4.7) as the thesis prints it, whole with spaced thousands: 1 270 548."""
     return "n/a" if value is None else f"{value:,.0f}".replace(",", " ")
 
 
@@ -240,14 +245,26 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     ValueError
         The database holds no rows.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     with ResultsDatabase(db_path, create=False) as db:
         study = db.study()
         versions = db.code_versions()
         rows = db.rows()
     if not rows:
         raise ValueError(f"{db_path}: the study has no rows yet; nothing to report")
+    return write_study_report(study, versions, rows, Path(db_path).name, out_dir)
+
+
+def write_study_report(
+    study: Study,
+    versions: Sequence[str],
+    rows: Sequence[Mapping[str, object]],
+    db_name: str,
+    out_dir: str | Path,
+) -> Path:
+    """The report of a study already read from its database (``db_name`` names it in the
+    text) to ``out_dir``; the path of report.md. ``rows`` must not be empty."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
     table = table_b1(rows)
     with open(out / "table_b1.csv", "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
@@ -263,7 +280,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
     lines = [
         "# Monte-Carlo study report",
         "",
-        f"Database `{Path(db_path).name}`: {len(rows)} rows; study seed {study.seed}, "
+        f"Database `{db_name}`: {len(rows)} rows; study seed {study.seed}, "
         f"{study.runs} runs requested per mission and controller, mission timeout "
         f"{study.timeout_s:g} s. Code: {', '.join(f'`{v}`' for v in versions)}.",
         "",
@@ -297,11 +314,12 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             th = THESIS_TABLE_B1.get(t.controller)
             lines.append(
                 f"| {LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
-                f"{_fmt(t.median_cross_track_m, '.4f', ' m')} | "
+                f"{format_value(t.median_cross_track_m, '.4f', ' m')} | "
                 f"{'' if th is None else f'{th[0]:.3f} m'} | "
-                f"{_fmt(t.median_course_error_deg, '.3f', '°')} | "
+                f"{format_value(t.median_course_error_deg, '.3f', '°')} | "
                 f"{'' if th is None else f'{th[1]:.2f}°'} | "
-                f"{_energy(t.median_energy)} | {'' if th is None else _energy(th[2])} |"
+                f"{format_energy(t.median_energy)} | "
+                f"{'' if th is None else format_energy(th[2])} |"
             )
         lines += [
             "",
@@ -315,7 +333,7 @@ def write_report(db_path: str | Path, out_dir: str | Path) -> Path:
             lines.append(
                 f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
                 f"{t.failed} | {t.errors} | {collision} | n/a | "
-                f"{_fmt(t.median_duration_s, '.1f', ' s')} |"
+                f"{format_value(t.median_duration_s, '.1f', ' s')} |"
             )
         lines += [
             "",

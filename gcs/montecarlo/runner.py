@@ -470,7 +470,7 @@ def run_study(
     with ResultsDatabase(db_path, writer=True) as db:
         db.record_study(study, code, resume=resume, allow_code_change=allow_code_change)
         done = db.done()
-        retry = db.errors() if retry_errors else set()
+        retry = db.done("error") if retry_errors else set()
         tasks = [t for t in study.tasks() if t not in done or t in retry]
 
         def on_row(row: dict) -> None:

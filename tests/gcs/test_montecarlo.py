@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -16,6 +17,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -209,16 +211,25 @@ def _study_command(mission_path: Path, db: Path, workers: int) -> list[str]:
     ]  # fmt: skip
 
 
-def _start_study(mission_path: Path, db: Path, workers: int) -> subprocess.Popen:
+@contextlib.contextmanager
+def _running_study(mission_path: Path, db: Path, workers: int) -> Iterator[subprocess.Popen]:
     """The reference study's CLI in its own process group (so that a test can signal the
-    study and its workers as a terminal would), stderr captured."""
-    return subprocess.Popen(
+    study and its workers as a terminal would), stderr captured; killed with its workers on
+    leaving if it is still running."""
+    proc = subprocess.Popen(
         _study_command(mission_path, db, workers),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
     )
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        proc.stderr.close()
 
 
 def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float = 60.0) -> int:
@@ -239,12 +250,10 @@ def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float
 @pytest.mark.slow
 def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
-    proc = _start_study(mission_path, db, workers=1)
-    try:
+    with _running_study(mission_path, db, workers=1) as proc:
         assert _wait_for_rows(db, 2, proc) >= 2, "the study recorded no rows within 60 s"
-    finally:
         os.killpg(proc.pid, signal.SIGKILL)  # the study, its forkserver and its workers
-        proc.communicate(timeout=10)
+        proc.wait(timeout=10)
     with ResultsDatabase(db) as d:
         before = len(d.done())
     assert 2 <= before < RUNS * len(CONTROLLERS)
@@ -265,14 +274,10 @@ def test_ctrl_c_records_the_runs_in_flight_and_resume_completes(
     # workers. The workers ignore it and finish their runs; the study records them, stops
     # submitting and exits 130.
     db = tmp_path / "ctrl_c.sqlite"
-    proc = _start_study(mission_path, db, workers=1)
-    try:
+    with _running_study(mission_path, db, workers=1) as proc:
         assert _wait_for_rows(db, 1, proc) >= 1
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 130, err[-2000:]
     assert "recorded rows are kept, --resume continues" in err
     with ResultsDatabase(db) as d:
@@ -303,16 +308,12 @@ def test_a_killed_worker_loses_no_run(mission_path, reference_db, tmp_path):
     # A worker killed mid-study (the OOM killer, a node going away) breaks the pool: its runs
     # are flown again on a fresh pool, and the table is the uninterrupted one.
     db = tmp_path / "worker.sqlite"
-    proc = _start_study(mission_path, db, workers=2)
-    try:
+    with _running_study(mission_path, db, workers=2) as proc:
         assert _wait_for_rows(db, 1, proc) >= 1
         workers = _workers_of(proc.pid)
         assert workers, "no pool worker found"
         os.kill(min(workers), signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, err[-2000:]
     with ResultsDatabase(db) as d:
         assert {r["status"] for r in d.rows()} == {"completed"}
@@ -565,8 +566,7 @@ def test_a_second_study_on_a_database_in_use_is_refused(mission_path, reference_
     # The first study is paused (SIGSTOP) meanwhile, so that it cannot finish first on a
     # loaded machine; it holds its lock all the same.
     db = tmp_path / "busy.sqlite"
-    proc = _start_study(mission_path, db, workers=1)
-    try:
+    with _running_study(mission_path, db, workers=1) as proc:
         assert _wait_for_rows(db, 1, proc) >= 1
         os.killpg(proc.pid, signal.SIGSTOP)
         second = subprocess.run(
@@ -581,9 +581,6 @@ def test_a_second_study_on_a_database_in_use_is_refused(mission_path, reference_
             assert d.study().runs == RUNS
         os.killpg(proc.pid, signal.SIGCONT)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == 0, err[-2000:]
     assert _metric_rows(db) == _metric_rows(reference_db)
     # once the writer is gone the database is free again
