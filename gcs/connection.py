@@ -206,6 +206,12 @@ class VehicleConnection:
                 self._tlog.close()
 
     @property
+    def local_port(self) -> int:
+        """The UDP port our socket is bound to (``udpin:127.0.0.1:0`` lets the kernel pick a
+        free one, which nobody else can take between choosing and binding it)."""
+        return int(self._link.port.getsockname()[1])
+
+    @property
     def target(self) -> tuple[int, int]:
         """(system, component) of the vehicle's autopilot."""
         return (self.target_system, self.target_component)

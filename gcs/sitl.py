@@ -67,7 +67,7 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def _stop(process: subprocess.Popen) -> int:
+def stop_program(process: subprocess.Popen) -> int:
     """SIGTERM, wait, SIGKILL if needed; returns the exit status."""
     if process.poll() is None:
         process.send_signal(signal.SIGTERM)
@@ -77,6 +77,50 @@ def _stop(process: subprocess.Popen) -> int:
             process.kill()
             process.wait(timeout=STOP_GRACE_S)
     return process.returncode
+
+
+def program_commands(
+    scenario: str | os.PathLike[str],
+    *,
+    seed: int,
+    plant_port: int,
+    gcs_port: int,
+    truth_path: Path,
+    plant: str = "udp",
+    speed: float | None = None,
+    extra_gcs: Sequence[str] = (),
+) -> list[tuple[list[str], str]]:
+    """The command lines of the SITL programs and their log names, in start order.
+
+    ``plant="udp"``: ``otter-plant`` listening on ``plant_port``, then ``otter-autopilot``
+    sending to it; ``"internal"``: ``otter-autopilot --sim`` alone. The autopilot sends to the
+    ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL).
+    """
+    plant_cmd = [
+        sys.executable, "-m", "plant.process",
+        "--listen", f"udpin:127.0.0.1:{plant_port}",
+        "--scenario", str(scenario),
+        "--truth-log", str(truth_path),
+        "--seed", str(seed),
+    ]  # fmt: skip
+    if speed is not None:
+        plant_cmd += ["--speed", str(speed)]
+    autopilot_cmd = [
+        sys.executable, "-m", "autopilot.node.process",
+        "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+    ]  # fmt: skip
+    if plant == "udp":
+        autopilot_cmd += ["--plant", f"udpout:127.0.0.1:{plant_port}"]
+    else:
+        # The plant process's options, given to the autopilot that runs the plant core.
+        autopilot_cmd += plant_cmd[plant_cmd.index("--scenario") :]
+        autopilot_cmd[autopilot_cmd.index("--scenario")] = "--sim"
+    for url in extra_gcs:
+        autopilot_cmd += ["--gcs", url]
+    programs = [(autopilot_cmd, "autopilot.log")]
+    if plant == "udp":
+        programs.insert(0, (plant_cmd, "plant.log"))
+    return programs
 
 
 def truth_rows(path: Path) -> np.ndarray:
@@ -154,27 +198,16 @@ def run_sitl(
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
-    plant_cmd = [
-        sys.executable, "-m", "plant.process",
-        "--listen", f"udpin:127.0.0.1:{plant_port}",
-        "--scenario", str(scenario),
-        "--truth-log", str(truth_path),
-        "--seed", str(scen.seed),
-    ]  # fmt: skip
-    if speed is not None:
-        plant_cmd += ["--speed", str(speed)]
-    autopilot_cmd = [
-        sys.executable, "-m", "autopilot.node.process",
-        "--gcs", f"udpout:127.0.0.1:{gcs_port}",
-    ]  # fmt: skip
-    if plant == "udp":
-        autopilot_cmd += ["--plant", f"udpout:127.0.0.1:{plant_port}"]
-    else:
-        # The plant process's options, given to the autopilot that runs the plant core.
-        autopilot_cmd += plant_cmd[plant_cmd.index("--scenario") :]
-        autopilot_cmd[autopilot_cmd.index("--scenario")] = "--sim"
-    for url in extra_gcs:
-        autopilot_cmd += ["--gcs", url]
+    programs = program_commands(
+        scenario,
+        seed=scen.seed,
+        plant_port=plant_port,
+        gcs_port=gcs_port,
+        truth_path=truth_path,
+        plant=plant,
+        speed=speed,
+        extra_gcs=extra_gcs,
+    )
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
     plan = RunPlan(
         tuple(mission.mission),
@@ -194,9 +227,8 @@ def run_sitl(
         processes: list[subprocess.Popen] = []
         try:
             # The plant first (it listens), then the autopilot; stopped in the other order.
-            if plant == "udp":
-                processes.append(start(plant_cmd, "plant.log"))
-            processes.insert(0, start(autopilot_cmd, "autopilot.log"))
+            for cmd, log_name in programs:
+                processes.insert(0, start(cmd, log_name))
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
@@ -205,7 +237,7 @@ def run_sitl(
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
             for process in processes:  # the autopilot first: the plant waits for it
-                _stop(process)
+                stop_program(process)
     rows = truth_rows(truth_path)
     summary = summarize(
         mission_name=Path(mission_path).name,
@@ -219,11 +251,15 @@ def run_sitl(
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plots:
-        _plots(out, mission.mission, scen, rows, result, tlog_path)
+        plot_outputs(out, mission.mission, scen, rows, result, tlog_path)
     return summary
 
 
-def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path) -> None:
+def plot_outputs(
+    out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path
+) -> None:
+    """The figures of a run (:func:`gcs.plot.plot_run`) into ``out``, from its truth rows,
+    mission items and tlog; nothing before the mission started."""
     from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
     from gcs.summary import truth_between
 
