@@ -97,6 +97,8 @@ class MemoryLink:
         self.node = AutopilotNode(None, pause_when_disarmed=True)
         self._vehicle = self.node.system_id
         self.rows: list[np.ndarray] = [self.plant.truth_row()]
+        self._row_buffer = np.empty((4096, len(self.rows[0])))
+        self._rows_copied = 0
         #: (link time [us], message) of every message either way, packed when saved.
         self.log: list[tuple[int, mavlink.MAVLink_message]] = []
         self._pause_offset_s = 0.0
@@ -218,6 +220,11 @@ class MemoryLink:
                     self._answer = node.release_actuator()
                     self._to_ground(node.drain(), step, now)
                 continue
+            # an armed boat releases the step it held (the arm came in between)
+            self._answer = node.release_actuator()
+            if self._answer is not None:
+                self._to_ground(node.drain(), step, self.link_time_s())
+                continue
             if not busy():
                 raise LinkPaused(f"simulation paused at t={plant.time_s:.2f} s")
             paused += 1
@@ -235,8 +242,17 @@ class MemoryLink:
         return True
 
     def truth_rows(self) -> np.ndarray:
-        """The true state of every step so far, (N, 17) in TRUTH_COLUMNS order."""
-        return np.array(self.rows)
+        """The true state of every step so far, (N, 17) in TRUTH_COLUMNS order (a view of a
+        buffer that grows by doubling: a call costs the rows added since the last one)."""
+        n, done = len(self.rows), self._rows_copied
+        if n > len(self._row_buffer):
+            grown = np.empty((max(2 * len(self._row_buffer), n), self._row_buffer.shape[1]))
+            grown[:done] = self._row_buffer[:done]
+            self._row_buffer = grown
+        if n > done:
+            self._row_buffer[done:n] = self.rows[done:n]
+            self._rows_copied = n
+        return self._row_buffer[:n]
 
     def write_tlog(self, path: Path) -> None:
         """Every message of the run, both ways, as a ``.tlog`` (link-clock timestamps)."""

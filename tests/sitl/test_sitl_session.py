@@ -1,0 +1,187 @@
+"""gcs.sitl_session: the waits pass and time out as documented, commands and parameters go
+through the real protocols, faults act on the real autopilot, and the same seed flies the
+same run bit for bit (internal plant; one UDP run with the three programs at the end)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.sitl_session import CommandFailed, Sitl, SitlError, WaitTimeout
+
+CASE1 = "missions/thesis_case1.toml"
+MISSION = "missions/thesis.waypoints"
+
+
+def _started(boat) -> None:
+    boat.upload(MISSION)
+    boat.arm()
+    boat.set_mode("AUTO")
+
+
+def test_waits_pass_on_the_step_their_condition_came_true(tmp_path) -> None:
+    with Sitl(CASE1, out_dir=tmp_path / "run", plots=False) as boat:
+        _started(boat)
+        t_reached = boat.wait_reached(2, within_s=30)
+        assert boat.sim_time_s == t_reached  # stopped on the step MISSION_ITEM_REACHED came
+        assert [seq for seq, _ in boat.reached] == [1, 2]
+        assert 10.0 < t_reached < 20.0  # 20 m at 1 m/s, minus the 4 m acceptance radius
+        t = boat.wait_until(lambda b: b.truth.position_ne[0] > 40.0, within_s=60, what="north")
+        assert boat.truth.x[-1] > 40.0 >= boat.truth.x[-2]  # the first step past 40 m
+        assert t == boat.sim_time_s
+        before = boat.sim_time_s
+        boat.step(2.5)
+        assert boat.sim_time_s == pytest.approx(before + 2.5, abs=1e-9)
+        assert boat.wait_mode("AUTO", within_s=0) == boat.sim_time_s  # already true: no step
+    assert not (tmp_path / "run").exists()  # passed: nothing kept
+
+
+def test_a_wait_that_times_out_names_what_mode_waypoint_and_where_the_logs_are(
+    tmp_path,
+) -> None:
+    out = tmp_path / "run"
+    with Sitl(CASE1, out_dir=out, plots=False) as boat:
+        _started(boat)
+        with pytest.raises(
+            WaitTimeout,
+            match=r"wait_reached\(5\) not seen within 20 s of simulated time \(t=0\.02 -> "
+            r"20\.02 s\); last mode AUTO, armed, waypoint 3, reached \[1, 2\].*"
+            rf"tlog, truth kept in {out}",
+        ):
+            boat.wait_reached(5, within_s=20)
+        assert boat.sim_time_s == pytest.approx(20.02)
+        with pytest.raises(WaitTimeout, match=r"wait_mode\('RTL'\) not seen within 1 s"):
+            boat.wait_mode("RTL", within_s=1)
+        with pytest.raises(WaitTimeout, match=r"wait_until\(far_north\) not seen within 3 s"):
+
+            def far_north(b) -> bool:
+                return b.truth.position_ne[0] > 500.0
+
+            boat.wait_until(far_north, within_s=3)
+    assert (out / "run.tlog").stat().st_size > 10_000
+    assert (out / "truth.csv").read_text().startswith("t,u,v,w")
+
+
+def test_wait_docked_times_out_naming_the_berth_and_needs_one(tmp_path) -> None:
+    with Sitl(CASE1, out_dir=tmp_path / "run", plots=False) as boat:
+        with pytest.raises(SitlError, match="no NAV_LAND item"):
+            boat.wait_docked(within_s=10)
+        _started(boat)
+        # Without the docking phase the mission ends at the berth without "Docked: ...".
+        with pytest.raises(
+            WaitTimeout,
+            match=r"wait_docked\(\) at item 6 not seen within 200 s.*last mode HOLD.*"
+            r"reached \[1, 2, 3, 4, 5, 6\], last text 'Mission complete'",
+        ):
+            boat.wait_docked(within_s=200)
+
+
+def test_a_wait_on_a_disarmed_boat_says_time_stands_still(tmp_path) -> None:
+    with Sitl(CASE1, out_dir=tmp_path / "run", plots=False) as boat:
+        boat.upload(MISSION)
+        with pytest.raises(WaitTimeout, match=r"step\(5\): simulated time stands still .*armed"):
+            boat.step(5)
+        boat.arm()
+        boat.step(1)
+        boat.disarm()
+        with pytest.raises(WaitTimeout, match="stands still"):
+            boat.wait_mode("AUTO", within_s=10)
+
+
+def test_parameters_and_commands_use_the_protocols_and_refusals_are_named(tmp_path) -> None:
+    with Sitl(CASE1, controller="pid", out_dir=tmp_path / "run", plots=False) as boat:
+        assert boat.param_get("CRS_CTRL") == 0.0  # "pid", set by the session
+        assert boat.param_set("WP_SPEED", 1.5) == 1.5
+        assert boat.param_get("WP_SPEED") == 1.5
+        with pytest.raises(CommandFailed, match=r"param set WP_SPEED = 9.0: REFUSED.*keeps 1.5"):
+            boat.param_set("WP_SPEED", 9.0)
+        with pytest.raises(CommandFailed, match="param get NO_SUCH"):
+            boat.param_get("NO_SUCH")
+        with pytest.raises(CommandFailed, match="AUTO: no mission loaded"):
+            boat.set_mode("AUTO")
+        with pytest.raises(CommandFailed, match="unknown mode 'SAIL'"):
+            boat.set_mode("SAIL")
+        assert boat.command(31000) == 3  # an unknown MAV_CMD: MAV_RESULT_UNSUPPORTED
+        plan = boat.upload("missions/thesis_fence.plan")
+        stored = boat.download(tmp_path / "back.plan")
+        assert stored.mission == plan.mission and stored.fence == plan.fence
+        boat.clear("fence")
+        assert boat.download().fence == ()
+
+
+def test_scenario_changes_from_python_reach_the_plant(tmp_path) -> None:
+    with Sitl(
+        CASE1,
+        current={"V_c0": 0.4, "beta_c0_deg": 90.0, "fixed": True},
+        gnss_outages=[(30.0, 40.0)],
+        obstacles=[(50.0, 25.0, 2.0)],
+        seed=7,
+        out_dir=tmp_path / "run",
+        plots=False,
+    ) as boat:
+        assert boat.scenario.seed == 7
+        assert boat.scenario.gnss.outages_s == ((30.0, 40.0),)
+        _started(boat)
+        boat.step(1.0)
+        assert boat.truth.V_c[-1] == pytest.approx(0.4)
+        assert boat.truth.beta_c[-1] == pytest.approx(np.pi / 2)
+    with pytest.raises(SitlError, match="current: unknown key 'speed'"):
+        Sitl(CASE1, current={"speed": 1.0})
+    with pytest.raises(SitlError, match="start < end"):
+        Sitl(CASE1, gnss_outages=[(40.0, 30.0)])
+    with pytest.raises(SitlError, match="controller 'lqr'"):
+        Sitl(CASE1, controller="lqr")
+
+
+def test_ground_station_silence_trips_the_gcs_failsafe(tmp_path) -> None:
+    params = {"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 3.0, "FS_ACTION": 1}
+    with Sitl(CASE1, params=params, out_dir=tmp_path / "run", plots=False) as boat:
+        _started(boat)
+        boat.step(5.0)
+        assert boat.mode == "AUTO"
+        t0 = boat.sim_time_s
+        boat.gcs_silence(10.0)
+        t = boat.wait_mode("RTL", within_s=8)
+        assert 3.0 < t - t0 < 5.0  # FS_GCS_TIMEOUT after our last heartbeat
+        assert any("GCS failsafe" in text for _, text in boat.statustexts)
+        with pytest.raises(SitlError, match="restart_plant: not available"):
+            boat.restart_plant()
+
+
+def test_same_seed_same_run_bit_for_bit(tmp_path) -> None:
+    def fly(n: int) -> tuple[np.ndarray, list]:
+        with Sitl(
+            "missions/thesis_case2.toml", seed=5, out_dir=tmp_path / str(n), plots=False
+        ) as boat:
+            _started(boat)
+            boat.wait_reached(3, within_s=90)
+            boat.gnss_outage(5.0)
+            boat.set_mode("RTL")
+            boat.wait_until(lambda b: b.sim_time_s > 100.0, within_s=60)
+            return boat.truth.rows.copy(), list(boat.reached)
+
+    rows_a, reached_a = fly(1)
+    rows_b, reached_b = fly(2)
+    assert rows_a.tobytes() == rows_b.tobytes()
+    assert reached_a == reached_b
+
+
+@pytest.mark.slow
+def test_udp_plant_flies_the_same_mission_with_the_three_programs(tmp_path) -> None:
+    out = tmp_path / "udp"
+    with Sitl(CASE1, plant="udp", out_dir=out, plots=False, keep=True) as boat:
+        _started(boat)
+        t2 = boat.wait_reached(2, within_s=30)
+        with pytest.raises(SitlError, match="needs plant='internal'"):
+            boat.gnss_outage(1.0)
+        boat.wait_mission_complete(within_s=250)
+        udp_duration = boat.t_complete_s - boat.t_armed_s
+    with Sitl(CASE1, out_dir=tmp_path / "internal", plots=False) as boat:
+        _started(boat)
+        t2_internal = boat.wait_reached(2, within_s=30)
+        boat.wait_mission_complete(within_s=250)
+        internal_duration = boat.t_complete_s - boat.t_armed_s
+    # Over UDP set_mode lands some steps after arming (the boat sails while it travels).
+    assert t2 == pytest.approx(t2_internal, abs=0.5)
+    assert udp_duration == pytest.approx(internal_duration, abs=0.5)
+    assert {p.name for p in out.iterdir()} >= {"run.tlog", "truth.csv", "plant.log"}
