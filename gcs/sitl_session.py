@@ -100,8 +100,9 @@ SESSION_STREAMS_US = {
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: -1,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: -1,
 }
-#: Over UDP the simulated clock every step, for the waits.
-UDP_STREAMS_US = {mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 20_000}
+#: Over UDP the simulated clock every 0.1 s, for the waits (every step would be thousands of
+#: datagrams a second at the lockstep's speed, and a busy test process would lose some).
+UDP_STREAMS_US = {mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 100_000}
 #: File keys of [current] given in degrees, and their CurrentParameters fields.
 _CURRENT_DEGREE_KEYS = {"beta_c0_deg": "beta_c0", "sigma_beta_degps": "sigma_beta"}
 _MISSION_TYPES = {
@@ -224,7 +225,8 @@ class SitlBoat:
     mission_state : int
         MISSION_CURRENT.mission_state (MISSION_STATE: 5 = complete).
     reached : list of (int, float)
-        (seq, simulated time [s]) of every MISSION_ITEM_REACHED.
+        (seq, simulated time [s]) of every MISSION_ITEM_REACHED (or, if that message was
+        lost on the way, of MISSION_CURRENT moving past the item during the mission).
     statustexts : list of (float, str)
         (simulated time [s], text) of every STATUSTEXT.
     """
@@ -284,12 +286,24 @@ class SitlBoat:
             self.armed = armed
             self._mark_mission_start()
         elif kind == "MISSION_CURRENT":
-            self.mission_seq = int(msg.seq)
+            seq = int(msg.seq)
+            if (
+                seq > self.mission_seq
+                and self.t_mission_s is not None
+                and self.armed
+                and self.mode == "AUTO"
+                and (not self.reached or self.reached[-1][0] != self.mission_seq)
+            ):
+                # The item was reached (its MISSION_ITEM_REACHED comes first, but a UDP
+                # datagram can be lost): ArduPilot's autotest waits on MISSION_CURRENT too.
+                self.reached.append((self.mission_seq, self.sim_time_s))
+            self.mission_seq = seq
             if msg.mission_state == MISSION_STATE_COMPLETE and self.t_complete_s is None:
                 self.t_complete_s = self.sim_time_s
             self.mission_state = int(msg.mission_state)
         elif kind == "MISSION_ITEM_REACHED":
-            self.reached.append((int(msg.seq), self.sim_time_s))
+            if not self.reached or self.reached[-1][0] != msg.seq:
+                self.reached.append((int(msg.seq), self.sim_time_s))
         elif kind == "STATUSTEXT":
             text = self._texts.add(msg)
             if text is not None:
