@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.mission_runner import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
 from gcs.metrics import TRUTH_COLUMNS, RunMetrics, TruthLog, compute_metrics
-from plant.geodesy import geodetic_to_ned
+from gcs.summary import item_ne
 from plant.scenario import Scenario
 
 MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
@@ -33,18 +33,6 @@ MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION = 5004
 
 class TruthQueryError(ValueError):
     """A question the truth so far cannot answer (no such leg, not sailed yet, bad fence)."""
-
-
-def _ne(item: MissionItem, scenario: Scenario) -> tuple[float, float]:
-    n, e, _ = geodetic_to_ned(
-        math.radians(item.latitude_deg),
-        math.radians(item.longitude_deg),
-        scenario.origin_alt_m,
-        scenario.origin_lat_rad,
-        scenario.origin_lon_rad,
-        scenario.origin_alt_m,
-    )
-    return float(n), float(e)
 
 
 class SitlTruth:
@@ -97,7 +85,7 @@ class SitlTruth:
     def waypoints(self) -> list[tuple[int, tuple[float, float]]]:
         """(seq, (north, east) [m]) of the mission's waypoints and berth, in order."""
         return [
-            (item.seq, _ne(item, self.scenario))
+            (item.seq, item_ne(item, self.scenario))
             for item in self.mission[1:]
             if item.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND)
         ]
@@ -180,11 +168,11 @@ class SitlTruth:
                 MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
                 MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
             ):
-                centre, radius = _ne(zone[0], self.scenario), zone[0].param1
+                centre, radius = item_ne(zone[0], self.scenario), zone[0].param1
                 d = np.hypot(xy[:, 0] - centre[0], xy[:, 1] - centre[1]) - radius
                 depth = d if command == MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION else -d
             else:
-                poly = np.array([_ne(item, self.scenario) for item in zone])
+                poly = np.array([item_ne(item, self.scenario) for item in zone])
                 inside = _inside_polygon(xy, poly)
                 edge = _distance_to_polygon(xy, poly)
                 if command == MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION:

@@ -46,6 +46,20 @@ SUMMARY_KEYS = (
 )
 
 
+def item_ne(item: MissionItem, scenario: Scenario) -> tuple[float, float]:
+    """(north, east) [m] of a mission item's latitude and longitude about the scenario
+    origin (the truth's frame)."""
+    n, e, _ = geodetic_to_ned(
+        math.radians(item.latitude_deg),
+        math.radians(item.longitude_deg),
+        scenario.origin_alt_m,
+        scenario.origin_lat_rad,
+        scenario.origin_lon_rad,
+        scenario.origin_alt_m,
+    )
+    return float(n), float(e)
+
+
 def mission_targets_ne(
     items: Sequence[MissionItem], scenario: Scenario, home_ne: tuple[float, float]
 ) -> list[tuple[float, float]]:
@@ -58,15 +72,7 @@ def mission_targets_ne(
             break
         if item.command not in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND):
             continue
-        n, e, _ = geodetic_to_ned(
-            math.radians(item.latitude_deg),
-            math.radians(item.longitude_deg),
-            scenario.origin_alt_m,
-            scenario.origin_lat_rad,
-            scenario.origin_lon_rad,
-            scenario.origin_alt_m,
-        )
-        targets.append((float(n), float(e)))
+        targets.append(item_ne(item, scenario))
         if item.command == MAV_CMD_NAV_LAND:
             break
     return targets

@@ -4,16 +4,13 @@ import numpy as np
 
 
 def test_gnss_outage_keeps_boat_within_2_m_of_path(sitl):
-    with sitl("missions/thesis_case1.toml", seed=1) as boat:
+    with sitl("missions/thesis_case1.toml", seed=1, gnss_outages=[(20.0, 30.0)]) as boat:
         boat.upload("missions/thesis.waypoints")
         boat.arm()
         boat.set_mode("AUTO")
-        boat.wait_reached(2, within_s=30)
-        t_lost = boat.sim_time_s
-        boat.gnss_outage(10.0)  # from now on, for 10 simulated seconds
         boat.wait_reached(3, within_s=90)
 
         truth = boat.truth
         t = truth.t[truth.t >= truth.t_mission_s]
-        during = (t >= t_lost) & (t <= t_lost + 20.0)  # the outage and 10 s after it
+        during = (t >= 20.0) & (t <= 40.0)  # the outage and 10 s after it
         assert np.max(np.abs(truth.cross_track()[during])) < 2.0  # m
