@@ -63,8 +63,8 @@ UDP_TICK_S = 0.02
 #: Wall time without any message from the vehicle after which the UDP link counts as lost [s].
 UDP_LINK_TIMEOUT_S = 10.0
 #: Wall time without simulated time advancing, while disarmed and idle, after which the UDP
-#: simulation counts as paused [s].
-UDP_PAUSE_S = 0.5
+#: simulation counts as paused [s] (a loaded machine can stall a running one for a while).
+UDP_PAUSE_S = 2.0
 #: Wall-clock grace for a program to stop after SIGTERM [s].
 STOP_GRACE_S = 5.0
 
@@ -317,6 +317,7 @@ class UdpLink:
         )
         self.processes: list[subprocess.Popen] = []
         self._logs = []
+        self._closed = False
         try:
             for cmd, log_name in commands:
                 log = open(run_dir / log_name, "w")  # noqa: SIM115 - closed in close()
@@ -334,7 +335,7 @@ class UdpLink:
         self.sim_time_usec = 0
         self._last_heard = time.monotonic()
         self._sim_moved = time.monotonic()
-        self._armed: Callable[[], bool] = lambda: False
+        self._vehicle_armed = False
 
     @property
     def sim_time_s(self) -> float:
@@ -361,6 +362,8 @@ class UdpLink:
             return
         now = time.monotonic()
         self._last_heard = now
+        if msg.get_type() == "HEARTBEAT":
+            self._vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         time_ms = getattr(msg, "time_boot_ms", None)
         if time_ms is not None and time_ms * 1000 > self.sim_time_usec:
             self.sim_time_usec = time_ms * 1000
@@ -390,7 +393,7 @@ class UdpLink:
                     f"nothing from the autopilot for {now - self._last_heard:.1f} s "
                     f"(logs in {self.run_dir})"
                 )
-            if now - self._sim_moved > UDP_PAUSE_S and not busy() and not self._armed():
+            if now - self._sim_moved > UDP_PAUSE_S and not busy() and not self._vehicle_armed:
                 raise LinkPaused(f"simulation paused at t={self.sim_time_s:.2f} s")
             if now >= next_tick:
                 self.conn.send_all(step(None, now))
@@ -403,20 +406,27 @@ class UdpLink:
         return True
 
     def truth_rows(self) -> np.ndarray:
-        """The rows the plant has written to ``truth.csv`` so far (N, 17)."""
+        """The rows the plant has written to ``truth.csv`` (N, 17): while the programs run,
+        those up to the simulated time of the vehicle's last message (the plant is ahead of
+        what the ground station has read), all of them once closed."""
         from gcs.sitl import truth_rows
 
         if not self.truth_path.exists():
             return np.empty((0, 17))
         try:
-            return truth_rows(self.truth_path)
+            rows = truth_rows(self.truth_path)
         except ValueError:  # fewer than two rows yet, or a row being written
             text = self.truth_path.read_text().splitlines()[1:]
-            rows = [r.split(",") for r in text if r.count(",") == 16]
-            return np.array(rows, dtype=float).reshape(-1, 17)
+            rows = np.array(
+                [r.split(",") for r in text if r.count(",") == 16], dtype=float
+            ).reshape(-1, 17)
+        if self._closed:
+            return rows
+        return rows[rows[:, 0] <= self.sim_time_usec * 1e-6 + 1e-9]
 
     def close(self) -> None:
         """Stop the programs (the autopilot first: the plant waits for it), close the link."""
+        self._closed = True
         for process in self.processes:
             self._stop_program(process)
         for log in self._logs:

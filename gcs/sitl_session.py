@@ -32,7 +32,8 @@ Time. Waits count SIMULATED seconds, so a test means the same on any machine. Tw
   the boat sails on while the test runs its next line. Uploads, parameters and arming happen
   while the autopilot holds simulated time (disarmed), so a script that changes nothing
   while armed flies the internal flight; commands while armed land at whatever simulated
-  time they arrive. ``truth`` is what the plant has written to its CSV so far.
+  time they arrive. ``truth`` is the plant's CSV up to the simulated time of the last message
+  the session read (the plant is ahead of it), all of it once the ``with`` has ended.
 
 In lockstep the autopilot holds simulated time while it is disarmed and its navigation is
 ready: a wait on a disarmed boat cannot pass, and says so at once.
@@ -91,7 +92,7 @@ COMMAND_RETRIES = 5
 ARM_RETRY_S = 0.25
 ARM_WITHIN_S = 60.0
 #: Streams the session asks for: the mode every 0.1 s of simulated time; off, the streams
-#: neither the session nor the plots read (the 10 Hz ATTITUDE alone costs a tenth of a run).
+#: neither the session nor the plots read (ATTITUDE at 10 Hz is the costliest to build).
 SESSION_STREAMS_US = {
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: 100_000,
     mavlink.MAVLINK_MSG_ID_ATTITUDE: -1,
@@ -100,9 +101,17 @@ SESSION_STREAMS_US = {
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: -1,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: -1,
 }
-#: Over UDP the simulated clock every 0.1 s, for the waits (every step would be thousands of
-#: datagrams a second at the lockstep's speed, and a busy test process would lose some).
-UDP_STREAMS_US = {mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 100_000}
+#: Over UDP the simulated clock every 0.1 s, for the waits, and the plots' streams at 2 Hz:
+#: at the lockstep's speed every stream is thousands of datagrams a second of wall time, and
+#: a ground station that reads slower than they come falls behind the boat.
+UDP_STREAMS_US = {
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 100_000,
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 500_000,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 500_000,
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 500_000,
+    mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 500_000,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 500_000,
+}
 #: File keys of [current] given in degrees, and their CurrentParameters fields.
 _CURRENT_DEGREE_KEYS = {"beta_c0_deg": "beta_c0", "sigma_beta_degps": "sigma_beta"}
 _MISSION_TYPES = {
@@ -858,7 +867,7 @@ class Sitl:
     keep : bool
         Keep the outputs of a run that passed too.
     plots : bool
-        Draw the PNG figures into the kept outputs (matplotlib, a few seconds).
+        Draw the PNG figures into the kept outputs (matplotlib, loaded only then).
     discard_on_success : bool
         Delete a UDP run's folder when the ``with`` ends without an exception and ``keep``
         is False (the pytest plugin decides itself, after the test's last assertion).
