@@ -65,8 +65,9 @@ UDP_LINK_TIMEOUT_S = 10.0
 #: Wall time without simulated time advancing, while disarmed and idle, after which the UDP
 #: simulation counts as paused [s] (a loaded machine can stall a running one for a while).
 UDP_PAUSE_S = 2.0
-#: Wall-clock grace for a program to stop after SIGTERM [s].
-STOP_GRACE_S = 5.0
+#: Wall time for the programs to start and the autopilot's first HEARTBEAT [s] (their
+#: imports take long on a loaded machine).
+UDP_START_TIMEOUT_S = 60.0
 
 
 class LinkPaused(RuntimeError):  # noqa: N818 - a state, not a failure of the link
@@ -288,7 +289,7 @@ class UdpLink:
     Raises
     ------
     LinkDown
-        A program did not start, or no HEARTBEAT within 20 s of wall clock.
+        A program did not start, or no HEARTBEAT within UDP_START_TIMEOUT_S.
     """
 
     def __init__(self, scenario_path: Path, seed: int, run_dir: Path) -> None:
@@ -328,7 +329,7 @@ class UdpLink:
                         cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
                     ),
                 )
-            self.conn.wait_heartbeat(20.0)
+            self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
         except Exception as err:
             self.close()
             raise LinkDown(f"SITL programs did not start: {err} (logs in {run_dir})") from err

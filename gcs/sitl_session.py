@@ -10,7 +10,7 @@ hands back a :class:`SitlBoat`, the ground station of one test (ArduPilot autote
         boat.upload("missions/thesis.waypoints")
         boat.arm(); boat.set_mode("AUTO")
         boat.wait_reached(3, within_s=90)          # simulated seconds
-        assert boat.truth.max_cross_track(legs=[1, 2]) < 0.5
+        assert boat.truth.max_cross_track(legs=[1, 2]) < 1.0   # metres
         boat.wait_mode("HOLD", within_s=200)
 
 Everything the boat is told goes through the real MAVLink protocols and the ground station's
@@ -251,6 +251,7 @@ class SitlBoat:
         self.reached: list[tuple[int, float]] = []
         self.statustexts: list[tuple[float, str]] = []
         self.mission: tuple[MissionItem, ...] = ()
+        self.mission_name = "mission"
         self.fence: tuple[MissionItem, ...] = ()
         self.t_armed_s: float | None = None
         self.t_mission_s: float | None = None
@@ -368,7 +369,7 @@ class SitlBoat:
         from gcs.summary import summarize
 
         return summarize(
-            mission_name="session",
+            mission_name=self.mission_name,
             mission_items=self.mission,
             scenario=self.scenario,
             controller=self._session.controller,
@@ -443,6 +444,7 @@ class SitlBoat:
             An unreadable file, or the vehicle refused (the MAV_MISSION_RESULT in words).
         """
         if not isinstance(plan, MissionFile):
+            self.mission_name = Path(plan).name
             try:
                 plan = read_mission_file(plan)
             except MissionFileError as err:

@@ -7,7 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from autopilot.vehicle.mission_items import MissionItem
 from gcs.sitl_session import CommandFailed, Sitl, SitlError, WaitTimeout
+from plant.geodesy import ned_to_geodetic
 
 CASE1 = "missions/thesis_case1.toml"
 MISSION = "missions/thesis.waypoints"
@@ -33,6 +35,16 @@ def test_waits_pass_on_the_step_their_condition_came_true(tmp_path) -> None:
         boat.step(2.5)
         assert boat.sim_time_s == pytest.approx(before + 2.5, abs=1e-9)
         assert boat.wait_mode("AUTO", within_s=0) == boat.sim_time_s  # already true: no step
+        # a 10 m inclusion circle about the start, the boat 40 m north of it: ~30 m outside
+        lat, lon, _ = ned_to_geodetic(0.0, 30.0, 0.0, *boat.scenario.origin)
+        circle = MissionItem(
+            seq=0, frame=0, command=5003, param1=10.0, x=round(np.degrees(lat) * 1e7),
+            y=round(np.degrees(lon) * 1e7), mission_type=1,
+        )  # fmt: skip
+        breach = boat.truth.fence_breach_m([circle])
+        farthest = np.hypot(boat.truth.x - 0.0, boat.truth.y - 30.0).max()
+        assert breach == pytest.approx(farthest - 10.0, abs=0.02)  # degE7 rounding of the centre
+        assert breach > 29.0
     assert not (tmp_path / "run").exists()  # passed: nothing kept
 
 
