@@ -29,10 +29,10 @@ Time. Waits count SIMULATED seconds, so a test means the same on any machine. Tw
 - ``plant="udp"``: ``otter-plant`` and ``otter-autopilot`` as their own processes over UDP
   (:class:`gcs.sitl_links.UdpLink`). The plant owns simulated time in lockstep and does not
   stop for the test: waits and ``step`` end at the first message past their condition, and
-  the boat sails on while the test runs its next line. Uploads, parameters and arming happen
-  while the autopilot holds simulated time (disarmed), so a script that changes nothing
-  while armed flies the internal flight; commands while armed land at whatever simulated
-  time they arrive. ``truth`` is the plant's CSV up to the simulated time of the last message
+  the boat sails on while the test runs its next line. Uploads, parameters and a mode chosen
+  before arming happen while the autopilot holds simulated time (disarmed); commands while
+  armed land at whatever simulated time they arrive, so only the internal plant promises the
+  same run bit for bit. ``truth`` is the plant's CSV up to the simulated time of the last message
   the session read (the plant is ahead of it), all of it once the ``with`` has ended.
 
 In lockstep the autopilot holds simulated time while it is disarmed and its navigation is
