@@ -7,7 +7,8 @@ Prints:
 1. the test in a warm process (imports done, numba cache loaded), internal and UDP plant;
 2. the first test of a process (what a one-test pytest run pays: imports, first run);
 3. 20 such tests (seeds 0..19) under ``pytest -n 2``, whole command;
-4. whether two runs of one seed give the same truth, bit for bit.
+4. whether three runs of one seed give the same truth, bit for bit (over UDP the mode command
+   lands while the boat is armed, at whatever simulated time it arrives: not promised).
 
 Targets (issue): 1.5 s internal and 4 s UDP whole-test, 20 tests under ``pytest -n 2`` in 30 s.
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import resource
 import subprocess
 import sys
 import tempfile
@@ -45,10 +47,21 @@ USER_TEST = textwrap.dedent(
 )
 
 
-def example_test(plant: str, seed: int = 3) -> tuple[float, str, float]:
-    """One run of the example; (wall [s], truth digest, max cross-track of legs 1-2 [m])."""
+def _cpu_s() -> float:
+    """CPU time of this process and its ended children (the UDP programs) [s]."""
+    me, children = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
+
+
+def example_test(plant: str, seed: int = 3) -> tuple[float, str, float, float]:
+    """One run of the example; (wall [s], truth digest, max cross-track of legs 1-2 [m],
+    CPU [s]: on a loaded machine the wall time is inflated, the CPU time much less)."""
     from gcs.sitl_session import Sitl
 
+    c0 = _cpu_s()
     t0 = time.perf_counter()
     with Sitl(SCENARIO, controller="stc", plant=plant, seed=seed, plots=False) as boat:
         boat.upload(MISSION)
@@ -58,7 +71,7 @@ def example_test(plant: str, seed: int = 3) -> tuple[float, str, float]:
         e_max = boat.truth.max_cross_track(legs=[1, 2])
         boat.wait_mode("HOLD", within_s=200)
         digest = hashlib.sha256(boat.truth.rows.tobytes()).hexdigest()[:16]
-    return time.perf_counter() - t0, digest, e_max
+    return time.perf_counter() - t0, digest, e_max, _cpu_s() - c0
 
 
 def first_test_in_a_process(plant: str) -> float:
@@ -103,10 +116,11 @@ def main() -> int:
         runs = [example_test(plant) for _ in range(3)]
         walls = sorted(r[0] for r in runs)
         digests = {r[1] for r in runs}
+        cpu = sorted(r[3] for r in runs)[1]
         print(
             f"example test, {plant:8s} plant, warm process: median {walls[1]:.2f} s "
-            f"(min {walls[0]:.2f}, max {walls[2]:.2f}); max |e| legs 1-2 {runs[0][2]:.3f} m; "
-            f"same truth in all 3 runs: {len(digests) == 1}"
+            f"(min {walls[0]:.2f}, max {walls[2]:.2f}), CPU {cpu:.2f} s; max |e| legs 1-2 "
+            f"{runs[0][2]:.3f} m; same truth in all 3 runs: {len(digests) == 1}"
         )
     for plant in plants:
         wall = first_test_in_a_process(plant)
