@@ -60,12 +60,16 @@ class InProcessRun:
         Wall time of the run [s].
     node : AutopilotNode
         The autopilot core at the end (for inspection in tests).
+    obstacles : ndarray, shape (M, 5)
+        Where the obstacles really were: the rows ``otter-plant --obstacle-log`` writes
+        (:data:`plant.obstacles.OBSTACLE_COLUMNS`) for the same states.
     """
 
     sequence: RunSequence
     truth: np.ndarray
     wall_s: float
     node: AutopilotNode
+    obstacles: np.ndarray
 
 
 def _with_header(
@@ -135,7 +139,7 @@ def run_in_process(
 
     while not sequence.finished:
         answer = node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m)
+            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m, radar=out.radar)
         )
         link_t = plant.time_s + pause_offset
         outgoing = node.drain()
@@ -165,4 +169,6 @@ def run_in_process(
             break
         out = plant.step_commands(answer.controls[0], answer.controls[1])
         rows.append(plant.truth_row())
-    return InProcessRun(sequence, np.array(rows), time.perf_counter() - wall0, node)
+    truth = np.array(rows)
+    obstacles = plant.world.track(truth[:, 0])
+    return InProcessRun(sequence, truth, time.perf_counter() - wall0, node, obstacles)

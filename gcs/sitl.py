@@ -8,6 +8,7 @@ and writes into DIR:
 
 - ``run.tlog``: every MAVLink message the ground station received;
 - ``truth.csv``: the plant's true state every step;
+- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`);
 - ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
 - the plots of :func:`gcs.plot.plot_run` (unless ``--no-plots``);
 - ``plant.log``, ``autopilot.log``: the two programs' stderr.
@@ -154,11 +155,13 @@ def run_sitl(
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
+    obstacles_path = out / "obstacles.csv"
     plant_cmd = [
         sys.executable, "-m", "plant.process",
         "--listen", f"udpin:127.0.0.1:{plant_port}",
         "--scenario", str(scenario),
         "--truth-log", str(truth_path),
+        "--obstacle-log", str(obstacles_path),
         "--seed", str(scen.seed),
     ]  # fmt: skip
     if speed is not None:

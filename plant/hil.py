@@ -9,6 +9,7 @@ The plant talks to the autopilot as PX4's simulators do (shared/reference/mavlin
   HIL_GPS has no roll/pitch fields and HIL_STATE_QUATERNION is by convention the simulator's
   *truth*; ATTITUDE is the message MAVLink uses for an attitude estimate, which is what a
   GNSS/INS outputs. ``time_boot_ms`` is the simulated time (time_usec // 1000).
+- OBSTACLE_DISTANCE at the radar rate, last: the radar scan (:mod:`plant.radar`);
 - the answer, HIL_ACTUATOR_CONTROLS: controls[0] = left, controls[1] = right propeller,
   normalized to [-1, 1] (1 = n_max, -1 = n_min, see :mod:`plant.thrusters`), flags with
   HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP when the autopilot runs in lockstep.
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from plant.radar import RadarScan, obstacle_distance_message
 from plant.sensors import GnssReading, ImuReading
 
 HIL_SENSOR_FIELDS_UPDATED = (
@@ -238,12 +240,13 @@ def sensor_messages(
     gnss: GnssReading | None,
     *,
     pressure_alt_m: float = 0.0,
+    radar: RadarScan | None = None,
 ) -> list[mavlink2.MAVLink_message]:
     """Every message due for one plant step, in sending order.
 
-    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading). ATTITUDE
-    needs body rates: it takes them from the IMU reading of the same step, or zeros when the
-    GNSS sample falls between IMU samples.
+    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading), then
+    OBSTACLE_DISTANCE (if a radar scan). ATTITUDE needs body rates: it takes them from the
+    IMU reading of the same step, or zeros when the GNSS sample falls between IMU samples.
     """
     out: list[mavlink2.MAVLink_message] = []
     if imu is not None:
@@ -252,6 +255,8 @@ def sensor_messages(
         out.append(hil_gps_from_gnss(gnss))
         gyro = imu.gyro_b if imu is not None else np.zeros(3)
         out.append(attitude_from_ins(gnss, gyro))
+    if radar is not None:
+        out.append(obstacle_distance_message(radar))
     return out
 
 

@@ -47,6 +47,7 @@ from pymavlink import mavutil
 
 from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
 from plant.hil_wire import HilDecoder, encode
+from plant.obstacles import ObstacleLog
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim import TRUTH_COLUMNS, PlantSim, StepOutput
 
@@ -87,12 +88,22 @@ class TruthLog:
     rows are therefore kept as numbers when a step ends and formatted while the plant waits
     for the autopilot (:meth:`write_pending`), off the lockstep's critical path; at most
     ``max_pending`` rows wait, and :meth:`close` writes every one.
+
+    With ``obstacle_log`` the obstacles' true positions go to that second file
+    (:class:`plant.obstacles.ObstacleLog`) at the same states.
     """
 
-    def __init__(self, path: Path | None, *, max_pending: int = 4096) -> None:
+    def __init__(
+        self,
+        path: Path | None,
+        *,
+        max_pending: int = 4096,
+        obstacle_log: ObstacleLog | None = None,
+    ) -> None:
         self._fh: TextIO | None = None
         self._pending: deque[list[float]] = deque()
         self._max_pending = max_pending
+        self._obstacles = obstacle_log
         if path is not None:
             self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
             self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
@@ -104,6 +115,8 @@ class TruthLog:
 
     def write(self, sim: PlantSim) -> None:
         """Take the current state of ``sim`` as the next row."""
+        if self._obstacles is not None:
+            self._obstacles.write(sim.time_s)
         if self._fh is None:
             return
         self._pending.append(sim.truth_row().tolist())
@@ -119,6 +132,8 @@ class TruthLog:
             fh.write(",".join(map(repr, pending.popleft())) + "\n")
 
     def close(self) -> None:
+        if self._obstacles is not None:
+            self._obstacles.close()
         if self._fh is not None:
             self.write_pending(len(self._pending))
             self._fh.flush()
@@ -175,7 +190,9 @@ class PlantLink:
     def pack(self, out: StepOutput) -> list[bytes]:
         """Encode the messages due for ``out`` once (each takes the next sequence number)."""
         bufs = []
-        for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
+        for msg in sensor_messages(
+            out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, radar=out.radar
+        ):
             bufs.append(
                 encode(msg, seq=self._seq, system_id=self._own[0], component_id=self._own[1])
             )
@@ -382,6 +399,11 @@ class PlantLink:
         return f"otter-plant: t={self.sim.time_s:.3f} s " + " ".join(parts)
 
 
+def obstacle_log(path: Path | None, sim: PlantSim) -> ObstacleLog | None:
+    """The obstacle log of ``--obstacle-log`` (None without the option)."""
+    return None if path is None else ObstacleLog(path, sim.world)
+
+
 def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="otter-plant", description="Otter USV plant simulator (MAVLink HIL over UDP)."
@@ -409,6 +431,13 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--speed", type=float, default=None, help="real-time factor X > 0 instead of lockstep"
     )
     parser.add_argument("--truth-log", type=Path, default=None, help="truth CSV, every step")
+    parser.add_argument(
+        "--obstacle-log",
+        type=Path,
+        default=None,
+        help="obstacle CSV (t,index,north,east,radius): every obstacle at t = 0, the moving "
+        "ones every step",
+    )
     parser.add_argument(
         "--duration", type=float, default=None, help="stop after S simulated seconds"
     )
@@ -453,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = _StopRequested()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    truth = TruthLog(args.truth_log)
+    truth = TruthLog(args.truth_log, obstacle_log=obstacle_log(args.obstacle_log, sim))
     conn = mavutil.mavlink_connection(
         args.listen,
         source_system=args.system_id,

@@ -22,11 +22,14 @@ File layout (every section and key optional; defaults in brackets)::
     [imu]       ImuParameters fields; *_degps_rthz / *_degps in degrees
     [gnss]      GnssParameters fields; heading_sigma_deg, roll_pitch_sigma_deg in degrees,
                 outages_s = [[start_s, end_s], ...]
-    [[obstacles]] north_m, east_m, radius_m     (any number of circles)
+    [[obstacles]] north_m, east_m, radius_m     (any number of circles; centre at t = 0)
+                north_mps, east_mps             [0, 0] constant velocity of the centre, NED
+    [radar]     RadarParameters fields: enabled, rate_hz, range_m, min_range_m, range_sigma_m
+                [true, 5 Hz, 50 m, 0.5 m, 0.1 m]
     [dock]      north_m, east_m, heading_deg    [no dock]
     [shore]     north_m, east_m                 [the dock position; none without a dock]
 
-Sensor periods (1 / rate_hz) must be whole multiples of h_s.
+Sensor periods (1 / rate_hz) must be whole multiples of h_s (the radar's only when enabled).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from plant.environment import CurrentParameters
+from plant.radar import RadarParameters
 from plant.sensors import GnssParameters, ImuParameters
 
 __all__ = [
@@ -96,15 +100,18 @@ class InitialPose:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A circular obstacle: centre north/east [m] in NED, radius_m [m] > 0."""
+    """A circular obstacle: centre north/east [m] in NED at t = 0, radius_m [m] > 0, and the
+    constant velocity of its centre north_mps/east_mps [m/s] in NED (0: static)."""
 
     north_m: float
     east_m: float
     radius_m: float
+    north_mps: float = 0.0
+    east_mps: float = 0.0
 
     def __post_init__(self) -> None:
-        _finite("Obstacle", "north_m", self.north_m)
-        _finite("Obstacle", "east_m", self.east_m)
+        for name in ("north_m", "east_m", "north_mps", "east_mps"):
+            _finite("Obstacle", name, getattr(self, name))
         if _finite("Obstacle", "radius_m", self.radius_m) <= 0.0:
             raise ScenarioError(f"Obstacle: radius_m: expected > 0, got {self.radius_m!r}")
 
@@ -172,7 +179,9 @@ class Scenario:
     gnss : GnssParameters
         GNSS/INS rate, noise and outage windows.
     obstacles : tuple of Obstacle
-        Circular obstacles.
+        Circular obstacles, static or moving (:mod:`plant.obstacles`).
+    radar : RadarParameters
+        The radar that sees them (:mod:`plant.radar`).
     dock : DockPose or None
         The berth, if any.
     shore : ShorePoint or None
@@ -198,6 +207,7 @@ class Scenario:
     imu: ImuParameters = field(default_factory=ImuParameters)
     gnss: GnssParameters = field(default_factory=GnssParameters)
     obstacles: tuple[Obstacle, ...] = ()
+    radar: RadarParameters = field(default_factory=RadarParameters)
     dock: DockPose | None = None
     shore: ShorePoint | None = None
     source: str = "<scenario>"
@@ -233,6 +243,7 @@ class Scenario:
             ("current", self.current, CurrentParameters),
             ("imu", self.imu, ImuParameters),
             ("gnss", self.gnss, GnssParameters),
+            ("radar", self.radar, RadarParameters),
         ):
             if not isinstance(value, cls):
                 raise ScenarioError(
@@ -247,6 +258,8 @@ class Scenario:
             raise ScenarioError(f"{src}: shore: expected a ShorePoint, got {self.shore!r}")
         _period_steps(src, "imu.rate_hz", self.imu.rate_hz, h)
         _period_steps(src, "gnss.rate_hz", self.gnss.rate_hz, h)
+        if self.radar.enabled:
+            _period_steps(src, "radar.rate_hz", self.radar.rate_hz, h)
 
     @property
     def h_usec(self) -> int:
@@ -262,6 +275,13 @@ class Scenario:
     def gnss_period_steps(self) -> int:
         """GNSS period in plant steps, >= 1."""
         return _period_steps(self.source, "gnss.rate_hz", self.gnss.rate_hz, self.h_s)
+
+    @property
+    def radar_period_steps(self) -> int:
+        """Radar period in plant steps, >= 1; 0 when the radar is off."""
+        if not self.radar.enabled:
+            return 0
+        return _period_steps(self.source, "radar.rate_hz", self.radar.rate_hz, self.h_s)
 
     @property
     def origin(self) -> tuple[float, float, float]:
@@ -504,6 +524,7 @@ def load_scenario(path: str | Path) -> Scenario:
         "imu",
         "gnss",
         "obstacles",
+        "radar",
         "dock",
         "shore",
     }
@@ -588,9 +609,15 @@ def load_scenario(path: str | Path) -> Scenario:
         built = []
         for i, item in enumerate(obstacles):
             key = f"obstacles[{i}]"
-            spec = {"north_m": 1.0, "east_m": 1.0, "radius_m": 1.0}
+            spec = {
+                "north_m": 1.0,
+                "east_m": 1.0,
+                "radius_m": 1.0,
+                "north_mps": 1.0,
+                "east_mps": 1.0,
+            }
             v = _record(src, key, item, spec)
-            for k in spec:
+            for k in ("north_m", "east_m", "radius_m"):
                 if k not in v:
                     raise ScenarioError(f"{src}: {key}.{k}: missing; expected a number")
             if v["radius_m"] <= 0.0:
@@ -599,6 +626,8 @@ def load_scenario(path: str | Path) -> Scenario:
                 )
             built.append(Obstacle(**v))
         kwargs["obstacles"] = tuple(built)
+    if "radar" in data:
+        kwargs["radar"] = _parameters(src, "radar", data["radar"], RadarParameters)
 
     if "dock" in data:
         spec = {"north_m": 1.0, "east_m": 1.0, "heading_deg": _DEG_TO_RAD}

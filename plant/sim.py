@@ -9,8 +9,8 @@ readings that fall due at the new time (thesis 4.2).
 Pure core: no sockets, no wall clock, no global random state. Time is an integer number of
 microseconds (k * h_usec), so it never drifts. All randomness comes from the scenario seed:
 ``SeedSequence(seed).spawn`` gives, in this fixed order, the Generators of
-0 the current, 1 the IMU, 2 the GNSS/INS (children are indexed, so a future sensor appended
-at the end does not change these streams).
+0 the current, 1 the IMU, 2 the GNSS/INS, 3 the radar (children are indexed, so a sensor
+appended at the end does not change the streams before it).
 
 Order within a step k -> k+1: physics with V_c(t_k), beta_c(t_k); then the current advances
 to t_k+1 with the distance from the new position to the shore point; then the sensors sample
@@ -58,7 +58,9 @@ from plant.environment import (
     shore_decay_kernel,
 )
 from plant.integrator import N_STATE, RK4_WORK, rk4_step_into
+from plant.obstacles import ObstacleWorld
 from plant.otter import OtterModel
+from plant.radar import Radar, RadarScan
 from plant.scenario import Scenario
 from plant.sensors import (
     GNSS_N_CONSTANTS,
@@ -86,8 +88,8 @@ TRUTH_COLUMNS = (
 BLOCK_STEPS = 256
 """Steps per output block [-] (a kept reading keeps its block alive: 256 x 296 B = 74 kB)."""
 
-_SEED_CURRENT, _SEED_IMU, _SEED_GNSS = 0, 1, 2
-_N_STREAMS = 3
+_SEED_CURRENT, _SEED_IMU, _SEED_GNSS, _SEED_RADAR = 0, 1, 2, 3
+_N_STREAMS = 4
 # NamedTuple construction through tuple.__new__ skips the generated Python __new__ (0.4 us a
 # reading on the hot path); the field count is fixed by construction here.
 _tuple_new = tuple.__new__
@@ -260,11 +262,15 @@ class StepOutput(NamedTuple):
         The IMU sample due at this time, None between samples.
     gnss : GnssReading or None
         The GNSS/INS sample due at this time, None between samples and in outages.
+    radar : RadarScan or None
+        The radar scan due at this time (:mod:`plant.radar`), None between scans or with
+        the radar off.
     """
 
     time_usec: int
     imu: ImuReading | None
     gnss: GnssReading | None
+    radar: RadarScan | None = None
 
 
 class PlantSim:
@@ -289,6 +295,8 @@ class PlantSim:
         self._h_usec = scenario.h_usec
         self._imu_every = scenario.imu_period_steps
         self._gnss_every = scenario.gnss_period_steps
+        self.world = ObstacleWorld(scenario.obstacles)
+        self._radar_every = scenario.radar_period_steps
         self._work = np.zeros(W_N)
         self._noise = np.zeros(N_N)
         # Views of the noise array in the shape each stream draws into (C-contiguous).
@@ -362,6 +370,10 @@ class PlantSim:
         """Step [s]."""
         return self._h
 
+    def obstacle_centres(self) -> np.ndarray:
+        """Where the obstacles are now: centres (north, east) [m], NED, shape (K, 2)."""
+        return self.world.centres(self.time_s)
+
     def truth_row(self) -> np.ndarray:
         """The true state for the log: (17,) float array in :data:`TRUTH_COLUMNS` order.
 
@@ -396,6 +408,7 @@ class PlantSim:
         self._current = GaussMarkovCurrent(sc.current, rngs[_SEED_CURRENT])
         self._imu = Imu(sc.imu, rngs[_SEED_IMU] if sc.imu.noise else None)
         self._gnss = Gnss(sc.gnss, sc.origin, rngs[_SEED_GNSS] if sc.gnss.noise else None)
+        self._radar = Radar(sc.radar, rngs[_SEED_RADAR])
         c = self._consts
         c[C_IMU : C_IMU + IMU_N_CONSTANTS] = self._imu.constants  # this run's turn-on bias
         c[C_GNSS : C_GNSS + GNSS_N_CONSTANTS] = self._gnss.constants
@@ -471,8 +484,24 @@ class PlantSim:
                 GnssReading,
                 (k * self._h_usec, lat, lon, alt, self._gnss_vel[j], sog, cog, psi, phi, theta),
             )
+        radar = None
+        if self._radar_every and k % self._radar_every == 0:
+            radar = self._radar_scan(k)
         # the pool holds the IMU reading of every step the IMU samples at, None elsewhere
-        return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss))
+        return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss, radar))
+
+    def _radar_scan(self, k: int) -> RadarScan:
+        """The radar scan of step k from the true pose among the obstacles where they are."""
+        s = self._work
+        world = self.world
+        return self._radar.scan(
+            k * self._h_usec,
+            float(s[W_S + 6]),
+            float(s[W_S + 7]),
+            float(s[W_S + 11]),
+            world.centres(k * self._h_usec * 1e-6),
+            world.radii,
+        )
 
     def _new_block(self, k0: int) -> None:
         """A fresh output block for steps k0 .. k0 + BLOCK_STEPS - 1, with its views."""

@@ -30,7 +30,7 @@ from pathlib import Path
 from autopilot.node.node import AutopilotNode, mavlink
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
 from plant.hil import sensor_messages
-from plant.process import TruthLog, command_is_stale
+from plant.process import TruthLog, command_is_stale, obstacle_log
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
 
@@ -60,12 +60,24 @@ class InternalPlant:
     truth_path : Path, optional
         Truth CSV (``plant.process.TruthLog`` format: one row per simulated state, t = 0
         first).
+    obstacle_path : Path, optional
+        Obstacle CSV (:mod:`plant.obstacles`), as ``otter-plant --obstacle-log`` writes it.
     """
 
-    def __init__(self, scenario: Scenario, node: AutopilotNode, truth_path: Path | None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        node: AutopilotNode,
+        truth_path: Path | None,
+        obstacle_path: Path | None = None,
+    ) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
-        self.truth = TruthLog(truth_path, max_pending=MAX_PENDING_ROWS)
+        self.truth = TruthLog(
+            truth_path,
+            max_pending=MAX_PENDING_ROWS,
+            obstacle_log=obstacle_log(obstacle_path, self.sim),
+        )
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
         self._out: StepOutput = self.sim.initial_output
@@ -85,7 +97,7 @@ class InternalPlant:
         node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
         out = self._out
         return self.node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m)
+            sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, radar=out.radar)
         )
 
     def accept(self, answer: _Answer | None) -> None:
@@ -191,7 +203,11 @@ def run_internal(
 
 
 def build_internal_plant(
-    scenario_path: Path, seed: int | None, node: AutopilotNode, truth_path: Path | None
+    scenario_path: Path,
+    seed: int | None,
+    node: AutopilotNode,
+    truth_path: Path | None,
+    obstacle_path: Path | None = None,
 ) -> InternalPlant:
     """The internal plant from the command line's scenario file and seed.
 
@@ -205,4 +221,4 @@ def build_internal_plant(
     scenario = load_scenario(scenario_path)
     if seed is not None:
         scenario = scenario.with_overrides(seed=seed)
-    return InternalPlant(scenario, node, truth_path)
+    return InternalPlant(scenario, node, truth_path, obstacle_path)

@@ -80,6 +80,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     sim.add_argument("--seed", type=int, default=None, help="override the scenario seed (>= 0)")
     sim.add_argument("--truth-log", type=Path, default=None, help="truth CSV, every step")
     sim.add_argument(
+        "--obstacle-log",
+        type=Path,
+        default=None,
+        help="obstacle CSV (t,index,north,east,radius), as otter-plant writes it",
+    )
+    sim.add_argument(
         "--speed", type=float, default=None, help="real-time factor X > 0 (default lockstep)"
     )
     parser.add_argument(
@@ -107,7 +113,7 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     args = parser.parse_args(argv)
     if args.sim is None:
-        for name in ("seed", "truth_log", "speed"):
+        for name in ("seed", "truth_log", "obstacle_log", "speed"):
             if getattr(args, name) is not None:
                 parser.error(f"--{name.replace('_', '-')} needs --sim SCENARIO")
         args.plant = args.plant or "udpout:127.0.0.1:4560"
@@ -287,7 +293,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             from plant.scenario import ScenarioError
 
             try:
-                internal = build_internal_plant(args.sim, args.seed, node, args.truth_log)
+                internal = build_internal_plant(
+                    args.sim, args.seed, node, args.truth_log, args.obstacle_log
+                )
             except ScenarioError as err:
                 print(f"otter-autopilot: {err}", file=sys.stderr)
                 return 2

@@ -36,6 +36,7 @@ import numpy as np
 from gcs.montecarlo.study import Study, StudyError
 from gcs.summary import mission_targets_ne
 from plant.environment import CurrentParameters
+from plant.radar import RadarParameters
 from plant.scenario import (
     DockPose,
     InitialPose,
@@ -340,8 +341,17 @@ def scenario_to_toml(scenario: Scenario) -> str:
             f"north_m = {_toml_value(o.north_m, f'obstacles[{k}].north_m')}",
             f"east_m = {_toml_value(o.east_m, f'obstacles[{k}].east_m')}",
             f"radius_m = {_toml_value(o.radius_m, f'obstacles[{k}].radius_m')}",
-            "",
         ]
+        # velocities and the radar only when set: a base scenario's text (in a stored study
+        # definition) stays what it was before they existed
+        if o.north_mps or o.east_mps:
+            lines += [
+                f"north_mps = {_toml_value(o.north_mps, f'obstacles[{k}].north_mps')}",
+                f"east_mps = {_toml_value(o.east_mps, f'obstacles[{k}].east_mps')}",
+            ]
+        lines.append("")
+    if s.radar != RadarParameters():
+        lines += [*_section("radar", s.radar, "radar"), ""]
     if s.dock is not None:
         heading = _exact_degrees(s.dock.heading_rad, "dock.heading_deg")
         lines += [

@@ -148,7 +148,8 @@ def test_same_seed_same_bytes_different_seed_different(run_seed_7):
     n = min(len(first), len(again))
     assert n >= 200  # one datagram a step: a GNSS step's three messages travel together
     mav = mavutil.mavlink.MAVLink(None)
-    assert sum(len(mav.parse_buffer(d) or []) for d in first[:200]) == 200 + 2 * 40
+    # 200 HIL_SENSOR, 40 HIL_GPS + ATTITUDE (10 Hz), 20 OBSTACLE_DISTANCE (the 5 Hz radar)
+    assert sum(len(mav.parse_buffer(d) or []) for d in first[:200]) == 200 + 2 * 40 + 20
     assert first[:n] == again[:n]
     assert first[:n] != other[:n]
 
