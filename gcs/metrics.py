@@ -18,14 +18,21 @@ Definitions (see :data:`SUMMARY_FIELD_DOCS` for the per-field text written with 
 - Cross-track error e (3.31c): ``e = -(x - x_k) sin(alpha_k) + (y - y_k) cos(alpha_k)`` with
   the true position (x north, y east) and the active leg's angle alpha_k (3.31b);
   e > 0 when the boat is to starboard (right) of the path direction.
-- Course error: ``chi_err = wrap(chi - chi_LOS)`` with chi the TRUE course over ground,
-  ``atan2(y_dot, x_dot)`` of the true NED velocity ``R(Theta) nu`` (R(psi) [u v] at zero roll
-  and pitch; nu is the ground-referenced body velocity of the truth log), and chi_LOS the LOS
-  course (3.31a) ``alpha_k + atan(-e / Delta)`` from the true position. The thesis' chi_e uses
-  the reference-model output chi_d (its listing's ``chi_otter - chi_d``); that signal lives
-  inside the autopilot and depends on its tuning, while chi_LOS follows from the truth and the
-  mission alone, so every controller is judged against the same reference. Samples with
-  speed over ground below 0.05 m/s are excluded: a stopped boat has no course.
+- Course error against the LOS course: ``chi_err = wrap(chi - chi_LOS)`` with chi the TRUE
+  course over ground, ``atan2(y_dot, x_dot)`` of the true NED velocity ``R(Theta) nu``
+  (R(psi) [u v] at zero roll and pitch; nu is the ground-referenced body velocity of the
+  truth log), and chi_LOS the LOS course (3.31a) ``alpha_k + atan(-e / Delta)`` from the true
+  position: it follows from the truth and the mission alone, so every controller is judged
+  against the same reference. Samples with speed over ground below 0.05 m/s are excluded: a
+  stopped boat has no course.
+- Course error as the thesis defines it (Table B.1 and its listing, ``chi_otter - chi_d``):
+  ``chi_tilde = wrap(chi - chi_d)``, chi_d the OUTPUT OF THE AUTOPILOT'S COURSE REFERENCE MODEL
+  (3.76), which the ground station sees as NAMED_VALUE_FLOAT "chi_d" (5 Hz), against the true
+  course of the same time (:func:`reference_course_error`).
+- Obstacles (thesis 3.4, 4.7.2): the clearance is the distance of the TRUE position to the
+  nearest obstacle edge, ``min_k |p(t) - c_k(t)| - R_o,k`` with the obstacles where they
+  really were (moving ones too, :mod:`plant.obstacles`), negative inside; a collision is an
+  entry into a circle of radius R_o (:func:`obstacle_figures`).
 - Energy (4.7): tau_1 = T1 + T2, tau_6 = -l1 T1 - l2 T2 (3.26) with the thrust of each
   propeller T_i = k_i n_i |n_i| (3.24), k_i = k_pos for n_i > 0 else k_neg (3.27b), from the
   TRUE shaft speeds n1, n2 of the truth log (what the propellers delivered, after saturation
@@ -43,6 +50,8 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from plant.obstacles import centres_at
 
 TRUTH_COLUMNS: tuple[str, ...] = (
     "t",
@@ -87,11 +96,11 @@ SUMMARY_FIELD_DOCS: dict[str, str] = {
         "acceptance radius of the leg end, or past it along-track), e > 0 to starboard"
     ),
     "cross_track_max_m": "maximum over all truth samples of |e| [m], e as cross_track_median_m",
-    "course_error_median_deg": (
+    "los_course_error_median_deg": (
         "median of |wrap(chi - chi_LOS)| [deg] over samples with speed over ground >= 0.05 m/s; "
         "chi = TRUE course over ground atan2 of the true NED velocity, chi_LOS = alpha_k + "
         "atan(-e/Delta) (3.31a) from the TRUE position (not the autopilot's reference-model "
-        "chi_d the thesis uses, which is internal to the autopilot); null when no sample moved"
+        "chi_d: see course_error_median_deg); null when no sample moved"
     ),
     "course_samples": "number of samples with speed over ground >= 0.05 m/s used for the course",
     "path_length_m": "horizontal distance travelled by the true position [m]",
@@ -340,7 +349,7 @@ class RunMetrics:
         Time covered [s], >= 0.
     cross_track_median_m, cross_track_max_m : float
         Median and maximum of |e| [m], >= 0.
-    course_error_median_deg : float or None
+    los_course_error_median_deg : float or None
         Median of |chi - chi_LOS| [deg] in [0, 180]; None when the boat never reached
         0.05 m/s (no course to judge).
     course_samples : int
@@ -362,7 +371,7 @@ class RunMetrics:
     duration_s: float
     cross_track_median_m: float
     cross_track_max_m: float
-    course_error_median_deg: float | None
+    los_course_error_median_deg: float | None
     course_samples: int
     path_length_m: float
     final_distance_m: float
@@ -544,7 +553,7 @@ def compute_metrics(
         duration_s=float(t[-1] - t[0]),
         cross_track_median_m=float(np.median(abs_e)),
         cross_track_max_m=float(np.max(abs_e)),
-        course_error_median_deg=course_median,
+        los_course_error_median_deg=course_median,
         course_samples=course_samples,
         path_length_m=float(np.sum(np.hypot(np.diff(x), np.diff(y)))),
         final_distance_m=float(np.hypot(x[-1] - wp[-1, 0], y[-1] - wp[-1, 1])),
@@ -563,3 +572,84 @@ def compute_metrics(
             leg=leg,
         ),
     )
+
+
+#: Figures of :func:`reference_course_error` and :func:`obstacle_figures`, for summary.json.
+REFERENCE_FIELD_DOCS: dict[str, str] = {
+    "course_error_median_deg": (
+        "the thesis' chi~ (Table B.1): median of |wrap(chi - chi_d)| [deg], chi_d the output of "
+        "the autopilot's course reference model (NAMED_VALUE_FLOAT chi_d, 5 Hz), chi the TRUE "
+        "course over ground at the same time, over samples with speed over ground >= 0.05 m/s; "
+        "null when the autopilot sent no chi_d while moving"
+    ),
+    "min_clearance_m": (
+        "min over time and obstacles of |p - c_k| - R_o,k [m]: TRUE position p to the nearest "
+        "obstacle edge, with the obstacles where they really were (moving ones too); negative "
+        "inside an obstacle; null without obstacles"
+    ),
+    "collisions": "entries of the TRUE position into any obstacle's circle of radius R_o",
+}
+
+
+def reference_course_error(truth: TruthLog, chi_d_samples: ArrayLike) -> tuple[float | None, int]:
+    """The thesis' course error chi~ = chi - chi_d (Table B.1 and its listing).
+
+    Parameters
+    ----------
+    truth : TruthLog
+        The plant's true state.
+    chi_d_samples : array_like, shape (M, 2)
+        (t [s], chi_d [rad]): the autopilot's course reference (its reference model's output)
+        at its times; samples outside the truth's time span are not used.
+
+    Returns
+    -------
+    median_deg : float or None
+        Median of |wrap(chi(t) - chi_d(t))| [deg] in [0, 180], chi the TRUE course over ground
+        at the truth sample of t (the latest at or before t); None without a usable sample.
+    samples : int
+        Samples used (inside the truth's span, speed over ground >= 0.05 m/s).
+    """
+    ref = np.asarray(chi_d_samples, dtype=float).reshape(-1, 2)
+    t = truth.t
+    keep = (ref[:, 0] >= t[0] - 1e-9) & (ref[:, 0] <= t[-1] + 1e-9)
+    ref = ref[keep]
+    if ref.size == 0:
+        return None, 0
+    k = np.clip(np.searchsorted(t, ref[:, 0] + 1e-9, side="right") - 1, 0, t.size - 1)
+    x_dot, y_dot = truth.ned_velocity()
+    moving = np.hypot(x_dot[k], y_dot[k]) >= MIN_COURSE_SPEED_MPS
+    if not np.any(moving):
+        return None, 0
+    chi = np.arctan2(y_dot[k], x_dot[k])
+    err = np.abs(wrap_pi(chi[moving] - ref[moving, 1]))
+    return float(np.degrees(np.median(err))), int(np.count_nonzero(moving))
+
+
+def obstacle_figures(truth: TruthLog, obstacle_rows: ArrayLike) -> tuple[float | None, int]:
+    """Clearance and collisions of the true track among the obstacles (thesis 3.4, 4.7.2).
+
+    Parameters
+    ----------
+    truth : TruthLog
+        The plant's true state.
+    obstacle_rows : array_like, shape (M, 5)
+        Where the obstacles were: obstacle-log rows (t, index, north, east, radius), see
+        :mod:`plant.obstacles`.
+
+    Returns
+    -------
+    min_clearance_m : float or None
+        min over samples and obstacles of |p - c_k| - R_o,k [m], negative inside; None
+        without obstacles.
+    collisions : int
+        Entries into any circle: per obstacle, the samples inside whose previous sample was
+        outside (a first sample inside counts as one), summed over the obstacles.
+    """
+    north, east, radius = centres_at(obstacle_rows, truth.t)
+    if radius.size == 0:
+        return None, 0
+    gap = np.hypot(truth.x[:, None] - north, truth.y[:, None] - east) - radius  # (N, K)
+    inside = gap < 0.0
+    entries = inside[0].sum() + np.count_nonzero(inside[1:] & ~inside[:-1])
+    return float(gap.min()), int(entries)

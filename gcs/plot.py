@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +99,16 @@ class TlogSeries:
         per seq seen in either direction, cut to the last MISSION_COUNT).
     fence_circles : list of (lat [rad], lon [rad], radius [m])
         Exclusion circles of the fence, if one was transferred.
+    estimated_obstacles : dict[int, tuple of float]
+        The autopilot's obstacle estimates, DEBUG_FLOAT_ARRAY "OBST" by array_id, the last of
+        each: (north [m], east [m], radius [m], confidence, v_north [m/s], v_east [m/s]), NED
+        from home.
+    routes : list of ndarray, shape (P, 2)
+        The replanned routes, DEBUG_FLOAT_ARRAY "ROUTE" in arrival order: points (north,
+        east) [m] from home (the array ends at the first NaN, trailing (0, 0) pairs are
+        padding).
+    home_lat, home_lon : float or None
+        HOME_POSITION [rad], the origin of the obstacle estimates and routes; None if absent.
     """
 
     local_t: NDArray[np.float64]
@@ -116,6 +126,28 @@ class TlogSeries:
     mission_lat: NDArray[np.float64]
     mission_lon: NDArray[np.float64]
     fence_circles: list[tuple[float, float, float]]
+    estimated_obstacles: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    routes: list[NDArray[np.float64]] = field(default_factory=list)
+    home_lat: float | None = None
+    home_lon: float | None = None
+
+
+def _debug_name(msg) -> str:
+    name = msg.name
+    if isinstance(name, bytes | bytearray):
+        name = name.decode("ascii", errors="replace")
+    return name.rstrip("\x00")
+
+
+def _route_points(data: Sequence[float]) -> NDArray[np.float64]:
+    """ROUTE data [n0, e0, n1, e1, ...] as (P, 2): up to the first NaN, trailing (0, 0) cut."""
+    pts = np.asarray(data, dtype=float)
+    pts = pts[: pts.size - pts.size % 2].reshape(-1, 2)
+    bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
+    if bad.size:
+        pts = pts[: bad[0]]
+    used = np.flatnonzero(np.any(pts != 0.0, axis=1))
+    return pts[: used[-1] + 1] if used.size else pts[:0]
 
 
 def pwm_to_command(pwm_us: ArrayLike) -> NDArray[np.float64]:
@@ -161,6 +193,9 @@ def read_tlog_series(tlog_path: str | os.PathLike[str], *, autopilot_sysid: int 
     mission: dict[int, tuple[int, int, int, int]] = {}
     fence: dict[int, tuple[int, int, int, int, float]] = {}
     counts: dict[int, int] = {}
+    estimated: dict[int, tuple[float, ...]] = {}
+    routes: list[NDArray[np.float64]] = []
+    home: tuple[float, float] | None = None
     for _, msg in iter_tlog(tlog_path):
         kind = msg.get_type()
         if kind == "MISSION_COUNT":
@@ -173,6 +208,16 @@ def read_tlog_series(tlog_path: str | os.PathLike[str], *, autopilot_sysid: int 
                 fence[msg.seq] = (msg.frame, msg.command, msg.x, msg.y, msg.param1)
             continue
         if msg.get_srcSystem() != autopilot_sysid:
+            continue
+        if kind == "DEBUG_FLOAT_ARRAY":
+            name = _debug_name(msg)
+            if name == "OBST":
+                estimated[int(msg.array_id)] = tuple(float(v) for v in msg.data[:6])
+            elif name == "ROUTE":
+                routes.append(_route_points(msg.data))
+            continue
+        if kind == "HOME_POSITION":
+            home = (math.radians(msg.latitude * 1e-7), math.radians(msg.longitude * 1e-7))
             continue
         if hasattr(msg, "time_boot_ms"):
             t_boot = msg.time_boot_ms * 1e-3
@@ -221,6 +266,10 @@ def read_tlog_series(tlog_path: str | os.PathLike[str], *, autopilot_sysid: int 
         mission_lat=wp[:, 0],
         mission_lon=wp[:, 1],
         fence_circles=circles,
+        estimated_obstacles=estimated,
+        routes=routes,
+        home_lat=None if home is None else home[0],
+        home_lon=None if home is None else home[1],
     )
 
 
@@ -242,13 +291,116 @@ def _save(fig: Figure, path: Path, title: str, what: str) -> Path:
     return path
 
 
-def _plot_track(
-    path: Path,
+@dataclass(frozen=True, eq=False)
+class TrackObstacles:
+    """What the track figure draws of the obstacles, all (north, east) [m] in the track's frame.
+
+    Attributes
+    ----------
+    true_rows : ndarray, shape (M, 5)
+        Where the obstacles really were (obstacle-log rows, :mod:`plant.obstacles`): a static
+        one as a filled circle, a moving one as its positions swept over the run.
+    estimated : sequence of (north, east, radius)
+        The autopilot's estimates (DEBUG_FLOAT_ARRAY "OBST"), dashed circles.
+    routes : sequence of ndarray (P, 2)
+        The replanned routes (DEBUG_FLOAT_ARRAY "ROUTE").
+    mode_change_factor : float
+        Safety circle radius R_m over R_o (the thesis' 4, 4.7.2), drawn dotted around each
+        true obstacle; 0 draws none.
+    """
+
+    true_rows: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
+    estimated: Sequence[tuple[float, float, float]] = ()
+    routes: Sequence[NDArray[np.float64]] = ()
+    mode_change_factor: float = 4.0
+
+
+#: Positions of a moving obstacle drawn along its sweep.
+SWEEP_POSITIONS = 8
+
+
+def _draw_obstacles(ax: Axes, obstacles: TrackObstacles) -> None:
+    rows = np.asarray(obstacles.true_rows, dtype=float).reshape(-1, 5)
+    index = rows[:, 1].astype(int)
+    labelled: set[str] = set()
+
+    def label(text: str) -> str | None:
+        if text in labelled:
+            return None
+        labelled.add(text)
+        return text
+
+    for k in sorted(set(index.tolist())):
+        own = rows[index == k]
+        radius = float(own[0, 4])
+        if len(own) == 1:
+            n, e = own[0, 2], own[0, 3]
+            ax.add_patch(
+                Circle((e, n), radius, color="tab:red", alpha=0.35, label=label("obstacle (true)"))
+            )
+        else:
+            track_label = label("obstacle track")
+            ax.plot(own[:, 3], own[:, 2], "-", color="tab:red", lw=0.8, label=track_label)
+            picks = np.unique(np.linspace(0, len(own) - 1, SWEEP_POSITIONS).round().astype(int))
+            for j, i in enumerate(picks):
+                ax.add_patch(
+                    Circle(
+                        (own[i, 3], own[i, 2]),
+                        radius,
+                        color="tab:red",
+                        alpha=0.1 + 0.35 * j / max(1, len(picks) - 1),
+                        label=label("moving obstacle (true, swept)"),
+                    )
+                )
+            n, e = own[-1, 2], own[-1, 3]
+        if obstacles.mode_change_factor > 0.0:
+            ax.add_patch(
+                Circle(
+                    (e, n),
+                    obstacles.mode_change_factor * radius,
+                    fill=False,
+                    ls=":",
+                    color="tab:red",
+                    label=label(f"safety circle R_m = {obstacles.mode_change_factor:g} R_o"),
+                )
+            )
+    for n, e, radius in obstacles.estimated:
+        ax.add_patch(
+            Circle(
+                (e, n), radius, fill=False, ls="--", color="tab:purple",
+                label=label("obstacle (autopilot's estimate)"),
+            )
+        )  # fmt: skip
+    for route in obstacles.routes:
+        if len(route):
+            ax.plot(
+                route[:, 1], route[:, 0], ".-", color="tab:green", lw=1.0, ms=4,
+                label=label("replanned route"),
+            )  # fmt: skip
+
+
+def track_figure(
     title: str,
     tracks: list[tuple[NDArray[np.float64], NDArray[np.float64], str, str]],
     waypoints_ne: NDArray[np.float64] | None,
     obstacles: Sequence[tuple[float, float, float]],
-) -> Path:
+    avoidance: TrackObstacles | None = None,
+) -> Figure:
+    """The track figure (north up): path, tracks, obstacles, estimates, routes, safety circles.
+
+    Parameters
+    ----------
+    title : str
+        Prefix of the title.
+    tracks : list of (north, east, label, style)
+        Tracks [m] to draw.
+    waypoints_ne : ndarray (K, 2) or None
+        The path's waypoints [m].
+    obstacles : sequence of (north, east, radius)
+        Circles [m] drawn filled (fence exclusion circles, or obstacles without a log).
+    avoidance : TrackObstacles, optional
+        True obstacles over time, the autopilot's estimates and its replanned routes.
+    """
     fig, (ax,) = _new_figure(height=6.0)
     if waypoints_ne is not None and waypoints_ne.size:
         ax.plot(waypoints_ne[:, 1], waypoints_ne[:, 0], "k--", lw=1.0, label="path")
@@ -264,12 +416,28 @@ def _plot_track(
                 (e, n), radius, color="tab:red", alpha=0.35, label="obstacle" if k == 0 else None
             )
         )
+    if avoidance is not None:
+        _draw_obstacles(ax, avoidance)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.grid(True, alpha=0.4)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # off the map
-    return _save(fig, path, title, "track (north up)")
+    fig.suptitle(f"{title}: track (north up)" if title else "track (north up)")
+    return fig
+
+
+def _plot_track(
+    path: Path,
+    title: str,
+    tracks: list[tuple[NDArray[np.float64], NDArray[np.float64], str, str]],
+    waypoints_ne: NDArray[np.float64] | None,
+    obstacles: Sequence[tuple[float, float, float]],
+    avoidance: TrackObstacles | None = None,
+) -> Path:
+    fig = track_figure(title, tracks, waypoints_ne, obstacles, avoidance)
+    fig.savefig(path, format="png")
+    return path
 
 
 def _plot_course_surge(
@@ -395,6 +563,8 @@ def plot_run(
     title: str = "",
     metrics: RunMetrics | None = None,
     origin_rad: tuple[float, float] | None = None,
+    obstacle_rows: ArrayLike | None = None,
+    mode_change_factor: float = 4.0,
 ) -> list[Path]:
     """Write the run's PNG figures.
 
@@ -423,6 +593,14 @@ def plot_run(
         The truth's origin (the scenario's). Given, the estimated track is the tlog's
         GLOBAL_POSITION_INT converted about it, so that it lies in the truth's frame; else it
         is LOCAL_POSITION_NED, about the autopilot's own origin (its first fix).
+    obstacle_rows : array_like, shape (M, 5), optional
+        Where the obstacles really were (the plant's obstacle log, :mod:`plant.obstacles`),
+        drawn instead of ``obstacles``, with their safety circles; the tlog's obstacle
+        estimates (DEBUG_FLOAT_ARRAY "OBST") and replanned routes ("ROUTE") are drawn with
+        them, moved from home into the truth's frame when ``origin_rad`` and the tlog's
+        HOME_POSITION are known.
+    mode_change_factor : float
+        Safety circle radius R_m / R_o [-] (the thesis' 4), >= 0.
 
     Returns
     -------
@@ -463,7 +641,11 @@ def plot_run(
         )
     elif tlog is not None and tlog.local_t.size:
         tracks.append((tlog.local_x, tlog.local_y, "estimated (LOCAL_POSITION_NED)", "--"))
-    written = [_plot_track(out / "track.png", title, tracks, wp, obs)]
+    avoidance = None
+    reported = tlog is not None and (tlog.routes or tlog.estimated_obstacles)
+    if obstacle_rows is not None or reported:
+        avoidance = _avoidance(tlog, obstacle_rows, origin_rad, mode_change_factor)
+    written = [_plot_track(out / "track.png", title, tracks, wp, obs, avoidance)]
     for p in (
         _plot_course_surge(out / "course_surge.png", title, tlog, metrics, truth),
         _plot_propellers(out / "propellers.png", title, tlog, truth),
@@ -472,6 +654,38 @@ def plot_run(
         if p is not None:
             written.append(p)
     return written
+
+
+def _avoidance(
+    tlog: TlogSeries | None,
+    obstacle_rows: ArrayLike | None,
+    origin_rad: tuple[float, float] | None,
+    mode_change_factor: float,
+) -> TrackObstacles:
+    """The obstacles, estimates and routes of :func:`plot_run`, in the truth's frame."""
+    if not (math.isfinite(mode_change_factor) and mode_change_factor >= 0.0):
+        raise PlotInputError(
+            f"mode_change_factor: expected a finite R_m / R_o >= 0, got {mode_change_factor!r}"
+        )
+    rows = np.zeros((0, 5)) if obstacle_rows is None else np.asarray(obstacle_rows, float)
+    if rows.size and (rows.ndim != 2 or rows.shape[1] != 5):
+        raise PlotInputError(
+            f"obstacle_rows: expected shape (M, 5) (t, index, north, east, radius), got "
+            f"{rows.shape}"
+        )
+    if tlog is None:
+        return TrackObstacles(rows.reshape(-1, 5), mode_change_factor=mode_change_factor)
+    shift = np.zeros(2)
+    if origin_rad is not None and tlog.home_lat is not None:
+        n, e, _ = geodetic_to_ned(tlog.home_lat, tlog.home_lon, 0.0, *origin_rad, 0.0)
+        shift = np.array([float(n), float(e)])
+    estimated = [
+        (v[0] + shift[0], v[1] + shift[1], v[2])
+        for _, v in sorted(tlog.estimated_obstacles.items())
+        if len(v) >= 3 and v[2] > 0.0
+    ]
+    routes = [r + shift for r in tlog.routes]
+    return TrackObstacles(rows.reshape(-1, 5), estimated, routes, mode_change_factor)
 
 
 def plot_tlog(

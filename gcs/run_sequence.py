@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
@@ -44,6 +45,7 @@ from gcs.statustext import StatusTextAssembler
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
 MISSION_STATE_COMPLETE = 5
+_FLOAT32 = struct.Struct("<f")
 
 
 class Phase(Enum):
@@ -123,6 +125,14 @@ class RunResult:
         MISSION_ITEM_REACHED sequence numbers, in order.
     statustexts : list of str
         Every STATUSTEXT the vehicle sent.
+    chi_d : list of (t_s, chi_d_rad)
+        The autopilot's course reference chi_d [rad] (output of its course reference model,
+        NAMED_VALUE_FLOAT "chi_d") at its time_boot_ms [s], in arrival order.
+    replans : int
+        The avoidance's replans so far (the last NAMED_VALUE_INT "REPLANS"; 0 when none).
+    replan_ms_max : float
+        Its longest replan [ms of wall time] (the largest NAMED_VALUE_FLOAT "RPLN_MS"; 0 when
+        none); a measurement of the machine, not of the flight.
     """
 
     completed: bool = False
@@ -133,6 +143,9 @@ class RunResult:
     statustexts: list[str] = field(default_factory=list)
     link_t_start_s: float | None = None
     link_t_complete_s: float | None = None
+    chi_d: list[tuple[float, float]] = field(default_factory=list)
+    replans: int = 0
+    replan_ms_max: float = 0.0
 
     def link_duration_s(self) -> float | None:
         """Link-clock time from arming to completion [s] (wall time over UDP)."""
@@ -256,6 +269,8 @@ class RunSequence:
             self._time_mark_pending = None
         elif kind == "MISSION_ITEM_REACHED" and self.phase in (Phase.RUNNING, Phase.ARM):
             self.result.reached.append(msg.seq)
+        elif kind in ("NAMED_VALUE_FLOAT", "NAMED_VALUE_INT"):
+            self._named_value(kind, msg)
         if self.phase is Phase.CONNECT:
             if kind == "HEARTBEAT":
                 self.phase = Phase.PARAMS
@@ -285,6 +300,23 @@ class RunSequence:
             ):
                 out += self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
         return out
+
+    def _named_value(self, kind: str, msg: mavlink.MAVLink_message) -> None:
+        """Record the named values the run's figures use (see :class:`RunResult`)."""
+        name = msg.name
+        if isinstance(name, bytes | bytearray):  # in memory: as the node built it
+            name = name.decode("ascii", errors="replace")
+        name = name.rstrip("\x00")
+        result = self.result
+        if kind == "NAMED_VALUE_FLOAT":
+            # float32 as on the wire: the in-process link hands over the node's Python float
+            (value,) = _FLOAT32.unpack(_FLOAT32.pack(msg.value))
+            if name == "chi_d":
+                result.chi_d.append((msg.time_boot_ms * 1e-3, value))
+            elif name == "RPLN_MS":
+                result.replan_ms_max = max(result.replan_ms_max, value)
+        elif name == "REPLANS":
+            result.replans = int(msg.value)
 
     def _param_progress(self, step: ClientStep, now_s: float) -> list[mavlink.MAVLink_message]:
         """What a step of the parameter client sends; on its end, the next phase or the
@@ -389,6 +421,9 @@ def quiet_streams() -> dict[int, int]:
         mavlink.MAVLINK_MSG_ID_HEARTBEAT,
         mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
         mavlink.MAVLINK_MSG_ID_SYSTEM_TIME,
+        # chi_d and the avoidance's replan figures (RunResult)
+        mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
+        mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT,
     }
     return {msg_id: -1 for msg_id in DEFAULT_INTERVALS_US if msg_id not in keep}
 

@@ -49,6 +49,7 @@ from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
+from plant.obstacles import load_obstacle_log
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
@@ -210,6 +211,7 @@ def run_sitl(
             for process in processes:  # the autopilot first: the plant waits for it
                 _stop(process)
     rows = truth_rows(truth_path)
+    obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
         mission_name=Path(mission_path).name,
         mission_items=mission.mission,
@@ -219,14 +221,23 @@ def run_sitl(
         result=result,
         truth_rows=rows,
         wall_s=wall,
+        obstacle_rows=obstacle_rows,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plots:
-        _plots(out, mission.mission, scen, rows, result, tlog_path)
+        _plots(out, mission.mission, scen, rows, result, tlog_path, obstacle_rows)
     return summary
 
 
-def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path) -> None:
+def _plots(
+    out: Path,
+    items,
+    scenario: Scenario,
+    rows: np.ndarray,
+    result,
+    tlog_path: Path,
+    obstacle_rows: np.ndarray,
+) -> None:
     from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
     from gcs.summary import truth_between
 
@@ -235,15 +246,14 @@ def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_
     truth = truth_between(rows, result.t_start_s, result.t_complete_s, scenario.name)
     home = (float(rows[0, 7]), float(rows[0, 8]))
     waypoints = [(float(truth.x[0]), float(truth.y[0])), *mission_targets_ne(items, scenario, home)]
-    obstacles = [(o.north_m, o.east_m, o.radius_m) for o in scenario.obstacles]
     plot_run(
         out,
         truth=truth,
         tlog_path=tlog_path,
         waypoints_ne=waypoints,
-        obstacles=obstacles,
         title=f"{scenario.name}",
         origin_rad=(scenario.origin_lat_rad, scenario.origin_lon_rad),
+        obstacle_rows=obstacle_rows,
     )
 
 

@@ -8,6 +8,12 @@ The path the errors are measured against is the autopilot's: the mission's targe
 about the *scenario* origin (the truth's frame), preceded by the boat's true position when the
 mission started, unless the first target was already within the acceptance radius there (then
 the path starts at that target, as ``autopilot.vehicle.mission_runner`` does).
+
+The thesis' course error chi~ = chi - chi_d needs the autopilot's course reference chi_d: the
+ground station records it from the NAMED_VALUE_FLOAT "chi_d" telemetry (``RunResult.chi_d``),
+as it records the avoidance's REPLANS and RPLN_MS. The obstacles are taken where they really
+were: the plant's obstacle log, or, without one, the scenario's obstacles moved by their
+velocities (the same numbers, :class:`plant.obstacles.ObstacleWorld`).
 """
 
 from __future__ import annotations
@@ -23,9 +29,16 @@ from autopilot.vehicle.mission_runner import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
 )
-from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
+from gcs.metrics import (
+    TRUTH_COLUMNS,
+    TruthLog,
+    compute_metrics,
+    obstacle_figures,
+    reference_course_error,
+)
 from gcs.run_sequence import RunResult
 from plant.geodesy import geodetic_to_ned
+from plant.obstacles import ObstacleWorld
 from plant.scenario import Scenario
 
 #: Keys of summary.json besides the metrics, and what they mean.
@@ -40,10 +53,19 @@ SUMMARY_KEYS = (
     "cross_track_median_m",
     "cross_track_max_m",
     "course_error_median_deg",
+    "los_course_error_median_deg",
     "energy",
+    "path_length_m",
+    "extra_length_m",
+    "min_clearance_m",
+    "collisions",
+    "replans",
+    "replan_ms_max",
     "waypoints_reached",
     "real_time_factor",
 )
+#: Keys that measure the machine, not the flight (left out of :func:`comparable`).
+WALL_TIME_KEYS = ("real_time_factor", "replan_ms_max")
 
 
 def mission_targets_ne(
@@ -93,6 +115,7 @@ def summarize(
     truth_rows: np.ndarray,
     wall_s: float,
     acceptance_radius_m: float = 4.0,
+    obstacle_rows: np.ndarray | None = None,
 ) -> dict[str, object]:
     """summary.json of a run.
 
@@ -102,6 +125,9 @@ def summarize(
         The truth log, columns as TRUTH_COLUMNS.
     wall_s : float
         Wall time of the run [s], for ``real_time_factor``.
+    obstacle_rows : ndarray, shape (M, 5), optional
+        The plant's obstacle log (:mod:`plant.obstacles`); None: the scenario's obstacles
+        moved by their velocities at the truth's times.
     """
     summary: dict[str, object] = {
         "mission": mission_name,
@@ -111,6 +137,8 @@ def summarize(
         "completed": bool(result.completed),
         "reason": result.reason,
         "waypoints_reached": list(result.reached),
+        "replans": int(result.replans),
+        "replan_ms_max": float(result.replan_ms_max),
     }
     t0 = result.t_start_s
     if t0 is None or len(truth_rows) < 2:
@@ -119,6 +147,9 @@ def summarize(
             cross_track_median_m=None,
             cross_track_max_m=None,
             course_error_median_deg=None,
+            los_course_error_median_deg=None,
+            min_clearance_m=None,
+            collisions=0,
             energy=None,
             real_time_factor=None,
         )
@@ -138,13 +169,23 @@ def summarize(
     metrics = compute_metrics(truth, path, acceptance_radius_m=acceptance_radius_m)
     figures = metrics.summary()
     duration = float(truth.t[-1] - truth.t[0])
+    chi_tilde_deg, _ = reference_course_error(truth, result.chi_d)
+    if obstacle_rows is None:
+        obstacle_rows = ObstacleWorld(scenario.obstacles).track(truth_rows[:, 0])
+    min_clearance, collisions = obstacle_figures(truth, obstacle_rows)
+    legs = np.diff(np.asarray(path, dtype=float), axis=0)
+    mission_length = float(np.sum(np.hypot(legs[:, 0], legs[:, 1])))
     summary.update(
         duration_s=duration,
         cross_track_median_m=figures["cross_track_median_m"],
         cross_track_max_m=figures["cross_track_max_m"],
-        course_error_median_deg=figures["course_error_median_deg"],
+        course_error_median_deg=chi_tilde_deg,
+        los_course_error_median_deg=figures["los_course_error_median_deg"],
         energy=figures["energy_tau2"],
         path_length_m=figures["path_length_m"],
+        extra_length_m=figures["path_length_m"] - mission_length,
+        min_clearance_m=min_clearance,
+        collisions=collisions,
         final_distance_m=figures["final_distance_m"],
         legs_completed=figures["legs_completed"],
         legs_total=figures["legs_total"],
@@ -154,5 +195,5 @@ def summarize(
 
 
 def comparable(summary: dict[str, object]) -> dict[str, object]:
-    """The summary without the fields that depend on the machine (real-time factor)."""
-    return {k: v for k, v in summary.items() if k != "real_time_factor"}
+    """The summary without the fields that depend on the machine (:data:`WALL_TIME_KEYS`)."""
+    return {k: v for k, v in summary.items() if k not in WALL_TIME_KEYS}

@@ -33,7 +33,13 @@ from gcs.montecarlo.database import (
     ResultsDatabase,
     StudyMismatchError,
 )
-from gcs.montecarlo.study import MissionSpec, Study, StudyDistributions, StudyError
+from gcs.montecarlo.study import (
+    OBSTACLE_MODES,
+    MissionSpec,
+    Study,
+    StudyDistributions,
+    StudyError,
+)
 from gcs.param_option import add_param_option
 from plant.scenario import ScenarioError, load_scenario
 
@@ -60,6 +66,7 @@ def build_study(
     distributions: StudyDistributions,
     timeout_s: float,
     parameters: Mapping[str, float] | None = None,
+    obstacles_as: str = "radar",
 ) -> Study:
     """A :class:`Study` from mission files and base scenario files (one for all missions or
     one per mission).
@@ -100,6 +107,7 @@ def build_study(
         distributions=distributions,
         timeout_s=timeout_s,
         parameters=parameters or {},
+        obstacles_as=obstacles_as,
     )
 
 
@@ -136,7 +144,7 @@ def replay_run(
     Writes ``out_dir/scenario.toml`` (the run's world, bit for bit,
     :func:`gcs.montecarlo.scenarios.scenario_to_toml`) and the mission file it flies.
     """
-    from gcs.montecarlo.scenarios import draw_scenario, scenario_to_toml
+    from gcs.montecarlo.scenarios import draw_scenario, run_fence, scenario_to_toml
     from gcs.sitl import run_sitl
 
     with ResultsDatabase(db_path, create=False) as db:
@@ -152,9 +160,10 @@ def replay_run(
     out.mkdir(parents=True, exist_ok=True)
     scenario_path = out / "scenario.toml"
     scenario_path.write_text(scenario_to_toml(drawn.scenario), encoding="utf-8")
-    if spec.fence or spec.rally:
+    fence = run_fence(study, m, drawn)
+    if fence or spec.rally:
         mission_path = out / f"{spec.name}.plan"
-        contents = MissionFile(spec.mission, spec.fence, spec.rally)
+        contents = MissionFile(spec.mission, fence, spec.rally)
         mission_path.write_text(format_plan(contents), encoding="utf-8")
     else:
         mission_path = out / f"{spec.name}.waypoints"
@@ -213,6 +222,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             distributions=distributions,
             timeout_s=args.timeout,
             parameters=dict(args.param),
+            obstacles_as=args.obstacles_as,
         )
     except (StudyError, ScenarioError) as exc:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
@@ -353,6 +363,13 @@ def add_montecarlo_parsers(subparsers: argparse._SubParsersAction) -> argparse.A
     )  # fmt: skip
     p.add_argument(
         "--constant-current", action="store_true", help="no Gauss-Markov evolution (4.4)"
+    )
+    p.add_argument(
+        "--obstacles-as",
+        choices=OBSTACLE_MODES,
+        default="radar",
+        help="how the obstacles reach the autopilot: the plant's radar, or (radar off) fence "
+        "exclusion circles uploaded with the fence protocol [radar]; recorded",
     )
     add_param_option(
         p, "autopilot parameter for every run (e.g. STC_LAMBDA1=2), repeatable; recorded"

@@ -70,24 +70,33 @@ RUN_COLUMN_DOCS: tuple[tuple[str, str, str], ...] = (
     ("duration_s", "REAL", "time from arming to completion (or the end) [s]"),
     ("cross_track_median_m", "REAL", "median |e| of the run [m]"),
     ("cross_track_max_m", "REAL", "max |e| of the run [m]"),
-    ("course_error_median_deg", "REAL", "median |course error| of the run [deg]"),
+    ("course_error_median_deg", "REAL", "median |chi - chi_d| of the run [deg] (thesis' chi~)"),
     ("energy", "REAL", "energy (4.7) int tau_1^2 + tau_6^2 dt [-]"),
     ("path_length_m", "REAL", "distance travelled [m]"),
     ("final_distance_m", "REAL", "distance of the end to the last waypoint [m]"),
     ("legs_completed", "INTEGER", "legs whose end was reached"),
     ("legs_total", "INTEGER", "legs of the mission"),
     ("waypoints_reached", "TEXT", "JSON list of MISSION_ITEM_REACHED seq"),
-    ("obstacle_clearance_m", "REAL", "min over obstacles of (min distance - R_o) [m]"),
-    ("collided", "INTEGER", "1 if obstacle_clearance_m < 0, NULL without obstacles"),
     ("docked", "INTEGER", "NULL: docking is not implemented yet"),
     ("wall_s", "REAL", "wall time of the run [s] (machine dependent)"),
     ("real_time_factor", "REAL", "simulated / wall time (machine dependent)"),
+    # added later: a database made before them gets them on opening (ALTER TABLE)
+    ("los_course_error_median_deg", "REAL", "median |chi - chi_LOS| of the run [deg]"),
+    (
+        "min_clearance_m",
+        "REAL",
+        "min over time and obstacles of |p - c_k(t)| - R_o [m], < 0 inside; NULL without",
+    ),
+    ("collisions", "INTEGER", "entries into any obstacle's R_o circle; NULL without obstacles"),
+    ("extra_length_m", "REAL", "path_length_m minus the mission path's length [m]"),
+    ("replans", "INTEGER", "replans of the avoidance (NAMED_VALUE_INT REPLANS; 0 if none)"),
+    ("replan_ms_max", "REAL", "longest replan [ms wall] (NAMED_VALUE_FLOAT RPLN_MS; machine)"),
 )
 RUN_COLUMNS: tuple[str, ...] = tuple(c for c, _, _ in RUN_COLUMN_DOCS)
 
 #: Columns that do not depend on the machine or the executor: bit-equal in every execution.
 METRIC_COLUMNS: tuple[str, ...] = tuple(
-    c for c in RUN_COLUMNS if c not in ("wall_s", "real_time_factor", "error")
+    c for c in RUN_COLUMNS if c not in ("wall_s", "real_time_factor", "replan_ms_max", "error")
 )
 
 _KEY = ("mission_index", "run_index", "controller")
@@ -135,8 +144,8 @@ def study_definition(study: Study) -> dict:
 
     Missions carry their items and base scenario (as the scenario file text), so the
     database alone is enough to recompute or replay any run. ``parameters`` is present only
-    when the study changes some (a database written before studies had parameters stays
-    resumable).
+    when the study changes some, ``obstacles_as`` only in fence mode (a database written
+    before studies had them stays resumable).
     """
     definition = {
         "seed": study.seed,
@@ -156,6 +165,8 @@ def study_definition(study: Study) -> dict:
     }
     if study.parameters:
         definition["parameters"] = dict(study.parameters)
+    if study.obstacles_as != "radar":
+        definition["obstacles_as"] = study.obstacles_as
     return definition
 
 
@@ -184,6 +195,7 @@ def study_from_definition(definition: Mapping, runs: int) -> Study:
         distributions=StudyDistributions(**definition["distributions"]),
         timeout_s=definition["timeout_s"],
         parameters=tuple(definition.get("parameters", {}).items()),
+        obstacles_as=definition.get("obstacles_as", "radar"),
     )
 
 
@@ -231,6 +243,21 @@ class ResultsDatabase:
                 f"CREATE TABLE IF NOT EXISTS runs (\n  {columns},\n"
                 f"  CHECK (status IN ({statuses})),\n"
                 f"  PRIMARY KEY ({', '.join(_KEY)}))"
+            )
+            self._upgrade()
+
+    def _upgrade(self) -> None:
+        """Give a database of an older version the columns added since (its rows get NULL);
+        its obstacle_clearance_m / collided (static obstacles, so the same figures) are
+        copied into min_clearance_m / collisions (a 0/1 flag: one entry at least)."""
+        have = {r[1] for r in self._conn.execute("PRAGMA table_info(runs)")}
+        added = [c for c, _, _ in RUN_COLUMN_DOCS if c not in have]
+        for column, sql_type, _ in RUN_COLUMN_DOCS:
+            if column in added:
+                self._conn.execute(f"ALTER TABLE runs ADD COLUMN {column} {sql_type}")
+        if "min_clearance_m" in added and "obstacle_clearance_m" in have:
+            self._conn.execute(
+                "UPDATE runs SET min_clearance_m = obstacle_clearance_m, collisions = collided"
             )
 
     def __enter__(self) -> ResultsDatabase:

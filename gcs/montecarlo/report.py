@@ -8,12 +8,14 @@ is headed "Total median e", "Total median chi~" and "Median energy consumption",
 explains that medians were chosen over means. This report therefore uses, per controller,
 the **median over runs of the per-run medians** (and the median over runs of the energy),
 over the runs that completed (a run that timed out has no comparable figures; their count is
-given beside). The per-run figures come from :mod:`gcs.summary` (true state, LOS course as
-the course reference; see ``gcs.metrics``).
+given beside). The per-run figures come from :mod:`gcs.summary` (true state; chi~ against the
+autopilot's course reference chi_d as the thesis defines it, and beside it against the LOS
+course from the true position; see ``gcs.metrics``).
 
 Rates: success = completed runs / runs; collision = runs whose TRUE track entered an
-obstacle's safe circle R_o / runs with obstacles (the autopilot does not avoid obstacles
-yet, so this is what avoidance will have to bring down); docking: n/a until docking exists.
+obstacle's safe circle R_o (where it really was) / runs with obstacles; docking: n/a until
+docking exists. Obstacles: collisions summed, the smallest clearance, the median extra length
+sailed beyond the mission path, the most replans in a run.
 
 Outputs in ``out_dir``: ``report.md``, ``table_b1.csv``, ``fig_5_12_iterations.png``,
 ``fig_5_13_histograms.png``, ``fig_5_14_boxplots.png``.
@@ -69,7 +71,10 @@ class TableB1Row:
     median_cross_track_m : float or None
         Median over completed runs of the per-run median |e| [m].
     median_course_error_deg : float or None
-        Median over completed runs of the per-run median |chi~| [deg].
+        Median over completed runs of the per-run median |chi~| [deg], chi~ = chi - chi_d
+        against the autopilot's course reference model (the thesis' definition).
+    median_los_course_error_deg : float or None
+        The same against the LOS course chi_LOS from the true position [deg].
     median_energy : float or None
         Median over completed runs of the energy (4.7) [-].
     median_duration_s : float or None
@@ -78,6 +83,14 @@ class TableB1Row:
         completed / runs, in [0, 1].
     collision_rate : float or None
         Runs with a collision / runs with obstacles (flown, not error), None if none.
+    collisions : int
+        Entries into obstacles' R_o circles, summed over the runs.
+    min_clearance_m : float or None
+        Smallest clearance of any flown run [m] (< 0: inside an obstacle), None without.
+    median_extra_length_m : float or None
+        Median over completed runs of the length sailed beyond the mission path [m].
+    replans_max : int
+        Most replans in one run.
     """
 
     mission: str
@@ -92,6 +105,11 @@ class TableB1Row:
     median_duration_s: float | None
     success_rate: float
     collision_rate: float | None
+    median_los_course_error_deg: float | None = None
+    collisions: int = 0
+    min_clearance_m: float | None = None
+    median_extra_length_m: float | None = None
+    replans_max: int = 0
 
 
 def _median(values: Sequence[object]) -> float | None:
@@ -114,7 +132,8 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
         groups.items(), key=lambda kv: (kv[0][0], controller_key(kv[0][1]))
     ):
         ok = [r for r in group if r["status"] == "completed"]
-        with_obstacles = [r for r in group if r["collided"] is not None]
+        with_obstacles = [r for r in group if r["collisions"] is not None]
+        clearances = [r["min_clearance_m"] for r in with_obstacles]
         table.append(
             TableB1Row(
                 mission=mission,
@@ -129,10 +148,15 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
                 median_duration_s=_median([r["duration_s"] for r in ok]),
                 success_rate=len(ok) / len(group),
                 collision_rate=(
-                    sum(int(r["collided"]) for r in with_obstacles) / len(with_obstacles)
+                    sum(int(r["collisions"]) > 0 for r in with_obstacles) / len(with_obstacles)
                     if with_obstacles
                     else None
                 ),
+                median_los_course_error_deg=_median([r["los_course_error_median_deg"] for r in ok]),
+                collisions=sum(int(r["collisions"]) for r in with_obstacles),
+                min_clearance_m=min((c for c in clearances if c is not None), default=None),
+                median_extra_length_m=_median([r["extra_length_m"] for r in ok]),
+                replans_max=max((int(r["replans"] or 0) for r in group), default=0),
             )
         )
     return table
@@ -307,8 +331,8 @@ def write_study_report(
             "### Table B.1 (ours beside the thesis')",
             "",
             "| Controller | runs (completed) | Total median e | thesis | Total median chi~ | "
-            "thesis | Median energy | thesis |",
-            "|---|---|---|---|---|---|---|---|",
+            "thesis | chi - chi_LOS | Median energy | thesis |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for t in mrows:
             th = THESIS_TABLE_B1.get(t.controller)
@@ -318,6 +342,7 @@ def write_study_report(
                 f"{'' if th is None else f'{th[0]:.3f} m'} | "
                 f"{format_value(t.median_course_error_deg, '.3f', '°')} | "
                 f"{'' if th is None else f'{th[1]:.2f}°'} | "
+                f"{format_value(t.median_los_course_error_deg, '.3f', '°')} | "
                 f"{format_energy(t.median_energy)} | "
                 f"{'' if th is None else format_energy(th[2])} |"
             )
@@ -337,9 +362,25 @@ def write_study_report(
             )
         lines += [
             "",
-            "Collision: the TRUE track entered an obstacle's safe circle R_o. Obstacle "
-            "avoidance is not implemented yet, so the boat flies through them; docking is not "
-            "implemented yet (n/a).",
+            "Collision: the TRUE track entered an obstacle's safe circle R_o (where the "
+            "obstacle really was); docking is not implemented yet (n/a).",
+            "",
+            "### Obstacles",
+            "",
+            "| Controller | collisions | min clearance | median extra length | most replans |",
+            "|---|---|---|---|---|",
+        ]
+        for t in mrows:
+            lines.append(
+                f"| {LABELS.get(t.controller, t.controller)} | {t.collisions} | "
+                f"{format_value(t.min_clearance_m, '.2f', ' m')} | "
+                f"{format_value(t.median_extra_length_m, '.1f', ' m')} | {t.replans_max} |"
+            )
+        lines += [
+            "",
+            "chi~ = chi - chi_d, chi_d the output of the autopilot's course reference model "
+            "(the thesis' definition, Table B.1 and its listing); chi - chi_LOS is against the "
+            "LOS course from the true position instead.",
             "",
         ]
         controllers = sorted({t.controller for t in mrows}, key=controller_key)

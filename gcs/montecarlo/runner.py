@@ -39,7 +39,7 @@ from pathlib import Path
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
-from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed
+from gcs.montecarlo.scenarios import RunScenario, draw_scenario, plant_seed, run_fence
 from gcs.montecarlo.study import Study, StudyError, code_version
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan, quiet_streams
@@ -126,11 +126,11 @@ def error_row(
     return row
 
 
-def _plan(study: Study, mission_index: int, controller: str) -> RunPlan:
+def _plan(study: Study, mission_index: int, controller: str, drawn: RunScenario) -> RunPlan:
     spec = study.missions[mission_index]
     return RunPlan(
         spec.mission,
-        spec.fence,
+        run_fence(study, mission_index, drawn),
         spec.rally,
         parameters={**dict(study.parameters), "CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
         streams=quiet_streams(),
@@ -175,7 +175,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
             obstacles=json.dumps([[o.north_m, o.east_m, o.radius_m] for o in drawn.obstacles]),
         )
         spec = study.missions[mission_index]
-        run = run_in_process(drawn.scenario, _plan(study, mission_index, controller))
+        run = run_in_process(drawn.scenario, _plan(study, mission_index, controller, drawn))
         summary = summarize(
             mission_name=spec.name,
             mission_items=spec.mission,
@@ -185,8 +185,8 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
             result=run.sequence.result,
             truth_rows=run.truth,
             wall_s=run.wall_s,
+            obstacle_rows=run.obstacles,
         )
-        clearance = obstacle_clearance_m(run.truth, drawn.obstacles)
     except Exception as exc:  # recorded with its traceback: the study goes on without it
         row.update(status="error", error="".join(traceback.format_exception(exc)))
         return row
@@ -198,14 +198,18 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
         cross_track_median_m=summary["cross_track_median_m"],
         cross_track_max_m=summary["cross_track_max_m"],
         course_error_median_deg=summary["course_error_median_deg"],
+        los_course_error_median_deg=summary["los_course_error_median_deg"],
         energy=summary["energy"],
         path_length_m=summary.get("path_length_m"),
+        extra_length_m=summary.get("extra_length_m"),
         final_distance_m=summary.get("final_distance_m"),
         legs_completed=summary.get("legs_completed"),
         legs_total=summary.get("legs_total"),
         waypoints_reached=json.dumps(summary["waypoints_reached"]),
-        obstacle_clearance_m=clearance,
-        collided=None if clearance is None else int(clearance < 0.0),
+        min_clearance_m=summary["min_clearance_m"],
+        collisions=None if summary["min_clearance_m"] is None else summary["collisions"],
+        replans=summary["replans"],
+        replan_ms_max=summary["replan_ms_max"],
         docked=None,  # docking is a later issue: no berth-reached signal to record yet
         wall_s=run.wall_s,
         real_time_factor=summary["real_time_factor"],

@@ -15,9 +15,11 @@ The world is then set as in the thesis' chapter 5: the boat starts on the first 
 heading for the second, at the base scenario's initial surge; the shore the current decays
 toward (Fig. 4.5) and the dock (if the base scenario has one) are at the last waypoint.
 
-Every controller flies the same draw. Obstacles are recorded and drawn into the plant's world;
-the autopilot does not avoid them yet (avoidance is a later issue), so a run's collision flag
-(:func:`obstacle_clearance_m` < 0) says what would have been hit.
+Every controller flies the same draw. The obstacles are recorded and put into the plant's
+world, where they reach the autopilot as the study's ``obstacles_as`` says: "radar", the
+plant's radar sees them (OBSTACLE_DISTANCE); "fence", the radar is off and the ground station
+uploads them as fence exclusion circles (:func:`run_fence`) with the fence protocol. Either
+way the run's clearance and collisions are measured against where they really were.
 
 :func:`scenario_to_toml` writes a scenario in the format of ``plant.scenario`` such that
 ``load_scenario`` reads back the same Scenario bit for bit (degrees are chosen so that the
@@ -32,10 +34,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.vehicle.mission_items import MissionItem
 from gcs.montecarlo.study import Study, StudyError
 from gcs.summary import mission_targets_ne
 from plant.environment import CurrentParameters
+from plant.geodesy import ned_to_geodetic
 from plant.radar import RadarParameters
 from plant.scenario import (
     DockPose,
@@ -51,9 +56,9 @@ from plant.sensors import GnssParameters, ImuParameters
 __all__ = [
     "RunScenario",
     "draw_scenario",
-    "obstacle_clearance_m",
     "path_points_ne",
     "plant_seed",
+    "run_fence",
     "run_seed_sequence",
     "scenario_to_toml",
 ]
@@ -226,32 +231,37 @@ def draw_scenario(study: Study, mission_index: int, run_index: int) -> RunScenar
         obstacles=tuple(obstacles),
         shore=ShorePoint(float(last[0]), float(last[1])),
         dock=dock,
+        # fence mode: the obstacles come only through the fence
+        radar=base.radar
+        if study.obstacles_as == "radar"
+        else dataclasses.replace(base.radar, enabled=False),
     )
     return RunScenario(scenario, V_c0, beta_c0, tuple(obstacles))
 
 
-def obstacle_clearance_m(truth_rows: np.ndarray, obstacles: tuple[Obstacle, ...]) -> float | None:
-    """Smallest distance of the TRUE track to an obstacle's safe circle [m].
-
-    ``min_k min_t |p(t) - c_k| - R_o,k``: negative means the boat entered the circle of radius
-    R_o (a collision); None without obstacles.
-
-    Parameters
-    ----------
-    truth_rows : ndarray, shape (N, 17)
-        Truth log (TRUTH_COLUMNS: x north [m] in column 7, y east [m] in column 8).
-    obstacles : tuple of Obstacle
-        Circles (north, east, R_o) [m].
-    """
-    if not obstacles:
-        return None
-    rows = np.asarray(truth_rows, dtype=float)
-    if rows.ndim != 2 or rows.shape[1] < 9 or len(rows) == 0:
-        raise ValueError(
-            f"obstacle_clearance_m: truth_rows: expected shape (N >= 1, 17), got {rows.shape}"
+def run_fence(study: Study, mission_index: int, drawn: RunScenario) -> tuple[MissionItem, ...]:
+    """The fence a run uploads: the mission's own, then, in fence mode, one exclusion circle
+    (MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, param1 = R_o [m], MAV_FRAME_GLOBAL) per drawn
+    obstacle at its centre, converted about the run's scenario origin."""
+    fence = tuple(study.missions[mission_index].fence)
+    if study.obstacles_as != "fence":
+        return fence
+    sc = drawn.scenario
+    circles = []
+    for k, o in enumerate(drawn.obstacles):
+        lat, lon, _ = ned_to_geodetic(
+            o.north_m, o.east_m, 0.0, sc.origin_lat_rad, sc.origin_lon_rad, sc.origin_alt_m
         )
-    x, y = rows[:, 7], rows[:, 8]
-    return float(min(np.min(np.hypot(x - o.north_m, y - o.east_m)) - o.radius_m for o in obstacles))
+        circles.append(
+            MissionItem.from_params(
+                len(fence) + k,
+                mavlink.MAV_FRAME_GLOBAL,
+                mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+                (o.radius_m, 0.0, 0.0, 0.0, math.degrees(lat), math.degrees(lon), 0.0),
+                mission_type=mavlink.MAV_MISSION_TYPE_FENCE,
+            )
+        )
+    return fence + tuple(circles)
 
 
 # ------------------------------------------------------------------------------------ TOML

@@ -32,6 +32,7 @@ from autopilot.vehicle.mission_items import MissionItem
 from plant.scenario import Scenario
 
 __all__ = [
+    "OBSTACLE_MODES",
     "MissionSpec",
     "Study",
     "StudyDistributions",
@@ -41,6 +42,9 @@ __all__ = [
 ]
 
 _SOURCE_PACKAGES = ("plant", "autopilot", "gcs")
+
+#: How a study's obstacles reach the autopilot: the plant's radar, or fence exclusion circles.
+OBSTACLE_MODES = ("radar", "fence")
 
 
 class StudyError(ValueError):
@@ -192,6 +196,10 @@ class Study:
         the controller sets); a mapping is accepted. Stored sorted by name, each value as the
         autopilot's table holds it (float32-rounded, int for integer types). Empty: every
         parameter at its default.
+    obstacles_as : str
+        How the drawn obstacles reach the autopilot, one of :data:`OBSTACLE_MODES`: "radar"
+        (the plant's radar sees them) or "fence" (the radar is off and they are uploaded as
+        fence exclusion circles with the fence protocol).
     """
 
     missions: tuple[MissionSpec, ...]
@@ -201,6 +209,7 @@ class Study:
     distributions: StudyDistributions = StudyDistributions()
     timeout_s: float = 300.0
     parameters: tuple[tuple[str, float], ...] = ()
+    obstacles_as: str = "radar"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "missions", tuple(self.missions))
@@ -232,6 +241,11 @@ class Study:
         if _finite("Study", "timeout_s", self.timeout_s) <= 0.0:
             raise StudyError(f"Study.timeout_s: expected > 0 s, got {self.timeout_s!r}")
         object.__setattr__(self, "parameters", checked_parameters(self.parameters))
+        if self.obstacles_as not in OBSTACLE_MODES:
+            raise StudyError(
+                f"Study.obstacles_as: expected one of {', '.join(OBSTACLE_MODES)}, got "
+                f"{self.obstacles_as!r}"
+            )
 
     def mission_index(self, name: str) -> int:
         """Index of the mission called ``name``; StudyError if there is none."""

@@ -60,8 +60,8 @@ GRID = [(c, k) for c in CONTROLLERS for k in CASES]
 def test_thesis_requirements_from_true_state(controller: str, case: int) -> None:
     m = _metrics(controller, case)
     assert m.cross_track_median_m < E_MEDIAN_MAX_M
-    assert m.course_error_median_deg is not None
-    assert m.course_error_median_deg < CHI_ERR_MEDIAN_MAX_DEG
+    assert m.los_course_error_median_deg is not None
+    assert m.los_course_error_median_deg < CHI_ERR_MEDIAN_MAX_DEG
     # The whole mission sailed: about 180 m of path, none of it circling (a circled waypoint
     # adds ~2 pi R = 25 m).
     assert 175.0 < m.path_length_m < 190.0
@@ -102,9 +102,9 @@ def test_every_waypoint_reached_in_order_and_mission_completes(controller: str, 
 def test_sliding_mode_controllers_beat_pid_on_course(case: int) -> None:
     # The ordering of thesis Tables 5.1/5.2 that holds here by a wide margin (PID about 2x and
     # 4x the median course error of the sliding-mode controllers in cases 1 and 2).
-    pid = _metrics("pid", case).course_error_median_deg
+    pid = _metrics("pid", case).los_course_error_median_deg
     for controller in ("pidsmc", "stc"):
-        assert _metrics(controller, case).course_error_median_deg < 0.75 * pid
+        assert _metrics(controller, case).los_course_error_median_deg < 0.75 * pid
 
 
 def test_same_seed_gives_bit_identical_truth() -> None:

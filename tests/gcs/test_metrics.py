@@ -63,7 +63,7 @@ def test_constant_starboard_offset_gives_that_median_cross_track():
     assert np.all(m.series.e == pytest.approx(1.5))  # e > 0 to starboard (3.31c)
     # LOS asks to turn back to port: chi_LOS = 90 deg - atan(1.5 / 4); boat sails 90 deg.
     expected_deg = math.degrees(math.atan(1.5 / 4.0))
-    assert m.course_error_median_deg == pytest.approx(expected_deg, abs=1e-9)
+    assert m.los_course_error_median_deg == pytest.approx(expected_deg, abs=1e-9)
     assert m.legs_completed == 0
     assert m.legs_total == 1
     assert m.final_distance_m == pytest.approx(math.hypot(1.5, 200.0 - s[-1]))
@@ -83,7 +83,7 @@ def test_straight_line_with_known_course_error():
     s = np.linspace(0.0, 30.0, 1500)
     truth = make_truth(x=s, y=np.zeros_like(s), psi=math.radians(10.0), u=1.2)
     m = compute_metrics(truth, [(0.0, 0.0), (100.0, 0.0)])
-    assert m.course_error_median_deg == pytest.approx(10.0, abs=1e-9)
+    assert m.los_course_error_median_deg == pytest.approx(10.0, abs=1e-9)
     assert np.nanmax(m.series.chi_err) == pytest.approx(math.radians(10.0))
     assert m.course_samples == s.size
 
@@ -93,7 +93,7 @@ def test_sway_enters_the_course_over_ground():
     s = np.linspace(0.0, 10.0, 100)
     truth = make_truth(x=s, y=np.zeros_like(s), psi=0.0, u=1.0, v=1.0)
     m = compute_metrics(truth, [(0.0, 0.0), (100.0, 0.0)])
-    assert m.course_error_median_deg == pytest.approx(45.0)
+    assert m.los_course_error_median_deg == pytest.approx(45.0)
 
 
 def test_course_error_wraps_at_pi():
@@ -101,7 +101,7 @@ def test_course_error_wraps_at_pi():
     s = np.linspace(0.0, -20.0, 200)
     truth = make_truth(x=s, y=np.zeros_like(s), psi=math.radians(179.0), u=1.0)
     m = compute_metrics(truth, [(0.0, 0.0), (-100.0, 0.0)])
-    assert m.course_error_median_deg == pytest.approx(1.0, abs=1e-6)
+    assert m.los_course_error_median_deg == pytest.approx(1.0, abs=1e-6)
     assert np.all(np.abs(m.series.chi_los) == pytest.approx(math.pi))
 
 
@@ -144,7 +144,7 @@ def test_stopped_samples_are_excluded_from_course_error():
     truth = make_truth(x=x, y=np.zeros(n), psi=psi, u=u)
     m = compute_metrics(truth, [(0.0, 0.0), (50.0, 0.0)])
     assert m.course_samples == 100
-    assert m.course_error_median_deg == pytest.approx(5.0)
+    assert m.los_course_error_median_deg == pytest.approx(5.0)
     assert np.all(np.isnan(m.series.chi_err[:100]))
 
 
@@ -152,7 +152,7 @@ def test_course_error_is_none_when_the_boat_never_moves():
     n = 50
     truth = make_truth(x=np.zeros(n), y=np.zeros(n), psi=0.0, u=0.5 * MIN_COURSE_SPEED_MPS)
     m = compute_metrics(truth, [(0.0, 0.0), (10.0, 0.0)])
-    assert m.course_error_median_deg is None
+    assert m.los_course_error_median_deg is None
     assert m.course_samples == 0
     json.dumps(m.summary())  # null in JSON, not NaN
 
@@ -261,3 +261,84 @@ def test_bad_inputs_to_compute_metrics():
         compute_metrics(truth, [(0.0, 0.0), (5.0, 0.0)], lookahead_m=-1.0)
     with pytest.raises(MetricsInputError, match="t_end_s"):
         compute_metrics(truth, [(0.0, 0.0), (5.0, 0.0)], t_end_s=-1.0)
+
+
+# ---------------------------------------------------------------- obstacles, chi_d, summary
+def test_clearance_is_signed_and_each_entry_into_a_circle_counts_once():
+    from gcs.metrics import obstacle_figures
+
+    # north along x = 0..40 m at 1 m/s, east = 0; obstacle of R = 2 m centred 1 m off the track
+    x = np.arange(0.0, 40.0, 0.02)
+    truth = make_truth(x=x, y=np.zeros_like(x), psi=0.0, u=1.0)
+    clearance, entries = obstacle_figures(truth, [[0.0, 0, 20.0, 1.0, 2.0]])
+    assert clearance == pytest.approx(-1.0, abs=1e-9) and entries == 1
+    clearance, entries = obstacle_figures(truth, [[0.0, 0, 20.0, 3.5, 2.0]])
+    assert clearance == pytest.approx(1.5, abs=1e-9) and entries == 0
+    # two obstacles on the track: two entries; none: no clearance
+    rows = [[0.0, 0, 10.0, 0.0, 1.0], [0.0, 1, 30.0, 0.0, 1.0]]
+    assert obstacle_figures(truth, rows) == (pytest.approx(-1.0, abs=0.02), 2)
+    assert obstacle_figures(truth, np.zeros((0, 5))) == (None, 0)
+    # in, out, in again of one circle: the boat zigzags east across its edge
+    zig = make_truth(x=np.zeros(5), y=[0.0, 1.5, 0.5, 1.5, 3.0], psi=0.0, u=0.0)
+    assert obstacle_figures(zig, [[0.0, 0, 0.0, 3.0, 2.0]])[1] == 2
+
+
+def test_a_moving_obstacle_is_measured_where_it_was_at_each_time():
+    from gcs.metrics import obstacle_figures
+
+    # boat still at the origin; a circle of R = 1 m passes 2 m east of it, moving north
+    t = np.arange(0.0, 20.0, 0.02)
+    truth = make_truth(x=np.zeros_like(t), y=np.zeros_like(t), psi=0.0, u=0.0, t=t)
+    rows = [[tk, 0, -10.0 + tk, 2.0, 1.0] for tk in t]
+    clearance, entries = obstacle_figures(truth, rows)
+    assert clearance == pytest.approx(1.0, abs=1e-9) and entries == 0
+    static_where_it_started = [[0.0, 0, -10.0, 2.0, 1.0]]
+    assert obstacle_figures(truth, static_where_it_started)[0] > 9.0
+
+
+def test_the_thesis_course_error_is_measured_against_the_reference_model_output():
+    from gcs.metrics import reference_course_error
+
+    # true course north (0 rad); chi_d samples 5 Hz: 2 deg then -4 deg -> median |.| 3 deg
+    x = np.arange(0.0, 20.0, 0.02)
+    truth = make_truth(x=x, y=np.zeros_like(x), psi=0.0, u=1.0)
+    chi_d = [(k * 0.2, math.radians(2.0 if k % 2 else -4.0)) for k in range(50)]
+    median, samples = reference_course_error(truth, chi_d)
+    assert samples == 50 and median == pytest.approx(3.0)
+    late = [(t + 1000.0, c) for t, c in chi_d]  # outside the truth's span: nothing to judge
+    assert reference_course_error(truth, late) == (None, 0)
+    still = make_truth(x=np.zeros(100), y=np.zeros(100), psi=0.0, u=0.0)
+    assert reference_course_error(still, chi_d[:5]) == (None, 0)
+
+
+def test_summary_gives_path_length_extra_length_and_the_avoidance_figures():
+    from autopilot.vehicle.mission_items import MissionItem
+    from gcs.run_sequence import RunResult
+    from gcs.summary import WALL_TIME_KEYS, comparable, summarize
+    from plant.geodesy import ned_to_geodetic
+    from plant.scenario import Obstacle, Scenario
+
+    scenario = Scenario(obstacles=(Obstacle(20.0, 5.0, 2.0),))
+    # a 40 m leg north sailed with a 3 m dogleg east: 2 x hypot(20, 3) = 40.45 m
+    s = np.arange(0.0, 40.0 + 1e-9, 0.02)
+    y = np.where(s <= 20.0, s * 3.0 / 20.0, (40.0 - s) * 3.0 / 20.0)
+    truth = make_truth(x=s, y=y, psi=0.0, u=1.0)
+    rows = np.column_stack([getattr(truth, c) for c in TRUTH_COLUMNS])
+    lat, lon, _ = ned_to_geodetic(
+        40.0, 0.0, 0.0, scenario.origin_lat_rad, scenario.origin_lon_rad, 0.0
+    )
+    item = MissionItem.from_params(
+        0, 3, 16, (0, 4.0, 0, 0, math.degrees(lat), math.degrees(lon), 0)
+    )
+    result = RunResult(completed=True, t_start_s=0.0, t_complete_s=float(truth.t[-1]))
+    result.replans, result.replan_ms_max = 2, 7.5
+    summary = summarize(
+        mission_name="m", mission_items=[item], scenario=scenario, controller="stc", seed=0,
+        result=result, truth_rows=rows, wall_s=1.0,
+    )  # fmt: skip
+    assert summary["path_length_m"] == pytest.approx(2 * math.hypot(20.0, 3.0), abs=1e-6)
+    assert summary["extra_length_m"] == pytest.approx(2 * math.hypot(20.0, 3.0) - 40.0, abs=0.01)
+    assert summary["min_clearance_m"] == pytest.approx(2.0 - 2.0, abs=1e-6)  # 3 m off, R 2
+    assert (summary["collisions"], summary["replans"]) == (0, 2)
+    assert summary["course_error_median_deg"] is None  # no chi_d telemetry
+    assert "replan_ms_max" in WALL_TIME_KEYS and "replan_ms_max" not in comparable(summary)

@@ -30,7 +30,6 @@ from gcs.montecarlo.report import table_b1, write_report
 from gcs.montecarlo.runner import run_study
 from gcs.montecarlo.scenarios import (
     draw_scenario,
-    obstacle_clearance_m,
     path_points_ne,
     scenario_to_toml,
 )
@@ -150,17 +149,6 @@ def test_invalid_distributions_name_the_field():
         StudyDistributions(R_o_min_m=0.0)
     with pytest.raises(StudyError, match=r"obstacles_max: expected >= obstacles_min = 3, got 1"):
         StudyDistributions(obstacles_min=3, obstacles_max=1)
-
-
-def test_obstacle_clearance_is_signed_distance_to_the_safe_circle():
-    from plant.scenario import Obstacle
-
-    rows = np.zeros((3, 17))
-    rows[:, 7] = [0.0, 5.0, 10.0]  # north
-    rows[:, 8] = 0.0
-    assert obstacle_clearance_m(rows, ()) is None
-    assert obstacle_clearance_m(rows, (Obstacle(5.0, 4.0, 2.5),)) == pytest.approx(1.5)
-    assert obstacle_clearance_m(rows, (Obstacle(5.0, 1.0, 2.5),)) == pytest.approx(-1.5)
 
 
 # --------------------------------------------------------------------------- execution
@@ -399,9 +387,10 @@ def test_report_tables_match_the_rows(reference_db, tmp_path):
         assert float(table[c]["median_course_error_deg"]) == chi
         assert float(table[c]["median_energy"]) == energy
         assert float(table[c]["success_rate"]) == 1.0
-        collided = [r["collided"] for r in mine]
+        collided = [r["collisions"] > 0 for r in mine]
         assert float(table[c]["collision_rate"]) == sum(collided) / len(collided)
-        assert f"{e:.4f} m" in text and f"{chi:.3f}°" in text
+        los = float(np.median([r["los_course_error_median_deg"] for r in mine]))
+        assert f"{e:.4f} m" in text and f"{chi:.3f}°" in text and f"{los:.3f}°" in text
     assert "| 0.111 m |" in text and "| 1 256 567 |" in text  # the thesis' numbers beside
     for name in ("fig_5_12_iterations", "fig_5_13_histograms", "fig_5_14_boxplots"):
         png = tmp_path / "report" / f"{name}.png"
@@ -741,3 +730,72 @@ def test_retry_errors_flies_the_error_rows_again_and_keeps_the_rest(
     outcome = run_study(study, db, workers=1, resume=True, retry_errors=True)
     assert outcome.submitted == 1 and outcome.statuses == {"completed": 1}
     assert _metric_rows(db) == _metric_rows(reference_db)
+
+
+# --------------------------------------------------------------------------- obstacles
+def test_fence_mode_uploads_the_obstacles_as_exclusion_circles_and_is_recorded(
+    mission_path, tmp_path
+):
+    from gcs.inprocess import run_in_process
+    from gcs.montecarlo.runner import _plan
+    from gcs.summary import summarize
+    from plant.geodesy import geodetic_to_ned
+
+    study = _study(mission_path, obstacles_as="fence", runs=1, controllers=("stc",))
+    drawn = draw_scenario(study, 0, 0)
+    radar_drawn = draw_scenario(_study(mission_path), 0, 0)
+    assert drawn.obstacles == radar_drawn.obstacles  # the same draw either way
+    assert radar_drawn.scenario.radar.enabled and not drawn.scenario.radar.enabled
+    run = run_in_process(drawn.scenario, _plan(study, 0, "stc", drawn))
+    assert run.sequence.result.completed, run.sequence.result.reason
+    circles = run.node.missions.plan(1).fence_circles()  # received with the fence protocol
+    assert len(circles) == len(drawn.obstacles) >= 1
+    sc = drawn.scenario
+    for circle, o in zip(circles, drawn.obstacles, strict=True):
+        assert not circle.inclusion and circle.radius_m == pytest.approx(o.radius_m, rel=1e-6)
+        n, e, _ = geodetic_to_ned(
+            math.radians(circle.latitude_deg), math.radians(circle.longitude_deg), 0.0,
+            sc.origin_lat_rad, sc.origin_lon_rad, 0.0,
+        )  # fmt: skip
+        assert math.hypot(n - o.north_m, e - o.east_m) < 0.02  # degE7 resolution
+    summary = summarize(
+        mission_name="short", mission_items=study.missions[0].mission, scenario=sc,
+        controller="stc", seed=drawn.seed, result=run.sequence.result, truth_rows=run.truth,
+        wall_s=run.wall_s, obstacle_rows=run.obstacles,
+    )  # fmt: skip
+    assert summary["min_clearance_m"] is not None
+    assert (summary["collisions"] > 0) == (summary["min_clearance_m"] < 0.0)
+    assert summary["course_error_median_deg"] is not None  # chi_d reached the ground station
+    db = tmp_path / "fence.sqlite"
+    with ResultsDatabase(db) as d:
+        d.record_study(study, "code-1", resume=False)
+    with ResultsDatabase(db) as d:
+        assert d.study().obstacles_as == "fence"
+        with pytest.raises(StudyMismatchError, match=r"differs in: obstacles_as"):
+            d.record_study(dataclasses.replace(study, obstacles_as="radar"), "code-1", resume=True)
+
+
+def test_a_database_of_the_previous_version_gets_the_new_columns_and_keeps_its_rows(tmp_path):
+    from gcs.montecarlo.database import RUN_COLUMN_DOCS
+
+    added = ("los_course_error_median_deg", "min_clearance_m", "collisions", "extra_length_m")
+    added += ("replans", "replan_ms_max")
+    old = [(c, t) for c, t, _ in RUN_COLUMN_DOCS if c not in added]
+    old += [("obstacle_clearance_m", "REAL"), ("collided", "INTEGER")]
+    db = tmp_path / "old.sqlite"
+    con = sqlite3.connect(db)
+    con.execute(f"CREATE TABLE runs ({', '.join(f'{c} {t}' for c, t in old)})")
+    values = {"mission": "m", "seed": 1, "status": "completed", "controller": "stc"}
+    values |= {"mission_index": 0, "run_index": 0, "obstacle_clearance_m": -1.25, "collided": 1}
+    con.execute(
+        f"INSERT INTO runs ({', '.join(values)}) VALUES ({', '.join('?' for _ in values)})",
+        list(values.values()),
+    )
+    con.commit()
+    con.close()
+    with ResultsDatabase(db) as d:
+        columns = {r[1] for r in d._conn.execute("PRAGMA table_info(runs)")}
+        assert {"min_clearance_m", "collisions", "replans", "replan_ms_max"} <= columns
+        (row,) = d.rows()
+    assert (row["min_clearance_m"], row["collisions"], row["replans"]) == (-1.25, 1, None)
+    assert "replan_ms_max" not in METRIC_COLUMNS  # wall time: not compared bit for bit

@@ -204,3 +204,61 @@ def test_plot_run_bad_inputs(tmp_path):
 def test_pwm_to_command_edges():
     assert pwm_to_command([1000, 1500, 2000]) == pytest.approx([-1.0, 0.0, 1.0])
     assert np.isnan(pwm_to_command(0))
+
+
+def test_track_draws_true_moving_estimated_obstacles_routes_and_safety_circles(tmp_path):
+    from matplotlib.patches import Circle
+
+    from gcs.plot import TrackObstacles, track_figure
+
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    path = tmp_path / "avoid.tlog"
+    home_ne = (10.0, -5.0)  # home is 10 m north, 5 m west of the scenario origin
+    hlat, hlon, _ = ned_to_geodetic(*home_ne, 0.0, LAT0, LON0, 0.0)
+    route = [2.0, 0.0, 10.0, 6.0, 20.0, 0.0] + [0.0] * 52  # 3 points, zero padding
+    with TlogWriter(path) as log:
+        for k, msg in enumerate(
+            [
+                ap.home_position_encode(
+                    deg_e7(hlat), deg_e7(hlon), 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0
+                ),
+                ap.debug_float_array_encode(0, b"OBST", 0, [1.0, 1.0, 1.0, 0.2, 0, 0] + [0.0] * 52),
+                ap.debug_float_array_encode(0, b"OBST", 0, [9.0, 2.0, 2.5, 0.9, 0, 0] + [0.0] * 52),
+                ap.debug_float_array_encode(0, b"ROUTE", 1, route),
+            ]
+        ):
+            msg.pack(ap)
+            log.write(msg, T0_US + 1000 * k)
+    series = read_tlog_series(path)
+    assert series.estimated_obstacles == {0: (9.0, 2.0, 2.5, pytest.approx(0.9), 0.0, 0.0)}
+    np.testing.assert_allclose(series.routes[0], [[2.0, 0.0], [10.0, 6.0], [20.0, 0.0]])
+    # obstacle 0 static at (20, 0), obstacle 1 moving east 1 m/s from (30, -10) for 10 s
+    rows = [[0.0, 0, 20.0, 0.0, 2.0]] + [[t, 1, 30.0, -10.0 + t, 1.5] for t in range(11)]
+    avoidance = TrackObstacles(
+        np.array(rows, float),
+        estimated=[(9.0 + home_ne[0], 2.0 + home_ne[1], 2.5)],
+        routes=[series.routes[0] + home_ne],
+    )
+    fig = track_figure("t", [], None, (), avoidance)
+    (ax,) = fig.axes
+    circles = [p for p in ax.patches if isinstance(p, Circle)]
+    filled = [c for c in circles if c.get_fill()]
+    static = [c for c in filled if c.radius == 2.0]
+    assert len(static) == 1 and static[0].center == (0.0, 20.0)  # (east, north)
+    swept = [c for c in filled if c.radius == 1.5]
+    assert len(swept) == 8 and {c.center[1] for c in swept} == {30.0}
+    assert min(c.center[0] for c in swept) == -10.0 and max(c.center[0] for c in swept) == 0.0
+    safety = sorted(c.radius for c in circles if not c.get_fill() and c.get_linestyle() == ":")
+    assert safety == [6.0, 8.0]  # R_m = 4 R_o around both, the moving one where it ended
+    (estimate,) = [c for c in circles if c.get_linestyle() == "--"]
+    assert estimate.center == (-3.0, 19.0) and estimate.radius == 2.5
+    labels = {line.get_label(): line for line in ax.lines}
+    np.testing.assert_allclose(
+        labels["replanned route"].get_xydata(), [[-5, 12], [1, 20], [-5, 30]]
+    )
+    assert "obstacle track" in labels
+    written = plot_run(
+        tmp_path / "out", tlog_path=path, obstacle_rows=rows, origin_rad=(LAT0, LON0),
+        truth=None,
+    )  # fmt: skip
+    assert written[0].name == "track.png" and written[0].read_bytes()[:8] == PNG_MAGIC
