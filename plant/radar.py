@@ -22,9 +22,11 @@ the ray of the sector closest to beta, at offset delta from beta:
 so r = d - R when beta falls in the sector, and d cos(alpha) (the tangent point) at its edge.
 Occlusion: a sector reports its nearest return, so a nearer obstacle hides what is behind it.
 A boat inside a circle sees it at range 0 (min_distance) in every sector. Range noise: a
-normal error of ``range_sigma_m`` on each return, from the radar's own Generator (one block
-of 72 standard normals per scan, drawn whether or not anything is seen, so the stream does
-not depend on the geometry), added before the clamping and the rounding to centimetres.
+normal error of ``range_sigma_m`` on each return, from the radar's own Generator, added before
+the clamping and the rounding to centimetres. Every scan uses one row of 72 standard normals
+whether or not anything is seen (so the stream does not depend on the geometry); the rows are
+drawn in blocks of ``NOISE_SCANS``, as the other sensors draw theirs, so that a scan in open
+water costs no Generator call.
 """
 
 from __future__ import annotations
@@ -34,10 +36,12 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink2
 
 __all__ = [
+    "NOISE_SCANS",
     "SECTORS",
     "SECTOR_WIDTH_RAD",
     "Radar",
@@ -54,8 +58,9 @@ SECTOR_WIDTH_RAD = 2.0 * math.pi / SECTORS
 """Angular width of a sector: 5 deg [rad]."""
 _SECTOR_WIDTH_DEG = 360.0 / SECTORS
 _TWO_PI = 2.0 * math.pi
-_CENTRES = np.arange(SECTORS) * SECTOR_WIDTH_RAD  # sector centres, relative bearing [rad]
 _UINT16_MAX = 65535
+NOISE_SCANS = 64
+"""Scans per block of range noise drawn at once."""
 
 
 class RadarParameterError(ValueError):
@@ -136,6 +141,52 @@ class RadarScan(NamedTuple):
     max_distance_cm: int
 
 
+@njit(cache=True)
+def _sector_ranges_kernel(north_m, east_m, psi_rad, centres_ne, radii_m, range_m, out):
+    """:func:`sector_ranges_m` into ``out`` (72,), which holds inf on entry: each circle
+    visits only the sectors of its angular span."""
+    w = SECTOR_WIDTH_RAD
+    half = 0.5 * w
+    for k in range(radii_m.size):
+        R = radii_m[k]
+        dn = centres_ne[k, 0] - north_m
+        de = centres_ne[k, 1] - east_m
+        d = math.hypot(dn, de)
+        if d - R > range_m:
+            continue
+        if d <= R:
+            out[:] = 0.0
+            return
+        beta = math.atan2(de, dn) - psi_rad  # bearing of the centre from the bow
+        beta -= _TWO_PI * math.floor(beta / _TWO_PI)  # [0, 2 pi)
+        alpha = math.asin(R / d)  # half the angular extent
+        # sector i covers [(i - 1/2) w, (i + 1/2) w) and meets [beta - alpha, beta + alpha]
+        first = math.floor((beta - alpha) / w - 0.5) + 1
+        last = math.floor((beta + alpha) / w + 0.5)
+        for i in range(first, last + 1):
+            offset = i * w - beta
+            delta = 0.0 if -half < offset <= half else abs(offset) - half
+            if delta > alpha:
+                continue
+            s = d * math.sin(delta)
+            r = d * math.cos(delta) - math.sqrt(max(R * R - s * s, 0.0))  # ray-circle
+            j = i % SECTORS
+            if r <= range_m and r < out[j]:
+                out[j] = r  # occlusion: the nearest return of the sector
+
+
+@njit(cache=True)
+def _centimetres_kernel(r, noise, sigma_m, min_cm, max_cm, out):
+    """Ranges r [m] (inf: nothing seen) plus sigma * noise, as OBSTACLE_DISTANCE distances
+    [cm] into ``out``: clamped to [min_cm, max_cm], max_cm + 1 where nothing is seen."""
+    for i in range(r.size):
+        if math.isinf(r[i]):
+            out[i] = max_cm + 1
+        else:
+            cm = round((r[i] + sigma_m * noise[i]) * 100.0)
+            out[i] = min(max(cm, min_cm), max_cm)
+
+
 def sector_ranges_m(
     north_m: float,
     east_m: float,
@@ -166,31 +217,11 @@ def sector_ranges_m(
         every sector when the radar is inside a circle.
     """
     out = np.full(SECTORS, np.inf)
-    if len(radii_m) == 0:
-        return out
-    dn = centres_ne[:, 0] - north_m
-    de = centres_ne[:, 1] - east_m
-    d = np.hypot(dn, de)
-    near = d - radii_m <= range_m
-    if not np.any(near):
-        return out
-    if np.any(d[near] <= radii_m[near]):
-        return np.zeros(SECTORS)
-    d, R = d[near], radii_m[near]
-    beta = np.arctan2(de[near], dn[near]) - psi_rad  # bearing of the centre from the bow
-    alpha = np.arcsin(R / d)  # half the angular extent
-    # offset of each sector's centre from beta, wrapped to [-pi, pi): (K, 72)
-    offset = np.mod(_CENTRES[None, :] - beta[:, None] + math.pi, _TWO_PI) - math.pi
-    # the sector's ray nearest beta: beta itself when it lies in [centre - w/2, centre + w/2)
-    half = 0.5 * SECTOR_WIDTH_RAD
-    inside = (offset > -half) & (offset <= half)
-    delta = np.where(inside, 0.0, np.abs(offset) - half)
-    covered = delta <= alpha[:, None]
-    s = np.sin(delta)
-    root = np.sqrt(np.maximum(R[:, None] ** 2 - (d[:, None] * s) ** 2, 0.0))
-    r = np.where(covered, d[:, None] * np.cos(delta) - root, np.inf)
-    r = np.min(r, axis=0)  # occlusion: the nearest return of each sector
-    out[r <= range_m] = r[r <= range_m]
+    centres = np.ascontiguousarray(centres_ne, dtype=np.float64).reshape(-1, 2)
+    radii = np.ascontiguousarray(radii_m, dtype=np.float64).reshape(-1)
+    _sector_ranges_kernel(
+        float(north_m), float(east_m), float(psi_rad), centres, radii, float(range_m), out
+    )
     return out
 
 
@@ -211,6 +242,10 @@ class Radar:
         self._min_cm = params.min_distance_cm
         self._max_cm = params.max_distance_cm
         self._nothing = (self._max_cm + 1,) * SECTORS
+        self._noise = np.zeros((NOISE_SCANS, SECTORS))
+        self._row = NOISE_SCANS  # the first scan draws the first block
+        self._ranges = np.empty(SECTORS)
+        self._cm = np.empty(SECTORS, dtype=np.int64)
 
     def scan(
         self,
@@ -232,18 +267,21 @@ class Radar:
         centres_ne, radii_m : ndarray
             Obstacle centres (K, 2) [m] at this time and radii (K,) [m].
         """
-        p = self.params
-        noise = None if self._rng is None else self._rng.standard_normal(SECTORS)
-        r = sector_ranges_m(north_m, east_m, psi_rad, centres_ne, radii_m, p.range_m)
-        seen = np.isfinite(r)
-        if not seen.any():
-            distances = self._nothing
-        else:
-            if noise is not None:
-                r = r + p.range_sigma_m * noise
-            cm = np.clip(np.round(np.where(seen, r, 0.0) * 100.0), self._min_cm, self._max_cm)
-            distances = tuple(np.where(seen, cm, self._max_cm + 1).astype(int).tolist())
-        return RadarScan(int(time_usec), distances, self._min_cm, self._max_cm)
+        noise = self._noise[0]  # zeros without noise
+        if self._rng is not None:
+            if self._row == NOISE_SCANS:
+                self._rng.standard_normal(out=self._noise)
+                self._row = 0
+            noise = self._noise[self._row]
+            self._row += 1
+        if len(radii_m) == 0:  # open water
+            return RadarScan(int(time_usec), self._nothing, self._min_cm, self._max_cm)
+        r = self._ranges
+        r.fill(np.inf)
+        _sector_ranges_kernel(north_m, east_m, psi_rad, centres_ne, radii_m, self.params.range_m, r)
+        sigma = self.params.range_sigma_m if self._rng is not None else 0.0
+        _centimetres_kernel(r, noise, sigma, self._min_cm, self._max_cm, self._cm)
+        return RadarScan(int(time_usec), tuple(self._cm.tolist()), self._min_cm, self._max_cm)
 
 
 def obstacle_distance_message(scan: RadarScan) -> mavlink2.MAVLink_obstacle_distance_message:

@@ -87,12 +87,14 @@ def test_range_noise_is_seeded_and_has_the_stated_spread():
 
 
 def test_a_sector_touched_by_the_tangent_ray_sees_the_tangent_distance():
-    # extent exactly +-7.5 deg: it reaches sector 2's first ray [7.5, 12.5), not sector 3
+    # extent exactly +-7.5 deg: it reaches sector 2's first ray ([7.5, 12.5) holds 7.5) but
+    # not sector 70 ([-12.5, -7.5) does not hold -7.5: that ray is sector 71's)
     d, R = 20.0, 20.0 * math.sin(math.radians(7.5))
     r = sector_ranges_m(0.0, 0.0, 0.0, np.array([[d, 0.0]]), np.array([R]), 50.0)
     assert r[1] == pytest.approx(_ray(d, R, 2.5))
     assert r[2] == pytest.approx(d * math.cos(math.radians(7.5)))
-    assert math.isinf(r[3]) and math.isinf(r[69]) and r[70] < 50.0
+    assert r[71] == pytest.approx(_ray(d, R, 2.5))
+    assert math.isinf(r[3]) and math.isinf(r[70])
 
 
 def test_the_plant_sends_obstacle_distance_at_the_radar_rate_with_the_common_fields():
@@ -175,3 +177,25 @@ def test_scenario_files_take_obstacle_velocities_and_a_radar_section(tmp_path: P
     path.write_text("[radar]\nbeam = 3\n")
     with pytest.raises(ScenarioError, match=r"radar\.beam: unknown key"):
         load_scenario(path)
+
+
+def test_sector_ranges_match_a_brute_force_over_the_rays_of_each_sector():
+    rng = np.random.default_rng(12)
+    for _ in range(20):
+        k = int(rng.integers(1, 5))
+        centres = rng.uniform(-40.0, 40.0, (k, 2))
+        radii = rng.uniform(1.0, 6.0, k)
+        keep = np.hypot(centres[:, 0], centres[:, 1]) > radii + 0.5  # radar outside them
+        centres, radii = centres[keep], radii[keep]
+        psi = float(rng.uniform(-math.pi, math.pi))
+        got = sector_ranges_m(0.0, 0.0, psi, centres, radii, 50.0)
+        for i in range(72):
+            # rays over [i*5 - 2.5, i*5 + 2.5) deg from the bow, nearest hit of any circle
+            phi = psi + np.radians(i * 5.0 + np.linspace(-2.5, 2.5 - 1e-9, 801))
+            u = np.stack([np.cos(phi), np.sin(phi)], axis=1)  # (rays, 2) north, east
+            b = u @ centres.T  # (rays, K)
+            disc = b**2 - (np.sum(centres**2, axis=1) - radii**2)
+            hit = np.where((disc >= 0) & (b > 0), b - np.sqrt(np.maximum(disc, 0)), np.inf)
+            brute = float(np.min(hit))
+            brute = brute if brute <= 50.0 else math.inf
+            assert got[i] == pytest.approx(brute, abs=2e-3)
