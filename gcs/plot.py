@@ -696,7 +696,8 @@ def plot_tlog(
     The track is GLOBAL_POSITION_INT converted to local north/east metres about the first
     reported position (flat Earth, :func:`plant.geodesy.geodetic_to_ned`); the waypoints and
     fence exclusion circles are the MISSION_ITEM_INT messages of a mission or fence upload or
-    download in the log, converted the same way.
+    download in the log, converted the same way; the autopilot's obstacle estimates and
+    replanned routes (DEBUG_FLOAT_ARRAY "OBST", "ROUTE") are moved from its HOME_POSITION.
 
     Parameters
     ----------
@@ -742,6 +743,11 @@ def plot_tlog(
     title = title or Path(tlog_path).name
     out = _out_dir(out_dir)
     wp = np.column_stack([wp_n, wp_e])
+    avoidance = None
+    if tlog.routes or tlog.estimated_obstacles:
+        # the autopilot's estimates and routes, from home into this plot's frame; no true
+        # obstacles (a tlog does not know them), so no safety circles either
+        avoidance = _avoidance(tlog, None, (lat0, lon0), 0.0)
     written = [
         _plot_track(
             out / "track.png",
@@ -749,6 +755,7 @@ def plot_tlog(
             [(north, east, "track (GLOBAL_POSITION_INT)", "-")],
             wp,
             _check_obstacles(obstacles),
+            avoidance,
         )
     ]
     for p in (

@@ -167,11 +167,14 @@ def load_obstacle_log(path: str | Path) -> NDArray[np.float64]:
     path = Path(path)
     with path.open(encoding="ascii") as fh:
         header = fh.readline().strip()
+        empty = not fh.read(1)
     if header != ",".join(OBSTACLE_COLUMNS):
         raise ValueError(
             f"obstacle log {path}: expected the header {','.join(OBSTACLE_COLUMNS)!r}, "
             f"got {header!r}"
         )
+    if empty:  # a world without obstacles
+        return np.zeros((0, len(OBSTACLE_COLUMNS)))
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, dtype=float)
     if data.size and data.shape[1] != len(OBSTACLE_COLUMNS):
         raise ValueError(f"obstacle log {path}: expected 5 fields per row, got {data.shape[1]}")
