@@ -199,3 +199,21 @@ def test_sector_ranges_match_a_brute_force_over_the_rays_of_each_sector():
             brute = float(np.min(hit))
             brute = brute if brute <= 50.0 else math.inf
             assert got[i] == pytest.approx(brute, abs=2e-3)
+
+
+def test_an_autopilot_that_does_not_use_the_radar_flies_as_without_it():
+    from autopilot.node.node import AutopilotNode
+
+    scenario = Scenario(obstacles=(Obstacle(15.0, 0.0, 2.0),))
+    answers = {}
+    for with_radar in (True, False):
+        sim = PlantSim(scenario)
+        node = AutopilotNode(pause_when_disarmed=False)
+        out, got = sim.initial_output, []
+        for _ in range(60):
+            msgs = sensor_messages(out.imu, out.gnss, radar=out.radar if with_radar else None)
+            answer = node.handle_plant_messages(msgs)
+            got.append(tuple(answer.controls[:2]))
+            out = sim.step_commands(*answer.controls[:2])
+        answers[with_radar] = got
+    assert answers[True] == answers[False]
