@@ -574,7 +574,8 @@ def compute_metrics(
     )
 
 
-#: Figures of :func:`reference_course_error` and :func:`obstacle_figures`, for summary.json.
+#: The summary.json figures beyond :class:`RunMetrics`: the thesis' course error, obstacles,
+#: extra length and the avoidance's telemetry.
 REFERENCE_FIELD_DOCS: dict[str, str] = {
     "course_error_median_deg": (
         "the thesis' chi~ (Table B.1): median of |wrap(chi - chi_d)| [deg], chi_d the output of "
@@ -588,6 +589,16 @@ REFERENCE_FIELD_DOCS: dict[str, str] = {
         "inside an obstacle; null without obstacles"
     ),
     "collisions": "entries of the TRUE position into any obstacle's circle of radius R_o",
+    "extra_length_m": (
+        "path_length_m minus the length of the mission's own path (from the start through "
+        "every waypoint) [m]; negative when the boat cuts corners inside the acceptance radii "
+        "and ends on the last one's edge"
+    ),
+    "replans": "replans of the autopilot's avoidance (its NAMED_VALUE_INT REPLANS; 0 if none)",
+    "replan_ms_max": (
+        "longest replan [ms of wall time] (NAMED_VALUE_FLOAT RPLN_MS; 0 if none); measures the "
+        "machine, left out of comparisons"
+    ),
 }
 
 

@@ -161,6 +161,10 @@ def definition_changes(base: Mapping, other: Mapping) -> list[str]:
     for key in ("seed", "controllers", "timeout_s"):
         if base.get(key) != other.get(key):
             changes.append(f"{key}: {base.get(key)} -> {other.get(key)}")
+    # a definition without the key is a radar study (written before the fence mode existed)
+    b_mode, o_mode = base.get("obstacles_as", "radar"), other.get("obstacles_as", "radar")
+    if b_mode != o_mode:
+        changes.append(f"obstacles_as: {b_mode} -> {o_mode}")
     bd, od = base.get("distributions", {}), other.get("distributions", {})
     for name in sorted(bd.keys() | od.keys()):
         if bd.get(name) != od.get(name):

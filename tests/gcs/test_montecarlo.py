@@ -769,6 +769,14 @@ def test_fence_mode_uploads_the_obstacles_as_exclusion_circles_and_is_recorded(
     db = tmp_path / "fence.sqlite"
     with ResultsDatabase(db) as d:
         d.record_study(study, "code-1", resume=False)
+    from gcs.montecarlo.comparison import definition_changes
+    from gcs.montecarlo.database import study_definition
+
+    radar_definition = study_definition(dataclasses.replace(study, obstacles_as="radar"))
+    assert "obstacles_as" not in radar_definition  # as a database before the fence mode
+    assert definition_changes(radar_definition, study_definition(study)) == [
+        "obstacles_as: radar -> fence"
+    ]
     with ResultsDatabase(db) as d:
         assert d.study().obstacles_as == "fence"
         with pytest.raises(StudyMismatchError, match=r"differs in: obstacles_as"):
