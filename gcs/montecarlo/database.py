@@ -247,14 +247,23 @@ class ResultsDatabase:
             self._upgrade()
 
     def _upgrade(self) -> None:
-        """Give a database of an older version the columns added since (its rows get NULL);
-        its obstacle_clearance_m / collided (static obstacles, so the same figures) are
-        copied into min_clearance_m / collisions (a 0/1 flag: one entry at least)."""
+        """Give a database of an older version the columns added since (its rows get NULL).
+
+        Its figures keep their meaning under the new names: its course_error_median_deg was
+        the error against the LOS course, so it moves to los_course_error_median_deg (its
+        course_error_median_deg, now chi - chi_d, becomes NULL: those runs did not record
+        chi_d); its obstacle_clearance_m / collided (static obstacles, so the same figures)
+        are copied into min_clearance_m / collisions (a 0/1 flag: one entry at least)."""
         have = {r[1] for r in self._conn.execute("PRAGMA table_info(runs)")}
         added = [c for c, _, _ in RUN_COLUMN_DOCS if c not in have]
         for column, sql_type, _ in RUN_COLUMN_DOCS:
             if column in added:
                 self._conn.execute(f"ALTER TABLE runs ADD COLUMN {column} {sql_type}")
+        if "los_course_error_median_deg" in added and "course_error_median_deg" in have:
+            self._conn.execute(
+                "UPDATE runs SET los_course_error_median_deg = course_error_median_deg, "
+                "course_error_median_deg = NULL"
+            )
         if "min_clearance_m" in added and "obstacle_clearance_m" in have:
             self._conn.execute(
                 "UPDATE runs SET min_clearance_m = obstacle_clearance_m, collisions = collided"

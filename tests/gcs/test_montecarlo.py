@@ -795,6 +795,7 @@ def test_a_database_of_the_previous_version_gets_the_new_columns_and_keeps_its_r
     con.execute(f"CREATE TABLE runs ({', '.join(f'{c} {t}' for c, t in old)})")
     values = {"mission": "m", "seed": 1, "status": "completed", "controller": "stc"}
     values |= {"mission_index": 0, "run_index": 0, "obstacle_clearance_m": -1.25, "collided": 1}
+    values["course_error_median_deg"] = 0.5  # against chi_LOS, as that version measured it
     con.execute(
         f"INSERT INTO runs ({', '.join(values)}) VALUES ({', '.join('?' for _ in values)})",
         list(values.values()),
@@ -806,4 +807,5 @@ def test_a_database_of_the_previous_version_gets_the_new_columns_and_keeps_its_r
         assert {"min_clearance_m", "collisions", "replans", "replan_ms_max"} <= columns
         (row,) = d.rows()
     assert (row["min_clearance_m"], row["collisions"], row["replans"]) == (-1.25, 1, None)
+    assert (row["los_course_error_median_deg"], row["course_error_median_deg"]) == (0.5, None)
     assert "replan_ms_max" not in METRIC_COLUMNS  # wall time: not compared bit for bit
