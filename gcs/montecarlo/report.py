@@ -313,7 +313,13 @@ def write_study_report(
         f"beta_c ~ U[{np.degrees(d.beta_c0_min_rad):g}, {np.degrees(d.beta_c0_max_rad):g}] deg, "
         f"{'Gauss-Markov evolution (4.4)' if d.gauss_markov else 'constant current'}; "
         f"{d.obstacles_min}..{d.obstacles_max} obstacles on the path with "
-        f"R_o ~ U[{d.R_o_min_m:g}, {d.R_o_max_m:g}] m. The same scenario for every controller.",
+        f"R_o ~ U[{d.R_o_min_m:g}, {d.R_o_max_m:g}] m, known to the autopilot only "
+        + (
+            "as fence exclusion circles (radar off)."
+            if study.obstacles_as == "fence"
+            else "through the plant's radar."
+        )
+        + " The same scenario for every controller.",
         "",
         _parameters_line(study.parameters),
         "",
