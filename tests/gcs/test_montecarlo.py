@@ -134,9 +134,16 @@ def test_run_draw_depends_only_on_seed_and_run_index(mission_path):
 
 
 def test_scenario_toml_round_trip_is_bit_exact(mission_path, tmp_path):
+    from plant.scenario import Obstacle
+
     study = _study(mission_path)
+    fence = _study(mission_path, obstacles_as="fence")  # [radar] enabled = false
     for i in range(20):
-        scenario = draw_scenario(study, 0, i).scenario
+        scenario = draw_scenario(fence if i % 2 else study, 0, i).scenario
+        if i == 3:  # a moving obstacle
+            scenario = dataclasses.replace(
+                scenario, obstacles=(Obstacle(30.0, 1.0, 2.0, north_mps=-0.3, east_mps=0.1),)
+            )
         path = tmp_path / f"s{i}.toml"
         path.write_text(scenario_to_toml(scenario))
         assert load_scenario(path) == dataclasses.replace(scenario, source=str(path))
