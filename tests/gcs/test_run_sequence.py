@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from autopilot.vehicle.modes import Mode
 from gcs.inprocess import run_in_process
 from gcs.mission_file import read_mission_file
-from gcs.run_sequence import Phase, RunPlan, quiet_streams
+from gcs.run_sequence import Phase, RunPlan, RunSequence, quiet_streams
 from plant.scenario import load_scenario
 
 SCENARIO = "missions/thesis_case1.toml"
@@ -47,3 +48,29 @@ def test_a_refused_parameter_stops_before_the_upload(bad: dict) -> None:
     assert "parameter" in run.sequence.result.reason
     assert run.node.missions.plan(0).count == 0
     assert run.node.vehicle.mode is Mode.HOLD
+
+
+def test_the_result_records_chi_d_and_the_avoidance_figures_as_sent_or_parsed() -> None:
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from gcs.mavlink_wire import as_received
+
+    sequence = RunSequence(RunPlan(_mission()))
+    messages = [
+        mavlink.MAVLink_named_value_float_message(200, b"chi_d", 0.1),  # as the node builds it
+        mavlink.MAVLink_named_value_float_message(400, b"RPLN_MS", 7.25),
+        mavlink.MAVLink_named_value_float_message(600, b"RPLN_MS", 3.0),
+        mavlink.MAVLink_named_value_int_message(600, b"REPLANS", 2),
+        mavlink.MAVLink_named_value_float_message(800, b"u", 1.5),
+    ]
+    for msg in messages:
+        sequence.handle(as_received(msg, 1, 1), 0.0)  # packed and parsed: str names
+    sequence.handle(as_received(messages[0], 1, 1), 0.0)
+    result = sequence.result
+    chi_d_f32 = float(np.float32(0.1))
+    assert result.chi_d == [(0.2, chi_d_f32), (0.2, chi_d_f32)]
+    assert (result.replans, result.replan_ms_max) == (2, 7.25)
+    bare = mavlink.MAVLink_named_value_float_message(1000, b"chi_d", 0.1)  # in memory
+    bare._header = mavlink.MAVLink_header(bare.get_msgId(), 0, 0, 0, 0, 1, 1)
+    sequence.handle(bare, 0.0)
+    assert result.chi_d[-1] == (1.0, chi_d_f32)  # float32 as on the wire
