@@ -8,6 +8,7 @@ and writes into DIR:
 
 - ``run.tlog``: every MAVLink message the ground station received;
 - ``truth.csv``: the plant's true state every step;
+- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`);
 - ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
 - the plots of :func:`gcs.plot.plot_run` (unless ``--no-plots``);
 - ``plant.log``, ``autopilot.log``: the two programs' stderr.
@@ -48,6 +49,7 @@ from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
+from plant.obstacles import load_obstacle_log
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
@@ -86,6 +88,7 @@ def program_commands(
     plant_port: int,
     gcs_port: int,
     truth_path: Path,
+    obstacle_path: Path | None = None,
     plant: str = "udp",
     speed: float | None = None,
     extra_gcs: Sequence[str] = (),
@@ -94,7 +97,8 @@ def program_commands(
 
     ``plant="udp"``: ``otter-plant`` listening on ``plant_port``, then ``otter-autopilot``
     sending to it; ``"internal"``: ``otter-autopilot --sim`` alone. The autopilot sends to the
-    ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL).
+    ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL). The plant
+    writes its true state to ``truth_path`` and, if given, its obstacles to ``obstacle_path``.
     """
     plant_cmd = [
         sys.executable, "-m", "plant.process",
@@ -103,6 +107,8 @@ def program_commands(
         "--truth-log", str(truth_path),
         "--seed", str(seed),
     ]  # fmt: skip
+    if obstacle_path is not None:
+        plant_cmd += ["--obstacle-log", str(obstacle_path)]
     if speed is not None:
         plant_cmd += ["--speed", str(speed)]
     autopilot_cmd = [
@@ -198,12 +204,14 @@ def run_sitl(
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
+    obstacles_path = out / "obstacles.csv"
     programs = program_commands(
         scenario,
         seed=scen.seed,
         plant_port=plant_port,
         gcs_port=gcs_port,
         truth_path=truth_path,
+        obstacle_path=obstacles_path,
         plant=plant,
         speed=speed,
         extra_gcs=extra_gcs,
@@ -239,6 +247,7 @@ def run_sitl(
             for process in processes:  # the autopilot first: the plant waits for it
                 stop_program(process)
     rows = truth_rows(truth_path)
+    obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
         mission_name=Path(mission_path).name,
         mission_items=mission.mission,
@@ -248,18 +257,26 @@ def run_sitl(
         result=result,
         truth_rows=rows,
         wall_s=wall,
+        obstacle_rows=obstacle_rows,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plots:
-        plot_outputs(out, mission.mission, scen, rows, result, tlog_path)
+        plot_outputs(out, mission.mission, scen, rows, result, tlog_path, obstacle_rows)
     return summary
 
 
 def plot_outputs(
-    out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path
+    out: Path,
+    items,
+    scenario: Scenario,
+    rows: np.ndarray,
+    result,
+    tlog_path: Path,
+    obstacle_rows: np.ndarray | None = None,
 ) -> None:
     """The figures of a run (:func:`gcs.plot.plot_run`) into ``out``, from its truth rows,
-    mission items and tlog; nothing before the mission started."""
+    mission items, tlog and, if given, the plant's obstacle log; nothing before the mission
+    started."""
     from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
     from gcs.summary import truth_between
 
@@ -268,15 +285,14 @@ def plot_outputs(
     truth = truth_between(rows, result.t_start_s, result.t_complete_s, scenario.name)
     home = (float(rows[0, 7]), float(rows[0, 8]))
     waypoints = [(float(truth.x[0]), float(truth.y[0])), *mission_targets_ne(items, scenario, home)]
-    obstacles = [(o.north_m, o.east_m, o.radius_m) for o in scenario.obstacles]
     plot_run(
         out,
         truth=truth,
         tlog_path=tlog_path,
         waypoints_ne=waypoints,
-        obstacles=obstacles,
         title=f"{scenario.name}",
         origin_rad=(scenario.origin_lat_rad, scenario.origin_lon_rad),
+        obstacle_rows=obstacle_rows,
     )
 
 
