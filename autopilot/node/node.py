@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import os
 import struct
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -63,6 +64,7 @@ from autopilot.vehicle.vehicle import (
     CommandResult,
     ItemReached,
     MissionCurrentChanged,
+    Replanned,
     StatusText,
     TimeMark,
     Vehicle,
@@ -185,6 +187,8 @@ class AutopilotNode:
             self.system_id, COMPONENT_ID, plans=plans, on_plan_changed=self._on_plan_changed
         )
         self.vehicle.set_plan(self.missions.plan(mavlink.MAV_MISSION_TYPE_MISSION))
+        self.vehicle.set_fence(self.missions.plan(mavlink.MAV_MISSION_TYPE_FENCE))
+        self.vehicle.replan_timer = time.perf_counter  # RPLN_MS: wall time, telemetry only
         self.vehicle.drain_events()
         self.schedule = TelemetrySchedule()
         self._builders: dict[int, Callable[[], object]] = {
@@ -205,6 +209,8 @@ class AutopilotNode:
             mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self._nav_controller_output,
             mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._named_values,
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: self._avoidance_values,
+            mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: self._obstacles,
         }
         self.counters = NodeCounters()
         self.time_usec = -1
@@ -251,6 +257,8 @@ class AutopilotNode:
             )
         if plan.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
             self.vehicle.set_plan(plan)
+        elif plan.mission_type == mavlink.MAV_MISSION_TYPE_FENCE:
+            self.vehicle.set_fence(plan)
 
     def _on_param(self, event: object) -> None:
         if isinstance(event, ParameterChanged):
@@ -271,6 +279,8 @@ class AutopilotNode:
             return self._on_sensor(msg)
         if kind == "HIL_GPS":
             self._on_gps(msg)
+        elif kind == "OBSTACLE_DISTANCE":
+            self._on_obstacle_distance(msg)
         elif kind == "ATTITUDE":
             self.vehicle.handle_attitude(
                 AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
@@ -304,6 +314,28 @@ class AutopilotNode:
             msg.alt * 1e-3,
             np.array((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)),
             heading,
+        )
+
+    def _on_obstacle_distance(self, msg: mavlink.MAVLink_message) -> None:
+        """Radar scan: BODY_FRD sectors of increment_f (or increment) deg from angle_offset,
+        distances [cm], max_distance + 1 (or more) = nothing seen."""
+        if msg.frame != mavlink.MAV_FRAME_BODY_FRD or msg.max_distance <= 0:
+            self.counters.bad_sensor += 1
+            return
+        increment = msg.increment_f if msg.increment_f > 0.0 else float(msg.increment)
+        distances = np.array(msg.distances, dtype=np.float64)
+        used = distances != _UINT16_MAX  # UINT16_MAX: sector not covered by the sensor
+        n = int(np.flatnonzero(used)[-1]) + 1 if used.any() else 0
+        if increment <= 0.0 or n == 0:
+            self.counters.bad_sensor += 1
+            return
+        self.vehicle.handle_obstacle_distance(
+            msg.time_usec * 1e-6,
+            distances[:n] * 0.01,
+            math.radians(increment),
+            math.radians(msg.angle_offset),
+            msg.max_distance * 0.01,
+            msg.min_distance * 0.01,
         )
 
     def _on_sensor(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
@@ -395,6 +427,8 @@ class AutopilotNode:
                 )
             elif isinstance(event, MissionCurrentChanged):
                 self._outbox.append(Outgoing(self._mission_current(), None))
+            elif isinstance(event, Replanned):
+                self._outbox.append(Outgoing(self._route_message(event), None))
             elif isinstance(event, TimeMark):
                 # Stamped with the next control step: that is when the event takes effect,
                 # whether the command arrived just before the step (UDP) or just after the
@@ -601,9 +635,46 @@ class AutopilotNode:
         values = [("u", v.nav.u_mps), ("chi", v.nav.chi_rad)]
         if v.last_output is not None:
             values += [("u_d", v.last_output.u_d), ("chi_d", v.last_output.chi_d)]
+        if v.avoidance.active:
+            values.append(("RPLN_MS", v.replan_ms_max))
         return [
             mavlink.MAVLink_named_value_float_message(t, name.encode(), x) for name, x in values
         ]
+
+    def _avoidance_values(self) -> list[mavlink.MAVLink_message]:
+        """NAMED_VALUE_INT AVOID (0 following, 1 avoiding) and REPLANS, once avoidance knows
+        something (fence or radar)."""
+        a = self.vehicle.avoidance
+        if not a.active:
+            return []
+        t = self.time_boot_ms
+        return [
+            mavlink.MAVLink_named_value_int_message(t, b"AVOID", int(a.avoiding)),
+            mavlink.MAVLink_named_value_int_message(t, b"REPLANS", a.replans),
+        ]
+
+    def _obstacles(self) -> list[mavlink.MAVLink_message]:
+        """DEBUG_FLOAT_ARRAY "OBST" per estimated obstacle: [north_m, east_m, radius_m,
+        confidence, v_north_mps, v_east_mps], array_id = obstacle index."""
+        v = self.vehicle
+        if not v.avoidance.active:
+            return []
+        t = max(self.time_usec, 0)
+        circles = v.avoidance.map.circles(t * 1e-6)
+        return [
+            mavlink.MAVLink_debug_float_array_message(
+                t, b"OBST", k, [float(x) for x in row] + [0.0] * 52
+            )
+            for k, row in enumerate(circles[:_UINT16_MAX])
+        ]
+
+    def _route_message(self, event: Replanned) -> mavlink.MAVLink_debug_float_array_message:
+        """DEBUG_FLOAT_ARRAY "ROUTE": [n0, e0, n1, e1, ...] of up to 29 points, NaN after."""
+        data = [float(x) for p in event.points_ne[:29] for x in p]
+        data += [math.nan] * (58 - len(data))
+        return mavlink.MAVLink_debug_float_array_message(
+            max(self.time_usec, 0), b"ROUTE", event.number & 0xFFFF, data
+        )
 
     def _home_position(self) -> mavlink.MAVLink_home_position_message:
         v = self.vehicle

@@ -31,6 +31,9 @@ DEFAULT_INTERVALS_US: dict[int, int] = {
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 5_000_000,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 2_000_000,
+    # obstacle avoidance (AVOID, REPLANS; OBST), sent once it knows an obstacle or fence
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: 1_000_000,
+    mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: 1_000_000,
 }
 
 

@@ -12,6 +12,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from autopilot.avoidance.obstacle_avoidance import AvoidanceParameters
+from autopilot.avoidance.replanner import ReplanParameters
+from autopilot.avoidance.route_pruning import max_turn_rad
 from autopilot.control.allocation import AllocationParameters
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.control.pi_surge import SurgeGains
@@ -60,6 +63,7 @@ class AutopilotConfiguration:
     dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
+    avoidance: AvoidanceParameters
 
     def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
         """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
@@ -204,4 +208,28 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         dock_radius_m=p("DOCK_RADIUS"),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         navigation=navigation,
+        avoidance=_avoidance(p),
+    )
+
+
+#: Waypoint spacing of a replanned route as a multiple of the acceptance radius (> 1, so
+#: that reaching one replanned waypoint never also reaches the next: no cut corners).
+SPACING_PER_RADIUS = 1.5
+
+
+def _avoidance(p) -> AvoidanceParameters:
+    radius = p("WP_RADIUS")
+    return AvoidanceParameters(
+        enabled=p("OA_ENABLE") == 1,
+        rm_factor=p("OA_RM_FACTOR"),
+        horizon_m=p("OA_HORIZON_M"),
+        lookahead_m=p("LOS_LOOKAHEAD"),
+        fence_hold=p("FENCE_ACTION") == 1,
+        replan=ReplanParameters(
+            safety_m=p("OA_SAFETY_M"),
+            cell_m=p("OA_CELL_M"),
+            weight=p("OA_ASTAR_W"),
+            spacing_m=SPACING_PER_RADIUS * radius,
+            max_turn_rad=max_turn_rad(p("WP_SPEED"), p("CRS_REF_RMAX"), radius),
+        ),
     )

@@ -772,6 +772,49 @@ def _failsafe_specs() -> list[ParameterSpec]:
     ]  # fmt: skip
 
 
+def _avoidance_specs() -> list[ParameterSpec]:
+    return [
+        ParameterSpec(
+            "OA_ENABLE", _I8, 1, 0, 1, "",
+            "Obstacle avoidance in AUTO (thesis 3.4, 3.5): set-based switching and A*"
+            " replanning around radar obstacles and fence exclusion zones. Fence breaches and"
+            " the arming check act either way.",
+            values=_DISABLED_ENABLED,
+        ),
+        ParameterSpec(
+            "OA_RM_FACTOR", _R, 4.0, 1.1, 20.0, "",
+            "Mode-change radius R_m as a multiple of the obstacle's safe radius R_o (3.40;"
+            " thesis 4.7.1: 4); R_m is never less than R_o + OA_SAFETY_M + half beam +"
+            " LOS_LOOKAHEAD.",
+        ),
+        ParameterSpec(
+            "OA_SAFETY_M", _R, 1.5, 0.1, 20.0, "m",
+            "Safety margin around every obstacle beyond the boat's half beam (0.54 m): A*"
+            " keeps all of it, the pruned route segments at least half of it.",
+        ),
+        ParameterSpec(
+            "OA_ASTAR_W", _R, 2.0, 1.0, 10.0, "",
+            "A* heuristic weight (4.12): 1 gives the shortest path, w a path at most w times"
+            " longer found with fewer cells expanded (thesis: 2).",
+        ),
+        ParameterSpec(
+            "OA_CELL_M", _R, 0.5, 0.1, 5.0, "m",
+            "Cell side of the A* grid.",
+        ),
+        ParameterSpec(
+            "OA_HORIZON_M", _R, 40.0, 5.0, 500.0, "m",
+            "How far along the route ahead fence polygons and the fence boundary are looked"
+            " for, and a blocked stretch is searched when replanning.",
+        ),
+        ParameterSpec(
+            "FENCE_ACTION", _I8, 1, 0, 1, "",
+            "Action on a fence breach (inside an exclusion zone or outside the inclusion"
+            " boundary): report only, or switch to HOLD. Arming inside a zone is refused.",
+            values={0: "report only", 1: "HOLD"},
+        ),
+    ]  # fmt: skip
+
+
 # The gains the control code may derive from the vessel model (pole placement (4.10) etc.)
 # and pass to default_parameter_specs; their declared ranges stay as written above.
 MODEL_DERIVED_NAMES: frozenset[str] = frozenset(
@@ -817,6 +860,7 @@ def default_parameter_specs(model_defaults: Mapping[str, float]) -> tuple[Parame
         _reference_model_specs,
         _navigation_specs,
         _failsafe_specs,
+        _avoidance_specs,
     ):
         for spec in group():
             if spec.name in model_defaults:

@@ -13,6 +13,12 @@ Modes (ArduPilot Rover numbering, see ``autopilot.vehicle.modes``):
 - GUIDED: go to a point (SET_POSITION_TARGET_GLOBAL_INT, DO_REPOSITION) and stop there.
 - RTL: go home and switch to HOLD.
 
+Obstacle avoidance (``autopilot.avoidance``) stays in AUTO: radar scans and the fence feed its
+map, its checks run on the step every ``check_period_s`` of simulated time (never while
+nothing is known, so that a flight without obstacles runs exactly the code it always ran),
+and a replan replaces the *active* route (guidance's waypoints) while the uploaded mission and
+MISSION_CURRENT stay as they are. A fence breach holds the boat (FENCE_ACTION).
+
 Failsafes: the navigation filter losing trust (FS_EKF_ACTION) and the ground station falling
 silent for FS_GCS_TIMEOUT seconds of *link* time (FS_GCS_ENABLE, FS_ACTION). Link time is the
 shell's monotonic clock: a GCS heartbeat arrives once a wall-clock second whatever the
@@ -29,6 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance
+from autopilot.avoidance.replanner import Replan, warm_up
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
@@ -40,7 +48,13 @@ from autopilot.vehicle.configuration import (
     VesselModel,
     build_configuration,
 )
-from autopilot.vehicle.mission_items import MissionPlan, MissionRejected, resolve_set_current
+from autopilot.vehicle.fence_geometry import fence_in_ned
+from autopilot.vehicle.mission_items import (
+    MAV_MISSION_TYPE_FENCE,
+    MissionPlan,
+    MissionRejected,
+    resolve_set_current,
+)
 from autopilot.vehicle.mission_runner import (
     MissionRunError,
     Origin,
@@ -133,7 +147,23 @@ class TimeMark:
     """Something a log reader wants to time exactly happened now (SYSTEM_TIME follows)."""
 
 
-Event = StatusText | ItemReached | MissionCurrentChanged | TimeMark
+@dataclass(frozen=True)
+class Replanned:
+    """The active route was replanned (DEBUG_FLOAT_ARRAY "ROUTE").
+
+    Attributes
+    ----------
+    number : int
+        Replans so far, this one included.
+    points_ne : tuple of (float, float)
+        The new route from the boat to the rejoin point [m], local NED.
+    """
+
+    number: int
+    points_ne: tuple[tuple[float, float], ...]
+
+
+Event = StatusText | ItemReached | MissionCurrentChanged | TimeMark | Replanned
 
 
 class Vehicle:
@@ -186,6 +216,16 @@ class Vehicle:
         self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
+        # avoidance: the next check time [s] (inf while nothing is known), the fence plan,
+        # the start of the route's first mission leg, the route index of the active target
+        self.avoidance = ObstacleAvoidance(self.config.avoidance)
+        self._avoid_next_s = math.inf
+        self._fence_plan = MissionPlan(MAV_MISSION_TYPE_FENCE)
+        self._route_start: tuple[float, float] = (0.0, 0.0)
+        self._route_index = 0
+        #: The shell's wall clock [s] for RPLN_MS (a measurement only, never a decision).
+        self.replan_timer = None
+        self.replan_ms_max = 0.0
 
     # ------------------------------------------------------------------ configuration
     def apply_parameters(self, table: ParameterTable) -> None:
@@ -201,6 +241,7 @@ class Vehicle:
         self._speed_profile = None
         self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self.loop = ControlLoop(config)
+        self.avoidance.params = config.avoidance
         if self._los is not None:
             self._los = LosGuidance(
                 self._los.waypoints, config.los, active_index=self._los.active_index
@@ -227,6 +268,7 @@ class Vehicle:
             self.origin = Origin(lat_rad, lon_rad, alt_m)
             if self.home is None:
                 self.home = (math.degrees(lat_rad), math.degrees(lon_rad), alt_m)
+            self._install_fence()
         o = self.origin
         north, east, down = geodetic_to_ned(lat_rad, lon_rad, alt_m, o.lat_rad, o.lon_rad, o.alt_m)
         self.nav.handle_gnss(
@@ -340,6 +382,10 @@ class Vehicle:
             )
         if not force and not self.nav.initialized:
             return CommandResult(MAV_RESULT_TEMPORARILY_REJECTED, "PreArm: no GNSS fix yet")
+        if not force and self.nav.initialized:
+            reason = self.avoidance.fence_violation(*self.position_ne())
+            if reason:
+                return CommandResult(MAV_RESULT_DENIED, f"PreArm: {reason}")
         if self.home is None:
             self.home = self.position_geodetic()
         self.armed = True
@@ -489,6 +535,7 @@ class Vehicle:
         self._engaged = False
         self._los = None
         self._entering = mode if self.armed else None
+        self.avoidance.reset()
 
     def _enter_now(self) -> None:
         mode, self._entering = self._entering, None
@@ -528,6 +575,7 @@ class Vehicle:
             path[0] = here if math.dist(here, path[1]) >= 1e-3 else (path[1][0] - 1.0, path[1][1])
         self._route = route
         self._route_offset = 1
+        self._route_start = path[0]
         self._los = LosGuidance(path, self.config.los)
         self.mission_state = MissionState.ACTIVE
         self.events.append(TimeMark())
@@ -540,6 +588,7 @@ class Vehicle:
         if target.speed_mps is not None:
             self.cruise_speed_mps = target.speed_mps
         self._berth = target.berth
+        self._route_index = index
         self.mission_seq = target.seq
         self.events.append(MissionCurrentChanged())
 
@@ -607,6 +656,12 @@ class Vehicle:
                 self._enter(Mode.HOLD)
             self.commands = _STOPPED
             return _STOPPED
+        if t >= self._avoid_next_s:
+            self._avoidance_check(t)
+            follower = self._los
+            if self.mode is _HOLD or follower is None:
+                self.commands = _STOPPED
+                return _STOPPED
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
         north, east = nav.north_m, nav.east_m
         loop = self.loop
@@ -707,3 +762,93 @@ class Vehicle:
                 else:
                     self._say("Guided: reached target")
                 return
+
+    # ------------------------------------------------------------------ avoidance hooks
+    def set_fence(self, plan: MissionPlan) -> None:
+        """Install a FENCE plan (after an accepted upload or at start-up); it takes effect in
+        local NED once the origin is known."""
+        self._fence_plan = plan
+        self._install_fence()
+
+    def _install_fence(self) -> None:
+        if self.origin is None:
+            return
+        self.avoidance.set_fence(*fence_in_ned(self._fence_plan, self.origin))
+        self._avoid_next_s = self.t_s if self.avoidance.active else math.inf
+
+    def handle_obstacle_distance(
+        self,
+        t_s: float,
+        distances_m: np.ndarray,
+        increment_rad: float,
+        angle_offset_rad: float,
+        max_range_m: float,
+        min_range_m: float,
+    ) -> None:
+        """A radar scan (OBSTACLE_DISTANCE, body frame, sector i at angle_offset + i *
+        increment clockwise from the bow [rad], distances [m]), placed with the estimated
+        pose; ignored before the filter has a position."""
+        nav = self.nav
+        if not nav.initialized:
+            return
+        self.avoidance.map.add_scan(
+            t_s, nav.north_m, nav.east_m, nav.psi_rad, distances_m, increment_rad,
+            angle_offset_rad, max_range_m, min_range_m,
+        )  # fmt: skip
+        if self._avoid_next_s == math.inf:
+            warm_up()
+            self._avoid_next_s = self.t_s
+
+    def _avoidance_check(self, t: float) -> None:
+        """The checks of ``autopilot.avoidance.obstacle_avoidance`` at their period."""
+        avoid = self.avoidance
+        self._avoid_next_s = t + avoid.params.check_period_s
+        here = self.position_ne()
+        step = avoid.check_fence(*here)
+        if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
+            los = self._los
+            i = self._route_index
+            start = self._route_start if i == 0 else self._route[i - 1]
+            start = start if isinstance(start, tuple) else (start.north_m, start.east_m)
+            route = self._route[i:]
+            mission = np.array([start, *((g.north_m, g.east_m) for g in route)])
+            path = np.array(los.waypoints[los.active_index - 1 :])
+            nav = self.nav
+            t0 = self.replan_timer() if self.replan_timer is not None else 0.0
+            step = avoid.check(
+                t, here, (nav.vel_n, nav.vel_e), self.cruise_speed_mps, mission, path,
+                los.active_index < self._route_offset,
+            )  # fmt: skip
+            if step.route is not None and self.replan_timer is not None:
+                self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
+        for severity, text in step.texts:
+            self._say(text, severity)
+        if step.hold:
+            self.mode = Mode.HOLD
+            self._enter(Mode.HOLD)
+        elif step.route is not None:
+            self._fly_replanned(step.route)
+
+    def _fly_replanned(self, plan: Replan) -> None:
+        """Guidance on the replanned points, then on to the mission targets from the one the
+        rejoin point lies before; targets skipped over (inside an obstacle) count as reached."""
+        route = self._route[self._route_index :]
+        for target in route[: plan.rejoin_target]:
+            self._say(f"Avoid: waypoint {target.seq} inside an obstacle, skipped", SEVERITY_WARNING)
+            self.events.append(ItemReached(target.seq))
+        route = route[plan.rejoin_target :]
+        points: list[tuple[float, float]] = []
+        for p in plan.points_ne:
+            if not points or math.dist(points[-1], p) >= 1e-3:
+                points.append((float(p[0]), float(p[1])))
+        if len(points) > 1 and math.dist(points[-1], (route[0].north_m, route[0].east_m)) < 1e-3:
+            points.pop()
+        path = [*points, *((g.north_m, g.east_m) for g in route)]
+        self._route = route
+        self._route_offset = len(points)
+        self._route_start = points[-1]
+        self._los = LosGuidance(path, self.config.los)
+        self._activate(0)
+        self.events.append(
+            Replanned(self.avoidance.replans, tuple(tuple(map(float, p)) for p in plan.points_ne))
+        )

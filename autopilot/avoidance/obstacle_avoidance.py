@@ -1,0 +1,295 @@
+"""Obstacle avoidance on the event side of the autopilot: the switching law decides when to
+avoid, A* replans the active route, the fence is watched; thesis sections 3.4, 3.5 and 4.7.1.
+
+Two states, inside AUTO (the flight mode does not change):
+
+- FOLLOWING: the mission route is flown. Avoidance starts when, for some obstacle circle,
+  (sigma, sigma_dot) leaves the tangent cone of D (3.37)-(3.40) with the mode-change radius
+  R_m = max(OA_RM_FACTOR R_o, R_o + inflation + LOS lookahead) (the thesis' 4 R_o, never so
+  small that the boat is already in the inflated zone when it switches), or when the route
+  ahead, within the horizon, runs into a fence polygon or out of the fence's boundary;
+- AVOIDING: on entry, and again whenever the active route ahead is no longer clear (an
+  obstacle seen better, a moving one), at most once per ``replan_period_s``, the route from
+  the boat is replanned (``autopilot.avoidance.replanner``). The state returns to FOLLOWING
+  once the law holds for every obstacle and the boat is past its replanned waypoints.
+
+No path: the caller holds the boat with the reason. The checks run every ``check_period_s``
+of simulated time, and not at all while nothing is known (no fence, no radar return).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot.avoidance.clearance import PackedObstacles, clearance_m
+from autopilot.avoidance.obstacle_map import ObstacleMap
+from autopilot.avoidance.replanner import (
+    NoPath,
+    Replan,
+    ReplanParameters,
+    along_track_m,
+    blocked_stretch,
+    predicted_circles,
+    replan,
+    warm_up,
+)
+from autopilot.avoidance.set_based_switching import in_tangent_cone, sigma_and_rate
+
+SEVERITY_CRITICAL = 2
+SEVERITY_WARNING = 4
+SEVERITY_INFO = 6
+
+
+@dataclass(frozen=True)
+class AvoidanceParameters:
+    """Tuning of obstacle avoidance (parameters OA_*, FENCE_ACTION).
+
+    Parameters
+    ----------
+    enabled : bool
+        Avoid obstacles in AUTO (fence breaches and the arming check act regardless).
+    rm_factor : float
+        R_m / R_o (thesis 4.7.1: 4), > 1.
+    horizon_m : float
+        How far along the route ahead fence polygons and boundaries are looked for [m], > 0.
+    lookahead_m : float
+        The LOS lookahead Delta [m] (the floor of R_m).
+    fence_hold : bool
+        A fence breach switches to HOLD (else it is only reported).
+    replan : ReplanParameters
+    check_period_s : float
+        Period of the checks [s of simulated time].
+    replan_period_s : float
+        Shortest time between two replans while avoiding [s].
+    """
+
+    enabled: bool = True
+    rm_factor: float = 4.0
+    horizon_m: float = 40.0
+    lookahead_m: float = 4.0
+    fence_hold: bool = True
+    replan: ReplanParameters = field(default_factory=ReplanParameters)
+    check_period_s: float = 0.1
+    replan_period_s: float = 1.0
+
+    def mode_change_radius_m(self, r_o: float) -> float:
+        """R_m [m] for an obstacle of radius R_o [m]."""
+        return max(self.rm_factor * r_o, r_o + self.replan.plan_margin_m + self.lookahead_m)
+
+
+@dataclass(frozen=True)
+class AvoidanceStep:
+    """What one check asks of the vehicle.
+
+    Attributes
+    ----------
+    texts : tuple of (int, str)
+        STATUSTEXTs (severity, text).
+    route : Replan | None
+        A new route to fly from the boat.
+    hold : str
+        Non-empty: stop (HOLD) for this reason.
+    """
+
+    texts: tuple[tuple[int, str], ...] = ()
+    route: Replan | None = None
+    hold: str = ""
+
+
+_NOTHING = AvoidanceStep()
+
+
+class ObstacleAvoidance:
+    """The avoidance state machine and the obstacle map it reads.
+
+    Parameters
+    ----------
+    params : AvoidanceParameters
+    """
+
+    def __init__(self, params: AvoidanceParameters) -> None:
+        self.params = params
+        self.map = ObstacleMap()
+        self.avoiding = False
+        self.replans = 0
+        self.routes: list[np.ndarray] = []
+        self._last_replan_s = -math.inf
+        self._breached = False
+        self._fence_exclusion = PackedObstacles.build()
+        self._fence_inclusion = PackedObstacles.build()
+
+    @property
+    def active(self) -> bool:
+        """Something is known (fence or radar): the checks run."""
+        return not self.map.empty
+
+    def set_fence(self, circles: np.ndarray, exclusion: tuple, inclusion: tuple) -> None:
+        """Install the fence in local NED [m] (see ``ObstacleMap.set_fence``)."""
+        self.map.set_fence(circles, exclusion, inclusion)
+        if self.map.has_fence:
+            warm_up()
+        self._fence_exclusion = PackedObstacles.build(circles, exclusion)
+        self._fence_inclusion = PackedObstacles.build((), (), inclusion)
+        self._breached = False
+
+    # ------------------------------------------------------------------ fence
+    def fence_violation(self, north_m: float, east_m: float) -> str:
+        """Why the point [m] is not allowed by the fence ("" when it is)."""
+        for packed, text in (
+            (self._fence_exclusion, "inside a fence exclusion zone"),
+            (self._fence_inclusion, "outside the fence boundary"),
+        ):
+            if (
+                not packed.empty
+                and clearance_m(
+                    north_m,
+                    east_m,
+                    packed.circles,
+                    packed.vertices,
+                    packed.starts,
+                    packed.inclusion,
+                )
+                < 0.0
+            ):
+                return text
+        return ""
+
+    def check_fence(self, north_m: float, east_m: float) -> AvoidanceStep:
+        """The breach check: a STATUSTEXT once per breach, and HOLD if FENCE_ACTION says."""
+        if not self.map.has_fence:
+            return _NOTHING
+        reason = self.fence_violation(north_m, east_m)
+        if not reason:
+            self._breached = False
+            return _NOTHING
+        if self._breached:
+            return _NOTHING
+        self._breached = True
+        action = ", HOLD" if self.params.fence_hold else ""
+        return AvoidanceStep(
+            ((SEVERITY_CRITICAL, f"Fence breach: {reason}{action}"),),
+            hold=reason if self.params.fence_hold else "",
+        )
+
+    # ------------------------------------------------------------------ avoidance
+    def reset(self) -> None:
+        """Back to FOLLOWING without a text (a new route or mode)."""
+        self.avoiding = False
+
+    def check(
+        self,
+        t_s: float,
+        boat_ne: tuple[float, float],
+        velocity_ne: tuple[float, float],
+        speed_mps: float,
+        mission_route_ne: np.ndarray,
+        active_path_ne: np.ndarray,
+        on_replanned_points: bool,
+    ) -> AvoidanceStep:
+        """One check in AUTO.
+
+        Parameters
+        ----------
+        t_s : float
+            Simulated time [s].
+        boat_ne, velocity_ne : (float, float)
+            Estimated position [m] and velocity [m/s], local NED.
+        speed_mps : float
+            Cruise speed [m/s].
+        mission_route_ne : ndarray, shape (n + 1, 2)
+            The active mission leg's start and the targets still to reach [m].
+        active_path_ne : ndarray, shape (m, 2)
+            The route being flown: the active leg's start, then the points still to reach [m].
+        on_replanned_points : bool
+            The boat still steers to a replanned waypoint.
+        """
+        p = self.params
+        if not p.enabled:
+            return _NOTHING
+        circles = self.map.circles(t_s)
+        following_ok = True
+        worst = None
+        for n, e, r, _, vn, ve in circles:
+            sigma, rate = sigma_and_rate(
+                boat_ne[0], boat_ne[1], velocity_ne[0], velocity_ne[1], n, e, vn, ve
+            )
+            if not in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r)):
+                following_ok = False
+                worst = (n, e, r)
+                break
+        polygons = self.map.exclusion_polygons or self.map.inclusion_polygons
+        if not self.avoiding:
+            if following_ok and not (
+                polygons and self._blocked(t_s, boat_ne, speed_mps, active_path_ne)
+            ):
+                return _NOTHING
+            self.avoiding = True
+            what = (
+                f"obstacle at {worst[0]:.0f},{worst[1]:.0f} m r {worst[2]:.1f} m"
+                if worst is not None
+                else "fence ahead"
+            )
+            texts = [(SEVERITY_WARNING, f"Avoid: {what}")]
+        else:
+            if following_ok and not on_replanned_points:
+                self.avoiding = False
+                return AvoidanceStep(((SEVERITY_INFO, "Avoid: clear, following the path"),))
+            if t_s - self._last_replan_s < p.replan_period_s or not self._blocked(
+                t_s, boat_ne, speed_mps, active_path_ne
+            ):
+                return _NOTHING
+            texts = []
+        result = replan(
+            boat_ne,
+            speed_mps,
+            mission_route_ne,
+            circles[:, [0, 1, 2, 4, 5]],
+            self.map.exclusion_polygons,
+            self.map.inclusion_polygons,
+            p.replan,
+            p.horizon_m + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
+        )
+        if result is None:
+            return AvoidanceStep(tuple(texts))
+        if isinstance(result, NoPath):
+            self.avoiding = False
+            return AvoidanceStep(
+                (*texts, (SEVERITY_CRITICAL, f"{result.reason}, HOLD")), hold=result.reason
+            )
+        self.replans += 1
+        self._last_replan_s = t_s
+        self.routes.append(result.points_ne)
+        texts.append(
+            (SEVERITY_INFO, f"Replan {self.replans}: {len(result.points_ne) - 1} waypoints")
+        )
+        return AvoidanceStep(tuple(texts), route=result)
+
+    def _blocked(
+        self, t_s: float, boat_ne: tuple[float, float], speed_mps: float, path_ne: np.ndarray
+    ) -> bool:
+        """The route being flown is not clear, with the pruning's margin, within the horizon."""
+        p = self.params
+        circles = self.map.circles(t_s)
+        discs = predicted_circles(
+            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m
+        )
+        packed = PackedObstacles.build(
+            discs, self.map.exclusion_polygons, self.map.inclusion_polygons
+        )
+        if packed.empty or len(path_ne) < 2:
+            return False
+        path_ne = np.asarray(path_ne, dtype=np.float64)
+        return (
+            blocked_stretch(
+                path_ne,
+                along_track_m(path_ne, boat_ne),
+                packed,
+                p.replan.check_margin_m,
+                0.5 * p.replan.cell_m,
+                p.horizon_m,
+            )
+            is not None
+        )

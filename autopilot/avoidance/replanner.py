@@ -1,0 +1,352 @@
+"""A* replanning around obstacles, from the boat to a rejoin point on the mission route,
+thesis sections 3.5 and 4.7.1.
+
+One replan:
+
+1. moving obstacles are swept along their estimated velocity for as long as the boat needs to
+   get past them, so that the plan goes around where they will be;
+2. the mission route ahead of the boat is walked in half-cell steps: the first stretch that is
+   not clear of the obstacles inflated by the safety radius and the boat's half width is what
+   must be avoided, and the rejoin point is the first point after it from which the route is
+   clear for one waypoint spacing, moved on by one more spacing;
+3. an occupancy grid of the area around boat, blocked stretch and rejoin point marks the cells
+   whose centre is not clear with that inflation (a cell outside the fence's inclusion
+   boundary is blocked too); weighted A* (3.41), (4.12) finds the chain of cells;
+4. ``autopilot.avoidance.route_pruning`` turns the cells into a few waypoints.
+
+Everything is in local NED metres, deterministic (no clock, no randomness).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.avoidance.a_star import a_star
+from autopilot.avoidance.clearance import PackedObstacles, rasterize, segment_clear
+from autopilot.avoidance.route_pruning import PruningError, prune_route
+
+#: The Otter's half beam [m] (1.08 m wide).
+HALF_WIDTH_M = 0.54
+#: Largest side of the search grid [m]: a plan needing more is refused as no path.
+MAX_GRID_SIDE_M = 400.0
+#: Obstacles slower than this are static [m/s].
+STATIC_SPEED_MPS = 0.05
+#: Longest prediction of a moving obstacle [s].
+MAX_PREDICTION_S = 120.0
+
+
+@dataclass(frozen=True)
+class ReplanParameters:
+    """Tuning of the replanner.
+
+    Parameters
+    ----------
+    safety_m : float
+        Safety margin added to every obstacle's radius, beyond the boat's half width [m], > 0.
+    cell_m : float
+        Grid cell side [m], > 0.
+    weight : float
+        A* heuristic weight (4.12), >= 1.
+    spacing_m : float
+        Minimum waypoint spacing [m], larger than the acceptance radius.
+    max_turn_rad : float
+        Largest deflection at a waypoint [rad] (``route_pruning.max_turn_rad``).
+    half_width_m : float
+        Half beam of the boat [m].
+    """
+
+    safety_m: float = 1.5
+    cell_m: float = 0.5
+    weight: float = 2.0
+    spacing_m: float = 6.0
+    max_turn_rad: float = math.radians(150.0)
+    half_width_m: float = HALF_WIDTH_M
+
+    def __post_init__(self) -> None:
+        for name in ("safety_m", "cell_m", "spacing_m", "max_turn_rad", "half_width_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"ReplanParameters.{name} must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.weight) and self.weight >= 1.0):
+            raise ValueError(f"ReplanParameters.weight must be >= 1, got {self.weight!r}")
+
+    @property
+    def plan_margin_m(self) -> float:
+        """Clearance of the A* cells from the obstacles' edges [m]: half width + safety."""
+        return self.half_width_m + self.safety_m
+
+    @property
+    def check_margin_m(self) -> float:
+        """Clearance every pruned segment keeps [m]: half width + half the safety margin."""
+        return self.half_width_m + 0.5 * self.safety_m
+
+
+@dataclass(frozen=True)
+class Replan:
+    """A new route around the obstacles.
+
+    Attributes
+    ----------
+    points_ne : ndarray, shape (k, 2)
+        From the boat (first) to the rejoin point (last) [m], local NED.
+    rejoin_target : int
+        Index into the route's targets of the one the rejoin point lies before (the route
+        continues from the rejoin point to ``targets[rejoin_target]``).
+    expanded : int
+        Grid cells of the search area (rows * cols).
+    """
+
+    points_ne: np.ndarray
+    rejoin_target: int
+    cells: int
+
+
+@dataclass(frozen=True)
+class NoPath:
+    """No route exists; ``reason`` says why (for the STATUSTEXT)."""
+
+    reason: str
+
+
+def predicted_circles(
+    circles: np.ndarray, boat_ne: tuple[float, float], speed_mps: float, extra_m: float
+) -> np.ndarray:
+    """Discs (north_m, east_m, radius_m) of the obstacles ``circles`` (rows north_m, east_m,
+    radius_m, v_north_mps, v_east_mps), a moving one repeated along its track from now until
+    the boat at ``speed_mps`` could be past it (its distance plus 2 (radius + ``extra_m``) [m]),
+    at most MAX_PREDICTION_S, in steps of half its radius."""
+    out = []
+    u = max(speed_mps, 0.1)
+    for n, e, r, vn, ve in np.asarray(circles, dtype=np.float64).reshape(-1, 5):
+        speed = math.hypot(vn, ve)
+        if speed < STATIC_SPEED_MPS:
+            out.append((n, e, r))
+            continue
+        horizon = min(MAX_PREDICTION_S, (math.dist(boat_ne, (n, e)) + 2.0 * (r + extra_m)) / u)
+        steps = max(1, math.ceil(speed * horizon / (0.5 * r)))
+        for k in range(steps + 1):
+            t = horizon * k / steps
+            out.append((n + vn * t, e + ve * t, r))
+    return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def blocked_stretch(
+    route_ne: np.ndarray,
+    start_along_m: float,
+    packed: PackedObstacles,
+    margin_m: float,
+    step_m: float,
+    horizon_m: float,
+) -> tuple[float, float] | None:
+    """(first, last) along-track distance [m] of the first stretch of the polyline
+    ``route_ne`` that is not clear with ``margin_m``, searched from ``start_along_m`` for
+    ``horizon_m`` [m]; the last = inf when the route ends inside it; None if clear."""
+    seg = np.diff(route_ne, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    cum = np.concatenate(([0.0], np.cumsum(lengths)))
+    total = cum[-1]
+    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin_m)
+    s = start_along_m
+    first = None
+    while s <= total:
+        x, y = point_at(route_ne, cum, s)
+        free = segment_clear(x, y, x, y, *args)
+        if first is None:
+            if s > start_along_m + horizon_m:
+                return None
+            if not free:
+                first = s
+        elif free:
+            return first, s
+        s += step_m
+    return None if first is None else (first, math.inf)
+
+
+def point_at(route_ne: np.ndarray, cum: np.ndarray, s: float) -> tuple[float, float]:
+    """The point at along-track distance ``s`` [m] of a polyline with cumulative lengths."""
+    k = int(np.searchsorted(cum, s, side="right")) - 1
+    k = min(max(k, 0), len(route_ne) - 2)
+    length = cum[k + 1] - cum[k]
+    t = 0.0 if length <= 0.0 else min(max((s - cum[k]) / length, 0.0), 1.0)
+    a, b = route_ne[k], route_ne[k + 1]
+    return float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))
+
+
+def along_track_m(route_ne: np.ndarray, point: tuple[float, float]) -> float:
+    """Along-track distance [m] of ``point`` projected on the first leg of ``route_ne``,
+    clamped to [0, leg length]."""
+    a, b = route_ne[0], route_ne[1]
+    d = b - a
+    length = float(np.hypot(*d))
+    if length == 0.0:
+        return 0.0
+    t = ((point[0] - a[0]) * d[0] + (point[1] - a[1]) * d[1]) / length
+    return min(max(t, 0.0), length)
+
+
+def replan(
+    boat_ne: tuple[float, float],
+    speed_mps: float,
+    route_ne: np.ndarray,
+    circles: np.ndarray,
+    exclusion_polygons: list | tuple,
+    inclusion_polygons: list | tuple,
+    params: ReplanParameters,
+    horizon_m: float,
+) -> Replan | NoPath | None:
+    """Plan around what blocks the route ahead.
+
+    Parameters
+    ----------
+    boat_ne : (float, float)
+        Boat position [m], local NED.
+    speed_mps : float
+        Cruise speed [m/s] (the prediction of moving obstacles).
+    route_ne : ndarray, shape (n + 1, 2)
+        The mission route: the active leg's start, then the n targets still to reach [m].
+    circles : ndarray, shape (k, 5)
+        Obstacles (north_m, east_m, radius_m, v_north_mps, v_east_mps).
+    exclusion_polygons, inclusion_polygons : sequence of ndarray (m, 2)
+        Fence polygons [m], local NED.
+    params : ReplanParameters
+    horizon_m : float
+        How far along the route ahead of the boat a blocked stretch is looked for [m].
+
+    Returns
+    -------
+    Replan | NoPath | None
+        None when the route ahead is clear within the horizon.
+    """
+    route_ne = np.asarray(route_ne, dtype=np.float64)
+    p = params
+    inflate = p.plan_margin_m
+    discs = predicted_circles(circles, boat_ne, speed_mps, inflate)
+    packed = PackedObstacles.build(discs, exclusion_polygons, inclusion_polygons)
+    s0 = along_track_m(route_ne, boat_ne)
+    stretch = blocked_stretch(route_ne, s0, packed, inflate, 0.5 * p.cell_m, horizon_m)
+    if stretch is None:
+        return None
+    first, last = stretch
+    seg = np.diff(route_ne, axis=0)
+    cum = np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))))
+    if first > cum[1]:
+        return None  # the way to the active target is clear: a later leg is planned there
+    if math.isinf(last):
+        return NoPath("No path: the mission ends inside an obstacle")
+    rejoin_s = _rejoin_along(route_ne, cum, last, packed, inflate, p)
+    if rejoin_s is None:
+        return NoPath("No path: no clear rejoin point on the route")
+    rejoin = point_at(route_ne, cum, rejoin_s)
+    rejoin_target = min(int(np.searchsorted(cum, rejoin_s, side="left")), len(route_ne) - 1) - 1
+    rejoin_target = max(rejoin_target, 0)
+    # the search area: boat, the blocked stretch and the rejoin point, padded
+    samples = [boat_ne, rejoin] + [point_at(route_ne, cum, s) for s in np.linspace(first, last, 8)]
+    pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
+    lo = np.min(samples, axis=0) - pad
+    hi = np.max(samples, axis=0) + pad
+    if np.any(hi - lo > MAX_GRID_SIDE_M):
+        return NoPath("No path: the detour would leave the search area")
+    h = p.cell_m
+    rows = math.ceil((hi[0] - lo[0]) / h)
+    cols = math.ceil((hi[1] - lo[1]) / h)
+    blocked = rasterize(
+        lo[0], lo[1], h, rows, cols, packed.circles, packed.vertices, packed.starts,
+        packed.inclusion, inflate,
+    )  # fmt: skip
+    start = _nearest_free(blocked, lo, h, boat_ne)
+    goal = _nearest_free(blocked, lo, h, rejoin)
+    if start is None:
+        return NoPath("No path: the boat is enclosed by obstacles")
+    if goal is None:
+        return NoPath("No path: the rejoin point is enclosed")
+    cells, length = a_star(blocked, start, goal, weight=p.weight)
+    if not math.isfinite(length):
+        return NoPath("No path: obstacles block the way")
+    points = lo + (cells + 0.5) * h
+    points = (
+        np.vstack((boat_ne, points[1:-1], rejoin))
+        if len(points) > 2
+        else np.array([boat_ne, rejoin])
+    )
+    try:
+        waypoints = prune_route(
+            points, packed, margin_m=_check_margin(points[0], packed, p),
+            spacing_m=p.spacing_m, max_turn=p.max_turn_rad,
+        )  # fmt: skip
+    except PruningError as err:
+        return NoPath(f"No path: {err}")
+    return Replan(waypoints, rejoin_target, rows * cols)
+
+
+@functools.cache
+def warm_up() -> None:
+    """Load the compiled functions once per process (a first call costs far more than a
+    replan), so that no replan in flight pays for it."""
+    replan(
+        (0.0, 0.0), 1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 0.0, 2.0, 0, 0]]),
+        (), (np.array([[-30.0, -30.0], [-30.0, 30.0], [70.0, 30.0], [70.0, -30.0]]),),
+        ReplanParameters(), 40.0,
+    )  # fmt: skip
+
+
+def _check_margin(boat: np.ndarray, packed: PackedObstacles, p: ReplanParameters) -> float:
+    # A boat already inside the check margin (an obstacle seen late) must still get a route
+    # out: the segments keep at least what the boat has now.
+    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
+    margin = p.check_margin_m
+    while margin > 0.0 and not segment_clear(boat[0], boat[1], boat[0], boat[1], *args, margin):
+        margin -= 0.25
+    return max(margin, 0.0)
+
+
+def _rejoin_along(
+    route_ne: np.ndarray,
+    cum: np.ndarray,
+    last_blocked_m: float,
+    packed: PackedObstacles,
+    margin_m: float,
+    p: ReplanParameters,
+) -> float | None:
+    """Along-track distance of the rejoin point: the route clear from it for one spacing, one
+    spacing after the blocked stretch (or the route's end)."""
+    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin_m)
+    total = cum[-1]
+    step = 0.5 * p.cell_m
+    s = last_blocked_m
+    while s <= total:
+        clear_from = s
+        ok = True
+        t = s
+        while t <= min(s + p.spacing_m, total):
+            x, y = point_at(route_ne, cum, t)
+            if not segment_clear(x, y, x, y, *args):
+                ok = False
+                s = t + step
+                break
+            t += step
+        if ok:
+            return min(clear_from + p.spacing_m, total)
+    return None
+
+
+def _nearest_free(
+    blocked: np.ndarray, lo: np.ndarray, h: float, point: tuple[float, float]
+) -> tuple[int, int] | None:
+    rows, cols = blocked.shape
+    i = min(max(int((point[0] - lo[0]) / h), 0), rows - 1)
+    j = min(max(int((point[1] - lo[1]) / h), 0), cols - 1)
+    if not blocked[i, j]:
+        return i, j
+    reach = math.ceil(10.0 / h)
+    i0, i1 = max(i - reach, 0), min(i + reach + 1, rows)
+    j0, j1 = max(j - reach, 0), min(j + reach + 1, cols)
+    free = np.argwhere(~blocked[i0:i1, j0:j1])
+    if len(free) == 0:
+        return None
+    d2 = (free[:, 0] + i0 - i) ** 2 + (free[:, 1] + j0 - j) ** 2
+    k = int(np.argmin(d2))
+    return int(free[k, 0] + i0), int(free[k, 1] + j0)
