@@ -9,8 +9,8 @@ beyond the maximum range means nothing seen. A scan becomes detections:
    ``GAP_M`` (or ``GAP_FRACTION`` of the range) are one object; a run wider than
    ``MAX_RUN_SECTORS`` is cut into pieces (a wall as a row of circles);
 2. a run of n sectors of width w seen at nearest range d is a circle whose edges lie inside its
-   outer sectors: half-angle alpha = (n - 1/2) w / 2 (the midpoint of what the run allows, a
-   little on the safe side), radius r = d sin(alpha) / (1 - sin(alpha)) (the circle tangent
+   outer sectors: half-angle alpha = (n - 1) w / 2 (the midpoint of what the run allows; w / 4
+   for a single sector), radius r = d sin(alpha) / (1 - sin(alpha)) (the circle tangent
    to both edge rays with its near side at d), centre at d + r along the run's mean bearing,
    converted to NED with the estimated pose.
 
@@ -41,8 +41,10 @@ GAIN = 0.3
 #: Centres kept for the velocity estimate, and the fewest used.
 VELOCITY_WINDOW = 20
 VELOCITY_MIN_SAMPLES = 10
-#: A track slower than this is static [m/s].
-STATIC_SPEED_MPS = 0.15
+#: A track slower than this is static [m/s]: the estimated centre of a rock wanders by some
+#: tenths of a m/s as its range and the sectors it fills change; slower movers are caught by
+#: the replans of a route that became blocked.
+STATIC_SPEED_MPS = 0.5
 #: Confidence a track needs to count as an obstacle (two detections).
 MIN_CONFIDENCE = 0.75
 #: A track unseen for this long is dropped [s].
@@ -117,7 +119,7 @@ def detections(
         d_near = float(min(d[i] for i in run))
         bearings = [angle_offset_rad + i * increment_rad for i in run]
         mean = math.atan2(sum(math.sin(b) for b in bearings), sum(math.cos(b) for b in bearings))
-        alpha = min((len(run) - 0.5) * 0.5 * increment_rad, math.radians(80.0))
+        alpha = min(max(len(run) - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
         s = math.sin(alpha)
         radius = d_near * s / (1.0 - s)
         out.append((mean, d_near + radius, radius))

@@ -637,6 +637,8 @@ class Vehicle:
             return _STOPPED
         if self._entering is not None:
             self._enter_now()
+        if t >= self._avoid_next_s:
+            self._avoidance_check(t)
         mode = self.mode
         if mode is _MANUAL:
             x, r, t_in = self._manual
@@ -656,12 +658,6 @@ class Vehicle:
                 self._enter(Mode.HOLD)
             self.commands = _STOPPED
             return _STOPPED
-        if t >= self._avoid_next_s:
-            self._avoidance_check(t)
-            follower = self._los
-            if self.mode is _HOLD or follower is None:
-                self.commands = _STOPPED
-                return _STOPPED
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
         north, east = nav.north_m, nav.east_m
         loop = self.loop

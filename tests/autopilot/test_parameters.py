@@ -75,6 +75,13 @@ REQUIRED = [
     "FS_ACTION",
     "FS_EKF_ACTION",
     "ARMING_CHECK",
+    "OA_ENABLE",
+    "OA_RM_FACTOR",
+    "OA_SAFETY_M",
+    "OA_ASTAR_W",
+    "OA_CELL_M",
+    "OA_HORIZON_M",
+    "FENCE_ACTION",
 ]
 
 
@@ -151,7 +158,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 53
+    assert len(table) == len(REQUIRED) == 60
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -293,6 +300,6 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 53
+    assert len(rows) == 60
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out

@@ -1,0 +1,217 @@
+"""Obstacle avoidance through the autopilot node: radar scans built exactly as the shared
+interface fixes OBSTACLE_DISTANCE, the fence's arming check and breach failsafe."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.avoidance.obstacle_map import ObstacleMap
+from autopilot.node.node import AutopilotNode
+from autopilot.vehicle.mission_items import MAV_MISSION_TYPE_FENCE, MissionItem, MissionPlan
+from autopilot.vehicle.modes import Mode
+from gcs.mavlink_wire import as_received
+from gcs.mission_file import read_mission_file
+from plant.geodesy import ned_to_geodetic
+from plant.hil import sensor_messages
+from plant.scenario import load_scenario
+from plant.sim import PlantSim
+
+GCS = (255, 190)
+SCENARIO = "missions/thesis_case1.toml"
+RANGE_M = 50.0
+#: The thesis' obstacle, on the second leg (scenario NED [m]).
+OBSTACLE = (45.0, 25.0, 2.5)
+
+
+def radar_message(
+    time_usec: int, north: float, east: float, psi: float, circles
+) -> mavlink.MAVLink_obstacle_distance_message:
+    """OBSTACLE_DISTANCE as the plant sends it: 72 sectors of 5 deg clockwise from the bow,
+    each the nearest return in [i*5 - 2.5, i*5 + 2.5) deg, cm, max_distance + 1 = nothing."""
+    max_cm = round(RANGE_M * 100)
+    distances = []
+    for i in range(72):
+        best = math.inf
+        for a in np.radians(np.linspace(i * 5.0 - 2.5, i * 5.0 + 2.5, 51)[:-1]):
+            u = np.array([math.cos(psi + a), math.sin(psi + a)])
+            for n, e, r in circles:
+                c = np.array([n - north, e - east])
+                along = float(c @ u)
+                d2 = r * r - (float(c @ c) - along * along)
+                if d2 >= 0.0 and along - math.sqrt(d2) > 0.0:
+                    best = min(best, along - math.sqrt(d2))
+        distances.append(round(best * 100) if best < RANGE_M else max_cm + 1)
+    return mavlink.MAVLink_obstacle_distance_message(
+        time_usec,
+        mavlink.MAV_DISTANCE_SENSOR_RADAR,
+        distances,
+        0,
+        50,
+        max_cm,
+        5.0,
+        0.0,
+        mavlink.MAV_FRAME_BODY_FRD,
+    )
+
+
+def test_obstacle_map_finds_centre_and_radius_from_scans():
+    circle = (30.0, 4.0, 2.5)
+    m = ObstacleMap()
+    for k in range(40):  # passing at 1 m/s, 5 Hz
+        north, east, psi = 0.2 * k, 0.0, 0.05
+        msg = radar_message(k * 200_000, north, east, psi, [circle])
+        m.add_scan(
+            k * 0.2, north, east, psi, np.array(msg.distances) * 0.01, math.radians(5.0), 0.0,
+            msg.max_distance * 0.01, msg.min_distance * 0.01,
+        )  # fmt: skip
+    est = m.circles(8.0)
+    assert est.shape == (1, 6)
+    n, e, r, confidence, vn, ve = est[0]
+    assert math.dist((n, e), circle[:2]) < 0.75
+    assert abs(r - circle[2]) < 0.75
+    assert confidence > 0.99 and vn == ve == 0.0  # a rock does not drift
+
+
+def test_nothing_seen_gives_no_obstacle():
+    m = ObstacleMap()
+    msg = radar_message(0, 0.0, 0.0, 0.0, [])
+    assert set(msg.distances) == {5001}
+    m.add_scan(
+        0.0, 0.0, 0.0, 0.0, np.array(msg.distances) * 0.01, math.radians(5.0), 0.0, 50.0, 0.5
+    )
+    assert m.circles(0.0).shape == (0, 6)
+
+
+class Bench:
+    """Plant core + node stepped like the SITL, with a synthetic radar at 5 Hz."""
+
+    def __init__(self, circles=()) -> None:
+        self.plant = PlantSim(load_scenario(SCENARIO))
+        self.node = AutopilotNode()
+        self.out = self.plant.initial_output
+        self.circles = circles
+        self.telemetry: list = []
+        self.track: list[tuple[float, float]] = []
+        self.steps = 0
+
+    def feed(self):
+        messages = list(sensor_messages(self.out.imu, self.out.gnss))
+        if self.circles and self.steps % 10 == 0:
+            x = self.plant.state
+            messages.append(
+                radar_message(round(self.plant.time_s * 1e6), x[6], x[7], x[11], self.circles)
+            )
+        answer = self.node.handle_plant_messages(messages)
+        self.telemetry += [o.message for o in self.node.drain()]
+        return answer
+
+    def run_until_paused(self) -> None:
+        for _ in range(500):
+            answer = self.feed()
+            if answer is None:
+                return
+            self.out = self.plant.step_commands(answer.controls[0], answer.controls[1])
+        raise AssertionError("the node never paused")
+
+    def fly(self, seconds: float) -> None:
+        end = self.plant.time_s + seconds
+        while self.plant.time_s < end:
+            answer = self.feed() or self.node.release_actuator()
+            self.out = self.plant.step_commands(answer.controls[0], answer.controls[1])
+            self.steps += 1
+            self.track.append((self.plant.state[6], self.plant.state[7]))
+
+    def ack(self, command: int, *params: float) -> int:
+        p = [*params, *[0.0] * (7 - len(params))]
+        msg = as_received(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p), *GCS)
+        out = [o.message for o in self.node.handle_gcs(msg, 0.0)]
+        self.telemetry += out
+        return next(m.result for m in out if m.get_type() == "COMMAND_ACK")
+
+    def texts(self) -> list[str]:
+        return [m.text for m in self.telemetry if m.get_type() == "STATUSTEXT"]
+
+    def set_fence(self, items: list[MissionItem]) -> None:
+        plan = MissionPlan(MAV_MISSION_TYPE_FENCE, tuple(items))
+        self.node.missions._plans[MAV_MISSION_TYPE_FENCE] = plan  # as an accepted upload
+        self.node._on_plan_changed(plan)
+
+
+def _fence_circle(seq: int, command: int, north: float, east: float, radius: float) -> MissionItem:
+    s = load_scenario(SCENARIO)
+    lat, lon, _ = ned_to_geodetic(north, east, 0.0, s.origin_lat_rad, s.origin_lon_rad, 0.0)
+    return MissionItem.from_params(
+        seq, 0, command, (radius, 0, 0, 0, math.degrees(float(lat)), math.degrees(float(lon)), 0),
+        mission_type=MAV_MISSION_TYPE_FENCE,
+    )  # fmt: skip
+
+
+def _named(bench: Bench, kind: str, name: str) -> list:
+    return [m for m in bench.telemetry if m.get_type() == kind and m.name == name]
+
+
+def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
+    bench = Bench(circles=[OBSTACLE])
+    mission = read_mission_file("missions/thesis.waypoints").mission
+    plan = MissionPlan(0, tuple(mission))
+    bench.node.missions._plans[0] = plan
+    bench.node.vehicle.set_plan(plan)
+    bench.run_until_paused()
+    assert bench.ack(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    bench.fly(75.0)
+    track = np.array(bench.track)
+    clearance = np.hypot(track[:, 0] - OBSTACLE[0], track[:, 1] - OBSTACLE[1]) - OBSTACLE[2]
+    assert clearance.min() > 0.5
+    v = bench.node.vehicle
+    assert v.mode is Mode.AUTO and v.avoidance.replans >= 1
+    assert v.mission_seq >= 3  # past the obstacle, on toward the uploaded items
+    texts = bench.texts()
+    assert any(t.startswith("Avoid: obstacle at") for t in texts)
+    assert "Avoid: clear, following the path" in texts
+    routes = [
+        m for m in bench.telemetry if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "ROUTE"
+    ]
+    assert routes and routes[0].array_id == 1
+    avoid = [
+        m.value for m in bench.telemetry if m.get_type() == "NAMED_VALUE_INT" and m.name == "AVOID"
+    ]
+    assert 1 in avoid and avoid[-1] == 0
+    obst = [m for m in bench.telemetry if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "OBST"]
+    # the estimate, in the autopilot's NED (origin at the first fix, (0, 30) m of the scenario)
+    n, e, r = obst[-1].data[:3]
+    assert math.dist((n, e + 30.0), OBSTACLE[:2]) < 1.0 and abs(r - OBSTACLE[2]) < 1.0
+
+
+def test_arming_inside_an_exclusion_zone_is_refused_with_the_reason():
+    bench = Bench()
+    bench.set_fence([_fence_circle(0, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, 0.0, 31.0, 5.0)])
+    bench.run_until_paused()
+    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_DENIED
+    assert "PreArm: inside a fence exclusion zone" in bench.texts()
+    assert not bench.node.vehicle.armed
+
+
+def test_leaving_the_inclusion_boundary_holds_with_a_statustext():
+    bench = Bench()
+    bench.set_fence([_fence_circle(0, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, 0.0, 30.0, 8.0)])
+    bench.run_until_paused()
+    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    bench.ack(mavlink.MAV_CMD_DO_SET_MODE, 1.0, float(Mode.MANUAL))
+    for _ in range(30):
+        manual = mavlink.MAVLink_manual_control_message(1, 800, 0, 0, 0, 0)
+        bench.node.handle_gcs(as_received(manual, *GCS), 0.0)
+        bench.fly(1.0)
+        if bench.node.vehicle.mode is Mode.HOLD:
+            break
+    assert bench.node.vehicle.mode is Mode.HOLD
+    assert "Fence breach: outside the fence boundary, HOLD" in bench.texts()
+    x = bench.plant.state
+    assert math.dist((x[6], x[7]), (0.0, 30.0)) < 12.0

@@ -1,0 +1,103 @@
+"""A* replanning and route pruning (thesis 3.5, 5.4.3): few waypoints, far enough apart that
+the boat cannot cut corners, every segment clear of the inflated obstacles."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.avoidance.clearance import PackedObstacles, segment_clear
+from autopilot.avoidance.replanner import NoPath, Replan, ReplanParameters, replan
+from autopilot.avoidance.route_pruning import deflection_rad, max_turn_rad
+
+ACCEPTANCE_RADIUS_M = 4.0
+PARAMS = ReplanParameters(spacing_m=1.5 * ACCEPTANCE_RADIUS_M)
+ROUTE = np.array([[0.0, 0.0], [120.0, 0.0], [120.0, 60.0]])
+
+
+def _distance_to_segment(c, a, b) -> float:
+    d = b - a
+    t = np.clip(np.dot(c - a, d) / np.dot(d, d), 0.0, 1.0)
+    return float(np.hypot(*(a + t * d - c)))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_pruned_route_is_spaced_and_clear(seed):
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(1, 4))
+    circles = np.zeros((k, 5))
+    circles[:, 0] = rng.uniform(30.0, 100.0, k)
+    circles[:, 1] = rng.uniform(-3.0, 3.0, k)
+    circles[:, 2] = rng.uniform(2.0, 3.0, k)
+    boat = (circles[:, 0].min() - 12.0, 0.5)
+    result = replan(boat, 1.0, ROUTE, circles, (), (), PARAMS, 200.0)
+    assert isinstance(result, Replan), result
+    w = result.points_ne
+    assert tuple(w[0]) == boat
+    gaps = np.hypot(*np.diff(w[1:], axis=0).T)
+    assert np.all(gaps >= ACCEPTANCE_RADIUS_M)  # no two waypoints inside one acceptance circle
+    assert np.all(gaps >= PARAMS.spacing_m - 1e-9)
+    for a, b in itertools.pairwise(w):
+        for n, e, r, _, _ in circles:
+            assert _distance_to_segment(np.array([n, e]), a, b) > r + PARAMS.check_margin_m
+    # the rejoin point is on the route beyond the obstacles it went around
+    assert abs(w[-1][1]) < 1e-9 or w[-1][0] == pytest.approx(120.0)
+    assert len(w) <= 8
+
+
+def test_clear_route_needs_no_replan():
+    circles = np.array([[60.0, 20.0, 2.5, 0.0, 0.0]])
+    assert replan((10.0, 0.0), 1.0, ROUTE, circles, (), (), PARAMS, 200.0) is None
+
+
+def test_obstacle_on_a_later_leg_waits_for_that_leg():
+    circles = np.array([[120.0, 30.0, 2.5, 0.0, 0.0]])
+    assert replan((10.0, 0.0), 1.0, ROUTE, circles, (), (), PARAMS, 400.0) is None
+
+
+def test_a_wall_across_the_way_inside_the_boundary_is_no_path():
+    boundary = np.array([[-20.0, -20.0], [-20.0, 20.0], [150.0, 20.0], [150.0, -20.0]])
+    wall = np.array([[60.0, -30.0], [60.0, 30.0], [64.0, 30.0], [64.0, -30.0]])
+    result = replan(
+        (20.0, 0.0), 1.0, ROUTE[:2], np.zeros((0, 5)), (wall,), (boundary,), PARAMS, 200.0
+    )
+    assert isinstance(result, NoPath)
+    assert result.reason == "No path: obstacles block the way"
+
+
+def test_the_route_stays_inside_the_inclusion_boundary():
+    boundary = np.array([[-20.0, -8.0], [-20.0, 8.0], [150.0, 8.0], [150.0, -8.0]])
+    circles = np.array([[60.0, 1.0, 3.0, 0.0, 0.0]])
+    result = replan((40.0, 0.0), 1.0, ROUTE[:2], circles, (), (boundary,), PARAMS, 200.0)
+    assert isinstance(result, Replan)
+    packed = PackedObstacles.build((), (), (boundary,))
+    for a, b in zip(result.points_ne[:-1], result.points_ne[1:], strict=True):
+        args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
+        assert segment_clear(a[0], a[1], b[0], b[1], *args, PARAMS.check_margin_m)
+    assert np.all(result.points_ne[:, 1] < 0.0 + 1e-9) or np.all(result.points_ne[:, 1] > -1e-9)
+
+
+def test_a_moving_obstacle_is_passed_where_it_will_be():
+    # crossing from the west at 0.5 m/s, 25 m ahead on the route; at 1 m/s the boat meets it
+    moving = np.array([[45.0, -12.0, 2.0, 0.0, 0.5]])
+    result = replan((20.0, 0.0), 1.0, ROUTE[:2], moving, (), (), PARAMS, 100.0)
+    assert isinstance(result, Replan)
+    w = result.points_ne
+    # fly the route at 1 m/s and keep clear of the obstacle's true position at every moment
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(w, axis=0).T))))
+    for t in np.arange(0.0, s[-1], 0.1):
+        k = min(int(np.searchsorted(s, t, side="right")) - 1, len(w) - 2)
+        p = w[k] + (w[k + 1] - w[k]) * (t - s[k]) / (s[k + 1] - s[k])
+        centre = moving[0, :2] + moving[0, 3:5] * t
+        assert math.dist(p, centre) > 2.0 + PARAMS.half_width_m
+
+
+def test_turns_are_limited_to_what_the_boat_flies():
+    limit = max_turn_rad(1.0, 0.3, ACCEPTANCE_RADIUS_M)
+    params = ReplanParameters(spacing_m=6.0, max_turn_rad=limit)
+    circles = np.array([[50.0, 0.0, 3.0, 0.0, 0.0]])
+    result = replan((30.0, 0.0), 1.0, ROUTE[:2], circles, (), (), params, 200.0)
+    w = result.points_ne
+    for a, b, c in zip(w[:-2], w[1:-1], w[2:], strict=True):
+        assert deflection_rad(a, b, c) <= limit + 1e-9
