@@ -1,0 +1,138 @@
+"""Obstacle avoidance in SITL over UDP: the thesis mission with obstacles known only as
+fence exclusion circles (a QGroundControl .plan), an inclusion boundary, and a way blocked
+entirely; judged from the plant's true track."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from autopilot.avoidance.clearance import PackedObstacles, clearance_m
+from autopilot.vehicle.mission_items import MAV_MISSION_TYPE_FENCE, MissionItem
+from gcs.metrics import TRUTH_COLUMNS
+from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
+from gcs.sitl import run_sitl, truth_rows
+from plant.geodesy import ned_to_geodetic
+from plant.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+MISSION = Path("missions/thesis.waypoints")
+SCENARIO = Path("missions/thesis_case1.toml")
+#: Three obstacles on the thesis path (scenario NED [m]): legs 2, 3 and 5, the last the
+#: thesis' own at (155, 10).
+OBSTACLES = ((45.0, 25.0, 2.5), (90.0, 20.0, 2.0), (155.0, 10.0, 3.0))
+_POLY_INCL, _POLY_EXCL, _CIRCLE_EXCL = 5001, 5002, 5004
+
+
+def _lat_lon(north: float, east: float) -> tuple[float, float]:
+    s = load_scenario(SCENARIO)
+    lat, lon, _ = ned_to_geodetic(north, east, 0.0, s.origin_lat_rad, s.origin_lon_rad, 0.0)
+    return math.degrees(float(lat)), math.degrees(float(lon))
+
+
+def _circle(seq: int, north: float, east: float, radius: float) -> MissionItem:
+    lat, lon = _lat_lon(north, east)
+    return MissionItem.from_params(
+        seq, 0, _CIRCLE_EXCL, (radius, 0, 0, 0, lat, lon, 0), mission_type=MAV_MISSION_TYPE_FENCE
+    )
+
+
+def _polygon(seq: int, command: int, vertices) -> list[MissionItem]:
+    count = len(vertices)
+    return [
+        MissionItem.from_params(
+            seq + k,
+            0,
+            command,
+            (count, 0, 0, 0, *_lat_lon(n, e), 0),
+            mission_type=MAV_MISSION_TYPE_FENCE,
+        )
+        for k, (n, e) in enumerate(vertices)
+    ]
+
+
+def _plan(path: Path, fence: list[MissionItem]) -> Path:
+    mission = read_mission_file(MISSION).mission
+    write_mission_file(path, MissionFile(mission=mission, fence=tuple(fence)))
+    return path
+
+
+def _track(out: Path) -> np.ndarray:
+    rows = truth_rows(out / "truth.csv")
+    return rows[:, [TRUTH_COLUMNS.index("x"), TRUTH_COLUMNS.index("y")]]
+
+
+def _texts_and_modes(out: Path) -> tuple[list[str], list[int]]:
+    log = mavutil.mavlink_connection(str(out / "run.tlog"))
+    texts, modes = [], []
+    while (msg := log.recv_match(type=["STATUSTEXT", "HEARTBEAT"])) is not None:
+        if msg.get_type() == "STATUSTEXT":
+            texts.append(msg.text)
+        elif msg.get_srcComponent() == 1:
+            modes.append(msg.custom_mode)
+    return texts, modes
+
+
+@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+def test_thesis_mission_around_three_fence_circles(tmp_path: Path, controller: str) -> None:
+    plan = _plan(tmp_path / "thesis.plan", [_circle(k, *o) for k, o in enumerate(OBSTACLES)])
+    s = run_sitl(plan, SCENARIO, controller, tmp_path / "run", quiet=True, plots=False)
+    assert s["completed"], s["reason"]
+    assert s["waypoints_reached"] == [1, 2, 3, 4, 5, 6]
+    track = _track(tmp_path / "run")
+    for n, e, r in OBSTACLES:
+        clearance = np.hypot(track[:, 0] - n, track[:, 1] - e) - r
+        assert clearance.min() > 0.0, f"collision with the obstacle at ({n}, {e})"
+    texts, _ = _texts_and_modes(tmp_path / "run")
+    assert sum(t.startswith("Replan ") for t in texts) >= 3
+
+
+def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path) -> None:
+    # a corridor around the first legs, with an obstacle that leaves a detour only on its
+    # west side; the mission ends at seq 3 (70, 20), inside the corridor
+    corridor = [(-5.0, 23.0), (-5.0, 36.0), (40.0, 33.0), (75.0, 27.0), (75.0, 12.0),
+                (40.0, 14.0), (18.0, 23.0)]  # fmt: skip
+    fence = [*_polygon(0, _POLY_INCL, corridor), _circle(len(corridor), 45.0, 26.0, 2.5)]
+    mission = read_mission_file(MISSION).mission[:4]
+    write_mission_file(tmp_path / "c.plan", MissionFile(mission=mission, fence=tuple(fence)))
+    s = run_sitl(
+        tmp_path / "c.plan", SCENARIO, "stc", tmp_path / "run", quiet=True, plots=False,
+        plant="internal",
+    )  # fmt: skip
+    assert s["completed"], s["reason"]
+    track = _track(tmp_path / "run")
+    inside = PackedObstacles.build((), (), (np.array(corridor),))
+    margins = [
+        clearance_m(n, e, inside.circles, inside.vertices, inside.starts, inside.inclusion)
+        for n, e in track[::10]
+    ]
+    assert min(margins) > 0.0
+    assert np.hypot(track[:, 0] - 45.0, track[:, 1] - 26.0).min() > 2.5
+
+
+def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(tmp_path: Path) -> None:
+    # a wall across a corridor, between the second and the third waypoint
+    corridor = [(-5.0, 15.0), (-5.0, 40.0), (80.0, 40.0), (80.0, 15.0)]
+    wall = [(40.0, 10.0), (40.0, 45.0), (43.0, 45.0), (43.0, 10.0)]
+    fence = [*_polygon(0, _POLY_INCL, corridor), *_polygon(4, _POLY_EXCL, wall)]
+    mission = read_mission_file(MISSION).mission[:4]
+    write_mission_file(tmp_path / "b.plan", MissionFile(mission=mission, fence=tuple(fence)))
+    s = run_sitl(
+        tmp_path / "b.plan", SCENARIO, "pid", tmp_path / "run", quiet=True, plots=False,
+        plant="internal", timeout_s=60.0,
+    )  # fmt: skip
+    assert not s["completed"]
+    texts, modes = _texts_and_modes(tmp_path / "run")
+    assert "No path: obstacles block the way, HOLD" in texts
+    assert modes[-1] == 4  # HOLD
+    track = _track(tmp_path / "run")
+    assert track[:, 0].max() < 40.0 - 0.54  # stopped before the wall
