@@ -23,18 +23,27 @@ The parts cost more inside the full loop than alone (caches and branch predictor
 the other parts; the filter's derived outputs are converted on the first read after each
 sample, inside ``control_step``), so a split timed inside the full loop is printed as well.
 
+Obstacle avoidance when no obstacle is near (issue target: at most 3 us more per step): the
+same replay with a fence exclusion circle 2 km away (the avoidance checks then run every
+0.1 s of simulated time and find nothing), and with radar scans at 5 Hz that see nothing
+(``Vehicle.handle_obstacle_distance`` inside the timed loop, as the node calls it).
+
 Run: .venv/bin/python benchmarks/bench_autopilot_step.py [--case 2] [--repeat 7]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
+
+import numpy as np
 
 import autopilot.vehicle.vehicle as vehicle_module
 from autopilot.control.control_loop import ControlLoop
 from autopilot.guidance.los import LosGuidance
 from autopilot.guidance.speed_profile import surge_ramp
+from autopilot.vehicle.mission_items import MAV_MISSION_TYPE_FENCE, MissionItem, MissionPlan
 from autopilot.vehicle.mission_runner import first_nav_seq, route_from
 from autopilot.vehicle.path_following import F_CHI_R, F_D_FINAL, OK
 from autopilot.vehicle.vehicle import MissionState, Vehicle
@@ -45,6 +54,7 @@ from gcs.closed_loop import (
     make_vehicle,
     run_closed_loop,
 )
+from plant.geodesy import ned_to_geodetic
 
 TARGET_US = 15.0
 H_S = 0.02
@@ -63,16 +73,37 @@ def _started_vehicle(controller: str, frames: tuple[SensorFrame, ...]) -> Vehicl
     return v
 
 
-def _time_full(controller: str, frames: tuple[SensorFrame, ...]) -> float:
+#: Nothing seen: 72 sectors at the 50 m range + 1 cm.
+_EMPTY_SCAN = np.full(72, 50.01)
+
+
+def _far_fence(v: Vehicle) -> MissionPlan:
+    o = v.origin
+    lat, lon, _ = ned_to_geodetic(2000.0, 2000.0, 0.0, o.lat_rad, o.lon_rad, o.alt_m)
+    item = MissionItem.from_params(
+        0, 0, 5004, (3.0, 0, 0, 0, math.degrees(float(lat)), math.degrees(float(lon)), 0),
+        mission_type=MAV_MISSION_TYPE_FENCE,
+    )  # fmt: skip
+    return MissionPlan(MAV_MISSION_TYPE_FENCE, (item,))
+
+
+def _time_full(controller: str, frames: tuple[SensorFrame, ...], variant: str = "") -> float:
+    """The replay; variant "fence": a fence zone 2 km away, "radar": empty scans at 5 Hz."""
     v = _started_vehicle(controller, frames)
+    if variant == "fence":
+        v.set_fence(_far_fence(v))
     handle_imu, handle_gnss, handle_attitude = v.handle_imu, v.handle_gnss, v.handle_attitude
     control_step = v.control_step
+    scan = v.handle_obstacle_distance if variant == "radar" else None
+    five_degrees = math.radians(5.0)
     t0 = time.perf_counter()
-    for imu, gnss, attitude in frames[1:]:
+    for k, (imu, gnss, attitude) in enumerate(frames[1:]):
         handle_imu(imu)
         if gnss is not None:
             handle_gnss(*gnss)
             handle_attitude(attitude)
+        if scan is not None and k % 10 == 0:
+            scan(imu.t_s, _EMPTY_SCAN, five_degrees, 0.0, 50.0, 0.5)
         control_step()
     dt = time.perf_counter() - t0
     if v.mission_state is not MissionState.COMPLETE:
@@ -220,6 +251,15 @@ def main() -> None:
             f"{'':10s} inside the full loop: filter calls {in_filter / n * 1e6:.2f} us, "
             f"control_step {in_control / n * 1e6:.2f} us"
         )
+        for variant, what in (("fence", "fence zone 2 km away"), ("radar", "empty radar scans")):
+            _time_full(controller, frames, variant)
+            with_it = _best(
+                lambda c=controller, f=frames, w=variant: _time_full(c, f, w), args.repeat
+            )
+            print(
+                f"{'':10s} avoidance, {what}: {with_it / n * 1e6:.2f} us/step "
+                f"({(with_it / n - total) * 1e6:+.2f} us; target <= +3 us)"
+            )
         sim_s = run.truth_rows[-1, 0]
         print(
             f"{'':10s} whole closed loop (plant + frames + Vehicle + truth log): "

@@ -185,6 +185,50 @@ def clearance_m(
 
 
 @njit(cache=True)
+def _cell_range(lo: float, hi: float, origin: float, h: float, n: int) -> tuple[int, int]:
+    """Cells whose centre origin + (k + 0.5) h lies in [lo, hi]: k in [first, last)."""
+    first = math.ceil((lo - origin) / h - 0.5)
+    last = math.floor((hi - origin) / h - 0.5) + 1
+    return max(first, 0), min(last, n)
+
+
+@njit(cache=True)
+def _block_outside(
+    blocked: np.ndarray,
+    north0_m: float,
+    east0_m: float,
+    h: float,
+    vertices: np.ndarray,
+    s: int,
+    e: int,
+) -> None:
+    """Block the cells outside polygon s..e: column by column, the crossings of the column's
+    northward ray with the edges, computed as :func:`_inside` computes them, so that a cell
+    is outside here exactly when ``_inside`` says so."""
+    rows, cols = blocked.shape
+    crossings = np.empty(e - s)
+    for j in range(cols):
+        py = east0_m + (j + 0.5) * h
+        count = 0
+        m = e - 1
+        for n in range(s, e):
+            xi, yi = vertices[n, 0], vertices[n, 1]
+            xj, yj = vertices[m, 0], vertices[m, 1]
+            if (yi > py) != (yj > py):
+                crossings[count] = (xj - xi) * (py - yi) / (yj - yi) + xi
+                count += 1
+            m = n
+        xs = np.sort(crossings[:count])
+        k = 0  # crossings at or below the cell centre
+        for i in range(rows):
+            px = north0_m + (i + 0.5) * h
+            while k < count and not px < xs[k]:
+                k += 1
+            if (count - k) % 2 == 0:  # an even number of crossings north of it: outside
+                blocked[i, j] = True
+
+
+@njit(cache=True)
 def rasterize(
     north0_m: float,
     east0_m: float,
@@ -198,13 +242,51 @@ def rasterize(
     margin: float,
 ) -> np.ndarray:
     """The occupancy grid: cell (i, j), centred at (north0 + (i + 0.5) h, east0 + (j + 0.5) h),
-    is blocked when its centre is not clear with ``margin`` [m]."""
+    is blocked when its centre is not clear with ``margin`` [m] (the test of
+    :func:`segment_clear` for a point, made obstacle by obstacle over its bounding box)."""
+    h = cell_m
     blocked = np.zeros((rows, cols), dtype=np.bool_)
-    for i in range(rows):
-        x = north0_m + (i + 0.5) * cell_m
-        for j in range(cols):
-            y = east0_m + (j + 0.5) * cell_m
-            blocked[i, j] = not segment_clear(
-                x, y, x, y, circles, vertices, starts, inclusion, margin
+    for k in range(circles.shape[0]):
+        cx, cy, reach = circles[k, 0], circles[k, 1], circles[k, 2] + margin
+        i0, i1 = _cell_range(cx - reach, cx + reach, north0_m, h, rows)
+        j0, j1 = _cell_range(cy - reach, cy + reach, east0_m, h, cols)
+        for i in range(i0, i1):
+            x = north0_m + (i + 0.5) * h
+            for j in range(j0, j1):
+                y = east0_m + (j + 0.5) * h
+                if _point_segment_distance(cx, cy, x, y, x, y) <= reach:
+                    blocked[i, j] = True
+    for q in range(starts.shape[0] - 1):
+        s = starts[q]
+        e = starts[q + 1]
+        if inclusion[q]:
+            _block_outside(blocked, north0_m, east0_m, h, vertices, s, e)
+        else:
+            i0, i1 = _cell_range(
+                vertices[s:e, 0].min() - margin, vertices[s:e, 0].max() + margin, north0_m, h, rows
             )
+            j0, j1 = _cell_range(
+                vertices[s:e, 1].min() - margin, vertices[s:e, 1].max() + margin, east0_m, h, cols
+            )
+            for i in range(i0, i1):
+                x = north0_m + (i + 0.5) * h
+                for j in range(j0, j1):
+                    if not blocked[i, j]:
+                        y = east0_m + (j + 0.5) * h
+                        if _inside(x, y, vertices, s, e):
+                            blocked[i, j] = True
+        # the band within the margin of each edge
+        m = e - 1
+        for n in range(s, e):
+            ax, ay, bx, by = vertices[m, 0], vertices[m, 1], vertices[n, 0], vertices[n, 1]
+            i0, i1 = _cell_range(min(ax, bx) - margin, max(ax, bx) + margin, north0_m, h, rows)
+            j0, j1 = _cell_range(min(ay, by) - margin, max(ay, by) + margin, east0_m, h, cols)
+            for i in range(i0, i1):
+                x = north0_m + (i + 0.5) * h
+                for j in range(j0, j1):
+                    if not blocked[i, j]:
+                        y = east0_m + (j + 0.5) * h
+                        if segment_distance(x, y, x, y, ax, ay, bx, by) <= margin:
+                            blocked[i, j] = True
+            m = n
     return blocked

@@ -14,7 +14,12 @@ Two states, inside AUTO (the flight mode does not change):
   once the law holds for every obstacle and the boat is past its replanned waypoints.
 
 No path: the caller holds the boat with the reason. The checks run every ``check_period_s``
-of simulated time, and not at all while nothing is known (no fence, no radar return).
+of simulated time while something is near, and not at all while nothing is known (no fence,
+no radar return). When everything known is far, the next check waits (:meth:`quiet_s`) for
+as long as the boat and the fastest obstacle, closing at most at their speeds plus
+``CLOSING_MARGIN_MPS``, need to come within reach of a trigger (R_m of a circle, the horizon
+of a fence polygon or boundary), at most ``MAX_QUIET_S``; a radar return or a new fence ends
+the wait.
 """
 
 from __future__ import annotations
@@ -37,6 +42,11 @@ from autopilot.avoidance.replanner import (
     warm_up,
 )
 from autopilot.avoidance.set_based_switching import in_tangent_cone, sigma_and_rate
+
+#: Added to the speeds when bounding how fast a gap can close [m/s].
+CLOSING_MARGIN_MPS = 1.0
+#: Longest wait between two checks [s] (a speed change cannot outrun it for long).
+MAX_QUIET_S = 5.0
 
 SEVERITY_CRITICAL = 2
 SEVERITY_WARNING = 4
@@ -174,6 +184,33 @@ class ObstacleAvoidance:
             hold=reason if self.params.fence_hold else "",
         )
 
+    def quiet_s(self, t_s: float, boat_ne: tuple[float, float], speed_mps: float) -> float:
+        """How long [s] (>= check_period_s) nothing known can trigger a check: the smallest
+        gap to a trigger distance over the fastest closing speed; check_period_s while
+        avoiding."""
+        p = self.params
+        if self.avoiding:
+            return p.check_period_s
+        m = self.map
+        circles = m.circles(t_s)
+        gap = math.inf
+        v_obstacles = 0.0
+        for n, e, r, _, vn, ve in circles:
+            gap = min(gap, math.hypot(boat_ne[0] - n, boat_ne[1] - e) - p.mode_change_radius_m(r))
+            v_obstacles = max(v_obstacles, math.hypot(vn, ve))
+        for packed in (self._fence_exclusion, self._fence_inclusion):
+            if len(packed.starts) > 1:
+                edges = PackedObstacles(
+                    np.zeros((0, 3)),
+                    packed.vertices,
+                    packed.starts,
+                    np.zeros(len(packed.starts) - 1, dtype=np.bool_),
+                )
+                d = abs(clearance_m(boat_ne[0], boat_ne[1], *_arrays(edges)))
+                gap = min(gap, d - p.horizon_m)
+        closing = speed_mps + v_obstacles + CLOSING_MARGIN_MPS
+        return min(MAX_QUIET_S, max(p.check_period_s, gap / closing))
+
     # ------------------------------------------------------------------ avoidance
     def reset(self) -> None:
         """Back to FOLLOWING without a text (a new route or mode)."""
@@ -293,3 +330,7 @@ class ObstacleAvoidance:
             )
             is not None
         )
+
+
+def _arrays(packed: PackedObstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    return packed.circles, packed.vertices, packed.starts, packed.inclusion

@@ -18,7 +18,8 @@ Detections are associated with the nearest track whose circle they overlap (with
 ``GATE_M`` to spare). A track's centre and radius are running means of its detections; its
 velocity is the least-squares slope of its last ``VELOCITY_WINDOW`` centres (zero below
 ``STATIC_SPEED_MPS``, so that bearing noise does not make a rock drift); its confidence is
-1 - 2^-hits. Tracks not seen for ``FORGET_S`` are dropped.
+1 - 2^-hits. Of two tracks whose circles overlap the one with fewer hits is dropped (an
+object's edge seen alone at a grazing angle); tracks not seen for ``FORGET_S`` are dropped.
 """
 
 from __future__ import annotations
@@ -168,15 +169,32 @@ class ObstacleMap:
         angle_offset_rad: float,
         max_range_m: float,
         min_range_m: float,
-    ) -> None:
-        """One radar scan from the boat at (north_m, east_m) with heading psi_rad [rad]."""
+    ) -> bool:
+        """One radar scan from the boat at (north_m, east_m) with heading psi_rad [rad];
+        True when it saw something."""
         self.scans += 1
-        for bearing, rng, radius in detections(
-            distances_m, increment_rad, angle_offset_rad, max_range_m, min_range_m
-        ):
+        found = detections(distances_m, increment_rad, angle_offset_rad, max_range_m, min_range_m)
+        for bearing, rng, radius in found:
             b = psi_rad + bearing
             self._associate(t_s, north_m + rng * math.cos(b), east_m + rng * math.sin(b), radius)
-        self.tracks = [tr for tr in self.tracks if t_s - tr.t_s <= FORGET_S]
+        if found:
+            self._merge_overlapping()
+        if self.tracks:
+            self.tracks = [tr for tr in self.tracks if t_s - tr.t_s <= FORGET_S]
+        return bool(found)
+
+    def _merge_overlapping(self) -> None:
+        """Two tracks whose circles overlap are one object seen in pieces: the one with fewer
+        hits is dropped (its detections were of the other's edge)."""
+        tracks = sorted(self.tracks, key=lambda tr: -tr.hits)
+        kept: list[Track] = []
+        for tr in tracks:
+            if all(
+                math.hypot(tr.north_m - k.north_m, tr.east_m - k.east_m) > tr.radius_m + k.radius_m
+                for k in kept
+            ):
+                kept.append(tr)
+        self.tracks = kept
 
     def _associate(self, t_s: float, n: float, e: float, r: float) -> None:
         best = None

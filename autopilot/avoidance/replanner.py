@@ -96,7 +96,7 @@ class Replan:
     rejoin_target : int
         Index into the route's targets of the one the rejoin point lies before (the route
         continues from the rejoin point to ``targets[rejoin_target]``).
-    expanded : int
+    cells : int
         Grid cells of the search area (rows * cols).
     """
 
@@ -250,15 +250,36 @@ def replan(
     hi = np.max(samples, axis=0) + pad
     if np.any(hi - lo > MAX_GRID_SIDE_M):
         return NoPath("No path: the detour would leave the search area")
+    route = route_in_area(packed, lo, hi, boat_ne, rejoin, p)
+    if isinstance(route, NoPath):
+        return route
+    return Replan(
+        route,
+        rejoin_target,
+        math.ceil((hi[0] - lo[0]) / p.cell_m) * math.ceil((hi[1] - lo[1]) / p.cell_m),
+    )
+
+
+def route_in_area(
+    packed: PackedObstacles,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    boat_ne: tuple[float, float],
+    goal_ne: tuple[float, float],
+    p: ReplanParameters,
+) -> np.ndarray | NoPath:
+    """Steps 3 and 4 of a replan: the grid over the rectangle ``lo``..``hi`` (south-west and
+    north-east corners, (north_m, east_m)), A* from the boat to the goal, pruning; the
+    waypoints (k, 2) [m] from the boat to the goal, or why there are none."""
     h = p.cell_m
     rows = math.ceil((hi[0] - lo[0]) / h)
     cols = math.ceil((hi[1] - lo[1]) / h)
     blocked = rasterize(
         lo[0], lo[1], h, rows, cols, packed.circles, packed.vertices, packed.starts,
-        packed.inclusion, inflate,
+        packed.inclusion, p.plan_margin_m,
     )  # fmt: skip
     start = _nearest_free(blocked, lo, h, boat_ne)
-    goal = _nearest_free(blocked, lo, h, rejoin)
+    goal = _nearest_free(blocked, lo, h, goal_ne)
     if start is None:
         return NoPath("No path: the boat is enclosed by obstacles")
     if goal is None:
@@ -268,18 +289,17 @@ def replan(
         return NoPath("No path: obstacles block the way")
     points = lo + (cells + 0.5) * h
     points = (
-        np.vstack((boat_ne, points[1:-1], rejoin))
+        np.vstack((boat_ne, points[1:-1], goal_ne))
         if len(points) > 2
-        else np.array([boat_ne, rejoin])
+        else np.array([boat_ne, goal_ne])
     )
     try:
-        waypoints = prune_route(
+        return prune_route(
             points, packed, margin_m=_check_margin(points[0], packed, p),
             spacing_m=p.spacing_m, max_turn=p.max_turn_rad,
         )  # fmt: skip
     except PruningError as err:
         return NoPath(f"No path: {err}")
-    return Replan(waypoints, rejoin_target, rows * cols)
 
 
 @functools.cache

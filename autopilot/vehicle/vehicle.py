@@ -787,18 +787,18 @@ class Vehicle:
         nav = self.nav
         if not nav.initialized:
             return
-        self.avoidance.map.add_scan(
+        if self._avoid_next_s == math.inf:
+            warm_up()
+        seen = self.avoidance.map.add_scan(
             t_s, nav.north_m, nav.east_m, nav.psi_rad, distances_m, increment_rad,
             angle_offset_rad, max_range_m, min_range_m,
         )  # fmt: skip
-        if self._avoid_next_s == math.inf:
-            warm_up()
-            self._avoid_next_s = self.t_s
+        if seen or self._avoid_next_s == math.inf:
+            self._avoid_next_s = min(self._avoid_next_s, self.t_s)
 
     def _avoidance_check(self, t: float) -> None:
         """The checks of ``autopilot.avoidance.obstacle_avoidance`` at their period."""
         avoid = self.avoidance
-        self._avoid_next_s = t + avoid.params.check_period_s
         here = self.position_ne()
         step = avoid.check_fence(*here)
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
@@ -817,6 +817,8 @@ class Vehicle:
             )  # fmt: skip
             if step.route is not None and self.replan_timer is not None:
                 self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
+        speed = max(self.cruise_speed_mps, self.nav.sog_mps)
+        self._avoid_next_s = t + avoid.quiet_s(t, here, speed)
         for severity, text in step.texts:
             self._say(text, severity)
         if step.hold:

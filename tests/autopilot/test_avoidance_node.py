@@ -186,6 +186,8 @@ def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
     assert 1 in avoid and avoid[-1] == 0
     obst = [m for m in bench.telemetry if m.get_type() == "DEBUG_FLOAT_ARRAY" and m.name == "OBST"]
     # the estimate, in the autopilot's NED (origin at the first fix, (0, 30) m of the scenario)
+    last = [m for m in obst if m.time_usec == obst[-1].time_usec]
+    assert len(last) == 1  # one obstacle, one estimate
     n, e, r = obst[-1].data[:3]
     assert math.dist((n, e + 30.0), OBSTACLE[:2]) < 1.0 and abs(r - OBSTACLE[2]) < 1.0
 

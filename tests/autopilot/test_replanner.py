@@ -101,3 +101,19 @@ def test_turns_are_limited_to_what_the_boat_flies():
     w = result.points_ne
     for a, b, c in zip(w[:-2], w[1:-1], w[2:], strict=True):
         assert deflection_rad(a, b, c) <= limit + 1e-9
+
+
+def test_the_grid_blocks_exactly_the_cells_whose_centre_is_not_clear():
+    from autopilot.avoidance.clearance import rasterize
+
+    rng = np.random.default_rng(3)
+    circles = np.column_stack((rng.uniform(0, 40, 5), rng.uniform(0, 30, 5), rng.uniform(1, 3, 5)))
+    wall = np.array([[10.0, 5.0], [12.0, 25.0], [15.0, 24.0], [13.0, 4.0]])
+    boundary = np.array([[-2.0, -2.0], [-2.0, 32.0], [20.0, 40.0], [42.0, 32.0], [42.0, -2.0]])
+    packed = PackedObstacles.build(circles, (wall,), (boundary,))
+    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
+    grid = rasterize(-5.0, -5.0, 0.5, 100, 90, *args, 1.3)
+    for i in range(0, 100, 3):
+        for j in range(0, 90, 3):
+            x, y = -5.0 + (i + 0.5) * 0.5, -5.0 + (j + 0.5) * 0.5
+            assert grid[i, j] == (not segment_clear(x, y, x, y, *args, 1.3)), (i, j)
