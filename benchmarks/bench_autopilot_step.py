@@ -251,14 +251,16 @@ def main() -> None:
             f"{'':10s} inside the full loop: filter calls {in_filter / n * 1e6:.2f} us, "
             f"control_step {in_control / n * 1e6:.2f} us"
         )
+        # interleaved with the plain replay, so that a change of machine load hits all three
+        best = {"": math.inf, "fence": math.inf, "radar": math.inf}
+        for _ in range(args.repeat):
+            for variant in best:
+                best[variant] = min(best[variant], _time_full(controller, frames, variant))
         for variant, what in (("fence", "fence zone 2 km away"), ("radar", "empty radar scans")):
-            _time_full(controller, frames, variant)
-            with_it = _best(
-                lambda c=controller, f=frames, w=variant: _time_full(c, f, w), args.repeat
-            )
             print(
-                f"{'':10s} avoidance, {what}: {with_it / n * 1e6:.2f} us/step "
-                f"({(with_it / n - total) * 1e6:+.2f} us; target <= +3 us)"
+                f"{'':10s} avoidance, {what}: {best[variant] / n * 1e6:.2f} us/step "
+                f"({(best[variant] - best['']) / n * 1e6:+.2f} us against the interleaved plain"
+                f" replay, target <= +3 us)"
             )
         sim_s = run.truth_rows[-1, 0]
         print(

@@ -208,7 +208,7 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         dock_radius_m=p("DOCK_RADIUS"),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         navigation=navigation,
-        avoidance=_avoidance(p),
+        avoidance=_avoidance(p, vessel),
     )
 
 
@@ -217,7 +217,7 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
 SPACING_PER_RADIUS = 1.5
 
 
-def _avoidance(p) -> AvoidanceParameters:
+def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
     radius = p("WP_RADIUS")
     return AvoidanceParameters(
         enabled=p("OA_ENABLE") == 1,
@@ -231,5 +231,6 @@ def _avoidance(p) -> AvoidanceParameters:
             weight=p("OA_ASTAR_W"),
             spacing_m=SPACING_PER_RADIUS * radius,
             max_turn_rad=max_turn_rad(p("WP_SPEED"), p("CRS_REF_RMAX"), radius),
+            half_width_m=0.5 * vessel.hull.params.B,
         ),
     )
