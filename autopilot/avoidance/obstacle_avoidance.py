@@ -245,6 +245,7 @@ class ObstacleAvoidance:
         """
         p = self.params
         if not p.enabled:
+            self.avoiding = False
             return _NOTHING
         circles = self.map.circles(t_s)
         following_ok = True
