@@ -829,10 +829,12 @@ class Vehicle:
 
     def _fly_replanned(self, plan: Replan) -> None:
         """Guidance on the replanned points, then on to the mission targets from the one the
-        rejoin point lies before; targets skipped over (inside an obstacle) count as reached."""
+        rejoin point lies before; targets skipped over (inside an inflated obstacle) count as
+        reached."""
         route = self._route[self._route_index :]
         for target in route[: plan.rejoin_target]:
-            self._say(f"Avoid: waypoint {target.seq} inside an obstacle, skipped", SEVERITY_WARNING)
+            text = f"Avoid: waypoint {target.seq} too close to an obstacle, skipped"
+            self._say(text, SEVERITY_WARNING)
             self.events.append(ItemReached(target.seq))
         route = route[plan.rejoin_target :]
         points: list[tuple[float, float]] = []

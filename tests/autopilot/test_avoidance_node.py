@@ -173,6 +173,10 @@ def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
     v = bench.node.vehicle
     assert v.mode is Mode.AUTO and v.avoidance.replans >= 1
     assert v.mission_seq >= 3  # past the obstacle, on toward the uploaded items
+    # the uploaded mission is untouched; MISSION_CURRENT names uploaded items, in order
+    assert bench.node.missions.plan(0) == plan and v.plan == plan
+    current = [m.seq for m in bench.telemetry if m.get_type() == "MISSION_CURRENT"]
+    assert current == sorted(current) and set(current) <= {1, 2, 3, 4}
     texts = bench.texts()
     assert any(t.startswith("Avoid: obstacle at") for t in texts)
     assert "Avoid: clear, following the path" in texts
