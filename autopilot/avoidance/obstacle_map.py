@@ -81,7 +81,10 @@ def detections(
     min_range_m: float,
 ) -> list[tuple[float, float, float]]:
     """Circles (bearing from the bow [rad, clockwise], range of the centre [m], radius [m])
-    in one scan (see the module docstring)."""
+    in one scan (see the module docstring); an empty ``distances_m`` is a scan that saw
+    nothing."""
+    if len(distances_m) == 0:
+        return []
     d = np.asarray(distances_m, dtype=np.float64)
     n = len(d)
     valid = (d >= min_range_m) & (d < max_range_m)

@@ -107,6 +107,8 @@ _NEEDS_POSITION = frozenset(
     }
 )
 _FLOAT32 = struct.Struct("<ff")
+#: A radar scan that saw nothing (every sector beyond max_distance or not covered).
+_NOTHING_SEEN = np.zeros(0)
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
 #: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
@@ -323,15 +325,19 @@ class AutopilotNode:
             self.counters.bad_sensor += 1
             return
         increment = msg.increment_f if msg.increment_f > 0.0 else float(msg.increment)
-        distances = np.array(msg.distances, dtype=np.float64)
-        used = distances != _UINT16_MAX  # UINT16_MAX: sector not covered by the sensor
-        n = int(np.flatnonzero(used)[-1]) + 1 if used.any() else 0
-        if increment <= 0.0 or n == 0:
+        if increment <= 0.0:
             self.counters.bad_sensor += 1
             return
+        raw = msg.distances
+        if min(raw) > msg.max_distance:
+            distances = _NOTHING_SEEN  # the usual scan: one comparison, no array
+        else:
+            distances = np.array(raw, dtype=np.float64)
+            used = distances != _UINT16_MAX  # UINT16_MAX: sector not covered by the sensor
+            distances = distances[: int(np.flatnonzero(used)[-1]) + 1] * 0.01
         self.vehicle.handle_obstacle_distance(
             msg.time_usec * 1e-6,
-            distances[:n] * 0.01,
+            distances,
             math.radians(increment),
             math.radians(msg.angle_offset),
             msg.max_distance * 0.01,
