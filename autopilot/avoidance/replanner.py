@@ -33,6 +33,8 @@ from autopilot.avoidance.route_pruning import PruningError, prune_route
 HALF_WIDTH_M = 0.54
 #: Largest side of the search grid [m]: a plan needing more is refused as no path.
 MAX_GRID_SIDE_M = 400.0
+#: Rejoin points tried, each one waypoint spacing beyond the previous.
+REJOIN_TRIES = 3
 #: Obstacles slower than this are static [m/s].
 STATIC_SPEED_MPS = 0.05
 #: Longest prediction of a moving obstacle [s].
@@ -107,9 +109,11 @@ class Replan:
 
 @dataclass(frozen=True)
 class NoPath:
-    """No route exists; ``reason`` says why (for the STATUSTEXT)."""
+    """No route exists; ``reason`` says why (for the STATUSTEXT); ``spacing``: a path was
+    found but could not be spaced out into waypoints."""
 
     reason: str
+    spacing: bool = False
 
 
 def predicted_circles(
@@ -237,27 +241,33 @@ def replan(
         return None  # the way to the active target is clear: a later leg is planned there
     if math.isinf(last):
         return NoPath("No path: the mission ends inside an obstacle")
-    rejoin_s = _rejoin_along(route_ne, cum, last, packed, inflate, p)
-    if rejoin_s is None:
-        return NoPath("No path: no clear rejoin point on the route")
-    rejoin = point_at(route_ne, cum, rejoin_s)
-    rejoin_target = min(int(np.searchsorted(cum, rejoin_s, side="left")), len(route_ne) - 1) - 1
-    rejoin_target = max(rejoin_target, 0)
-    # the search area: boat, the blocked stretch and the rejoin point, padded
-    samples = [boat_ne, rejoin] + [point_at(route_ne, cum, s) for s in np.linspace(first, last, 8)]
-    pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
-    lo = np.min(samples, axis=0) - pad
-    hi = np.max(samples, axis=0) + pad
-    if np.any(hi - lo > MAX_GRID_SIDE_M):
-        return NoPath("No path: the detour would leave the search area")
-    route = route_in_area(packed, lo, hi, boat_ne, rejoin, p)
-    if isinstance(route, NoPath):
-        return route
-    return Replan(
-        route,
-        rejoin_target,
-        math.ceil((hi[0] - lo[0]) / p.cell_m) * math.ceil((hi[1] - lo[1]) / p.cell_m),
-    )
+    route: np.ndarray | NoPath = NoPath("No path: no clear rejoin point on the route")
+    for _ in range(REJOIN_TRIES):
+        # a route the pruning cannot space out may fit with the rejoin point further on
+        rejoin_s = _rejoin_along(route_ne, cum, last, packed, inflate, p)
+        if rejoin_s is None:
+            return route
+        rejoin = point_at(route_ne, cum, rejoin_s)
+        # the search area: boat, the blocked stretch and the rejoin point, padded
+        samples = [
+            boat_ne,
+            rejoin,
+            *(point_at(route_ne, cum, s) for s in np.linspace(first, last, 8)),
+        ]
+        pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
+        lo = np.min(samples, axis=0) - pad
+        hi = np.max(samples, axis=0) + pad
+        if np.any(hi - lo > MAX_GRID_SIDE_M):
+            return NoPath("No path: the detour would leave the search area")
+        route = route_in_area(packed, lo, hi, boat_ne, rejoin, p)
+        if not isinstance(route, NoPath):
+            target = min(int(np.searchsorted(cum, rejoin_s, side="left")), len(route_ne) - 1) - 1
+            cells = math.ceil((hi[0] - lo[0]) / p.cell_m) * math.ceil((hi[1] - lo[1]) / p.cell_m)
+            return Replan(route, max(target, 0), cells)
+        if not route.spacing or rejoin_s >= cum[-1]:
+            return route
+        last = rejoin_s
+    return route
 
 
 def route_in_area(
@@ -299,7 +309,7 @@ def route_in_area(
             spacing_m=p.spacing_m, max_turn=p.max_turn_rad,
         )  # fmt: skip
     except PruningError as err:
-        return NoPath(f"No path: {err}")
+        return NoPath(f"No path: {err}", spacing=True)
 
 
 @functools.cache

@@ -117,3 +117,15 @@ def test_the_grid_blocks_exactly_the_cells_whose_centre_is_not_clear():
         for j in range(0, 90, 3):
             x, y = -5.0 + (i + 0.5) * 0.5, -5.0 + (j + 0.5) * 0.5
             assert grid[i, j] == (not segment_clear(x, y, x, y, *args, 1.3)), (i, j)
+
+
+def test_two_overlapping_obstacles_at_a_waypoint_are_passed_from_any_approach():
+    # the thesis path's second leg with two obstacles in front of its waypoint (70, -10)
+    route = np.array([[20.0, 0.0], [70.0, -10.0], [110.0, -10.0], [130.0, -20.0]])
+    circles = np.array([[62.6, -8.5, 2.0, 0, 0], [55.3, -7.1, 2.8, 0, 0]])
+    for north in np.arange(38.0, 48.0, 0.5):
+        boat = (float(north), -4.0 - 0.2 * (north - 20.0))
+        result = replan(boat, 1.0, route, circles, (), (), PARAMS, 60.0)
+        assert isinstance(result, Replan), (north, result)
+        gaps = np.hypot(*np.diff(result.points_ne[1:], axis=0).T)
+        assert np.all(gaps >= PARAMS.spacing_m - 1e-9)
