@@ -10,6 +10,7 @@ configurations of the navigation filter, the guidance and the controllers.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from autopilot.avoidance.obstacle_avoidance import AvoidanceParameters
@@ -217,6 +218,13 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
 SPACING_PER_RADIUS = 1.5
 
 
+def _turn_rate(p) -> float:
+    """The course rate [rad/s] a replanned corner may ask for: the mean rate of a 90 deg
+    turn of the course reference model under its acceleration limit a (half accelerating,
+    half braking: 0.5 sqrt(a pi / 2)), at most its rate limit."""
+    return min(p("CRS_REF_RMAX"), 0.5 * math.sqrt(0.5 * math.pi * p("CRS_REF_AMAX")))
+
+
 def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
     radius = p("WP_RADIUS")
     return AvoidanceParameters(
@@ -230,7 +238,7 @@ def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
             cell_m=p("OA_CELL_M"),
             weight=p("OA_ASTAR_W"),
             spacing_m=SPACING_PER_RADIUS * radius,
-            max_turn_rad=max_turn_rad(p("WP_SPEED"), p("CRS_REF_RMAX"), radius),
+            max_turn_rad=max_turn_rad(p("WP_SPEED"), _turn_rate(p), radius),
             half_width_m=0.5 * vessel.hull.params.B,
         ),
     )
