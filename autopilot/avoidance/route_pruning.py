@@ -8,7 +8,8 @@ obstacles with the check margin (``autopilot.avoidance.clearance``):
 1. line of sight: from each kept point, the farthest later point it sees in a straight line
    (the turning points of the path, Fig. 3.6);
 2. spacing: waypoints closer than the minimum spacing (larger than the acceptance radius R)
-   are merged (one dropped, or both replaced by their midpoint) while the segments stay clear;
+   are merged (one dropped, or both replaced by their midpoint), or the first one slides back
+   along its incoming leg until it is far enough, while the segments stay clear;
 3. turns: a corner sharper than the boat can fly is cut into two corners of half the
    deflection, where the legs are long enough and the cut is clear. A boat at speed U with
    the largest turn rate r_max turns on a circle of radius U / r_max; starting the turn when
@@ -126,7 +127,11 @@ def prune_route(
 
 def _merge_close(w: list, spacing_m: float, clear) -> list:
     changed = True
+    budget = 4 * len(w) + 10  # every pass drops a point or slides one back toward the boat
     while changed:
+        budget -= 1
+        if budget < 0:
+            raise PruningError(f"waypoints could not be spaced {spacing_m:.2f} m apart")
         changed = False
         for k in range(len(w) - 1):
             if k == 0 or math.dist(w[k], w[k + 1]) >= spacing_m:
@@ -136,22 +141,35 @@ def _merge_close(w: list, spacing_m: float, clear) -> list:
                 del w[k + 1]
             elif clear(w[k - 1], w[k + 1]):
                 del w[k]
-            elif not last and k >= 1:
-                m = 0.5 * (w[k] + w[k + 1])
-                if not (clear(w[k - 1], m) and clear(m, w[k + 2])):
-                    raise PruningError(
-                        f"waypoints {k} and {k + 1} are {math.dist(w[k], w[k + 1]):.2f} m apart"
-                        f" (expected >= {spacing_m:.2f} m) and cannot be merged clear"
-                    )
-                w[k : k + 2] = [m]
+            elif not last and _midpoint_fits(w, k, clear):
+                w[k : k + 2] = [0.5 * (w[k] + w[k + 1])]
             else:
-                raise PruningError(
-                    f"the last waypoints are {math.dist(w[k], w[k + 1]):.2f} m apart (expected"
-                    f" >= {spacing_m:.2f} m) and cannot be merged clear"
-                )
+                slid = _slide_back(w[k - 1], w[k], w[k + 1], spacing_m, clear)
+                if slid is None:
+                    what = "the last waypoints" if last else f"waypoints {k} and {k + 1}"
+                    raise PruningError(
+                        f"{what} are {math.dist(w[k], w[k + 1]):.2f} m apart (expected"
+                        f" >= {spacing_m:.2f} m) and cannot be merged clear"
+                    )
+                w[k] = slid
             changed = True
             break
     return w
+
+
+def _midpoint_fits(w: list, k: int, clear) -> bool:
+    m = 0.5 * (w[k] + w[k + 1])
+    return clear(w[k - 1], m) and clear(m, w[k + 2])
+
+
+def _slide_back(a: np.ndarray, b: np.ndarray, c: np.ndarray, spacing_m: float, clear):
+    """The point nearest b on the (clear) leg a -> b that is ``spacing_m`` from c and sees c;
+    None if there is none."""
+    for t in np.linspace(1.0, 0.0, 41)[1:]:
+        p = a + t * (b - a)
+        if math.dist(p, c) >= spacing_m and clear(p, c):
+            return p
+    return None
 
 
 def _limit_turns(w: list, spacing_m: float, max_turn: float, clear) -> list:
