@@ -804,10 +804,9 @@ class Vehicle:
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
             los = self._los
             i = self._route_index
-            start = self._route_start if i == 0 else self._route[i - 1]
-            start = start if isinstance(start, tuple) else (start.north_m, start.east_m)
-            route = self._route[i:]
-            mission = np.array([start, *((g.north_m, g.east_m) for g in route)])
+            before = self._route[i - 1] if i > 0 else None
+            start = self._route_start if before is None else (before.north_m, before.east_m)
+            mission = np.array([start, *((g.north_m, g.east_m) for g in self._route[i:])])
             path = np.array(los.waypoints[los.active_index - 1 :])
             nav = self.nav
             t0 = self.replan_timer() if self.replan_timer is not None else 0.0
@@ -822,8 +821,7 @@ class Vehicle:
         for severity, text in step.texts:
             self._say(text, severity)
         if step.hold:
-            self.mode = Mode.HOLD
-            self._enter(Mode.HOLD)
+            self.set_mode(Mode.HOLD)
         elif step.route is not None:
             self._fly_replanned(step.route)
 
