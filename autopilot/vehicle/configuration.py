@@ -10,8 +10,12 @@ configurations of the navigation filter, the guidance and the controllers.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
+from autopilot.avoidance.obstacle_avoidance import AvoidanceParameters
+from autopilot.avoidance.replanner import ReplanParameters
+from autopilot.avoidance.route_pruning import max_turn_rad
 from autopilot.control.allocation import AllocationParameters
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.control.pi_surge import SurgeGains
@@ -60,6 +64,7 @@ class AutopilotConfiguration:
     dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
+    avoidance: AvoidanceParameters
 
     def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
         """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
@@ -204,4 +209,36 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         dock_radius_m=p("DOCK_RADIUS"),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         navigation=navigation,
+        avoidance=_avoidance(p, vessel),
+    )
+
+
+#: Waypoint spacing of a replanned route as a multiple of the acceptance radius (> 1, so
+#: that reaching one replanned waypoint never also reaches the next: no cut corners).
+SPACING_PER_RADIUS = 1.5
+
+
+def _turn_rate(p) -> float:
+    """The course rate [rad/s] a replanned corner may ask for: the mean rate of a 90 deg
+    turn of the course reference model under its acceleration limit a (half accelerating,
+    half braking: 0.5 sqrt(a pi / 2)), at most its rate limit."""
+    return min(p("CRS_REF_RMAX"), 0.5 * math.sqrt(0.5 * math.pi * p("CRS_REF_AMAX")))
+
+
+def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
+    radius = p("WP_RADIUS")
+    return AvoidanceParameters(
+        enabled=p("OA_ENABLE") == 1,
+        rm_factor=p("OA_RM_FACTOR"),
+        horizon_m=p("OA_HORIZON_M"),
+        lookahead_m=p("LOS_LOOKAHEAD"),
+        fence_hold=p("FENCE_ACTION") == 1,
+        replan=ReplanParameters(
+            safety_m=p("OA_SAFETY_M"),
+            cell_m=p("OA_CELL_M"),
+            weight=p("OA_ASTAR_W"),
+            spacing_m=SPACING_PER_RADIUS * radius,
+            max_turn_rad=max_turn_rad(p("WP_SPEED"), _turn_rate(p), radius),
+            half_width_m=0.5 * vessel.hull.params.B,
+        ),
     )
