@@ -4,10 +4,10 @@ One step is what the Vehicle core does for one HIL_SENSOR: ``handle_imu`` (filte
 every 5th step also ``handle_gnss`` + ``handle_attitude`` (10 Hz filter update), then
 ``control_step`` (mission logic, then LOS guidance, the two reference models, PI surge + course
 controller, allocation and energy meter in one compiled call,
-``autopilot.vehicle.path_following``). Issue 3's target: <= 15 us.
+``autopilot.vehicle.path_following``). The target: <= 15 us.
 
 Method: the thesis Case 2 mission is sailed once in closed loop (plant + Vehicle,
-``gcs/closed_loop.py``) recording the converted sensor frames, start ->
+``tests/support/closed_loop.py``) recording the converted sensor frames, start ->
 mission complete. A fresh Vehicle then replays the frames; only the Vehicle calls are inside the
 timed loop (the plant does not run; the replay gives the same commands since the Vehicle is
 deterministic). Best of ``--repeat`` replays. The breakdown:
@@ -29,7 +29,9 @@ Run: .venv/bin/python benchmarks/bench_autopilot_step.py [--case 2] [--repeat 7]
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import autopilot.vehicle.vehicle as vehicle_module
 from autopilot.control.control_loop import ControlLoop
@@ -38,7 +40,9 @@ from autopilot.guidance.speed_profile import surge_ramp
 from autopilot.vehicle.mission_runner import first_nav_seq, route_from
 from autopilot.vehicle.path_following import F_CHI_R, F_D_FINAL, OK
 from autopilot.vehicle.vehicle import MissionState, Vehicle
-from gcs.closed_loop import (
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "support"))
+from closed_loop import (
     CONTROLLERS,
     SensorFrame,
     deliver,

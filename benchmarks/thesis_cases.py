@@ -1,6 +1,6 @@
 """Thesis Tables 5.1 and 5.2 reproduced: the three course controllers on Cases 1 and 2.
 
-Each run is the in-process lockstep loop of ``gcs/closed_loop.py`` (plant
+Each run is the in-process lockstep loop of ``tests/support/closed_loop.py`` (plant
 core + the autopilot's Vehicle core, the mission of ``missions/thesis.waypoints``, the scenarios
 ``missions/thesis_case1.toml`` / ``thesis_case2.toml``). Errors are judged from the TRUE state by
 ``gcs.metrics.compute_metrics``; the figures per controller and case are
@@ -20,16 +20,20 @@ Run: .venv/bin/python benchmarks/thesis_cases.py
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
-from gcs.closed_loop import (
+from gcs.metrics import compute_metrics
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "support"))
+from closed_loop import (
     CASES,
     CONTROLLERS,
     THESIS_WAYPOINTS_NE,
     propeller_energy_truth,
     run_closed_loop,
 )
-from gcs.metrics import compute_metrics
 
 T_MAX_S = 250.0
 LABEL = {"pid": "PID", "pidsmc": "PID-SMC", "stc": "STC"}

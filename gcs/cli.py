@@ -32,7 +32,6 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import (
     MAV_MISSION_TYPE_ALL,
     MAV_MISSION_TYPE_FENCE,
@@ -42,6 +41,7 @@ from autopilot.vehicle.mission_items import (
     split_home,
 )
 from autopilot.vehicle.modes import UnknownModeError, mode_from_name
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.connection import (
     FORCE_ARM_MAGIC,
     CommandRefusedError,

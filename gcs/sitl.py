@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option

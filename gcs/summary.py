@@ -16,13 +16,13 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-
-from autopilot.vehicle.mission_items import MissionItem, split_home
-from autopilot.vehicle.mission_runner import (
+from pymavlink.dialects.v20.common import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
 )
+
+from autopilot.vehicle.mission_items import MissionItem, split_home
 from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
 from gcs.run_sequence import RunResult
 from plant.geodesy import geodetic_to_ned

@@ -87,7 +87,7 @@ class AllocationParameters:
 
     @classmethod
     def from_model(cls, model: HullModel, thrusters: PropellerModel) -> AllocationParameters:
-        """From ``plant.otter.OtterModel`` (y_pont) and ``plant.thrusters.ThrusterParameters``."""
+        """From the design models of the hull (y_pont) and of the propellers."""
         return cls(
             k_pos=thrusters.k_pos,
             k_neg=thrusters.k_neg,

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from autopilot.control.allocation import AL_SIZE, ControlAllocation, allocate_yaw_first
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES, CourseController
+from autopilot.control.course_controller import CourseController
 from autopilot.control.design import ControllerInputError
 from autopilot.control.energy import EN_SIZE, EnergyMeter, energy_add
 from autopilot.control.pi_surge import SU_SIZE, PiSurgeController, pi_surge_step
@@ -34,6 +34,7 @@ from autopilot.control.pid_smc import PS_SIZE, PidSmcController, pid_smc_step
 from autopilot.control.super_twisting import ST_SIZE, SuperTwistingController, stc_step
 from autopilot.guidance.reference_model import RM_SIZE, ThirdOrderReferenceModel, reference_step
 from autopilot.vehicle.configuration import AutopilotConfiguration
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 
 _new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
 

@@ -18,11 +18,10 @@ from autopilot.control.design import HullModel, PropellerModel
 from autopilot.control.pid_course import PidCourseController, PidCourseGains
 from autopilot.control.pid_smc import PidSmcController, PidSmcGains
 from autopilot.control.super_twisting import StcGains, SuperTwistingController
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 
-#: Names accepted by :func:`make_course_controller`.
-COURSE_CONTROLLERS = ("pid", "pidsmc", "stc")
-#: The CRS_CTRL parameter's value of each controller.
-COURSE_CONTROLLER_VALUES = {"pid": 0, "pidsmc": 1, "stc": 2}
+#: Names accepted by :func:`make_course_controller` (the CRS_CTRL enumeration's names).
+COURSE_CONTROLLERS = tuple(COURSE_CONTROLLER_VALUES)
 
 
 class UnknownControllerError(ValueError):
@@ -76,9 +75,9 @@ def make_course_controller(
         "pid" (PID with feed-forward), "pidsmc" (PID sliding mode) or "stc" (adaptive-gain
         super-twisting); case-sensitive.
     model : HullModel
-        Plant model (``plant.otter.OtterModel``).
+        The autopilot's design model of the hull.
     thrusters : PropellerModel
-        Thruster parameters (``plant.thrusters.ThrusterParameters``).
+        The design model of the propellers.
     dt_max : float, default 0.1
         Step clamp [s].
 

@@ -11,8 +11,9 @@ d = -N_r > 0): the text's (3.42) and (3.44) write "+X_u u" and "+N_r chi_dot" wi
 which would be negative damping; the Matlab listing (Appendix C) uses the positive values in its
 feed-forward, which is the physically right sign, so d > 0 is used throughout.
 
-The gains are derived here from the plant model at run time, so that a change of payload retunes
-them; nothing below copies a number from Table 4.2.
+The gains are derived here from the autopilot's design model (:class:`HullModel`,
+:class:`PropellerModel`) at run time, so that a change of payload retunes them; nothing below
+copies a number from Table 4.2.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from numba import njit
@@ -34,25 +34,78 @@ class ControllerInputError(ValueError):
     """A controller step got a non-finite input or a negative time step."""
 
 
-class HullModel(Protocol):
-    """The plant-model attributes the controller design reads (``plant.otter.OtterModel``)."""
+@dataclass(frozen=True)
+class HullModel:
+    """The autopilot's own design model of the hull: what the controller design reads.
 
-    mass_kg: float  # m + m_p [kg]
-    X_u: float  # linear surge damping [N s/m], < 0
-    X_udot: float  # surge added mass [kg], < 0
-    N_r: float  # linear yaw damping [N m s/rad], < 0
-    N_rdot: float  # yaw added inertia [kg m^2], < 0
-    Iz_kgm2: float  # yaw moment of inertia used by the thesis' design [kg m^2], > 0
-    y_pont: float  # lateral distance of each propeller from the centre line [m], > 0
+    Defaults are the thesis' Otter without payload (Appendix A, and for the derived entries the
+    ``otter.m`` listing's values that Appendix A rounds), so the controllers are designed for the
+    boat the simulator flies; change a field to study a model mismatch without touching the
+    simulator.
+
+    Parameters
+    ----------
+    mass_kg : float
+        m + m_p [kg], > 0 (Appendix A: 55 kg and no payload).
+    X_u : float
+        Linear surge damping [N s/m], < 0: -24.4 g / U_max (Appendix A: -77.5544).
+    X_udot : float
+        Surge added mass [kg], < 0: -0.1 m (3.10a).
+    N_r : float
+        Linear yaw damping [N m s/rad], < 0 (Appendix A: -90.53).
+    N_rdot : float
+        Yaw added inertia [kg m^2], < 0: -1.7 I_g,zz (3.10f, the listing's inertia).
+    Iz_kgm2 : float
+        Yaw inertia used by the design (4.9a) [kg m^2], > 0: the model's M[5, 5], close to
+        the thesis' I_z = 45.126 (see :meth:`LinearDesignModel.from_model`).
+    y_pont : float
+        Lateral distance of each propeller from the centre line [m], > 0 (Appendix A: 0.395).
+    """
+
+    mass_kg: float = 55.0
+    X_u: float = -77.55443234836703
+    X_udot: float = -5.5
+    N_r: float = -90.53
+    N_rdot: float = -27.115
+    Iz_kgm2: float = 45.265
+    y_pont: float = 0.395
+
+    def __post_init__(self) -> None:
+        require_positive("HullModel", "mass_kg", self.mass_kg, "[kg]")
+        require_positive("HullModel", "X_u (negated)", -self.X_u, "[N s/m]")
+        require_positive("HullModel", "X_udot (negated)", -self.X_udot, "[kg]")
+        require_positive("HullModel", "N_r (negated)", -self.N_r, "[N m s/rad]")
+        require_positive("HullModel", "N_rdot (negated)", -self.N_rdot, "[kg m^2]")
+        require_positive("HullModel", "Iz_kgm2", self.Iz_kgm2, "[kg m^2]")
+        require_positive("HullModel", "y_pont", self.y_pont, "[m]")
 
 
-class PropellerModel(Protocol):
-    """The thruster attributes the allocation reads (``plant.thrusters.ThrusterParameters``)."""
+@dataclass(frozen=True)
+class PropellerModel:
+    """The autopilot's own design model of the two propellers (thesis 3.2.5).
 
-    k_pos: float  # thrust coefficient for n > 0 [N s^2 / rad^2], > 0
-    k_neg: float  # thrust coefficient for n < 0 [N s^2 / rad^2], > 0
-    n_max: float  # maximum shaft speed [rad/s], > 0
-    n_min: float  # minimum (most negative) shaft speed [rad/s], < 0
+    Parameters
+    ----------
+    k_pos : float
+        Thrust coefficient for n > 0 [N s^2/rad^2], > 0: 0.02216 / 2 (Appendix A: 0.0111).
+    k_neg : float
+        Thrust coefficient for n < 0 [N s^2/rad^2], > 0: 0.01289 / 2 (Appendix A: 0.0064).
+    n_max : float
+        Largest shaft speed [rad/s], > 0: sqrt(0.5 * 24.4 kgf * g / k_pos) (3.30a).
+    n_min : float
+        Most negative shaft speed [rad/s], < 0: -sqrt(0.5 * 13.6 kgf * g / k_neg) (3.30b).
+    """
+
+    k_pos: float = 0.01108
+    k_neg: float = 0.006445
+    n_max: float = 103.93086427398005
+    n_min: float = -101.73666550381692
+
+    def __post_init__(self) -> None:
+        require_positive("PropellerModel", "k_pos", self.k_pos, "[N s^2/rad^2]")
+        require_positive("PropellerModel", "k_neg", self.k_neg, "[N s^2/rad^2]")
+        require_positive("PropellerModel", "n_max", self.n_max, "[rad/s]")
+        require_positive("PropellerModel", "n_min (negated)", -self.n_min, "[rad/s]")
 
 
 @njit(cache=True)
@@ -185,12 +238,12 @@ class LinearDesignModel:
 
     @classmethod
     def from_model(cls, model: HullModel) -> LinearDesignModel:
-        """Build (4.8) and (4.9) from a plant model.
+        """Build (4.8) and (4.9) from the design model of the hull.
 
         Parameters
         ----------
         model : HullModel
-            Typically ``plant.otter.OtterModel.from_parameters(...)``.
+            The autopilot's design model (default: the thesis' Otter).
 
         Notes
         -----

@@ -90,9 +90,9 @@ class SurgeGains:
         Parameters
         ----------
         model : HullModel
-            Plant model (``plant.otter.OtterModel``).
+            The autopilot's design model of the hull.
         thrusters : PropellerModel
-            Thruster parameters (``plant.thrusters.ThrusterParameters``), for the output range.
+            The design model of the propellers, for the output range.
         zeta : float, default 1.0
             Relative damping of the closed loop (thesis: critical damping).
         dt_max : float, default 0.1

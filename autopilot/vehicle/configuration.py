@@ -13,7 +13,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from autopilot.control.allocation import AllocationParameters
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.control.design import HullModel, PropellerModel
 from autopilot.control.pi_surge import SurgeGains
 from autopilot.control.pid_course import PidCourseGains
 from autopilot.control.pid_smc import PidSmcGains
@@ -22,9 +22,11 @@ from autopilot.guidance.los import LosParameters
 from autopilot.guidance.reference_model import ReferenceModelParameters
 from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.estimator import NavigationParameters
-from autopilot.vehicle.parameters import ParameterTable, default_parameter_specs
-from plant.otter import OtterModel
-from plant.thrusters import ThrusterParameters
+from autopilot.vehicle.parameters import (
+    COURSE_CONTROLLER_VALUES,
+    ParameterTable,
+    default_parameter_specs,
+)
 
 #: CRS_CTRL value -> course controller name of ``make_course_controller``.
 COURSE_CONTROLLER_NAMES = {value: name for name, value in COURSE_CONTROLLER_VALUES.items()}
@@ -32,15 +34,19 @@ COURSE_CONTROLLER_NAMES = {value: name for name, value in COURSE_CONTROLLER_VALU
 
 @dataclass(frozen=True)
 class VesselModel:
-    """The vessel model the autopilot is designed for (hull and propellers)."""
+    """The vessel model the autopilot is designed for (hull and propellers).
 
-    hull: OtterModel
-    thrusters: ThrusterParameters
+    The autopilot's own model, not the simulator's: a model-mismatch study gives the autopilot
+    another ``VesselModel`` and leaves the plant as it is.
+    """
+
+    hull: HullModel
+    thrusters: PropellerModel
 
     @classmethod
     def otter(cls) -> VesselModel:
-        """The thesis' Otter (no payload) with instantaneous shaft dynamics."""
-        return cls(OtterModel.from_parameters(), ThrusterParameters())
+        """The thesis' Otter without payload (Appendix A)."""
+        return cls(HullModel(), PropellerModel())
 
 
 @dataclass(frozen=True)

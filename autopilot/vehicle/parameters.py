@@ -32,6 +32,7 @@ import numpy as np
 from autopilot.navigation.estimator import NavigationParameters
 
 __all__ = [
+    "COURSE_CONTROLLER_VALUES",
     "MODEL_DERIVED_NAMES",
     "MavParamType",
     "ParameterError",
@@ -483,6 +484,9 @@ _I8 = MavParamType.INT8
 _U8 = MavParamType.UINT8
 
 _DISABLED_ENABLED = {0: "disabled", 1: "enabled"}
+
+#: The CRS_CTRL parameter's value of each course controller, by the controller's name.
+COURSE_CONTROLLER_VALUES: Mapping[str, int] = MappingProxyType({"pid": 0, "pidsmc": 1, "stc": 2})
 
 
 def _system_specs() -> list[ParameterSpec]:

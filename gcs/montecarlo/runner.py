@@ -36,7 +36,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
 from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed

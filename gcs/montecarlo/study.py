@@ -27,8 +27,8 @@ from dataclasses import dataclass, fields
 from importlib import metadata
 from pathlib import Path
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import MissionItem
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from plant.scenario import Scenario
 
 __all__ = [

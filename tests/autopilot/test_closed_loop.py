@@ -14,8 +14,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-
-from gcs.closed_loop import (
+from closed_loop import (
     CASES,
     CONTROLLERS,
     THESIS_WAYPOINT_SEQS,
@@ -24,6 +23,7 @@ from gcs.closed_loop import (
     reach_distances_m,
     run_closed_loop,
 )
+
 from gcs.metrics import RunMetrics, compute_metrics
 
 pytestmark = pytest.mark.slow

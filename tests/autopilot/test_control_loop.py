@@ -9,7 +9,6 @@ import pytest
 
 from autopilot.control.allocation import ControlAllocation
 from autopilot.control.control_loop import ControlLoop
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.control.design import ControllerInputError
 from autopilot.control.energy import EnergyMeter
 from autopilot.control.pi_surge import PiSurgeController
@@ -22,6 +21,7 @@ from autopilot.vehicle.configuration import (
     build_configuration,
     default_parameter_table,
 )
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 
 H = 0.02
 

@@ -17,7 +17,9 @@ from autopilot.control.design import (
     ActuatorAuthority,
     ControllerInputError,
     DesignError,
+    HullModel,
     LinearDesignModel,
+    PropellerModel,
     pole_placement,
 )
 from autopilot.control.pi_surge import PiSurgeController, SurgeGains
@@ -33,12 +35,33 @@ H = 0.02  # control period [s], 50 Hz as the thesis
 
 @pytest.fixture(scope="module")
 def model():
-    return OtterModel.from_parameters(OtterParameters())
+    return HullModel()
 
 
 @pytest.fixture(scope="module")
 def thrusters():
-    return ThrusterParameters()
+    return PropellerModel()
+
+
+def test_the_design_model_defaults_are_the_simulated_otter_bit_for_bit():
+    hull, plant_hull = HullModel(), OtterModel.from_parameters(OtterParameters())
+    for name in ("mass_kg", "X_u", "X_udot", "N_r", "N_rdot", "Iz_kgm2", "y_pont"):
+        assert getattr(hull, name) == getattr(plant_hull, name), name
+    propellers, plant_propellers = PropellerModel(), ThrusterParameters()
+    for name in ("k_pos", "k_neg", "n_max", "n_min"):
+        assert getattr(propellers, name) == getattr(plant_propellers, name), name
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"X_u": 77.5}, r"HullModel.X_u \(negated\) must be finite and > 0"),
+        ({"mass_kg": math.nan}, r"HullModel.mass_kg must be finite and > 0 \[kg\], got nan"),
+    ],
+)
+def test_a_design_model_with_a_wrong_sign_or_nan_is_refused(change, match):
+    with pytest.raises(DesignError, match=match):
+        HullModel(**change)
 
 
 # --------------------------------------------------------------------------------------------
@@ -115,8 +138,8 @@ def test_table_4_3_pid_smc_derived(model, thrusters):
 
 
 def test_payload_retunes_the_gains(thrusters):
-    light = SurgeGains.from_model(OtterModel.from_parameters(OtterParameters()), thrusters)
-    heavy = SurgeGains.from_model(OtterModel.from_parameters(OtterParameters(mp=25.0)), thrusters)
+    light = SurgeGains.from_model(HullModel(), thrusters)
+    heavy = SurgeGains.from_model(HullModel(mass_kg=80.0), thrusters)
     assert heavy.m_u == pytest.approx(light.m_u + 25.0)
     assert heavy.K_p != pytest.approx(light.K_p, rel=0.01)
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from autopilot.control.control_loop import ControlLoop
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.guidance.los import LosGuidance, LosParameters
 from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.vehicle.configuration import (
@@ -16,6 +15,7 @@ from autopilot.vehicle.configuration import (
     build_configuration,
     default_parameter_table,
 )
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.path_following import (
     BAD_CONTROL_INPUT,
     BAD_POSITION,

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.metrics import load_truth
 from gcs.mission_file import read_mission_file

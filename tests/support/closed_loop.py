@@ -7,8 +7,8 @@ the two propeller commands that the plant holds over the next step. The Vehicle 
 mission, navigation filter, LOS guidance, reference models, controller and allocation; only the
 MAVLink encoding of :class:`autopilot.node.node.AutopilotNode` is left out.
 
-Shared by ``tests/autopilot/test_closed_loop.py`` and the scripts ``benchmarks/thesis_cases.py``
-and ``benchmarks/bench_autopilot_step.py``.
+A test harness, not a way to fly: shared by ``tests/autopilot/test_closed_loop.py`` and the
+scripts ``benchmarks/thesis_cases.py`` and ``benchmarks/bench_autopilot_step.py``.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from plant.scenario import load_scenario
 from plant.sensors import GnssReading, ImuReading
 from plant.sim import PlantSim
 
-REPO_ROOT = Path(__file__).resolve().parents[1]  # the checkout: missions/ beside gcs/
+REPO_ROOT = Path(__file__).resolve().parents[2]  # the checkout: tests/support/ -> root
 MISSION_FILE = REPO_ROOT / "missions" / "thesis.waypoints"
 #: The thesis path (Appendix C listing) in local NED about the scenario origin, (north, east) [m].
 THESIS_WAYPOINTS_NE = ((0.0, 30.0), (20.0, 30.0), (70.0, 20.0), (110.0, 20.0), (130.0, 10.0),
