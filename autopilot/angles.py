@@ -1,13 +1,12 @@
-"""Angle wrapping for the whole project: the smallest signed angle, in (-pi, pi].
+"""The autopilot's angle wrapping: the smallest signed angle, in (-pi, pi].
 
 Thesis section 3.3 states that atan2 confines angles to (-pi, pi]; every wrapped angle of the
-autopilot's Python code (course, heading, course errors) uses this function so that the
-half-open convention is the same everywhere (Fossen, Handbook of Marine Craft Hydrodynamics
-and Motion Control, 2nd ed., "ssa", the smallest signed angle). Its twins, where this scalar
-Python function cannot run: :func:`ssa_jit` below in the numba kernels of the filter, guidance
-and controllers (the same C ``fmod``, so bit-identical: tests/autopilot/test_angles.py);
-``gcs.metrics.wrap_pi`` for numpy arrays. The plant keeps its own (``plant.geodesy`` in Python,
-``plant.environment.wrap_pi`` compiled): the simulated world does not import the autopilot.
+autopilot (course, heading, course errors) uses :func:`ssa` in Python or :func:`ssa_jit` in the
+numba kernels of the filter, guidance and controllers (the same C ``fmod``, so bit-identical:
+tests/autopilot/test_angles.py), so that the half-open convention is the same everywhere
+(Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2nd ed., "ssa", the
+smallest signed angle). The plant (``plant.geodesy.wrap_pi``) and the ground station
+(``gcs.metrics.wrap_pi``, on arrays) have one each: neither imports the autopilot's cores.
 """
 
 from __future__ import annotations

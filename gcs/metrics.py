@@ -44,26 +44,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-TRUTH_COLUMNS: tuple[str, ...] = (
-    "t",
-    "u",
-    "v",
-    "w",
-    "p",
-    "q",
-    "r",
-    "x",
-    "y",
-    "z",
-    "phi",
-    "theta",
-    "psi",
-    "n1",
-    "n2",
-    "V_c",
-    "beta_c",
-)
-"""Columns of the plant's truth CSV, in the order the plant writes them."""
+from plant.truth_log import TRUTH_COLUMNS
 
 MIN_COURSE_SPEED_MPS = 0.05
 """Speed over ground below which the course is undefined and course errors are excluded [m/s]."""
@@ -213,6 +194,16 @@ class TruthLog:
                 f"truth {self.source}: column t: expected strictly increasing times, got "
                 f"t[{k}] = {self.t[k]} then t[{k + 1}] = {self.t[k + 1]}"
             )
+
+    @classmethod
+    def from_rows(cls, rows: NDArray[np.float64], source: str = "<memory>") -> TruthLog:
+        """The log of truth rows, shape (N, 17) in ``TRUTH_COLUMNS`` order (the plant's
+        ``truth_row()`` stacked, or the CSV read back)."""
+        return cls(**{name: rows[:, i] for i, name in enumerate(TRUTH_COLUMNS)}, source=source)
+
+    def rows(self) -> NDArray[np.float64]:
+        """The log as truth rows, shape (N, 17) in ``TRUTH_COLUMNS`` order (exact floats)."""
+        return np.column_stack([getattr(self, name) for name in TRUTH_COLUMNS])
 
     def __len__(self) -> int:
         return int(self.t.size)

@@ -31,7 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 from numpy.typing import ArrayLike, NDArray
 
-from gcs.metrics import RunMetrics, TruthLog, compute_metrics
+from gcs.metrics import RunMetrics, TruthLog, compute_metrics, wrap_pi
 from gcs.tlog import iter_tlog
 from plant.geodesy import geodetic_to_ned
 
@@ -225,8 +225,7 @@ def read_tlog_series(tlog_path: str | os.PathLike[str], *, autopilot_sysid: int 
 
 
 def _deg_wrapped(angle_rad: ArrayLike) -> NDArray[np.float64]:
-    a = np.asarray(angle_rad, dtype=float)
-    return np.degrees(math.pi - np.mod(math.pi - a, 2.0 * math.pi))
+    return np.degrees(wrap_pi(angle_rad))
 
 
 def _new_figure(nrows: int = 1, *, height: float = 4.0) -> tuple[Figure, list[Axes]]:

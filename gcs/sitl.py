@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
-from gcs.metrics import TRUTH_COLUMNS, load_truth
+from gcs.metrics import load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
@@ -81,8 +81,7 @@ def _stop(process: subprocess.Popen) -> int:
 
 def truth_rows(path: Path) -> np.ndarray:
     """The truth CSV as an (N, 17) array in TRUTH_COLUMNS order (exact floats)."""
-    truth = load_truth(path)
-    return np.column_stack([getattr(truth, c) for c in TRUTH_COLUMNS])
+    return load_truth(path).rows()
 
 
 def run_sitl(

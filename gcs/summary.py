@@ -23,7 +23,7 @@ from pymavlink.dialects.v20.common import (
 )
 
 from autopilot.vehicle.mission_items import MissionItem, split_home
-from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
+from gcs.metrics import TruthLog, compute_metrics
 from gcs.run_sequence import RunResult
 from plant.geodesy import geodetic_to_ned
 from plant.scenario import Scenario
@@ -78,8 +78,7 @@ def truth_between(rows: np.ndarray, t0: float, t1: float | None, source: str) ->
     keep = t >= t0
     if t1 is not None:
         keep &= t <= t1 + 1e-9
-    sel = rows[keep]
-    return TruthLog(**{c: sel[:, i] for i, c in enumerate(TRUTH_COLUMNS)}, source=source)
+    return TruthLog.from_rows(rows[keep], source)
 
 
 def summarize(

@@ -49,6 +49,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from plant.geodesy import wrap_pi_kernel
+
 __all__ = [
     "CC_FLOOR",
     "CC_N",
@@ -108,17 +110,6 @@ def _finite(owner: str, name: str, value: object) -> float:
     if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
         raise EnvironmentParameterError(f"{owner}.{name} must be a finite number, got {value!r}")
     return float(value)
-
-
-@njit(cache=True)
-def wrap_pi(angle: float) -> float:
-    """Wrap an angle [rad] to (-pi, pi]; angles already inside are returned bit for bit.
-
-    Compiled, for the plant's kernels (current direction here, GNSS angles in
-    ``plant.sensors``); ``plant.geodesy`` has the Python twin that also takes arrays."""
-    if -math.pi < angle <= math.pi:
-        return angle
-    return math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
 @njit(cache=True)
@@ -272,7 +263,7 @@ def gauss_markov_step(x: np.ndarray, c: np.ndarray, noise: np.ndarray, decay: fl
     x[CUR_V_F] += a * (x[CUR_V_GM] * decay - x[CUR_V_F])
     x[CUR_BETA_F] += a * (x[CUR_BETA_GM] - x[CUR_BETA_F])
     x[CUR_V_C] = x[CUR_V_F]
-    x[CUR_BETA_C] = wrap_pi(x[CUR_BETA_F])
+    x[CUR_BETA_C] = wrap_pi_kernel(x[CUR_BETA_F])
     return exhausted
 
 
@@ -325,7 +316,7 @@ class GaussMarkovCurrent:
         x = np.zeros(CUR_N)
         x[CUR_V_GM] = x[CUR_V_F] = x[CUR_V_C] = p.V_c0
         x[CUR_BETA_GM] = x[CUR_BETA_F] = p.beta_c0
-        x[CUR_BETA_C] = wrap_pi(p.beta_c0)
+        x[CUR_BETA_C] = wrap_pi_kernel(p.beta_c0)
         return x
 
     def kernel_constants(self, h_s: float) -> np.ndarray:

@@ -21,6 +21,7 @@ import functools
 import math
 
 import numpy as np
+from numba import njit
 
 WGS84_A_M = 6378137.0
 """WGS-84 semi-major axis a [m]."""
@@ -74,12 +75,31 @@ def _scales(lat0_rad: float, lon0_rad: float, h0_m: float) -> tuple[float, float
     return R_M + h0_m, (R_N + h0_m) * math.cos(lat0_rad)
 
 
-def _wrap_pi(angle):
-    """Wrap to (-pi, pi]; values already inside are returned unchanged (bit for bit)."""
+def _wrap_pi_scalar(angle: float) -> float:
+    if -math.pi < angle <= math.pi:
+        return angle
+    return math.pi - (math.pi - angle) % _TWO_PI
+
+
+#: :func:`wrap_pi` compiled, for the plant's numba kernels (the same source, the same floats).
+wrap_pi_kernel = njit(cache=True)(_wrap_pi_scalar)
+
+
+def wrap_pi(angle: float | np.ndarray) -> float | np.ndarray:
+    """The plant's angle wrap: to (-pi, pi] [rad]; angles already inside are returned bit for bit.
+
+    Parameters
+    ----------
+    angle : float or ndarray
+        Any finite angle(s) [rad].
+
+    Returns
+    -------
+    float or ndarray
+        The same angle(s) in (-pi, pi] (-pi becomes +pi), a float for a float.
+    """
     if isinstance(angle, float):
-        if -math.pi < angle <= math.pi:
-            return angle
-        return math.pi - (math.pi - angle) % _TWO_PI
+        return _wrap_pi_scalar(angle)
     angle = np.asarray(angle, dtype=np.float64)
     inside = (angle > -math.pi) & (angle <= math.pi)
     return np.where(inside, angle, math.pi - (math.pi - angle) % _TWO_PI)
@@ -115,7 +135,7 @@ def ned_to_geodetic(
     """
     m_per_rad_lat, m_per_rad_lon = _scales(lat0_rad, lon0_rad, h0_m)
     lat = lat0_rad + x_n / m_per_rad_lat
-    lon = _wrap_pi(lon0_rad + y_e / m_per_rad_lon)
+    lon = wrap_pi(lon0_rad + y_e / m_per_rad_lon)
     return lat, lon, h0_m - z_d
 
 
@@ -148,5 +168,5 @@ def geodetic_to_ned(
     """
     m_per_rad_lat, m_per_rad_lon = _scales(lat0_rad, lon0_rad, h0_m)
     x_n = (lat_rad - lat0_rad) * m_per_rad_lat
-    y_e = _wrap_pi(lon_rad - lon0_rad) * m_per_rad_lon
+    y_e = wrap_pi(lon_rad - lon0_rad) * m_per_rad_lon
     return x_n, y_e, h0_m - h_m

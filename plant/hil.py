@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from plant.geodesy import wrap_pi
 from plant.sensors import GnssReading, ImuReading
 
 HIL_SENSOR_FIELDS_UPDATED = (
@@ -342,10 +343,6 @@ def gnss_from_hil_gps(
             f"got {attitude.time_boot_ms}"
         )
     vel = np.array([gps.vn, gps.ve, gps.vd], dtype=np.float64) / 100.0
-
-    def wrap(a: float) -> float:
-        return math.pi - (math.pi - a) % (2.0 * math.pi)
-
     return GnssReading(
         int(gps.time_usec),
         math.radians(gps.lat * 1e-7),
@@ -353,8 +350,8 @@ def gnss_from_hil_gps(
         gps.alt / 1000.0,
         vel,
         gps.vel / 100.0,
-        wrap(math.radians(gps.cog / 100.0)),
-        wrap(math.radians(gps.yaw / 100.0)),
+        wrap_pi(math.radians(gps.cog / 100.0)),
+        wrap_pi(math.radians(gps.yaw / 100.0)),
         float(attitude.roll),
         float(attitude.pitch),
     )

@@ -39,7 +39,6 @@ import sys
 import time
 from collections import Counter, deque
 from pathlib import Path
-from typing import TextIO
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -48,7 +47,8 @@ from pymavlink import mavutil
 from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
 from plant.hil_wire import HilDecoder, encode
 from plant.scenario import ScenarioError, load_scenario
-from plant.sim import TRUTH_COLUMNS, PlantSim, StepOutput
+from plant.sim import PlantSim, StepOutput
+from plant.truth_log import TruthLogWriter
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "missions" / "default.toml"
 PLANT_COMPONENT_ID = mavutil.mavlink.MAV_COMP_ID_IMU
@@ -80,52 +80,6 @@ class _StopRequested:
         self.flag = True
 
 
-class TruthLog:
-    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state.
-
-    A row costs some 16 us to format (17 shortest-repr floats), as much as a plant step. The
-    rows are therefore kept as numbers when a step ends and formatted while the plant waits
-    for the autopilot (:meth:`write_pending`), off the lockstep's critical path; at most
-    ``max_pending`` rows wait, and :meth:`close` writes every one.
-    """
-
-    def __init__(self, path: Path | None, *, max_pending: int = 4096) -> None:
-        self._fh: TextIO | None = None
-        self._pending: deque[list[float]] = deque()
-        self._max_pending = max_pending
-        if path is not None:
-            self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
-            self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
-
-    @property
-    def pending(self) -> int:
-        """Rows taken but not yet formatted."""
-        return len(self._pending)
-
-    def write(self, sim: PlantSim) -> None:
-        """Take the current state of ``sim`` as the next row."""
-        if self._fh is None:
-            return
-        self._pending.append(sim.truth_row().tolist())
-        if len(self._pending) > self._max_pending:
-            self.write_pending(len(self._pending))
-
-    def write_pending(self, rows: int = 1) -> None:
-        """Format and write up to ``rows`` of the waiting rows, oldest first."""
-        pending, fh = self._pending, self._fh
-        for _ in range(min(rows, len(pending))):
-            # repr() is the shortest text that reads back as the same float: metrics computed
-            # from this file equal those computed in memory, bit for bit.
-            fh.write(",".join(map(repr, pending.popleft())) + "\n")
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self.write_pending(len(self._pending))
-            self._fh.flush()
-            self._fh.close()
-            self._fh = None
-
-
 class PlantLink:
     """The plant's MAVLink shell: one connection, the sim, counters, the lockstep protocol.
 
@@ -135,7 +89,7 @@ class PlantLink:
         The connection (``mavutil.mavlink_connection``), source ids set to the plant's.
     sim : PlantSim
         The simulation core, in its reset state.
-    truth : TruthLog
+    truth : TruthLogWriter
         Where every state goes.
     autopilot_sysid : int
         System id whose messages are accepted.
@@ -147,7 +101,7 @@ class PlantLink:
         self,
         conn,
         sim: PlantSim,
-        truth: TruthLog,
+        truth: TruthLogWriter,
         *,
         autopilot_sysid: int,
         stop: _StopRequested,
@@ -453,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = _StopRequested()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    truth = TruthLog(args.truth_log)
+    truth = TruthLogWriter(args.truth_log)
     conn = mavutil.mavlink_connection(
         args.listen,
         source_system=args.system_id,

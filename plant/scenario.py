@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from plant.environment import CurrentParameters
+from plant.geodesy import wrap_pi
 from plant.sensors import GnssParameters, ImuParameters
 
 __all__ = [
@@ -91,7 +92,7 @@ class InitialPose:
             _finite("InitialPose", name, getattr(self, name))
         psi = float(self.heading_rad)
         if not -math.pi < psi <= math.pi:
-            object.__setattr__(self, "heading_rad", math.pi - (math.pi - psi) % (2.0 * math.pi))
+            object.__setattr__(self, "heading_rad", wrap_pi(psi))
 
 
 @dataclass(frozen=True)

@@ -44,8 +44,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from plant.environment import wrap_pi
-from plant.geodesy import ned_to_geodetic, radii_of_curvature
+from plant.geodesy import ned_to_geodetic, radii_of_curvature, wrap_pi_kernel
 
 GRAVITY_MPS2 = 9.81
 """Acceleration of gravity g [m/s^2], as in the thesis' Otter listing (Appendix C)."""
@@ -360,13 +359,13 @@ def gnss_kernel(s, c, noise, row, out):
     v_d += sig[5] * noise[row, 5]
     # flat Earth about the origin: the map of plant.geodesy.ned_to_geodetic, same operations
     out[GNSS_OUT_LAT] = c[GNSS_LAT0] + x_n / c[GNSS_M_PER_RAD_LAT]
-    out[GNSS_OUT_LAT + 1] = wrap_pi(c[GNSS_LON0] + y_e / c[GNSS_M_PER_RAD_LON])
+    out[GNSS_OUT_LAT + 1] = wrap_pi_kernel(c[GNSS_LON0] + y_e / c[GNSS_M_PER_RAD_LON])
     out[GNSS_OUT_LAT + 2] = c[GNSS_H0] - z_d
     out[GNSS_OUT_LAT + 3] = math.hypot(v_n, v_e)
     out[GNSS_OUT_LAT + 4] = math.atan2(v_e, v_n)
-    out[GNSS_OUT_LAT + 5] = wrap_pi(s[11] + sig[6] * noise[row, 6])
-    out[GNSS_OUT_LAT + 6] = wrap_pi(s[9] + sig[7] * noise[row, 7])
-    out[GNSS_OUT_LAT + 7] = wrap_pi(s[10] + sig[8] * noise[row, 8])
+    out[GNSS_OUT_LAT + 5] = wrap_pi_kernel(s[11] + sig[6] * noise[row, 6])
+    out[GNSS_OUT_LAT + 6] = wrap_pi_kernel(s[9] + sig[7] * noise[row, 7])
+    out[GNSS_OUT_LAT + 7] = wrap_pi_kernel(s[10] + sig[8] * noise[row, 8])
     out[GNSS_OUT_VEL] = v_n
     out[GNSS_OUT_VEL + 1] = v_e
     out[GNSS_OUT_VEL + 2] = v_d

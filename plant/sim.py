@@ -73,15 +73,10 @@ from plant.sensors import (
     gnss_kernel,
     imu_kernel,
 )
-from plant.thrusters import ThrusterParameters
+from plant.thrusters import ThrusterParameters, command_to_shaft_speed
+from plant.truth_log import TRUTH_COLUMNS
 
-__all__ = ["BLOCK_STEPS", "TRUTH_COLUMNS", "PlantSim", "StepOutput"]
-
-TRUTH_COLUMNS = (
-    "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
-    "V_c", "beta_c",
-)  # fmt: skip
-"""Columns of :meth:`PlantSim.truth_row` and of the truth log."""
+__all__ = ["BLOCK_STEPS", "PlantSim", "StepOutput"]
 
 BLOCK_STEPS = 256
 """Steps per output block [-] (a kept reading keeps its block alive: 256 x 296 B = 74 kB)."""
@@ -182,11 +177,8 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
     if k > 0:
         n1, n2 = a_left, a_right
         if normalized:
-            # the map of ThrusterParameters.command_to_shaft_speed
-            n1 = min(1.0, max(-1.0, n1))
-            n2 = min(1.0, max(-1.0, n2))
-            n1 *= consts[C_N_MAX] if n1 >= 0.0 else -consts[C_N_MIN]
-            n2 *= consts[C_N_MAX] if n2 >= 0.0 else -consts[C_N_MIN]
+            n1 = command_to_shaft_speed(n1, consts[C_N_MIN], consts[C_N_MAX])
+            n2 = command_to_shaft_speed(n2, consts[C_N_MIN], consts[C_N_MAX])
         # physics over the step with the current of its start held (zero-order hold)
         V_c, beta_c = x_cur[CUR_V_C], x_cur[CUR_BETA_C]
         rk4_step_into(s, n1, n2, V_c, beta_c, h, K, thr, work[W_RK4 : W_RK4 + RK4_WORK], s)
@@ -363,7 +355,7 @@ class PlantSim:
         return self._h
 
     def truth_row(self) -> np.ndarray:
-        """The true state for the log: (17,) float array in :data:`TRUTH_COLUMNS` order.
+        """The true state for the log: (17,) float array in ``plant.truth_log.TRUTH_COLUMNS`` order.
 
         t [s], the 14 states (psi unwrapped), V_c [m/s], beta_c [rad]. Written by the step
         kernel into the output block, which the plant never writes again once the step is

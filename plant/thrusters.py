@@ -31,6 +31,7 @@ __all__ = [
     "THR_T_N",
     "ThrusterParameterError",
     "ThrusterParameters",
+    "command_to_shaft_speed",
     "saturate_shaft_speed",
     "shaft_speed_derivative",
     "thrust_N",
@@ -109,7 +110,7 @@ class ThrusterParameters:
         return out
 
     def command_to_shaft_speed(self, c: float | np.ndarray) -> float | np.ndarray:
-        """Normalized HIL command -> shaft speed [rad/s].
+        """Normalized HIL command -> shaft speed [rad/s] (:func:`command_to_shaft_speed`).
 
         Parameters
         ----------
@@ -125,21 +126,9 @@ class ThrusterParameters:
         c_arr = np.asarray(c, dtype=float)
         if np.any(np.isnan(c_arr)):
             raise ThrusterParameterError(f"propeller command must not be NaN, got {c!r}")
-        c_arr = np.clip(c_arr, -1.0, 1.0)
-        n = np.where(c_arr >= 0.0, c_arr * self.n_max, c_arr * -self.n_min)
-        return float(n) if n.ndim == 0 else n
-
-    def shaft_speed_to_command(self, n: float | np.ndarray) -> float | np.ndarray:
-        """Shaft speed [rad/s] -> normalized command in [-1, 1] (inverse of the above).
-
-        ``n`` is clamped to [n_min, n_max] first; NaN raises ThrusterParameterError.
-        """
-        n_arr = np.asarray(n, dtype=float)
-        if np.any(np.isnan(n_arr)):
-            raise ThrusterParameterError(f"shaft speed must not be NaN, got {n!r}")
-        n_arr = np.clip(n_arr, self.n_min, self.n_max)
-        c = np.where(n_arr >= 0.0, n_arr / self.n_max, n_arr / -self.n_min)
-        return float(c) if c.ndim == 0 else c
+        n_min, n_max = self.n_min, self.n_max
+        n = np.array([command_to_shaft_speed(x, n_min, n_max) for x in c_arr.flat])
+        return float(n[0]) if c_arr.ndim == 0 else n.reshape(c_arr.shape)
 
 
 def _is_finite_number(value: object) -> bool:
@@ -152,6 +141,18 @@ def thrust_N(n: float, k_pos: float, k_neg: float) -> float:
     if n > 0.0:
         return k_pos * n * abs(n)
     return k_neg * n * abs(n)
+
+
+@njit(cache=True)
+def command_to_shaft_speed(c: float, n_min: float, n_max: float) -> float:
+    """The HIL link's command map: c in [-1, 1] (clamped) -> shaft speed [rad/s].
+
+    Linear and asymmetric: c >= 0 gives c n_max, c < 0 gives c |n_min|, so c = -1 is n_min
+    (< 0) and c = 0 a stopped shaft. The autopilot's inverse is
+    ``autopilot.vehicle.path_following.shaft_speed_to_command``.
+    """
+    c = min(1.0, max(-1.0, c))
+    return c * (n_max if c >= 0.0 else -n_min)
 
 
 @njit(cache=True)

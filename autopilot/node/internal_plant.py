@@ -17,7 +17,7 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
   withholds its answer (disarmed), as the UDP plant does; ``--speed X`` steps on the wall clock
   and holds the last command, zero after 0.5 s of simulated time without one, as
   ``otter-plant --speed`` does;
-- the truth log is the plant's (:class:`plant.process.TruthLog`); its rows are formatted
+- the truth log is the plant's (:class:`plant.truth_log.TruthLogWriter`); its rows are formatted
   while the simulation stands still and at exit, not between steps.
 """
 
@@ -30,9 +30,10 @@ from pathlib import Path
 from autopilot.node.node import AutopilotNode, mavlink
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
 from plant.hil import sensor_messages
-from plant.process import TruthLog, command_is_stale
+from plant.process import command_is_stale
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
+from plant.truth_log import TruthLogWriter
 
 _Answer = mavlink.MAVLink_hil_actuator_controls_message
 
@@ -58,14 +59,14 @@ class InternalPlant:
     node : AutopilotNode
         The autopilot core that gets the sensors and answers them.
     truth_path : Path, optional
-        Truth CSV (``plant.process.TruthLog`` format: one row per simulated state, t = 0
+        Truth CSV (``plant.truth_log`` format: one row per simulated state, t = 0
         first).
     """
 
     def __init__(self, scenario: Scenario, node: AutopilotNode, truth_path: Path | None) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
-        self.truth = TruthLog(truth_path, max_pending=MAX_PENDING_ROWS)
+        self.truth = TruthLogWriter(truth_path, max_pending=MAX_PENDING_ROWS)
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
         self._out: StepOutput = self.sim.initial_output

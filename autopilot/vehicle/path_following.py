@@ -49,9 +49,8 @@ F_SIZE = 14
 
 def shaft_speed_to_command(n: float, inv_n_max: float, inv_n_min_abs: float) -> float:
     """Shaft speed n [rad/s] -> HIL command in [-1, 1] (1 = n_max, -1 = n_min), the inverse of
-    the plant's map; 1 / n_max and 1 / |n_min| [s/rad] given. Scalar, because
-    ``plant.thrusters.ThrusterParameters.shaft_speed_to_command`` takes arrays and costs 50x
-    more; :func:`path_following_step` runs its compiled twin."""
+    the plant's ``plant.thrusters.command_to_shaft_speed``; 1 / n_max and 1 / |n_min| [s/rad]
+    given. :func:`path_following_step` runs this source compiled."""
     c = n * inv_n_max if n >= 0.0 else n * inv_n_min_abs
     return 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
 

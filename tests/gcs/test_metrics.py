@@ -13,7 +13,6 @@ from gcs.metrics import (
     K_POS,
     MIN_COURSE_SPEED_MPS,
     SUMMARY_FIELD_DOCS,
-    TRUTH_COLUMNS,
     MetricsInputError,
     TruthLog,
     TruthLogError,
@@ -22,6 +21,7 @@ from gcs.metrics import (
     propeller_thrust,
     wrap_pi,
 )
+from plant.truth_log import TRUTH_COLUMNS
 
 H = 0.02  # plant step [s]
 

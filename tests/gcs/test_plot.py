@@ -14,10 +14,11 @@ import pytest
 from matplotlib.image import imread
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
+from gcs.metrics import TruthLog, compute_metrics
 from gcs.plot import PlotInputError, plot_run, plot_tlog, pwm_to_command, read_tlog_series
 from gcs.tlog import TlogWriter
 from plant.geodesy import ned_to_geodetic
+from plant.truth_log import TRUTH_COLUMNS
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 LAT0, LON0 = math.radians(63.4400), math.radians(10.4000)

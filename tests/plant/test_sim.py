@@ -13,8 +13,9 @@ from plant.environment import GaussMarkovCurrent
 from plant.otter import Rzyx
 from plant.scenario import Scenario, load_scenario
 from plant.sensors import Gnss, GnssParameters, Imu, ImuParameters
-from plant.sim import BLOCK_STEPS, TRUTH_COLUMNS, PlantSim
+from plant.sim import BLOCK_STEPS, PlantSim
 from plant.thrusters import ThrusterParameters
+from plant.truth_log import TRUTH_COLUMNS
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 

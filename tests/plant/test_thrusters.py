@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.vehicle.path_following import shaft_speed_to_command
 from plant.thrusters import (
     THR_K_NEG,
     THR_K_POS,
@@ -15,6 +16,7 @@ from plant.thrusters import (
     THR_T_N,
     ThrusterParameterError,
     ThrusterParameters,
+    command_to_shaft_speed,
     saturate_shaft_speed,
     shaft_speed_derivative,
     thrust_N,
@@ -66,23 +68,29 @@ def test_command_mapping_ends_zero_and_asymmetry() -> None:
     # clamped outside [-1, 1]
     assert P.command_to_shaft_speed(3.0) == pytest.approx(P.n_max)
     assert P.command_to_shaft_speed(-3.0) == pytest.approx(P.n_min)
-    assert P.shaft_speed_to_command(1e4) == 1.0
-    assert P.shaft_speed_to_command(-1e4) == -1.0
 
 
-def test_command_mapping_round_trip_on_seeded_input() -> None:
+def test_the_autopilot_inverts_the_command_map_on_seeded_input() -> None:
     c = np.random.default_rng(3).uniform(-1, 1, size=200)
     n = P.command_to_shaft_speed(c)
     assert n.shape == (200,)
     assert np.all((n >= P.n_min) & (n <= P.n_max))
-    np.testing.assert_allclose(P.shaft_speed_to_command(n), c, atol=1e-15)
+    back = [shaft_speed_to_command(x, 1.0 / P.n_max, -1.0 / P.n_min) for x in n]
+    np.testing.assert_allclose(back, c, atol=1e-15)
+    assert shaft_speed_to_command(1e4, 1.0 / P.n_max, -1.0 / P.n_min) == 1.0
+    assert shaft_speed_to_command(-1e4, 1.0 / P.n_max, -1.0 / P.n_min) == -1.0
+
+
+def test_the_object_and_the_kernel_give_the_same_shaft_speed() -> None:
+    c = np.random.default_rng(4).uniform(-1.5, 1.5, size=50)
+    expected = [command_to_shaft_speed(x, P.n_min, P.n_max) for x in c]
+    assert P.command_to_shaft_speed(c).tolist() == expected
+    assert P.command_to_shaft_speed(float(c[0])) == expected[0]
 
 
 def test_command_mapping_rejects_nan() -> None:
     with pytest.raises(ThrusterParameterError, match="command must not be NaN"):
         P.command_to_shaft_speed(math.nan)
-    with pytest.raises(ThrusterParameterError, match="shaft speed must not be NaN"):
-        P.shaft_speed_to_command(np.array([1.0, math.nan]))
 
 
 @pytest.mark.parametrize(

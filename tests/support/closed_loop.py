@@ -30,7 +30,7 @@ from autopilot.vehicle.configuration import (
 )
 from autopilot.vehicle.mission_items import MissionPlan
 from autopilot.vehicle.vehicle import ItemReached, MissionState, Vehicle
-from gcs.metrics import TRUTH_COLUMNS, TruthLog, propeller_thrust
+from gcs.metrics import TruthLog, propeller_thrust
 from gcs.mission_file import read_mission_file
 from plant.scenario import load_scenario
 from plant.sensors import GnssReading, ImuReading
@@ -151,7 +151,7 @@ class ClosedLoopRun:
     case : int
         1 (weak current) or 2 (strong current).
     truth_rows : ndarray, shape (N, 17)
-        The plant's true state in :data:`plant.sim.TRUTH_COLUMNS` order, from the start of the
+        The plant's true state in :data:`plant.truth_log.TRUTH_COLUMNS` order, from the start of the
         mission (arming) to the end of the run, one row per step.
     t_start_s : float
         Simulated time the mission started [s].
@@ -187,10 +187,7 @@ class ClosedLoopRun:
         rows = self.truth_rows
         if t_end_s is not None:
             rows = rows[rows[:, 0] <= t_end_s + 1e-9]
-        return TruthLog(
-            **{name: rows[:, i] for i, name in enumerate(TRUTH_COLUMNS)},
-            source=f"{self.controller} case {self.case}",
-        )
+        return TruthLog.from_rows(rows, f"{self.controller} case {self.case}")
 
 
 def run_closed_loop(

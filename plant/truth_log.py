@@ -1,0 +1,80 @@
+"""The plant's truth log: the true state of every step, as a CSV with one schema.
+
+``otter-plant --truth-log`` and ``otter-autopilot --sim --truth-log`` write it with
+:class:`TruthLogWriter`; the ground station reads it back (``gcs.metrics.load_truth``) and
+keeps the same rows in memory for in-process runs, all in :data:`TRUTH_COLUMNS` order: t [s],
+the body velocities u, v, w [m/s] and rates p, q, r [rad/s], the NED position x, y, z [m], the
+Euler angles phi, theta, psi [rad] (psi unwrapped), the shaft speeds n1, n2 [rad/s] and the
+current V_c [m/s], beta_c [rad].
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from plant.sim import PlantSim
+
+__all__ = ["TRUTH_COLUMNS", "TruthLogWriter"]
+
+TRUTH_COLUMNS: tuple[str, ...] = (
+    "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
+    "V_c", "beta_c",
+)  # fmt: skip
+"""Columns of ``PlantSim.truth_row`` and of the truth CSV, in order."""
+
+
+class TruthLogWriter:
+    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state.
+
+    Formatting a row (17 shortest-repr floats) costs about as much as a plant step, so the
+    rows are kept as numbers when a step ends and formatted while the plant waits for the
+    autopilot (:meth:`write_pending`), off the lockstep's critical path; at most
+    ``max_pending`` rows wait, and :meth:`close` writes every one.
+
+    Parameters
+    ----------
+    path : Path or None
+        The CSV to write (created or truncated); None writes nothing.
+    max_pending : int
+        Rows that may wait unformatted before :meth:`write` formats them at once.
+    """
+
+    def __init__(self, path: Path | None, *, max_pending: int = 4096) -> None:
+        self._fh: TextIO | None = None
+        self._pending: deque[list[float]] = deque()
+        self._max_pending = max_pending
+        if path is not None:
+            self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
+            self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
+
+    @property
+    def pending(self) -> int:
+        """Rows taken but not yet formatted."""
+        return len(self._pending)
+
+    def write(self, sim: PlantSim) -> None:
+        """Take the current state of ``sim`` as the next row."""
+        if self._fh is None:
+            return
+        self._pending.append(sim.truth_row().tolist())
+        if len(self._pending) > self._max_pending:
+            self.write_pending(len(self._pending))
+
+    def write_pending(self, rows: int = 1) -> None:
+        """Format and write up to ``rows`` of the waiting rows, oldest first."""
+        pending, fh = self._pending, self._fh
+        for _ in range(min(rows, len(pending))):
+            # repr() is the shortest text that reads back as the same float: metrics computed
+            # from this file equal those computed in memory, bit for bit.
+            fh.write(",".join(map(repr, pending.popleft())) + "\n")
+
+    def close(self) -> None:
+        """Write every waiting row and close the file."""
+        if self._fh is not None:
+            self.write_pending(len(self._pending))
+            self._fh.flush()
+            self._fh.close()
+            self._fh = None
