@@ -31,7 +31,7 @@ import threading
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -263,15 +263,146 @@ def _pool_context() -> multiprocessing.context.BaseContext:
 Task = tuple[int, int, str]
 
 
-def _execute_pool(
+class _PoolExecutor:
+    """A local process pool for :func:`_schedule`; a new pool after a worker died.
+
+    A worker that dies breaks the whole pool: every run in flight fails with
+    BrokenProcessPool. Each is submitted again (up to ``WORKER_DEATH_RETRIES`` times) on a
+    fresh pool once the broken one is drained; a task refused at submission never started and
+    costs no retry.
+    """
+
+    def __init__(self, study: Study, workers: int, run_function: Callable[..., dict], code: str):
+        self.study, self.run_function, self.code = study, run_function, code
+        self.limit = IN_FLIGHT_PER_WORKER * workers
+        self._workers = workers
+        self._context = _pool_context()
+        self._deaths: Counter[Task] = Counter()
+        self._pool: ProcessPoolExecutor | None = None
+        self.healthy = False
+
+    def open(self) -> None:
+        """Start a pool."""
+        self._pool = ProcessPoolExecutor(
+            self._workers, mp_context=self._context, initializer=_init_worker
+        )
+        self.healthy = True
+
+    def close(self, *, abandon: bool) -> None:
+        """Shut the pool down; ``abandon``: do not wait for the runs still in flight."""
+        assert self._pool is not None
+        self._pool.shutdown(wait=not abandon, cancel_futures=True)
+
+    def submit(self, task: Task) -> Future | None:
+        """The future of ``task``, None if the pool broke since the last wait."""
+        assert self._pool is not None
+        try:
+            return self._pool.submit(run_checked, self.code, self.run_function, self.study, *task)
+        except BrokenProcessPool:
+            self.healthy = False
+            return None
+
+    def wait(self, in_flight: Iterable[Future]) -> Iterable[Future]:
+        """Block until at least one of ``in_flight`` is done; those that are."""
+        done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+        return done
+
+    def result(self, future: Future) -> dict:
+        """The row of a done future; raises what the run raised."""
+        return future.result()
+
+    def lost(self, task: Task, exc: BaseException) -> str | None:
+        """What a run that raised ``exc`` becomes: None to fly it again, else the error text of
+        its row; an exception that is not a worker death is re-raised."""
+        if not isinstance(exc, BrokenProcessPool):
+            raise exc
+        self.healthy = False
+        self._deaths[task] += 1
+        if self._deaths[task] > WORKER_DEATH_RETRIES:
+            return "worker process died during the run"
+        return None
+
+
+class _DaskExecutor:
+    """The workers of a Dask ``distributed`` scheduler for :func:`_schedule`.
+
+    The study is scattered to every worker once; each task has a key made of the code version
+    and the run, so that the scheduler's own retries (a lost worker) stay within this study.
+    """
+
+    def __init__(self, study: Study, scheduler: str, run_function: Callable[..., dict], code: str):
+        self.study, self.scheduler, self.run_function, self.code = (
+            study,
+            scheduler,
+            run_function,
+            code,
+        )
+        self.limit = 0
+        self.healthy = False
+
+    def open(self) -> None:
+        """Connect to the scheduler."""
+        from distributed import Client, as_completed
+
+        self._client = Client(self.scheduler)
+        self.limit = IN_FLIGHT_PER_WORKER * max(1, len(self._client.scheduler_info()["workers"]))
+        self._study = self._client.scatter(self.study, broadcast=True)
+        self._token = self.code.split(":")[-1]
+        self._completed = as_completed()
+        self._iterator = iter(self._completed)
+        self.healthy = True
+
+    def close(self, *, abandon: bool) -> None:
+        """Disconnect (the scheduler forgets the runs of this client)."""
+        self._client.close()
+
+    def submit(self, task: Task) -> Future:
+        """The future of ``task`` on the cluster."""
+        m, i, c = task
+        future = self._client.submit(
+            run_checked,
+            self.code,
+            self.run_function,
+            self._study,
+            m,
+            i,
+            c,
+            key=f"otter-run-{self._token}-{m}-{i}-{c}",
+        )
+        self._completed.add(future)
+        return future
+
+    def wait(self, in_flight: Iterable[Future]) -> Iterable[Future]:
+        """The next future that is done."""
+        return (next(self._iterator),)
+
+    def result(self, future: Future) -> dict:
+        """The row of a done future (released from the cluster); raises what the task raised."""
+        try:
+            if future.status == "error":
+                raise future.exception()
+            return future.result()
+        finally:
+            future.release()
+
+    def lost(self, task: Task, exc: BaseException) -> str:
+        """The error text of a task the cluster lost: the run function never raises, so this
+        is the scheduler giving up (KilledWorker after its retries)."""
+        return f"dask: {type(exc).__name__}: {exc}"
+
+
+def _schedule(
+    executor: _PoolExecutor | _DaskExecutor,
     study: Study,
     tasks: Iterable[Task],
-    workers: int,
     on_row: Callable[[dict], None],
-    run_function: Callable[..., dict],
-    code: str,
 ) -> bool:
-    """Run ``tasks`` on a process pool; True if interrupted by Ctrl-C.
+    """Run ``tasks`` on ``executor``, at most ``executor.limit`` in flight; True if Ctrl-C
+    stopped it.
+
+    The first Ctrl-C stops submitting and waits for the runs in flight, which are recorded; a
+    second one aborts at once. An executor that is no longer ``healthy`` gets no new task until
+    its runs in flight are back, then it is closed and opened again for the rest.
 
     Raises
     ------
@@ -279,30 +410,26 @@ def _execute_pool(
         After the runs in flight are recorded, if a worker ran other code.
     """
     pending = deque(tasks)
-    deaths: Counter[Task] = Counter()
     stopping = False
     mismatch: WorkerCodeError | None = None
-    context = _pool_context()
     while pending and not stopping:
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+        executor.open()
         in_flight: dict = {}
-        broken = False
         try:
-            while in_flight or (pending and not broken and not stopping):
-                while pending and not broken and not stopping:
-                    if len(in_flight) >= IN_FLIGHT_PER_WORKER * workers:
+            while in_flight or (pending and not stopping and executor.healthy):
+                while pending and not stopping and executor.healthy:
+                    if len(in_flight) >= executor.limit:
                         break
                     task = pending.popleft()
-                    try:
-                        future = pool.submit(run_checked, code, run_function, study, *task)
-                        in_flight[future] = task
-                    except BrokenProcessPool:
-                        # A worker died since the last wait: the task never started, so it
-                        # costs no retry; the runs in flight fail below and are counted.
+                    future = executor.submit(task)
+                    if future is None:
                         pending.appendleft(task)
-                        broken = True
+                        break
+                    in_flight[future] = task
+                if not in_flight:
+                    break
                 try:
-                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    done = executor.wait(in_flight)
                 except KeyboardInterrupt:
                     if stopping:
                         raise
@@ -311,96 +438,20 @@ def _execute_pool(
                 for future in done:
                     task = in_flight.pop(future)
                     try:
-                        row = future.result()
+                        row = executor.result(future)
                     except WorkerCodeError as exc:
                         mismatch, stopping = exc, True
                         continue
-                    except BrokenProcessPool:
-                        broken = True
-                        deaths[task] += 1
-                        if deaths[task] > WORKER_DEATH_RETRIES:
-                            on_row(error_row(study, *task, "worker process died during the run"))
-                        else:
+                    except Exception as exc:
+                        error = executor.lost(task, exc)
+                        if error is None:
                             pending.appendleft(task)
+                        else:
+                            on_row(error_row(study, *task, error))
                         continue
                     on_row(row)
         finally:
-            pool.shutdown(wait=not in_flight, cancel_futures=True)
-    if mismatch is not None:
-        raise mismatch
-    return stopping
-
-
-def _execute_dask(
-    study: Study,
-    tasks: Iterable[Task],
-    scheduler: str,
-    on_row: Callable[[dict], None],
-    run_function: Callable[..., dict],
-    code: str,
-) -> bool:
-    """Run ``tasks`` on the Dask scheduler at ``scheduler``; True if interrupted.
-
-    Raises
-    ------
-    WorkerCodeError
-        After the runs in flight are recorded, if a worker ran other code.
-    """
-    from distributed import Client, as_completed
-
-    pending = deque(tasks)
-    with Client(scheduler) as client:
-        workers = max(1, len(client.scheduler_info()["workers"]))
-        study_future = client.scatter(study, broadcast=True)
-        token = code.split(":")[-1]
-        in_flight: dict = {}
-        mismatch: WorkerCodeError | None = None
-
-        def submit() -> None:
-            task = pending.popleft()
-            m, i, c = task
-            future = client.submit(
-                run_checked,
-                code,
-                run_function,
-                study_future,
-                m,
-                i,
-                c,
-                key=f"otter-run-{token}-{m}-{i}-{c}",
-            )
-            in_flight[future] = task
-            completed.add(future)
-
-        completed = as_completed()
-        while pending and len(in_flight) < IN_FLIGHT_PER_WORKER * workers:
-            submit()
-        stopping = False
-        iterator = iter(completed)
-        while in_flight:
-            try:
-                future = next(iterator)
-            except KeyboardInterrupt:
-                if stopping:
-                    raise
-                stopping = True
-                pending.clear()
-                continue
-            task = in_flight.pop(future)
-            if future.status == "error":
-                exc = future.exception()
-                if isinstance(exc, WorkerCodeError):
-                    mismatch, stopping = exc, True
-                    pending.clear()
-                else:
-                    # The run function never raises; this is the cluster losing the task
-                    # (KilledWorker after the scheduler's retries).
-                    on_row(error_row(study, *task, f"dask: {type(exc).__name__}: {exc}"))
-            else:
-                on_row(future.result())
-            future.release()
-            if pending and not stopping:
-                submit()
+            executor.close(abandon=bool(in_flight))
     if mismatch is not None:
         raise mismatch
     return stopping
@@ -480,12 +531,11 @@ def run_study(
             if progress is not None:
                 progress(row)
 
-        if not tasks:
-            interrupted = False
-        elif scheduler is not None:
-            interrupted = _execute_dask(study, tasks, scheduler, on_row, run_function, code)
+        if scheduler is not None:
+            executor = _DaskExecutor(study, scheduler, run_function, code)
         else:
-            interrupted = _execute_pool(study, tasks, workers, on_row, run_function, code)
+            executor = _PoolExecutor(study, workers, run_function, code)
+        interrupted = _schedule(executor, study, tasks, on_row) if tasks else False
     return StudyOutcome(
         submitted=len(tasks),
         recorded=sum(statuses.values()),
