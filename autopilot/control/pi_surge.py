@@ -109,6 +109,7 @@ class SurgeGains:
             tau_1_min=authority.tau_1_min,
             tau_1_max=authority.tau_1_max,
             dt_max=dt_max,
+            integral_limit_N=max(authority.tau_1_max, -authority.tau_1_min),
         )
 
 

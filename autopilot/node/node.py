@@ -631,9 +631,8 @@ class AutopilotNode:
         out: list[Outgoing] = []
         if kind == "HEARTBEAT":
             # The GCS failsafe watches the ground station of SYSID_MYGCS, as ArduPilot does.
-            if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == self.vehicle.table.get(
-                "SYSID_MYGCS"
-            ):
+            gcs_system_id = self.vehicle.config.failsafe.gcs_system_id
+            if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == gcs_system_id:
                 self.vehicle.gcs_heard(link_time_s)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):

@@ -1,6 +1,8 @@
 """From the parameter table to the configuration of every core, in one place.
 
-The controller gains' defaults are derived from the vessel model (pole placement (4.10) on the
+The parameter table (``autopilot.vehicle.parameters``) says, for every parameter, which field of
+:class:`AutopilotConfiguration` it sets; this module reads that path both ways. The controller
+gains' defaults are derived from the vessel model (pole placement (4.10) on the
 linear models (4.8)/(4.9), Tables 4.2-4.4), so a change of payload retunes them; the parameter
 table then holds what the user set. :func:`model_derived_defaults` computes the derived values
 for the table's declaration, :func:`build_configuration` turns a table back into the frozen
@@ -23,13 +25,10 @@ from autopilot.guidance.reference_model import ReferenceModelParameters
 from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.estimator import NavigationParameters
 from autopilot.vehicle.parameters import (
-    COURSE_CONTROLLER_VALUES,
+    MODEL_DERIVED_NAMES,
     ParameterTable,
     default_parameter_specs,
 )
-
-#: CRS_CTRL value -> course controller name of ``make_course_controller``.
-COURSE_CONTROLLER_NAMES = {value: name for name, value in COURSE_CONTROLLER_VALUES.items()}
 
 
 @dataclass(frozen=True)
@@ -50,6 +49,37 @@ class VesselModel:
 
 
 @dataclass(frozen=True)
+class FailsafeConfiguration:
+    """Arming and failsafe rules, converted once from their parameters.
+
+    Attributes
+    ----------
+    arming_check : bool
+        ARMING_CHECK: pre-arm checks before arming.
+    gcs_enabled : bool
+        FS_GCS_ENABLE: the GCS failsafe acts while armed.
+    gcs_timeout_s : float
+        FS_GCS_TIMEOUT: time without a HEARTBEAT from ``gcs_system_id`` before it acts [s].
+    gcs_system_id : int
+        SYSID_MYGCS: the ground station whose HEARTBEAT counts.
+    gcs_action_rtl : bool
+        FS_ACTION: return to launch (else hold).
+    ekf_action_hold : bool
+        FS_EKF_ACTION: hold once the navigation filter is no longer trusted (else report).
+    disarm_when_done : bool
+        MIS_DONE_BEHAVE: disarm once the mission is complete (else hold armed).
+    """
+
+    arming_check: bool
+    gcs_enabled: bool
+    gcs_timeout_s: float
+    gcs_system_id: int
+    gcs_action_rtl: bool
+    ekf_action_hold: bool
+    disarm_when_done: bool
+
+
+@dataclass(frozen=True)
 class AutopilotConfiguration:
     """Everything the cores need, derived from one parameter table."""
 
@@ -66,6 +96,7 @@ class AutopilotConfiguration:
     dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
+    failsafe: FailsafeConfiguration
 
     def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
         """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
@@ -77,44 +108,33 @@ class AutopilotConfiguration:
         )
 
 
-def model_derived_defaults(vessel: VesselModel) -> dict[str, float]:
-    """Parameter defaults derived from the vessel model (gains and reference models)."""
-    surge = SurgeGains.from_model(vessel.hull, vessel.thrusters)
-    pid = PidCourseGains.from_model(vessel.hull, vessel.thrusters)
-    smc = PidSmcGains.from_model(vessel.hull, vessel.thrusters)
-    stc = StcGains.from_model(vessel.hull, vessel.thrusters)
-    crs = ReferenceModelParameters.course()
-    spd = ReferenceModelParameters.surge()
+def _design_blocks(vessel: VesselModel) -> dict[str, object]:
+    """The configuration blocks before the table is applied: gains and limits derived from the
+    design model (pole placement (4.10), actuator authority), the other cores' own defaults."""
+    hull, thrusters = vessel.hull, vessel.thrusters
     return {
-        "SPD_KP": surge.K_p,
-        "SPD_KI": surge.K_i,
-        "SPD_IMAX": max(surge.tau_1_max, -surge.tau_1_min),
-        "CRS_PID_KP": pid.K_p,
-        "CRS_PID_KI": pid.K_i,
-        "CRS_PID_KD": pid.K_d,
-        "CRS_PID_IMAX": pid.integral_limit_Nm,
-        "SMC_LAMBDA": smc.lambda_,
-        "SMC_KD": smc.K_d,
-        "SMC_EPS": smc.eps,
-        "SMC_R1": smc.r_1,
-        "SMC_R2": smc.r_2,
-        "STC_OMEGA": stc.omega,
-        "STC_GAMMA": stc.gamma,
-        "STC_EPS": stc.eps,
-        "STC_ALPHA_M": stc.alpha_m,
-        "STC_ALPHA_MAX": stc.alpha_max,
-        "STC_LAMBDA1": stc.lambda_1,
-        "STC_LAMBDA2": stc.lambda_2,
-        "STC_EPS_SAT": stc.eps_sat,
-        "CRS_REF_WN": crs.omega_n,
-        "CRS_REF_ZETA": crs.zeta,
-        "CRS_REF_RMAX": crs.rate_max,
-        "CRS_REF_AMAX": crs.accel_max,
-        "SPD_REF_WN": spd.omega_n,
-        "SPD_REF_ZETA": spd.zeta,
-        "SPD_REF_RMAX": spd.rate_max,
-        "SPD_REF_AMAX": spd.accel_max,
+        "surge": SurgeGains.from_model(hull, thrusters),
+        "pid": PidCourseGains.from_model(hull, thrusters),
+        "pidsmc": PidSmcGains.from_model(hull, thrusters),
+        "stc": StcGains.from_model(hull, thrusters),
+        "course_reference": ReferenceModelParameters.course(),
+        "surge_reference": ReferenceModelParameters.surge(),
+        "los": LosParameters(),
+        "navigation": NavigationParameters(),
     }
+
+
+def model_derived_defaults(vessel: VesselModel) -> dict[str, float]:
+    """Parameter defaults derived from the vessel model (gains and reference models): the value
+    each :data:`MODEL_DERIVED_NAMES` parameter's ``config`` path has before the table is
+    applied."""
+    blocks = _design_blocks(vessel)
+    defaults = {}
+    for spec in default_parameter_specs({}):
+        if spec.name in MODEL_DERIVED_NAMES:
+            block, _, name = spec.config.partition(".")
+            defaults[spec.name] = getattr(blocks[block], name)
+    return defaults
 
 
 def default_parameter_table(vessel: VesselModel) -> ParameterTable:
@@ -125,89 +145,28 @@ def default_parameter_table(vessel: VesselModel) -> ParameterTable:
 def build_configuration(table: ParameterTable, vessel: VesselModel) -> AutopilotConfiguration:
     """Turn parameter values into the cores' frozen configurations.
 
+    Every parameter with a ``config`` path sets that field (through its ``to_config``); the
+    design blocks keep what no parameter sets (output ranges, step clamps).
+
     Raises
     ------
     ValueError
         (from the dataclasses' validation) if a combination of values is inconsistent.
     """
-    p = table.get
-    surge = dataclasses.replace(
-        SurgeGains.from_model(vessel.hull, vessel.thrusters),
-        K_p=p("SPD_KP"),
-        K_i=p("SPD_KI"),
-        integral_limit_N=max(p("SPD_IMAX"), 1e-6),
-    )
-    pid = dataclasses.replace(
-        PidCourseGains.from_model(vessel.hull, vessel.thrusters),
-        K_p=p("CRS_PID_KP"),
-        K_i=p("CRS_PID_KI"),
-        K_d=p("CRS_PID_KD"),
-        integral_limit_Nm=max(p("CRS_PID_IMAX"), 1e-6),
-    )
-    pidsmc = dataclasses.replace(
-        PidSmcGains.from_model(vessel.hull, vessel.thrusters),
-        lambda_=p("SMC_LAMBDA"),
-        K_d=p("SMC_KD"),
-        eps=p("SMC_EPS"),
-        r_1=p("SMC_R1"),
-        r_2=p("SMC_R2"),
-        boundary_layer="sigmoid" if p("SMC_BLAYER") == 0 else "saturation",
-    )
-    stc = dataclasses.replace(
-        StcGains.from_model(vessel.hull, vessel.thrusters),
-        omega=p("STC_OMEGA"),
-        gamma=p("STC_GAMMA"),
-        eps=p("STC_EPS"),
-        alpha_m=p("STC_ALPHA_M"),
-        alpha_max=p("STC_ALPHA_MAX"),
-        lambda_1=p("STC_LAMBDA1"),
-        lambda_2=p("STC_LAMBDA2"),
-        eps_sat=p("STC_EPS_SAT"),
-    )
-    course_reference = dataclasses.replace(
-        ReferenceModelParameters.course(),
-        omega_n=p("CRS_REF_WN"),
-        zeta=p("CRS_REF_ZETA"),
-        rate_max=p("CRS_REF_RMAX"),
-        accel_max=p("CRS_REF_AMAX"),
-    )
-    surge_reference = dataclasses.replace(
-        ReferenceModelParameters.surge(),
-        omega_n=p("SPD_REF_WN"),
-        zeta=p("SPD_REF_ZETA"),
-        rate_max=p("SPD_REF_RMAX"),
-        accel_max=p("SPD_REF_AMAX"),
-    )
-    los = dataclasses.replace(
-        LosParameters(),
-        lookahead_m=p("LOS_LOOKAHEAD"),
-        acceptance_radius_m=p("WP_RADIUS"),
-        integral=p("LOS_MODE") == 1,
-        sigma=p("LOS_ILOS_SIGMA"),
-    )
-    navigation = dataclasses.replace(
-        NavigationParameters(),
-        accel_noise_mps2=p("NAV_ACC_NSE"),
-        accel_bias_rw_mps2_sqrts=p("NAV_ACCB_NSE"),
-        gyro_noise_radps=p("NAV_GYR_NSE"),
-        gyro_bias_rw_radps_sqrts=p("NAV_GYRB_NSE"),
-        gnss_pos_sigma_m=p("NAV_GPS_P_NSE"),
-        gnss_vel_sigma_mps=p("NAV_GPS_V_NSE"),
-        gnss_heading_sigma_rad=p("NAV_HDG_NSE"),
-        pos_sigma_max_m=p("NAV_POS_SIGMAX"),
-    )
+    blocks = _design_blocks(vessel)
+    changes: dict[str, dict[str, object]] = {name: {} for name in (*blocks, "failsafe")}
+    top: dict[str, object] = {}
+    for spec in table.specs:
+        if spec.config is None:
+            continue
+        value = table.get(spec.name)
+        if spec.to_config is not None:
+            value = spec.to_config(value)
+        block, _, name = spec.config.rpartition(".")
+        (changes[block] if block else top)[name] = value
     return AutopilotConfiguration(
-        course_controller=COURSE_CONTROLLER_NAMES[int(p("CRS_CTRL"))],
-        surge=surge,
-        pid=pid,
-        pidsmc=pidsmc,
-        stc=stc,
-        course_reference=course_reference,
-        surge_reference=surge_reference,
-        los=los,
-        cruise_speed_mps=p("WP_SPEED"),
-        dock_speed_mps=p("DOCK_SPEED"),
-        dock_radius_m=p("DOCK_RADIUS"),
+        **{name: dataclasses.replace(base, **changes[name]) for name, base in blocks.items()},
+        **top,
+        failsafe=FailsafeConfiguration(**changes["failsafe"]),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
-        navigation=navigation,
     )

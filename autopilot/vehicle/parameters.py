@@ -19,10 +19,11 @@ Run ``python -m autopilot.vehicle.parameters --markdown`` to print the documenta
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import re
 import sys
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from types import MappingProxyType
@@ -110,6 +111,16 @@ class ParameterSpec:
         ``min(values)..max(values)`` and only listed values are accepted.
     reboot_required : bool
         The value is read at start-up only (for example the system id).
+    config : str or None
+        Where the value goes in ``autopilot.vehicle.configuration.AutopilotConfiguration``:
+        ``"block.field"`` (``"stc.alpha_max"``) or a top-level ``"field"``; the same path gives
+        the model-derived default back. None: read by name where it is used (the system id).
+    to_config : callable or None
+        Stored value -> configuration value where it is not the number itself (an enumeration
+        to its name, a flag to bool, a limit floored above 0).
+    equation : str or None
+        The thesis equation(s) the parameter appears in, as the controllers' comments cite
+        them: ``"(3.74a)"``.
     """
 
     name: str
@@ -121,6 +132,11 @@ class ParameterSpec:
     description: str
     values: Mapping[int, str] | None = None
     reboot_required: bool = False
+    config: str | None = None
+    to_config: Callable[[float | int], object] | None = field(
+        default=None, repr=False, compare=False
+    )
+    equation: str | None = None
     _allowed: frozenset[int] | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -487,6 +503,14 @@ _DISABLED_ENABLED = {0: "disabled", 1: "enabled"}
 
 #: The CRS_CTRL parameter's value of each course controller, by the controller's name.
 COURSE_CONTROLLER_VALUES: Mapping[str, int] = MappingProxyType({"pid": 0, "pidsmc": 1, "stc": 2})
+_COURSE_CONTROLLER_NAMES = {value: name for name, value in COURSE_CONTROLLER_VALUES.items()}
+#: SMC_BLAYER's values, named as ``PidSmcGains.boundary_layer`` names them.
+_SMC_BOUNDARY_LAYERS = {0: "sigmoid", 1: "saturation"}
+
+
+def _positive_limit(value: float) -> float:
+    # 0 would divide by zero in the anti-windup bound: the smallest limit is 1e-6.
+    return max(value, 1e-6)
 
 
 def _system_specs() -> list[ParameterSpec]:
@@ -500,12 +524,14 @@ def _system_specs() -> list[ParameterSpec]:
             "SYSID_MYGCS", _U8, 255, 1, 255, "",
             "System id of the ground station whose HEARTBEAT keeps the GCS failsafe from"
             " triggering (as ArduPilot's SYSID_MYGCS); heartbeats of other systems do not.",
+            config="failsafe.gcs_system_id",
         ),
         ParameterSpec(
             "ARMING_CHECK", _I8, 1, 0, 1, "",
             "Pre-arm checks (navigation filter trusted, valid mission) before arming;"
             " 0 skips them (bench tests only).",
             values=_DISABLED_ENABLED,
+            config="failsafe.arming_check", to_config=bool,
         ),
     ]  # fmt: skip
 
@@ -517,40 +543,48 @@ def _guidance_specs() -> list[ParameterSpec]:
             "Path-following law: lookahead LOS (thesis 3.3, (3.31)) or integral LOS, which"
             " removes the steady cross-track offset caused by a current.",
             values={0: "LOS", 1: "ILOS"},
+            config="los.integral", to_config=bool, equation="(3.31)",
         ),
         ParameterSpec(
             "LOS_LOOKAHEAD", _R, 4.0, 0.5, 50.0, "m",
             "Lookahead distance Delta of the LOS law (3.31a); the thesis uses 4 m, about two"
             " boat lengths.",
+            config="los.lookahead_m", equation="(3.31a)",
         ),
         ParameterSpec(
             "LOS_ILOS_SIGMA", _R, 0.2, 0.0, 2.0, "",
             "ILOS integral gain (dimensionless) on the cross-track error; 0 makes ILOS"
             " equal to LOS. Used only when LOS_MODE = 1.",
+            config="los.sigma",
         ),
         ParameterSpec(
             "WP_RADIUS", _R, 4.0, 0.5, 100.0, "m",
             "Waypoint acceptance radius R: the next leg starts once the boat is within R of"
             " the waypoint (thesis: 4 m).",
+            config="los.acceptance_radius_m",
         ),
         ParameterSpec(
             "WP_SPEED", _R, 1.0, 0.2, 3.0, "m/s",
             "Cruise surge speed along the mission legs (thesis: 1 m/s).",
+            config="cruise_speed_mps",
         ),
         ParameterSpec(
             "DOCK_RADIUS", _R, 25.0, 1.0, 200.0, "m",
             "Distance to the final waypoint / berth inside which the boat slows from"
             " WP_SPEED to DOCK_SPEED (docking phase).",
+            config="dock_radius_m",
         ),
         ParameterSpec(
             "DOCK_SPEED", _R, 0.2, 0.05, 1.0, "m/s",
             "Surge speed of the final approach to the berth (thesis: 0.2 m/s).",
+            config="dock_speed_mps",
         ),
         ParameterSpec(
             "MIS_DONE_BEHAVE", _I8, 0, 0, 1, "",
             "What the boat does when the mission is complete: hold position with the"
             " thrusters active, or hold and disarm (thrusters off).",
             values={0: "HOLD", 1: "HOLD and disarm"},
+            config="failsafe.disarm_when_done", to_config=bool,
         ),
     ]  # fmt: skip
 
@@ -560,15 +594,18 @@ def _surge_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "SPD_KP", _R, 239.3, 0.0, 5000.0, "N/(m/s)",
             "Surge PI proportional gain K_p,u (4.10b, Table 4.2).",
+            config="surge.K_p", equation="(4.10b)",
         ),
         ParameterSpec(
             "SPD_KI", _R, 47.59, 0.0, 2000.0, "N/m",
             "Surge PI integral gain K_i,u (4.10d, Table 4.2); 0 disables the integrator.",
+            config="surge.K_i", equation="(4.10d)",
         ),
         ParameterSpec(
             "SPD_IMAX", _R, 239.364, 0.0, 500.0, "N",
             "Anti-windup limit of the surge integral force |K_i int u_tilde|; the model-derived"
             " default is the surge authority (both propellers at n_max).",
+            config="surge.integral_limit_N", to_config=_positive_limit, equation="(3.44a)",
         ),
     ]  # fmt: skip
 
@@ -577,91 +614,113 @@ def _course_specs() -> list[ParameterSpec]:
     return [
         ParameterSpec(
             "CRS_CTRL", _I8, 2, 0, 2, "",
-            "Course controller: PID (3.44), PID-SMC (3.64) or adaptive-gain STC (3.72)."
+            "Course controller: PID (3.44b), PID-SMC (3.64) or adaptive-gain STC (3.72a)."
             " Its integrators are reset when it changes.",
             values={0: "PID", 1: "PID-SMC", 2: "STC"},
+            config="course_controller", to_config=_COURSE_CONTROLLER_NAMES.__getitem__,
+            equation="(3.44b), (3.64), (3.72a)",
         ),
         ParameterSpec(
             "CRS_PID_KP", _R, 272.5, 0.0, 5000.0, "N.m/rad",
             "Course PID proportional gain K_p,chi (4.10b, Table 4.2).",
+            config="pid.K_p", equation="(4.10b)",
         ),
         ParameterSpec(
             "CRS_PID_KI", _R, 52.93, 0.0, 2000.0, "N.m/(rad.s)",
             "Course PID integral gain K_i,chi (4.10d, Table 4.2); 0 disables the integrator.",
+            config="pid.K_i", equation="(4.10d)",
         ),
         ParameterSpec(
             "CRS_PID_KD", _R, 190.08, 0.0, 5000.0, "N.m.s/rad",
             "Course PID derivative gain K_d,chi (4.10c, Table 4.2).",
+            config="pid.K_d", equation="(4.10c)",
         ),
         ParameterSpec(
             "CRS_PID_IMAX", _R, 50.0, 0.0, 300.0, "N.m",
             "Anti-windup limit of the course integral term; the two propellers give at most"
             " about 2 * 120 N * 0.395 m = 95 N.m of yaw moment.",
+            config="pid.integral_limit_Nm", to_config=_positive_limit, equation="(3.44b)",
         ),
         ParameterSpec(
             "SMC_LAMBDA", _R, 1.25, 0.01, 10.0, "1/s",
             "PID-SMC sliding-surface weight lambda (3.57), near the course bandwidth"
             " (Table 4.3).",
+            config="pidsmc.lambda_", equation="(3.57)",
         ),
         ParameterSpec(
             "SMC_KD", _R, 72.0, 0.0, 1000.0, "N.m.s/rad",
             "PID-SMC gain K_d on the sliding variable s (3.64); K_d / (I_z - N_rdot) near 1"
             " (4.11, Table 4.3).",
+            config="pidsmc.K_d", equation="(3.64)",
         ),
         ParameterSpec(
             "SMC_EPS", _R, 0.1, 0.0001, 10.0, "rad/s",
             "PID-SMC boundary-layer thickness epsilon of the smoothed sign(s) (3.55)/(3.56),"
             " Table 4.3.",
+            config="pidsmc.eps", equation="(3.55), (3.56)",
         ),
         ParameterSpec(
             "SMC_R1", _R, 1.1, 1.0, 3.0, "",
             "PID-SMC uncertainty factor r_1 on T/K in the switching gain bound (3.65);"
             " 1.1 = 10 % model uncertainty.",
+            config="pidsmc.r_1", equation="(3.65)",
         ),
         ParameterSpec(
             "SMC_R2", _R, 1.1, 1.0, 3.0, "",
             "PID-SMC uncertainty factor r_2 on 1/K in the switching gain bound (3.65).",
+            config="pidsmc.r_2", equation="(3.65)",
         ),
         ParameterSpec(
             "SMC_BLAYER", _I8, 0, 0, 1, "",
             "PID-SMC replacement of sign(s): sigmoid s/(|s|+eps) (3.55) or saturation"
             " sat(s/eps) (3.56).",
-            values={0: "sigmoid", 1: "saturation"},
+            values=_SMC_BOUNDARY_LAYERS,
+            config="pidsmc.boundary_layer", to_config=_SMC_BOUNDARY_LAYERS.__getitem__,
+            equation="(3.55), (3.56)",
         ),
         ParameterSpec(
             "STC_OMEGA", _R, 17.0, 0.01, 200.0, "",
-            "STC adaptation rate omega of the gain alpha (3.73a)/(3.74a), Table 4.4.",
+            "STC adaptation rate omega of the gain alpha (3.74a), Table 4.4.",
+            config="stc.omega", equation="(3.74a)",
         ),
         ParameterSpec(
             "STC_GAMMA", _R, 1.0, 0.01, 100.0, "",
-            "STC adaptation constant gamma (3.73a), Table 4.4.",
+            "STC adaptation constant gamma (3.74a), Table 4.4.",
+            config="stc.gamma", equation="(3.74a)",
         ),
         ParameterSpec(
             "STC_EPS", _R, 0.08, 0.0, 10.0, "",
-            "STC constant epsilon in beta = 2 eps alpha + lambda_2 + 4 eps^2 (3.73b),"
+            "STC constant epsilon in beta = 2 eps alpha + lambda_2 + 4 eps^2 (3.74b),"
             " Table 4.4.",
+            config="stc.eps", equation="(3.74b)",
         ),
         ParameterSpec(
             "STC_ALPHA_M", _R, 0.005, 0.0, 1.0, "rad/s",
             "STC boundary layer alpha_m: alpha stops growing while |s| <= alpha_m (3.74a),"
             " Table 4.4.",
+            config="stc.alpha_m", equation="(3.74a)",
         ),
         ParameterSpec(
-            "STC_ALPHA_MAX", _R, 200.0, 1.0, 5000.0, "",
+            "STC_ALPHA_MAX", _R, 232.8, 1.0, 5000.0, "N.m/(rad/s)^0.5",
             "Upper limit of the adaptive STC gain alpha (anti-windup of (3.74a); not in the"
-            " thesis, which lets alpha grow without bound).",
+            " thesis, which lets alpha grow without bound); the model-derived default lets"
+            " the proportional term alone command the yaw authority at |s| = 0.1 rad/s.",
+            config="stc.alpha_max", equation="(3.74a)",
         ),
         ParameterSpec(
             "STC_LAMBDA1", _R, 1.6, 0.01, 10.0, "1/s",
             "STC sliding-surface weight lambda_1 in s = r~ + lambda_1 chi~ (3.71), Table 4.4.",
+            config="stc.lambda_1", equation="(3.71)",
         ),
         ParameterSpec(
-            "STC_LAMBDA2", _R, 8.0, 0.0, 1000.0, "",
-            "STC constant lambda_2 in beta (3.73b), Table 4.4.",
+            "STC_LAMBDA2", _R, 8.0, 0.0, 1000.0, "N.m/s",
+            "STC constant lambda_2 in beta (3.74b), Table 4.4.",
+            config="stc.lambda_2", equation="(3.74b)",
         ),
         ParameterSpec(
             "STC_EPS_SAT", _R, 0.005, 0.00001, 1.0, "rad/s",
             "STC sigmoid constant replacing sign(s) by s/(|s|+eps_sat) (3.55), Table 4.4.",
+            config="stc.eps_sat", equation="(3.55)",
         ),
     ]  # fmt: skip
 
@@ -672,36 +731,44 @@ def _reference_model_specs() -> list[ParameterSpec]:
             "CRS_REF_WN", _R, 1.3, 0.05, 10.0, "rad/s",
             "Course reference model natural frequency omega_n (3.77); the listing's 1.3, not"
             " Table 4.5's 1.94: it reproduces the text's 0-to-90 deg in about 5 s.",
+            config="course_reference.omega_n", equation="(3.77)",
         ),
         ParameterSpec(
             "CRS_REF_ZETA", _R, 0.9, 0.1, 2.0, "",
             "Course reference model relative damping zeta (3.77), Table 4.5 and listing.",
+            config="course_reference.zeta", equation="(3.77)",
         ),
         ParameterSpec(
             "CRS_REF_RMAX", _R, 1.0, 0.01, 3.0, "rad/s",
             "Course reference model rate limit r_d,max. Table 4.5 prints deg/s, but its"
             " 0-to-90 deg turn in 5 s needs rad/s.",
+            config="course_reference.rate_max", equation="(3.77a)",
         ),
         ParameterSpec(
             "CRS_REF_AMAX", _R, 0.5, 0.01, 10.0, "rad/s^2",
             "Course reference model acceleration limit a_d,max (the listing's 0.5 rad/s^2).",
+            config="course_reference.accel_max", equation="(3.77b)",
         ),
         ParameterSpec(
             "SPD_REF_WN", _R, 1.8, 0.05, 10.0, "rad/s",
             "Surge reference model natural frequency omega_n (3.76), Table 4.5.",
+            config="surge_reference.omega_n", equation="(3.76)",
         ),
         ParameterSpec(
             "SPD_REF_ZETA", _R, 1.0, 0.1, 2.0, "",
             "Surge reference model relative damping zeta (3.76), Table 4.5.",
+            config="surge_reference.zeta", equation="(3.76)",
         ),
         ParameterSpec(
             "SPD_REF_RMAX", _R, 1.0, 0.01, 5.0, "m/s^2",
             "Surge reference model limit on the desired acceleration du_d/dt (Table 4.5's"
             " r_d,max).",
+            config="surge_reference.rate_max", equation="(3.76)",
         ),
         ParameterSpec(
             "SPD_REF_AMAX", _R, 0.5, 0.01, 10.0, "m/s^3",
             "Surge reference model limit on the desired jerk (Table 4.5's a_d,max).",
+            config="surge_reference.accel_max", equation="(3.76)",
         ),
     ]  # fmt: skip
 
@@ -715,37 +782,45 @@ def _navigation_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "NAV_ACC_NSE", _R, _NAV.accel_noise_mps2, 0.0001, 5.0, "m/s^2",
             "Navigation filter: accelerometer white-noise standard deviation (process noise).",
+            config="navigation.accel_noise_mps2",
         ),
         ParameterSpec(
             "NAV_ACCB_NSE", _R, _NAV.accel_bias_rw_mps2_sqrts, 0.0, 1.0, "m/s^3",
             "Navigation filter: accelerometer bias random-walk rate; 0 freezes the bias.",
+            config="navigation.accel_bias_rw_mps2_sqrts",
         ),
         ParameterSpec(
             "NAV_GYR_NSE", _R, _NAV.gyro_noise_radps, 0.00001, 1.0, "rad/s",
             "Navigation filter: gyro white-noise standard deviation (process noise).",
+            config="navigation.gyro_noise_radps",
         ),
         ParameterSpec(
             "NAV_GYRB_NSE", _R, _NAV.gyro_bias_rw_radps_sqrts, 0.0, 0.1, "rad/s^2",
             "Navigation filter: gyro bias random-walk rate; 0 freezes the bias.",
+            config="navigation.gyro_bias_rw_radps_sqrts",
         ),
         ParameterSpec(
             "NAV_GPS_P_NSE", _R, 0.02, 0.001, 50.0, "m",
             "Navigation filter: GNSS horizontal position noise standard deviation"
             " (thesis Table 4.1: 2 cm).",
+            config="navigation.gnss_pos_sigma_m",
         ),
         ParameterSpec(
             "NAV_GPS_V_NSE", _R, 0.03, 0.001, 10.0, "m/s",
             "Navigation filter: GNSS velocity noise standard deviation (Table 4.1: 0.03 m/s).",
+            config="navigation.gnss_vel_sigma_mps",
         ),
         ParameterSpec(
             "NAV_HDG_NSE", _R, math.radians(0.2), 0.00001, 1.0, "rad",
             "Navigation filter: dual-antenna heading noise standard deviation"
             " (Table 4.1: 0.2 deg = 0.00349 rad).",
+            config="navigation.gnss_heading_sigma_rad",
         ),
         ParameterSpec(
             "NAV_POS_SIGMAX", _R, _NAV.pos_sigma_max_m, 0.1, 100.0, "m",
             "Navigation filter: the position is no longer trusted once its 1-sigma"
             " horizontal uncertainty exceeds this (for example in a long GNSS gap).",
+            config="navigation.pos_sigma_max_m",
         ),
     ]  # fmt: skip
 
@@ -757,21 +832,25 @@ def _failsafe_specs() -> list[ParameterSpec]:
             "GCS failsafe: act (FS_ACTION) when no HEARTBEAT from SYSID_MYGCS arrived for"
             " FS_GCS_TIMEOUT while armed (default off, as in ArduPilot Rover).",
             values=_DISABLED_ENABLED,
+            config="failsafe.gcs_enabled", to_config=bool,
         ),
         ParameterSpec(
             "FS_GCS_TIMEOUT", _R, 5.0, 1.0, 120.0, "s",
             "GCS failsafe timeout: time without a HEARTBEAT from SYSID_MYGCS.",
+            config="failsafe.gcs_timeout_s",
         ),
         ParameterSpec(
             "FS_ACTION", _I8, 0, 0, 1, "",
             "Action of the GCS failsafe: hold position or return to launch.",
             values={0: "HOLD", 1: "RTL"},
+            config="failsafe.gcs_action_rtl", to_config=bool,
         ),
         ParameterSpec(
             "FS_EKF_ACTION", _I8, 1, 0, 1, "",
             "Action when the navigation filter is no longer trusted (NAV_POS_SIGMAX):"
             " report only, or switch to HOLD.",
             values={0: "none (report only)", 1: "HOLD"},
+            config="failsafe.ekf_action_hold", to_config=bool,
         ),
     ]  # fmt: skip
 
@@ -824,17 +903,7 @@ def default_parameter_specs(model_defaults: Mapping[str, float]) -> tuple[Parame
     ):
         for spec in group():
             if spec.name in model_defaults:
-                spec = ParameterSpec(
-                    spec.name,
-                    spec.mav_type,
-                    model_defaults[spec.name],
-                    spec.minimum,
-                    spec.maximum,
-                    spec.unit,
-                    spec.description,
-                    values=spec.values,
-                    reboot_required=spec.reboot_required,
-                )
+                spec = dataclasses.replace(spec, default=model_defaults[spec.name])
             specs.append(spec)
     return tuple(sorted(specs, key=lambda s: s.name))
 
@@ -862,11 +931,14 @@ def render_markdown(specs: Sequence[ParameterSpec]) -> str:
         "Units are SI with angles in radians (no degrees, unlike many ArduPilot parameters)."
         " Integer parameters travel C-cast in the float field of PARAM_VALUE / PARAM_SET"
         " (ArduPilot encoding); REAL32 values are stored rounded to float32. Controller gains"
-        " show the thesis' tuning; the vehicle may replace these defaults with values derived"
-        " from its model. Index order (param_index) is the alphabetical order below.",
+        " show the defaults the autopilot derives from its design model of the thesis' Otter"
+        " (pole placement (4.10), actuator authority). Index order (param_index) is the"
+        " alphabetical order below. Equation numbers are the thesis'; Sets is the field of"
+        " the autopilot's configuration (`autopilot/vehicle/configuration.py`) the value"
+        " goes to.",
         "",
-        "| Index | Name | Type | Default | Range | Unit | Description |",
-        "|---:|---|---|---:|---|---|---|",
+        "| Index | Name | Type | Default | Range | Unit | Equation | Sets | Description |",
+        "|---:|---|---|---:|---|---|---|---|---|",
     ]
     for index, spec in enumerate(sorted(specs, key=lambda s: s.name)):
         description = spec.description
@@ -882,6 +954,8 @@ def render_markdown(specs: Sequence[ParameterSpec]) -> str:
             _format_number(spec.default),
             f"{_format_number(spec.minimum)} .. {_format_number(spec.maximum)}",
             spec.unit or "-",
+            spec.equation or "-",
+            f"`{spec.config}`" if spec.config else "-",
             description,
         ]
         lines.append("| " + " | ".join(_markdown_cell(cell) for cell in cells) + " |")

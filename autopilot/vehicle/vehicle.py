@@ -183,7 +183,7 @@ class Vehicle:
         self._ekf_failsafe = False
         self._entering: Mode | None = None
         self._speed_profile = None
-        self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
+        self._ekf_action_hold = self.config.failsafe.ekf_action_hold
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
 
@@ -199,7 +199,7 @@ class Vehicle:
         self.config = config
         self.cruise_speed_mps = config.cruise_speed_mps
         self._speed_profile = None
-        self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
+        self._ekf_action_hold = config.failsafe.ekf_action_hold
         self.loop = ControlLoop(config)
         if self._los is not None:
             self._los = LosGuidance(
@@ -334,7 +334,7 @@ class Vehicle:
         """Arm (ARMING_CHECK and navigation readiness unless forced)."""
         if self.armed:
             return ACCEPTED
-        if not force and self.table.get("ARMING_CHECK") and not self.nav_ready:
+        if not force and self.config.failsafe.arming_check and not self.nav_ready:
             return CommandResult(
                 MAV_RESULT_TEMPORARILY_REJECTED, "PreArm: navigation not ready (no trusted fix)"
             )
@@ -470,14 +470,14 @@ class Vehicle:
         """GCS failsafe check on the link clock (called by the node's timer)."""
         if (
             not self.armed
-            or not self.table.get("FS_GCS_ENABLE")
+            or not self.config.failsafe.gcs_enabled
             or self._gcs_last_heard_s is None
             or self._gcs_failsafe
         ):
             return
-        if link_time_s - self._gcs_last_heard_s > self.table.get("FS_GCS_TIMEOUT"):
+        if link_time_s - self._gcs_last_heard_s > self.config.failsafe.gcs_timeout_s:
             self._gcs_failsafe = True
-            action = Mode.RTL if self.table.get("FS_ACTION") == 1 else Mode.HOLD
+            action = Mode.RTL if self.config.failsafe.gcs_action_rtl else Mode.HOLD
             self._say(f"GCS failsafe: no heartbeat, {action.name}", SEVERITY_CRITICAL)
             self.mode = action
             self._enter(action)
@@ -560,7 +560,7 @@ class Vehicle:
         self.events.append(TimeMark())
         self.mode = Mode.HOLD
         self._los = None
-        if self.table.get("MIS_DONE_BEHAVE") == 1:
+        if self.config.failsafe.disarm_when_done:
             self.disarm()
 
     # ------------------------------------------------------------------ the step

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -296,3 +298,90 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert len(rows) == 53
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
+
+
+# -- one declaration drives the configuration -------------------------------------------
+
+
+def _configured(config, path: str):
+    block, _, name = path.rpartition(".")
+    return getattr(getattr(config, block) if block else config, name)
+
+
+def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value():
+    from autopilot.vehicle.configuration import (
+        VesselModel,
+        build_configuration,
+        default_parameter_table,
+    )
+
+    vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
+    config = build_configuration(table, vessel)
+    mapped = [spec for spec in table.specs if spec.config is not None]
+    assert {spec.name for spec in table.specs} - {spec.name for spec in mapped} == {"SYSID_THISMAV"}
+    for spec in mapped:
+        value = table.get(spec.name)
+        expected = value if spec.to_config is None else spec.to_config(value)
+        assert _configured(config, spec.config) == expected, spec.name
+
+
+def test_a_set_parameter_reaches_its_field_and_nothing_else():
+    from autopilot.vehicle.configuration import (
+        VesselModel,
+        build_configuration,
+        default_parameter_table,
+    )
+
+    vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
+    before = build_configuration(table, vessel)
+    after = build_configuration(table.set("STC_ALPHA_MAX", 1000.0).set("FS_ACTION", 1), vessel)
+    assert after.stc.alpha_max == 1000.0
+    assert after.failsafe.gcs_action_rtl is True
+    assert after.stc == dataclasses.replace(before.stc, alpha_max=1000.0)
+    assert after.failsafe == dataclasses.replace(before.failsafe, gcs_action_rtl=True)
+    assert after.pid == before.pid and after.navigation == before.navigation
+
+
+def test_model_derived_defaults_are_the_design_blocks_values():
+    from autopilot.control.super_twisting import StcGains
+    from autopilot.vehicle.configuration import VesselModel, model_derived_defaults
+
+    vessel = VesselModel.otter()
+    defaults = model_derived_defaults(vessel)
+    assert set(defaults) == MODEL_DERIVED_NAMES
+    stc = StcGains.from_model(vessel.hull, vessel.thrusters)
+    assert defaults["STC_ALPHA_MAX"] == stc.alpha_max  # N m/(rad/s)^0.5, as StcGains has it
+
+
+def test_equation_labels_are_the_ones_the_controllers_cite():
+    import inspect
+
+    from autopilot.control import design, pid_course, pid_smc, super_twisting
+    from autopilot.vehicle.configuration import (
+        VesselModel,
+        build_configuration,
+        default_parameter_table,
+    )
+
+    vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
+    config = build_configuration(table, vessel)
+    design_source = inspect.getsource(design)
+    checked = 0
+    for spec in table.specs:
+        if spec.equation is None:
+            continue
+        block = spec.config.rpartition(".")[0]
+        if block:
+            sources = [inspect.getsource(inspect.getmodule(type(getattr(config, block))))]
+        else:  # CRS_CTRL: the three course controllers
+            sources = [inspect.getsource(m) for m in (pid_course, pid_smc, super_twisting)]
+        for label in re.findall(r"\(\d\.\d+[a-z]?\)", spec.equation):
+            assert any(label in s for s in [*sources, design_source]), (spec.name, label)
+            checked += 1
+        for label in re.findall(r"\((\d\.\d+[a-z]?)[,)]", spec.description):
+            if label.startswith("3."):  # the controllers' equations, not the tuning tables
+                assert any(f"({label})" in s for s in sources), (spec.name, label)
+    assert checked >= 30
