@@ -6,7 +6,7 @@ core, speed-up of 2 workers over 1, and memory of a worker over many runs.
 Each pool measurement flies ``--runs`` runs x 3 controllers of missions/thesis.waypoints in
 the thesis world (missions/thesis_case1.toml, random current and obstacles per run) through
 ``gcs.montecarlo.runner.run_study`` into a fresh database, pool start-up included. The target
-of issue 5 is >= 1000x real time per core (3 x 10,000 runs of 250 s in 1 h on 2 cores) and a
+is >= 1000x real time per core (3 x 10,000 runs of 250 s in 1 h on 2 cores) and a
 2-worker speed-up >= 1.9.
 
 The memory measurement calls ``run_one`` (what a worker executes per task) ``--memory-runs``

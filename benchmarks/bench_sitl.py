@@ -1,4 +1,4 @@
-"""UDP SITL speed in lockstep (issue 4 "Speed": >= 200x real time), and the HIL wire codecs.
+"""UDP SITL speed in lockstep (target: >= 200x real time), and the HIL wire codecs.
 
     .venv/bin/python benchmarks/bench_sitl.py [--repeat 3] [--controller stc]
                                               [--plant udp,internal] [--codec-only]

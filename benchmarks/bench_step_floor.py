@@ -1,5 +1,5 @@
 """The floor of an in-process Monte-Carlo step: what every 50 Hz step costs before the autopilot
-does anything (issue 5's speed target, 1000x real time per core, is 20 us per step).
+does anything (the Monte-Carlo's speed target, 1000x real time per core, is 20 us per step).
 
     .venv/bin/python benchmarks/bench_step_floor.py [--steps 12500]
 

@@ -1,4 +1,4 @@
-"""``otter-gcs``: the ground-station command line (issue 4, item 2).
+"""``otter-gcs``: the ground-station command line.
 
 ``otter-gcs --connect URL [--target-system 1] SUBCOMMAND``, one operation per call, each a
 thin shell around a pure core over :class:`gcs.connection.VehicleConnection`:

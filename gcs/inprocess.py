@@ -4,7 +4,7 @@ The three programs' cores, wired by an in-memory MAVLink link: message objects i
 UDP datagrams, nothing of the autopilot bypassed (the node's HIL handling, mission and
 parameter protocols, navigation filter, guidance and controllers all run). This is what the
 Monte-Carlo runs, hundreds of times faster than the three processes over UDP, and it gives
-the same summary for the same seed (``tests/gcs/test_inprocess.py`` checks it against
+the same summary for the same seed (``tests/sitl/test_sitl_runs.py`` checks it against
 ``otter-sitl``):
 
 - the plant's messages are built by ``plant.hil`` with their floats rounded to float32, as

@@ -417,8 +417,9 @@ def _active_legs(
     """Leg index per sample and the number of legs completed (LOS switching, thesis 3.3).
 
     Leg k ends at the first sample inside the acceptance radius of waypoint k+1 or past its
-    normal plane; that sample is then tested against leg k+1. Vectorized leg by leg (a loop
-    over the samples cost 33 ms a run; numba would make the ground station load its compiler).
+    normal plane; that sample is then tested against leg k+1. Vectorized leg by leg: a Python
+    loop over the samples would be slow, and numba would make the ground station load its
+    compiler.
     """
     n_legs = wp.shape[0] - 1
     d = np.diff(wp, axis=0)

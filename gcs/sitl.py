@@ -223,7 +223,7 @@ def run_sitl(
 
 
 def _plots(out: Path, items, scenario: Scenario, rows: np.ndarray, result, tlog_path: Path) -> None:
-    from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
+    from gcs.plot import plot_run  # matplotlib (slow to import) only when plotting
     from gcs.summary import truth_between
 
     if result.t_start_s is None or len(rows) < 2:

@@ -147,7 +147,7 @@ def _cdeg_0_35999(angle_rad: float) -> int:
 
 
 def _clamp_int16(value_cm: float) -> int:
-    # Comparisons, not min(max()): this runs three times per fix and the builtins cost 1 us.
+    # Comparisons, not min(max()): this runs three times per fix and the builtins cost more.
     c = round(value_cm)
     if c > _INT16_MAX:
         return _INT16_MAX

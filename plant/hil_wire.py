@@ -3,7 +3,7 @@
 Every simulated step crosses the plant <-> autopilot link as HIL_SENSOR (+ HIL_GPS and ATTITUDE
 at the GNSS rate) one way and HIL_ACTUATOR_CONTROLS the other, and the autopilot streams its
 telemetry to the ground stations. pymavlink's generic packer and parser spend most of their
-time in per-message Python bookkeeping (some 8 us to pack and 19 us to parse a message); this
+time in per-message Python bookkeeping, which at 50 Hz outweighs the simulation itself; this
 module packs with the message class's precompiled ``struct.Struct``, one field getter and one
 CRC call (any message of the dialect, :func:`encode`), parses the four HIL ids the same way
 (:class:`HilDecoder`), and leaves everything else to pymavlink.

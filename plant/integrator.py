@@ -17,10 +17,9 @@ the boat turns 8 rad), errors after 20 s at h = 0.02 s:
     surge      Euler 1.1e-3 m/s     RK4 5e-9 m/s
 
 RK4 is five orders of magnitude more accurate (about third order here, because the cross-flow
-drag |v|v is only once differentiable). It costs four derivative evaluations instead of one:
-benchmarks/bench_dynamics.py measured 2.7 us per rk4_step call from Python (with ``out=``;
-1.1 us of it compute, the rest numba dispatch) against 2.5 us for euler_step, on a machine where
-np.add of two 14-vectors takes 1.0 us (about 2.5x slower than a current desktop).
+drag |v|v is only once differentiable). It costs four derivative evaluations instead of one,
+which numba's call overhead mostly hides when stepping from Python
+(``benchmarks/bench_dynamics.py`` measures both schemes).
 :func:`rk4_step_into` is the same scheme without allocations (scratch passed in), for the fused
 one-call plant step of :mod:`plant.sim`.
 

@@ -212,8 +212,8 @@ class PlantLink:
 
         The lockstep waits here for every step, so the wait is one system call: a read that
         blocks for at most ``RECV_TIMEOUT_S`` (SO_RCVTIMEO), not a failed read, a select and a
-        read (system calls cost 10-30 us in a VM; the poll loop made five per step, this makes
-        two with the send). A waiting truth row is formatted first, while the autopilot works;
+        read: system calls are expensive (most of all in a VM), and this makes two per step
+        with the send. A waiting truth row is formatted first, while the autopilot works;
         with a backlog of rows (after a pause) the read does not block.
         """
         sock = self._sock

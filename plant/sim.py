@@ -17,23 +17,22 @@ to t_k+1 with the distance from the new position to the shore point; then the se
 the state at t_k+1. The truth row of t_k+1 therefore holds the current that acts over the next
 step. At reset the readings of t = 0 are produced with nu_dot taken as zero.
 
-Speed (issue 2: at most 5 us per step from Python on a machine where a numba call costs
-~0.4 us plus ~0.1 us per array argument and creating a numpy view ~0.3 us). One step is one
-compiled call, :func:`_plant_step`: RK4, current, IMU and GNSS on four packed float64 arrays
-(mutable state ``W_*``, constants ``C_*``, noise, output block ``O_*``), returning a bit code of
-what it produced. The rest is the cost of handing out Python objects, kept down by two
-choices:
+Speed: a numba call costs a fixed overhead plus a little per array argument, and creating a
+numpy view costs about as much, so one step is one compiled call, :func:`_plant_step`: RK4,
+current, IMU and GNSS on four packed float64 arrays (mutable state ``W_*``, constants ``C_*``,
+noise, output block ``O_*``), returning a bit code of what it produced. The rest is the cost of
+handing out Python objects, kept down by two choices:
 
 - noise is drawn from each Generator in blocks into the noise array (refilled when the kernel
   reports a block used up), so no step calls a Generator;
 - readings are rows of an output block of ``BLOCK_STEPS`` steps that is never written again
   once its step is past: a reading owns its arrays as if they were fresh, even if the caller
   keeps it. The views and the IMU readings of a block (whose times are known in advance) are
-  made in bulk when the block is allocated, which costs half as much as slicing per step;
+  made in bulk when the block is allocated, which is cheaper than slicing per step;
   only the GNSS reading, whose floats are not known in advance, is built at its step. The
   kernel writes the truth row of the step into the same block row, so that
-  :meth:`PlantSim.truth_row` is a view made in bulk too (a fresh array filled from Python
-  cost 2.4 us a step).
+  :meth:`PlantSim.truth_row` is a view made in bulk too, not a fresh array filled from Python
+  every step (``benchmarks/bench_plant.py`` measures the step).
 """
 
 from __future__ import annotations
@@ -83,8 +82,8 @@ BLOCK_STEPS = 256
 
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS = 0, 1, 2
 _N_STREAMS = 3
-# NamedTuple construction through tuple.__new__ skips the generated Python __new__ (0.4 us a
-# reading on the hot path); the field count is fixed by construction here.
+# NamedTuple construction through tuple.__new__ skips the generated Python __new__ on the hot
+# path; the field count is fixed by construction here.
 _tuple_new = tuple.__new__
 
 # Mutable kernel state, one float64 array (W_*).
@@ -229,8 +228,8 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
 def _native_entry(dispatcher):
     """The compiled entry point of a numba dispatcher built for exactly one signature.
 
-    Calling it skips the dispatcher's type resolution of every argument (0.4 us of a 2.5 us
-    call on the reference machine). The signature then fixes the argument types: the arrays
+    Calling it skips the dispatcher's type resolution of every argument, a good part of a
+    call's cost. The signature then fixes the argument types: the arrays
     passed are always the private C-contiguous float64 arrays of PlantSim, and an argument of
     a wrong type still raises TypeError while it is unboxed.
     """

@@ -39,7 +39,7 @@ from autopilot.control.design import (
     require_positive,
 )
 
-_new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+_new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
 
 # Layout of the allocation's float64 buffer (parameters only: the allocation has no state).
 AL_K_POS, AL_K_NEG, AL_N_MAX, AL_N_MIN, AL_Y, AL_T_HI, AL_T_LO, AL_D_MAX = range(8)

@@ -11,8 +11,9 @@ the measured course and speed and clears every integrator and adaptive gain, as 
 ArduPilot do when a controller becomes active (STYLE rule 5).
 
 Speed: each part keeps its gains and state in a view of one float64 buffer and has its step as
-a numba function; :func:`control_chain_step` calls them all in one compiled call (about 1 us
-instead of 9 us for six Python calls at 50 Hz). The parts' classes stay the interface for
+a numba function; :func:`control_chain_step` calls them all in one compiled call, because six
+Python calls at 50 Hz would cost more than the equations (``benchmarks/bench_control.py``
+measures both). The parts' classes stay the interface for
 reading their state (integrals, sliding variables, energy) and for using one part alone; they
 run the very same functions, so there is one implementation of each equation.
 """
@@ -36,7 +37,7 @@ from autopilot.guidance.reference_model import RM_SIZE, ThirdOrderReferenceModel
 from autopilot.vehicle.configuration import AutopilotConfiguration
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 
-_new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+_new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
 
 # Blocks of the chain's buffer, in order: course and surge reference models, surge controller,
 # course controller (room for the largest), allocation, energy meter, then which course

@@ -42,7 +42,7 @@ from numba import njit
 
 from autopilot.angles import ssa_jit
 
-_new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+_new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
 
 # Layout of the follower's float64 buffer: tuning, then the state (active leg k, final reached,
 # ILOS integral). The legs are a separate (n_legs, 8) array of

@@ -51,7 +51,7 @@ from autopilot.angles import ssa, ssa_jit
 from autopilot.control.design import kernel_buffer
 
 _PI = math.pi
-_new_tuple = tuple.__new__  # builds a NamedTuple without its Python-level __new__ (2x faster)
+_new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
 
 # Layout of a model's float64 buffer: gains and limits, then the state (x_d, x_d_dot, x_d_ddot).
 # The control chain (autopilot.control.control_loop) keeps every block of one step in one

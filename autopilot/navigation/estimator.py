@@ -236,10 +236,10 @@ class NavigationFilter:
 
     Notes
     -----
-    ``estimate()`` builds a :class:`NavigationEstimate` (~6.5 us for the 19-field frozen
-    dataclass, cached until the next sample: 0.1 us); the read-only properties
-    (``north_m``, ``psi_rad``, ``chi_rad``, ``r_radps``, ...) read the same values without
-    building an object (~0.2 us each), the cheap path for the 50 Hz loop. Both raise
+    ``estimate()`` builds a :class:`NavigationEstimate` (a 19-field frozen dataclass, cached
+    until the next sample); the read-only properties (``north_m``, ``psi_rad``, ``chi_rad``,
+    ``r_radps``, ...) read the same values without building an object, the cheap path for the
+    50 Hz loop. Both raise
     :class:`NotInitializedError` before the first GNSS fix.
     """
 

@@ -11,15 +11,14 @@ State (8), NED position and velocity over ground, everything in SI units:
 
     x = [N, E, v_N, v_E, b_x, b_y, psi, b_g]
 
-* ``b_x, b_y`` [m/s^2] is the horizontal specific-force error in the *level heading frame*
-  (x along the heading, y to starboard, both horizontal), a random walk. It absorbs the
+* ``b_x, b_y`` [m/s^2] is the horizontal specific-force error in the *level heading frame* (x
+  along the heading, y to starboard, both horizontal), a random walk. It absorbs the
   accelerometer's turn-on bias and the INS roll/pitch misalignment (g times the tilt error),
-  both of which are fixed to the hull. The recommended design kept this bias in NED; we keep
-  it in the heading frame instead because a hull-fixed error *rotates* in NED when the boat
-  turns (0.05 m/s^2 turned by 90 deg is a 0.07 m/s^2 NED error, 3.5 m after 10 s of dead
-  reckoning), so an NED bias needs a large random walk to follow turns and then loses its
-  estimate in a GNSS gap exactly when it is needed. In the heading frame the bias is constant
-  and its random walk can be small.
+  both of which are fixed to the hull. It is kept in the heading frame, not in NED, because a
+  hull-fixed error *rotates* in NED when the boat turns (0.05 m/s^2 turned by 90 deg is a 0.07
+  m/s^2 NED error, 3.5 m after 10 s of dead reckoning), so an NED bias needs a large random walk
+  to follow turns and then loses its estimate in a GNSS gap exactly when it is needed. In the
+  heading frame the bias is constant and its random walk can be small.
 * ``psi`` [rad] heading, ``b_g`` [rad/s] the gyro error on the heading rate psi_dot (the
   z-gyro bias for a near-level boat).
 
@@ -43,7 +42,7 @@ times g^2, is added to the process noise of the bias (pitch -> b_x, roll -> b_y)
 position uncertainty of a dead-reckoning stretch includes the attitude drift.
 
 Per axis the chain is p' = v, v' = a - b, b' = w_b; heading psi' = psi_dot_m - b_g,
-b_g' = w_g. For the bias expressed in NED (the recommended design) F, B and Q
+b_g' = w_g. For the bias expressed in NED F, B and Q
 are constant for a fixed dt; they are built once per dt with filterpy
 (``Q_discrete_white_noise`` for the accelerometer and gyro white noise held over a sample,
 ``Q_continuous_white_noise`` for the bias random walks integrated into velocity/position and
@@ -64,14 +63,9 @@ Why numba kernels next to filterpy
 ----------------------------------
 filterpy is the project's estimator library and the oracle: ``tests/autopilot/test_kalman.py``
 runs a seeded sequence of predicts and updates through ``filterpy.kalman.KalmanFilter`` and
-through these kernels and requires x and P to agree to 1e-10. filterpy is too slow for the
-50 Hz autopilot step (budget <= 15 us for the whole step). Measured on the development
-machine with ``benchmarks/bench_estimator.py`` (us per call from Python, 8 states):
-
-    filterpy KalmanFilter.predict  12.3     kernel imu_predict   2.4  (of which ~1 us is
-    filterpy KalmanFilter.update   54.5     kernel gnss_update   3.4   numba's call overhead)
-    filterpy step, predict + update/5  23.2   kernel step        3.0
-    NavigationFilter step (IMU 50 Hz, GNSS and INS 10 Hz, amortized, all Python logic)  5.5
+through these kernels and requires x and P to agree to 1e-10. filterpy's general matrix code
+alone would take more than the whole 50 Hz autopilot step may; ``benchmarks/bench_estimator.py``
+measures both.
 
 The kernels are written as plain loops on preallocated buffers (no numpy temporaries, the
 zeros of the sparse F and of the selection matrix H skipped); they compute the same
@@ -123,7 +117,7 @@ NA = 11
 """Length of the attitude vector."""
 
 # One state buffer holds x, P, att and d, so that a kernel call unboxes one array instead of
-# four (numba's call overhead is ~0.1 us per array argument); `state_views` gives the views.
+# four (numba's call overhead grows with every array argument); `state_views` gives the views.
 B_X = 0
 B_P = B_X + NX
 B_ATT = B_P + NX * NX

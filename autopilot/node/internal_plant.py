@@ -2,8 +2,8 @@
 
 The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
 HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
-Python processes (two process switches, five system calls, cold caches on every switch) caps
-the lockstep at some 70x real time on a 2-core machine. ArduPilot's own SITL gets its speed
+Python processes (two process switches, five system calls, cold caches on every switch) is what
+limits the lockstep's speed (``benchmarks/bench_sitl.py``). ArduPilot's own SITL gets its speed
 by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover) and keeping
 MAVLink for the ground stations only; this is the same arrangement, opt-in:
 
@@ -40,7 +40,7 @@ _Answer = mavlink.MAVLink_hil_actuator_controls_message
 #: Wall time between two looks at the ground-station sockets while the simulation runs [s].
 #: The flight does not depend on the ground station while it runs (commands that change it,
 #: a mode switch say, arrive at a wall-clock instant in any SITL); a look is a system call, so
-#: it is made every 2 ms, not every 20 ms step (at 200x a step lasts 0.1 ms).
+#: it is made every 2 ms of wall time, not every 20 ms step (a step lasts far less at speed).
 GCS_POLL_S = 0.002
 #: Rows of the truth log kept unformatted while the simulation runs (16 384 rows: 328 s of
 #: simulated time, some 10 MB); beyond that they are written between steps.
@@ -125,7 +125,7 @@ class InternalPlant:
         self._answer = self._deliver()
 
     def idle(self) -> None:
-        """Use a pause of the simulation: format some waiting truth rows (about 1 ms)."""
+        """Use a pause of the simulation: format a few waiting truth rows."""
         self.truth.write_pending(IDLE_ROWS)
 
     def close(self) -> None:

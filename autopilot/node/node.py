@@ -323,7 +323,7 @@ class AutopilotNode:
             self.counters.bad_sensor += 1
             return None
         self.time_usec = t_usec
-        # One array for both vectors: a numpy array costs ~0.8 us to make, a view 0.3 us.
+        # One array for both vectors: making an array costs more than taking two views of it.
         imu = np.array(values)
         self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
         return self.release_actuator()

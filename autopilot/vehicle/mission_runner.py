@@ -11,8 +11,7 @@ thesis starts the boat on its first waypoint).
 
 The mission ends at the last target, at a NAV_LAND or after a NAV_RETURN_TO_LAUNCH, whichever
 comes first. Approaching a NAV_LAND the surge reference slows from cruise to docking speed
-inside the docking radius (thesis ch. 5: 1 m/s -> 0.2 m/s within 25 m of the dock); the
-docking issue will add the final approach on the dock camera here.
+inside the docking radius (thesis ch. 5: 1 m/s -> 0.2 m/s within 25 m of the dock).
 """
 
 from __future__ import annotations

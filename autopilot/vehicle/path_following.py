@@ -6,7 +6,7 @@ and the control chain (reference models, PI surge, course controller, allocation
 ``autopilot.control.control_loop``) gives the shaft speeds, scaled here to the HIL commands in
 [-1, 1]. Each part is the very function its class runs (``los_step``, ``surge_ramp_jit``,
 ``control_chain_step``); this kernel only strings them together, because at 50 Hz the
-Python calls between the parts cost more than the parts (about 4 us of a 15 us budget).
+Python calls between the parts cost more than the parts (``benchmarks/bench_autopilot_step.py``).
 
 A step in which a waypoint is reached is not finished here: the mission logic must run first
 (it may change the cruise speed, the berth flag or the route, or end the mission), so the

@@ -206,7 +206,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
         waypoints_reached=json.dumps(summary["waypoints_reached"]),
         obstacle_clearance_m=clearance,
         collided=None if clearance is None else int(clearance < 0.0),
-        docked=None,  # docking is a later issue: no berth-reached signal to record yet
+        docked=None,  # no berth-reached signal to record: the vehicle does not dock
         wall_s=run.wall_s,
         real_time_factor=summary["real_time_factor"],
     )
@@ -248,9 +248,9 @@ def _init_worker() -> None:
 def _pool_context() -> multiprocessing.context.BaseContext:
     """fork while this process has no other thread, else forkserver (or spawn).
 
-    A forked worker starts with the autopilot, plant and pymavlink already imported (2 s of
-    imports, filterpy's scipy most of it, that a forkserver or spawned worker pays again: it
-    cost 5 % of a 75-run benchmark and the 2-worker speed-up). fork is unsafe only with other
+    A forked worker starts with the autopilot, plant and pymavlink already imported, which a
+    forkserver or spawned worker imports again (filterpy's scipy most of it; visible in
+    ``benchmarks/bench_montecarlo.py``). fork is unsafe only with other
     threads alive (a lock held by one would stay held in the child), hence the check; a
     ProcessPoolExecutor with the fork method launches all its workers before its own thread.
     """

@@ -16,7 +16,7 @@ heading for the second, at the base scenario's initial surge; the shore the curr
 toward (Fig. 4.5) and the dock (if the base scenario has one) are at the last waypoint.
 
 Every controller flies the same draw. Obstacles are recorded and drawn into the plant's world;
-the autopilot does not avoid them yet (avoidance is a later issue), so a run's collision flag
+the autopilot does not avoid them, so a run's collision flag
 (:func:`obstacle_clearance_m` < 0) says what would have been hit.
 
 :func:`scenario_to_toml` writes a scenario in the format of ``plant.scenario`` such that

@@ -7,7 +7,7 @@ obstacles of safe radius R_o in [R_o,min, R_o,max] on the original path (4.7.2, 
 n_max = 3, R_o in [2, 3] m). The same random numbers are used for every controller.
 
 The listing (Appendix C, ``MonteCarlo``) draws ``V_c = randi(50)/100`` and
-``beta_c = randi(6) - pi`` (a grid of 0.01 m/s and whole radians); the text and the issue ask
+``beta_c = randi(6) - pi`` (a grid of 0.01 m/s and whole radians); the text asks
 for uniform draws, which is what :class:`StudyDistributions` does.
 
 A :class:`Study` is a value: built once, recorded in the database (``gcs.montecarlo.database``),
@@ -270,7 +270,7 @@ def checked_parameters(
         twice.
     """
     # The autopilot's table is imported here, not at module level: building the parameter
-    # table pulls in the estimator (1.4 s of imports) that reading a study does not need.
+    # table pulls in the estimator (slow imports) that reading a study does not need.
     from autopilot.vehicle.configuration import (
         VesselModel,
         build_configuration,

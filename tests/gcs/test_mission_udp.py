@@ -1,4 +1,4 @@
-"""Mission protocol over real UDP against a real ``otter-autopilot`` process (issue 4 tests).
+"""Mission protocol over real UDP against a real ``otter-autopilot`` process.
 
 Round trips of the mission files (mission, fence circles and polygons, rally), refusals with
 the right MISSION_ACK code while the stored plan stays, and a second ground station told

@@ -1,4 +1,4 @@
-"""Parameter protocol over real UDP against real ``otter-autopilot`` processes (issue 4 tests).
+"""Parameter protocol over real UDP against real ``otter-autopilot`` processes.
 
 A set survives a restart with the same ``--state-dir``; an unknown name and an out-of-range
 value are refused while PARAM_VALUE keeps answering with the old value; PARAM_REQUEST_LIST
