@@ -308,7 +308,7 @@ def _configured(config, path: str):
     return getattr(getattr(config, block) if block else config, name)
 
 
-def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value():
+def _otter_table_and_configuration():
     from autopilot.vehicle.configuration import (
         VesselModel,
         build_configuration,
@@ -317,7 +317,11 @@ def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value()
 
     vessel = VesselModel.otter()
     table = default_parameter_table(vessel)
-    config = build_configuration(table, vessel)
+    return vessel, table, build_configuration(table, vessel)
+
+
+def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value():
+    _, table, config = _otter_table_and_configuration()
     mapped = [spec for spec in table.specs if spec.config is not None]
     assert {spec.name for spec in table.specs} - {spec.name for spec in mapped} == {"SYSID_THISMAV"}
     for spec in mapped:
@@ -327,15 +331,9 @@ def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value()
 
 
 def test_a_set_parameter_reaches_its_field_and_nothing_else():
-    from autopilot.vehicle.configuration import (
-        VesselModel,
-        build_configuration,
-        default_parameter_table,
-    )
+    from autopilot.vehicle.configuration import build_configuration
 
-    vessel = VesselModel.otter()
-    table = default_parameter_table(vessel)
-    before = build_configuration(table, vessel)
+    vessel, table, before = _otter_table_and_configuration()
     after = build_configuration(table.set("STC_ALPHA_MAX", 1000.0).set("FS_ACTION", 1), vessel)
     assert after.stc.alpha_max == 1000.0
     assert after.failsafe.gcs_action_rtl is True
@@ -359,15 +357,8 @@ def test_equation_labels_are_the_ones_the_controllers_cite():
     import inspect
 
     from autopilot.control import design, pid_course, pid_smc, super_twisting
-    from autopilot.vehicle.configuration import (
-        VesselModel,
-        build_configuration,
-        default_parameter_table,
-    )
 
-    vessel = VesselModel.otter()
-    table = default_parameter_table(vessel)
-    config = build_configuration(table, vessel)
+    _, table, config = _otter_table_and_configuration()
     design_source = inspect.getsource(design)
     checked = 0
     for spec in table.specs:
