@@ -23,12 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.navigation.measurements import AttitudeSample, ImuSample
-from autopilot.vehicle.configuration import (
-    COURSE_CONTROLLER_VALUES,
-    VesselModel,
-    default_parameter_table,
-)
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.mission_items import MissionPlan
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.vehicle import ItemReached, MissionState, Vehicle
 from gcs.metrics import TruthLog, propeller_thrust
 from gcs.mission_file import read_mission_file
