@@ -30,8 +30,6 @@ from types import MappingProxyType
 
 import numpy as np
 
-from autopilot.navigation.estimator import NavigationParameters
-
 __all__ = [
     "COURSE_CONTROLLER_VALUES",
     "MODEL_DERIVED_NAMES",
@@ -773,11 +771,12 @@ def _reference_model_specs() -> list[ParameterSpec]:
     ]  # fmt: skip
 
 
-#: The filter's own defaults (one source: autopilot.navigation.estimator).
-_NAV = NavigationParameters()
-
-
 def _navigation_specs() -> list[ParameterSpec]:
+    # The filter's own defaults (one source), imported here: the estimator's imports are slow,
+    # and a ground station reading the enumerations above does not need them.
+    from autopilot.navigation.estimator import NavigationParameters
+
+    _NAV = NavigationParameters()
     return [
         ParameterSpec(
             "NAV_ACC_NSE", _R, _NAV.accel_noise_mps2, 0.0001, 5.0, "m/s^2",
