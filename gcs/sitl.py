@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
-from gcs.metrics import TRUTH_COLUMNS, load_truth
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
+from gcs.metrics import load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
@@ -131,8 +131,7 @@ def program_commands(
 
 def truth_rows(path: Path) -> np.ndarray:
     """The truth CSV as an (N, 17) array in TRUTH_COLUMNS order (exact floats)."""
-    truth = load_truth(path)
-    return np.column_stack([getattr(truth, c) for c in TRUTH_COLUMNS])
+    return load_truth(path).rows()
 
 
 def run_sitl(
@@ -277,7 +276,7 @@ def plot_outputs(
     """The figures of a run (:func:`gcs.plot.plot_run`) into ``out``, from its truth rows,
     mission items, tlog and, if given, the plant's obstacle log; nothing before the mission
     started."""
-    from gcs.plot import plot_run  # matplotlib only when plotting (0.6 s of imports)
+    from gcs.plot import plot_run  # matplotlib only when plotting (slow to import)
     from gcs.summary import truth_between
 
     if result.t_start_s is None or len(rows) < 2:

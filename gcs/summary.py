@@ -22,15 +22,14 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-
-from autopilot.vehicle.mission_items import MissionItem, split_home
-from autopilot.vehicle.mission_runner import (
+from pymavlink.dialects.v20.common import (
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
 )
+
+from autopilot.vehicle.mission_items import MissionItem, split_home
 from gcs.metrics import (
-    TRUTH_COLUMNS,
     TruthLog,
     compute_metrics,
     obstacle_figures,
@@ -106,8 +105,7 @@ def truth_between(rows: np.ndarray, t0: float, t1: float | None, source: str) ->
     keep = t >= t0
     if t1 is not None:
         keep &= t <= t1 + 1e-9
-    sel = rows[keep]
-    return TruthLog(**{c: sel[:, i] for i, c in enumerate(TRUTH_COLUMNS)}, source=source)
+    return TruthLog.from_rows(rows[keep], source)
 
 
 def summarize(

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from plant.geodesy import wrap_pi
 from plant.radar import RadarScan, obstacle_distance_message
 from plant.sensors import GnssReading, ImuReading
 
@@ -148,7 +149,7 @@ def _cdeg_0_35999(angle_rad: float) -> int:
 
 
 def _clamp_int16(value_cm: float) -> int:
-    # Comparisons, not min(max()): this runs three times per fix and the builtins cost 1 us.
+    # Comparisons, not min(max()): this runs three times per fix and the builtins cost more.
     c = round(value_cm)
     if c > _INT16_MAX:
         return _INT16_MAX
@@ -347,10 +348,6 @@ def gnss_from_hil_gps(
             f"got {attitude.time_boot_ms}"
         )
     vel = np.array([gps.vn, gps.ve, gps.vd], dtype=np.float64) / 100.0
-
-    def wrap(a: float) -> float:
-        return math.pi - (math.pi - a) % (2.0 * math.pi)
-
     return GnssReading(
         int(gps.time_usec),
         math.radians(gps.lat * 1e-7),
@@ -358,8 +355,8 @@ def gnss_from_hil_gps(
         gps.alt / 1000.0,
         vel,
         gps.vel / 100.0,
-        wrap(math.radians(gps.cog / 100.0)),
-        wrap(math.radians(gps.yaw / 100.0)),
+        wrap_pi(math.radians(gps.cog / 100.0)),
+        wrap_pi(math.radians(gps.yaw / 100.0)),
         float(attitude.roll),
         float(attitude.pitch),
     )

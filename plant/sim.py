@@ -17,23 +17,22 @@ to t_k+1 with the distance from the new position to the shore point; then the se
 the state at t_k+1. The truth row of t_k+1 therefore holds the current that acts over the next
 step. At reset the readings of t = 0 are produced with nu_dot taken as zero.
 
-Speed (issue 2: at most 5 us per step from Python on a machine where a numba call costs
-~0.4 us plus ~0.1 us per array argument and creating a numpy view ~0.3 us). One step is one
-compiled call, :func:`_plant_step`: RK4, current, IMU and GNSS on four packed float64 arrays
-(mutable state ``W_*``, constants ``C_*``, noise, output block ``O_*``), returning a bit code of
-what it produced. The rest is the cost of handing out Python objects, kept down by two
-choices:
+Speed: a numba call costs a fixed overhead plus a little per array argument, and creating a
+numpy view costs about as much, so one step is one compiled call, :func:`_plant_step`: RK4,
+current, IMU and GNSS on four packed float64 arrays (mutable state ``W_*``, constants ``C_*``,
+noise, output block ``O_*``), returning a bit code of what it produced. The rest is the cost of
+handing out Python objects, kept down by two choices:
 
 - noise is drawn from each Generator in blocks into the noise array (refilled when the kernel
   reports a block used up), so no step calls a Generator;
 - readings are rows of an output block of ``BLOCK_STEPS`` steps that is never written again
   once its step is past: a reading owns its arrays as if they were fresh, even if the caller
   keeps it. The views and the IMU readings of a block (whose times are known in advance) are
-  made in bulk when the block is allocated, which costs half as much as slicing per step;
+  made in bulk when the block is allocated, which is cheaper than slicing per step;
   only the GNSS reading, whose floats are not known in advance, is built at its step. The
   kernel writes the truth row of the step into the same block row, so that
-  :meth:`PlantSim.truth_row` is a view made in bulk too (a fresh array filled from Python
-  cost 2.4 us a step).
+  :meth:`PlantSim.truth_row` is a view made in bulk too, not a fresh array filled from Python
+  every step (``benchmarks/bench_plant.py`` measures the step).
 """
 
 from __future__ import annotations
@@ -75,23 +74,18 @@ from plant.sensors import (
     gnss_kernel,
     imu_kernel,
 )
-from plant.thrusters import ThrusterParameters
+from plant.thrusters import ThrusterParameters, command_to_shaft_speed
+from plant.truth_log import TRUTH_COLUMNS
 
-__all__ = ["BLOCK_STEPS", "TRUTH_COLUMNS", "PlantSim", "StepOutput"]
-
-TRUTH_COLUMNS = (
-    "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
-    "V_c", "beta_c",
-)  # fmt: skip
-"""Columns of :meth:`PlantSim.truth_row` and of the truth log."""
+__all__ = ["BLOCK_STEPS", "PlantSim", "StepOutput"]
 
 BLOCK_STEPS = 256
 """Steps per output block [-] (a kept reading keeps its block alive: 256 x 296 B = 74 kB)."""
 
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS, _SEED_RADAR = 0, 1, 2, 3
 _N_STREAMS = 4
-# NamedTuple construction through tuple.__new__ skips the generated Python __new__ (0.4 us a
-# reading on the hot path); the field count is fixed by construction here.
+# NamedTuple construction through tuple.__new__ skips the generated Python __new__ on the hot
+# path; the field count is fixed by construction here.
 _tuple_new = tuple.__new__
 
 # Mutable kernel state, one float64 array (W_*).
@@ -184,11 +178,8 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
     if k > 0:
         n1, n2 = a_left, a_right
         if normalized:
-            # the map of ThrusterParameters.command_to_shaft_speed
-            n1 = min(1.0, max(-1.0, n1))
-            n2 = min(1.0, max(-1.0, n2))
-            n1 *= consts[C_N_MAX] if n1 >= 0.0 else -consts[C_N_MIN]
-            n2 *= consts[C_N_MAX] if n2 >= 0.0 else -consts[C_N_MIN]
+            n1 = command_to_shaft_speed(n1, consts[C_N_MIN], consts[C_N_MAX])
+            n2 = command_to_shaft_speed(n2, consts[C_N_MIN], consts[C_N_MAX])
         # physics over the step with the current of its start held (zero-order hold)
         V_c, beta_c = x_cur[CUR_V_C], x_cur[CUR_BETA_C]
         rk4_step_into(s, n1, n2, V_c, beta_c, h, K, thr, work[W_RK4 : W_RK4 + RK4_WORK], s)
@@ -239,8 +230,8 @@ def _plant_step(work, consts, noise, block, k, j, a_left, a_right, normalized):
 def _native_entry(dispatcher):
     """The compiled entry point of a numba dispatcher built for exactly one signature.
 
-    Calling it skips the dispatcher's type resolution of every argument (0.4 us of a 2.5 us
-    call on the reference machine). The signature then fixes the argument types: the arrays
+    Calling it skips the dispatcher's type resolution of every argument, a good part of a
+    call's cost. The signature then fixes the argument types: the arrays
     passed are always the private C-contiguous float64 arrays of PlantSim, and an argument of
     a wrong type still raises TypeError while it is unboxed.
     """
@@ -375,7 +366,7 @@ class PlantSim:
         return self.world.centres(self.time_s)
 
     def truth_row(self) -> np.ndarray:
-        """The true state for the log: (17,) float array in :data:`TRUTH_COLUMNS` order.
+        """The true state for the log: (17,) float array in ``plant.truth_log.TRUTH_COLUMNS`` order.
 
         t [s], the 14 states (psi unwrapped), V_c [m/s], beta_c [rad]. Written by the step
         kernel into the output block, which the plant never writes again once the step is

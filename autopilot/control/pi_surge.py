@@ -90,9 +90,9 @@ class SurgeGains:
         Parameters
         ----------
         model : HullModel
-            Plant model (``plant.otter.OtterModel``).
+            The autopilot's design model of the hull.
         thrusters : PropellerModel
-            Thruster parameters (``plant.thrusters.ThrusterParameters``), for the output range.
+            The design model of the propellers, for the output range.
         zeta : float, default 1.0
             Relative damping of the closed loop (thesis: critical damping).
         dt_max : float, default 0.1
@@ -109,6 +109,7 @@ class SurgeGains:
             tau_1_min=authority.tau_1_min,
             tau_1_max=authority.tau_1_max,
             dt_max=dt_max,
+            integral_limit_N=max(authority.tau_1_max, -authority.tau_1_min),
         )
 
 

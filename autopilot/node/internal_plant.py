@@ -2,8 +2,8 @@
 
 The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
 HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
-Python processes (two process switches, five system calls, cold caches on every switch) caps
-the lockstep at some 70x real time on a 2-core machine. ArduPilot's own SITL gets its speed
+Python processes (two process switches, five system calls, cold caches on every switch) is what
+limits the lockstep's speed (``benchmarks/bench_sitl.py``). ArduPilot's own SITL gets its speed
 by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover) and keeping
 MAVLink for the ground stations only; this is the same arrangement, opt-in:
 
@@ -17,7 +17,7 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
   withholds its answer (disarmed), as the UDP plant does; ``--speed X`` steps on the wall clock
   and holds the last command, zero after 0.5 s of simulated time without one, as
   ``otter-plant --speed`` does;
-- the truth log is the plant's (:class:`plant.process.TruthLog`); its rows are formatted
+- the truth log is the plant's (:class:`plant.truth_log.TruthLogWriter`); its rows are formatted
   while the simulation stands still and at exit, not between steps.
 """
 
@@ -30,16 +30,17 @@ from pathlib import Path
 from autopilot.node.node import AutopilotNode, mavlink
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
 from plant.hil import sensor_messages
-from plant.process import TruthLog, command_is_stale, obstacle_log
+from plant.process import command_is_stale, obstacle_log
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
+from plant.truth_log import TruthLogWriter
 
 _Answer = mavlink.MAVLink_hil_actuator_controls_message
 
 #: Wall time between two looks at the ground-station sockets while the simulation runs [s].
 #: The flight does not depend on the ground station while it runs (commands that change it,
 #: a mode switch say, arrive at a wall-clock instant in any SITL); a look is a system call, so
-#: it is made every 2 ms, not every 20 ms step (at 200x a step lasts 0.1 ms).
+#: it is made every 2 ms of wall time, not every 20 ms step (a step lasts far less at speed).
 GCS_POLL_S = 0.002
 #: Rows of the truth log kept unformatted while the simulation runs (16 384 rows: 328 s of
 #: simulated time, some 10 MB); beyond that they are written between steps.
@@ -58,7 +59,7 @@ class InternalPlant:
     node : AutopilotNode
         The autopilot core that gets the sensors and answers them.
     truth_path : Path, optional
-        Truth CSV (``plant.process.TruthLog`` format: one row per simulated state, t = 0
+        Truth CSV (``plant.truth_log`` format: one row per simulated state, t = 0
         first).
     obstacle_path : Path, optional
         Obstacle CSV (:mod:`plant.obstacles`), as ``otter-plant --obstacle-log`` writes it.
@@ -73,7 +74,7 @@ class InternalPlant:
     ) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
-        self.truth = TruthLog(
+        self.truth = TruthLogWriter(
             truth_path,
             max_pending=MAX_PENDING_ROWS,
             obstacle_log=obstacle_log(obstacle_path, self.sim),
@@ -136,7 +137,7 @@ class InternalPlant:
         self._answer = self._deliver()
 
     def idle(self) -> None:
-        """Use a pause of the simulation: format some waiting truth rows (about 1 ms)."""
+        """Use a pause of the simulation: format a few waiting truth rows."""
         self.truth.write_pending(IDLE_ROWS)
 
     def close(self) -> None:

@@ -361,7 +361,7 @@ class AutopilotNode:
             self.counters.bad_sensor += 1
             return None
         self.time_usec = t_usec
-        # One array for both vectors: a numpy array costs ~0.8 us to make, a view 0.3 us.
+        # One array for both vectors: making an array costs more than taking two views of it.
         imu = np.array(values)
         self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
         return self.release_actuator()
@@ -708,9 +708,8 @@ class AutopilotNode:
         out: list[Outgoing] = []
         if kind == "HEARTBEAT":
             # The GCS failsafe watches the ground station of SYSID_MYGCS, as ArduPilot does.
-            if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == self.vehicle.table.get(
-                "SYSID_MYGCS"
-            ):
+            gcs_system_id = self.vehicle.config.failsafe.gcs_system_id
+            if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == gcs_system_id:
                 self.vehicle.gcs_heard(link_time_s)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):

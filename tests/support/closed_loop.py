@@ -7,8 +7,8 @@ the two propeller commands that the plant holds over the next step. The Vehicle 
 mission, navigation filter, LOS guidance, reference models, controller and allocation; only the
 MAVLink encoding of :class:`autopilot.node.node.AutopilotNode` is left out.
 
-Shared by ``tests/autopilot/test_closed_loop.py`` and the scripts ``benchmarks/thesis_cases.py``
-and ``benchmarks/bench_autopilot_step.py``.
+A test harness, not a way to fly: shared by ``tests/autopilot/test_closed_loop.py`` and the
+scripts ``benchmarks/thesis_cases.py`` and ``benchmarks/bench_autopilot_step.py``.
 """
 
 from __future__ import annotations
@@ -23,20 +23,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.navigation.measurements import AttitudeSample, ImuSample
-from autopilot.vehicle.configuration import (
-    COURSE_CONTROLLER_VALUES,
-    VesselModel,
-    default_parameter_table,
-)
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.mission_items import MissionPlan
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.vehicle import ItemReached, MissionState, Vehicle
-from gcs.metrics import TRUTH_COLUMNS, TruthLog, propeller_thrust
+from gcs.metrics import TruthLog, propeller_thrust
 from gcs.mission_file import read_mission_file
 from plant.scenario import load_scenario
 from plant.sensors import GnssReading, ImuReading
 from plant.sim import PlantSim
 
-REPO_ROOT = Path(__file__).resolve().parents[1]  # the checkout: missions/ beside gcs/
+REPO_ROOT = Path(__file__).resolve().parents[2]  # the checkout: tests/support/ -> root
 MISSION_FILE = REPO_ROOT / "missions" / "thesis.waypoints"
 #: The thesis path (Appendix C listing) in local NED about the scenario origin, (north, east) [m].
 THESIS_WAYPOINTS_NE = ((0.0, 30.0), (20.0, 30.0), (70.0, 20.0), (110.0, 20.0), (130.0, 10.0),
@@ -151,7 +148,7 @@ class ClosedLoopRun:
     case : int
         1 (weak current) or 2 (strong current).
     truth_rows : ndarray, shape (N, 17)
-        The plant's true state in :data:`plant.sim.TRUTH_COLUMNS` order, from the start of the
+        The plant's true state in :data:`plant.truth_log.TRUTH_COLUMNS` order, from the start of the
         mission (arming) to the end of the run, one row per step.
     t_start_s : float
         Simulated time the mission started [s].
@@ -187,10 +184,7 @@ class ClosedLoopRun:
         rows = self.truth_rows
         if t_end_s is not None:
             rows = rows[rows[:, 0] <= t_end_s + 1e-9]
-        return TruthLog(
-            **{name: rows[:, i] for i, name in enumerate(TRUTH_COLUMNS)},
-            source=f"{self.controller} case {self.case}",
-        )
+        return TruthLog.from_rows(rows, f"{self.controller} case {self.case}")
 
 
 def run_closed_loop(
