@@ -58,11 +58,11 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20.common import MAV_CMD_NAV_LAND
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import MissionItem
-from autopilot.vehicle.mission_runner import MAV_CMD_NAV_LAND
 from autopilot.vehicle.modes import Mode, UnknownModeError, mode_from_name, mode_from_number
+from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.connection import describe_command_result
 from gcs.mission_client import DownloadDone, MissionClient, MissionTransferError
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file, write_mission_file

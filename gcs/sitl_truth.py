@@ -18,9 +18,9 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from pymavlink.dialects.v20.common import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
 
 from autopilot.vehicle.mission_items import MissionItem
-from autopilot.vehicle.mission_runner import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
 from gcs.metrics import TRUTH_COLUMNS, RunMetrics, TruthLog, compute_metrics
 from gcs.summary import item_ne
 from plant.scenario import Scenario
