@@ -1011,10 +1011,9 @@ class Sitl:
 
 
 def _write_truth_csv(path: Path, rows: np.ndarray) -> None:
-    """The truth rows in the plant's CSV format (``repr`` floats: read back bit for bit)."""
-    from gcs.metrics import TRUTH_COLUMNS
+    """The truth rows in the plant's CSV format (read back bit for bit)."""
+    from plant.truth_log import TruthLogWriter
 
-    with open(path, "w", encoding="ascii", newline="\n") as fh:
-        fh.write(",".join(TRUTH_COLUMNS) + "\n")
-        for row in rows.tolist():
-            fh.write(",".join(map(repr, row)) + "\n")
+    writer = TruthLogWriter(path)
+    writer.write_rows(rows.tolist())
+    writer.close()

@@ -75,7 +75,7 @@ class SitlTruth:
 
     def log(self) -> TruthLog:
         """The rows as a :class:`gcs.metrics.TruthLog` (needs at least two rows)."""
-        return TruthLog(**{c: self.rows[:, i] for i, c in enumerate(TRUTH_COLUMNS)})
+        return TruthLog.from_rows(self.rows)
 
     @property
     def position_ne(self) -> tuple[float, float]:
@@ -113,7 +113,7 @@ class SitlTruth:
         if math.dist(path[0], path[1]) < 1e-6:  # started on the first waypoint
             seqs.pop(0)
             path.pop(0)
-        log = TruthLog(**{c: sel[:, i] for i, c in enumerate(TRUTH_COLUMNS)})
+        log = TruthLog.from_rows(sel)
         return compute_metrics(log, path), seqs
 
     def cross_track(self, legs: Iterable[int] | None = None) -> NDArray[np.float64]:

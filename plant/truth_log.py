@@ -11,6 +11,7 @@ current V_c [m/s], beta_c [rad].
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
@@ -74,6 +75,12 @@ class TruthLogWriter:
             return
         self._pending.append(sim.truth_row().tolist())
         if len(self._pending) > self._max_pending:
+            self.write_pending(len(self._pending))
+
+    def write_rows(self, rows: Sequence[Sequence[float]]) -> None:
+        """Take truth rows (each in :data:`TRUTH_COLUMNS` order) as the next rows."""
+        if self._fh is not None:
+            self._pending.extend(list(map(float, row)) for row in rows)
             self.write_pending(len(self._pending))
 
     def write_pending(self, rows: int = 1) -> None:
