@@ -330,7 +330,11 @@ def _otter_table_and_configuration():
 def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value():
     _, table, config = _otter_table_and_configuration()
     mapped = [spec for spec in table.specs if spec.config is not None]
-    assert {spec.name for spec in table.specs} - {spec.name for spec in mapped} == {"SYSID_THISMAV"}
+    # SYSID_THISMAV is the node's identity; the avoidance block is derived from several
+    # parameters at once (configuration._avoidance), not a field per parameter.
+    derived = {spec.name for spec in table.specs if spec.name.startswith("OA_")}
+    unmapped = {spec.name for spec in table.specs} - {spec.name for spec in mapped}
+    assert unmapped == {"SYSID_THISMAV", "FENCE_ACTION", *derived}
     for spec in mapped:
         value = table.get(spec.name)
         expected = value if spec.to_config is None else spec.to_config(value)
