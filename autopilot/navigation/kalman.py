@@ -42,17 +42,18 @@ the main filter stays linear); while the INS is silent the growth of their angle
 times g^2, is added to the process noise of the bias (pitch -> b_x, roll -> b_y), so that the
 position uncertainty of a dead-reckoning stretch includes the attitude drift.
 
-Per axis the chain is p' = v, v' = a - b, b' = w_b; heading psi' = psi_dot_m - b_g,
-b_g' = w_g. For the bias expressed in NED (the recommended design) F, B and Q
-are constant for a fixed dt; they are built once per dt with filterpy
-(``Q_discrete_white_noise`` for the accelerometer and gyro white noise held over a sample,
-``Q_continuous_white_noise`` for the bias random walks integrated into velocity/position and
-heading). The heading-frame bias is the NED bias seen through T = blockdiag(I4, R2(psi_m),
-I2), so each step uses F_k = T^-1 F T and Q_k = T^-1 Q T^-T (a rotation of the two bias
-columns/rows; B is unchanged). The filter stays a linear (time-varying) Kalman filter: the
-rotation uses the filter's own heading like the input does, no Jacobian of the heading is
-taken (the heading error's effect on a_NE, 0.2 deg x 0.3 m/s^2 in a turn ~ 1e-3 m/s^2, is
-covered by the accelerometer white noise).
+Per axis the chain is p' = v, v' = a - b, b' = w_b; heading psi' = psi_dot_m - b_g, b_g' = w_g.
+For the bias expressed in NED (the recommended design) F, B and Q are constant for a fixed dt;
+they are built once per dt with the discrete white-noise model for the accelerometer and gyro
+white noise held over a sample, and the discretized continuous white-noise model for the bias
+random walks integrated into velocity/position and heading (Bar-Shalom et al. 2001, 6.2-6.3;
+:func:`q_discrete_white_noise`, :func:`q_continuous_white_noise`, filterpy's
+``Q_discrete_white_noise`` / ``Q_continuous_white_noise`` term for term). The heading-frame
+bias is the NED bias seen through T = blockdiag(I4, R2(psi_m), I2), so each step uses F_k =
+T^-1 F T and Q_k = T^-1 Q T^-T (a rotation of the two bias columns/rows; B is unchanged). The
+filter stays a linear (time-varying) Kalman filter: the rotation uses the filter's own heading
+like the input does, no Jacobian of the heading is taken (the heading error's effect on a_NE,
+0.2 deg x 0.3 m/s^2 in a turn ~ 1e-3 m/s^2, is covered by the accelerometer white noise).
 
 Update with GNSS position, velocity and (when present) dual-antenna heading: z = H x + v,
 H selects [N, E, v_N, v_E(, psi)]. The heading innovation is wrapped to (-pi, pi] by passing
@@ -77,7 +78,9 @@ The kernels are written as plain loops on preallocated buffers (no numpy tempora
 zeros of the sparse F and of the selection matrix H skipped); they compute the same
 equations as filterpy's predict/update, in place. x, P, the attitude side filters and the
 derived outputs live in one state buffer (layout ``B_*``) so that a call unboxes few arrays.
-The model matrices F, Q, B are still built with filterpy, once per dt.
+The model matrices F, Q, B are built once per dt. The running autopilot does not import
+filterpy (its package imports scipy.stats, most of a second of start-up); the tests hold the
+kernels and the Q builders to filterpy's.
 """
 
 from __future__ import annotations
@@ -85,7 +88,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
 from numba import njit
 from numpy.typing import NDArray
 
@@ -139,6 +141,71 @@ STATUS_GYRO_NOT_FINITE = 2
 STATUS_VEL_NOT_FINITE = 3
 
 
+def q_discrete_white_noise(dim: int, dt: float, var: float) -> NDArray[np.float64]:
+    """Q of the discrete constant white-noise model: a noise held constant over each step.
+
+    Bar-Shalom et al. (2001), 6.3.3; the same expressions, in the same order, as filterpy's
+    ``Q_discrete_white_noise(dim, dt, var)``, so the result is bit for bit filterpy's.
+
+    Parameters
+    ----------
+    dim : int
+        2 ([position, velocity], noise on the acceleration) or 3 (with acceleration).
+    dt : float
+        Step [s], > 0.
+    var : float
+        Variance of the noise per step [(unit/s^2)^2 for dim 2].
+
+    Returns
+    -------
+    ndarray, shape (dim, dim)
+    """
+    if dim == 2:
+        Q = [[0.25 * dt**4, 0.5 * dt**3], [0.5 * dt**3, dt**2]]
+    elif dim == 3:
+        Q = [
+            [0.25 * dt**4, 0.5 * dt**3, 0.5 * dt**2],
+            [0.5 * dt**3, dt**2, dt],
+            [0.5 * dt**2, dt, 1],
+        ]
+    else:
+        raise ValueError(f"q_discrete_white_noise: expected dim 2 or 3, got {dim!r}")
+    return np.array(Q, dtype=float) * var
+
+
+def q_continuous_white_noise(dim: int, dt: float, spectral_density: float) -> NDArray[np.float64]:
+    """Q of the discretized continuous white-noise model: white noise on the last derivative.
+
+    Bar-Shalom et al. (2001), 6.2.2; the same expressions, in the same order, as filterpy's
+    ``Q_continuous_white_noise(dim, dt, spectral_density)``, so the result is bit for bit
+    filterpy's.
+
+    Parameters
+    ----------
+    dim : int
+        2 or 3 states in the chain (e.g. [heading, bias] or [position, velocity, bias]).
+    dt : float
+        Step [s], > 0.
+    spectral_density : float
+        Power spectral density of the noise (the square of a random walk [unit/sqrt(s)]).
+
+    Returns
+    -------
+    ndarray, shape (dim, dim)
+    """
+    if dim == 2:
+        Q = [[(dt**3) / 3.0, (dt**2) / 2.0], [(dt**2) / 2.0, dt]]
+    elif dim == 3:
+        Q = [
+            [(dt**5) / 20.0, (dt**4) / 8.0, (dt**3) / 6.0],
+            [(dt**4) / 8.0, (dt**3) / 3.0, (dt**2) / 2.0],
+            [(dt**3) / 6.0, (dt**2) / 2.0, dt],
+        ]
+    else:
+        raise ValueError(f"q_continuous_white_noise: expected dim 2 or 3, got {dim!r}")
+    return np.array(Q, dtype=float) * spectral_density
+
+
 def build_process_model(
     dt_s: float,
     *,
@@ -147,7 +214,7 @@ def build_process_model(
     gyro_noise_radps: float,
     gyro_bias_rw_radps_sqrts: float,
 ) -> NDArray[np.float64]:
-    """F, Q and B of one prediction step (bias in NED), built with filterpy.
+    """F, Q and B of one prediction step (bias in NED).
 
     Parameters
     ----------
@@ -176,11 +243,8 @@ def build_process_model(
     s3 = np.diag([1.0, 1.0, -1.0])
     s2 = np.diag([1.0, -1.0])
     q_accel = np.zeros((3, 3))
-    q_accel[:2, :2] = Q_discrete_white_noise(2, dt=dt, var=accel_noise_mps2**2)
-    q_axis = (
-        q_accel
-        + s3 @ Q_continuous_white_noise(3, dt=dt, spectral_density=accel_bias_rw_mps2_sqrts**2) @ s3
-    )
+    q_accel[:2, :2] = q_discrete_white_noise(2, dt, accel_noise_mps2**2)
+    q_axis = q_accel + s3 @ q_continuous_white_noise(3, dt, accel_bias_rw_mps2_sqrts**2) @ s3
     for axis in range(2):
         ip, iv, ib = IX_N + axis, IX_VN + axis, IX_BX + axis
         idx = (ip, iv, ib)
@@ -194,9 +258,7 @@ def build_process_model(
         B[iv, axis] = dt
     F[IX_PSI, IX_BG] = -dt
     B[IX_PSI, 2] = dt
-    q_head = (
-        s2 @ Q_continuous_white_noise(2, dt=dt, spectral_density=gyro_bias_rw_radps_sqrts**2) @ s2
-    )
+    q_head = s2 @ q_continuous_white_noise(2, dt, gyro_bias_rw_radps_sqrts**2) @ s2
     q_head[0, 0] += (dt * gyro_noise_radps) ** 2
     hidx = (IX_PSI, IX_BG)
     for r in range(2):

@@ -13,7 +13,11 @@ Two sides, as in PX4's SITL (``shared/reference/mavlink_interop.md``):
 
 Lockstep pause: while the vehicle is disarmed and its navigation is ready, the answer to the
 plant's step is withheld (``release_actuator`` hands it out once armed), so simulated time
-stands still while a ground station uploads and arms: every run of a seed is identical.
+stands still while a ground station uploads and arms: every run of a seed is identical. A
+plant on the wall clock (``otter-plant --speed X``, ``--sim --speed X``, or any simulator that
+does not wait) shows itself by sending the next step while the answer to the last one was
+withheld, which a lockstep plant never does: from then on every step is answered, so that the
+boat is controlled and its telemetry flows while the plant's time runs on.
 
 The same node runs in the ``otter-autopilot`` process (UDP) and in the in-process
 Monte-Carlo (message objects), so both paths execute identical code.
@@ -143,6 +147,7 @@ class NodeCounters:
     unsupported_commands: int = 0
     gnss_fixes: int = 0
     first_pause_usec: int = -1
+    free_running_usec: int = -1
 
 
 class AutopilotNode:
@@ -157,7 +162,8 @@ class AutopilotNode:
     store : StateStore, optional
         Persistence of parameters and plans (``--state-dir``); None keeps them in memory.
     pause_when_disarmed : bool
-        Withhold the actuator answer while disarmed and ready (lockstep determinism).
+        Withhold the actuator answer while disarmed and ready (lockstep determinism), as long
+        as the plant waits for it (see :attr:`plant_waits`).
     """
 
     def __init__(
@@ -171,6 +177,8 @@ class AutopilotNode:
         self.vessel = vessel or VesselModel.otter()
         self.store = store
         self.pause_when_disarmed = pause_when_disarmed
+        #: False once the plant sent a step without our answer to the previous one.
+        self.plant_waits = True
         self.notices: list[str] = []
         table = table or default_parameter_table(self.vessel)
         plans: dict[int, MissionPlan] = {}
@@ -322,17 +330,25 @@ class AutopilotNode:
         if not math.isfinite(sum(values)):
             self.counters.bad_sensor += 1
             return None
+        if self.plant_waits and self.time_usec >= 0 and self._answered_usec != self.time_usec:
+            self._plant_runs_free()
         self.time_usec = t_usec
         # One array for both vectors: a numpy array costs ~0.8 us to make, a view 0.3 us.
         imu = np.array(values)
         self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
         return self.release_actuator()
 
+    def _plant_runs_free(self) -> None:
+        """The plant stepped on without the answer we withheld: it does not wait for us."""
+        self.plant_waits = False
+        self.counters.free_running_usec = self.time_usec
+        self._status("Plant runs on its own clock: lockstep pause off")
+
     def release_actuator(self) -> mavlink.MAVLink_message | None:
         """The answer to the current step, unless the lockstep pause holds it back."""
         if self.time_usec < 0 or self._answered_usec == self.time_usec:
             return None
-        if self.pause_when_disarmed and self.vehicle.lockstep_paused:
+        if self.pause_when_disarmed and self.plant_waits and self.vehicle.lockstep_paused:
             if self.counters.first_pause_usec < 0:
                 self.counters.first_pause_usec = self.time_usec
             self._collect_events()

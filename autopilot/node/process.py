@@ -10,8 +10,10 @@ arrangement of ArduPilot's SITL) and only the ground-station links exist.
 
 The plant learns our address from our first packet, so until it talks we send it a
 HEARTBEAT once a second. Replies to a ground station go to the link where its system id was
-heard; telemetry goes to every link. SIGINT/SIGTERM stop cleanly (sockets closed; parameters
-and plans are already on disk, written atomically when they changed).
+heard; telemetry goes to every link; a ground station that connects to a ``udpin`` link gets a
+HEARTBEAT at once, not at the next second of simulated time. SIGINT/SIGTERM stop cleanly
+(sockets closed; parameters and plans are already on disk, written atomically when they
+changed).
 """
 
 from __future__ import annotations
@@ -225,6 +227,8 @@ class AutopilotProcess:
             if link in readable:
                 for msg, _address in link.receive():
                     self.route(self.node.handle_gcs(msg, now))
+                for address in link.take_new_peers():
+                    link.send_bytes(link.pack(self.node.heartbeat()), address=address)
                 self._plant_answer(self.node.release_actuator())
                 self.route(self.node.drain())
         if now - self._last_tick >= TICK_S:
@@ -324,7 +328,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         nav = node.vehicle.nav
         print(
             f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
-            f"fixes, first pause at {c.first_pause_usec} us; ignored: {c.stale_sensor} stale, "
+            f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
+            f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
             f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
             f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
             f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "

@@ -92,6 +92,8 @@ class UdpLink:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._peers: dict[Address, _Peer] = {}
+        #: Peers a listening link heard for the first time, until :meth:`take_new_peers`.
+        self._new_peers: list[Address] = []
         self._fixed: Address | None = None
         if self.url.listen:
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -139,6 +141,7 @@ class UdpLink:
                     self.bad_packets += 1  # a stranger writing to our ephemeral port
                     continue
                 peer = self._peers[address] = self._new_peer()
+                self._new_peers.append(address)
             peer.last_heard_s = now
             decoder = peer.parser
             try:
@@ -162,6 +165,11 @@ class UdpLink:
                 del self._peers[address]
         return out
 
+    def take_new_peers(self) -> list[Address]:
+        """The peers heard for the first time since the last call (listening links only)."""
+        new, self._new_peers = self._new_peers, []
+        return [address for address in new if address in self._peers]
+
     def knows_system(self, system_id: int) -> bool:
         """True if a peer of this link has sent messages as ``system_id``."""
         return any(system_id in peer.systems for peer in self._peers.values())
@@ -181,9 +189,15 @@ class UdpLink:
         data = self.pack(msg)
         self.send_bytes(data, target_system=target_system)
 
-    def send_bytes(self, data: bytes, *, target_system: int | None = None) -> None:
-        """Send an encoded packet (see :meth:`send`)."""
-        addresses = list(self._peers)
+    def send_bytes(
+        self,
+        data: bytes,
+        *,
+        target_system: int | None = None,
+        address: Address | None = None,
+    ) -> None:
+        """Send an encoded packet (see :meth:`send`); to ``address`` alone if given."""
+        addresses = list(self._peers) if address is None else [address]
         if target_system:
             matching = [a for a, p in self._peers.items() if target_system in p.systems]
             if matching:

@@ -28,6 +28,32 @@ def _T(psi: float) -> np.ndarray:
     return T
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dt", [0.02, 0.1, 1.0])
+def test_q_builders_are_filterpys_bit_for_bit(dim: int, dt: float):
+    from filterpy.common import Q_continuous_white_noise, Q_discrete_white_noise
+
+    np.testing.assert_array_equal(
+        kf.q_discrete_white_noise(dim, dt, 0.05**2), Q_discrete_white_noise(dim, dt, 0.05**2)
+    )
+    np.testing.assert_array_equal(
+        kf.q_continuous_white_noise(dim, dt, 0.002**2),
+        Q_continuous_white_noise(dim, dt, 0.002**2),
+    )
+    with pytest.raises(ValueError, match="expected dim 2 or 3, got 4"):
+        kf.q_continuous_white_noise(4, dt, 1.0)
+
+
+def test_the_running_autopilot_does_not_import_filterpy():
+    # filterpy's package imports scipy.stats: most of a second of every program's start.
+    import subprocess
+    import sys
+
+    code = "import sys, autopilot.node.process; print('filterpy' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.strip() == "False", done.stderr
+
+
 def test_process_model_blocks():
     dt = 0.02
     F, Q, B = kf.build_process_model(dt, **SIGMAS)

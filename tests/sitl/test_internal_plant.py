@@ -53,8 +53,8 @@ def test_bad_scenario_exits_2_naming_the_file(tmp_path: Path) -> None:
 def test_real_time_mode_steps_on_the_wall_clock_and_answers_a_ground_station(
     tmp_path: Path,
 ) -> None:
-    # 20x real time for 2 s of wall time: about 40 s simulated. Disarmed, the node withholds
-    # its answers, so the plant holds zero thrust and the boat stays where it started.
+    # 20x real time for 2 s of wall time: about 40 s simulated. The plant does not wait, so the
+    # node answers every step; disarmed, with zero thrust: the boat stays where it started.
     port = free_udp_port()
     truth = tmp_path / "truth.csv"
     process = subprocess.Popen(
