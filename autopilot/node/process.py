@@ -305,6 +305,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             internal.close()
         return 2
     process = AutopilotProcess(node, plant, gcs, internal)
+    print(
+        f"otter-autopilot: ready, system {sysid}; plant "
+        f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "
+        f"{', '.join(args.gcs or ['udpout:127.0.0.1:14550'])}",
+        file=sys.stderr,
+        flush=True,
+    )
     stop = _Stop()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     deadline = None if args.duration is None else time.monotonic() + args.duration
