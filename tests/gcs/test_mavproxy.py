@@ -134,10 +134,25 @@ def _same_items(got, expected, tol_deg: float) -> None:
         assert abs(a.x - b.x) * 1e-7 <= tol_deg and abs(a.y - b.y) * 1e-7 <= tol_deg
 
 
-def test_mavproxy_loads_lists_back_and_sets_a_parameter(start_autopilot, tmp_path):
+@pytest.mark.parametrize("plant_speed", [None, 1.0], ids=["no-plant", "real-time-plant"])
+def test_mavproxy_loads_lists_back_and_sets_a_parameter(
+    start_autopilot, start_plant, tmp_path, plant_speed
+):
+    # Without a plant, and with one on the wall clock (otter-plant --speed 1), which does not
+    # wait for the autopilot: the protocols must run while its time runs on.
     mavproxy_gcs, mavproxy_url = _sitl.gcs_link()  # autopilot sends to MAVProxy's udpin
     our_gcs, our_url = _sitl.gcs_listen_link()
-    autopilot = start_autopilot(state_dir=tmp_path / "state", gcs_urls=[mavproxy_gcs, our_gcs])
+    plant_url = None
+    if plant_speed is not None:
+        plant = start_plant(
+            REPO / "missions" / "thesis_case1.toml",
+            tmp_path / "truth.csv",
+            extra_args=["--speed", f"{plant_speed:g}"],
+        )
+        plant_url = plant.autopilot_url
+    autopilot = start_autopilot(
+        state_dir=tmp_path / "state", gcs_urls=[mavproxy_gcs, our_gcs], plant_url=plant_url
+    )
     with VehicleConnection(our_url) as link:
         link.wait_heartbeat(START_TIMEOUT_S)
     source = REPO / "missions" / "thesis.waypoints"

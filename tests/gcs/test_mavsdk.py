@@ -163,10 +163,34 @@ def _waypoint(lat_deg: float, lon_deg: float):
     )
 
 
-@pytest.fixture
-def vehicle(start_autopilot, start_plant, tmp_path):
-    """Plant + autopilot sending to a MAVSDK ``udpin`` port; yields (server, autopilot)."""
-    plant = start_plant(SCENARIO, tmp_path / "truth.csv", duration_s=600)
+def _calm_scenario(path: Path) -> Path:
+    """The thesis world without current and with the boat at rest: on the wall clock the boat
+    then stays where it starts until armed, as in lockstep."""
+    text = SCENARIO.read_text(encoding="utf-8")
+    for old, new in (("V_c0 = 0.1", "V_c0 = 0.0"), ("fixed = false", "fixed = true"),
+                     ("surge_mps = 1.0", "surge_mps = 0.0")):  # fmt: skip
+        assert old in text, old
+        text = text.replace(old, new)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(params=[None, 5.0], ids=["lockstep", "real-time-x5"])
+def vehicle(request, start_autopilot, start_plant, tmp_path):
+    """Plant + autopilot sending to a MAVSDK ``udpin`` port; yields (server, autopilot).
+
+    Once in lockstep, once with the plant on the wall clock (five times real time) in a calm
+    world."""
+    speed = request.param
+    if speed is None:
+        plant = start_plant(SCENARIO, tmp_path / "truth.csv", duration_s=600)
+    else:
+        plant = start_plant(
+            _calm_scenario(tmp_path / "calm.toml"),
+            tmp_path / "truth.csv",
+            duration_s=600,
+            extra_args=["--speed", f"{speed:g}"],
+        )
     port = _sitl.free_udp_port()
     autopilot = start_autopilot(
         state_dir=tmp_path / "state",

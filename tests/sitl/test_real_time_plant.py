@@ -1,0 +1,102 @@
+"""A plant on the wall clock (``otter-plant --speed 1``) and the autopilot's default options.
+
+The plant does not wait for the autopilot's answers, so the lockstep pause must not hold them
+back: ground stations get the boat's HEARTBEAT and telemetry at once, on a ``udpout`` link
+(the QGroundControl default) and on a ``udpin`` link a client connects to. Times are measured
+from the autopilot's "ready" line (its sockets bound); how long its imports take is the
+start-up benchmark's business (``benchmarks/bench_startup.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+from sitl_support import free_udp_port, wait_until
+
+SCENARIO = Path(__file__).resolve().parents[2] / "missions" / "thesis_case1.toml"
+
+pytestmark = pytest.mark.slow
+
+
+def _receive(sock: socket.socket, parser: mavlink.MAVLink, timeout_s: float) -> list:
+    """Messages from the boat's autopilot (system 1, component 1) within ``timeout_s``."""
+    sock.settimeout(timeout_s)
+    try:
+        data = sock.recv(65535)
+    except TimeoutError:
+        return []
+    messages = parser.parse_buffer(data) or []
+    return [m for m in messages if (m.get_srcSystem(), m.get_srcComponent()) == (1, 1)]
+
+
+def _drain(sock: socket.socket) -> None:
+    """Drop what waits in the socket's buffer."""
+    sock.setblocking(False)
+    try:
+        while True:
+            sock.recv(65535)
+    except BlockingIOError:
+        pass
+
+
+def _first(sock: socket.socket, kind: str, timeout_s: float) -> tuple[float, object]:
+    """(monotonic time of arrival, message) of the first ``kind`` within ``timeout_s``."""
+    parser = mavlink.MAVLink(None)
+    deadline = time.monotonic() + timeout_s
+    while (left := deadline - time.monotonic()) > 0:
+        for msg in _receive(sock, parser, left):
+            if msg.get_type() == kind:
+                return time.monotonic(), msg
+    raise AssertionError(f"no {kind} within {timeout_s:g} s")
+
+
+def test_ground_stations_get_heartbeats_from_an_autopilot_with_a_real_time_plant(
+    start_plant, start_autopilot, tmp_path: Path
+) -> None:
+    plant = start_plant(SCENARIO, tmp_path / "truth.csv", extra_args=["--speed", "1"])
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as client,
+    ):
+        listener.bind(("127.0.0.1", 0))
+        in_port = free_udp_port()
+        autopilot = start_autopilot(
+            gcs_urls=[
+                f"udpout:127.0.0.1:{listener.getsockname()[1]}",
+                f"udpin:127.0.0.1:{in_port}",
+            ],
+            plant_url=plant.autopilot_url,
+        )
+        wait_until(lambda: "otter-autopilot: ready" in autopilot.log_text(), 60.0, "ready")
+        ready = time.monotonic()
+        arrived, _ = _first(listener, "HEARTBEAT", 10.0)
+        assert arrived - ready < 2.0
+
+        # a client that connects to the udpin link: its HEARTBEAT, ours back within 1 s
+        gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        hello = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+        ).pack(gcs)
+        sent = time.monotonic()
+        client.sendto(hello, ("127.0.0.1", in_port))
+        arrived, _ = _first(client, "HEARTBEAT", 10.0)
+        assert arrived - sent < 1.0
+
+        # and the telemetry runs on the plant's clock: positions a second apart a second apart
+        t0, first = _first(listener, "GLOBAL_POSITION_INT", 5.0)
+        time.sleep(2.0)
+        _drain(listener)
+        t1, later = _first(listener, "GLOBAL_POSITION_INT", 5.0)
+        simulated_s = (later.time_boot_ms - first.time_boot_ms) * 1e-3
+        assert 0.5 * (t1 - t0) < simulated_s < 1.5 * (t1 - t0) + 0.5
+    assert autopilot.running and plant.running
+    autopilot.stop()
+    assert "plant on its own clock from" in autopilot.log_text()
