@@ -32,7 +32,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller_names import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import (
     MAV_MISSION_TYPE_ALL,
     MAV_MISSION_TYPE_FENCE,
@@ -52,6 +52,7 @@ from gcs.connection import (
 )
 from gcs.mission_client import DownloadDone, MissionClient, MissionTransferError
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file, write_mission_file
+from gcs.mission_timeout import TIMEOUT_HELP
 from gcs.montecarlo.cli import add_montecarlo_parsers, add_report_parser
 from gcs.param_option import add_param_option
 from gcs.parameter_client import Outcome, ParameterClient, ParameterClientError, ParamValue
@@ -347,12 +348,18 @@ def _cmd_run(args: argparse.Namespace, out: TextIO) -> int:
     parameters = dict(args.param)
     if args.controller is not None:
         parameters["CRS_CTRL"] = float(COURSE_CONTROLLER_VALUES[args.controller])
+    timeout_s = args.timeout
+    if timeout_s is None:
+        from gcs.mission_timeout import mission_timeout_s
+
+        timeout_s = mission_timeout_s(contents.mission, parameters)
+        print(f"mission time limit {timeout_s:g} s (from the mission)", file=out, flush=True)
     plan = RunPlan(
         contents.mission,
         contents.fence,
         contents.rally,
         parameters=parameters,
-        timeout_s=args.timeout,
+        timeout_s=timeout_s,
     )
     result = run_mission_udp(
         args.connect,
@@ -467,9 +474,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--timeout",
         type=_positive,
-        default=1800.0,
+        default=None,
         metavar="S",
-        help="mission time limit [s of simulated time from arming] (1800)",
+        help=f"mission time limit [s of simulated time from arming]; {TIMEOUT_HELP}",
     )
     p.add_argument("--controller", choices=sorted(COURSE_CONTROLLER_VALUES), default=None)
     add_param_option(p, "set a parameter before the start, repeatable")

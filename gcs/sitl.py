@@ -41,13 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller_names import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
+from gcs.mission_timeout import TIMEOUT_HELP
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
-from gcs.summary import mission_targets_ne, summarize
+from gcs.summary import mission_targets_ne, result_line, summarize
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
@@ -93,7 +94,7 @@ def run_sitl(
     *,
     seed: int | None = None,
     speed: float | None = None,
-    timeout_s: float = 1800.0,
+    timeout_s: float | None = None,
     extra_gcs: Sequence[str] = (),
     params: dict[str, float] | None = None,
     quiet: bool = False,
@@ -116,8 +117,9 @@ def run_sitl(
         Overrides the scenario seed.
     speed : float, optional
         Real-time factor for the plant; None = lockstep.
-    timeout_s : float
-        Longest mission [s of simulated time].
+    timeout_s : float, optional
+        Longest mission [s of simulated time from arming]; default from the mission and the
+        scenario (:func:`gcs.mission_timeout.mission_timeout_s`).
     extra_gcs : sequence of str
         More ground-station links for the autopilot (e.g. ``udpout:127.0.0.1:14550`` for QGC).
     params : dict, optional
@@ -176,13 +178,6 @@ def run_sitl(
     for url in extra_gcs:
         autopilot_cmd += ["--gcs", url]
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
-    plan = RunPlan(
-        tuple(mission.mission),
-        tuple(mission.fence),
-        tuple(mission.rally),
-        parameters=parameters,
-        timeout_s=timeout_s,
-    )
     with ExitStack() as logs:
 
         def start(cmd: list[str], log_name: str) -> subprocess.Popen:
@@ -197,6 +192,17 @@ def run_sitl(
             if plant == "udp":
                 processes.append(start(plant_cmd, "plant.log"))
             processes.insert(0, start(autopilot_cmd, "autopilot.log"))
+            if timeout_s is None:  # while the programs start
+                from gcs.mission_timeout import mission_timeout_s
+
+                timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
+            plan = RunPlan(
+                tuple(mission.mission),
+                tuple(mission.fence),
+                tuple(mission.rally),
+                parameters=parameters,
+                timeout_s=timeout_s,
+            )
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
@@ -256,7 +262,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     run.add_argument(
         "--speed", type=float, default=None, help="real-time factor (default lockstep)"
     )
-    run.add_argument("--timeout", type=float, default=1800.0, help="mission timeout [sim s] (1800)")
+    run.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help=f"mission time limit [s of simulated time from arming]; {TIMEOUT_HELP}",
+    )
     run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
     add_param_option(run, "set an autopilot parameter before the start, repeatable")
     run.add_argument(
@@ -295,13 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)
         return 2
-    print(
-        f"otter-sitl: {'completed' if summary['completed'] else 'NOT completed'} "
-        f"({summary['reason']}); median cross-track {summary['cross_track_median_m']} m, "
-        f"median course error {summary['course_error_median_deg']} deg, "
-        f"real-time factor {summary['real_time_factor']}; outputs in {args.out}",
-        file=sys.stderr,
-    )
+    print(f"otter-sitl: {result_line(summary)}; outputs in {args.out}", file=sys.stderr)
     return 0 if summary["completed"] else 1
 
 

@@ -156,3 +156,26 @@ def summarize(
 def comparable(summary: dict[str, object]) -> dict[str, object]:
     """The summary without the fields that depend on the machine (real-time factor)."""
     return {k: v for k, v in summary.items() if k != "real_time_factor"}
+
+
+def readable(value: float | None, digits: int = 2) -> str:
+    """``value`` to ``digits`` significant figures, never in exponent form, as a person reads a
+    measured figure (0.017805 -> "0.018", 0.4712 -> "0.47", 123.4 -> "123"); "n/a" for None."""
+    if value is None:
+        return "n/a"
+    if value == 0.0 or not math.isfinite(value):
+        return f"{value:g}"
+    decimals = max(0, digits - 1 - math.floor(math.log10(abs(value))))
+    return f"{value:.{decimals}f}"
+
+
+def result_line(summary: dict[str, object]) -> str:
+    """The one line a run ends with: completion, median errors, real-time factor (rounded to
+    what they mean; summary.json keeps every digit)."""
+    rtf = summary["real_time_factor"]
+    return (
+        f"{'completed' if summary['completed'] else 'NOT completed'} ({summary['reason']}); "
+        f"median cross-track {readable(summary['cross_track_median_m'])} m, "
+        f"median course error {readable(summary['course_error_median_deg'])} deg, "
+        f"real-time factor {'n/a' if rtf is None else f'{rtf:.0f}x'}"
+    )

@@ -42,6 +42,9 @@ from pathlib import Path
 from typing import TextIO
 
 os.environ.setdefault("MAVLINK20", "1")
+# mavutil loads this dialect when imported ("all" by default, most of a second); every
+# connection here asks for "common".
+os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 from pymavlink import mavutil
 

@@ -14,15 +14,14 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from autopilot.control.course_controller_names import (  # noqa: F401 - re-exported
+    COURSE_CONTROLLER_VALUES,
+    COURSE_CONTROLLERS,
+)
 from autopilot.control.design import HullModel, PropellerModel
 from autopilot.control.pid_course import PidCourseController, PidCourseGains
 from autopilot.control.pid_smc import PidSmcController, PidSmcGains
 from autopilot.control.super_twisting import StcGains, SuperTwistingController
-
-#: Names accepted by :func:`make_course_controller`.
-COURSE_CONTROLLERS = ("pid", "pidsmc", "stc")
-#: The CRS_CTRL parameter's value of each controller.
-COURSE_CONTROLLER_VALUES = {"pid": 0, "pidsmc": 1, "stc": 2}
 
 
 class UnknownControllerError(ValueError):

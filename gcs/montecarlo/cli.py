@@ -6,7 +6,7 @@ each parser sets ``func`` so the caller runs ``sys.exit(args.func(args))``. Unti
 
     otter-gcs montecarlo --missions missions/thesis.waypoints --runs 1000 \\
         --controllers pid,pidsmc,stc --seed 1 --workers 2 --db results.sqlite [--resume]
-        [--scheduler tcp://HOST:PORT] [--timeout 300] [--scenario missions/thesis_case1.toml]
+        [--scheduler tcp://HOST:PORT] [--timeout S] [--scenario missions/thesis_case1.toml]
         [--param STC_LAMBDA1=2 ...]
     otter-gcs montecarlo export results.sqlite results.csv
     otter-gcs montecarlo replay results.sqlite --run 17 --controller stc --out replay17
@@ -27,14 +27,22 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from gcs.mission_file import MissionFile, format_plan, format_waypoints, read_mission_file
+from gcs.mission_timeout import TIMEOUT_HELP
 from gcs.montecarlo.database import (
     RUN_COLUMNS,
     DatabaseBusyError,
     ResultsDatabase,
     StudyMismatchError,
 )
-from gcs.montecarlo.study import MissionSpec, Study, StudyDistributions, StudyError
+from gcs.montecarlo.study import (
+    MissionSpec,
+    Study,
+    StudyDistributions,
+    StudyError,
+    describe_timeouts,
+)
 from gcs.param_option import add_param_option
+from gcs.summary import result_line
 from plant.scenario import ScenarioError, load_scenario
 
 __all__ = [
@@ -58,8 +66,9 @@ def build_study(
     seed: int,
     runs: int,
     distributions: StudyDistributions,
-    timeout_s: float,
+    timeout_s: float | None,
     parameters: Mapping[str, float] | None = None,
+    mission_timeouts_s: tuple[float, ...] = (),
 ) -> Study:
     """A :class:`Study` from mission files and base scenario files (one for all missions or
     one per mission).
@@ -100,6 +109,7 @@ def build_study(
         distributions=distributions,
         timeout_s=timeout_s,
         parameters=parameters or {},
+        mission_timeouts_s=mission_timeouts_s,
     )
 
 
@@ -165,7 +175,7 @@ def replay_run(
         controller,
         out,
         seed=drawn.seed,
-        timeout_s=study.timeout_s,
+        timeout_s=study.mission_timeouts_s[m],
         params=dict(study.parameters),
     )
 
@@ -181,6 +191,21 @@ def _pair(text: str, option: str, cast: type = float) -> tuple:
         raise argparse.ArgumentTypeError(
             f"{option}: expected numbers MIN,MAX, got {text!r}"
         ) from exc
+
+
+def _timeouts(args: argparse.Namespace) -> tuple[float | None, tuple[float, ...]]:
+    """(--timeout, the missions' limits): a resume without --timeout keeps what the study
+    in --db recorded (a study of the old fixed default stays resumable), else each mission's
+    own limit is computed."""
+    if args.timeout is not None or not (args.resume or args.retry_errors):
+        return args.timeout, ()
+    if not Path(args.db).is_file():
+        return None, ()
+    with ResultsDatabase(args.db, create=False) as db:
+        stored = db.study()
+    if stored.timeout_s is not None or len(stored.missions) != len(args.missions):
+        return stored.timeout_s, ()
+    return None, stored.mission_timeouts_s
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -204,6 +229,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             R_o_min_m=args.R_o[0] if args.R_o else d.R_o_min_m,
             R_o_max_m=args.R_o[1] if args.R_o else d.R_o_max_m,
         )
+        timeout_s, mission_timeouts_s = _timeouts(args)
         study = build_study(
             args.missions,
             args.scenario or [DEFAULT_SCENARIO],
@@ -211,10 +237,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             seed=args.seed,
             runs=args.runs,
             distributions=distributions,
-            timeout_s=args.timeout,
+            timeout_s=timeout_s,
             parameters=dict(args.param),
+            mission_timeouts_s=mission_timeouts_s,
         )
-    except (StudyError, ScenarioError) as exc:
+    except (StudyError, ScenarioError, StudyMismatchError) as exc:
         print(f"otter-gcs montecarlo: {exc}", file=sys.stderr)
         return 2
     workers = args.workers or default_workers()
@@ -230,7 +257,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     changed = "".join(f", {name}={value:g}" for name, value in study.parameters)
     print(
         f"otter-gcs montecarlo: {total} runs ({len(study.missions)} mission(s) x {study.runs}"
-        f" x {len(study.controllers)} controllers{changed}) on {where} -> {args.db}",
+        f" x {len(study.controllers)} controllers{changed}, mission timeout "
+        f"{describe_timeouts(study)}) on {where} -> {args.db}",
         file=sys.stderr,
     )
     try:
@@ -281,8 +309,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         return 2
     print(
         f"otter-gcs montecarlo replay: run {args.run} {args.controller}: "
-        f"completed={summary['completed']} e_med={summary['cross_track_median_m']} m "
-        f"chi_med={summary['course_error_median_deg']} deg energy={summary['energy']} -> {out}",
+        f"{result_line(summary)} -> {out}",
         file=sys.stderr,
     )
     return 0
@@ -334,7 +361,13 @@ def add_montecarlo_parsers(subparsers: argparse._SubParsersAction) -> argparse.A
         action="store_true",
         help="resume, and fly the runs recorded as errors again (their rows are replaced)",
     )
-    p.add_argument("--timeout", type=float, default=300.0, help="mission timeout [s sim] [300]")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help=f"mission time limit [s of simulated time from arming]; {TIMEOUT_HELP}; a resume "
+        "keeps the limits the study recorded",
+    )
     p.add_argument(
         "--V-c0", dest="V_c0", type=lambda t: _pair(t, "--V-c0"), metavar="MIN,MAX",
         help="initial current speed range [m/s] [0,0.5]",

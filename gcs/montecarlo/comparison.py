@@ -158,7 +158,7 @@ def definition_changes(base: Mapping, other: Mapping) -> list[str]:
     """What ``other`` changes from ``base`` (two study definitions), one line each, in words;
     [] if they define the same study."""
     changes = []
-    for key in ("seed", "controllers", "timeout_s"):
+    for key in ("seed", "controllers", "timeout_s", "mission_timeouts_s"):
         if base.get(key) != other.get(key):
             changes.append(f"{key}: {base.get(key)} -> {other.get(key)}")
     bd, od = base.get("distributions", {}), other.get("distributions", {})

@@ -17,8 +17,8 @@ Tables
 ------
 ``study(key TEXT PRIMARY KEY, value TEXT)``
     JSON values: ``definition`` (missions with their items and base scenario TOML, controllers,
-    seed, timeout, distributions), ``code_version`` (list, one entry per start or resume),
-    ``runs`` (runs requested, the largest so far).
+    seed, timeout or the limit each mission used, distributions), ``code_version`` (list, one
+    entry per start or resume), ``runs`` (runs requested, the largest so far).
 ``runs``
     :data:`RUN_COLUMNS`, primary key (mission_index, run_index, controller).
 """
@@ -156,6 +156,10 @@ def study_definition(study: Study) -> dict:
     }
     if study.parameters:
         definition["parameters"] = dict(study.parameters)
+    if study.timeout_s is None:
+        # the limits each mission's path gave (a study with one --timeout has none: its
+        # definition stays what it was before studies had per-mission limits)
+        definition["mission_timeouts_s"] = list(study.mission_timeouts_s)
     return definition
 
 
@@ -184,6 +188,7 @@ def study_from_definition(definition: Mapping, runs: int) -> Study:
         distributions=StudyDistributions(**definition["distributions"]),
         timeout_s=definition["timeout_s"],
         parameters=tuple(definition.get("parameters", {}).items()),
+        mission_timeouts_s=tuple(definition.get("mission_timeouts_s", ())),
     )
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
-from gcs.montecarlo.study import Study
+from gcs.montecarlo.study import Study, describe_timeouts
 
 __all__ = [
     "LABELS",
@@ -282,7 +282,7 @@ def write_study_report(
         "",
         f"Database `{db_name}`: {len(rows)} rows; study seed {study.seed}, "
         f"{study.runs} runs requested per mission and controller, mission timeout "
-        f"{study.timeout_s:g} s. Code: {', '.join(f'`{v}`' for v in versions)}.",
+        f"{describe_timeouts(study)}. Code: {', '.join(f'`{v}`' for v in versions)}.",
         "",
         "Scenario per run (thesis 4.3, 4.7.2, 5): initial current "
         f"V_c ~ U[{d.V_c0_min_mps:g}, {d.V_c0_max_mps:g}] m/s, "

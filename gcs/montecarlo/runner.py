@@ -36,7 +36,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller_names import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
 from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed
@@ -134,7 +134,7 @@ def _plan(study: Study, mission_index: int, controller: str) -> RunPlan:
         spec.rally,
         parameters={**dict(study.parameters), "CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
         streams=quiet_streams(),
-        timeout_s=study.timeout_s,
+        timeout_s=study.mission_timeouts_s[mission_index],
     )
 
 

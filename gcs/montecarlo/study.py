@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields
 from importlib import metadata
 from pathlib import Path
 
-from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.control.course_controller_names import COURSE_CONTROLLER_VALUES
 from autopilot.vehicle.mission_items import MissionItem
 from plant.scenario import Scenario
 
@@ -184,9 +184,13 @@ class Study:
         ask for more runs (the first runs stay what they were).
     distributions : StudyDistributions
         The random scenario.
-    timeout_s : float
-        Longest mission [s of simulated time] from arming, > 0; a run that does not complete
-        in it is recorded as "failed".
+    timeout_s : float or None
+        Longest mission [s of simulated time] from arming, > 0, for every mission; None: each
+        mission's own (:func:`gcs.mission_timeout.mission_timeout_s` of its path, scenario and
+        the study's parameters). A run that does not complete in it is recorded as "failed".
+    mission_timeouts_s : tuple of float
+        The limit each mission flies with [s], in mission order: what the study used, recorded
+        with it. Empty: derived from ``timeout_s`` (a stored study gives its recorded values).
     parameters : tuple of (str, float)
         Autopilot parameters set before every run's start, in addition to CRS_CTRL (which
         the controller sets); a mapping is accepted. Stored sorted by name, each value as the
@@ -199,8 +203,9 @@ class Study:
     seed: int = 0
     runs: int = 1
     distributions: StudyDistributions = StudyDistributions()
-    timeout_s: float = 300.0
+    timeout_s: float | None = None
     parameters: tuple[tuple[str, float], ...] = ()
+    mission_timeouts_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "missions", tuple(self.missions))
@@ -229,9 +234,33 @@ class Study:
                 f"Study.distributions: expected StudyDistributions, got "
                 f"{type(self.distributions).__name__}"
             )
-        if _finite("Study", "timeout_s", self.timeout_s) <= 0.0:
+        if self.timeout_s is not None and _finite("Study", "timeout_s", self.timeout_s) <= 0.0:
             raise StudyError(f"Study.timeout_s: expected > 0 s, got {self.timeout_s!r}")
         object.__setattr__(self, "parameters", checked_parameters(self.parameters))
+        timeouts = tuple(self.mission_timeouts_s)
+        if not timeouts:
+            timeouts = tuple(self._mission_timeout_s(m) for m in self.missions)
+        if len(timeouts) != len(self.missions):
+            raise StudyError(
+                f"Study.mission_timeouts_s: expected one per mission ({len(self.missions)}), "
+                f"got {len(timeouts)}"
+            )
+        for value in timeouts:
+            if _finite("Study", "mission_timeouts_s", value) <= 0.0:
+                raise StudyError(f"Study.mission_timeouts_s: expected > 0 s, got {value!r}")
+        object.__setattr__(self, "mission_timeouts_s", tuple(float(t) for t in timeouts))
+
+    def _mission_timeout_s(self, mission: MissionSpec) -> float:
+        if self.timeout_s is not None:
+            return float(self.timeout_s)
+        from gcs.mission_timeout import mission_timeout_s
+
+        try:
+            return mission_timeout_s(
+                mission.mission, dict(self.parameters), scenario=mission.scenario
+            )
+        except ValueError as exc:
+            raise StudyError(f"Study: mission {mission.name!r}: {exc}") from exc
 
     def mission_index(self, name: str) -> int:
         """Index of the mission called ``name``; StudyError if there is none."""
@@ -252,6 +281,17 @@ class Study:
             for i in range(self.runs)
             for c in self.controllers
         ]
+
+
+def describe_timeouts(study: Study) -> str:
+    """The missions' time limits in words: "300 s", or "508 s (thesis), 1560 s (harbour)
+    from each mission's path"."""
+    if study.timeout_s is not None:
+        return f"{study.timeout_s:g} s"
+    each = ", ".join(
+        f"{t:g} s ({m.name})" for m, t in zip(study.missions, study.mission_timeouts_s, strict=True)
+    )
+    return f"{each} from each mission's path"
 
 
 def checked_parameters(

@@ -73,7 +73,7 @@ def _study(mission_path: Path, **changes):
         seed=SEED,
         runs=RUNS,
         distributions=StudyDistributions(),
-        timeout_s=300.0,
+        timeout_s=None,  # the command line's default: each mission's own limit
     )
     kwargs.update(changes)
     return build_study([mission_path], [DEFAULT_SCENARIO], **kwargs)
@@ -443,7 +443,8 @@ def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, refer
         rows = d.rows()
         # the same study with another value, or without it, is another study
         for other in ({"WP_SPEED": 1.2}, {}):
-            with pytest.raises(StudyMismatchError, match=r"differs in: parameters"):
+            differs = r"differs in: (mission_timeouts_s, )?parameters"  # WP_SPEED: both
+            with pytest.raises(StudyMismatchError, match=differs):
                 d.record_study(_study(mission_path, parameters=other), "x", resume=True)
     assert len(rows) == len(base)
     for row in rows:
@@ -591,7 +592,7 @@ def test_definition_changes_name_what_a_rerun_changed(mission_path):
     from gcs.montecarlo.comparison import definition_changes
     from gcs.montecarlo.database import study_definition
 
-    base = study_definition(_study(mission_path))
+    base = study_definition(_study(mission_path, timeout_s=300.0))
     assert definition_changes(base, base) == []
     other = study_definition(
         build_study(
