@@ -139,10 +139,10 @@ def mission_timeout_s(
 
 
 def _speeds(parameters: Mapping[str, float]) -> dict[str, float]:
-    # The parameter table is imported here: its defaults are derived from the vessel model,
-    # which loads the compiled kernels, and only a run without --timeout needs them.
-    from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+    # The declared defaults, without the vessel model (which loads the compiled kernels):
+    # WP_SPEED, DOCK_SPEED and DOCK_RADIUS are not among its model-derived gains.
+    from autopilot.vehicle.parameters import ParameterTable, default_parameter_specs
 
-    table = default_parameter_table(VesselModel.otter())
+    table = ParameterTable(default_parameter_specs({}))
     given = {k.upper(): v for k, v in parameters.items() if k.upper() in _SPEED_PARAMETERS}
     return {name: float(given.get(name, table.get(name))) for name in _SPEED_PARAMETERS}

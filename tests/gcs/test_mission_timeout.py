@@ -53,6 +53,15 @@ def test_the_thesis_mission_gets_twice_its_calm_water_time_plus_a_minute():
                                                             "default.toml")) > 1000.0  # fmt: skip
 
 
+def test_the_speeds_are_the_vehicles_defaults():
+    from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+    from gcs.mission_timeout import _speeds
+
+    table = default_parameter_table(VesselModel.otter())
+    assert _speeds({}) == {n: table.get(n) for n in ("WP_SPEED", "DOCK_SPEED", "DOCK_RADIUS")}
+    assert _speeds({"dock_speed": 0.3})["DOCK_SPEED"] == 0.3
+
+
 def test_help_states_the_formula():
     for cmd in (["gcs.sitl", "run"], ["gcs.cli", "run"], ["gcs.cli", "montecarlo"]):
         done = subprocess.run(
