@@ -29,15 +29,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from autopilot.node.node import AutopilotNode, mavlink
+from pymavlink.dialects.v20 import common as mavlink
+
 from autopilot.node.udp_link import LinkUrlError, UdpLink
-from autopilot.vehicle.configuration import VesselModel, default_parameter_table
-from autopilot.vehicle.parameter_protocol import Outgoing
-from autopilot.vehicle.parameters import ParameterError, ParameterTable
+from autopilot.vehicle.outgoing import Outgoing
 from autopilot.vehicle.state_store import StateStore, StateStoreError
 
-if TYPE_CHECKING:  # the plant core is imported only by --sim
+if TYPE_CHECKING:
+    # The node, its vehicle and their compiled kernels are imported once the command line
+    # is read (``--help`` and a bad option answer at once); the plant core only by --sim.
     from autopilot.node.internal_plant import InternalPlant
+    from autopilot.node.node import AutopilotNode
 
 #: Wall-clock period of the node's link timers [s].
 TICK_S = 0.05
@@ -255,6 +257,9 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     ParameterError, StateStoreError
         A bad --param or an unusable state directory.
     """
+    from autopilot.node.node import AutopilotNode
+    from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+
     vessel = VesselModel.otter()
     store = None if args.state_dir is None else StateStore(args.state_dir)
     node = AutopilotNode(
@@ -264,7 +269,7 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
         pause_when_disarmed=not args.no_lockstep_pause,
     )
     if args.param:
-        table: ParameterTable = node.params.table
+        table = node.params.table
         table = table.update(dict(args.param))
         node.replace_parameters(table)
         node.system_id = int(table.get("SYSID_THISMAV"))
@@ -274,6 +279,8 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
     args = _parse_args(argv)
+    from autopilot.vehicle.parameters import ParameterError
+
     try:
         node = build_node(args)
     except (ParameterError, StateStoreError) as err:
