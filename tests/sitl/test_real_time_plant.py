@@ -1,4 +1,5 @@
-"""A plant on the wall clock (``otter-plant --speed 1``) and the autopilot's default options.
+"""A plant on the wall clock (``otter-plant --speed 1``, ``otter-sitl run --speed 20``) and the
+autopilot's default options.
 
 The plant does not wait for the autopilot's answers, so the lockstep pause must not hold them
 back: ground stations get the boat's HEARTBEAT and telemetry at once, on a ``udpout`` link
@@ -9,8 +10,12 @@ start-up benchmark's business (``benchmarks/bench_startup.py``).
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -100,3 +105,30 @@ def test_ground_stations_get_heartbeats_from_an_autopilot_with_a_real_time_plant
     assert autopilot.running and plant.running
     autopilot.stop()
     assert "plant on its own clock from" in autopilot.log_text()
+
+
+def test_otter_sitl_flies_the_thesis_mission_with_the_plant_on_the_wall_clock(
+    tmp_path: Path,
+) -> None:
+    # --speed 20: the plant steps on the wall clock and never waits; the ground station's
+    # whole sequence (parameters, upload, start, arm) runs while its time runs on.
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [
+            sys.executable, "-m", "gcs.sitl", "run", "missions/thesis.waypoints",
+            "--scenario", str(SCENARIO), "--plant", "internal", "--speed", "20",
+            "--no-plots", "--out", str(out),
+        ],
+        capture_output=True, text=True, timeout=300, cwd=SCENARIO.parents[1],
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["completed"] and summary["waypoints_reached"] == [1, 2, 3, 4, 5, 6]
+    assert summary["cross_track_median_m"] < 0.5 and summary["course_error_median_deg"] < 6.2
+    assert 8.0 < summary["real_time_factor"] < 22.0
+    # the line a person reads: rounded figures (summary.json keeps them all)
+    line = re.search(r"median cross-track (\S+) m, median course error (\S+) deg, "
+                     r"real-time factor (\d+)x", done.stderr)  # fmt: skip
+    assert line is not None, done.stderr[-1000:]
+    assert len(line[1].replace("0.", "").lstrip("0")) <= 2
+    assert abs(float(line[1]) - summary["cross_track_median_m"]) < 0.006
