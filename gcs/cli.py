@@ -52,7 +52,7 @@ from gcs.connection import (
 )
 from gcs.mission_client import DownloadDone, MissionClient, MissionTransferError
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file, write_mission_file
-from gcs.mission_timeout import TIMEOUT_HELP
+from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.montecarlo.cli import add_montecarlo_parsers, add_report_parser
 from gcs.param_option import add_param_option
 from gcs.parameter_client import Outcome, ParameterClient, ParameterClientError, ParamValue
@@ -350,8 +350,6 @@ def _cmd_run(args: argparse.Namespace, out: TextIO) -> int:
         parameters["CRS_CTRL"] = float(COURSE_CONTROLLER_VALUES[args.controller])
     timeout_s = args.timeout
     if timeout_s is None:
-        from gcs.mission_timeout import mission_timeout_s
-
         timeout_s = mission_timeout_s(contents.mission, parameters)
         print(f"mission time limit {timeout_s:g} s (from the mission)", file=out, flush=True)
     plan = RunPlan(

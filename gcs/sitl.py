@@ -44,7 +44,7 @@ import numpy as np
 from autopilot.control.course_controller_names import COURSE_CONTROLLER_VALUES
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
-from gcs.mission_timeout import TIMEOUT_HELP
+from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
@@ -148,6 +148,8 @@ def run_sitl(
         scen: Scenario = load_scenario(scenario)
     except (MissionFileError, ScenarioError, OSError) as err:
         raise SitlError(str(err)) from err
+    if not mission.mission:
+        raise SitlError(f"{mission_path}: no mission items to fly")
     if seed is not None:
         scen = scen.with_overrides(seed=seed)
     if plant not in PLANT_MODES:
@@ -193,8 +195,6 @@ def run_sitl(
                 processes.append(start(plant_cmd, "plant.log"))
             processes.insert(0, start(autopilot_cmd, "autopilot.log"))
             if timeout_s is None:  # while the programs start
-                from gcs.mission_timeout import mission_timeout_s
-
                 timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
             plan = RunPlan(
                 tuple(mission.mission),
