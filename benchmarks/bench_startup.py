@@ -14,6 +14,9 @@ venv's console scripts, as a user starts them, on free UDP ports of 127.0.0.1:
 - ``otter-sitl run missions/thesis.waypoints --scenario missions/thesis_case1.toml --plant
   internal|udp --no-plots``: the whole thesis mission, start to exit.
 
+For the four "first message" figures it also prints the program's CPU time at that moment,
+which a machine busy with other work inflates far less than the wall time.
+
 ``--cold`` gives every process an empty numba cache (``NUMBA_CACHE_DIR``): what the first run
 after an install costs, when every kernel is compiled.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import select
 import signal
@@ -44,6 +48,9 @@ SCENARIO = ROOT / "missions" / "thesis_case1.toml"
 MISSION = ROOT / "missions" / "thesis.waypoints"
 #: Longest wait for one program's first message [s]; a slower start is reported as a failure.
 DEADLINE_S = 120.0
+#: CPU time of each program when its first message arrived [s]: what a loaded machine does not
+#: inflate as it does the wall time.
+CPU_SECONDS: list[float] = []
 
 
 def _listener() -> tuple[socket.socket, int]:
@@ -56,6 +63,15 @@ def _free_port() -> int:
     sock, port = _listener()
     sock.close()
     return port
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU time of a running process [s] (NaN where /proc is missing)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -75,7 +91,8 @@ def _first_message(
     env: dict[str, str],
     poke: Callable[[], None] | None = None,
 ) -> float:
-    """Seconds from starting ``cmd`` until a ``wanted`` message arrives on ``sock``."""
+    """Seconds from starting ``cmd`` until a ``wanted`` message arrives on ``sock``; the
+    process's CPU time [s] at that moment goes to :data:`CPU_SECONDS` (Linux)."""
     parser = mavlink.MAVLink(None)
     start = time.perf_counter()
     proc = subprocess.Popen(
@@ -94,6 +111,7 @@ def _first_message(
             elapsed = time.perf_counter() - start
             for msg in parser.parse_buffer(data) or []:
                 if msg.get_type() == wanted:
+                    CPU_SECONDS.append(_cpu_s(proc.pid))
                     return elapsed
         raise RuntimeError(f"{cmd[0]}: no {wanted} within {DEADLINE_S:g} s")
     finally:
@@ -184,18 +202,21 @@ def main() -> None:
     args = parser.parse_args()
     words = [w for w in args.only.split(",") if w]
     cases = {k: f for k, f in CASES.items() if not words or any(w in k for w in words)}
-    print(f"{'what':42s} {'median':>7s} {'min':>7s} {'max':>7s}  [s wall, {args.repeat} runs"
+    print(f"{'what':42s} {'median':>7s} {'min':>7s} {'max':>7s} {'cpu':>7s}  [s wall; cpu: "
+          f"median CPU time of the program; {args.repeat} runs"
           f"{', cold numba cache' if args.cold else ''}]")  # fmt: skip
     for name, case in cases.items():
         times = []
+        CPU_SECONDS.clear()
         for _ in range(args.repeat):
             with tempfile.TemporaryDirectory() as cache:
                 env = {**os.environ, "MAVLINK20": "1"}
                 if args.cold:
                     env["NUMBA_CACHE_DIR"] = cache
                 times.append(case(env))
+        cpu = f"{statistics.median(CPU_SECONDS):7.2f}" if CPU_SECONDS else f"{'':7s}"
         print(
-            f"{name:42s} {statistics.median(times):7.2f} {min(times):7.2f} {max(times):7.2f}",
+            f"{name:42s} {statistics.median(times):7.2f} {min(times):7.2f} {max(times):7.2f} {cpu}",
             flush=True,
         )
 
