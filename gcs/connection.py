@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
-# mavutil loads this dialect when imported ("all" by default, most of a second); every
+# mavutil loads this dialect when imported ("all" by default, by far the largest); every
 # connection here asks for "common".
 os.environ.setdefault("MAVLINK_DIALECT", "common")
 

@@ -1,8 +1,8 @@
 """The default time limit of a mission, from the mission itself.
 
-A fixed limit is wrong both ways: 300 s fails a 296 s mission in a current against the boat,
-1800 s waits half an hour for a short one that went wrong. The limit here is the calm-water
-time of the mission's path at the autopilot's speeds, doubled, plus a start allowance::
+One fixed limit fits no mission: too short for a long one in a current against the boat, too
+long to notice that a short one went wrong. The limit here is the calm-water time of the
+mission's path at the autopilot's speeds, doubled, plus a start allowance::
 
     T = 2 (L_cruise / WP_SPEED + T_dock) + 60 s
     T_dock = (d_1 / DOCK_SPEED) + (DOCK_RADIUS / WP_SPEED) ln(DOCK_RADIUS / d_1),

@@ -53,6 +53,8 @@ from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
 STOP_GRACE_S = 5.0
+#: Longest wall-clock wait for the autopilot to be ready [s] (a first run compiles its kernels).
+READY_TIMEOUT_S = 300.0
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
 
@@ -78,6 +80,26 @@ def _stop(process: subprocess.Popen) -> int:
             process.kill()
             process.wait(timeout=STOP_GRACE_S)
     return process.returncode
+
+
+def _wait_ready(autopilot: subprocess.Popen, log_path: Path) -> None:
+    """Wait for the autopilot's "ready" line: the first run after an install compiles its
+    kernels first, far longer than a ground station waits for a HEARTBEAT.
+
+    Raises
+    ------
+    SitlError
+        The autopilot exited first (its log's end in the message), or was not ready within
+        ``READY_TIMEOUT_S``.
+    """
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while "otter-autopilot: ready" not in log_path.read_text(errors="replace"):
+        if autopilot.poll() is not None:
+            tail = log_path.read_text(errors="replace")[-1500:]
+            raise SitlError(f"otter-autopilot exited with {autopilot.returncode}:\n{tail}")
+        if time.monotonic() > deadline:
+            raise SitlError(f"otter-autopilot not ready within {READY_TIMEOUT_S:g} s")
+        time.sleep(0.02)
 
 
 def truth_rows(path: Path) -> np.ndarray:
@@ -203,6 +225,7 @@ def run_sitl(
                 parameters=parameters,
                 timeout_s=timeout_s,
             )
+            _wait_ready(processes[0], out / "autopilot.log")
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import TextIO
 
 os.environ.setdefault("MAVLINK20", "1")
-# mavutil loads this dialect when imported ("all" by default, most of a second); every
+# mavutil loads this dialect when imported ("all" by default, by far the largest); every
 # connection here asks for "common".
 os.environ.setdefault("MAVLINK_DIALECT", "common")
 

@@ -79,7 +79,7 @@ zeros of the sparse F and of the selection matrix H skipped); they compute the s
 equations as filterpy's predict/update, in place. x, P, the attitude side filters and the
 derived outputs live in one state buffer (layout ``B_*``) so that a call unboxes few arrays.
 The model matrices F, Q, B are built once per dt. The running autopilot does not import
-filterpy (its package imports scipy.stats, most of a second of start-up); the tests hold the
+filterpy (its package imports scipy.stats, which no start-up should pay); the tests hold the
 kernels and the Q builders to filterpy's.
 """
 

@@ -45,7 +45,7 @@ def test_q_builders_are_filterpys_bit_for_bit(dim: int, dt: float):
 
 
 def test_the_running_autopilot_does_not_import_filterpy():
-    # filterpy's package imports scipy.stats: most of a second of every program's start.
+    # filterpy's package imports scipy.stats, which every program's start would pay.
     import subprocess
     import sys
 
