@@ -45,15 +45,18 @@ import numpy as np
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.metrics import load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
+from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
-from gcs.summary import mission_targets_ne, summarize
+from gcs.summary import mission_targets_ne, result_line, summarize
 from plant.obstacles import load_obstacle_log
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
 STOP_GRACE_S = 5.0
+#: Longest wall-clock wait for the autopilot to be ready [s] (a first run compiles its kernels).
+READY_TIMEOUT_S = 300.0
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
 
@@ -129,6 +132,26 @@ def program_commands(
     return programs
 
 
+def _wait_ready(autopilot: subprocess.Popen, log_path: Path) -> None:
+    """Wait for the autopilot's "ready" line: the first run after an install compiles its
+    kernels first, far longer than a ground station waits for a HEARTBEAT.
+
+    Raises
+    ------
+    SitlError
+        The autopilot exited first (its log's end in the message), or was not ready within
+        ``READY_TIMEOUT_S``.
+    """
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    while "otter-autopilot: ready" not in log_path.read_text(errors="replace"):
+        if autopilot.poll() is not None:
+            tail = log_path.read_text(errors="replace")[-1500:]
+            raise SitlError(f"otter-autopilot exited with {autopilot.returncode}:\n{tail}")
+        if time.monotonic() > deadline:
+            raise SitlError(f"otter-autopilot not ready within {READY_TIMEOUT_S:g} s")
+        time.sleep(0.02)
+
+
 def truth_rows(path: Path) -> np.ndarray:
     """The truth CSV as an (N, 17) array in TRUTH_COLUMNS order (exact floats)."""
     return load_truth(path).rows()
@@ -142,7 +165,7 @@ def run_sitl(
     *,
     seed: int | None = None,
     speed: float | None = None,
-    timeout_s: float = 1800.0,
+    timeout_s: float | None = None,
     extra_gcs: Sequence[str] = (),
     params: dict[str, float] | None = None,
     quiet: bool = False,
@@ -165,8 +188,9 @@ def run_sitl(
         Overrides the scenario seed.
     speed : float, optional
         Real-time factor for the plant; None = lockstep.
-    timeout_s : float
-        Longest mission [s of simulated time].
+    timeout_s : float, optional
+        Longest mission [s of simulated time from arming]; default from the mission and the
+        scenario (:func:`gcs.mission_timeout.mission_timeout_s`).
     extra_gcs : sequence of str
         More ground-station links for the autopilot (e.g. ``udpout:127.0.0.1:14550`` for QGC).
     params : dict, optional
@@ -195,6 +219,8 @@ def run_sitl(
         scen: Scenario = load_scenario(scenario)
     except (MissionFileError, ScenarioError, OSError) as err:
         raise SitlError(str(err)) from err
+    if not mission.mission:
+        raise SitlError(f"{mission_path}: no mission items to fly")
     if seed is not None:
         scen = scen.with_overrides(seed=seed)
     if plant not in PLANT_MODES:
@@ -216,13 +242,6 @@ def run_sitl(
         extra_gcs=extra_gcs,
     )
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
-    plan = RunPlan(
-        tuple(mission.mission),
-        tuple(mission.fence),
-        tuple(mission.rally),
-        parameters=parameters,
-        timeout_s=timeout_s,
-    )
     with ExitStack() as logs:
 
         def start(cmd: list[str], log_name: str) -> subprocess.Popen:
@@ -236,6 +255,16 @@ def run_sitl(
             # The plant first (it listens), then the autopilot; stopped in the other order.
             for cmd, log_name in programs:
                 processes.insert(0, start(cmd, log_name))
+            if timeout_s is None:  # while the programs start
+                timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
+            plan = RunPlan(
+                tuple(mission.mission),
+                tuple(mission.fence),
+                tuple(mission.rally),
+                parameters=parameters,
+                timeout_s=timeout_s,
+            )
+            _wait_ready(processes[0], out / "autopilot.log")
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
@@ -307,7 +336,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     run.add_argument(
         "--speed", type=float, default=None, help="real-time factor (default lockstep)"
     )
-    run.add_argument("--timeout", type=float, default=1800.0, help="mission timeout [sim s] (1800)")
+    run.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help=f"mission time limit [s of simulated time from arming]; {TIMEOUT_HELP}",
+    )
     run.add_argument("--gcs", action="append", default=[], help="extra autopilot GCS link URL")
     add_param_option(run, "set an autopilot parameter before the start, repeatable")
     run.add_argument(
@@ -346,13 +380,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)
         return 2
-    print(
-        f"otter-sitl: {'completed' if summary['completed'] else 'NOT completed'} "
-        f"({summary['reason']}); median cross-track {summary['cross_track_median_m']} m, "
-        f"median course error {summary['course_error_median_deg']} deg, "
-        f"real-time factor {summary['real_time_factor']}; outputs in {args.out}",
-        file=sys.stderr,
-    )
+    print(f"otter-sitl: {result_line(summary)}; outputs in {args.out}", file=sys.stderr)
     return 0 if summary["completed"] else 1
 
 

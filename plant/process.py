@@ -41,6 +41,9 @@ from collections import Counter, deque
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
+# mavutil loads this dialect when imported ("all" by default, by far the largest); every
+# connection here asks for "common".
+os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 from pymavlink import mavutil
 

@@ -10,8 +10,10 @@ arrangement of ArduPilot's SITL) and only the ground-station links exist.
 
 The plant learns our address from our first packet, so until it talks we send it a
 HEARTBEAT once a second. Replies to a ground station go to the link where its system id was
-heard; telemetry goes to every link. SIGINT/SIGTERM stop cleanly (sockets closed; parameters
-and plans are already on disk, written atomically when they changed).
+heard; telemetry goes to every link; a ground station that connects to a ``udpin`` link gets a
+HEARTBEAT at once, not at the next second of simulated time. SIGINT/SIGTERM stop cleanly
+(sockets closed; parameters and plans are already on disk, written atomically when they
+changed).
 """
 
 from __future__ import annotations
@@ -27,15 +29,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from autopilot.node.node import AutopilotNode, mavlink
+from pymavlink.dialects.v20 import common as mavlink
+
 from autopilot.node.udp_link import LinkUrlError, UdpLink
-from autopilot.vehicle.configuration import VesselModel, default_parameter_table
-from autopilot.vehicle.parameter_protocol import Outgoing
-from autopilot.vehicle.parameters import ParameterError, ParameterTable
+from autopilot.vehicle.outgoing import Outgoing
 from autopilot.vehicle.state_store import StateStore, StateStoreError
 
-if TYPE_CHECKING:  # the plant core is imported only by --sim
+if TYPE_CHECKING:
+    # The node, its vehicle and their compiled kernels are imported once the command line
+    # is read (``--help`` and a bad option answer at once); the plant core only by --sim.
     from autopilot.node.internal_plant import InternalPlant
+    from autopilot.node.node import AutopilotNode
 
 #: Wall-clock period of the node's link timers [s].
 TICK_S = 0.05
@@ -231,6 +235,8 @@ class AutopilotProcess:
             if link in readable:
                 for msg, _address in link.receive():
                     self.route(self.node.handle_gcs(msg, now))
+                for address in link.take_new_peers():
+                    link.send_bytes(link.pack(self.node.heartbeat()), address=address)
                 self._plant_answer(self.node.release_actuator())
                 self.route(self.node.drain())
         if now - self._last_tick >= TICK_S:
@@ -257,6 +263,9 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     ParameterError, StateStoreError
         A bad --param or an unusable state directory.
     """
+    from autopilot.node.node import AutopilotNode
+    from autopilot.vehicle.configuration import VesselModel, default_parameter_table
+
     vessel = VesselModel.otter()
     store = None if args.state_dir is None else StateStore(args.state_dir)
     node = AutopilotNode(
@@ -266,7 +275,7 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
         pause_when_disarmed=not args.no_lockstep_pause,
     )
     if args.param:
-        table: ParameterTable = node.params.table
+        table = node.params.table
         table = table.update(dict(args.param))
         node.replace_parameters(table)
         node.system_id = int(table.get("SYSID_THISMAV"))
@@ -276,6 +285,8 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
     args = _parse_args(argv)
+    from autopilot.vehicle.parameters import ParameterError
+
     try:
         node = build_node(args)
     except (ParameterError, StateStoreError) as err:
@@ -309,6 +320,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             internal.close()
         return 2
     process = AutopilotProcess(node, plant, gcs, internal)
+    print(
+        f"otter-autopilot: ready, system {sysid}; plant "
+        f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "
+        f"{', '.join(args.gcs or ['udpout:127.0.0.1:14550'])}",
+        file=sys.stderr,
+        flush=True,
+    )
     stop = _Stop()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     deadline = None if args.duration is None else time.monotonic() + args.duration
@@ -332,7 +350,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         nav = node.vehicle.nav
         print(
             f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
-            f"fixes, first pause at {c.first_pause_usec} us; ignored: {c.stale_sensor} stale, "
+            f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
+            f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
             f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
             f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
             f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "

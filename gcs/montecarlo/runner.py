@@ -134,7 +134,7 @@ def _plan(study: Study, mission_index: int, controller: str, drawn: RunScenario)
         spec.rally,
         parameters={**dict(study.parameters), "CRS_CTRL": COURSE_CONTROLLER_VALUES[controller]},
         streams=quiet_streams(),
-        timeout_s=study.timeout_s,
+        timeout_s=study.mission_timeouts_s[mission_index],
     )
 
 
