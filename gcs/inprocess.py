@@ -56,6 +56,9 @@ class InProcessRun:
         The ground station's sequence, with its ``result``.
     truth : ndarray, shape (N, 17)
         True state every step (TRUTH_COLUMNS order), t = 0 first.
+    impacts : ndarray, shape (N,) or None
+        The plant's ``impact_mps`` of every row (speed into the quay when a contact began
+        [m/s]); None in a scenario without a dock.
     wall_s : float
         Wall time of the run [s].
     node : AutopilotNode
@@ -66,6 +69,7 @@ class InProcessRun:
     truth: np.ndarray
     wall_s: float
     node: AutopilotNode
+    impacts: np.ndarray | None = None
 
 
 def _with_header(
@@ -111,6 +115,7 @@ def run_in_process(
     sequence = RunSequence(plan)
     limit_usec = round(((plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s) * 1e6)
     rows = [plant.truth_row()]
+    impacts = [plant.impact_mps]
     pause_offset = 0.0
     vehicle_id = (node.system_id, COMPONENT_ID)
     pressure_alt_m = scenario.origin_alt_m  # the barometer fields otter-plant sends
@@ -135,7 +140,7 @@ def run_in_process(
 
     while not sequence.finished:
         answer = node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m)
+            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m, camera=out.camera)
         )
         link_t = plant.time_s + pause_offset
         outgoing = node.drain()
@@ -165,4 +170,11 @@ def run_in_process(
             break
         out = plant.step_commands(answer.controls[0], answer.controls[1])
         rows.append(plant.truth_row())
-    return InProcessRun(sequence, np.array(rows), time.perf_counter() - wall0, node)
+        impacts.append(plant.impact_mps)
+    return InProcessRun(
+        sequence,
+        np.array(rows),
+        time.perf_counter() - wall0,
+        node,
+        np.array(impacts) if scenario.dock is not None else None,
+    )

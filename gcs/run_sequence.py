@@ -123,6 +123,10 @@ class RunResult:
         MISSION_ITEM_REACHED sequence numbers, in order.
     statustexts : list of str
         Every STATUSTEXT the vehicle sent.
+    docked : bool
+        The vehicle reported "Docked: ..." (the mission then completes on the berth).
+    dock_attempts : int
+        Docking attempts begun ("Dock: approaching ...", "Dock: attempt N"), 0 without one.
     """
 
     completed: bool = False
@@ -133,6 +137,8 @@ class RunResult:
     statustexts: list[str] = field(default_factory=list)
     link_t_start_s: float | None = None
     link_t_complete_s: float | None = None
+    docked: bool = False
+    dock_attempts: int = 0
 
     def link_duration_s(self) -> float | None:
         """Link-clock time from arming to completion [s] (wall time over UDP)."""
@@ -246,6 +252,7 @@ class RunSequence:
             text = self._statustexts.add(msg)
             if text is not None:
                 self.result.statustexts.append(text)
+                out += self._on_dock_text(text, now_s)
         elif kind == "SYSTEM_TIME" and self._time_mark_pending is not None:
             if self._time_mark_pending == "start" and self.result.t_start_s is None:
                 self.result.t_start_s = self.sim_time_s
@@ -275,7 +282,7 @@ class RunSequence:
         if self.phase is Phase.RUNNING:
             if kind == "MISSION_CURRENT" and msg.mission_state == MISSION_STATE_COMPLETE:
                 self.result.completed = True
-                self.result.reason = "mission complete"
+                self.result.reason = "docked" if self.result.docked else "mission complete"
                 self._time_mark_pending = "complete"
                 self.phase = Phase.DISARM
                 out += self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, now_s=now_s)
@@ -285,6 +292,22 @@ class RunSequence:
             ):
                 out += self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
         return out
+
+    def _on_dock_text(self, text: str, now_s: float) -> list[mavlink.MAVLink_message]:
+        """Docking as the vehicle reports it: attempts, docked, or the failure that ends the
+        run (the vehicle has gone HOLD)."""
+        result = self.result
+        if text.startswith("Docked:"):
+            result.docked = True
+        elif text.startswith("Dock: approaching"):
+            result.dock_attempts = max(result.dock_attempts, 1)
+        elif text.startswith("Dock: attempt "):
+            number = text.removeprefix("Dock: attempt ").strip()
+            if number.isdigit():
+                result.dock_attempts = max(result.dock_attempts, int(number))
+        elif text.startswith("Dock failed:") and self.phase is Phase.RUNNING:
+            return self._fail(text, now_s)
+        return []
 
     def _param_progress(self, step: ClientStep, now_s: float) -> list[mavlink.MAVLink_message]:
         """What a step of the parameter client sends; on its end, the next phase or the

@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from gcs.docking_metrics import load_impacts
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option
@@ -208,6 +209,7 @@ def run_sitl(
                 _stop(process)
     rows = truth_rows(truth_path)
     summary = summarize(
+        impacts_mps=load_impacts(truth_path),
         mission_name=Path(mission_path).name,
         mission_items=mission.mission,
         scenario=scen,

@@ -23,6 +23,7 @@ from autopilot.vehicle.mission_runner import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
 )
+from gcs.docking_metrics import DOCK_KEYS, dock_metrics, mission_berth
 from gcs.metrics import TRUTH_COLUMNS, TruthLog, compute_metrics
 from gcs.run_sequence import RunResult
 from plant.geodesy import geodetic_to_ned
@@ -43,6 +44,7 @@ SUMMARY_KEYS = (
     "energy",
     "waypoints_reached",
     "real_time_factor",
+    *DOCK_KEYS,
 )
 
 
@@ -93,6 +95,7 @@ def summarize(
     truth_rows: np.ndarray,
     wall_s: float,
     acceptance_radius_m: float = 4.0,
+    impacts_mps: np.ndarray | None = None,
 ) -> dict[str, object]:
     """summary.json of a run.
 
@@ -102,6 +105,9 @@ def summarize(
         The truth log, columns as TRUTH_COLUMNS.
     wall_s : float
         Wall time of the run [s], for ``real_time_factor``.
+    impacts_mps : ndarray, shape (N,), optional
+        The truth log's ``impact_mps`` (scenarios with a quay), for the docking figures
+        (``gcs.docking_metrics``).
     """
     summary: dict[str, object] = {
         "mission": mission_name,
@@ -112,6 +118,16 @@ def summarize(
         "reason": result.reason,
         "waypoints_reached": list(result.reached),
     }
+    summary.update(
+        dock_metrics(
+            truth_rows=truth_rows,
+            impacts_mps=impacts_mps,
+            berth=mission_berth(mission_items, scenario),
+            docked=result.docked,
+            t_docked_s=result.t_complete_s,
+            attempts=result.dock_attempts,
+        )
+    )
     t0 = result.t_start_s
     if t0 is None or len(truth_rows) < 2:
         summary.update(

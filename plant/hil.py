@@ -9,6 +9,10 @@ The plant talks to the autopilot as PX4's simulators do (shared/reference/mavlin
   HIL_GPS has no roll/pitch fields and HIL_STATE_QUATERNION is by convention the simulator's
   *truth*; ATTITUDE is the message MAVLink uses for an attitude estimate, which is what a
   GNSS/INS outputs. ``time_boot_ms`` is the simulated time (time_usec // 1000).
+- LANDING_TARGET for every dock camera frame (:mod:`plant.dock_camera`), in its positional
+  form: frame MAV_FRAME_BODY_FRD, x/y/z of the berth point relative to the boat [m],
+  q = the berth's orientation relative to the body (a rotation about z by the relative
+  heading), distance, position_valid = 1, type LANDING_TARGET_TYPE_VISION_FIDUCIAL;
 - the answer, HIL_ACTUATOR_CONTROLS: controls[0] = left, controls[1] = right propeller,
   normalized to [-1, 1] (1 = n_max, -1 = n_min, see :mod:`plant.thrusters`), flags with
   HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP when the autopilot runs in lockstep.
@@ -31,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from plant.dock_camera import DockCameraReading
 from plant.sensors import GnssReading, ImuReading
 
 HIL_SENSOR_FIELDS_UPDATED = (
@@ -233,17 +238,47 @@ def attitude_from_ins(
     )
 
 
+def landing_target_from_camera(
+    reading: DockCameraReading,
+) -> mavlink2.MAVLink_landing_target_message:
+    """LANDING_TARGET (positional form) from one dock camera frame.
+
+    ``angle_x`` / ``angle_y`` carry the bearing and elevation of the berth point [rad] for
+    readers of the angular form; floats are rounded to float32 as on the wire.
+    """
+    x, y, z, yaw, distance = (
+        reading.x_m,
+        reading.y_m,
+        reading.z_m,
+        reading.yaw_rad,
+        reading.distance_m,
+    )
+    angle_x = math.atan2(y, x)
+    angle_y = math.atan2(z, math.hypot(x, y))
+    q = [math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)]
+    f = _FLOAT32_X9.unpack(
+        _FLOAT32_X9.pack(angle_x, angle_y, distance, x, y, z, *q[:1], *q[3:], 0.0)
+    )
+    # time_usec, target_num, frame, angle_x, angle_y, distance, size_x, size_y, x, y, z, q,
+    # type, position_valid (dialect order)
+    return mavlink2.MAVLink_landing_target_message(
+        int(reading.time_usec), 0, mavlink2.MAV_FRAME_BODY_FRD, f[0], f[1], f[2], 0.0, 0.0,
+        f[3], f[4], f[5], [f[6], 0.0, 0.0, f[7]], mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1,
+    )  # fmt: skip
+
+
 def sensor_messages(
     imu: ImuReading | None,
     gnss: GnssReading | None,
     *,
     pressure_alt_m: float = 0.0,
+    camera: DockCameraReading | None = None,
 ) -> list[mavlink2.MAVLink_message]:
     """Every message due for one plant step, in sending order.
 
-    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading). ATTITUDE
-    needs body rates: it takes them from the IMU reading of the same step, or zeros when the
-    GNSS sample falls between IMU samples.
+    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading), then
+    LANDING_TARGET (if a dock camera frame). ATTITUDE needs body rates: it takes them from
+    the IMU reading of the same step, or zeros when the GNSS sample falls between IMU samples.
     """
     out: list[mavlink2.MAVLink_message] = []
     if imu is not None:
@@ -252,6 +287,8 @@ def sensor_messages(
         out.append(hil_gps_from_gnss(gnss))
         gyro = imu.gyro_b if imu is not None else np.zeros(3)
         out.append(attitude_from_ins(gnss, gyro))
+    if camera is not None:
+        out.append(landing_target_from_camera(camera))
     return out
 
 

@@ -80,8 +80,14 @@ class _StopRequested:
         self.flag = True
 
 
+IMPACT_COLUMN = "impact_mps"
+"""Truth log column after TRUTH_COLUMNS in scenarios with a quay: the speed into the quay at
+the step a contact began [m/s] (``PlantSim.impact_mps``), 0 at every other step."""
+
+
 class TruthLog:
-    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state.
+    """CSV truth log: header ``t,u,...,beta_c`` (``,impact_mps`` with ``impact``), one row per
+    simulated state.
 
     A row costs some 16 us to format (17 shortest-repr floats), as much as a plant step. The
     rows are therefore kept as numbers when a step ends and formatted while the plant waits
@@ -89,13 +95,15 @@ class TruthLog:
     ``max_pending`` rows wait, and :meth:`close` writes every one.
     """
 
-    def __init__(self, path: Path | None, *, max_pending: int = 4096) -> None:
+    def __init__(self, path: Path | None, *, max_pending: int = 4096, impact: bool = False) -> None:
         self._fh: TextIO | None = None
         self._pending: deque[list[float]] = deque()
         self._max_pending = max_pending
+        self._impact = impact
         if path is not None:
             self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
-            self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
+            columns = (*TRUTH_COLUMNS, IMPACT_COLUMN) if impact else TRUTH_COLUMNS
+            self._fh.write(",".join(columns) + "\n")
 
     @property
     def pending(self) -> int:
@@ -106,7 +114,10 @@ class TruthLog:
         """Take the current state of ``sim`` as the next row."""
         if self._fh is None:
             return
-        self._pending.append(sim.truth_row().tolist())
+        row = sim.truth_row().tolist()
+        if self._impact:
+            row.append(sim.impact_mps)
+        self._pending.append(row)
         if len(self._pending) > self._max_pending:
             self.write_pending(len(self._pending))
 
@@ -175,7 +186,9 @@ class PlantLink:
     def pack(self, out: StepOutput) -> list[bytes]:
         """Encode the messages due for ``out`` once (each takes the next sequence number)."""
         bufs = []
-        for msg in sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m):
+        for msg in sensor_messages(
+            out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, camera=out.camera
+        ):
             bufs.append(
                 encode(msg, seq=self._seq, system_id=self._own[0], component_id=self._own[1])
             )
@@ -453,7 +466,7 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = _StopRequested()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    truth = TruthLog(args.truth_log)
+    truth = TruthLog(args.truth_log, impact=scenario.dock is not None)
     conn = mavutil.mavlink_connection(
         args.listen,
         source_system=args.system_id,

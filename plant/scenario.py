@@ -23,7 +23,9 @@ File layout (every section and key optional; defaults in brackets)::
     [gnss]      GnssParameters fields; heading_sigma_deg, roll_pitch_sigma_deg in degrees,
                 outages_s = [[start_s, end_s], ...]
     [[obstacles]] north_m, east_m, radius_m     (any number of circles)
-    [dock]      north_m, east_m, heading_deg    [no dock]
+    [dock]      north_m, east_m, heading_deg, quay_offset_m, quay_length_m    [no dock]
+    [dock_camera] DockCameraParameters fields; *_rad fields in degrees (fov_half_deg, ...),
+                outages_s = [[start_s, end_s], ...]
     [shore]     north_m, east_m                 [the dock position; none without a dock]
 
 Sensor periods (1 / rate_hz) must be whole multiples of h_s.
@@ -39,6 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from plant.dock_camera import DockCameraParameters
 from plant.environment import CurrentParameters
 from plant.sensors import GnssParameters, ImuParameters
 
@@ -111,15 +114,37 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class DockPose:
-    """The berth: position north/east [m] in NED and heading_rad [rad] of a docked boat."""
+    """The berth and its quay.
+
+    Attributes
+    ----------
+    north_m, east_m : float
+        The berth point [m], NED: where the boat's origin CO is when docked.
+    heading_rad : float
+        Heading of a docked boat [rad], NED: the boat docks bow first, along this heading.
+    quay_offset_m : float
+        Distance from the berth point to the quay face along the heading [m], > 0 (default
+        1.0: the Otter's bow, L/2 ahead of CO, touches the face on the berth). The marker board
+        hangs on the face, on the approach line.
+    quay_length_m : float
+        Length of the quay face across the approach line [m], > 0, centred on it; the quay is a
+        solid block QUAY_DEPTH_M deep behind the face.
+    """
 
     north_m: float
     east_m: float
     heading_rad: float = 0.0
+    quay_offset_m: float = 1.0
+    quay_length_m: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("north_m", "east_m", "heading_rad"):
+        for name in ("north_m", "east_m", "heading_rad", "quay_offset_m", "quay_length_m"):
             _finite("DockPose", name, getattr(self, name))
+        for name in ("quay_offset_m", "quay_length_m"):
+            if getattr(self, name) <= 0.0:
+                raise ScenarioError(
+                    f"DockPose: {name}: expected > 0 m, got {getattr(self, name)!r}"
+                )
 
 
 @dataclass(frozen=True)
@@ -180,6 +205,8 @@ class Scenario:
         dock). See :attr:`shore_point`.
     source : str
         Where the scenario came from (the file path), used in error messages.
+    dock_camera : DockCameraParameters
+        The dock camera (used only with a dock): rate, range, field of view, noise, dropouts.
 
     Use :func:`dataclasses.replace` or :meth:`with_overrides` for variations; both validate.
     """
@@ -201,6 +228,7 @@ class Scenario:
     dock: DockPose | None = None
     shore: ShorePoint | None = None
     source: str = "<scenario>"
+    dock_camera: DockCameraParameters = field(default_factory=DockCameraParameters)
 
     def __post_init__(self) -> None:
         src = self.source
@@ -247,6 +275,9 @@ class Scenario:
             raise ScenarioError(f"{src}: shore: expected a ShorePoint, got {self.shore!r}")
         _period_steps(src, "imu.rate_hz", self.imu.rate_hz, h)
         _period_steps(src, "gnss.rate_hz", self.gnss.rate_hz, h)
+        if not isinstance(self.dock_camera, DockCameraParameters):
+            raise ScenarioError(f"{src}: dock_camera: expected a DockCameraParameters")
+        _period_steps(src, "dock_camera.rate_hz", self.dock_camera.rate_hz, h)
 
     @property
     def h_usec(self) -> int:
@@ -262,6 +293,11 @@ class Scenario:
     def gnss_period_steps(self) -> int:
         """GNSS period in plant steps, >= 1."""
         return _period_steps(self.source, "gnss.rate_hz", self.gnss.rate_hz, self.h_s)
+
+    @property
+    def dock_camera_period_steps(self) -> int:
+        """Dock camera period in plant steps, >= 1."""
+        return _period_steps(self.source, "dock_camera.rate_hz", self.dock_camera.rate_hz, self.h_s)
 
     @property
     def origin(self) -> tuple[float, float, float]:
@@ -505,6 +541,7 @@ def load_scenario(path: str | Path) -> Scenario:
         "gnss",
         "obstacles",
         "dock",
+        "dock_camera",
         "shore",
     }
     _check_keys_top(src, data, top)
@@ -601,12 +638,25 @@ def load_scenario(path: str | Path) -> Scenario:
         kwargs["obstacles"] = tuple(built)
 
     if "dock" in data:
-        spec = {"north_m": 1.0, "east_m": 1.0, "heading_deg": _DEG_TO_RAD}
+        spec = {
+            "north_m": 1.0,
+            "east_m": 1.0,
+            "heading_deg": _DEG_TO_RAD,
+            "quay_offset_m": 1.0,
+            "quay_length_m": 1.0,
+        }
         v = _record(src, "dock", data["dock"], spec)
         for k in ("north_m", "east_m"):
             if k not in v:
                 raise ScenarioError(f"{src}: dock.{k}: missing; expected a number")
-        kwargs["dock"] = DockPose(**_pose_fields(v))
+        try:
+            kwargs["dock"] = DockPose(**_pose_fields(v))
+        except ScenarioError as exc:
+            raise ScenarioError(f"{src}: dock: {exc}") from exc
+    if "dock_camera" in data:
+        kwargs["dock_camera"] = _parameters(
+            src, "dock_camera", data["dock_camera"], DockCameraParameters
+        )
     if "shore" in data:
         v = _record(src, "shore", data["shore"], {"north_m": 1.0, "east_m": 1.0})
         for k in ("north_m", "east_m"):

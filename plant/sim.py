@@ -45,6 +45,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from plant.dock_camera import DockCamera, DockCameraReading
 from plant.environment import (
     CC_FLOOR,
     CC_N,
@@ -59,6 +60,7 @@ from plant.environment import (
 )
 from plant.integrator import N_STATE, RK4_WORK, rk4_step_into
 from plant.otter import OtterModel
+from plant.quay import quay_constants, quay_contact
 from plant.scenario import Scenario
 from plant.sensors import (
     GNSS_N_CONSTANTS,
@@ -88,6 +90,9 @@ BLOCK_STEPS = 256
 
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS = 0, 1, 2
 _N_STREAMS = 3
+# The dock camera's stream: a child of the scenario seed with a key of its own, apart from the
+# spawned ones, so that adding it changes no other stream.
+_SEED_DOCK_CAMERA_KEY = (1013,)
 # NamedTuple construction through tuple.__new__ skips the generated Python __new__ (0.4 us a
 # reading on the hot path); the field count is fixed by construction here.
 _tuple_new = tuple.__new__
@@ -260,11 +265,15 @@ class StepOutput(NamedTuple):
         The IMU sample due at this time, None between samples.
     gnss : GnssReading or None
         The GNSS/INS sample due at this time, None between samples and in outages.
+    camera : DockCameraReading or None
+        The dock camera frame due at this time, None between frames, without a dock or when
+        the markers are not seen.
     """
 
     time_usec: int
     imu: ImuReading | None
     gnss: GnssReading | None
+    camera: DockCameraReading | None = None
 
 
 class PlantSim:
@@ -296,6 +305,13 @@ class PlantSim:
         self._noise_gnss = self._noise[N_GNSS:N_CUR].reshape(NOISE_BLOCK, 9)
         self._noise_cur = self._noise[N_CUR:N_N].reshape(CURRENT_NOISE_ROWS, 2)
         self._consts = self._constants()
+        dock = scenario.dock
+        self._quay = None if dock is None else quay_constants(dock)
+        self._camera_every = scenario.dock_camera_period_steps
+        self._camera: DockCamera | None = None
+        self.impact_mps = 0.0
+        """Speed into the quay [m/s] at the step a contact began, 0.0 at other steps."""
+        self._in_contact = False
         G, g_0 = self.model.G, self.model.g_0
         self._eta_trim = tuple(float(v) for v in np.linalg.solve(G[2:5, 2:5], -g_0[2:5]))
         self.initial_output = self.reset()
@@ -403,6 +419,13 @@ class PlantSim:
         self._imu.noise.fill(self._noise_imu)
         self._gnss.noise.fill(self._noise_gnss)
         self._current.fill_noise(self._noise_cur)
+        if sc.dock is not None:
+            camera_rng = np.random.default_rng(
+                np.random.SeedSequence(seed, spawn_key=_SEED_DOCK_CAMERA_KEY)
+            )
+            self._camera = DockCamera(sc.dock_camera, sc.dock, camera_rng)
+        self.impact_mps = 0.0
+        self._in_contact = False
         w = self._work
         w[:] = 0.0
         s = w[W_S : W_S + N_STATE]
@@ -471,8 +494,25 @@ class PlantSim:
                 GnssReading,
                 (k * self._h_usec, lat, lon, alt, self._gnss_vel[j], sog, cog, psi, phi, theta),
             )
+        camera = None
+        if self._quay is not None:
+            camera = self._dock_step(k)
         # the pool holds the IMU reading of every step the IMU samples at, None elsewhere
-        return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss))
+        return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss, camera))
+
+    def _dock_step(self, k: int) -> DockCameraReading | None:
+        """The quay contact of step k (the truth row follows the corrected state) and the
+        dock camera frame due at it."""
+        s = self._work[W_S : W_S + N_STATE]
+        into = quay_contact(s, self._quay)
+        self.impact_mps = into if into > 0.0 and not self._in_contact else 0.0
+        self._in_contact = into >= 0.0
+        if self._in_contact:
+            self._truth[1 : 1 + N_STATE] = s
+        if k % self._camera_every != 0:
+            return None
+        v = s.tolist()
+        return self._camera.observe(k * self._h_usec, v[6], v[7], v[8], v[11])
 
     def _new_block(self, k0: int) -> None:
         """A fresh output block for steps k0 .. k0 + BLOCK_STEPS - 1, with its views."""

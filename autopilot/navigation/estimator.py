@@ -249,6 +249,7 @@ class NavigationFilter:
         self._H_full, self._R_full, self._H_pv, self._R_pv = kf.build_measurement_models(
             p.gnss_pos_sigma_m, p.gnss_vel_sigma_mps, p.gnss_heading_sigma_rad
         )
+        self._H_pos = self._H_full[:2].copy()  # z = [N, E] of a position fix
         self._models: dict[int, np.ndarray] = {}
         self._min_speed = p.min_speed_for_course_mps
         self._ins_stale_s = p.ins_stale_s
@@ -278,6 +279,8 @@ class NavigationFilter:
         """GNSS fixes ignored as duplicate, out of order or older than the latency bound."""
         self.ignored_attitude_count = 0
         """Attitude samples ignored as duplicate or out of order."""
+        self.ignored_position_fix_count = 0
+        """Position fixes (dock camera) ignored as early, late or not finite."""
         self.imu_gap_count = 0
         """IMU intervals longer than ``imu_dt_max_s`` (propagated in sub-steps)."""
 
@@ -366,6 +369,34 @@ class NavigationFilter:
             heading,
             self._min_speed,
         )
+        self._d_list = None
+        self._estimate = None
+
+    def handle_position_fix(
+        self, t_s: float, north_m: float, east_m: float, sigma_m: float
+    ) -> None:
+        """A position measurement of another sensor (the dock camera's berth fix,
+        ``autopilot.navigation.berth_fix``): update N, E with 1-sigma ``sigma_m`` [m] per axis.
+
+        Ignored before the first GNSS fix, when older than ``gnss_max_latency_s`` behind the
+        filter time, or when not finite (counted in ``ignored_position_fix_count``).
+        """
+        if (
+            not self._initialized
+            or t_s < self._t - self.params.gnss_max_latency_s
+            or not (math.isfinite(north_m) and math.isfinite(east_m))
+            or not (math.isfinite(sigma_m) and sigma_m > 0.0)
+        ):
+            self.ignored_position_fix_count += 1
+            return
+        dt = t_s - self._t
+        if dt > 0.0 and self._last_imu is not None:
+            self._propagate(self._last_imu, dt)
+            self._t = t_s
+        z = np.array((north_m, east_m))
+        R = np.diag((sigma_m * sigma_m, sigma_m * sigma_m))
+        kf.kf_update(self._x, self._P, z, self._H_pos, R, self._work)
+        kf.derive(self._x, self._P, self._att[kf.A_PSI_DOT], self._min_speed, self._d)
         self._d_list = None
         self._estimate = None
 

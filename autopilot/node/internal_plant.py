@@ -65,7 +65,9 @@ class InternalPlant:
     def __init__(self, scenario: Scenario, node: AutopilotNode, truth_path: Path | None) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
-        self.truth = TruthLog(truth_path, max_pending=MAX_PENDING_ROWS)
+        self.truth = TruthLog(
+            truth_path, max_pending=MAX_PENDING_ROWS, impact=scenario.dock is not None
+        )
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
         self._out: StepOutput = self.sim.initial_output
@@ -85,7 +87,9 @@ class InternalPlant:
         node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
         out = self._out
         return self.node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m)
+            sensor_messages(
+                out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, camera=out.camera
+            )
         )
 
     def accept(self, answer: _Answer | None) -> None:

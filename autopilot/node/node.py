@@ -275,6 +275,8 @@ class AutopilotNode:
             self.vehicle.handle_attitude(
                 AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
             )
+        elif kind == "LANDING_TARGET":
+            self._on_landing_target(msg)
         else:
             self.counters.foreign += 1
         return None
@@ -290,6 +292,17 @@ class AutopilotNode:
             if reply is not None:
                 answer = reply
         return answer
+
+    def _on_landing_target(self, msg: mavlink.MAVLink_message) -> None:
+        """The dock camera's berth fix (positional LANDING_TARGET in MAV_FRAME_BODY_FRD)."""
+        if msg.position_valid != 1 or msg.frame != mavlink.MAV_FRAME_BODY_FRD:
+            self.counters.foreign += 1
+            return
+        x, y = float(msg.x), float(msg.y)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self.counters.bad_sensor += 1
+            return
+        self.vehicle.handle_landing_target(msg.time_usec * 1e-6, x, y)
 
     def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
         if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
@@ -434,7 +447,7 @@ class AutopilotNode:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         if v.mode is Mode.MANUAL:
             base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        elif v.mode in (Mode.AUTO, Mode.RTL):
+        elif v.mode in (Mode.AUTO, Mode.RTL, Mode.DOCK):
             base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         elif v.mode is Mode.GUIDED:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED

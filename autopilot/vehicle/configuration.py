@@ -18,6 +18,7 @@ from autopilot.control.pi_surge import SurgeGains
 from autopilot.control.pid_course import PidCourseGains
 from autopilot.control.pid_smc import PidSmcGains
 from autopilot.control.super_twisting import StcGains
+from autopilot.docking.maneuver import DockingParameters
 from autopilot.guidance.los import LosParameters
 from autopilot.guidance.reference_model import ReferenceModelParameters
 from autopilot.guidance.speed_profile import SpeedProfile
@@ -60,6 +61,9 @@ class AutopilotConfiguration:
     dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
+    docking: DockingParameters
+    dock_camera_sigma_m: float
+    dock_camera_sigma_per_m: float
 
     def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
         """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
@@ -204,4 +208,21 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         dock_radius_m=p("DOCK_RADIUS"),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         navigation=navigation,
+        docking=DockingParameters(
+            radius_m=p("DOCK_RADIUS"),
+            speed_mps=p("DOCK_SPEED"),
+            retries=int(p("DOCK_RETRIES")),
+            line_m=p("DOCK_LINE_LEN"),
+            final_m=p("DOCK_FINAL_DIST"),
+            xte_max_m=p("DOCK_XTE_MAX"),
+            heading_max_rad=p("DOCK_HDG_MAX"),
+            lost_s=p("DOCK_LOST_S"),
+            pos_tol_m=p("DOCK_POS_TOL"),
+            heading_tol_rad=p("DOCK_HDG_TOL"),
+            settle_s=p("DOCK_SETTLE_S"),
+            hold_timeout_s=p("DOCK_HOLD_TIME"),
+            touch_speed_mps=min(0.1, p("DOCK_SPEED")),
+        ),
+        dock_camera_sigma_m=p("DOCK_CAM_NSE"),
+        dock_camera_sigma_per_m=p("DOCK_CAM_NSE_PM"),
     )

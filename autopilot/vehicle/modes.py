@@ -21,6 +21,7 @@ class Mode(IntEnum):
 
     MANUAL = 0
     HOLD = 4
+    DOCK = 8
     AUTO = 10
     RTL = 11
     GUIDED = 15
@@ -36,7 +37,7 @@ def mode_from_name(name: str) -> Mode:
     Raises
     ------
     UnknownModeError
-        If the name is not one of MANUAL, HOLD, AUTO, RTL, GUIDED.
+        If the name is not one of MANUAL, HOLD, DOCK, AUTO, RTL, GUIDED.
     """
     try:
         return Mode[name.strip().upper()]

@@ -543,6 +543,63 @@ def _guidance_specs() -> list[ParameterSpec]:
             "Surge speed of the final approach to the berth (thesis: 0.2 m/s).",
         ),
         ParameterSpec(
+            "DOCK_RETRIES", _I8, 2, 0, 5, "",
+            "New docking attempts after an abort (back off along the approach line and try"
+            " again); when they are used up the boat reports 'Dock failed' and goes HOLD.",
+        ),
+        ParameterSpec(
+            "DOCK_LINE_LEN", _R, 10.0, 3.0, 50.0, "m",
+            "Length of the approach line before the berth, along the berth heading"
+            " (NAV_LAND param4); the boat lines up on it before the final approach.",
+        ),
+        ParameterSpec(
+            "DOCK_FINAL_DIST", _R, 4.0, 1.0, 20.0, "m",
+            "Distance to the berth at which the final approach starts; inside it the boat"
+            " aborts when off the approach line (DOCK_XTE_MAX, DOCK_HDG_MAX) or when the"
+            " markers are lost for DOCK_LOST_S. Less than DOCK_LINE_LEN.",
+        ),
+        ParameterSpec(
+            "DOCK_XTE_MAX", _R, 0.75, 0.1, 5.0, "m",
+            "Largest cross-track error from the approach line tolerated in the final approach.",
+        ),
+        ParameterSpec(
+            "DOCK_HDG_MAX", _R, 1.047198, 0.05, 1.5, "rad",
+            "Largest heading error from the berth heading tolerated in the final approach"
+            " (the crab angle into a cross current counts).",
+        ),
+        ParameterSpec(
+            "DOCK_LOST_S", _R, 3.0, 0.5, 30.0, "s",
+            "Longest dock camera marker loss tolerated in the final approach and on the berth"
+            " once the markers were seen; a boat that never sees them docks on GNSS.",
+        ),
+        ParameterSpec(
+            "DOCK_POS_TOL", _R, 0.15, 0.02, 1.0, "m",
+            "Estimated distance from the berth point within which the boat counts as docked.",
+        ),
+        ParameterSpec(
+            "DOCK_HDG_TOL", _R, 0.05235988, 0.005, 0.5, "rad",
+            "Heading error from the berth heading within which the boat counts as docked.",
+        ),
+        ParameterSpec(
+            "DOCK_SETTLE_S", _R, 2.0, 0.0, 30.0, "s",
+            "Time on the berth within DOCK_POS_TOL and DOCK_HDG_TOL, at rest, before"
+            " 'Docked'.",
+        ),
+        ParameterSpec(
+            "DOCK_HOLD_TIME", _R, 60.0, 5.0, 600.0, "s",
+            "Longest time on the berth without settling before an abort. More than"
+            " DOCK_SETTLE_S.",
+        ),
+        ParameterSpec(
+            "DOCK_CAM_NSE", _R, 0.02, 0.001, 1.0, "m",
+            "Dock camera position noise (1-sigma per axis) at zero distance, for the fusion"
+            " of its berth fix with the navigation filter.",
+        ),
+        ParameterSpec(
+            "DOCK_CAM_NSE_PM", _R, 0.005, 0.0, 0.1, "m/m",
+            "Growth of the dock camera position noise per metre of distance to the markers.",
+        ),
+        ParameterSpec(
             "MIS_DONE_BEHAVE", _I8, 0, 0, 1, "",
             "What the boat does when the mission is complete: hold position with the"
             " thrusters active, or hold and disarm (thrusters off).",

@@ -12,6 +12,9 @@ Modes (ArduPilot Rover numbering, see ``autopilot.vehicle.modes``):
 - AUTO: fly the MISSION plan from its current item (``autopilot.vehicle.mission_runner``).
 - GUIDED: go to a point (SET_POSITION_TARGET_GLOBAL_INT, DO_REPOSITION) and stop there.
 - RTL: go home and switch to HOLD.
+- DOCK: dock on the mission's berth (its NAV_LAND) from where the boat is
+  (``autopilot.docking.maneuver``). AUTO enters the same manoeuvre when the berth leg starts;
+  the mode then stays AUTO.
 
 Failsafes: the navigation filter losing trust (FS_EKF_ACTION) and the ground station falling
 silent for FS_GCS_TIMEOUT seconds of *link* time (FS_GCS_ENABLE, FS_ACTION). Link time is the
@@ -31,8 +34,10 @@ import numpy as np
 
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
+from autopilot.docking.maneuver import Berth, DockingManeuver
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.guidance.speed_profile import SpeedProfile
+from autopilot.navigation.berth_fix import berth_fix
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.navigation.measurements import AttitudeSample, GnssSample, ImuSample
 from autopilot.vehicle.configuration import (
@@ -175,6 +180,8 @@ class Vehicle:
         self._route: tuple[Target, ...] = ()
         self._route_offset = 0  # path index of _route[0]
         self._berth = False
+        self._docking: DockingManeuver | None = None
+        self._dock_heading_mode = False
         self._manual = (0.0, 0.0, -math.inf)  # x, r in [-1, 1], time [s]
         self._engaged = False
         self._last_control_t: float | None = None
@@ -236,6 +243,31 @@ class Vehicle:
     def handle_attitude(self, sample: AttitudeSample) -> None:
         """Roll/pitch of the INS."""
         self.nav.handle_attitude(sample)
+
+    def handle_landing_target(self, t_s: float, x_m: float, y_m: float) -> None:
+        """A dock camera fix: the berth point at (x_m, y_m) [m] in the level body frame (FRD)
+        at ``t_s`` [s]. While docking it corrects the filter's position
+        (``autopilot.navigation.berth_fix``); otherwise there is no berth to refer it to."""
+        docking = self._docking
+        if docking is None or not self.nav.initialized:
+            return
+        b = docking.berth
+        fix = berth_fix(
+            (b.north_m, b.east_m),
+            self.nav.psi_rad,
+            self.nav.psi_sigma_rad,
+            x_m,
+            y_m,
+            sigma0_m=self.config.dock_camera_sigma_m,
+            sigma_per_m=self.config.dock_camera_sigma_per_m,
+        )
+        self.nav.handle_position_fix(t_s, fix.north_m, fix.east_m, fix.sigma_m)
+        docking.camera_fix(t_s)
+
+    @property
+    def docking(self) -> DockingManeuver | None:
+        """The docking manoeuvre in progress (AUTO's berth leg or DOCK), None otherwise."""
+        return self._docking
 
     # ------------------------------------------------------------------ state
     @property
@@ -364,6 +396,10 @@ class Vehicle:
         """Change mode. AUTO needs a mission; GUIDED is entered by a target command."""
         if mode is Mode.AUTO and first_nav_seq(self.plan) is None:
             return CommandResult(MAV_RESULT_FAILED, "AUTO: no mission loaded")
+        if mode is Mode.DOCK and self._plan_berth() is None:
+            return CommandResult(
+                MAV_RESULT_FAILED, "DOCK: no berth (NAV_LAND) in the mission, or no position"
+            )
         if mode is self.mode:
             return ACCEPTED
         self.mode = mode
@@ -488,6 +524,7 @@ class Vehicle:
         # command's effect then does not depend on when between two steps it arrived.
         self._engaged = False
         self._los = None
+        self._docking = None
         self._entering = mode if self.armed else None
 
     def _enter_now(self) -> None:
@@ -496,6 +533,16 @@ class Vehicle:
             self._start_route()
         elif mode is Mode.RTL:
             self._go_point(self.home_ne())
+        elif mode is Mode.DOCK:
+            target = self._plan_berth()
+            if target is None:
+                self._say("DOCK: no berth (NAV_LAND) in the mission", SEVERITY_WARNING)
+                self.mode = Mode.HOLD
+                return
+            self.mission_seq = target.seq
+            self.mission_state = MissionState.ACTIVE
+            self.events.append(MissionCurrentChanged())
+            self._begin_docking(target, self.position_ne())
 
     def _start_route(self) -> None:
         if self.mission_state is MissionState.COMPLETE:
@@ -542,24 +589,56 @@ class Vehicle:
         self._berth = target.berth
         self.mission_seq = target.seq
         self.events.append(MissionCurrentChanged())
+        if target.berth and self.mode is Mode.AUTO:
+            previous = self._route[index - 1] if index > 0 else None
+            start = self.position_ne() if previous is None else (previous.north_m, previous.east_m)
+            self._begin_docking(target, start)
+
+    def _plan_berth(self) -> Target | None:
+        """The berth of the stored mission (its first NAV_LAND) in local NED, None if it has
+        none or there is no position yet."""
+        first = first_nav_seq(self.plan)
+        if first is None or self.origin is None:
+            return None
+        try:
+            route = route_from(self.plan, first, self.origin, self.home_ne())
+        except MissionRunError:
+            return None
+        return route[-1] if route[-1].berth else None
+
+    def _begin_docking(self, target: Target, start: tuple[float, float]) -> None:
+        """Hand the boat to the docking manoeuvre for the berth ``target``; a berth without
+        a heading (NAV_LAND param4 NaN) is approached along the line from ``start``."""
+        heading = target.heading_rad
+        if heading is None:
+            heading = math.atan2(target.east_m - start[1], target.north_m - start[0])
+        berth = Berth(target.seq, target.north_m, target.east_m, heading)
+        self._docking = DockingManeuver(berth, self.config.docking, self.position_ne(), self.t_s)
+        self._los = None
+        self._engaged = False
+        self._say(f"Dock: approaching berth {target.seq}")
 
     def _go_point(self, target: tuple[float, float]) -> None:
         here = self.position_ne()
         self._route = ()
         self._berth = False
+        self._docking = None
         if math.dist(here, target) < max(ARRIVAL_RADIUS_M, 1e-3):
             self._los = None
             return
         self._los = LosGuidance([here, target], self.config.los)
         self._engaged = False
 
-    def _finish_mission(self) -> None:
+    def _finish_mission(self, *, hold: bool = True) -> None:
+        """Mission complete; ``hold``: switch to HOLD (a docked boat keeps holding its berth
+        in its mode instead)."""
         self.mission_state = MissionState.COMPLETE
         self.events.append(MissionCurrentChanged())
         self._say("Mission complete")
         self.events.append(TimeMark())
-        self.mode = Mode.HOLD
-        self._los = None
+        if hold:
+            self.mode = Mode.HOLD
+            self._los = None
         if self.table.get("MIS_DONE_BEHAVE") == 1:
             self.disarm()
 
@@ -596,7 +675,8 @@ class Vehicle:
             self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
             return self.commands
         follower = self._los
-        if mode is _HOLD or follower is None:
+        docking = self._docking
+        if mode is _HOLD or (follower is None and docking is None):
             self.commands = _STOPPED
             return _STOPPED
         if self._ekf_action_hold and not nav.trustworthy:
@@ -607,6 +687,8 @@ class Vehicle:
                 self._enter(Mode.HOLD)
             self.commands = _STOPPED
             return _STOPPED
+        if docking is not None:
+            return self._docking_step(docking, dt)
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
         north, east = nav.north_m, nav.east_m
         loop = self.loop
@@ -655,6 +737,51 @@ class Vehicle:
             f"{u_cruise!r} must be finite"
         )
 
+    def _docking_step(self, docking: DockingManeuver, dt: float) -> tuple[float, float]:
+        """A step of the docking manoeuvre: its references through the control chain, its
+        events to the user and the mission."""
+        nav = self.nav
+        cmd = docking.step(
+            self.t_s,
+            nav.north_m,
+            nav.east_m,
+            nav.psi_rad,
+            nav.u_mps,
+            nav.sog_mps,
+            self.cruise_speed_mps,
+        )
+        for event in docking.drain_events():
+            if event.kind == "docked":
+                self._say(event.text)
+                self.events.append(ItemReached(docking.berth.seq))
+                self._finish_mission(hold=False)
+            elif event.kind == "failed":
+                self._say(event.text, SEVERITY_WARNING)
+                self.mode = Mode.HOLD
+                self._say("Mode HOLD")
+                self._docking = None
+                self.mission_state = MissionState.PAUSED
+                self.events.append(MissionCurrentChanged())
+                self.commands = _STOPPED
+                return _STOPPED
+            else:
+                self._say(event.text, SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO)
+        # Course over ground on the way in, heading on the berth and astern.
+        chi = nav.psi_rad if cmd.heading else nav.chi_rad
+        r, u = nav.r_radps, nav.u_mps
+        if not self._engaged or cmd.heading != self._dock_heading_mode:
+            self.loop.engage(chi, r, u)
+            self._engaged = True
+            self._dock_heading_mode = cmd.heading
+        out = self.loop.step(chi, r, u, cmd.chi_r, cmd.u_r, dt)
+        self._last_output = out
+        inv_max, inv_min = self._inv_n_max, self._inv_n_min_abs
+        self.commands = (
+            shaft_speed_to_command(out.n1, inv_max, inv_min),
+            shaft_speed_to_command(out.n2, inv_max, inv_min),
+        )
+        return self.commands
+
     def _berth_profile(self, u_cruise: float) -> SpeedProfile:
         profile = self._speed_profile
         if profile is None or profile.u_cruise_mps != u_cruise:
@@ -671,6 +798,8 @@ class Vehicle:
         self._los_in_out = False
         self._last_los = los
         self._on_reached(los.reached)
+        if self._docking is not None:
+            return self._docking_step(self._docking, dt)
         if self._los is None:
             self.commands = _STOPPED
             return _STOPPED

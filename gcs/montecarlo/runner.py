@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from gcs.docking_metrics import DOCK_KEYS
 from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
 from gcs.montecarlo.scenarios import draw_scenario, obstacle_clearance_m, plant_seed
@@ -138,6 +139,11 @@ def _plan(study: Study, mission_index: int, controller: str) -> RunPlan:
     )
 
 
+def _db_value(value: object) -> object:
+    """A summary value as SQLite stores it (booleans as 0/1)."""
+    return int(value) if isinstance(value, bool) else value
+
+
 def run_one(study: Study, mission_index: int, run_index: int, controller: str) -> dict:
     """Fly run ``run_index`` of mission ``mission_index`` with ``controller``; its row.
 
@@ -185,6 +191,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
             result=run.sequence.result,
             truth_rows=run.truth,
             wall_s=run.wall_s,
+            impacts_mps=run.impacts,
         )
         clearance = obstacle_clearance_m(run.truth, drawn.obstacles)
     except Exception as exc:  # recorded with its traceback: the study goes on without it
@@ -206,7 +213,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
         waypoints_reached=json.dumps(summary["waypoints_reached"]),
         obstacle_clearance_m=clearance,
         collided=None if clearance is None else int(clearance < 0.0),
-        docked=None,  # docking is a later issue: no berth-reached signal to record yet
+        **{k: _db_value(summary[k]) for k in DOCK_KEYS},
         wall_s=run.wall_s,
         real_time_factor=summary["real_time_factor"],
     )

@@ -1,0 +1,400 @@
+"""The docking manoeuvre as one explicit state machine (thesis chapter 5, Q1/Q2).
+
+The berth B is the mission's final NAV_LAND: position and heading psi_b (param4). The approach
+line runs through B along psi_b; its entry A lies ``line_m`` before B. With t = (cos psi_b,
+sin psi_b) the boat's position P has the along-line coordinate s = (P - B).t (negative before
+the berth; ``-s`` is the distance still to go) and the cross-track error
+e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
+
+::
+
+                 inside line_m of B, |e| small
+    APPROACH ------------------------------------> ALIGN
+     (LOS to A, u_r ramps from cruise                | (LOS on the line, u_r = DOCK_SPEED)
+      to DOCK_SPEED inside DOCK_RADIUS)              | -s <= final_m and on the line
+        ^                                            v
+        |                                          FINAL  (LOS on the line, u_r -> u_touch)
+        |                                            | -s <= stop_m, or the quay stops the boat
+        |   backed off to the entry A                v
+     BACK_OFF <------- abort (off the line    HOLD_ON_BERTH  (heading psi_b, along-line hold,
+     (reverse along    close in, markers lost        |        reverse thrust as needed)
+      the line)        too long, no settle)          | on the berth for settle_s
+        |                                            v
+        | attempts > DOCK_RETRIES                  DOCKED  (keeps holding)
+        v
+      FAILED  (the vehicle goes HOLD)
+
+Guidance is the lookahead LOS of thesis (3.31) on the active segment (start -> A in APPROACH,
+the approach line after), with the lookahead ``lookahead_m`` (shorter than the cruise one: at
+0.2 m/s the boat must converge within metres). The surge reference goes through the control
+loop's third-order reference model (3.10), which turns the steps of u_r into smooth speed
+changes. On the berth the course controller holds the heading (the measured heading replaces
+the course: below walking speed course over ground is noise) and the surge loop holds the
+along-line position with u_r = clip(k_s (-s), -DOCK_SPEED, DOCK_SPEED), which asks for
+reverse thrust when the boat (or the current) carries it past the berth.
+
+Markers: while the dock camera sees the board its fixes correct the navigation filter
+(``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
+``lost_s`` inside the final distance aborts. A boat without a camera (never a fix) docks on
+GNSS alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
+
+from autopilot.angles import ssa
+from autopilot.guidance.speed_profile import surge_ramp
+
+
+class DockPhase(IntEnum):
+    """Phases of the manoeuvre (see the module diagram)."""
+
+    APPROACH = 0
+    ALIGN = 1
+    FINAL = 2
+    HOLD_ON_BERTH = 3
+    DOCKED = 4
+    BACK_OFF = 5
+    FAILED = 6
+
+
+class DockingError(ValueError):
+    """Invalid docking parameters or berth."""
+
+
+@dataclass(frozen=True)
+class Berth:
+    """The berth: mission sequence number, position (north_m, east_m) [m] local NED and
+    heading_rad [rad] of the docked boat."""
+
+    seq: int
+    north_m: float
+    east_m: float
+    heading_rad: float
+
+    def __post_init__(self) -> None:
+        for name in ("north_m", "east_m", "heading_rad"):
+            if not math.isfinite(getattr(self, name)):
+                raise DockingError(f"Berth.{name} must be finite, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class DockingParameters:
+    """Tuning of the manoeuvre (parameters DOCK_*, ``autopilot.vehicle.parameters``).
+
+    Attributes
+    ----------
+    radius_m : float
+        DOCK_RADIUS: distance to B inside which the speed ramps to ``speed_mps`` [m], > 0.
+    speed_mps : float
+        DOCK_SPEED: approach speed on the line [m/s], > 0.
+    retries : int
+        DOCK_RETRIES: new attempts after an abort, >= 0.
+    line_m : float
+        DOCK_LINE_LEN: length of the approach line before B [m], > final_m.
+    final_m : float
+        DOCK_FINAL_DIST: distance to go at which FINAL starts [m], > stop_m.
+    xte_max_m : float
+        DOCK_XTE_MAX: largest cross-track error allowed inside ``final_m`` [m], > 0.
+    heading_max_rad : float
+        DOCK_HDG_MAX: largest heading error allowed inside ``final_m`` [rad], > 0.
+    lost_s : float
+        DOCK_LOST_S: longest marker loss tolerated inside ``final_m`` [s], > 0.
+    pos_tol_m : float
+        DOCK_POS_TOL: berth position tolerance for DOCKED [m], > 0.
+    heading_tol_rad : float
+        DOCK_HDG_TOL: berth heading tolerance for DOCKED [rad], > 0.
+    settle_s : float
+        DOCK_SETTLE_S: time on the berth within the tolerances before DOCKED [s], >= 0.
+    hold_timeout_s : float
+        DOCK_HOLD_TIME: longest HOLD_ON_BERTH before an abort [s], > settle_s.
+    lookahead_m : float
+        LOS lookahead on the approach [m], > 0.
+    touch_speed_mps : float
+        Speed at which the boat reaches the berth [m/s], in (0, speed_mps].
+    stop_m : float
+        Distance to go at which FINAL hands over to HOLD_ON_BERTH [m], > 0.
+    hold_gain_ps : float
+        Along-line position gain on the berth k_s [1/s], > 0.
+    settle_speed_mps : float
+        Largest speed over ground counted as at rest on the berth [m/s], > 0.
+    press_m : float
+        How far beyond the berth the along-line hold aims [m], > 0: the bow presses on the
+        quay face.
+    """
+
+    radius_m: float = 25.0
+    speed_mps: float = 0.2
+    retries: int = 2
+    line_m: float = 10.0
+    final_m: float = 4.0
+    xte_max_m: float = 0.75
+    heading_max_rad: float = math.radians(60.0)
+    lost_s: float = 3.0
+    pos_tol_m: float = 0.15
+    heading_tol_rad: float = math.radians(3.0)
+    settle_s: float = 2.0
+    hold_timeout_s: float = 60.0
+    lookahead_m: float = 2.0
+    touch_speed_mps: float = 0.1
+    stop_m: float = 0.15
+    hold_gain_ps: float = 0.3
+    settle_speed_mps: float = 0.05
+    press_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in self.__dataclass_fields__:
+            value = getattr(self, f)
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise DockingError(f"DockingParameters.{f} must be finite, got {value!r}")
+            if f not in ("retries", "settle_s") and value <= 0.0:
+                raise DockingError(f"DockingParameters.{f} must be > 0, got {value!r}")
+        if self.retries < 0 or self.settle_s < 0.0:
+            raise DockingError("DockingParameters.retries and settle_s must be >= 0")
+        if not self.stop_m < self.final_m < self.line_m:
+            raise DockingError(
+                f"DockingParameters: expected stop_m < final_m < line_m, got {self.stop_m!r}, "
+                f"{self.final_m!r}, {self.line_m!r}"
+            )
+        if self.touch_speed_mps > self.speed_mps:
+            raise DockingError(
+                f"DockingParameters.touch_speed_mps must be <= speed_mps={self.speed_mps!r}, "
+                f"got {self.touch_speed_mps!r}"
+            )
+        if self.hold_timeout_s <= self.settle_s:
+            raise DockingError("DockingParameters.hold_timeout_s must be > settle_s")
+
+
+class DockCommand(NamedTuple):
+    """What the control chain is asked for in one step.
+
+    Attributes
+    ----------
+    chi_r : float
+        Course (or, with ``heading``, heading) reference [rad], NED.
+    u_r : float
+        Surge reference [m/s]; negative = astern.
+    heading : bool
+        Control the heading psi instead of the course chi.
+    """
+
+    chi_r: float
+    u_r: float
+    heading: bool
+
+
+class DockEvent(NamedTuple):
+    """Something the user is told: ``kind`` is "abort", "retry", "docked" or "failed"."""
+
+    kind: str
+    text: str
+
+
+class DockingManeuver:
+    """The manoeuvre for one berth, stepped with the navigation estimate.
+
+    Parameters
+    ----------
+    berth : Berth
+        Where to dock.
+    params : DockingParameters
+        Tuning.
+    start_ne : (float, float)
+        Where the boat is when docking begins (north, east) [m].
+    t_s : float
+        Simulated time of the start [s].
+    """
+
+    def __init__(
+        self, berth: Berth, params: DockingParameters, start_ne: tuple[float, float], t_s: float
+    ) -> None:
+        self.berth = berth
+        self.params = params
+        self.phase = DockPhase.APPROACH
+        self.attempts = 1
+        self.t_start_s = t_s
+        self.events: list[DockEvent] = []
+        self._c, self._s = math.cos(berth.heading_rad), math.sin(berth.heading_rad)
+        self._entry = (
+            berth.north_m - params.line_m * self._c,
+            berth.east_m - params.line_m * self._s,
+        )
+        self._start = start_ne
+        self._phase_t = t_s
+        self._settled_since: float | None = None
+        self._last_fix_s: float | None = None
+        self._abort_reason = ""
+
+    # ------------------------------------------------------------------ geometry
+    def line_coordinates(self, north_m: float, east_m: float) -> tuple[float, float]:
+        """(s, e) [m]: along-line coordinate (negative before B) and cross-track error."""
+        dn, de = north_m - self.berth.north_m, east_m - self.berth.east_m
+        return dn * self._c + de * self._s, -dn * self._s + de * self._c
+
+    def camera_fix(self, t_s: float) -> None:
+        """The dock camera saw the markers at ``t_s`` [s]."""
+        self._last_fix_s = t_s
+
+    @property
+    def active(self) -> bool:
+        """False once FAILED."""
+        return self.phase is not DockPhase.FAILED
+
+    # ------------------------------------------------------------------ the step
+    def step(
+        self,
+        t_s: float,
+        north_m: float,
+        east_m: float,
+        psi_rad: float,
+        u_mps: float,
+        sog_mps: float,
+        cruise_mps: float,
+    ) -> DockCommand:
+        """One control step: phase transitions, then the references.
+
+        Parameters
+        ----------
+        t_s : float
+            Simulated time [s].
+        north_m, east_m : float
+            Estimated position [m], local NED.
+        psi_rad : float
+            Estimated heading [rad].
+        u_mps, sog_mps : float
+            Estimated surge speed and speed over ground [m/s].
+        cruise_mps : float
+            Cruise speed [m/s] (APPROACH ramps from it).
+        """
+        p = self.params
+        s, e = self.line_coordinates(north_m, east_m)
+        to_go = -s
+        heading_error = ssa(psi_rad - self.berth.heading_rad)
+        phase = self.phase
+        if phase is DockPhase.APPROACH:
+            entry_dist = math.dist((north_m, east_m), self._entry)
+            on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= p.line_m + 1.0
+            if entry_dist <= p.lookahead_m or on_line:
+                phase = self._go(DockPhase.ALIGN, t_s)
+        if phase is DockPhase.ALIGN and to_go <= p.final_m:
+            phase = self._check_line(t_s, e, heading_error) or self._go(DockPhase.FINAL, t_s)
+        if phase is DockPhase.FINAL:
+            if abs(e) > p.xte_max_m or abs(heading_error) > p.heading_max_rad:
+                phase = self._check_line(t_s, e, heading_error)
+            elif self._markers_lost(t_s):
+                phase = self._abort(t_s, f"markers lost for {t_s - self._last_fix_s:.1f} s")
+            elif to_go <= p.stop_m or (to_go <= 3.0 * p.stop_m and abs(u_mps) < 0.02):
+                phase = self._go(DockPhase.HOLD_ON_BERTH, t_s)
+        if phase is DockPhase.HOLD_ON_BERTH:
+            dist = math.hypot(s, e)
+            if (
+                dist <= p.pos_tol_m
+                and abs(heading_error) <= p.heading_tol_rad
+                and (sog_mps <= p.settle_speed_mps)
+            ):
+                if self._settled_since is None:
+                    self._settled_since = t_s
+                if t_s - self._settled_since >= p.settle_s:
+                    phase = self._go(DockPhase.DOCKED, t_s)
+                    self.events.append(
+                        DockEvent(
+                            "docked",
+                            f"Docked: {dist:.2f} m, {math.degrees(abs(heading_error)):.1f} deg,"
+                            f" attempt {self.attempts}",
+                        )
+                    )
+            else:
+                self._settled_since = None
+                if self._markers_lost(t_s):
+                    phase = self._abort(t_s, f"markers lost for {t_s - self._last_fix_s:.1f} s")
+                elif t_s - self._phase_t > p.hold_timeout_s:
+                    phase = self._abort(
+                        t_s, f"not settled on the berth in {p.hold_timeout_s:g} s ({dist:.2f} m)"
+                    )
+        if phase is DockPhase.BACK_OFF and to_go >= p.line_m:
+            if self.attempts > p.retries:
+                phase = self._go(DockPhase.FAILED, t_s)
+                self.events.append(DockEvent("failed", f"Dock failed: {self._abort_reason}"))
+            else:
+                self.attempts += 1
+                self._start = (north_m, east_m)
+                self._last_fix_s = None
+                phase = self._go(DockPhase.APPROACH, t_s)
+                self.events.append(DockEvent("retry", f"Dock: attempt {self.attempts}"))
+        return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
+
+    def _references(
+        self,
+        phase: DockPhase,
+        north_m: float,
+        east_m: float,
+        s: float,
+        e: float,
+        to_go: float,
+        cruise_mps: float,
+    ) -> DockCommand:
+        p = self.params
+        psi_b = self.berth.heading_rad
+        if phase is DockPhase.APPROACH:
+            a = self._start
+            b = self._entry
+            if math.dist(a, b) < 1e-3:
+                a = (b[0] - self._c, b[1] - self._s)
+            alpha = math.atan2(b[1] - a[1], b[0] - a[0])
+            e_leg = -(north_m - a[0]) * math.sin(alpha) + (east_m - a[1]) * math.cos(alpha)
+            chi_r = alpha + math.atan(-e_leg / p.lookahead_m)  # (3.31a)
+            d = math.hypot(s, e)
+            u_r = surge_ramp(cruise_mps, min(p.speed_mps, cruise_mps), p.radius_m, d)
+            return DockCommand(ssa(chi_r), u_r, False)
+        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
+            chi_r = psi_b + math.atan(-e / p.lookahead_m)  # (3.31a) on the approach line
+            u_r = p.speed_mps
+            if phase is DockPhase.FINAL:
+                # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
+                # metre, then linear to the touch speed at the berth
+                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go))
+            return DockCommand(ssa(chi_r), u_r, False)
+        if phase is DockPhase.BACK_OFF:
+            return DockCommand(psi_b, -p.speed_mps, True)
+        if phase is DockPhase.FAILED:
+            return DockCommand(psi_b, 0.0, True)
+        # HOLD_ON_BERTH, DOCKED: heading psi_b, along-line position hold aimed press_m into
+        # the quay face (fender friction then holds the boat against a cross current), astern
+        # when carried past the berth
+        u_r = max(-p.speed_mps, min(p.speed_mps, p.hold_gain_ps * (to_go + p.press_m)))
+        return DockCommand(psi_b, u_r, True)
+
+    # ------------------------------------------------------------------ transitions
+    def _go(self, phase: DockPhase, t_s: float) -> DockPhase:
+        self.phase = phase
+        self._phase_t = t_s
+        self._settled_since = None
+        return phase
+
+    def _abort(self, t_s: float, reason: str) -> DockPhase:
+        self._abort_reason = reason
+        self.events.append(DockEvent("abort", f"Dock abort: {reason}"))
+        return self._go(DockPhase.BACK_OFF, t_s)
+
+    def _check_line(self, t_s: float, e: float, heading_error: float) -> DockPhase | None:
+        """Abort when off the approach line close in; None when on it."""
+        p = self.params
+        if abs(e) > p.xte_max_m:
+            return self._abort(t_s, f"{abs(e):.2f} m off the approach line")
+        if abs(heading_error) > p.heading_max_rad:
+            return self._abort(
+                t_s, f"heading {math.degrees(abs(heading_error)):.0f} deg off the berth"
+            )
+        return None
+
+    def _markers_lost(self, t_s: float) -> bool:
+        return self._last_fix_s is not None and t_s - self._last_fix_s > self.params.lost_s
+
+    def drain_events(self) -> list[DockEvent]:
+        """Events since the last call, oldest first."""
+        events, self.events = self.events, []
+        return events
