@@ -18,7 +18,8 @@ e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
         |   backed off to the entry A                v
      BACK_OFF <------- abort (off the line    HOLD_ON_BERTH  (heading psi_b, along-line hold,
      (reverse along    close in, markers lost        |        reverse thrust as needed)
-      the line)        too long, no settle)          | on the berth for settle_s
+      the line)        too long, stalled short       | on the berth for settle_s
+                       of B, no settle)              |
         |                                            v
         | attempts > DOCK_RETRIES                  DOCKED  (keeps holding)
         v
@@ -48,6 +49,11 @@ from typing import NamedTuple
 
 from autopilot.angles import ssa
 from autopilot.guidance.speed_profile import surge_ramp
+
+#: ALIGN, FINAL: slower than this over ground [m/s] for STALL_S [s] means something stops the boat
+#: short of the berth (a berth charted inside the quay, an obstruction).
+STALL_SPEED_MPS = 0.05
+STALL_S = 10.0
 
 
 class DockPhase(IntEnum):
@@ -225,6 +231,7 @@ class DockingManeuver:
         )
         self._start = start_ne
         self._phase_t = t_s
+        self._moving_t = t_s
         self._settled_since: float | None = None
         self._last_fix_s: float | None = None
         self._abort_reason = ""
@@ -278,7 +285,9 @@ class DockingManeuver:
         if phase is DockPhase.APPROACH:
             entry_dist = math.dist((north_m, east_m), self._entry)
             on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= p.line_m + 1.0
-            if entry_dist <= p.lookahead_m or on_line:
+            if -p.stop_m < to_go <= p.final_m and not on_line:
+                phase = self._check_line(t_s, e, 0.0) or phase
+            elif entry_dist <= p.lookahead_m or on_line:
                 phase = self._go(DockPhase.ALIGN, t_s)
         if phase is DockPhase.ALIGN and to_go <= p.final_m:
             phase = self._check_line(t_s, e, heading_error) or self._go(DockPhase.FINAL, t_s)
@@ -289,6 +298,11 @@ class DockingManeuver:
                 phase = self._abort(t_s, f"markers lost for {t_s - self._last_fix_s:.1f} s")
             elif to_go <= p.stop_m or (to_go <= 3.0 * p.stop_m and abs(u_mps) < 0.02):
                 phase = self._go(DockPhase.HOLD_ON_BERTH, t_s)
+        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
+            if sog_mps >= STALL_SPEED_MPS:
+                self._moving_t = t_s
+            elif t_s - self._moving_t > STALL_S:
+                phase = self._abort(t_s, f"stopped {to_go:.2f} m short of the berth")
         if phase is DockPhase.HOLD_ON_BERTH:
             dist = math.hypot(s, e)
             if (
@@ -372,6 +386,7 @@ class DockingManeuver:
     def _go(self, phase: DockPhase, t_s: float) -> DockPhase:
         self.phase = phase
         self._phase_t = t_s
+        self._moving_t = t_s
         self._settled_since = None
         return phase
 

@@ -10,14 +10,18 @@ with psi the estimated heading. Its uncertainty (1-sigma per axis) is the camera
 with the distance d, plus the lever of the heading uncertainty:
 sigma_P^2 = (sigma_0 + k d)^2 + (d sigma_psi)^2. The filter takes P as a position measurement
 (:meth:`autopilot.navigation.estimator.NavigationFilter.handle_position_fix`): near the dock
-the camera is the better sensor, and an error in the charted berth position is followed as the
-markers see it.
+the camera is the better sensor. A fix that disagrees with the estimate by more than
+GATE_SIGMAS combined sigmas is not used (:func:`is_consistent`): markers seen where the chart
+does not put the berth would otherwise drag the estimate away from GNSS.
 """
 
 from __future__ import annotations
 
 import math
 from typing import NamedTuple
+
+#: Innovation gate of a berth fix [combined 1-sigma] (chi-square, 2 dof: P(false reject) 3e-4).
+GATE_SIGMAS = 4.0
 
 
 class BerthFix(NamedTuple):
@@ -55,3 +59,10 @@ def berth_fix(
     d = math.hypot(x_m, y_m)
     sigma = math.hypot(sigma0_m + sigma_per_m * d, d * psi_sigma_rad)
     return BerthFix(berth_ne[0] - (c * x_m - s * y_m), berth_ne[1] - (s * x_m + c * y_m), sigma)
+
+
+def is_consistent(fix: BerthFix, north_m: float, east_m: float, pos_sigma_m: float) -> bool:
+    """True when ``fix`` lies within GATE_SIGMAS combined sigmas of the estimate (north_m,
+    east_m) [m] with 1-sigma ``pos_sigma_m`` [m]."""
+    gate = GATE_SIGMAS * math.hypot(fix.sigma_m, pos_sigma_m)
+    return math.hypot(fix.north_m - north_m, fix.east_m - east_m) <= gate

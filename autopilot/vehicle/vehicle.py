@@ -37,7 +37,7 @@ from autopilot.control.design import ControllerInputError
 from autopilot.docking.maneuver import Berth, DockingManeuver
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.guidance.speed_profile import SpeedProfile
-from autopilot.navigation.berth_fix import berth_fix
+from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.navigation.measurements import AttitudeSample, GnssSample, ImuSample
 from autopilot.vehicle.configuration import (
@@ -181,6 +181,8 @@ class Vehicle:
         self._route_offset = 0  # path index of _route[0]
         self._berth = False
         self._docking: DockingManeuver | None = None
+        self.rejected_berth_fixes = 0
+        """Dock camera fixes not fused: too far from the estimate (berth_fix.is_consistent)."""
         self._dock_heading_mode = False
         self._manual = (0.0, 0.0, -math.inf)  # x, r in [-1, 1], time [s]
         self._engaged = False
@@ -261,7 +263,10 @@ class Vehicle:
             sigma0_m=self.config.dock_camera_sigma_m,
             sigma_per_m=self.config.dock_camera_sigma_per_m,
         )
-        self.nav.handle_position_fix(t_s, fix.north_m, fix.east_m, fix.sigma_m)
+        if is_consistent(fix, self.nav.north_m, self.nav.east_m, self.nav.pos_sigma_m):
+            self.nav.handle_position_fix(t_s, fix.north_m, fix.east_m, fix.sigma_m)
+        else:
+            self.rejected_berth_fixes += 1
         docking.camera_fix(t_s)
 
     @property

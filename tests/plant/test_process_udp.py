@@ -223,7 +223,8 @@ def test_sigterm_flushes_the_truth_log_and_unanswered_steps_are_resent(tmp_path)
     assert resent >= 2  # 100 ms resend period, 0.5 s of silence
     with log.open() as fh:
         rows = list(csv.reader(fh))
-    assert ",".join(rows[0]) == "t,u,v,w,p,q,r,x,y,z,phi,theta,psi,n1,n2,V_c,beta_c"
+    # a scenario with a dock logs the quay impacts after the state
+    assert ",".join(rows[0]) == "t,u,v,w,p,q,r,x,y,z,phi,theta,psi,n1,n2,V_c,beta_c,impact_mps"
     assert len(rows) == 1 + 51
     assert [float(r[0]) for r in rows[1:]] == pytest.approx([0.02 * k for k in range(51)])
     assert (float(rows[1][1]), float(rows[1][8])) == (1.0, 30.0)  # u, y of the mission start

@@ -207,7 +207,14 @@ def test_fused_step_matches_the_standalone_current_and_sensor_models(case1):
     # The one-call kernel must give exactly what the Python-level models give for the same
     # Generators: GaussMarkovCurrent.step (with the shore distance), Imu.sample, Gnss.sample.
     # 6500 steps use up a current noise block (64 draws x 100 steps), 6 IMU and 1 GNSS block.
-    sc = case1.with_overrides(initial=dataclasses.replace(case1.initial, north_m=170.0))
+    # The boat starts 10 m short of the dock and drives through it: without the quay (the
+    # dock's solid block stops it and moves it back, which the standalone models do not do),
+    # the shore point kept where the dock was.
+    sc = case1.with_overrides(
+        initial=dataclasses.replace(case1.initial, north_m=170.0),
+        dock=None,
+        shore=case1.shore_point,
+    )
     sim = PlantSim(sc)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(sc.seed).spawn(3)]
     current = GaussMarkovCurrent(sc.current, rngs[0])

@@ -1,0 +1,166 @@
+"""Docking through the real autopilot, plant and ground station sequence, in process.
+
+Short runs near the thesis dock (berth (180, 10) m, heading north, quay face at 181 m): a
+marker dropout on the approach, a start badly off the approach line close in (abort, back off,
+retry), a berth charted inside the quay (it cannot be reached: 'Dock failed', HOLD), and the
+docking phases' unit behaviour.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from autopilot.docking.maneuver import (
+    Berth,
+    DockingError,
+    DockingManeuver,
+    DockingParameters,
+    DockPhase,
+)
+from autopilot.vehicle.mission_items import MissionItem
+from autopilot.vehicle.modes import Mode
+from gcs.docking_metrics import dock_metrics, mission_berth
+from gcs.inprocess import run_in_process
+from gcs.run_sequence import RunPlan, quiet_streams
+from plant.dock_camera import DockCameraParameters
+from plant.geodesy import ned_to_geodetic
+from plant.scenario import InitialPose, load_scenario
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+CASE1 = load_scenario(MISSIONS / "thesis_case1.toml")
+BERTH_NE = (180.0, 10.0)
+
+
+def _item(seq: int, command: int, north: float, east: float, param4: float = 0.0) -> MissionItem:
+    lat, lon, _ = ned_to_geodetic(north, east, 0.0, *CASE1.origin)
+    return MissionItem(
+        seq, 3, command, param4=param4,
+        x=round(math.degrees(float(lat)) * 1e7), y=round(math.degrees(float(lon)) * 1e7),
+    )  # fmt: skip
+
+
+def _mission(start_ne, berth_ne=BERTH_NE) -> list[MissionItem]:
+    home = _item(0, 16, *start_ne)
+    return [home, _item(1, 16, *start_ne), _item(2, 21, *berth_ne, param4=0.0)]
+
+
+def _fly(scenario, mission, timeout_s=300.0, **parameters):
+    plan = RunPlan(mission, parameters=parameters, streams=quiet_streams(), timeout_s=timeout_s)
+    run = run_in_process(scenario, plan)
+    figures = dock_metrics(
+        truth_rows=run.truth,
+        impacts_mps=run.impacts,
+        berth=mission_berth(mission, scenario),
+        docked=run.sequence.result.docked,
+        t_docked_s=run.sequence.result.t_complete_s,
+        attempts=run.sequence.result.dock_attempts,
+    )
+    return run, figures
+
+
+def _near(north, east, heading_deg=0.0, surge=0.5, **changes):
+    return dataclasses.replace(
+        CASE1, initial=InitialPose(north, east, math.radians(heading_deg), surge), **changes
+    )
+
+
+@pytest.mark.slow
+def test_a_marker_dropout_on_the_approach_is_survived():
+    # the markers hidden for 2.5 s (DOCK_LOST_S is 3 s) in the final approach, 2.5..2 m out
+    camera = DockCameraParameters(outages_s=((56.0, 58.5),))
+    run, figures = _fly(_near(160.0, 10.0, dock_camera=camera), _mission((160.0, 10.0)))
+    texts = run.sequence.result.statustexts
+    assert figures["docked"], texts
+    assert not any(t.startswith("Dock abort") for t in texts), texts
+    assert figures["dock_position_error_m"] <= 0.2
+    assert figures["dock_heading_error_deg"] <= 5.0
+    assert figures["impact_speed_mps"] <= 0.2
+
+
+@pytest.mark.slow
+def test_markers_lost_too_long_abort_and_the_retry_docks():
+    # hidden from 2.5 m out for 15 s: the boat backs off and tries again once they are back
+    camera = DockCameraParameters(outages_s=((56.0, 71.0),))
+    run, figures = _fly(_near(160.0, 10.0, dock_camera=camera), _mission((160.0, 10.0)))
+    texts = run.sequence.result.statustexts
+    assert any(t.startswith("Dock abort: markers lost") for t in texts), texts
+    assert figures["docked"] and figures["dock_attempts"] == 2, texts
+
+
+@pytest.mark.slow
+def test_a_badly_misaligned_start_aborts_backs_off_and_retries():
+    # 3 m west of the approach line, 3 m short of the berth: too far off the line so close in
+    run, figures = _fly(_near(177.0, 7.0, surge=0.2), _mission((177.0, 7.0)))
+    texts = run.sequence.result.statustexts
+    aborts = [t for t in texts if t.startswith("Dock abort")]
+    assert aborts and "off the approach line" in aborts[0], texts
+    assert "Dock: attempt 2" in texts
+    assert figures["docked"] and figures["dock_attempts"] >= 2, texts
+    assert figures["dock_position_error_m"] <= 0.2
+
+
+@pytest.mark.slow
+def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
+    # the berth charted 2 m behind the quay face: the bow stops at the face, 3 m short
+    mission = _mission((165.0, 10.0), berth_ne=(184.0, 10.0))
+    run, figures = _fly(_near(165.0, 10.0), mission, timeout_s=600.0, DOCK_RETRIES=1)
+    result = run.sequence.result
+    assert result.reason.startswith("Dock failed: stopped"), result.statustexts
+    assert "Mode HOLD" in result.statustexts
+    assert not result.completed and figures["docked"] is False
+    assert figures["dock_attempts"] == 2
+    assert run.node.vehicle.mode is Mode.HOLD
+
+
+def _maneuver(**changes) -> DockingManeuver:
+    params = dataclasses.replace(DockingParameters(), **changes)
+    return DockingManeuver(Berth(2, 180.0, 10.0, 0.0), params, (150.0, 10.0), 0.0)
+
+
+def test_line_coordinates_and_the_approach_references():
+    m = _maneuver()
+    assert m.line_coordinates(170.0, 11.0) == (-10.0, 1.0)  # 10 m to go, 1 m to starboard
+    cmd = m.step(0.0, 150.0, 10.0, 0.0, 1.0, 1.0, 1.0)
+    assert m.phase is DockPhase.APPROACH and not cmd.heading
+    assert cmd.u_r == 1.0  # 30 m out: cruise (the ramp starts inside DOCK_RADIUS = 25 m)
+    cmd = m.step(1.0, 165.0, 10.0, 0.0, 0.6, 0.6, 1.0)
+    assert m.phase is DockPhase.APPROACH and cmd.u_r == pytest.approx(1.0 * 15.0 / 25.0)
+
+
+def test_the_phases_to_docked_and_the_hold_astern_past_the_berth():
+    m = _maneuver(settle_s=1.0)
+    m.step(0.0, 171.0, 10.0, 0.0, 0.2, 0.2, 1.0)
+    assert m.phase is DockPhase.ALIGN
+    m.step(1.0, 177.0, 10.0, 0.0, 0.2, 0.2, 1.0)
+    assert m.phase is DockPhase.FINAL
+    cmd = m.step(2.0, 179.9, 10.0, 0.0, 0.05, 0.05, 1.0)
+    assert m.phase is DockPhase.HOLD_ON_BERTH and cmd.heading
+    cmd = m.step(3.0, 180.3, 10.0, 0.0, 0.0, 0.0, 1.0)
+    assert cmd.u_r < 0.0  # 0.3 m past the berth: astern
+    m.step(4.0, 180.0, 10.02, 0.01, 0.0, 0.0, 1.0)
+    m.step(5.5, 180.0, 10.02, 0.01, 0.0, 0.0, 1.0)
+    assert m.phase is DockPhase.DOCKED
+    assert [e.kind for e in m.drain_events()] == ["docked"]
+
+
+def test_retries_used_up_fail_with_the_reason():
+    m = _maneuver(retries=0)
+    m.step(0.0, 177.0, 12.0, 0.0, 0.2, 0.2, 1.0)  # 2 m off the line, 3 m out
+    assert m.phase is DockPhase.BACK_OFF
+    cmd = m.step(1.0, 175.0, 12.0, 0.0, -0.2, 0.2, 1.0)
+    assert cmd.heading and cmd.u_r < 0.0  # astern along the line
+    m.step(30.0, 169.9, 12.0, 0.0, -0.2, 0.2, 1.0)
+    assert m.phase is DockPhase.FAILED
+    events = m.drain_events()
+    assert events[-1].text == "Dock failed: 2.00 m off the approach line"
+
+
+def test_parameters_are_checked():
+    with pytest.raises(DockingError, match="stop_m < final_m < line_m"):
+        DockingParameters(final_m=12.0)
+    with pytest.raises(DockingError, match="speed_mps must be > 0"):
+        DockingParameters(speed_mps=0.0)
