@@ -106,7 +106,7 @@ def test_driving_into_the_quay_at_speed_is_an_impact_not_a_pass():
     impacts, bow = [], []
     for _ in range(1000):
         sim.step_commands(0.6, 0.6)
-        x, y, psi = sim.state[6], sim.state[7], sim.state[11]
+        x, psi = sim.state[6], sim.state[11]
         bow.append(x + math.cos(psi) * 1.0 + abs(math.sin(psi)) * 0.54)  # foremost corner
         if sim.impact_mps > 0.0:
             impacts.append(sim.impact_mps)
