@@ -56,6 +56,10 @@ STALL_SPEED_MPS = 0.05
 STALL_S = 10.0
 
 
+#: FINAL: distance to go over which the speed falls from DOCK_SPEED to the touch speed [m].
+SLOW_M = 1.0
+
+
 class DockPhase(IntEnum):
     """Phases of the manoeuvre (see the module diagram)."""
 
@@ -363,14 +367,16 @@ class DockingManeuver:
             chi_r = alpha + math.atan(-e_leg / p.lookahead_m)  # (3.31a)
             d = math.hypot(s, e)
             u_r = surge_ramp(cruise_mps, min(p.speed_mps, cruise_mps), p.radius_m, d)
+            if self.attempts > 1:
+                u_r = min(u_r, p.speed_mps)  # a retry starts close in: no speeding up
             return DockCommand(ssa(chi_r), u_r, False)
         if phase in (DockPhase.ALIGN, DockPhase.FINAL):
             chi_r = psi_b + math.atan(-e / p.lookahead_m)  # (3.31a) on the approach line
             u_r = p.speed_mps
             if phase is DockPhase.FINAL:
                 # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
-                # metre, then linear to the touch speed at the berth
-                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go))
+                # SLOW_M metres, then linear to the touch speed at the berth
+                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
             return DockCommand(ssa(chi_r), u_r, False)
         if phase is DockPhase.BACK_OFF:
             return DockCommand(psi_b, -p.speed_mps, True)

@@ -87,6 +87,9 @@ _STOPPED = (0.0, 0.0)
 _MANUAL = Mode.MANUAL
 _HOLD = Mode.HOLD
 
+#: Docking approach: slower than this over ground the course is taken as the heading [m/s].
+DOCK_COURSE_MIN_MPS = 0.05
+
 #: A GUIDED/RTL target closer than this is "there" [m] (the waypoint acceptance radius is used
 #: when larger).
 ARRIVAL_RADIUS_M = 2.0
@@ -771,8 +774,14 @@ class Vehicle:
                 return _STOPPED
             else:
                 self._say(event.text, SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO)
-        # Course over ground on the way in, heading on the berth and astern.
-        chi = nav.psi_rad if cmd.heading else nav.chi_rad
+        # Course over ground on the way in, heading on the berth and astern. The filter's
+        # course turns into the heading below NAV's min_speed_for_course (0.2 m/s, DOCK_SPEED):
+        # crabbing into a current at that speed it would jump by the crab angle, so the
+        # approach takes the course from the velocity down to DOCK_COURSE_MIN_MPS.
+        if cmd.heading or nav.sog_mps < DOCK_COURSE_MIN_MPS:
+            chi = nav.psi_rad
+        else:
+            chi = math.atan2(nav.vel_e, nav.vel_n)
         r, u = nav.r_radps, nav.u_mps
         if not self._engaged or cmd.heading != self._dock_heading_mode:
             self.loop.engage(chi, r, u)

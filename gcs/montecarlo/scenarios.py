@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.docking_metrics import mission_berth
 from gcs.montecarlo.study import Study, StudyError
 from gcs.summary import mission_targets_ne
 from plant.environment import CurrentParameters
@@ -214,8 +215,10 @@ def draw_scenario(study: Study, mission_index: int, run_index: int) -> RunScenar
         raise ScenarioError(f"{base.source}: current: run {run_index}: {exc}") from exc
     dock = None
     if base.dock is not None:
-        dock_heading = _file_angle(math.atan2(float(last_leg[1]), float(last_leg[0])))
-        dock = DockPose(float(last[0]), float(last[1]), dock_heading)
+        # the berth of the mission (NAV_LAND param4) if it has one, else the last leg's course
+        berth = mission_berth(spec.mission, base)
+        heading = math.atan2(float(last_leg[1]), float(last_leg[0])) if berth is None else berth[2]
+        dock = DockPose(float(last[0]), float(last[1]), _file_angle(heading))
     scenario = dataclasses.replace(
         base,
         name=f"{base.name}-{spec.name}-run{run_index}",

@@ -32,6 +32,18 @@ REQUIRED = [
     "WP_SPEED",
     "DOCK_RADIUS",
     "DOCK_SPEED",
+    "DOCK_RETRIES",
+    "DOCK_LINE_LEN",
+    "DOCK_FINAL_DIST",
+    "DOCK_XTE_MAX",
+    "DOCK_HDG_MAX",
+    "DOCK_LOST_S",
+    "DOCK_POS_TOL",
+    "DOCK_HDG_TOL",
+    "DOCK_SETTLE_S",
+    "DOCK_HOLD_TIME",
+    "DOCK_CAM_NSE",
+    "DOCK_CAM_NSE_PM",
     "MIS_DONE_BEHAVE",
     "SPD_KP",
     "SPD_KI",
@@ -151,7 +163,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 53
+    assert len(table) == len(REQUIRED) == 65  # 12 DOCK_* of the docking manoeuvre
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -293,6 +305,6 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 53
+    assert len(rows) == 65
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out

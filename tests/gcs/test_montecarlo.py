@@ -450,7 +450,9 @@ def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, refer
         ref = base[(row["run_index"], row["controller"])]
         assert row["status"] == ref["status"] == "completed"
         assert row["seed"] == ref["seed"]  # the same scenario ...
-        assert row["duration_s"] < 0.8 * ref["duration_s"]  # ... flown half as fast again
+        # ... flown half as fast again to the docking radius; the docking itself, at
+        # DOCK_SPEED, takes as long at either cruise speed
+        assert row["duration_s"] < 0.9 * ref["duration_s"]
 
 
 def test_a_parameter_the_autopilot_would_refuse_stops_the_study_before_any_run(
