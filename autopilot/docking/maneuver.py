@@ -13,7 +13,7 @@ e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
      (LOS to A, u_r ramps from cruise                | (LOS on the line, u_r = DOCK_SPEED)
       to DOCK_SPEED inside DOCK_RADIUS)              | -s <= final_m and on the line
         ^                                            v
-        |                                          FINAL  (LOS on the line, u_r -> u_touch)
+        |                                          FINAL  (heading: LOS + crab, u_r -> u_touch)
         |                                            | -s <= stop_m, or the quay stops the boat
         |   backed off to the entry A                v
      BACK_OFF <------- abort (off the line    HOLD_ON_BERTH  (heading psi_b, along-line hold,
@@ -55,6 +55,11 @@ from autopilot.guidance.speed_profile import surge_ramp
 STALL_SPEED_MPS = 0.05
 STALL_S = 10.0
 
+
+#: ALIGN, FINAL: the crab angle is learnt while faster than CRAB_MIN_SPEED_MPS [m/s], with a
+#: first-order filter of time constant CRAB_TAU_S [s].
+CRAB_MIN_SPEED_MPS = 0.15
+CRAB_TAU_S = 5.0
 
 #: FINAL: distance to go over which the speed falls from DOCK_SPEED to the touch speed [m].
 SLOW_M = 1.0
@@ -237,6 +242,8 @@ class DockingManeuver:
         self._phase_t = t_s
         self._moving_t = t_s
         self._settled_since: float | None = None
+        self._crab = 0.0
+        self._crab_t = t_s
         self._last_fix_s: float | None = None
         self._abort_reason = ""
 
@@ -262,6 +269,7 @@ class DockingManeuver:
         north_m: float,
         east_m: float,
         psi_rad: float,
+        chi_rad: float,
         u_mps: float,
         sog_mps: float,
         cruise_mps: float,
@@ -274,8 +282,8 @@ class DockingManeuver:
             Simulated time [s].
         north_m, east_m : float
             Estimated position [m], local NED.
-        psi_rad : float
-            Estimated heading [rad].
+        psi_rad, chi_rad : float
+            Estimated heading and course over ground [rad].
         u_mps, sog_mps : float
             Estimated surge speed and speed over ground [m/s].
         cruise_mps : float
@@ -286,6 +294,11 @@ class DockingManeuver:
         to_go = -s
         heading_error = ssa(psi_rad - self.berth.heading_rad)
         phase = self.phase
+        if phase in (DockPhase.ALIGN, DockPhase.FINAL) and sog_mps >= CRAB_MIN_SPEED_MPS:
+            # the crab angle beta = psi - chi, low-pass filtered (time constant CRAB_TAU_S)
+            dt = max(0.0, t_s - self._crab_t)
+            self._crab += min(1.0, dt / CRAB_TAU_S) * ssa(ssa(psi_rad - chi_rad) - self._crab)
+        self._crab_t = t_s
         if phase is DockPhase.APPROACH:
             entry_dist = math.dist((north_m, east_m), self._entry)
             on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= p.line_m + 1.0
@@ -345,6 +358,11 @@ class DockingManeuver:
                 self.events.append(DockEvent("retry", f"Dock: attempt {self.attempts}"))
         return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
 
+    @property
+    def crab_rad(self) -> float:
+        """Filtered crab angle beta = psi - chi on the approach line [rad]."""
+        return self._crab
+
     def _references(
         self,
         phase: DockPhase,
@@ -370,14 +388,20 @@ class DockingManeuver:
             if self.attempts > 1:
                 u_r = min(u_r, p.speed_mps)  # a retry starts close in: no speeding up
             return DockCommand(ssa(chi_r), u_r, False)
-        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
+        if phase is DockPhase.ALIGN:
             chi_r = psi_b + math.atan(-e / p.lookahead_m)  # (3.31a) on the approach line
-            u_r = p.speed_mps
-            if phase is DockPhase.FINAL:
-                # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
-                # SLOW_M metres, then linear to the touch speed at the berth
-                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
-            return DockCommand(ssa(chi_r), u_r, False)
+            return DockCommand(ssa(chi_r), p.speed_mps, False)
+        if phase is DockPhase.FINAL:
+            # Heading, not course: at walking speed the course over ground is as noisy as the
+            # velocity over the speed (0.03 / 0.1 m/s: 17 deg), and the course controllers
+            # answer that noise with full differential thrust, whose net forward thrust
+            # (reverse is weaker) drives the boat into the quay. The heading reference is the
+            # LOS course plus the crab angle learnt in ALIGN.
+            chi_r = psi_b + math.atan(-e / p.lookahead_m) + self._crab
+            # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
+            # SLOW_M metres, then linear to the touch speed at the berth
+            u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
+            return DockCommand(ssa(chi_r), u_r, True)
         if phase is DockPhase.BACK_OFF:
             return DockCommand(psi_b, -p.speed_mps, True)
         if phase is DockPhase.FAILED:

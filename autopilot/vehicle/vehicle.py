@@ -754,6 +754,7 @@ class Vehicle:
             nav.north_m,
             nav.east_m,
             nav.psi_rad,
+            nav.chi_rad,
             nav.u_mps,
             nav.sog_mps,
             self.cruise_speed_mps,

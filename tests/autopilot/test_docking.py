@@ -124,36 +124,36 @@ def _maneuver(**changes) -> DockingManeuver:
 def test_line_coordinates_and_the_approach_references():
     m = _maneuver()
     assert m.line_coordinates(170.0, 11.0) == (-10.0, 1.0)  # 10 m to go, 1 m to starboard
-    cmd = m.step(0.0, 150.0, 10.0, 0.0, 1.0, 1.0, 1.0)
+    cmd = m.step(0.0, 150.0, 10.0, 0.0, 0.0, 1.0, 1.0, 1.0)
     assert m.phase is DockPhase.APPROACH and not cmd.heading
     assert cmd.u_r == 1.0  # 30 m out: cruise (the ramp starts inside DOCK_RADIUS = 25 m)
-    cmd = m.step(1.0, 165.0, 10.0, 0.0, 0.6, 0.6, 1.0)
+    cmd = m.step(1.0, 165.0, 10.0, 0.0, 0.0, 0.6, 0.6, 1.0)
     assert m.phase is DockPhase.APPROACH and cmd.u_r == pytest.approx(1.0 * 15.0 / 25.0)
 
 
 def test_the_phases_to_docked_and_the_hold_astern_past_the_berth():
     m = _maneuver(settle_s=1.0)
-    m.step(0.0, 171.0, 10.0, 0.0, 0.2, 0.2, 1.0)
+    m.step(0.0, 171.0, 10.0, 0.0, 0.0, 0.2, 0.2, 1.0)
     assert m.phase is DockPhase.ALIGN
-    m.step(1.0, 177.0, 10.0, 0.0, 0.2, 0.2, 1.0)
+    m.step(1.0, 177.0, 10.0, 0.0, 0.0, 0.2, 0.2, 1.0)
     assert m.phase is DockPhase.FINAL
-    cmd = m.step(2.0, 179.9, 10.0, 0.0, 0.05, 0.05, 1.0)
+    cmd = m.step(2.0, 179.9, 10.0, 0.0, 0.0, 0.05, 0.05, 1.0)
     assert m.phase is DockPhase.HOLD_ON_BERTH and cmd.heading
-    cmd = m.step(3.0, 180.3, 10.0, 0.0, 0.0, 0.0, 1.0)
+    cmd = m.step(3.0, 180.3, 10.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     assert cmd.u_r < 0.0  # 0.3 m past the berth: astern
-    m.step(4.0, 180.0, 10.02, 0.01, 0.0, 0.0, 1.0)
-    m.step(5.5, 180.0, 10.02, 0.01, 0.0, 0.0, 1.0)
+    m.step(4.0, 180.0, 10.02, 0.01, 0.01, 0.0, 0.0, 1.0)
+    m.step(5.5, 180.0, 10.02, 0.01, 0.01, 0.0, 0.0, 1.0)
     assert m.phase is DockPhase.DOCKED
     assert [e.kind for e in m.drain_events()] == ["docked"]
 
 
 def test_retries_used_up_fail_with_the_reason():
     m = _maneuver(retries=0)
-    m.step(0.0, 177.0, 12.0, 0.0, 0.2, 0.2, 1.0)  # 2 m off the line, 3 m out
+    m.step(0.0, 177.0, 12.0, 0.0, 0.0, 0.2, 0.2, 1.0)  # 2 m off the line, 3 m out
     assert m.phase is DockPhase.BACK_OFF
-    cmd = m.step(1.0, 175.0, 12.0, 0.0, -0.2, 0.2, 1.0)
+    cmd = m.step(1.0, 175.0, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)
     assert cmd.heading and cmd.u_r < 0.0  # astern along the line
-    m.step(30.0, 169.9, 12.0, 0.0, -0.2, 0.2, 1.0)
+    m.step(30.0, 169.9, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)
     assert m.phase is DockPhase.FAILED
     events = m.drain_events()
     assert events[-1].text == "Dock failed: 2.00 m off the approach line"
