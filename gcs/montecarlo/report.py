@@ -31,6 +31,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
+from gcs.montecarlo.docking_report import docking_lines, docking_rate
 from gcs.montecarlo.study import Study
 
 __all__ = [
@@ -330,19 +331,23 @@ def write_study_report(
         ]
         for t in mrows:
             collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
+            rate = docking_rate([r for r in rows if (r["mission"], r["controller"]) == (
+                mission, t.controller)])  # fmt: skip
+            docking = "n/a" if rate is None else f"{100 * rate:.1f} %"
             lines.append(
                 f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
-                f"{t.failed} | {t.errors} | {collision} | n/a | "
+                f"{t.failed} | {t.errors} | {collision} | {docking} | "
                 f"{format_value(t.median_duration_s, '.1f', ' s')} |"
             )
         lines += [
             "",
             "Collision: the TRUE track entered an obstacle's safe circle R_o. Obstacle "
-            "avoidance is not implemented yet, so the boat flies through them; docking is not "
-            "implemented yet (n/a).",
+            "avoidance is not implemented yet, so the boat flies through them. Docking: the "
+            "runs of a mission with a berth (NAV_LAND) that docked.",
             "",
         ]
         controllers = sorted({t.controller for t in mrows}, key=controller_key)
+        lines += docking_lines(rows, mission, controllers, LABELS)
         paths = _figures(
             rows, mission, controllers, out, "" if len(missions) == 1 else f"_{mission}"
         )

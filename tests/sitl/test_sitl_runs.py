@@ -1,7 +1,8 @@
 """Whole missions in SITL: otter-plant and otter-autopilot as real processes over real UDP.
 
 The thesis mission (Torvund 2020, ch. 5) with each course controller must complete with
-every waypoint reached in order and the thesis' requirements (1.7) met, judged from the
+every waypoint reached in order, the thesis' requirements (1.7) met and the boat docked on the
+berth (position within 0.2 m, heading within 5 deg, impact at most 0.2 m/s), judged from the
 plant's true state; the same seed must give the same summary twice, and the in-process
 Monte-Carlo path and the plant inside the autopilot (``--plant internal``) must give the same
 summary as the UDP path.
@@ -58,6 +59,11 @@ def test_thesis_mission_completes_and_meets_the_requirements(
     assert s["cross_track_median_m"] < 0.5  # requirement (1.7)
     assert s["course_error_median_deg"] < 6.2  # requirement (1.7)
     assert 100.0 < s["duration_s"] < 250.0
+    # the run ends docked on the berth (targets of the docking issue, strong current)
+    assert s["reason"] == "docked" and s["docked"] and s["dock_attempts"] == 1
+    assert s["dock_position_error_m"] <= 0.2
+    assert s["dock_heading_error_deg"] <= 5.0
+    assert 0.0 < s["impact_speed_mps"] <= 0.2
     files = {p.name for p in (sitl_runs["_dir"] / controller).iterdir()}
     assert {"run.tlog", "truth.csv", "summary.json", "track.png", "cross_track.png"} <= files
     on_disk = json.loads((sitl_runs["_dir"] / controller / "summary.json").read_text())

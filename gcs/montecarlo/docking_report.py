@@ -1,0 +1,71 @@
+"""The docking figures of a Monte-Carlo study per (mission, controller): the docking rate and
+the distributions (median, 95th percentile, worst) of the position, heading and pose errors,
+the impact speed and the docking time (columns of ``gcs.docking_metrics``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+#: (column, heading, unit, format) of the distributions in the report.
+DOCK_COLUMNS = (
+    ("dock_position_error_m", "position error", " m", ".3f"),
+    ("dock_heading_error_deg", "heading error", "°", ".2f"),
+    ("dock_pose_error", "pose error E", "", ".3f"),
+    ("impact_speed_mps", "impact speed", " m/s", ".3f"),
+    ("dock_time_s", "docking time", " s", ".1f"),
+)
+
+
+def docking_rate(rows: Sequence[Mapping[str, object]]) -> float | None:
+    """Share of the runs with a berth that docked, None when no run has a berth."""
+    with_berth = [r for r in rows if r["docked"] is not None]
+    if not with_berth:
+        return None
+    return sum(int(r["docked"]) for r in with_berth) / len(with_berth)
+
+
+def distribution(values: Sequence[object]) -> tuple[float, float, float] | None:
+    """(median, 95th percentile, max) of the values that are not None; None if none are."""
+    kept = np.asarray([float(v) for v in values if v is not None])
+    if kept.size == 0:
+        return None
+    return float(np.median(kept)), float(np.percentile(kept, 95.0)), float(kept.max())
+
+
+def docking_lines(
+    rows: Sequence[Mapping[str, object]], mission: str, controllers: Sequence[str], labels
+) -> list[str]:
+    """The report's docking section for one mission (Markdown lines)."""
+    lines = [
+        "### Docking",
+        "",
+        "Errors of the docked runs, from the true pose when the vehicle reported Docked (E = d"
+        " + 0.75^d h, d in m, h in rad, the VRX scoring); impact: the largest speed into the"
+        " quay at a contact. Each cell: median / 95th percentile / worst.",
+        "",
+        "| Controller | docked | attempts (mean) | "
+        + " | ".join(heading for _, heading, _, _ in DOCK_COLUMNS)
+        + " |",
+        "|---|---|---|" + "---|" * len(DOCK_COLUMNS),
+    ]
+    for controller in controllers:
+        group = [r for r in rows if r["mission"] == mission and r["controller"] == controller]
+        rate = docking_rate(group)
+        docked = [r for r in group if r["docked"]]
+        attempts = [int(r["dock_attempts"]) for r in group if r["dock_attempts"] is not None]
+        cells = []
+        for column, _, unit, spec in DOCK_COLUMNS:
+            source = group if column == "impact_speed_mps" else docked
+            d = distribution([r[column] for r in source])
+            cells.append("n/a" if d is None else " / ".join(f"{format(v, spec)}" for v in d) + unit)
+        rate_text = "n/a" if rate is None else f"{100 * rate:.1f} %"
+        mean_attempts = f"{np.mean(attempts):.2f}" if attempts else "n/a"
+        name = labels.get(controller, controller)
+        lines.append(
+            f"| {name} | {rate_text} ({len(docked)}/{len(group)}) | {mean_attempts} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    return [*lines, ""]
