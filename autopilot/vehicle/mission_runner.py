@@ -10,9 +10,10 @@ starts; a first target already within the acceptance radius counts as reached at
 thesis starts the boat on its first waypoint).
 
 The mission ends at the last target, at a NAV_LAND or after a NAV_RETURN_TO_LAUNCH, whichever
-comes first. Approaching a NAV_LAND the surge reference slows from cruise to docking speed
-inside the docking radius (thesis ch. 5: 1 m/s -> 0.2 m/s within 25 m of the dock); the
-docking issue will add the final approach on the dock camera here.
+comes first. A NAV_LAND is a berth: when its leg becomes active the vehicle hands the boat to
+the docking manoeuvre (``autopilot.docking.maneuver``), which slows it from cruise to docking
+speed inside the docking radius (thesis ch. 5: 1 m/s -> 0.2 m/s within 25 m of the dock),
+lines it up and stops it on the berth.
 """
 
 from __future__ import annotations
