@@ -50,8 +50,9 @@ from typing import NamedTuple
 from autopilot.angles import ssa
 from autopilot.guidance.speed_profile import surge_ramp
 
-#: ALIGN, FINAL: slower than this over ground [m/s] for STALL_S [s] means something stops the boat
-#: short of the berth (a berth charted inside the quay, an obstruction).
+#: ALIGN, FINAL: slower than this over ground [m/s] (at most half the touch speed) for STALL_S
+#: [s] means something stops the boat short of the berth (a berth charted inside the quay, an
+#: obstruction).
 STALL_SPEED_MPS = 0.05
 STALL_S = 10.0
 
@@ -316,7 +317,7 @@ class DockingManeuver:
             elif to_go <= p.stop_m or (to_go <= 3.0 * p.stop_m and abs(u_mps) < 0.02):
                 phase = self._go(DockPhase.HOLD_ON_BERTH, t_s)
         if phase in (DockPhase.ALIGN, DockPhase.FINAL):
-            if sog_mps >= STALL_SPEED_MPS:
+            if sog_mps >= min(STALL_SPEED_MPS, 0.5 * p.touch_speed_mps):
                 self._moving_t = t_s
             elif t_s - self._moving_t > STALL_S:
                 phase = self._abort(t_s, f"stopped {to_go:.2f} m short of the berth")

@@ -21,7 +21,6 @@ from autopilot.control.super_twisting import StcGains
 from autopilot.docking.maneuver import DockingParameters
 from autopilot.guidance.los import LosParameters
 from autopilot.guidance.reference_model import ReferenceModelParameters
-from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.estimator import NavigationParameters
 from autopilot.vehicle.parameters import ParameterTable, default_parameter_specs
 from plant.otter import OtterModel
@@ -57,22 +56,11 @@ class AutopilotConfiguration:
     surge_reference: ReferenceModelParameters
     los: LosParameters
     cruise_speed_mps: float
-    dock_speed_mps: float
-    dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
     docking: DockingParameters
     dock_camera_sigma_m: float
     dock_camera_sigma_per_m: float
-
-    def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
-        """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
-        cruise = self.cruise_speed_mps if cruise_speed_mps is None else cruise_speed_mps
-        return SpeedProfile(
-            u_cruise_mps=cruise,
-            u_dock_mps=min(self.dock_speed_mps, cruise),
-            approach_radius_m=self.dock_radius_m,
-        )
 
 
 def model_derived_defaults(vessel: VesselModel) -> dict[str, float]:
@@ -204,8 +192,6 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         surge_reference=surge_reference,
         los=los,
         cruise_speed_mps=p("WP_SPEED"),
-        dock_speed_mps=p("DOCK_SPEED"),
-        dock_radius_m=p("DOCK_RADIUS"),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         navigation=navigation,
         docking=DockingParameters(

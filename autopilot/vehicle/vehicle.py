@@ -36,7 +36,6 @@ from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
 from autopilot.docking.maneuver import Berth, DockingManeuver
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
-from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.navigation.measurements import AttitudeSample, GnssSample, ImuSample
@@ -182,7 +181,6 @@ class Vehicle:
         self._los: LosGuidance | None = None
         self._route: tuple[Target, ...] = ()
         self._route_offset = 0  # path index of _route[0]
-        self._berth = False
         self._docking: DockingManeuver | None = None
         self.rejected_berth_fixes = 0
         """Dock camera fixes not fused: too far from the estimate (berth_fix.is_consistent)."""
@@ -194,7 +192,6 @@ class Vehicle:
         self._gcs_failsafe = False
         self._ekf_failsafe = False
         self._entering: Mode | None = None
-        self._speed_profile = None
         self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
@@ -210,7 +207,6 @@ class Vehicle:
             )
         self.config = config
         self.cruise_speed_mps = config.cruise_speed_mps
-        self._speed_profile = None
         self._ekf_action_hold = table.get("FS_EKF_ACTION") == 1
         self.loop = ControlLoop(config)
         if self._los is not None:
@@ -594,7 +590,6 @@ class Vehicle:
         target = self._route[index]
         if target.speed_mps is not None:
             self.cruise_speed_mps = target.speed_mps
-        self._berth = target.berth
         self.mission_seq = target.seq
         self.events.append(MissionCurrentChanged())
         if target.berth and self.mode is Mode.AUTO:
@@ -629,7 +624,6 @@ class Vehicle:
     def _go_point(self, target: tuple[float, float]) -> None:
         here = self.position_ne()
         self._route = ()
-        self._berth = False
         self._docking = None
         if math.dist(here, target) < max(ARRIVAL_RADIUS_M, 1e-3):
             self._los = None
@@ -706,11 +700,7 @@ class Vehicle:
         los_b, legs = follower.kernel_arrays
         out = self._follow_out
         u_cruise = self.cruise_speed_mps
-        berth = self._berth
-        u_dock = radius = 0.0
-        if berth:
-            profile = self._berth_profile(u_cruise)
-            u_dock, radius = profile.u_dock_mps, profile.approach_radius_m
+        # the kernel's berth ramp stays off: a berth leg is flown by the docking manoeuvre
         status, c1, c2 = path_following_step(
             los_b,
             legs,
@@ -722,9 +712,9 @@ class Vehicle:
             r,
             u,
             u_cruise,
-            berth,
-            u_dock,
-            radius,
+            False,
+            0.0,
+            0.0,
             dt,
             self._inv_n_max,
             self._inv_n_min_abs,
@@ -788,7 +778,14 @@ class Vehicle:
             self.loop.engage(chi, r, u)
             self._engaged = True
             self._dock_heading_mode = cmd.heading
-        out = self.loop.step(chi, r, u, cmd.chi_r, cmd.u_r, dt)
+        return self._chain_step(chi, r, u, cmd.chi_r, cmd.u_r, dt)
+
+    def _chain_step(
+        self, chi: float, r: float, u: float, chi_r: float, u_r: float, dt: float
+    ) -> tuple[float, float]:
+        """The control chain outside the compiled step (ControlLoop.step): its output kept for
+        telemetry, the shaft speeds as HIL commands in [-1, 1]."""
+        out = self.loop.step(chi, r, u, chi_r, u_r, dt)
         self._last_output = out
         inv_max, inv_min = self._inv_n_max, self._inv_n_min_abs
         self.commands = (
@@ -796,12 +793,6 @@ class Vehicle:
             shaft_speed_to_command(out.n2, inv_max, inv_min),
         )
         return self.commands
-
-    def _berth_profile(self, u_cruise: float) -> SpeedProfile:
-        profile = self._speed_profile
-        if profile is None or profile.u_cruise_mps != u_cruise:
-            profile = self._speed_profile = self.config.speed_profile(u_cruise)
-        return profile
 
     def _finish_reached_step(
         self, follower: LosGuidance, chi: float, r: float, u: float, dt: float
@@ -818,17 +809,7 @@ class Vehicle:
         if self._los is None:
             self.commands = _STOPPED
             return _STOPPED
-        u_r = self.cruise_speed_mps
-        if self._berth:
-            u_r = self._berth_profile(u_r).surge_reference(los.distance_to_final_m)
-        out = self.loop.step(chi, r, u, los.chi_r, u_r, dt)
-        self._last_output = out
-        inv_max, inv_min = self._inv_n_max, self._inv_n_min_abs
-        self.commands = (
-            shaft_speed_to_command(out.n1, inv_max, inv_min),
-            shaft_speed_to_command(out.n2, inv_max, inv_min),
-        )
-        return self.commands
+        return self._chain_step(chi, r, u, los.chi_r, self.cruise_speed_mps, dt)
 
     def _on_reached(self, reached: Iterable[int]) -> None:
         for path_index in reached:
