@@ -164,3 +164,65 @@ def test_parameters_are_checked():
         DockingParameters(final_m=12.0)
     with pytest.raises(DockingError, match="speed_mps must be > 0"):
         DockingParameters(speed_mps=0.0)
+
+
+def test_dock_is_rover_mode_8_named_by_pymavlink_and_refused_without_a_berth():
+    from pymavlink import mavutil
+
+    from autopilot.node.node import AutopilotNode
+    from autopilot.vehicle.vehicle import MAV_RESULT_FAILED
+
+    node = AutopilotNode()
+    node.vehicle.mode = Mode.DOCK
+    heartbeat = node.heartbeat()
+    assert heartbeat.custom_mode == 8
+    assert mavutil.mode_string_v10(heartbeat) == "DOCK"  # what MAVProxy shows
+    node.vehicle.mode = Mode.HOLD
+    result = node.vehicle.set_mode(Mode.DOCK)  # no mission, no position
+    assert result.result == MAV_RESULT_FAILED and result.text.startswith("DOCK: no berth")
+    assert node.vehicle.mode is Mode.HOLD
+
+
+@pytest.mark.slow
+def test_a_ground_station_commands_dock_mode_and_the_boat_docks():
+    # DO_SET_MODE(custom, 8) from a ground station, the boat 15 m south of the berth in HOLD
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from autopilot.node.node import AutopilotNode
+    from autopilot.vehicle.mission_items import MissionPlan
+    from gcs.mavlink_wire import as_received
+    from plant.hil import sensor_messages
+    from plant.sim import PlantSim
+
+    plant = PlantSim(_near(165.0, 10.0, surge=0.0))
+    node = AutopilotNode()
+    out = plant.initial_output
+    sent: list = []
+
+    def command(cmd: int, *params: float) -> int:
+        p = [*params, *[0.0] * (7 - len(params))]
+        msg = as_received(mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p), 255, 190)
+        replies = [o.message for o in node.handle_gcs(msg, 0.0)]
+        sent.extend(replies)
+        return next(m.result for m in replies if m.get_type() == "COMMAND_ACK")
+
+    for _ in range(200):  # navigation converges (lockstep pauses once it is ready)
+        answer = node.handle_plant_messages(sensor_messages(out.imu, out.gnss))
+        if answer is None:
+            break
+        out = plant.step_commands(answer.controls[0], answer.controls[1])
+    node.vehicle.set_plan(MissionPlan(0, tuple(_mission((160.0, 10.0)))))
+    assert command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    assert command(mavlink.MAV_CMD_DO_SET_MODE, 1.0, 8.0) == mavlink.MAV_RESULT_ACCEPTED
+    for _ in range(round(150.0 / plant.h_s)):
+        answer = node.handle_plant_messages(sensor_messages(out.imu, out.gnss, camera=out.camera))
+        sent += [o.message for o in node.drain()]
+        if node.vehicle.mission_state == 5:  # MISSION_STATE_COMPLETE
+            break
+        out = plant.step_commands(answer.controls[0], answer.controls[1])
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
+    assert "Mode DOCK" in texts and any(t.startswith("Docked:") for t in texts), texts
+    assert [m.seq for m in sent if m.get_type() == "MISSION_ITEM_REACHED"] == [2]
+    assert node.vehicle.mode is Mode.DOCK  # it keeps holding the berth
+    state = plant.state
+    assert math.hypot(state[6] - 180.0, state[7] - 10.0) <= 0.2
