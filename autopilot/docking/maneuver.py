@@ -154,7 +154,7 @@ class DockingParameters:
     pos_tol_m: float = 0.15
     heading_tol_rad: float = math.radians(3.0)
     settle_s: float = 2.0
-    hold_timeout_s: float = 60.0
+    hold_timeout_s: float = 30.0
     lookahead_m: float = 2.0
     touch_speed_mps: float = 0.1
     stop_m: float = 0.15

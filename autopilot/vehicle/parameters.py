@@ -586,7 +586,7 @@ def _guidance_specs() -> list[ParameterSpec]:
             " 'Docked'.",
         ),
         ParameterSpec(
-            "DOCK_HOLD_TIME", _R, 60.0, 5.0, 600.0, "s",
+            "DOCK_HOLD_TIME", _R, 30.0, 5.0, 600.0, "s",
             "Longest time on the berth without settling before an abort. More than"
             " DOCK_SETTLE_S.",
         ),
