@@ -25,8 +25,8 @@ e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
         v
       FAILED  (the vehicle goes HOLD)
 
-Guidance is the lookahead LOS of thesis (3.31) on the active segment (start -> A in APPROACH,
-the approach line after), with the lookahead ``lookahead_m`` (shorter than the cruise one: at
+Guidance is the lookahead LOS of thesis (3.31) on the active segment: start -> A in APPROACH
+with the cruise lookahead, the approach line after with the shorter ``lookahead_m`` (at
 0.2 m/s the boat must converge within metres). The surge reference goes through the control
 loop's third-order reference model (3.10), which turns the steps of u_r into smooth speed
 changes. On the berth the course controller holds the heading (the measured heading replaces
@@ -129,7 +129,9 @@ class DockingParameters:
     hold_timeout_s : float
         DOCK_HOLD_TIME: longest HOLD_ON_BERTH before an abort [s], > settle_s.
     lookahead_m : float
-        LOS lookahead on the approach [m], > 0.
+        LOS lookahead on the approach line [m], > 0.
+    approach_lookahead_m : float
+        LOS lookahead toward the line's entry, at cruise speed [m], > 0 (LOS_LOOKAHEAD).
     touch_speed_mps : float
         Speed at which the boat reaches the berth [m/s], in (0, speed_mps].
     stop_m : float
@@ -156,6 +158,7 @@ class DockingParameters:
     settle_s: float = 2.0
     hold_timeout_s: float = 30.0
     lookahead_m: float = 2.0
+    approach_lookahead_m: float = 4.0
     touch_speed_mps: float = 0.1
     stop_m: float = 0.15
     hold_gain_ps: float = 0.3
@@ -383,7 +386,7 @@ class DockingManeuver:
                 a = (b[0] - self._c, b[1] - self._s)
             alpha = math.atan2(b[1] - a[1], b[0] - a[0])
             e_leg = -(north_m - a[0]) * math.sin(alpha) + (east_m - a[1]) * math.cos(alpha)
-            chi_r = alpha + math.atan(-e_leg / p.lookahead_m)  # (3.31a)
+            chi_r = alpha + math.atan(-e_leg / p.approach_lookahead_m)  # (3.31a)
             d = math.hypot(s, e)
             u_r = surge_ramp(cruise_mps, min(p.speed_mps, cruise_mps), p.radius_m, d)
             if self.attempts > 1:

@@ -208,6 +208,7 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
             settle_s=p("DOCK_SETTLE_S"),
             hold_timeout_s=p("DOCK_HOLD_TIME"),
             touch_speed_mps=min(0.1, p("DOCK_SPEED")),
+            approach_lookahead_m=p("LOS_LOOKAHEAD"),
         ),
         dock_camera_sigma_m=p("DOCK_CAM_NSE"),
         dock_camera_sigma_per_m=p("DOCK_CAM_NSE_PM"),
