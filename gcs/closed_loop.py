@@ -214,8 +214,8 @@ def run_closed_loop(
     t_max_s : float
         Simulated time limit [s], > 0 (the thesis' 250 s).
     hold_after_complete : bool
-        Keep stepping after the mission completes (the Vehicle is then in HOLD: propellers
-        stopped) until ``t_max_s``; False stops at completion, as the thesis' loop does.
+        Keep stepping after the mission completes (docked on the thesis berth, the Vehicle
+        holds it) until ``t_max_s``; False stops at completion, as the thesis' loop does.
     parameters : mapping of str to float, optional
         Parameter-table overrides (e.g. ``{"STC_ALPHA_MAX": 1000.0}``).
     seed : int, optional

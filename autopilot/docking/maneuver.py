@@ -10,7 +10,7 @@ e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
 
                  inside line_m of B, |e| small
     APPROACH ------------------------------------> ALIGN
-     (LOS to A, u_r ramps from cruise                | (LOS on the line, u_r = DOCK_SPEED)
+     (LOS to A, u_r ramps from cruise                | (heading: LOS + crab, u_r = DOCK_SPEED)
       to DOCK_SPEED inside DOCK_RADIUS)              | -s <= final_m and on the line
         ^                                            v
         |                                          FINAL  (heading: LOS + crab, u_r -> u_touch)
@@ -392,19 +392,19 @@ class DockingManeuver:
             if self.attempts > 1:
                 u_r = min(u_r, p.speed_mps)  # a retry starts close in: no speeding up
             return DockCommand(ssa(chi_r), u_r, False)
-        if phase is DockPhase.ALIGN:
-            chi_r = psi_b + math.atan(-e / p.lookahead_m)  # (3.31a) on the approach line
-            return DockCommand(ssa(chi_r), p.speed_mps, False)
-        if phase is DockPhase.FINAL:
+        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
             # Heading, not course: at walking speed the course over ground is as noisy as the
             # velocity over the speed (0.03 / 0.1 m/s: 17 deg), and the course controllers
             # answer that noise with full differential thrust, whose net forward thrust
             # (reverse is weaker) drives the boat into the quay. The heading reference is the
-            # LOS course plus the crab angle learnt in ALIGN.
+            # LOS course plus the crab angle learnt on the line (its course, filtered over
+            # CRAB_TAU_S, is good where a single sample is not).
             chi_r = psi_b + math.atan(-e / p.lookahead_m) + self._crab
             # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
             # SLOW_M metres, then linear to the touch speed at the berth
-            u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
+            u_r = p.speed_mps
+            if phase is DockPhase.FINAL:
+                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
             return DockCommand(ssa(chi_r), u_r, True)
         if phase is DockPhase.BACK_OFF:
             return DockCommand(psi_b, -p.speed_mps, True)

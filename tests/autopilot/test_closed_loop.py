@@ -28,7 +28,7 @@ from gcs.metrics import RunMetrics, compute_metrics
 
 pytestmark = pytest.mark.slow
 
-T_MAX_S = 250.0
+T_MAX_S = 400.0  # the thesis' 250 s plus the docking on the berth that follows its path
 #: Requirements of thesis section 1.7.
 E_MEDIAN_MAX_M = 0.5
 CHI_ERR_MEDIAN_MAX_DEG = 6.2
@@ -75,8 +75,8 @@ def test_cruise_at_one_metre_per_second(controller: str, case: int) -> None:
     # Legs 1-3 (after the first turn settles, before the 25 m docking slow-down): WP_SPEED.
     cruise = (m.series.leg >= 1) & (m.series.leg <= 3)
     assert np.median(truth.u[cruise]) == pytest.approx(1.0, abs=0.03)
-    # The docking phase ends at DOCK_SPEED (0.2 m/s, thesis chapter 5).
-    assert np.mean(truth.u[truth.t > truth.t[-1] - 2.0]) == pytest.approx(0.2, abs=0.05)
+    # The docking ends at rest on the berth (it used to end at DOCK_SPEED, 4 m short of it).
+    assert np.mean(np.abs(truth.u[truth.t > truth.t[-1] - 2.0])) < 0.05
 
 
 @pytest.mark.parametrize(("controller", "case"), GRID)
@@ -124,14 +124,16 @@ def test_other_seed_gives_other_truth() -> None:
     assert not np.array_equal(a.truth_rows, b.truth_rows)
 
 
-def test_hold_after_completion_runs_to_the_time_limit_with_propellers_stopped() -> None:
+def test_after_completion_the_docked_boat_holds_its_berth_to_the_time_limit() -> None:
+    # Docked, the boat keeps holding the berth with its propellers (it used to go HOLD with
+    # the propellers stopped 4 m short of it).
     run = run_closed_loop("pidsmc", 1, hold_after_complete=True)
     assert run.completed and run.t_complete_s is not None
     assert run.truth_rows[-1, 0] == pytest.approx(T_MAX_S)
     after = run.truth_rows[run.truth_rows[:, 0] > run.t_complete_s + 0.1]
-    assert np.all(after[:, 13:15] == 0.0)  # n1, n2: HOLD stops the propellers
-    # The meter runs only while the controllers do: nothing is added while holding.
-    assert run.energy_end == run.energy_complete
+    assert np.max(np.hypot(after[:, 7] - 180.0, after[:, 8] - 10.0)) < 0.3
+    assert np.any(after[:, 13:15] != 0.0)  # n1, n2: holding against the current
+    assert run.energy_end.E_tau > run.energy_complete.E_tau
 
 
 def test_bad_arguments_are_refused() -> None:
