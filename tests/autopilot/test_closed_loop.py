@@ -127,7 +127,7 @@ def test_other_seed_gives_other_truth() -> None:
 def test_after_completion_the_docked_boat_holds_its_berth_to_the_time_limit() -> None:
     # Docked, the boat keeps holding the berth with its propellers (it used to go HOLD with
     # the propellers stopped 4 m short of it).
-    run = run_closed_loop("pidsmc", 1, hold_after_complete=True)
+    run = run_closed_loop("pidsmc", 1, hold_after_complete=True, t_max_s=T_MAX_S)
     assert run.completed and run.t_complete_s is not None
     assert run.truth_rows[-1, 0] == pytest.approx(T_MAX_S)
     after = run.truth_rows[run.truth_rows[:, 0] > run.t_complete_s + 0.1]
