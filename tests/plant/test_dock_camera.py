@@ -113,3 +113,24 @@ def test_driving_into_the_quay_at_speed_is_an_impact_not_a_pass():
     assert len(impacts) == 1 and impacts[0] > 0.8  # it hit at about its cruise speed
     assert max(bow) <= 181.0 + 1e-9  # never through the face
     assert sim.state[6] < 180.01 and abs(sim.state[0]) < 0.05  # stopped at the quay
+
+
+def test_scenario_dock_camera_and_quay_keys(tmp_path):
+    from plant.scenario import ScenarioError
+
+    path = tmp_path / "s.toml"
+    path.write_text(
+        "[dock]\nnorth_m = 50.0\neast_m = 0.0\nheading_deg = 90.0\nquay_offset_m = 1.2\n"
+        "[dock_camera]\nrange_m = 15.0\nfov_half_deg = 30.0\nrate_hz = 5.0\n"
+        "outages_s = [[1.0, 2.5]]\ndropout_probability = 0.1\n"
+    )
+    s = load_scenario(path)
+    assert s.dock.quay_offset_m == 1.2 and s.dock.heading_rad == pytest.approx(math.pi / 2)
+    assert s.dock_camera.fov_half_rad == pytest.approx(math.radians(30.0))
+    assert s.dock_camera.outages_s == ((1.0, 2.5),) and s.dock_camera_period_steps == 10
+    path.write_text("[dock]\nnorth_m = 1.0\neast_m = 0.0\n[dock_camera]\nrange_m = -3.0\n")
+    with pytest.raises(ScenarioError, match=r"dock_camera\.range_m.*> 0"):
+        load_scenario(path)
+    path.write_text("[dock]\nnorth_m = 1.0\neast_m = 0.0\nquay_offset_m = 0.0\n")
+    with pytest.raises(ScenarioError, match=r"dock: .*quay_offset_m: expected > 0"):
+        load_scenario(path)
