@@ -55,8 +55,12 @@ def _write_short_mission(path: Path) -> Path:
         lon = ORIGIN_LON + e / (M_PER_DEG_LAT * math.cos(math.radians(ORIGIN_LAT)))
         command = 21 if seq == len(points) - 1 else 16
         frame = 0 if seq == 0 else 3
+        # the berth without a heading (param4 NaN): docked along the last leg, which the
+        # path metrics then measure the docking against
+        yaw = "nan" if command == 21 else "0"
         lines.append(
-            f"{seq}\t{int(seq == 0)}\t{frame}\t{command}\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t0\t1"
+            f"{seq}\t{int(seq == 0)}\t{frame}\t{command}\t0\t0\t0\t{yaw}\t{lat:.8f}\t{lon:.8f}"
+            "\t0\t1"
         )
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -450,9 +454,10 @@ def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, refer
         ref = base[(row["run_index"], row["controller"])]
         assert row["status"] == ref["status"] == "completed"
         assert row["seed"] == ref["seed"]  # the same scenario ...
-        # ... flown half as fast again to the docking radius; the docking itself, at
-        # DOCK_SPEED, takes as long at either cruise speed
-        assert row["duration_s"] < 0.9 * ref["duration_s"]
+        # ... flown half as fast again to the docking radius (the docking itself, at
+        # DOCK_SPEED, takes as long at either cruise speed)
+        cruise_s = row["duration_s"] - row["dock_time_s"]
+        assert cruise_s < 0.8 * (ref["duration_s"] - ref["dock_time_s"])
 
 
 def test_a_parameter_the_autopilot_would_refuse_stops_the_study_before_any_run(
