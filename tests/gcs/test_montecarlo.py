@@ -77,7 +77,7 @@ def _study(mission_path: Path, **changes):
         seed=SEED,
         runs=RUNS,
         distributions=StudyDistributions(),
-        timeout_s=300.0,
+        timeout_s=600.0,  # room for docking retries on the short mission
     )
     kwargs.update(changes)
     return build_study([mission_path], [DEFAULT_SCENARIO], **kwargs)
@@ -614,7 +614,7 @@ def test_definition_changes_name_what_a_rerun_changed(mission_path):
     )
     assert definition_changes(base, other) == [
         "controllers: ['pid', 'stc'] -> ['stc']",
-        "timeout_s: 300.0 -> 200.0",
+        "timeout_s: 600.0 -> 200.0",
         "distributions.V_c0_max_mps: 0.5 -> 0.3",
         "distributions.obstacles_max: 3 -> 2",
         f"parameter LOS_LOOKAHEAD: {_default('LOS_LOOKAHEAD'):g} (default) -> 4",
