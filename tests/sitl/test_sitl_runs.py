@@ -92,6 +92,7 @@ def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
         result=run.sequence.result,
         truth_rows=run.truth,
         wall_s=run.wall_s,
+        impacts_mps=run.impacts,
     )
     assert comparable(summary) == comparable(sitl_runs["stc"])
 
