@@ -56,6 +56,9 @@ class InProcessRun:
         The ground station's sequence, with its ``result``.
     truth : ndarray, shape (N, 17)
         True state every step (TRUTH_COLUMNS order), t = 0 first.
+    impacts : ndarray, shape (N,) or None
+        The plant's ``impact_mps`` of every row (speed into the quay when a contact began
+        [m/s]); None in a scenario without a dock.
     wall_s : float
         Wall time of the run [s].
     node : AutopilotNode
@@ -70,6 +73,7 @@ class InProcessRun:
     wall_s: float
     node: AutopilotNode
     obstacles: np.ndarray
+    impacts: np.ndarray | None = None
 
 
 def _with_header(
@@ -115,6 +119,7 @@ def run_in_process(
     sequence = RunSequence(plan)
     limit_usec = round(((plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s) * 1e6)
     rows = [plant.truth_row()]
+    impacts = [plant.impact_mps]
     pause_offset = 0.0
     vehicle_id = (node.system_id, COMPONENT_ID)
     pressure_alt_m = scenario.origin_alt_m  # the barometer fields otter-plant sends
@@ -139,7 +144,13 @@ def run_in_process(
 
     while not sequence.finished:
         answer = node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m, radar=out.radar)
+            sensor_messages(
+                out.imu,
+                out.gnss,
+                pressure_alt_m=pressure_alt_m,
+                radar=out.radar,
+                camera=out.camera,
+            )
         )
         link_t = plant.time_s + pause_offset
         outgoing = node.drain()
@@ -169,6 +180,14 @@ def run_in_process(
             break
         out = plant.step_commands(answer.controls[0], answer.controls[1])
         rows.append(plant.truth_row())
+        impacts.append(plant.impact_mps)
     truth = np.array(rows)
     obstacles = plant.world.track(truth[:, 0])
-    return InProcessRun(sequence, truth, time.perf_counter() - wall0, node, obstacles)
+    return InProcessRun(
+        sequence,
+        truth,
+        time.perf_counter() - wall0,
+        node,
+        obstacles,
+        np.array(impacts) if scenario.dock is not None else None,
+    )

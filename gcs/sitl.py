@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
+from gcs.docking_metrics import load_impacts
 from gcs.metrics import load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
@@ -277,6 +278,7 @@ def run_sitl(
     rows = truth_rows(truth_path)
     obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
+        impacts_mps=load_impacts(truth_path),
         mission_name=Path(mission_path).name,
         mission_items=mission.mission,
         scenario=scen,

@@ -29,6 +29,7 @@ from pymavlink.dialects.v20.common import (
 )
 
 from autopilot.vehicle.mission_items import MissionItem, split_home
+from gcs.docking_metrics import DOCK_KEYS, dock_metrics, mission_berth
 from gcs.metrics import (
     TruthLog,
     compute_metrics,
@@ -62,6 +63,7 @@ SUMMARY_KEYS = (
     "replan_ms_max",
     "waypoints_reached",
     "real_time_factor",
+    *DOCK_KEYS,
 )
 #: Keys that measure the machine, not the flight (left out of :func:`comparable`).
 WALL_TIME_KEYS = ("real_time_factor", "replan_ms_max")
@@ -120,6 +122,7 @@ def summarize(
     wall_s: float,
     acceptance_radius_m: float = 4.0,
     obstacle_rows: np.ndarray | None = None,
+    impacts_mps: np.ndarray | None = None,
 ) -> dict[str, object]:
     """summary.json of a run.
 
@@ -132,6 +135,9 @@ def summarize(
     obstacle_rows : ndarray, shape (M, 5), optional
         The plant's obstacle log (:mod:`plant.obstacles`); None: the scenario's obstacles
         moved by their velocities at the truth's times.
+    impacts_mps : ndarray, shape (N,), optional
+        The truth log's ``impact_mps`` (scenarios with a quay), for the docking figures
+        (``gcs.docking_metrics``).
     """
     summary: dict[str, object] = {
         "mission": mission_name,
@@ -144,6 +150,16 @@ def summarize(
         "replans": int(result.replans),
         "replan_ms_max": float(result.replan_ms_max),
     }
+    summary.update(
+        dock_metrics(
+            truth_rows=truth_rows,
+            impacts_mps=impacts_mps,
+            berth=mission_berth(mission_items, scenario),
+            docked=result.docked,
+            t_docked_s=result.t_complete_s,
+            attempts=result.dock_attempts,
+        )
+    )
     t0 = result.t_start_s
     if t0 is None or len(truth_rows) < 2:
         summary.update(

@@ -134,7 +134,11 @@ class PlantLink:
         """Encode the messages due for ``out`` once (each takes the next sequence number)."""
         bufs = []
         for msg in sensor_messages(
-            out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, radar=out.radar
+            out.imu,
+            out.gnss,
+            pressure_alt_m=self._pressure_alt_m,
+            radar=out.radar,
+            camera=out.camera,
         ):
             bufs.append(
                 encode(msg, seq=self._seq, system_id=self._own[0], component_id=self._own[1])
@@ -425,7 +429,11 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = _StopRequested()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    truth = TruthLogWriter(args.truth_log, obstacle_log=obstacle_log(args.obstacle_log, sim))
+    truth = TruthLogWriter(
+        args.truth_log,
+        obstacle_log=obstacle_log(args.obstacle_log, sim),
+        impact=scenario.dock is not None,
+    )
     conn = mavutil.mavlink_connection(
         args.listen,
         source_system=args.system_id,

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from plant.obstacles import ObstacleLog
     from plant.sim import PlantSim
 
-__all__ = ["TRUTH_COLUMNS", "TruthLogWriter"]
+__all__ = ["IMPACT_COLUMN", "TRUTH_COLUMNS", "TruthLogWriter"]
 
 TRUTH_COLUMNS: tuple[str, ...] = (
     "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
@@ -27,9 +27,14 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 )  # fmt: skip
 """Columns of ``PlantSim.truth_row`` and of the truth CSV, in order."""
 
+IMPACT_COLUMN = "impact_mps"
+"""Truth log column after TRUTH_COLUMNS in scenarios with a quay: the speed into the quay at
+the step a contact began [m/s] (``PlantSim.impact_mps``), 0 at every other step."""
+
 
 class TruthLogWriter:
-    """CSV truth log: header ``t,u,...,beta_c``, one row per simulated state.
+    """CSV truth log: header ``t,u,...,beta_c`` (``,impact_mps`` with ``impact``), one row per
+    simulated state.
 
     Formatting a row (17 shortest-repr floats) costs about as much as a plant step, so the
     rows are kept as numbers when a step ends and formatted while the plant waits for the
@@ -45,6 +50,8 @@ class TruthLogWriter:
     obstacle_log : ObstacleLog or None
         Where the obstacles' true positions go at the same states (a second file, so that the
         truth CSV keeps its schema); None logs none.
+    impact : bool
+        Add the :data:`IMPACT_COLUMN` (a scenario with a quay).
     """
 
     def __init__(
@@ -53,14 +60,17 @@ class TruthLogWriter:
         *,
         max_pending: int = 4096,
         obstacle_log: ObstacleLog | None = None,
+        impact: bool = False,
     ) -> None:
         self._fh: TextIO | None = None
         self._pending: deque[list[float]] = deque()
         self._max_pending = max_pending
         self._obstacles = obstacle_log
+        self._impact = impact
         if path is not None:
             self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
-            self._fh.write(",".join(TRUTH_COLUMNS) + "\n")
+            columns = (*TRUTH_COLUMNS, IMPACT_COLUMN) if impact else TRUTH_COLUMNS
+            self._fh.write(",".join(columns) + "\n")
 
     @property
     def pending(self) -> int:
@@ -73,7 +83,10 @@ class TruthLogWriter:
             self._obstacles.write(sim.time_s)
         if self._fh is None:
             return
-        self._pending.append(sim.truth_row().tolist())
+        row = sim.truth_row().tolist()
+        if self._impact:
+            row.append(sim.impact_mps)
+        self._pending.append(row)
         if len(self._pending) > self._max_pending:
             self.write_pending(len(self._pending))
 

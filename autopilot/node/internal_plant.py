@@ -78,6 +78,7 @@ class InternalPlant:
             truth_path,
             max_pending=MAX_PENDING_ROWS,
             obstacle_log=obstacle_log(obstacle_path, self.sim),
+            impact=scenario.dock is not None,
         )
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
@@ -98,7 +99,13 @@ class InternalPlant:
         node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
         out = self._out
         return self.node.handle_plant_messages(
-            sensor_messages(out.imu, out.gnss, pressure_alt_m=self._pressure_alt_m, radar=out.radar)
+            sensor_messages(
+                out.imu,
+                out.gnss,
+                pressure_alt_m=self._pressure_alt_m,
+                radar=out.radar,
+                camera=out.camera,
+            )
         )
 
     def accept(self, answer: _Answer | None) -> None:

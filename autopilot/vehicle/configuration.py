@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from autopilot.avoidance.obstacle_avoidance import AvoidanceParameters
@@ -24,9 +25,9 @@ from autopilot.control.pi_surge import SurgeGains
 from autopilot.control.pid_course import PidCourseGains
 from autopilot.control.pid_smc import PidSmcGains
 from autopilot.control.super_twisting import StcGains
+from autopilot.docking.maneuver import DockingParameters
 from autopilot.guidance.los import LosParameters
 from autopilot.guidance.reference_model import ReferenceModelParameters
-from autopilot.guidance.speed_profile import SpeedProfile
 from autopilot.navigation.estimator import NavigationParameters
 from autopilot.vehicle.parameters import (
     MODEL_DERIVED_NAMES,
@@ -96,21 +97,13 @@ class AutopilotConfiguration:
     surge_reference: ReferenceModelParameters
     los: LosParameters
     cruise_speed_mps: float
-    dock_speed_mps: float
-    dock_radius_m: float
     allocation: AllocationParameters
     navigation: NavigationParameters
     failsafe: FailsafeConfiguration
     avoidance: AvoidanceParameters
-
-    def speed_profile(self, cruise_speed_mps: float | None = None) -> SpeedProfile:
-        """The slow-down toward a berth for a cruise speed (default WP_SPEED) [m/s]."""
-        cruise = self.cruise_speed_mps if cruise_speed_mps is None else cruise_speed_mps
-        return SpeedProfile(
-            u_cruise_mps=cruise,
-            u_dock_mps=min(self.dock_speed_mps, cruise),
-            approach_radius_m=self.dock_radius_m,
-        )
+    docking: DockingParameters
+    dock_camera_sigma_m: float
+    dock_camera_sigma_per_m: float
 
 
 def _design_blocks(vessel: VesselModel) -> dict[str, object]:
@@ -175,6 +168,9 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         failsafe=FailsafeConfiguration(**changes["failsafe"]),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
         avoidance=_avoidance(table.get, vessel),
+        docking=_docking(table.get),
+        dock_camera_sigma_m=table.get("DOCK_CAM_NSE"),
+        dock_camera_sigma_per_m=table.get("DOCK_CAM_NSE_PM"),
     )
 
 
@@ -183,14 +179,15 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
 SPACING_PER_RADIUS = 1.5
 
 
-def _turn_rate(p) -> float:
+def _turn_rate(p: Callable[[str], float]) -> float:
     """The course rate [rad/s] a replanned corner may ask for: the mean rate of a 90 deg
     turn of the course reference model under its acceleration limit a (half accelerating,
     half braking: 0.5 sqrt(a pi / 2)), at most its rate limit."""
     return min(p("CRS_REF_RMAX"), 0.5 * math.sqrt(0.5 * math.pi * p("CRS_REF_AMAX")))
 
 
-def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
+def _avoidance(p: Callable[[str], float], vessel: VesselModel) -> AvoidanceParameters:
+    """The avoidance settings, derived from the OA_* parameters and the guidance they serve."""
     radius = p("WP_RADIUS")
     return AvoidanceParameters(
         enabled=p("OA_ENABLE") == 1,
@@ -206,4 +203,25 @@ def _avoidance(p, vessel: VesselModel) -> AvoidanceParameters:
             max_turn_rad=max_turn_rad(p("WP_SPEED"), _turn_rate(p), radius),
             half_width_m=0.5 * vessel.hull.beam_m,
         ),
+    )
+
+
+def _docking(p: Callable[[str], float]) -> DockingParameters:
+    """The docking manoeuvre's settings from the DOCK_* parameters (the touch speed and the
+    approach lookahead derived from DOCK_SPEED and LOS_LOOKAHEAD)."""
+    return DockingParameters(
+        radius_m=p("DOCK_RADIUS"),
+        speed_mps=p("DOCK_SPEED"),
+        retries=int(p("DOCK_RETRIES")),
+        line_m=p("DOCK_LINE_LEN"),
+        final_m=p("DOCK_FINAL_DIST"),
+        xte_max_m=p("DOCK_XTE_MAX"),
+        heading_max_rad=p("DOCK_HDG_MAX"),
+        lost_s=p("DOCK_LOST_S"),
+        pos_tol_m=p("DOCK_POS_TOL"),
+        heading_tol_rad=p("DOCK_HDG_TOL"),
+        settle_s=p("DOCK_SETTLE_S"),
+        hold_timeout_s=p("DOCK_HOLD_TIME"),
+        touch_speed_mps=min(0.1, p("DOCK_SPEED")),
+        approach_lookahead_m=p("LOS_LOOKAHEAD"),
     )

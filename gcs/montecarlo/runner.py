@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
+from gcs.docking_metrics import DOCK_KEYS
 from gcs.inprocess import run_in_process
 from gcs.montecarlo.database import RUN_COLUMNS, ResultsDatabase
 from gcs.montecarlo.scenarios import RunScenario, draw_scenario, plant_seed, run_fence
@@ -138,6 +139,11 @@ def _plan(study: Study, mission_index: int, controller: str, drawn: RunScenario)
     )
 
 
+def _db_value(value: object) -> object:
+    """A summary value as SQLite stores it (booleans as 0/1)."""
+    return int(value) if isinstance(value, bool) else value
+
+
 def run_one(study: Study, mission_index: int, run_index: int, controller: str) -> dict:
     """Fly run ``run_index`` of mission ``mission_index`` with ``controller``; its row.
 
@@ -186,6 +192,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
             truth_rows=run.truth,
             wall_s=run.wall_s,
             obstacle_rows=run.obstacles,
+            impacts_mps=run.impacts,
         )
     except Exception as exc:  # recorded with its traceback: the study goes on without it
         row.update(status="error", error="".join(traceback.format_exception(exc)))
@@ -210,7 +217,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
         collisions=None if summary["min_clearance_m"] is None else summary["collisions"],
         replans=summary["replans"],
         replan_ms_max=summary["replan_ms_max"],
-        docked=None,  # no berth-reached signal to record: the vehicle does not dock
+        **{k: _db_value(summary[k]) for k in DOCK_KEYS},
         wall_s=run.wall_s,
         real_time_factor=summary["real_time_factor"],
     )

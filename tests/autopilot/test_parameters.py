@@ -34,6 +34,18 @@ REQUIRED = [
     "WP_SPEED",
     "DOCK_RADIUS",
     "DOCK_SPEED",
+    "DOCK_RETRIES",
+    "DOCK_LINE_LEN",
+    "DOCK_FINAL_DIST",
+    "DOCK_XTE_MAX",
+    "DOCK_HDG_MAX",
+    "DOCK_LOST_S",
+    "DOCK_POS_TOL",
+    "DOCK_HDG_TOL",
+    "DOCK_SETTLE_S",
+    "DOCK_HOLD_TIME",
+    "DOCK_CAM_NSE",
+    "DOCK_CAM_NSE_PM",
     "MIS_DONE_BEHAVE",
     "SPD_KP",
     "SPD_KI",
@@ -160,7 +172,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 60
+    assert len(table) == len(REQUIRED) == 72
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -302,7 +314,7 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 60
+    assert len(rows) == 72
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
 
@@ -331,8 +343,9 @@ def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value()
     _, table, config = _otter_table_and_configuration()
     mapped = [spec for spec in table.specs if spec.config is not None]
     # SYSID_THISMAV is the node's identity; the avoidance block is derived from several
-    # parameters at once (configuration._avoidance), not a field per parameter.
-    derived = {spec.name for spec in table.specs if spec.name.startswith("OA_")}
+    # parameters at once (configuration._avoidance), and so is the docking block
+    # (configuration._docking).
+    derived = {spec.name for spec in table.specs if spec.name.startswith(("OA_", "DOCK_"))}
     unmapped = {spec.name for spec in table.specs} - {spec.name for spec in mapped}
     assert unmapped == {"SYSID_THISMAV", "FENCE_ACTION", *derived}
     for spec in mapped:

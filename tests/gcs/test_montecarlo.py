@@ -54,8 +54,12 @@ def _write_short_mission(path: Path) -> Path:
         lon = ORIGIN_LON + e / (M_PER_DEG_LAT * math.cos(math.radians(ORIGIN_LAT)))
         command = 21 if seq == len(points) - 1 else 16
         frame = 0 if seq == 0 else 3
+        # the berth without a heading (param4 NaN): docked along the last leg, which the
+        # path metrics then measure the docking against
+        yaw = "nan" if command == 21 else "0"
         lines.append(
-            f"{seq}\t{int(seq == 0)}\t{frame}\t{command}\t0\t0\t0\t0\t{lat:.8f}\t{lon:.8f}\t0\t1"
+            f"{seq}\t{int(seq == 0)}\t{frame}\t{command}\t0\t0\t0\t{yaw}\t{lat:.8f}\t{lon:.8f}"
+            "\t0\t1"
         )
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -72,7 +76,7 @@ def _study(mission_path: Path, **changes):
         seed=SEED,
         runs=RUNS,
         distributions=StudyDistributions(),
-        timeout_s=None,  # the command line's default: each mission's own limit
+        timeout_s=600.0,  # room for docking retries on the short mission
     )
     kwargs.update(changes)
     return build_study([mission_path], [DEFAULT_SCENARIO], **kwargs)
@@ -447,7 +451,10 @@ def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, refer
         ref = base[(row["run_index"], row["controller"])]
         assert row["status"] == ref["status"] == "completed"
         assert row["seed"] == ref["seed"]  # the same scenario ...
-        assert row["duration_s"] < 0.8 * ref["duration_s"]  # ... flown half as fast again
+        # ... flown half as fast again to the docking radius (the docking itself, at
+        # DOCK_SPEED, takes as long at either cruise speed)
+        cruise_s = row["duration_s"] - row["dock_time_s"]
+        assert cruise_s < 0.8 * (ref["duration_s"] - ref["dock_time_s"])
 
 
 def test_a_parameter_the_autopilot_would_refuse_stops_the_study_before_any_run(
@@ -604,7 +611,7 @@ def test_definition_changes_name_what_a_rerun_changed(mission_path):
     )
     assert definition_changes(base, other) == [
         "controllers: ['pid', 'stc'] -> ['stc']",
-        "timeout_s: 300.0 -> 200.0",
+        "timeout_s: 600.0 -> 200.0",
         "distributions.V_c0_max_mps: 0.5 -> 0.3",
         "distributions.obstacles_max: 3 -> 2",
         f"parameter LOS_LOOKAHEAD: {_default('LOS_LOOKAHEAD'):g} (default) -> 4",
