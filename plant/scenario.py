@@ -315,6 +315,7 @@ class Scenario:
             return 0
         return _period_steps(self.source, "radar.rate_hz", self.radar.rate_hz, self.h_s)
 
+    @property
     def dock_camera_period_steps(self) -> int:
         """Dock camera period in plant steps, >= 1."""
         return _period_steps(self.source, "dock_camera.rate_hz", self.dock_camera.rate_hz, self.h_s)

@@ -212,6 +212,9 @@ class Vehicle:
         self._route: tuple[Target, ...] = ()
         self._route_offset = 0  # path index of _route[0]
         self._docking: DockingManeuver | None = None
+        # The berth leg's target and start, flown by path following (and avoidance) until the
+        # boat is inside the docking radius, then handed to the docking manoeuvre.
+        self._berth_leg: tuple[Target, tuple[float, float]] | None = None
         self.rejected_berth_fixes = 0
         """Dock camera fixes not fused: too far from the estimate (berth_fix.is_consistent)."""
         self._dock_heading_mode = False
@@ -575,6 +578,7 @@ class Vehicle:
         self._engaged = False
         self._los = None
         self._docking = None
+        self._berth_leg = None
         self._entering = mode if self.armed else None
         self.avoidance.reset()
 
@@ -641,10 +645,23 @@ class Vehicle:
         self._route_index = index
         self.mission_seq = target.seq
         self.events.append(MissionCurrentChanged())
+        self._berth_leg = None
         if target.berth and self.mode is Mode.AUTO:
             previous = self._route[index - 1] if index > 0 else None
             start = self.position_ne() if previous is None else (previous.north_m, previous.east_m)
-            self._begin_docking(target, start)
+            self._berth_leg = (target, start)
+
+    def _docking_due(self) -> bool:
+        """The berth leg becomes the docking manoeuvre inside the docking radius (at least one
+        acceptance radius beyond the waypoint's, so that path following never reaches the berth
+        itself), once no obstacle is being avoided and the boat is back on the mission route."""
+        target, _ = self._berth_leg
+        radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
+        if math.dist(self.position_ne(), (target.north_m, target.east_m)) > radius:
+            return False
+        los = self._los
+        on_detour = los is not None and los.active_index < self._route_offset
+        return not (self.avoidance.avoiding or on_detour)
 
     def _plan_berth(self) -> Target | None:
         """The berth of the stored mission (its first NAV_LAND) in local NED, None if it has
@@ -674,6 +691,7 @@ class Vehicle:
         here = self.position_ne()
         self._route = ()
         self._docking = None
+        self._berth_leg = None
         if math.dist(here, target) < max(ARRIVAL_RADIUS_M, 1e-3):
             self._los = None
             return
@@ -740,6 +758,11 @@ class Vehicle:
                 self._enter(Mode.HOLD)
             self.commands = _STOPPED
             return _STOPPED
+        if docking is None and self._berth_leg is not None and self._docking_due():
+            target, start = self._berth_leg
+            self._berth_leg = None
+            self._begin_docking(target, start)
+            docking = self._docking
         if docking is not None:
             return self._docking_step(docking, dt)
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
