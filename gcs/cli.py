@@ -33,6 +33,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from autopilot.vehicle.mission_items import (
     MAV_MISSION_TYPE_ALL,
     MAV_MISSION_TYPE_FENCE,
@@ -58,6 +59,7 @@ from gcs.parameter_client import Outcome, ParameterClient, ParameterClientError,
 from gcs.run_sequence import RunPlan, RunResult
 from gcs.tlog import TlogError
 from gcs.watch import VehicleStatus
+from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 
 __all__ = ["GcsError", "main"]
 
@@ -85,7 +87,13 @@ class GcsError(RuntimeError):
 
 # ---------------------------------------------------------------------------- operations
 def _connect(args: argparse.Namespace, tlog_path: Path | None = None) -> VehicleConnection:
-    link = VehicleConnection(args.connect, target_system=args.target_system, tlog_path=tlog_path)
+    link = VehicleConnection(
+        args.connect,
+        target_system=args.target_system,
+        tlog_path=tlog_path,
+        link_faults=args.faults,
+        signing_key=args.key,
+    )
     try:
         link.wait_heartbeat(args.connect_timeout)
     except VehicleUnreachable:
@@ -361,6 +369,8 @@ def _cmd_run(args: argparse.Namespace, out: TextIO) -> int:
         status=lambda text: print(text, file=out, flush=True),
         connect_timeout_s=args.connect_timeout,
         target_system=args.target_system,
+        link_faults=args.faults,
+        signing_key=args.key,
     )
     _print_result(result, out)
     if not result.completed:
@@ -421,6 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="wait this long for the vehicle's HEARTBEAT [s] (5)",
     )
+    add_link_faults_option(parser, links=())
+    add_signing_options(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("upload", help="upload a .waypoints or .plan file")
@@ -489,9 +501,15 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one ``otter-gcs`` subcommand; 0 on success, 1 on a failure (message on stderr),
     2 for bad arguments (argparse)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if getattr(args, "func", None) is not None:  # montecarlo / report
         return args.func(args)
+    try:
+        args.faults = LinkFaults.parse(args.link_faults[-1]) if args.link_faults else None
+        args.key = load_signing_key(args.signing_key, args.signing_passphrase_file)
+    except (LinkFaultsError, SigningKeyError) as err:
+        parser.error(str(err))
     try:
         return args.handler(args, sys.stdout)
     except (

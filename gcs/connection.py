@@ -13,6 +13,11 @@ address.
 Every wait has a deadline on ``time.monotonic()``; every message received (and every one
 sent, as MAVProxy's logs do, so a log shows the uploaded mission) goes to the optional
 ``.tlog`` with its wall-clock time (:mod:`gcs.tlog`).
+
+Two optional layers under the connection: ``link_faults`` passes every datagram sent and
+received through a seeded faulty channel (:mod:`plant.link_faults`, ``--link-faults``), and
+``signing_key`` signs everything we send with MAVLink 2 signing and accepts from the vehicle
+only what is signed with the same key (as MAVProxy's ``signing key`` does).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from gcs.mission_client import ClearDone, DownloadDone, MissionClient, UploadDon
 from gcs.parameter_client import ClientStep, ParameterClient, ParameterResult
 from gcs.statustext import StatusTextAssembler
 from gcs.tlog import TlogWriter
+from plant.link_faults import LinkFaults
 
 __all__ = [
     "CommandRefusedError",
@@ -51,6 +57,9 @@ HEARTBEAT_PERIOD_S = 1.0
 TICK_PERIOD_S = 0.02
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that overrides the pre-arm checks (ArduPilot, PX4).
 FORCE_ARM_MAGIC = 21196.0
+
+#: What a ground station with a key accepts unsigned from a vehicle (MAVProxy: radio status).
+_GCS_UNSIGNED_ALLOWED = frozenset({mavlink.MAVLINK_MSG_ID_RADIO_STATUS})
 
 #: What a driven core does with one received message (msg) or a timer tick (None).
 CoreStep = Callable[[mavlink.MAVLink_message | None, float], Iterable[mavlink.MAVLink_message]]
@@ -122,6 +131,10 @@ class VehicleConnection:
         Log every message received and sent to this ``.tlog``.
     heartbeat_period_s : float
         Our HEARTBEAT period [s of wall clock], > 0.
+    link_faults : LinkFaults, optional
+        Simulate a poor radio under the connection (datagrams out: stream 0, in: stream 1).
+    signing_key : bytes, optional
+        32-byte MAVLink 2 secret key: sign what we send; accept only signed messages.
 
     Raises
     ------
@@ -139,6 +152,8 @@ class VehicleConnection:
         target_component: int = mavlink.MAV_COMP_ID_AUTOPILOT1,
         tlog_path: Path | None = None,
         heartbeat_period_s: float = HEARTBEAT_PERIOD_S,
+        link_faults: LinkFaults | None = None,
+        signing_key: bytes | None = None,
     ) -> None:
         for label, value, low in (
             ("system_id", system_id, 1),
@@ -172,6 +187,16 @@ class VehicleConnection:
         except (OSError, ValueError, AttributeError, IndexError) as err:
             # pymavlink raises whatever its URL split or socket call raised
             raise LinkError(f"cannot open link {url!r}: {err}") from err
+        if signing_key is not None:
+            self._link.setup_signing(
+                signing_key,
+                sign_outgoing=True,
+                allow_unsigned_callback=lambda _mav, msg_id: msg_id in _GCS_UNSIGNED_ALLOWED,
+                link_id=0,
+            )
+        self._faults = None
+        if link_faults is not None and not link_faults.is_clean:
+            self._install_faults(link_faults)
         self._tlog: TlogWriter | None = None
         if tlog_path is not None:
             try:
@@ -181,6 +206,42 @@ class VehicleConnection:
                 raise LinkError(f"cannot create tlog {tlog_path}: {err}") from err
         self._next_heartbeat_s = time.monotonic()
         self._closed = False
+
+    def _install_faults(self, faults: LinkFaults) -> None:
+        """Put the faulty channels between pymavlink and its socket (its recv and write)."""
+        link = self._link
+        outbound, inbound = faults.channel(0), faults.channel(1)
+        raw_recv, raw_write = link.recv, link.write
+        ready: list[bytes] = []
+
+        def write(buf: bytes) -> None:
+            for data in outbound.transmit(bytes(buf), time.monotonic()):
+                raw_write(data)
+
+        def recv(n: int | None = None) -> bytes:
+            now = time.monotonic()
+            for data in outbound.due(now):
+                raw_write(data)
+            if not ready:
+                data = raw_recv()
+                if data:
+                    inbound.push(bytes(data), now)
+                ready.extend(inbound.due(now))
+            return ready.pop(0) if ready else b""
+
+        link.recv, link.write = recv, write
+        self._faults = (outbound, inbound)
+
+    @property
+    def signing_refused(self) -> int:
+        """Messages refused by signing (unsigned, another key, replayed); 0 without a key."""
+        return self._link.mav.signing.reject_count
+
+    def _next_fault_due_s(self) -> float | None:
+        if self._faults is None:
+            return None
+        times = [t for t in (c.next_due_s for c in self._faults) if t is not None]
+        return min(times) if times else None
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> VehicleConnection:
@@ -273,6 +334,9 @@ class VehicleConnection:
             if now >= deadline:
                 return None
             wait = min(deadline, self._next_heartbeat_s) - now
+            fault_due = self._next_fault_due_s()
+            if fault_due is not None:
+                wait = min(wait, fault_due - now)
             self._link.select(max(wait, 0.0))
 
     def wait_heartbeat(self, timeout_s: float) -> mavlink.MAVLink_message:
@@ -300,9 +364,16 @@ class VehicleConnection:
                 next_request = now + self.heartbeat_period_s
             remaining = deadline - now
             if remaining <= 0:
+                refused = self.signing_refused
                 raise VehicleUnreachable(
                     f"no HEARTBEAT from system {self.target_system} on {self.url} within "
-                    f"{timeout_s:g} s: is otter-autopilot running and sending there?"
+                    f"{timeout_s:g} s: "
+                    + (
+                        f"{refused} messages refused, unsigned or signed with another key: "
+                        "does the vehicle have the same signing key?"
+                        if refused
+                        else "is otter-autopilot running and sending there?"
+                    )
                 )
             msg = self.recv(min(remaining, next_request - now))
             if msg is not None and msg.get_type() == "HEARTBEAT" and self.is_from_vehicle(msg):

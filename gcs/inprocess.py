@@ -14,11 +14,16 @@ the same summary for the same seed (``tests/gcs/test_inprocess.py`` checks it ag
 - messages from the vehicle to the ground station only get a header (the ground station
   reads them, the flight does not depend on them);
 - the link clock is simulated time plus 1 ms for every exchange while the simulation is
-  paused, so protocol timers behave as they would on a fast link.
+  paused, so protocol timers behave as they would on a fast link;
+- with ``link_faults`` both directions between ground station and vehicle are packed into
+  datagrams, passed through the seeded faulty channels of :mod:`plant.link_faults` on the
+  link clock and parsed back (what ``--link-faults gcs:...`` does over UDP); delayed and
+  reordered datagrams are delivered as the link clock reaches them.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from dataclasses import dataclass
@@ -34,6 +39,7 @@ from autopilot.vehicle.configuration import VesselModel
 from gcs.mavlink_wire import as_received
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence
 from plant.hil import sensor_messages
+from plant.link_faults import LinkFaults
 from plant.scenario import Scenario
 from plant.sim import PlantSim
 
@@ -75,6 +81,25 @@ def _with_header(
     return msg
 
 
+class _FaultyWire:
+    """One direction of the in-memory link through a faulty channel: pack, fault, parse."""
+
+    def __init__(self, faults: LinkFaults, stream: int, sender: tuple[int, int]) -> None:
+        self._channel = faults.channel(stream)
+        self._packer = mavlink.MAVLink(None, srcSystem=sender[0], srcComponent=sender[1])
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True  # corrupt datagrams come back as BAD_DATA
+
+    def send(self, msg: mavlink.MAVLink_message, link_t: float) -> None:
+        self._channel.push(bytes(copy.copy(msg).pack(self._packer)), link_t)
+
+    def due(self, link_t: float) -> list[mavlink.MAVLink_message]:
+        out = []
+        for data in self._channel.due(link_t):
+            out += [m for m in self._parser.parse_buffer(data) or () if m.get_type() != "BAD_DATA"]
+        return out
+
+
 def run_in_process(
     scenario: Scenario,
     plan: RunPlan,
@@ -82,6 +107,7 @@ def run_in_process(
     seed: int | None = None,
     vessel: VesselModel | None = None,
     max_sim_s: float | None = None,
+    link_faults: LinkFaults | None = None,
 ) -> InProcessRun:
     """Fly ``plan`` in ``scenario`` with the plant, the autopilot and the ground station in
     this process.
@@ -98,6 +124,9 @@ def run_in_process(
         The autopilot's design model (default: the thesis' Otter).
     max_sim_s : float, optional
         Hard stop [s of simulated time]; default: plan.timeout_s + 60 s.
+    link_faults : LinkFaults, optional
+        Run the ground-station link through seeded faulty channels (vehicle to ground
+        station: stream 0, back: stream 1) on the link clock.
 
     Raises
     ------
@@ -133,17 +162,40 @@ def run_in_process(
             outgoing += node.handle_gcs(as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t)
         to_gcs(outgoing, link_t)
 
+    if link_faults is not None and not link_faults.is_clean:
+        down = _FaultyWire(link_faults, 0, vehicle_id)
+        up = _FaultyWire(link_faults, 1, (GCS_SYSTEM_ID, GCS_COMPONENT_ID))
+
+        def pump(link_t: float) -> None:
+            """Deliver what both channels have due, and the answers, until both are quiet."""
+            while True:
+                to_station, to_node = down.due(link_t), up.due(link_t)
+                if not to_station and not to_node:
+                    return
+                for msg in to_station:
+                    for reply in sequence.handle(msg, link_t):
+                        up.send(reply, link_t)
+                for msg in to_node:
+                    for item in node.handle_gcs(msg, link_t):
+                        down.send(item.message, link_t)
+
+        def to_gcs(outgoing: list, link_t: float) -> None:
+            for item in outgoing:
+                down.send(item.message, link_t)
+            pump(link_t)
+
+        def to_vehicle(messages: list, link_t: float) -> None:
+            for msg in messages:
+                up.send(msg, link_t)
+            pump(link_t)
+
     while not sequence.finished:
         answer = node.handle_plant_messages(
             sensor_messages(out.imu, out.gnss, pressure_alt_m=pressure_alt_m)
         )
         link_t = plant.time_s + pause_offset
-        outgoing = node.drain()
-        if outgoing:
-            to_gcs(outgoing, link_t)
-        messages = sequence.tick(link_t)
-        if messages:
-            to_vehicle(messages, link_t)
+        to_gcs(node.drain(), link_t)  # also delivers what a faulty link delayed
+        to_vehicle(sequence.tick(link_t), link_t)
         paused = 0
         while answer is None and not sequence.finished:
             paused += 1

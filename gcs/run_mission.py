@@ -25,6 +25,7 @@ from gcs.run_sequence import (
     RunResult,
     RunSequence,
 )
+from plant.link_faults import LinkFaults
 
 __all__ = ["run_mission_udp"]
 
@@ -45,6 +46,8 @@ def run_mission_udp(
     connect_timeout_s: float = CONNECT_TIMEOUT_S,
     link_timeout_s: float = LINK_TIMEOUT_S,
     target_system: int = 1,
+    link_faults: LinkFaults | None = None,
+    signing_key: bytes | None = None,
 ) -> RunResult:
     """Fly ``plan`` on the vehicle at ``url`` and return how it went.
 
@@ -70,6 +73,10 @@ def run_mission_udp(
         for this long [s of wall clock], e.g. the autopilot process died.
     target_system : int
         The vehicle's system id.
+    link_faults : LinkFaults, optional
+        Simulate a poor radio under the ground station's connection.
+    signing_key : bytes, optional
+        MAVLink 2 signing key (32 bytes).
 
     Returns
     -------
@@ -94,6 +101,8 @@ def run_mission_udp(
         component_id=GCS_COMPONENT_ID,
         target_system=target_system,
         tlog_path=tlog_path,
+        link_faults=link_faults,
+        signing_key=signing_key,
     ) as link:
         heartbeat = link.wait_heartbeat(connect_timeout_s)
         shown = {"phase": sequence.phase, "reached": 0}

@@ -42,12 +42,14 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.control.course_controller import COURSE_CONTROLLER_VALUES
+from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from gcs.metrics import TRUTH_COLUMNS, load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, summarize
+from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
@@ -99,6 +101,9 @@ def run_sitl(
     quiet: bool = False,
     plant: str = "udp",
     plots: bool = True,
+    link_faults: Sequence[str] = (),
+    signing_key_file: Path | None = None,
+    signing_passphrase_file: Path | None = None,
 ) -> dict[str, object]:
     """Fly one mission in SITL over UDP; returns the summary (also written to summary.json).
 
@@ -129,6 +134,13 @@ def run_sitl(
     plots : bool
         Write the PNG figures (about 2.5 s; ``otter-gcs plot DIR/run.tlog`` draws them from
         the log later).
+    link_faults : sequence of str
+        ``--link-faults`` specs, ``[LINK:]SPEC`` with LINK ``plant`` (the HIL link) or
+        ``gcs`` (the autopilot's link to this ground station; its faults act in the
+        autopilot, on both directions); given to ``otter-autopilot``.
+    signing_key_file, signing_passphrase_file : path, optional
+        MAVLink 2 signing for the autopilot and this ground station
+        (:func:`autopilot.node.signing.load_signing_key`).
 
     Raises
     ------
@@ -150,6 +162,13 @@ def run_sitl(
         scen = scen.with_overrides(seed=seed)
     if plant not in PLANT_MODES:
         raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
+    try:
+        faults = faults_per_link(list(link_faults), ("plant", "gcs"))
+        key = load_signing_key(signing_key_file, signing_passphrase_file)
+    except (LinkFaultsError, SigningKeyError) as err:
+        raise SitlError(str(err)) from err
+    if plant == "internal" and "plant" in faults and not faults["plant"].is_clean:
+        raise SitlError("--link-faults plant: --plant internal has no plant link")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
@@ -175,6 +194,11 @@ def run_sitl(
         autopilot_cmd[autopilot_cmd.index("--scenario")] = "--sim"
     for url in extra_gcs:
         autopilot_cmd += ["--gcs", url]
+    autopilot_cmd += [f"--link-faults={spec}" for spec in link_faults]
+    if signing_key_file is not None:
+        autopilot_cmd += ["--signing-key", str(signing_key_file)]
+    if signing_passphrase_file is not None:
+        autopilot_cmd += ["--signing-passphrase-file", str(signing_passphrase_file)]
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
     plan = RunPlan(
         tuple(mission.mission),
@@ -200,7 +224,11 @@ def run_sitl(
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
-                f"udpin:127.0.0.1:{gcs_port}", plan, tlog_path=tlog_path, status=status
+                f"udpin:127.0.0.1:{gcs_port}",
+                plan,
+                tlog_path=tlog_path,
+                status=status,
+                signing_key=key,
             )
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
@@ -272,6 +300,8 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="skip the PNG figures (about 2.5 s; otter-gcs plot DIR/run.tlog draws them from the "
         "log later)",
     )
+    add_link_faults_option(run, links=("plant", "gcs"))
+    add_signing_options(run)
     return parser.parse_args(argv)
 
 
@@ -291,6 +321,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             params=dict(args.param),
             plant=args.plant,
             plots=not args.no_plots,
+            link_faults=args.link_faults,
+            signing_key_file=args.signing_key,
+            signing_passphrase_file=args.signing_passphrase_file,
         )
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)

@@ -17,7 +17,8 @@ Wire format (MAVLink 2, https://mavlink.io/en/guide/serialization.html):
 - checksum: CRC-16/MCRF4XX (X.25) over header (without the magic) and payload, then over the
   message's CRC_EXTRA byte; little-endian.
 
-:func:`encode` gives the bytes pymavlink's ``msg.pack(mav)`` gives (unsigned packets).
+:func:`encode` gives the bytes pymavlink's ``msg.pack(mav)`` gives, signed (MAVLink 2 signing)
+or not.
 :class:`HilDecoder` returns the same pymavlink message objects (class, field values, header,
 ``_msgbuf``, ``_payload``, ``_crc``) pymavlink's parser returns, and hands every frame it does
 not fast-path (other ids, signed packets, MAVLink 1, garbage, a frame cut short) to a pymavlink
@@ -28,6 +29,7 @@ BAD_DATA.
 
 from __future__ import annotations
 
+import hashlib
 import operator
 import os
 import struct
@@ -46,6 +48,8 @@ CHECKSUM_LEN = 2
 
 _HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")  # len, incompat, compat, seq, sys, comp, id
 _CHECKSUM = struct.Struct("<H")
+_SIGNATURE_STAMP = struct.Struct("<BQ")  # link id, timestamp (6 of its 8 bytes are sent)
+_IFLAG_SIGNED = 0x01
 
 Message = mavlink.MAVLink_message
 
@@ -146,8 +150,15 @@ def _packer(cls: type) -> tuple[struct.Struct, bytes, Callable[[Message], tuple]
     return packer
 
 
-def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> bytes:
-    """One unsigned MAVLink 2 packet, byte for byte what pymavlink's ``msg.pack`` gives.
+def encode(
+    msg: Message,
+    *,
+    seq: int,
+    system_id: int,
+    component_id: int,
+    signing: mavlink.MAVLinkSigning | None = None,
+) -> bytes:
+    """One MAVLink 2 packet, byte for byte what pymavlink's ``msg.pack`` gives.
 
     Parameters
     ----------
@@ -157,6 +168,9 @@ def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> byte
         Packet sequence number, 0..255.
     system_id, component_id : int
         Sender identity, 0..255.
+    signing : pymavlink MAVLinkSigning, optional
+        Sign the packet with its key, link id and timestamp (which then grows by one, as
+        pymavlink's ``sign_packet`` does); None: unsigned.
 
     Raises
     ------
@@ -173,13 +187,21 @@ def encode(msg: Message, *, seq: int, system_id: int, component_id: int) -> byte
     payload = payload_struct.pack(*fields(msg)).rstrip(b"\x00") or b"\x00"
     # By class: HIL_SENSOR and HIL_GPS have a field named ``id`` that hides the class's.
     msgid = type(msg).id
+    incompat = 0 if signing is None else _IFLAG_SIGNED
     core = (
         _HEADER_AFTER_MAGIC.pack(
-            len(payload), 0, 0, seq, system_id, component_id, msgid & 0xFFFF, msgid >> 16
+            len(payload), incompat, 0, seq, system_id, component_id, msgid & 0xFFFF, msgid >> 16
         )
         + payload
     )
-    return b"\xfd" + core + _CHECKSUM.pack(mcrf4xx(core + crc_extra))
+    frame = b"\xfd" + core + _CHECKSUM.pack(mcrf4xx(core + crc_extra))
+    if signing is None:
+        return frame
+    # Signature block: link id, 48-bit timestamp, SHA-256(key + frame + both)[:6].
+    stamp = _SIGNATURE_STAMP.pack(signing.link_id, signing.timestamp)[:7]
+    signing.timestamp += 1
+    digest = hashlib.sha256(signing.secret_key + frame + stamp).digest()
+    return frame + stamp + digest[:6]
 
 
 class HilDecoder:
@@ -189,6 +211,12 @@ class HilDecoder:
     in the pymavlink fallback parser, for the bytes of the next one, as pymavlink's own
     stream parser does.
 
+    Parameters
+    ----------
+    signing : pymavlink MAVLinkSigning, optional
+        Check MAVLink 2 signatures with it (every frame then goes through pymavlink; a
+        refused frame comes back as BAD_DATA with reason "Invalid signature").
+
     Attributes
     ----------
     bad_crc : int
@@ -197,11 +225,16 @@ class HilDecoder:
         Messages decoded by the fast path.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, signing: mavlink.MAVLinkSigning | None = None) -> None:
         # robust_parsing: garbage comes back as BAD_DATA messages instead of exceptions, so
         # one bad frame cannot hide the good frames after it in the same datagram.
         self._fallback = mavlink.MAVLink(None)
         self._fallback.robust_parsing = True
+        # With a signing state every frame goes through pymavlink, which checks signatures
+        # (and refuses unsigned frames its allow_unsigned_callback does not allow).
+        self._fast = signing is None
+        if signing is not None:
+            self._fallback.signing = signing
         self.bad_crc = 0
         self.fast = 0
 
@@ -215,7 +248,12 @@ class HilDecoder:
         i = 0
         fallback = self._fallback
         while i < end_of_data:
-            if fallback.buf_len() == 0 and data[i] == MAGIC_V2 and i + HEADER_LEN <= end_of_data:
+            if (
+                self._fast
+                and fallback.buf_len() == 0
+                and data[i] == MAGIC_V2
+                and i + HEADER_LEN <= end_of_data
+            ):
                 mlen = data[i + 1]
                 end = i + HEADER_LEN + mlen + CHECKSUM_LEN
                 spec = _SPECS.get(data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16)

@@ -23,6 +23,9 @@ nothing can mistake it for an autopilot. Accepted input: messages from the autop
 undecodable bytes, other message types, invalid or stale controls are counted, ignored and
 reported on stderr at exit.
 
+``--link-faults SPEC`` runs the link over a simulated poor radio (:mod:`plant.link_faults`):
+the lockstep's resends must carry it through.
+
 SIGINT/SIGTERM stop it cleanly: the truth log (one row per simulated state, t = 0 first) is
 flushed and closed and the socket closed.
 """
@@ -47,6 +50,7 @@ from pymavlink import mavutil
 
 from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
 from plant.hil_wire import HilDecoder, encode
+from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim import TRUTH_COLUMNS, PlantSim, StepOutput
 
@@ -141,6 +145,8 @@ class PlantLink:
         System id whose messages are accepted.
     stop : _StopRequested
         Polled by every wait.
+    faults : LinkFaults, optional
+        Pass every datagram through a faulty channel each way (out: stream 0, in: 1).
     """
 
     def __init__(
@@ -151,6 +157,7 @@ class PlantLink:
         *,
         autopilot_sysid: int,
         stop: _StopRequested,
+        faults: LinkFaults | None = None,
     ) -> None:
         self.conn = conn
         self.sim = sim
@@ -169,6 +176,9 @@ class PlantLink:
         self._sock = conn.port if is_udpin else None
         self._clients: set | None = conn.clients if is_udpin else None
         self._pressure_alt_m = sim.scenario.origin_alt_m
+        self._faults_out = self._faults_in = None
+        if faults is not None and not faults.is_clean:
+            self._faults_out, self._faults_in = faults.channel(0), faults.channel(1)
 
     # -- sending -----------------------------------------------------------------------------
 
@@ -189,6 +199,14 @@ class PlantLink:
         if not self.peer_heard or not bufs:
             return
         data = bufs[0] if len(bufs) == 1 else b"".join(bufs)
+        if self._faults_out is None:
+            self._send_datagram(data)
+        else:
+            for late in self._faults_out.transmit(data, time.monotonic()):
+                self._send_datagram(late)
+        self.counts["datagrams_sent"] += 1
+
+    def _send_datagram(self, data: bytes) -> None:
         if self._clients is None:
             self.conn.write(data)
         else:
@@ -201,7 +219,6 @@ class PlantLink:
                     # ICMP "unreachable" from a peer gone away, or a full buffer: UDP is
                     # best effort, the lockstep resends.
                     self.counts["send_errors"] += 1
-        self.counts["datagrams_sent"] += 1
 
     # -- receiving ---------------------------------------------------------------------------
 
@@ -212,7 +229,16 @@ class PlantLink:
         only): wait in one blocking read instead of a poll loop, see :meth:`_wait_datagram`.
         """
         pending = self._pending
+        faults_in = self._faults_in
         while not self.stop.flag:
+            if not pending and faults_in is not None:
+                now = time.monotonic()
+                for late in self._faults_out.due(now):
+                    self._send_datagram(late)
+                for late in faults_in.due(now):
+                    pending.extend(self._decoder.decode(late))
+                self.counts["malformed"] += self._decoder.bad_crc
+                self._decoder.bad_crc = 0
             if not pending:
                 if block and self._sock is not None:
                     data = self._wait_datagram(deadline)
@@ -231,6 +257,9 @@ class PlantLink:
                     if remaining <= 0.0:
                         return None
                     self.conn.select(min(remaining, _POLL_S))
+                    continue
+                if faults_in is not None:
+                    faults_in.push(data, time.monotonic())
                     continue
                 pending.extend(self._decoder.decode(data))
                 if self._decoder.bad_crc:
@@ -422,7 +451,12 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--autopilot-system-id", type=int, default=1, help="accept messages from this system (1)"
     )
+    add_link_faults_option(parser, links=())
     args = parser.parse_args(argv)
+    try:
+        args.faults = LinkFaults.parse(args.link_faults[-1]) if args.link_faults else None
+    except LinkFaultsError as err:
+        parser.error(str(err))
     if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0.0):
         parser.error(f"--speed: expected a real-time factor > 0, got {args.speed!r}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration >= 0.0):
@@ -460,7 +494,14 @@ def main(argv: list[str] | None = None) -> int:
         source_component=args.component_id,
         dialect="common",
     )
-    link = PlantLink(conn, sim, truth, autopilot_sysid=args.autopilot_system_id, stop=stop)
+    link = PlantLink(
+        conn,
+        sim,
+        truth,
+        autopilot_sysid=args.autopilot_system_id,
+        stop=stop,
+        faults=args.faults,
+    )
     end_usec = None if args.duration is None else round(args.duration * 1e6)
     try:
         truth.write(sim)

@@ -143,6 +143,7 @@ class NodeCounters:
     unsupported_commands: int = 0
     gnss_fixes: int = 0
     first_pause_usec: int = -1
+    signing_refused: int = 0
 
 
 class AutopilotNode:
@@ -459,9 +460,12 @@ class AutopilotNode:
         health = SENSORS if v.nav.initialized and v.nav.trustworthy else SENSORS & ~_NAV_SENSORS
         if v.nav_ready or v.armed:
             health |= _PREARM
+        # errors_count1: messages refused by MAVLink 2 signing (unsigned, wrong key, replay).
+        refused = min(self.counters.signing_refused, _UINT16_MAX)
         return mavlink.MAVLink_sys_status_message(
-            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, 0, 0, 0, 0
-        )
+            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, refused,
+            0, 0, 0,
+        )  # fmt: skip
 
     def _system_time(self) -> mavlink.MAVLink_system_time_message:
         return mavlink.MAVLink_system_time_message(0, self.time_boot_ms)
@@ -793,6 +797,14 @@ class AutopilotNode:
                 self.store.save_parameters(self.params.table.to_dict())
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters reset to defaults")
         return CommandResult(MAV_RESULT_UNSUPPORTED, f"Storage action {action} unsupported")
+
+    def signing_refused(self, total: int) -> None:
+        """The shell's count of messages refused by MAVLink 2 signing so far; the first
+        refusal is announced (STATUSTEXT), the count goes out in SYS_STATUS.errors_count1."""
+        if total > self.counters.signing_refused:
+            if self.counters.signing_refused == 0:
+                self._status("Unsigned or badly signed message refused", SEVERITY_WARNING)
+            self.counters.signing_refused = total
 
     def replace_parameters(self, table: ParameterTable) -> None:
         """Install a whole parameter table (start-up overrides, PREFLIGHT_STORAGE)."""

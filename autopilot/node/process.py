@@ -8,6 +8,12 @@ ground stations that connect to us; repeat the option for several). With ``--sim
 the plant core runs in this process instead (:mod:`autopilot.node.internal_plant`, the
 arrangement of ArduPilot's SITL) and only the ground-station links exist.
 
+``--link-faults [LINK:]SPEC`` (LINK ``plant`` or ``gcs``, none for both) runs a link over a
+simulated poor radio (:mod:`plant.link_faults`). ``--signing-key FILE`` or
+``--signing-passphrase-file FILE`` turns on MAVLink 2 signing on the ground-station links
+(:mod:`autopilot.node.signing`): what we send is signed, and what could change the boat's
+state is accepted only signed with that key.
+
 The plant learns our address from our first packet, so until it talks we send it a
 HEARTBEAT once a second. Replies to a ground station go to the link where its system id was
 heard; telemetry goes to every link. SIGINT/SIGTERM stop cleanly (sockets closed; parameters
@@ -28,11 +34,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from autopilot.node.node import AutopilotNode, mavlink
+from autopilot.node.signing import (
+    SigningKeyError,
+    add_signing_options,
+    load_signing_key,
+    new_signing_state,
+)
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.parameter_protocol import Outgoing
 from autopilot.vehicle.parameters import ParameterError, ParameterTable
 from autopilot.vehicle.state_store import StateStore, StateStoreError
+from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
 
 if TYPE_CHECKING:  # the plant core is imported only by --sim
     from autopilot.node.internal_plant import InternalPlant
@@ -105,7 +118,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--duration", type=float, default=None, help="exit after S seconds of wall time"
     )
+    add_link_faults_option(parser, links=("plant", "gcs"))
+    add_signing_options(parser)
     args = parser.parse_args(argv)
+    try:
+        args.faults = faults_per_link(args.link_faults, ("plant", "gcs"))
+    except LinkFaultsError as err:
+        parser.error(str(err))
     if args.sim is None:
         for name in ("seed", "truth_log", "speed"):
             if getattr(args, name) is not None:
@@ -201,7 +220,7 @@ class AutopilotProcess:
             self.plant.send(self.node.heartbeat())
             self._last_plant_hello = now
         readable, _, _ = select.select([self.plant, *self.gcs], [], [], timeout_s)
-        if self.plant in readable:
+        if self.plant in readable or self.plant.faults_pending:
             # One datagram per wake-up: the plant sends one a step and waits, so a second read
             # would almost always be a failed system call (a resend is read on the next pass).
             for msg, _address in self.plant.receive(max_datagrams=1):
@@ -222,11 +241,14 @@ class AutopilotProcess:
         """Handle what the ``readable`` ground-station links brought, and the link timers."""
         now = time.monotonic()
         for link in self.gcs:
-            if link in readable:
+            if link in readable or link.faults_pending:
                 for msg, _address in link.receive():
                     self.route(self.node.handle_gcs(msg, now))
                 self._plant_answer(self.node.release_actuator())
                 self.route(self.node.drain())
+        if self.gcs and self.gcs[0].signing is not None:
+            # One signing state checks every ground-station link.
+            self.node.signing_refused(self.gcs[0].signing.reject_count)
         if now - self._last_tick >= TICK_S:
             self._last_tick = now
             self.route(self.node.tick(now))
@@ -277,11 +299,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for text in node.notices:
         print(f"otter-autopilot: {text}", file=sys.stderr)
+    try:
+        key = load_signing_key(args.signing_key, args.signing_passphrase_file)
+    except SigningKeyError as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
     sysid = node.system_id
     plant = internal = None
     try:
         if args.sim is None:
-            plant = UdpLink(args.plant, source_system=sysid, source_component=1)
+            plant = UdpLink(
+                args.plant, source_system=sysid, source_component=1, faults=args.faults.get("plant")
+            )
         else:
             from autopilot.node.internal_plant import build_internal_plant
             from plant.scenario import ScenarioError
@@ -291,9 +320,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             except ScenarioError as err:
                 print(f"otter-autopilot: {err}", file=sys.stderr)
                 return 2
+        streams = None if key is None else new_signing_state(key)
         gcs = [
-            UdpLink(url, source_system=sysid, source_component=1)
-            for url in (args.gcs or ["udpout:127.0.0.1:14550"])
+            UdpLink(
+                url,
+                source_system=sysid,
+                source_component=1,
+                faults=args.faults.get("gcs"),
+                fault_stream=1 + i,
+                signing_key=key,
+                signing_link_id=i,
+                signing_streams=streams,
+            )
+            for i, url in enumerate(args.gcs or ["udpout:127.0.0.1:14550"])
         ]
     except (LinkUrlError, OSError) as err:
         print(f"otter-autopilot: {err}", file=sys.stderr)

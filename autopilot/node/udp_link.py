@@ -12,6 +12,12 @@ else through pymavlink. Every packet sent takes the link's next sequence number 
 
 URLs follow pymavlink: ``udpin:HOST:PORT`` (bind and wait for peers) and ``udpout:HOST:PORT``
 (send to a fixed address; replies come back to our ephemeral port).
+
+Optional layers: ``faults`` (:mod:`plant.link_faults`) passes every datagram sent and
+received through a seeded faulty channel, as a poor radio would; ``signing_key`` signs every
+packet sent (MAVLink 2 signing, :mod:`autopilot.node.signing`) and refuses incoming packets
+that are unsigned (but for the read-only requests), wrongly signed or replayed, counting them
+in ``signing.reject_count``.
 """
 
 from __future__ import annotations
@@ -25,7 +31,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.node.signing import new_signing_state, signing_timestamp
 from plant.hil_wire import HilDecoder, encode
+from plant.link_faults import LinkFaults
 
 Address = tuple[str, int]
 
@@ -75,6 +83,19 @@ class UdpLink:
         Our MAVLink identity for outgoing packets.
     peer_timeout_s : float
         A listening link forgets a peer not heard for this long [s, wall clock].
+    faults : LinkFaults, optional
+        Pass datagrams through a faulty channel each way (streams ``2 * fault_stream`` out,
+        ``2 * fault_stream + 1`` in).
+    fault_stream : int
+        Which link of the program this is (seeds the fault draws), >= 0.
+    signing_key : bytes, optional
+        32-byte MAVLink 2 secret key: sign what we send, check what we receive.
+    signing_link_id : int
+        Our link id in the signatures, 0..255.
+    signing_streams : pymavlink MAVLinkSigning, optional
+        The incoming signing state to share with other links (the replay check remembers
+        each stream's last timestamp there, whichever link or peer a packet arrives on);
+        default: one of this link's own.
     """
 
     def __init__(
@@ -84,11 +105,25 @@ class UdpLink:
         source_system: int,
         source_component: int,
         peer_timeout_s: float = 10.0,
+        faults: LinkFaults | None = None,
+        fault_stream: int = 0,
+        signing_key: bytes | None = None,
+        signing_link_id: int = 0,
+        signing_streams: mavlink.MAVLinkSigning | None = None,
     ) -> None:
         self.url = LinkUrl.parse(url)
         self.peer_timeout_s = peer_timeout_s
         self._packer = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._seq = 0
+        self._faults_out = self._faults_in = None
+        if faults is not None and not faults.is_clean:
+            self._faults_out = faults.channel(2 * fault_stream)
+            self._faults_in = faults.channel(2 * fault_stream + 1)
+        self._sign = None
+        self.signing: mavlink.MAVLinkSigning | None = None
+        if signing_key is not None:
+            self._sign = new_signing_state(signing_key, link_id=signing_link_id)
+            self.signing = signing_streams or new_signing_state(signing_key)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._peers: dict[Address, _Peer] = {}
@@ -104,9 +139,8 @@ class UdpLink:
         self.bad_packets = 0
         self.sent_packets = 0
 
-    @staticmethod
-    def _new_peer() -> _Peer:
-        return _Peer(parser=HilDecoder(), last_heard_s=time.monotonic())
+    def _new_peer(self) -> _Peer:
+        return _Peer(parser=HilDecoder(signing=self.signing), last_heard_s=time.monotonic())
 
     def fileno(self) -> int:
         """The socket's file descriptor, for ``select``."""
@@ -125,6 +159,11 @@ class UdpLink:
         """Read every waiting datagram and return the messages parsed from them."""
         out: list[tuple[mavlink.MAVLink_message, Address]] = []
         now = time.monotonic()
+        faults = self._faults_in
+        if faults is not None:
+            self._flush_outbound(now)
+            for data, address in faults.due_tagged(now):
+                self._accept(data, address, now, out)
         for _ in range(max_datagrams):
             try:
                 data, address = self._sock.recvfrom(65535)
@@ -133,34 +172,58 @@ class UdpLink:
             except ConnectionRefusedError:
                 # ICMP port unreachable from a udpout peer that is not up yet.
                 continue
-            peer = self._peers.get(address)
-            if peer is None:
-                if not self.url.listen:
-                    self.bad_packets += 1  # a stranger writing to our ephemeral port
-                    continue
-                peer = self._peers[address] = self._new_peer()
-            peer.last_heard_s = now
-            decoder = peer.parser
-            try:
-                messages = decoder.decode(data)
-            except mavlink.MAVError:
-                self.bad_packets += 1
-                continue
-            if decoder.bad_crc:
-                self.bad_packets += decoder.bad_crc
-                decoder.bad_crc = 0
-            for msg in messages:
-                if msg.get_type() == "BAD_DATA":
-                    self.bad_packets += 1
-                    continue
-                peer.systems.add(msg.get_srcSystem())
-                out.append((msg, address))
+            if faults is None:
+                self._accept(data, address, now, out)
+            else:
+                for late, late_address in faults.transmit_tagged(data, now, address):
+                    self._accept(late, late_address, now, out)
         if self.url.listen:
             for address in [
                 a for a, p in self._peers.items() if now - p.last_heard_s > self.peer_timeout_s
             ]:
                 del self._peers[address]
         return out
+
+    @property
+    def faults_pending(self) -> bool:
+        """True if the fault layer holds datagrams back (call :meth:`receive` to move them)."""
+        return bool(
+            (self._faults_in is not None and self._faults_in.next_due_s is not None)
+            or (self._faults_out is not None and self._faults_out.next_due_s is not None)
+        )
+
+    def _accept(
+        self,
+        data: bytes,
+        address: Address,
+        now: float,
+        out: list[tuple[mavlink.MAVLink_message, Address]],
+    ) -> None:
+        """Parse one datagram from ``address`` into ``out``."""
+        peer = self._peers.get(address)
+        if peer is None:
+            if not self.url.listen:
+                self.bad_packets += 1  # a stranger writing to our ephemeral port
+                return
+            peer = self._peers[address] = self._new_peer()
+        peer.last_heard_s = now
+        decoder = peer.parser
+        try:
+            messages = decoder.decode(data)
+        except mavlink.MAVError:
+            self.bad_packets += 1
+            return
+        if decoder.bad_crc:
+            self.bad_packets += decoder.bad_crc
+            decoder.bad_crc = 0
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                # Refused signatures are counted in signing.reject_count instead.
+                if getattr(msg, "reason", "") != "Invalid signature":
+                    self.bad_packets += 1
+                continue
+            peer.systems.add(msg.get_srcSystem())
+            out.append((msg, address))
 
     def knows_system(self, system_id: int) -> bool:
         """True if a peer of this link has sent messages as ``system_id``."""
@@ -170,8 +233,17 @@ class UdpLink:
         """Encode a message with our identity and this link's next sequence number
         (``plant.hil_wire.encode``: pymavlink's bytes at a quarter of its cost)."""
         packer = self._packer
+        sign = self._sign
+        if sign is not None:
+            # Timestamps follow the wall clock (a receiver refuses a new stream that starts
+            # more than a minute behind its own), and never go back.
+            sign.timestamp = max(sign.timestamp, signing_timestamp())
         data = encode(
-            msg, seq=self._seq, system_id=packer.srcSystem, component_id=packer.srcComponent
+            msg,
+            seq=self._seq,
+            system_id=packer.srcSystem,
+            component_id=packer.srcComponent,
+            signing=sign,
         )
         self._seq = (self._seq + 1) & 0xFF
         return data
@@ -188,14 +260,28 @@ class UdpLink:
             matching = [a for a, p in self._peers.items() if target_system in p.systems]
             if matching:
                 addresses = matching
+        faults = self._faults_out
+        if faults is None:
+            for address in addresses:
+                self._sendto(data, address)
+            return
+        now = time.monotonic()
         for address in addresses:
-            try:
-                self._sock.sendto(data, address)
-                self.sent_packets += 1
-            except (ConnectionRefusedError, BlockingIOError):
-                # Nobody listening yet (udpout before the GCS starts) or a full buffer: UDP
-                # telemetry is best effort; protocols above retry.
-                continue
+            faults.push(data, now, address)
+        self._flush_outbound(now)
+
+    def _flush_outbound(self, now: float) -> None:
+        for data, address in self._faults_out.due_tagged(now):
+            self._sendto(data, address)
+
+    def _sendto(self, data: bytes, address: Address) -> None:
+        try:
+            self._sock.sendto(data, address)
+            self.sent_packets += 1
+        except (ConnectionRefusedError, BlockingIOError):
+            # Nobody listening yet (udpout before the GCS starts) or a full buffer: UDP
+            # telemetry is best effort; protocols above retry.
+            pass
 
     def close(self) -> None:
         """Close the socket."""

@@ -10,6 +10,7 @@ from autopilot.vehicle.modes import Mode
 from gcs.inprocess import run_in_process
 from gcs.mission_file import read_mission_file
 from gcs.run_sequence import Phase, RunPlan, quiet_streams
+from plant.link_faults import LinkFaults
 from plant.scenario import load_scenario
 
 SCENARIO = "missions/thesis_case1.toml"
@@ -47,3 +48,15 @@ def test_a_refused_parameter_stops_before_the_upload(bad: dict) -> None:
     assert "parameter" in run.sequence.result.reason
     assert run.node.missions.plan(0).count == 0
     assert run.node.vehicle.mode is Mode.HOLD
+
+
+@pytest.mark.slow
+def test_over_a_faulty_in_process_link_the_plan_arrives_whole_and_the_boat_starts() -> None:
+    faults = LinkFaults(loss=0.3, dup=0.1, reorder=0.1, delay_ms=20, corrupt=0.05, seed=11)
+    plan = RunPlan(_mission(), streams=quiet_streams(), timeout_s=20.0)
+    run = run_in_process(load_scenario(SCENARIO), plan, link_faults=faults)
+    result = run.sequence.result
+    assert result.reason == "timeout after 20 s"  # it flew: upload, parameters, arm, start
+    stored = run.node.missions.plan(0)
+    assert [i.seq for i in stored] == list(range(len(_mission())))
+    assert [(i.x, i.y) for i in stored] == [(i.x, i.y) for i in _mission()]
