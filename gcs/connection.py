@@ -499,12 +499,13 @@ class VehicleConnection:
         params: Sequence[float] = (),
         *,
         timeout_s: float = 1.0,
-        retries: int = 3,
+        retries: int = 8,
     ) -> int:
         """Send COMMAND_LONG and return the MAV_RESULT of its COMMAND_ACK.
 
         Re-sent with ``confirmation`` incremented (command protocol) after each ``timeout_s``
-        [s] without an ACK, ``retries`` times.
+        [s] without an ACK, ``retries`` times (8: at 30 % loss each way half the round
+        trips fail, and 9 tries lose 2 commands in 1000).
 
         Parameters
         ----------
@@ -548,7 +549,7 @@ class VehicleConnection:
         params: Sequence[float] = (),
         *,
         timeout_s: float = 1.0,
-        retries: int = 3,
+        retries: int = 8,
     ) -> None:
         """:meth:`command`, raising :class:`CommandRefusedError` unless the ACK is ACCEPTED.
 

@@ -1,8 +1,8 @@
 """Ground-station side of the MAVLink mission protocol: upload, download and clear.
 
 Follows https://mavlink.io/en/services/mission.html: every message that needs an answer
-has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (5 times, or for
-5 s once items flow, see :class:`TransferTiming`);
+has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (12 times, or for
+5 s once items flow, see :data:`GROUND_STATION_TIMING`);
 vehicle requests are answered in whatever order they come; a download re-requests the
 expected item when one is lost or out of order and ends with MISSION_ACK ACCEPTED; an
 error MISSION_ACK ends the operation with a :class:`MissionTransferError` naming the
@@ -35,6 +35,7 @@ from autopilot.vehicle.mission_transfer import (
 )
 
 __all__ = [
+    "GROUND_STATION_TIMING",
     "ClearDone",
     "DownloadDone",
     "MissionClient",
@@ -42,6 +43,13 @@ __all__ = [
     "UploadDone",
     "describe_mission_result",
 ]
+
+
+GROUND_STATION_TIMING = TransferTiming(max_retries=12)
+"""The spec's timeouts, and 12 re-sends of MISSION_COUNT, MISSION_REQUEST_LIST and
+MISSION_CLEAR_ALL instead of its 5: at 30 % loss each way a round trip fails half the time,
+and 6 tries lose about 2 % of the transfers, 13 tries 0.02 % (the 19.5 s until a silent
+vehicle is given up stay below the operations' backstops)."""
 
 
 def describe_mission_result(code: int) -> str:
@@ -139,7 +147,7 @@ class MissionClient:
     target_system, target_component : int
         The vehicle's autopilot (1/1).
     timing : TransferTiming
-        Timeouts and retries (spec defaults).
+        Timeouts and retries (default :data:`GROUND_STATION_TIMING`).
 
     Examples
     --------
@@ -161,7 +169,7 @@ class MissionClient:
         self.system_id = system_id
         self.component_id = component_id
         self.target = (target_system, target_component)
-        self.timing = timing if timing is not None else TransferTiming()
+        self.timing = timing if timing is not None else GROUND_STATION_TIMING
         self._state: _ClientState = _Idle()
         self._statustext: str | None = None
 

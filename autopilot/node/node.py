@@ -175,9 +175,12 @@ class AutopilotNode:
         self.notices: list[str] = []
         table = table or default_parameter_table(self.vessel)
         plans: dict[int, MissionPlan] = {}
+        self._stored_home: tuple[float, float, float] | None = None
         if store is not None:
             table, plans = self._load_state(store, table)
         self.vehicle = Vehicle(self.vessel, table)
+        if self._stored_home is not None:
+            self.vehicle.set_home(*self._stored_home)
         self.system_id = int(table.get("SYSID_THISMAV"))
         self.params = ParameterProtocol(
             table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
@@ -219,8 +222,9 @@ class AutopilotNode:
         self._time_usec_at_tick = -2
         self._time_mark_due = False
         self._statustext_id = 0
-        for text in self.notices:
-            self._status(text, SEVERITY_WARNING)
+        # Start-up notices (a state file not loaded, ...) go out when the first ground
+        # station is heard: at start-up nobody may be listening yet.
+        self._unannounced = list(self.notices)
 
     # ------------------------------------------------------------------ persistence
     def _load_state(
@@ -234,15 +238,29 @@ class AutopilotNode:
             for name in restored.rejected:
                 self.notices.append(f"Stored parameter {name} out of range, default kept")
         except StateStoreError as err:
-            self.notices.append(f"Parameters not loaded: {err}")
+            self._quarantine(store, store.parameters_path, f"Parameters not loaded: {err}")
         plans: dict[int, MissionPlan] = {}
         for mission_type in (0, 1, 2):
             try:
                 items = [MissionItem(**d) for d in store.load_plan(mission_type)]
                 plans[mission_type] = MissionPlan(mission_type, tuple(items))
             except (StateStoreError, ValueError, TypeError) as err:
-                self.notices.append(f"Plan type {mission_type} not loaded: {err}")
+                text = f"Plan type {mission_type} not loaded: {err}"
+                self._quarantine(store, store.plan_path(mission_type), text)
+        try:
+            self._stored_home = store.load_home()
+        except StateStoreError as err:
+            self._quarantine(store, store.home_path, f"Home not loaded: {err}")
         return table, plans
+
+    def _quarantine(self, store: StateStore, path: object, text: str) -> None:
+        """An unusable state file: moved aside (defaults used), announced and logged."""
+        try:
+            aside = store.quarantine(path)
+            text += f"; moved to {aside.name}"
+        except OSError as err:
+            text += f"; could not move it aside: {err.strerror}"
+        self.notices.append(text)
 
     def _on_plan_changed(self, plan: MissionPlan) -> None:
         if self.store is not None:
@@ -639,6 +657,10 @@ class AutopilotNode:
                 "SYSID_MYGCS"
             ):
                 self.vehicle.gcs_heard(link_time_s)
+            if self._unannounced and msg.type == mavlink.MAV_TYPE_GCS:
+                for text in self._unannounced:
+                    self._status(text, SEVERITY_WARNING)
+                self._unannounced = []
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
                 out.extend(self._command(msg, sender))
@@ -733,6 +755,9 @@ class AutopilotNode:
             result = v.set_mode(Mode.RTL)
         elif cmd == mavlink.MAV_CMD_DO_SET_HOME:
             result = v.set_home_here() if p[0] >= 0.5 else v.set_home(x_deg, y_deg, z)
+            if result.result == MAV_RESULT_ACCEPTED and self.store is not None:
+                # A home set by command survives a restart (the first fix's does not).
+                self.store.save_home(v.home)
         elif cmd == mavlink.MAV_CMD_DO_REPOSITION:
             speed = None if p[0] <= 0 or math.isnan(p[0]) else float(p[0])
             result = v.go_to(x_deg, y_deg, speed)

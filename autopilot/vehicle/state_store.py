@@ -1,12 +1,15 @@
 """Persistence of the vehicle's parameters and plans in the ``--state-dir`` directory.
 
-What a real autopilot keeps in flash across reboots: the parameter values and the three
-plans (mission, fence, rally). Each lives in its own JSON file with a format name and
-version, written atomically (temporary file in the same directory, fsync, ``os.replace``,
-fsync of the directory), so a crash mid-write leaves the previous file intact.
+What a real autopilot keeps in flash across reboots: the parameter values, the three plans
+(mission, fence, rally) and a home set by command. Each lives in its own JSON file with a
+format name, a version and a SHA-256 checksum of its contents, written atomically
+(temporary file in the same directory, fsync, ``os.replace``, fsync of the directory), so a
+crash at any moment (``kill -9`` mid-write included) leaves the previous file or the new
+one, whole.
 
-Reading never guesses: a corrupt, partial or foreign file raises :class:`StateStoreError`
-naming the file; the node decides whether to start with defaults and says so. Parameter
+Reading never guesses: a corrupt, truncated (checksum or JSON wrong) or foreign file raises
+:class:`StateStoreError` naming the file; the node then moves it aside
+(:meth:`StateStore.quarantine`, ``NAME.corrupt-N``), says so and starts with the defaults. Parameter
 names a newer build no longer declares are returned as stored, for
 :meth:`autopilot.vehicle.parameters.ParameterTable.restore` to report.
 
@@ -17,6 +20,7 @@ written with Python's ``NaN`` / ``Infinity`` tokens, which :mod:`json` reads bac
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -27,13 +31,16 @@ from typing import Any
 
 __all__ = ["FORMAT_VERSION", "PLAN_NAMES", "StateStore", "StateStoreError"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Version 2 adds the checksum; version 1 files (no checksum) are still read."""
+_READABLE_VERSIONS = (1, 2)
 
 PLAN_NAMES: Mapping[int, str] = {0: "mission", 1: "fence", 2: "rally"}
 """MAV_MISSION_TYPE value -> file stem (MISSION 0, FENCE 1, RALLY 2)."""
 
 _PARAMETERS_FORMAT = "otter-sitl/parameters"
 _PLAN_FORMAT = "otter-sitl/plan"
+_HOME_FORMAT = "otter-sitl/home"
 
 
 class StateStoreError(ValueError):
@@ -71,6 +78,52 @@ class StateStore:
         """The parameter file, ``<dir>/parameters.json``."""
         return self._path / "parameters.json"
 
+    @property
+    def home_path(self) -> Path:
+        """The home file, ``<dir>/home.json``."""
+        return self._path / "home.json"
+
+    def quarantine(self, path: Path) -> Path:
+        """Move an unusable state file aside (``NAME.corrupt-N``, the first N free) so that
+        the next save does not overwrite the evidence; returns the new path."""
+        n = 1
+        while (aside := path.with_name(f"{path.name}.corrupt-{n}")).exists():
+            n += 1
+        os.replace(path, aside)
+        return aside
+
+    # -- home ------------------------------------------------------------------------------
+
+    def save_home(self, home: tuple[float, float, float]) -> None:
+        """Write the home position atomically: (latitude [deg], longitude [deg], altitude
+        [m, AMSL]).
+
+        Raises
+        ------
+        StateStoreError
+            A value that is not finite, or a latitude/longitude out of range.
+        """
+        _check_home(self.home_path, home)
+        document = {"format": _HOME_FORMAT, "version": FORMAT_VERSION, "home": list(home)}
+        _write_atomically(self.home_path, _dumps(document, allow_nan=False))
+
+    def load_home(self) -> tuple[float, float, float] | None:
+        """The stored home (lat deg, lon deg, alt m), None if none was ever set by command.
+
+        Raises
+        ------
+        StateStoreError
+            The file is corrupt, truncated, of another format, or out of range.
+        """
+        document = _read_document(self.home_path, _HOME_FORMAT)
+        if document is None:
+            return None
+        home = document.get("home")
+        if not isinstance(home, list) or len(home) != 3:
+            raise StateStoreError(f"{self.home_path}: expected 'home' as [lat, lon, alt]")
+        _check_home(self.home_path, home)
+        return (float(home[0]), float(home[1]), float(home[2]))
+
     def plan_path(self, mission_type: int) -> Path:
         """The plan file of ``mission_type`` (0 mission, 1 fence, 2 rally)."""
         return self._path / f"{PLAN_NAMES[_check_mission_type(mission_type)]}.json"
@@ -106,7 +159,7 @@ class StateStore:
             "version": FORMAT_VERSION,
             "parameters": dict(sorted(checked.items())),
         }
-        _write_atomically(target, json.dumps(document, indent=2, allow_nan=False) + "\n")
+        _write_atomically(target, _dumps(document, allow_nan=False))
 
     def load_parameters(self) -> dict[str, float | int]:
         """The stored parameter values; an empty dict if none were ever saved.
@@ -170,10 +223,10 @@ class StateStore:
             "items": plain_items,
         }
         try:
-            text = json.dumps(document, indent=2, allow_nan=True)
+            text = _dumps(document, allow_nan=True)
         except (TypeError, ValueError) as error:
             raise StateStoreError(f"{target}: cannot store the plan as JSON: {error}") from None
-        _write_atomically(target, text + "\n")
+        _write_atomically(target, text)
 
     def load_plan(self, mission_type: int) -> list[dict[str, Any]]:
         """The stored items of one plan; an empty list if it was never saved.
@@ -206,6 +259,25 @@ def _check_mission_type(mission_type: int) -> int:
     return int(mission_type)
 
 
+def _check_home(target: Path, home: Sequence[object]) -> None:
+    if not all(_is_finite_number(x) for x in home):
+        raise StateStoreError(f"{target}: expected a finite home [lat, lon, alt], got {home!r}")
+    if not (-90.0 <= home[0] <= 90.0 and -180.0 <= home[1] <= 180.0):
+        raise StateStoreError(f"{target}: home latitude/longitude out of range: {home!r}")
+
+
+def _checksum(document: Mapping[str, Any]) -> str:
+    """SHA-256 of the document without its checksum, in a canonical JSON form."""
+    body = {k: v for k, v in document.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
+
+
+def _dumps(document: dict[str, Any], *, allow_nan: bool) -> str:
+    """The file's text: the document and its checksum."""
+    document = {**document, "sha256": _checksum(document)}
+    return json.dumps(document, indent=2, allow_nan=allow_nan) + "\n"
+
+
 def _is_finite_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -231,10 +303,13 @@ def _read_document(target: Path, expected_format: str) -> dict[str, Any] | None:
         raise StateStoreError(
             f"{target}: expected format {expected_format!r}, got {document.get('format')!r}"
         )
-    if document.get("version") != FORMAT_VERSION:
+    version = document.get("version")
+    if version not in _READABLE_VERSIONS:
         raise StateStoreError(
-            f"{target}: expected format version {FORMAT_VERSION}, got {document.get('version')!r}"
+            f"{target}: expected format version {FORMAT_VERSION}, got {version!r}"
         )
+    if version >= 2 and document.get("sha256") != _checksum(document):
+        raise StateStoreError(f"{target}: checksum mismatch (the file was changed or damaged)")
     return document
 
 

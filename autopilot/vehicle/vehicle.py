@@ -426,6 +426,8 @@ class Vehicle:
         """DO_SET_HOME at a position [deg, deg, m]."""
         if not (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0):
             return CommandResult(MAV_RESULT_DENIED, "Set home: latitude/longitude out of range")
+        if not math.isfinite(alt_m):
+            return CommandResult(MAV_RESULT_DENIED, "Set home: altitude is not a number")
         self.home = (float(lat_deg), float(lon_deg), float(alt_m))
         self._say("Home set")
         return ACCEPTED

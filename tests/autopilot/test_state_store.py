@@ -60,8 +60,10 @@ def test_parameter_round_trip_is_exact(store):
 def test_file_has_format_and_version(store):
     store.save_parameters({"WP_SPEED": 1.0})
     document = json.loads(store.parameters_path.read_text())
-    assert document == {"format": "otter-sitl/parameters", "version": 1,
+    checksum = document.pop("sha256")
+    assert document == {"format": "otter-sitl/parameters", "version": 2,
                         "parameters": {"WP_SPEED": 1.0}}  # fmt: skip
+    assert len(checksum) == 64
 
 
 def test_unknown_names_from_an_older_version_are_kept_and_reported(store):
@@ -127,7 +129,9 @@ def test_corrupt_file_error_names_the_file(store):
     [
         ([1, 2], "expected a JSON object, got list"),
         ({"format": "other", "version": 1}, "expected format 'otter-sitl/parameters'"),
-        ({"format": "otter-sitl/parameters", "version": 2}, "expected format version 1, got 2"),
+        ({"format": "otter-sitl/parameters", "version": 3}, "expected format version 2, got 3"),
+        ({"format": "otter-sitl/parameters", "version": 2, "parameters": {}, "sha256": "0"},
+         "checksum mismatch"),
         ({"format": "otter-sitl/parameters", "version": 1, "parameters": []},
          "expected a 'parameters' object, got list"),
         ({"format": "otter-sitl/parameters", "version": 1, "parameters": {"A": "x"}},
@@ -169,3 +173,38 @@ def test_state_dir_that_is_a_file_refused(tmp_path):
     path.write_text("x")
     with pytest.raises(StateStoreError, match="expected a directory, got a file"):
         StateStore(path)
+
+
+def test_a_changed_byte_is_caught_by_the_checksum(store):
+    store.save_plan(0, [{"seq": 0, "x": 599000000}])
+    path = store.plan_path(0)
+    path.write_text(path.read_text().replace("599000000", "599000001"))
+    with pytest.raises(StateStoreError, match=r"mission\.json: checksum mismatch"):
+        store.load_plan(0)
+
+
+def test_version_1_files_without_checksum_are_still_read(store):
+    store.parameters_path.write_text(
+        json.dumps({"format": "otter-sitl/parameters", "version": 1, "parameters": {"A": 1}})
+    )
+    assert store.load_parameters() == {"A": 1}
+
+
+def test_home_round_trip_and_range_checks(store):
+    assert store.load_home() is None
+    store.save_home((63.4, 10.4, 5.0))
+    assert store.load_home() == (63.4, 10.4, 5.0)
+    with pytest.raises(StateStoreError, match="home latitude/longitude out of range"):
+        store.save_home((91.0, 10.4, 5.0))
+    with pytest.raises(StateStoreError, match="expected a finite home"):
+        store.save_home((float("nan"), 10.4, 5.0))
+    assert store.load_home() == (63.4, 10.4, 5.0)  # a refused save changes nothing
+
+
+def test_quarantine_moves_a_file_aside_without_overwriting_earlier_ones(store):
+    for text in ("first", "second"):
+        store.parameters_path.write_text(text)
+        store.quarantine(store.parameters_path)
+    assert not store.parameters_path.exists()
+    assert (store.path / "parameters.json.corrupt-1").read_text() == "first"
+    assert (store.path / "parameters.json.corrupt-2").read_text() == "second"

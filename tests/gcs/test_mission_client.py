@@ -248,16 +248,16 @@ def test_clear_one_type_and_all_types():
     )
 
 
-def test_no_vehicle_means_a_timeout_after_5_retries_of_1_5_s():
+def test_no_vehicle_means_a_timeout_after_12_retries_of_1_5_s():
     client = MissionClient(*GCS, *VEHICLE)
     sent = client.start_upload(mavsdk_mission(), MISSION, 0.0)
     t = 0.0
     while not client.finished:
         t += 0.001
         sent += client.tick(t)
-    assert [o.message.get_type() for o in sent] == ["MISSION_COUNT"] * 6
-    assert t == pytest.approx(6 * 1.5, abs=0.01)
-    with pytest.raises(MissionTransferError, match="no answer from vehicle 1/1 after 5 retries"):
+    assert [o.message.get_type() for o in sent] == ["MISSION_COUNT"] * 13
+    assert t == pytest.approx(13 * 1.5, abs=0.01)
+    with pytest.raises(MissionTransferError, match="no answer from vehicle 1/1 after 12 retries"):
         client.result()
 
 

@@ -129,9 +129,9 @@ def test_unknown_name_times_out_after_retries():
     link = Link(loss=0.0, seed=0)
     result = link.run(link.client.start_get("NO_SUCH", 0.0))
     assert result.outcome is Outcome.TIMEOUT
-    assert result.reason == "no PARAM_VALUE for NO_SUCH after 4 PARAM_REQUEST_READ"
-    assert link.sent_to_vehicle == 4
-    assert 4.0 <= link.now_s < 4.1  # 1 s retry interval, 3 retries
+    assert result.reason == "no PARAM_VALUE for NO_SUCH after 9 PARAM_REQUEST_READ"
+    assert link.sent_to_vehicle == 9
+    assert 9.0 <= link.now_s < 9.3  # 1 s retry interval, 8 retries (link steps of 0.25 s)
 
 
 def test_retry_schedule_of_a_get_is_one_second():
@@ -145,8 +145,8 @@ def test_retry_schedule_of_a_get_is_one_second():
         if step.send:
             sends.append((t, len(step.send)))
         finished = step.finished
-    assert [s[0] for s in sends] == [0.0, 1.0, 2.0, 3.0]
-    assert finished.outcome is Outcome.TIMEOUT and t == 4.0
+    assert [s[0] for s in sends] == [float(k) for k in range(9)]
+    assert finished.outcome is Outcome.TIMEOUT and t == 9.0
 
 
 def test_busy_and_invalid_starts_refused():
@@ -233,9 +233,9 @@ def test_list_get_set_with_30_percent_loss():
 
 
 def test_loss_statistics_over_seeds():
-    """Lists always complete; with 3 retries a get fails only when 4 round trips are lost
-    (0.51**4 = 7 %, measured 6-7 % over 300 seeds); a set never leaves the vehicle with a
-    value the client did not see."""
+    """Lists always complete; with 8 retries a get fails only when 9 round trips are lost
+    (0.51**9 = 0.2 %); a set never leaves the vehicle with a value the client did not
+    see."""
     lists_done = gets_done = sets_done = 0
     runs = 40
     for seed in range(runs):
@@ -251,5 +251,5 @@ def test_loss_statistics_over_seeds():
         else:
             assert result.outcome is Outcome.TIMEOUT
     assert lists_done == runs
-    assert gets_done >= 0.8 * runs
-    assert sets_done >= 0.8 * runs
+    assert gets_done >= runs - 1
+    assert sets_done >= runs - 1

@@ -185,6 +185,7 @@ class SitlProcesses:
         plant_url: str | None = None,
         params: Sequence[str | tuple[str, float]] = (),
         duration_s: float = 300.0,
+        extra_args: Sequence[str] = (),
     ) -> AutopilotProcess:
         """Start ``otter-autopilot``.
 
@@ -200,6 +201,8 @@ class SitlProcesses:
             ``--param`` options.
         duration_s : float
             The process's own wall-clock limit [s] (a safety net should teardown not run).
+        extra_args : sequence of str
+            More options (``--link-faults``, ``--signing-key``, ...).
         """
         urls = tuple(gcs_urls) if gcs_urls is not None else (gcs_link()[0],)
         plant = plant_url if plant_url is not None else f"udpout:127.0.0.1:{free_udp_port()}"
@@ -211,6 +214,7 @@ class SitlProcesses:
         for param in params:
             text = param if isinstance(param, str) else f"{param[0]}={param[1]:g}"
             args += ["--param", text]
+        args += list(extra_args)
         log_path = self.base_dir / f"autopilot-{len(self.started)}.log"
         proc, log_file = _launch("otter-autopilot", "autopilot.node.process", args, log_path)
         process = AutopilotProcess(

@@ -1,0 +1,135 @@
+"""Mission transfers over a poor radio: 30 % loss each way, duplicates, reordering, corrupt
+bytes (``otter-autopilot --link-faults gcs:...``), with otter-gcs and with MAVProxy.
+
+Each of the 20 rounds uploads one of two plans and downloads it again; the download must be
+the plan just uploaded, item for item. Real processes, real UDP on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import pytest
+import sitl_support as _sitl
+from mavproxy_console import MAVPROXY, MavproxyConsole, same_items
+
+from gcs.cli import download_items, set_parameter, upload_items
+from gcs.connection import VehicleConnection
+from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
+
+REPO = Path(__file__).resolve().parents[2]
+ROUNDS = 20
+FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
+START_TIMEOUT_S = 30.0
+
+pytestmark = pytest.mark.slow
+
+
+def _plans() -> tuple[tuple, tuple]:
+    """Two different five-item plans (the thesis mission's first items, and shifted)."""
+    items = tuple(read_mission_file(REPO / "missions" / "thesis.waypoints").mission)[:5]
+    shifted = tuple(dataclasses.replace(i, x=i.x + 1000, y=i.y - 700) for i in items)
+    return items, shifted
+
+
+def _key(items) -> list[tuple]:
+    return [(i.seq, i.command, i.x, i.y, i.param1, i.param2) for i in items]
+
+
+def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autopilot, tmp_path):
+    gcs_url, client_url = _sitl.gcs_listen_link()
+    autopilot = start_autopilot(
+        state_dir=tmp_path / "state",
+        gcs_urls=[gcs_url],
+        extra_args=[f"--link-faults={FAULTS.format(seed=1)}"],
+    )
+    plans = _plans()
+    succeeded = 0
+    wall0 = time.monotonic()
+    with VehicleConnection(client_url) as link:
+        link.wait_heartbeat(START_TIMEOUT_S)
+        for k in range(ROUNDS):
+            plan = plans[k % 2]
+            assert upload_items(link, plan, 0) == len(plan)
+            succeeded += _key(download_items(link, 0)) == _key(plan)
+        # parameter sets over the same link
+        for value in (1.1, 1.2, 1.3, 1.4, 1.5):
+            assert set_parameter(link, "WP_SPEED", value).value == pytest.approx(value)
+    print(f"otter-gcs: {succeeded}/{ROUNDS} round trips in {time.monotonic() - wall0:.1f} s")
+    assert succeeded == ROUNDS
+    assert autopilot.running, autopilot.log_text()
+
+
+@pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy not installed")
+def test_mavproxy_uploads_and_lists_20_of_20_at_30_percent_loss(start_autopilot, tmp_path):
+    """MAVProxy sends MISSION_COUNT and MISSION_REQUEST_LIST once, and ignores re-requests of
+    the last item once it has sent it: when one of those is lost the vehicle gives the upload
+    up (its old plan stays) and MAVProxy's console says nothing more. The test then types
+    the command again, as a user would; every round must end with MAVProxy listing back the
+    plan it loaded, and the tries are counted."""
+    mavproxy_gcs, mavproxy_url = _sitl.gcs_link()
+    autopilot = start_autopilot(
+        state_dir=tmp_path / "state",
+        gcs_urls=[mavproxy_gcs],
+        extra_args=[f"--link-faults={FAULTS.format(seed=2)}"],
+    )
+    plans = _plans()
+    names = ("a.waypoints", "b.waypoints")
+    for name, plan in zip(names, plans, strict=True):
+        write_mission_file(tmp_path / name, MissionFile(mission=plan))
+    console = MavproxyConsole(mavproxy_url, tmp_path)
+    succeeded = loads = 0
+    try:
+        console.expect(r"Detected vehicle 1:1", START_TIMEOUT_S)
+        for k in range(ROUNDS):
+            plan = plans[k % 2]
+            for _attempt in range(10):
+                loads += 1
+                console.send(f"wp load {names[k % 2]}")
+                if not _quietly(console, r"Sent all \d+ waypoints|ACCEPTED", 4.0):
+                    continue
+                listed = _listed(console, tmp_path / f"listed{k}.waypoints")
+                if listed is not None and _close(listed, plan):
+                    succeeded += 1
+                    break
+    finally:
+        console.stop()
+    print(f"MAVProxy: {succeeded}/{ROUNDS} rounds, {loads} 'wp load' typed")
+    assert succeeded == ROUNDS
+    assert autopilot.running, autopilot.log_text()
+
+
+def _quietly(console: MavproxyConsole, pattern: str, timeout_s: float):
+    """The match, or None if MAVProxy printed none within ``timeout_s``."""
+    try:
+        return console.expect(pattern, timeout_s)
+    except AssertionError:
+        return None
+
+
+def _close(got, expected) -> bool:
+    """The same plan, positions within MAVProxy's 1e-6 deg of its saved files."""
+    try:
+        same_items(got, expected, 1.0e-6)
+    except AssertionError:
+        return False
+    return True
+
+
+def _listed(console: MavproxyConsole, path: Path) -> list | None:
+    """``wp list`` (typed again while nothing comes back) then ``wp save``: the plan as
+    MAVProxy got it, None if it got none."""
+    for _attempt in range(10):
+        console.send("wp list")
+        match = _quietly(console, r"Saved (\d+) waypoints to|Requesting 0 ", 4.0)
+        if match is None:
+            continue
+        if match.group(1) is None:
+            return []
+        console.send(f"wp save {path.name}")
+        if _quietly(console, rf"Saved \d+ waypoints to {path.name}", 4.0) is None:
+            return None
+        return list(read_mission_file(path).mission)
+    return None

@@ -1,0 +1,116 @@
+"""Crash-safe state: ``kill -9`` of a real ``otter-autopilot`` at random moments of a series of
+uploads, restart, download: the plan is the old one or the new one, never a mix; the boat
+comes back disarmed in HOLD; a damaged state file is reported, moved aside, defaults used.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sitl_support as _sitl
+
+from autopilot.vehicle.modes import Mode
+from gcs.cli import download_items, upload_items
+from gcs.connection import OperationTimeoutError, VehicleConnection
+from gcs.mission_client import MissionClient, MissionTransferError
+from gcs.mission_file import read_mission_file
+
+REPO = Path(__file__).resolve().parents[2]
+UPLOADS = 50
+KILLS = 6
+START_TIMEOUT_S = 30.0
+SEED = 2026
+
+pytestmark = pytest.mark.slow
+
+
+def _plan(k: int) -> tuple:
+    """Upload k's plan: 3 to 9 items, every item tagged with k (a mix shows)."""
+    base = tuple(read_mission_file(REPO / "missions" / "thesis.waypoints").mission)
+    n = 3 + k % 7
+    items = [dataclasses.replace(base[i % len(base)], seq=i) for i in range(n)]
+    return tuple(dataclasses.replace(i, x=i.x + 10 * k, y=i.y - 10 * k) for i in items)
+
+
+def _key(items) -> list[tuple]:
+    return [(i.seq, i.command, i.x, i.y) for i in items]
+
+
+def test_kill_9_during_uploads_leaves_the_old_or_the_new_plan(start_autopilot, tmp_path):
+    rng = np.random.default_rng(SEED)
+    state = tmp_path / "state"
+    gcs_url, client_url = _sitl.gcs_listen_link()
+    kill_at = set(rng.choice(np.arange(1, UPLOADS), size=KILLS, replace=False).tolist())
+    print(f"seed {SEED}: kill -9 during uploads {sorted(kill_at)}")
+    accepted: tuple = ()
+    outcomes = {"old": 0, "new": 0}
+    autopilot = start_autopilot(state_dir=state, gcs_urls=[gcs_url])
+    link = VehicleConnection(client_url)
+    link.wait_heartbeat(START_TIMEOUT_S)
+    try:
+        for k in range(UPLOADS):
+            plan = _plan(k)
+            if k not in kill_at:
+                assert upload_items(link, plan, 0) == len(plan)
+                accepted = plan
+                continue
+            # kill -9 at a random moment of this upload (most uploads take 20-200 ms)
+            delay_s = float(rng.uniform(0.0, 0.15))
+            killer = threading.Timer(delay_s, autopilot.proc.kill)
+            killer.start()
+            client = MissionClient(link.system_id, link.component_id, *link.target)
+            start = client.start_upload(plan, 0, time.monotonic())
+            with contextlib.suppress(MissionTransferError, OperationTimeoutError):
+                # the vehicle dies mid-transfer: no need to wait for the client's retries
+                link.run_mission_operation(client, start, timeout_s=1.0)
+            killer.join()
+            autopilot.proc.wait(10)
+            link.close()
+            autopilot = start_autopilot(state_dir=state, gcs_urls=[gcs_url])
+            link = VehicleConnection(client_url)
+            heartbeat = link.wait_heartbeat(START_TIMEOUT_S)
+            assert not heartbeat.base_mode & 128, "armed after a restart"
+            assert heartbeat.custom_mode == int(Mode.HOLD)
+            got = _key(download_items(link, 0))
+            assert got in (_key(accepted), _key(plan)), f"upload {k}: a mix after kill -9"
+            if got == _key(plan):
+                outcomes["new"] += 1
+                accepted = plan
+            else:
+                outcomes["old"] += 1
+        assert _key(download_items(link, 0)) == _key(accepted)
+    finally:
+        link.close()
+    print(f"{UPLOADS} uploads, {KILLS} kill -9: {outcomes['old']} old, {outcomes['new']} new")
+    assert "corrupt" not in " ".join(p.name for p in state.iterdir())
+
+
+def test_a_damaged_state_file_is_reported_moved_aside_and_defaults_used(start_autopilot, tmp_path):
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "mission.json").write_text('{"format": "otter-sitl/plan", "version": 2, "ite')
+    (state / "parameters.json").write_text("\x00\x01garbage")
+    gcs_url, client_url = _sitl.gcs_listen_link()
+    autopilot = start_autopilot(state_dir=state, gcs_urls=[gcs_url])
+    texts: list[str] = []
+    with VehicleConnection(client_url) as link:
+        # our HEARTBEAT makes the autopilot announce what it could not load
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while time.monotonic() < deadline and sum("not loaded" in t for t in texts) < 2:
+            msg = link.recv(0.5)
+            if msg is not None and msg.get_type() == "STATUSTEXT" and msg.chunk_seq == 0:
+                texts.append(msg.text)
+        assert download_items(link, 0) == ()
+    log = autopilot.log_text()
+    assert "Plan type 0 not loaded" in log and "mission.json.corrupt-1" in log
+    assert "Parameters not loaded" in log and "parameters.json.corrupt-1" in log
+    assert (state / "mission.json.corrupt-1").exists()
+    assert (state / "parameters.json.corrupt-1").exists()
+    assert any("Plan type 0 not loaded" in t for t in texts), texts
+    assert any("Parameters not loaded" in t for t in texts), texts
