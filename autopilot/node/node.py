@@ -34,7 +34,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.angles import ssa
-from autopilot.navigation.measurements import AttitudeSample, ImuSample
+from autopilot.navigation.measurements import AttitudeSample, ImuSample, MeasurementError
 from autopilot.node.protocol_version import (
     MAVLINK_MSG_ID_PROTOCOL_VERSION,
     protocol_version_message,
@@ -105,6 +105,9 @@ _NEEDS_POSITION = frozenset(
     }
 )
 _FLOAT32 = struct.Struct("<ff")
+#: HIL_GPS fixes beyond this latitude [deg] or this distance from the origin [m] are refused.
+_GNSS_LAT_LIMIT_DEG = 89.0
+_GNSS_RANGE_M = 100_000.0
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
 #: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
@@ -113,6 +116,18 @@ _REQUEST_COMMAND_MESSAGES = {
     mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: MAVLINK_MSG_ID_PROTOCOL_VERSION,
     mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION,
 }
+#: Commands whose param1/param2 are whole numbers (ids, indices, intervals, actions).
+_INTEGER_PARAM_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_SET_MODE,
+        mavlink.MAV_CMD_MISSION_START,
+        mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+        mavlink.MAV_CMD_REQUEST_MESSAGE,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+        mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+        mavlink.MAV_CMD_PREFLIGHT_STORAGE,
+    }
+)
 _FTP_NAK = 129
 _FTP_ERR_FILE_NOT_FOUND = 10
 _FTP_ERR_UNKNOWN_COMMAND = 7
@@ -291,9 +306,12 @@ class AutopilotNode:
         if kind == "HIL_GPS":
             self._on_gps(msg)
         elif kind == "ATTITUDE":
-            self.vehicle.handle_attitude(
-                AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
-            )
+            try:
+                sample = AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
+            except MeasurementError:
+                self.counters.bad_sensor += 1  # NaN/Inf attitude
+                return None
+            self.vehicle.handle_attitude(sample)
         else:
             self.counters.foreign += 1
         return None
@@ -312,6 +330,16 @@ class AutopilotNode:
 
     def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
         if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+            return
+        lat_deg, lon_deg = msg.lat * 1e-7, msg.lon * 1e-7
+        # The local flat-Earth frame holds within +-89 deg latitude; a fix far from the
+        # origin (the far side of the Earth) is a broken or hostile sensor, not a boat.
+        far = not (abs(lat_deg) <= _GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0)
+        origin = self.vehicle.origin
+        if not far and origin is not None:
+            far = math.hypot(*origin.to_ned(lat_deg, lon_deg)) > _GNSS_RANGE_M
+        if far:
+            self.counters.bad_sensor += 1
             return
         heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
         self._last_gps = msg
@@ -740,7 +768,11 @@ class AutopilotNode:
             x_deg, y_deg, z = msg.param5, msg.param6, msg.param7
         extra: list[mavlink.MAVLink_message] = []
         v = self.vehicle
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        if cmd in _INTEGER_PARAM_COMMANDS and not all(
+            math.isfinite(x) and abs(x) < 2**31 for x in p[:2]
+        ):
+            result = CommandResult(MAV_RESULT_DENIED, "Command parameter is not a number")
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             force = abs(p[1] - 21196.0) < 0.5
             result = v.arm(force=force) if p[0] >= 0.5 else v.disarm(force=force)
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
@@ -767,7 +799,11 @@ class AutopilotNode:
             mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
             mavlink.MAV_CMD_GET_HOME_POSITION,
         ):
-            msg_id = _REQUEST_COMMAND_MESSAGES.get(cmd, int(p[0]))
+            msg_id = (
+                _REQUEST_COMMAND_MESSAGES[cmd]
+                if cmd != mavlink.MAV_CMD_REQUEST_MESSAGE
+                else int(p[0])
+            )
             extra = self.build(msg_id)
             result = CommandResult(MAV_RESULT_ACCEPTED if extra else MAV_RESULT_DENIED)
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:

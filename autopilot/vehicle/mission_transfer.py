@@ -13,7 +13,7 @@ States (all transitions are in :meth:`MissionTransfer.handle` and :meth:`Mission
     IDLE --COUNT(n>0)--> RECEIVING --last item, valid--> IDLE (plan swapped, ACK ACCEPTED)
                                    --last item, invalid--> IDLE (old plan, ACK <error>)
                                    --5 retries timed out--> IDLE (ACK OPERATION_CANCELLED)
-                                   --ACK from partner--> IDLE (partner cancelled)
+                                   --error ACK from partner--> IDLE (partner cancelled)
     IDLE --REQUEST_LIST(n>0)--> SENDING --last item sent / ACK / idle timeout--> IDLE
 
 While RECEIVING, other senders get MISSION_ACK DENIED; a new COUNT, REQUEST_LIST or
@@ -274,8 +274,11 @@ class MissionTransfer:
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             return self._on_item(msg, mission_type, sender, now_s)
         # MISSION_ACK: the partner ends its download, or cancels its upload (old plan kept).
+        # An ACCEPTED one during an upload is a late or duplicated end of an earlier
+        # download (a poor link delivers those), not a cancel.
+        cancels_upload = isinstance(state, Receiving) and msg.type != mavlink.MAV_MISSION_ACCEPTED
         if (
-            isinstance(state, Receiving | Sending)
+            (cancels_upload or isinstance(state, Sending))
             and state.partner == sender
             and state.mission_type == mission_type
         ):

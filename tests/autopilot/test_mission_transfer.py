@@ -286,6 +286,19 @@ def test_partner_ack_cancels_its_upload(vehicle):
     assert vehicle.tick(50.0) == []
 
 
+def test_a_late_accepted_ack_of_a_download_does_not_cancel_the_upload(vehicle, accepted):
+    gcs = Gcs(vehicle)
+    items = plan_items(3)
+    replies = gcs.count(3)
+    replies = gcs.item(items[0])
+    # the ACK that ended an earlier download, delivered late (or twice) by a poor link
+    assert gcs.send(mavlink.MAVLink_mission_ack_message(1, 1, 0, MISSION))[0] == []
+    assert only(replies, "MISSION_REQUEST_INT").seq == 1
+    gcs.item(items[1])
+    assert only(gcs.item(items[2]), "MISSION_ACK").type == mavlink.MAV_MISSION_ACCEPTED
+    assert vehicle.plan(MISSION).count == 3
+
+
 def test_download_answers_requests_with_items_verbatim_and_does_not_wait_for_ack(vehicle):
     mavproxy_style = [wp(0, frame=0, z=12.0, current=1), *plan_items(3)[1:]]
     mavproxy_style[1] = wp(1, frame=3)
