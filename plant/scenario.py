@@ -491,6 +491,8 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{src}: cannot read the scenario file: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{src}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{src}: not UTF-8 text at byte {exc.start}") from exc
 
     top = {
         "name",

@@ -35,8 +35,9 @@ from plant.scenario import load_scenario
 from plant.sim import PlantSim
 
 SEED = 20261217
-BATCHES = int(os.environ.get("OTTER_FUZZ_BATCHES", "2100"))
-BATCH = 50  # datagrams per batch: BATCHES * BATCH > 100,000 (each to the node and the plant)
+BATCHES = int(os.environ.get("OTTER_FUZZ_BATCHES", "500"))
+BATCH = 200  # seeded datagrams per batch, and up to STRUCTURED drawn by hypothesis
+STRUCTURED = 8  # BATCHES * BATCH > 100,000 datagrams, each to the node and to the plant
 COUNTS = {"node": 0, "plant": 0}
 
 pytestmark = pytest.mark.slow
@@ -117,23 +118,79 @@ def messages(draw):
     return cls(*values)
 
 
-@st.composite
-def datagrams(draw):
-    """(bytes, intact): packed messages, or the same damaged, or random bytes."""
-    kind = draw(st.sampled_from(["intact", "intact", "intact", "flip", "cut", "junk", "random"]))
-    if kind == "random":
-        return draw(st.binary(min_size=1, max_size=300)), False
-    msg = draw(messages())
-    src = draw(st.sampled_from([(255, 190), (254, 1), (1, 200), (0, 0)]))
-    data = encode(msg, seq=draw(st.integers(0, 255)), system_id=src[0], component_id=src[1])
+def _damage(data: bytes, kind: str, rng: np.random.Generator) -> bytes:
     if kind == "flip":
-        i = draw(st.integers(0, len(data) - 1))
-        data = data[:i] + bytes([data[i] ^ draw(st.integers(1, 255))]) + data[i + 1 :]
-    elif kind == "cut":
-        data = data[: draw(st.integers(1, len(data) - 1))]
-    elif kind == "junk":
-        data += draw(st.binary(min_size=1, max_size=40))
-    return data, kind == "intact"
+        i = int(rng.integers(len(data)))
+        return data[:i] + bytes([data[i] ^ int(rng.integers(1, 256))]) + data[i + 1 :]
+    if kind == "cut":
+        return data[: int(rng.integers(1, len(data)))]
+    return data + rng.bytes(int(rng.integers(1, 41)))  # junk appended
+
+
+_HOSTILE = (math.nan, math.inf, -math.inf, -1.0, 0.0, 1.0, 3.4e38, -3.4e38, 1e-45, 65535.0)
+_SPECIAL_INTS = {
+    "command": _COMMANDS,
+    "target_system": [0, 1],
+    "target": [0, 1],
+    "target_component": [0, 1],
+    "mission_type": [0, 1, 2, 255],
+    "count": [0, 1, 5, 65535],
+    "seq": [0, 1, 2, 65535],
+}
+_NAMES = [b"WP_SPEED", b"SYSID_THISMAV", b"CRS_CTRL", b"WP_RADIUS", b"\xff\xfe\xc3\xa9"]
+
+
+def _random_value(name: str, wire_type: str, rng: np.random.Generator):
+    if wire_type in ("float", "double"):
+        if rng.random() < 0.3:
+            return _HOSTILE[int(rng.integers(len(_HOSTILE)))]
+        return float(np.float32(rng.standard_normal() * 10.0 ** int(rng.integers(-3, 9))))
+    low, high = _INT_RANGES[wire_type]
+    special = _SPECIAL_INTS.get(name)
+    if special is not None and rng.random() < 0.5:
+        return min(max(special[int(rng.integers(len(special)))], low), high)
+    if rng.random() < 0.3:
+        return (low, high, 0, 1)[int(rng.integers(4))]
+    return int(rng.integers(low, high, endpoint=True, dtype=np.uint64 if low == 0 else np.int64))
+
+
+def random_message(rng: np.random.Generator):
+    """One message of a type the receivers meet, every field hostile or random (the bulk
+    of the fuzzing: the same distributions as :func:`messages`, drawn fast)."""
+    cls = _TYPES[int(rng.integers(len(_TYPES)))]
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+    values = []
+    for name, wire_type in zip(cls.fieldnames, cls.fieldtypes, strict=True):
+        length = lengths.get(name, 0)
+        if wire_type == "char":
+            if name == "param_id" and rng.random() < 0.5:
+                values.append(_NAMES[int(rng.integers(len(_NAMES)))])
+            else:
+                values.append(rng.bytes(int(rng.integers(0, length + 1))))
+        elif length:
+            values.append([_random_value(name, wire_type, rng) for _ in range(length)])
+        else:
+            values.append(_random_value(name, wire_type, rng))
+    return cls(*values)
+
+
+def random_datagrams(seed_value: int, n: int, structured: list) -> list[tuple[bytes, bool]]:
+    """``n`` datagrams from a seeded generator plus the hypothesis-drawn ``structured``
+    messages, each intact, damaged (flipped, cut, junk appended) or replaced by random
+    bytes; (bytes, intact)."""
+    rng = np.random.default_rng(seed_value)
+    out = []
+    for k in range(n + len(structured)):
+        kind = ("intact", "intact", "intact", "flip", "cut", "junk", "random")[int(rng.integers(7))]
+        if kind == "random":
+            out.append((rng.bytes(int(rng.integers(1, 301))), False))
+            continue
+        msg = structured[k - n] if k >= n else random_message(rng)
+        src = ((255, 190), (254, 1), (1, 200), (0, 0))[int(rng.integers(4))]
+        data = encode(msg, seq=int(rng.integers(256)), system_id=src[0], component_id=src[1])
+        # junk after a whole frame leaves that frame valid: it may act
+        out.append((_damage(data, kind, rng), kind == "junk") if kind != "intact" else (data, True))
+    return out
 
 
 def _stored(node: AutopilotNode) -> tuple:
@@ -208,9 +265,15 @@ def plant_link():
         HealthCheck.large_base_example,
     ],
 )
-@given(batch=st.lists(datagrams(), min_size=BATCH, max_size=BATCH))
-def test_fuzzed_datagrams_never_break_the_node_or_the_plant(node_and_store, plant_link, batch):
+@given(
+    batch_seed=st.integers(0, 2**32 - 1),
+    structured=st.lists(messages(), max_size=STRUCTURED),
+)
+def test_fuzzed_datagrams_never_break_the_node_or_the_plant(
+    node_and_store, plant_link, batch_seed, structured
+):
     node, store = node_and_store
+    batch = random_datagrams(batch_seed, BATCH, structured)
     link, sender, port = plant_link
     decoder = HilDecoder()
     t = 0.0
@@ -230,8 +293,8 @@ def test_fuzzed_datagrams_never_break_the_node_or_the_plant(node_and_store, plan
         sender.sendto(data, ("127.0.0.1", port))
         COUNTS["plant"] += 1
     # the plant drains its socket through its real receive path and steps on valid commands
-    deadline = time.monotonic() + 0.2
-    while (msg := link.receive(deadline)) is not None:
+    # loopback datagrams are in the socket once sendto returns: read until it is empty
+    while (msg := link.receive(time.monotonic())) is not None:
         cmd = link._decode(msg)
         if cmd is not None:
             out = link.sim.step_commands(cmd.c_left, cmd.c_right)
@@ -246,3 +309,51 @@ def test_zz_the_fuzz_run_reports_its_seed_and_count():
         f"{COUNTS['plant']} to the plant"
     )
     assert COUNTS["node"] >= 100_000 and COUNTS["plant"] >= 100_000
+
+
+def _gcs(node: AutopilotNode, msg) -> list:
+    return [o.message for o in node.handle_gcs(_received(msg), 1.0)]
+
+
+def test_the_named_hostile_inputs_are_refused_with_the_right_answer():
+    node = AutopilotNode()
+    wp = mavlink.MAVLink_mission_item_int_message
+    # 65,535 mission items: no space
+    (ack,) = [m for m in _gcs(node, mavlink.MAVLink_mission_count_message(1, 1, 65535, 0))
+              if m.get_type() == "MISSION_ACK"]  # fmt: skip
+    assert ack.type == mavlink.MAV_MISSION_NO_SPACE
+    # a NaN latitude (MISSION_ITEM, float) and an acceptance radius of -1: refused, plan kept
+    for item in (
+        mavlink.MAVLink_mission_item_message(1, 1, 0, 3, 16, 0, 1, 0, 2, 0, 0, math.nan, 10, 0),
+        wp(1, 1, 0, 3, 16, 0, 1, 0, -1.0, 0, 0, 634000000, 104000000, 0),
+    ):
+        _gcs(node, mavlink.MAVLink_mission_count_message(1, 1, 1, 0))
+        replies = _gcs(node, item)
+        ack = next(m for m in replies if m.get_type() == "MISSION_ACK")
+        assert ack.type != mavlink.MAV_MISSION_ACCEPTED
+        assert node.missions.plan(0).count == 0
+    # a parameter name of non-ASCII bytes: unknown, nothing changed
+    table = node.params.table.to_dict()
+    _gcs(node, mavlink.MAVLink_param_set_message(1, 1, b"\xff\xfe\xc3\xa9", 1.0, 9))
+    assert node.params.table.to_dict() == table
+
+    # a HIL_GPS from the far side of the Earth, after a fix at the origin: refused
+    def gps(lat_e7: int, lon_e7: int, t_usec: int):
+        return mavlink.MAVLink_hil_gps_message(
+            t_usec, 3, lat_e7, lon_e7, 0, 100, 100, 0, 0, 0, 0, 0, 12, 0, 0
+        )
+
+    node.handle_plant(_received(gps(634000000, 104000000, 1_000_000)))
+    fixes = node.counters.gnss_fixes
+    node.handle_plant(_received(gps(-634000000, -1696000000, 1_200_000)))
+    assert node.counters.gnss_fixes == fixes and node.counters.bad_sensor == 1
+
+    # a HIL_SENSOR whose time jumps back: counted as stale, not a control step
+    def sensor(t_usec: int):
+        return mavlink.MAVLink_hil_sensor_message(
+            t_usec, 0, 0, -9.81, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+
+    node.handle_plant(_received(sensor(2_000_000)))
+    assert node.handle_plant(_received(sensor(1_000_000))) is None
+    assert node.counters.stale_sensor == 1 and node.time_usec == 2_000_000
