@@ -119,17 +119,15 @@ def _close(got, expected) -> bool:
 
 
 def _listed(console: MavproxyConsole, path: Path) -> list | None:
-    """``wp list`` (typed again while nothing comes back) then ``wp save``: the plan as
-    MAVProxy got it, None if it got none."""
+    """``wp list`` (typed again while nothing comes back): the plan as MAVProxy got it and
+    saved it (``way.txt`` in its directory, copied to ``path``), None if it got none."""
     for _attempt in range(10):
         console.send("wp list")
-        match = _quietly(console, r"Saved (\d+) waypoints to|Requesting 0 ", 4.0)
+        match = _quietly(console, r"Saved (\d+) waypoints to (\S+)|Requesting 0 ", 4.0)
         if match is None:
             continue
         if match.group(1) is None:
             return []
-        console.send(f"wp save {path.name}")
-        if _quietly(console, rf"Saved \d+ waypoints to {path.name}", 4.0) is None:
-            return None
+        path.write_bytes(Path(match.group(2)).read_bytes())
         return list(read_mission_file(path).mission)
     return None

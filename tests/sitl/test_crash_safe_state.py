@@ -5,9 +5,7 @@ comes back disarmed in HOLD; a damaged state file is reported, moved aside, defa
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import threading
 import time
 from pathlib import Path
 
@@ -17,13 +15,13 @@ import sitl_support as _sitl
 
 from autopilot.vehicle.modes import Mode
 from gcs.cli import download_items, upload_items
-from gcs.connection import OperationTimeoutError, VehicleConnection
-from gcs.mission_client import MissionClient, MissionTransferError
+from gcs.connection import VehicleConnection
+from gcs.mission_client import MissionClient
 from gcs.mission_file import read_mission_file
 
 REPO = Path(__file__).resolve().parents[2]
 UPLOADS = 50
-KILLS = 6
+KILLS = 10
 START_TIMEOUT_S = 30.0
 SEED = 2026
 
@@ -60,16 +58,20 @@ def test_kill_9_during_uploads_leaves_the_old_or_the_new_plan(start_autopilot, t
                 assert upload_items(link, plan, 0) == len(plan)
                 accepted = plan
                 continue
-            # kill -9 at a random moment of this upload (most uploads take 20-200 ms)
-            delay_s = float(rng.uniform(0.0, 0.15))
-            killer = threading.Timer(delay_s, autopilot.proc.kill)
-            killer.start()
+            # kill -9 mid-upload: after a random number of the vehicle's item requests have
+            # been answered (all of them: the kill races the vehicle's save of the plan)
+            answer = int(rng.integers(0, len(plan) + 1))
             client = MissionClient(link.system_id, link.component_id, *link.target)
-            start = client.start_upload(plan, 0, time.monotonic())
-            with contextlib.suppress(MissionTransferError, OperationTimeoutError):
-                # the vehicle dies mid-transfer: no need to wait for the client's retries
-                link.run_mission_operation(client, start, timeout_s=1.0)
-            killer.join()
+            link.send_all(o.message for o in client.start_upload(plan, 0, time.monotonic()))
+            deadline = time.monotonic() + 5.0
+            while answer > 0 and not client.finished and time.monotonic() < deadline:
+                msg = link.recv(0.1)
+                if msg is None:
+                    continue
+                if msg.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+                    answer -= 1
+                link.send_all(o.message for o in client.handle(msg, time.monotonic()))
+            autopilot.proc.kill()
             autopilot.proc.wait(10)
             link.close()
             autopilot = start_autopilot(state_dir=state, gcs_urls=[gcs_url])
