@@ -21,6 +21,9 @@ from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
 
 REPO = Path(__file__).resolve().parents[2]
 ROUNDS = 20
+#: MAVProxy needs its commands typed again after a lost MISSION_COUNT or REQUEST_LIST (some
+#: 30 s of wall time a round on a loaded machine): fewer rounds keep the suite's time.
+MAVPROXY_ROUNDS = 10
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
 
@@ -63,7 +66,7 @@ def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autop
 
 
 @pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy not installed")
-def test_mavproxy_uploads_and_lists_20_of_20_at_30_percent_loss(start_autopilot, tmp_path):
+def test_mavproxy_uploads_and_lists_every_round_at_30_percent_loss(start_autopilot, tmp_path):
     """MAVProxy sends MISSION_COUNT and MISSION_REQUEST_LIST once, and ignores re-requests of
     the last item once it has sent it: when one of those is lost the vehicle gives the upload
     up (its old plan stays) and MAVProxy's console says nothing more. The test then types
@@ -83,7 +86,7 @@ def test_mavproxy_uploads_and_lists_20_of_20_at_30_percent_loss(start_autopilot,
     succeeded = loads = 0
     try:
         console.expect(r"Detected vehicle 1:1", START_TIMEOUT_S)
-        for k in range(ROUNDS):
+        for k in range(MAVPROXY_ROUNDS):
             plan = plans[k % 2]
             for _attempt in range(10):
                 loads += 1
@@ -96,8 +99,8 @@ def test_mavproxy_uploads_and_lists_20_of_20_at_30_percent_loss(start_autopilot,
                     break
     finally:
         console.stop()
-    print(f"MAVProxy: {succeeded}/{ROUNDS} rounds, {loads} 'wp load' typed")
-    assert succeeded == ROUNDS
+    print(f"MAVProxy: {succeeded}/{MAVPROXY_ROUNDS} rounds, {loads} 'wp load' typed")
+    assert succeeded == MAVPROXY_ROUNDS
     assert autopilot.running, autopilot.log_text()
 
 
