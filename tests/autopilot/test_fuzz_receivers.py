@@ -252,58 +252,57 @@ def plant_link():
     sender.close()
 
 
-@seed(SEED)
-@settings(
-    max_examples=BATCHES,
-    deadline=None,
-    # no shrinking: a failure is reported as found (the seed reproduces it)
-    phases=[Phase.explicit, Phase.generate],
-    database=None,
-    suppress_health_check=[
-        HealthCheck.too_slow,
-        HealthCheck.data_too_large,
-        HealthCheck.large_base_example,
-    ],
-)
-@given(
-    batch_seed=st.integers(0, 2**32 - 1),
-    structured=st.lists(messages(), max_size=STRUCTURED),
-)
-def test_fuzzed_datagrams_never_break_the_node_or_the_plant(
-    node_and_store, plant_link, batch_seed, structured
-):
-    node, store = node_and_store
-    batch = random_datagrams(batch_seed, BATCH, structured)
-    link, sender, port = plant_link
-    decoder = HilDecoder()
-    t = 0.0
-    for data, intact in batch:
-        before = None if intact else _stored(node)
-        t += 0.01
-        for msg in decoder.decode(data):
-            if msg.get_type() == "BAD_DATA":
-                continue
-            node.handle_gcs(msg, t)
-            node.handle_plant(msg)
-        node.tick(t)
-        node.drain()
-        COUNTS["node"] += 1
-        if before is not None:
-            assert _stored(node) == before, "a damaged datagram changed the stored state"
-        sender.sendto(data, ("127.0.0.1", port))
-        COUNTS["plant"] += 1
-    # the plant drains its socket through its real receive path and steps on valid commands
-    # loopback datagrams are in the socket once sendto returns: read until it is empty
-    while (msg := link.receive(time.monotonic())) is not None:
-        cmd = link._decode(msg)
-        if cmd is not None:
-            out = link.sim.step_commands(cmd.c_left, cmd.c_right)
-            assert np.isfinite(link.sim.truth_row()).all() and out.time_usec >= 0
-    _check_valid(node, store)
+def test_fuzzed_datagrams_never_break_the_node_or_the_plant(node_and_store, plant_link):
+    """The property over BATCHES batches, then the figures the issue asks for."""
 
+    @seed(SEED)
+    @settings(
+        max_examples=BATCHES,
+        deadline=None,
+        # no shrinking: a failure is reported as found (the seed reproduces it)
+        phases=[Phase.explicit, Phase.generate],
+        database=None,
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.large_base_example,
+        ],
+    )
+    @given(
+        batch_seed=st.integers(0, 2**32 - 1),
+        structured=st.lists(messages(), max_size=STRUCTURED),
+    )
+    def batch_property(batch_seed, structured):
+        node, store = node_and_store
+        batch = random_datagrams(batch_seed, BATCH, structured)
+        link, sender, port = plant_link
+        decoder = HilDecoder()
+        t = 0.0
+        for data, intact in batch:
+            before = None if intact else _stored(node)
+            t += 0.01
+            for msg in decoder.decode(data):
+                if msg.get_type() == "BAD_DATA":
+                    continue
+                node.handle_gcs(msg, t)
+                node.handle_plant(msg)
+            node.tick(t)
+            node.drain()
+            COUNTS["node"] += 1
+            if before is not None:
+                assert _stored(node) == before, "a damaged datagram changed the stored state"
+            sender.sendto(data, ("127.0.0.1", port))
+            COUNTS["plant"] += 1
+        # the plant drains its socket through its real receive path and steps on valid commands
+        # loopback datagrams are in the socket once sendto returns: read until it is empty
+        while (msg := link.receive(time.monotonic())) is not None:
+            cmd = link._decode(msg)
+            if cmd is not None:
+                out = link.sim.step_commands(cmd.c_left, cmd.c_right)
+                assert np.isfinite(link.sim.truth_row()).all() and out.time_usec >= 0
+        _check_valid(node, store)
 
-def test_zz_the_fuzz_run_reports_its_seed_and_count():
-    """Runs after the property (file order): prints the figures the issue asks for."""
+    batch_property()
     print(
         f"fuzz seed {SEED}: {COUNTS['node']} datagrams to the autopilot node, "
         f"{COUNTS['plant']} to the plant"
