@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.docking_metrics import load_impacts
 from gcs.metrics import load_truth
@@ -51,6 +52,7 @@ from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import RunPlan
 from gcs.summary import mission_targets_ne, result_line, summarize
+from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
 from plant.obstacles import load_obstacle_log
 from plant.scenario import Scenario, ScenarioError, load_scenario
 
@@ -96,12 +98,14 @@ def program_commands(
     plant: str = "udp",
     speed: float | None = None,
     extra_gcs: Sequence[str] = (),
+    autopilot_args: Sequence[str] = (),
 ) -> list[tuple[list[str], str]]:
     """The command lines of the SITL programs and their log names, in start order.
 
     ``plant="udp"``: ``otter-plant`` listening on ``plant_port``, then ``otter-autopilot``
     sending to it; ``"internal"``: ``otter-autopilot --sim`` alone. The autopilot sends to the
-    ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL). The plant
+    ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL), with
+    ``autopilot_args`` (link faults, signing) added to its command line. The plant
     writes its true state to ``truth_path`` and, if given, its obstacles to ``obstacle_path``.
     """
     plant_cmd = [
@@ -127,6 +131,7 @@ def program_commands(
         autopilot_cmd[autopilot_cmd.index("--scenario")] = "--sim"
     for url in extra_gcs:
         autopilot_cmd += ["--gcs", url]
+    autopilot_cmd += autopilot_args
     programs = [(autopilot_cmd, "autopilot.log")]
     if plant == "udp":
         programs.insert(0, (plant_cmd, "plant.log"))
@@ -172,6 +177,9 @@ def run_sitl(
     quiet: bool = False,
     plant: str = "udp",
     plots: bool = True,
+    link_faults: Sequence[str] = (),
+    signing_key_file: Path | None = None,
+    signing_passphrase_file: Path | None = None,
 ) -> dict[str, object]:
     """Fly one mission in SITL over UDP; returns the summary (also written to summary.json).
 
@@ -203,6 +211,13 @@ def run_sitl(
     plots : bool
         Write the PNG figures (about 2.5 s; ``otter-gcs plot DIR/run.tlog`` draws them from
         the log later).
+    link_faults : sequence of str
+        ``--link-faults`` specs, ``[LINK:]SPEC`` with LINK ``plant`` (the HIL link) or
+        ``gcs`` (the autopilot's link to this ground station; its faults act in the
+        autopilot, on both directions); given to ``otter-autopilot``.
+    signing_key_file, signing_passphrase_file : path, optional
+        MAVLink 2 signing for the autopilot and this ground station
+        (:func:`autopilot.node.signing.load_signing_key`).
 
     Raises
     ------
@@ -226,10 +241,22 @@ def run_sitl(
         scen = scen.with_overrides(seed=seed)
     if plant not in PLANT_MODES:
         raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
+    try:
+        faults = faults_per_link(list(link_faults), ("plant", "gcs"))
+        key = load_signing_key(signing_key_file, signing_passphrase_file)
+    except (LinkFaultsError, SigningKeyError) as err:
+        raise SitlError(str(err)) from err
+    if plant == "internal" and "plant" in faults and not faults["plant"].is_clean:
+        raise SitlError("--link-faults plant: --plant internal has no plant link")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
+    autopilot_args = [f"--link-faults={spec}" for spec in link_faults]
+    if signing_key_file is not None:
+        autopilot_args += ["--signing-key", str(signing_key_file)]
+    if signing_passphrase_file is not None:
+        autopilot_args += ["--signing-passphrase-file", str(signing_passphrase_file)]
     obstacles_path = out / "obstacles.csv"
     programs = program_commands(
         scenario,
@@ -241,6 +268,7 @@ def run_sitl(
         plant=plant,
         speed=speed,
         extra_gcs=extra_gcs,
+        autopilot_args=autopilot_args,
     )
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
     with ExitStack() as logs:
@@ -269,7 +297,11 @@ def run_sitl(
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
             result = run_mission_udp(
-                f"udpin:127.0.0.1:{gcs_port}", plan, tlog_path=tlog_path, status=status
+                f"udpin:127.0.0.1:{gcs_port}",
+                plan,
+                tlog_path=tlog_path,
+                status=status,
+                signing_key=key,
             )
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
@@ -359,6 +391,8 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="skip the PNG figures (about 2.5 s; otter-gcs plot DIR/run.tlog draws them from the "
         "log later)",
     )
+    add_link_faults_option(run, links=("plant", "gcs"))
+    add_signing_options(run)
     return parser.parse_args(argv)
 
 
@@ -378,6 +412,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             params=dict(args.param),
             plant=args.plant,
             plots=not args.no_plots,
+            link_faults=args.link_faults,
+            signing_key_file=args.signing_key,
+            signing_passphrase_file=args.signing_passphrase_file,
         )
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)

@@ -39,7 +39,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.angles import ssa
-from autopilot.navigation.measurements import AttitudeSample, ImuSample
+from autopilot.navigation.measurements import AttitudeSample, ImuSample, MeasurementError
 from autopilot.node.protocol_version import (
     MAVLINK_MSG_ID_PROTOCOL_VERSION,
     protocol_version_message,
@@ -113,6 +113,9 @@ _NEEDS_POSITION = frozenset(
 _FLOAT32 = struct.Struct("<ff")
 #: A radar scan that saw nothing (every sector beyond max_distance or not covered).
 _NOTHING_SEEN = np.zeros(0)
+#: HIL_GPS fixes beyond this latitude [deg] or this distance from the origin [m] are refused.
+_GNSS_LAT_LIMIT_DEG = 89.0
+_GNSS_RANGE_M = 100_000.0
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
 #: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
@@ -121,6 +124,18 @@ _REQUEST_COMMAND_MESSAGES = {
     mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: MAVLINK_MSG_ID_PROTOCOL_VERSION,
     mavlink.MAV_CMD_GET_HOME_POSITION: mavlink.MAVLINK_MSG_ID_HOME_POSITION,
 }
+#: Commands whose param1/param2 are whole numbers (ids, indices, intervals, actions).
+_INTEGER_PARAM_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_SET_MODE,
+        mavlink.MAV_CMD_MISSION_START,
+        mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+        mavlink.MAV_CMD_REQUEST_MESSAGE,
+        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+        mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+        mavlink.MAV_CMD_PREFLIGHT_STORAGE,
+    }
+)
 _FTP_NAK = 129
 _FTP_ERR_FILE_NOT_FOUND = 10
 _FTP_ERR_UNKNOWN_COMMAND = 7
@@ -152,6 +167,7 @@ class NodeCounters:
     gnss_fixes: int = 0
     first_pause_usec: int = -1
     free_running_usec: int = -1
+    signing_refused: int = 0
 
 
 class AutopilotNode:
@@ -186,9 +202,12 @@ class AutopilotNode:
         self.notices: list[str] = []
         table = table or default_parameter_table(self.vessel)
         plans: dict[int, MissionPlan] = {}
+        self._stored_home: tuple[float, float, float] | None = None
         if store is not None:
             table, plans = self._load_state(store, table)
         self.vehicle = Vehicle(self.vessel, table)
+        if self._stored_home is not None:
+            self.vehicle.set_home(*self._stored_home)
         self.system_id = int(table.get("SYSID_THISMAV"))
         self.params = ParameterProtocol(
             table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
@@ -234,8 +253,9 @@ class AutopilotNode:
         self._time_usec_at_tick = -2
         self._time_mark_due = False
         self._statustext_id = 0
-        for text in self.notices:
-            self._status(text, SEVERITY_WARNING)
+        # Start-up notices (a state file not loaded, ...) go out when the first ground
+        # station is heard: at start-up nobody may be listening yet.
+        self._unannounced = list(self.notices)
 
     # ------------------------------------------------------------------ persistence
     def _load_state(
@@ -249,15 +269,29 @@ class AutopilotNode:
             for name in restored.rejected:
                 self.notices.append(f"Stored parameter {name} out of range, default kept")
         except StateStoreError as err:
-            self.notices.append(f"Parameters not loaded: {err}")
+            self._quarantine(store, store.parameters_path, f"Parameters not loaded: {err}")
         plans: dict[int, MissionPlan] = {}
         for mission_type in (0, 1, 2):
             try:
                 items = [MissionItem(**d) for d in store.load_plan(mission_type)]
                 plans[mission_type] = MissionPlan(mission_type, tuple(items))
             except (StateStoreError, ValueError, TypeError) as err:
-                self.notices.append(f"Plan type {mission_type} not loaded: {err}")
+                text = f"Plan type {mission_type} not loaded: {err}"
+                self._quarantine(store, store.plan_path(mission_type), text)
+        try:
+            self._stored_home = store.load_home()
+        except StateStoreError as err:
+            self._quarantine(store, store.home_path, f"Home not loaded: {err}")
         return table, plans
+
+    def _quarantine(self, store: StateStore, path: object, text: str) -> None:
+        """An unusable state file: moved aside (defaults used), announced and logged."""
+        try:
+            aside = store.quarantine(path)
+            text += f"; moved to {aside.name}"
+        except OSError as err:
+            text += f"; could not move it aside: {err.strerror}"
+        self.notices.append(text)
 
     def _on_plan_changed(self, plan: MissionPlan) -> None:
         if self.store is not None:
@@ -292,9 +326,12 @@ class AutopilotNode:
         elif kind == "OBSTACLE_DISTANCE":
             self._on_obstacle_distance(msg)
         elif kind == "ATTITUDE":
-            self.vehicle.handle_attitude(
-                AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
-            )
+            try:
+                sample = AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
+            except MeasurementError:
+                self.counters.bad_sensor += 1  # NaN/Inf attitude
+                return None
+            self.vehicle.handle_attitude(sample)
         elif kind == "LANDING_TARGET":
             self._on_landing_target(msg)
         else:
@@ -326,6 +363,16 @@ class AutopilotNode:
 
     def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
         if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
+            return
+        lat_deg, lon_deg = msg.lat * 1e-7, msg.lon * 1e-7
+        # The local flat-Earth frame holds within +-89 deg latitude; a fix far from the
+        # origin (the far side of the Earth) is a broken or hostile sensor, not a boat.
+        far = not (abs(lat_deg) <= _GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0)
+        origin = self.vehicle.origin
+        if not far and origin is not None:
+            far = math.hypot(*origin.to_ned(lat_deg, lon_deg)) > _GNSS_RANGE_M
+        if far:
+            self.counters.bad_sensor += 1
             return
         heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
         self._last_gps = msg
@@ -528,9 +575,12 @@ class AutopilotNode:
         health = SENSORS if v.nav.initialized and v.nav.trustworthy else SENSORS & ~_NAV_SENSORS
         if v.nav_ready or v.armed:
             health |= _PREARM
+        # errors_count1: messages refused by MAVLink 2 signing (unsigned, wrong key, replay).
+        refused = min(self.counters.signing_refused, _UINT16_MAX)
         return mavlink.MAVLink_sys_status_message(
-            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, 0, 0, 0, 0
-        )
+            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, refused,
+            0, 0, 0,
+        )  # fmt: skip
 
     def _system_time(self) -> mavlink.MAVLink_system_time_message:
         return mavlink.MAVLink_system_time_message(0, self.time_boot_ms)
@@ -740,6 +790,10 @@ class AutopilotNode:
             gcs_system_id = self.vehicle.config.failsafe.gcs_system_id
             if msg.type == mavlink.MAV_TYPE_GCS and sender[0] == gcs_system_id:
                 self.vehicle.gcs_heard(link_time_s)
+            if self._unannounced and msg.type == mavlink.MAV_TYPE_GCS:
+                for text in self._unannounced:
+                    self._status(text, SEVERITY_WARNING)
+                self._unannounced = []
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
                 out.extend(self._command(msg, sender))
@@ -819,7 +873,11 @@ class AutopilotNode:
             x_deg, y_deg, z = msg.param5, msg.param6, msg.param7
         extra: list[mavlink.MAVLink_message] = []
         v = self.vehicle
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+        if cmd in _INTEGER_PARAM_COMMANDS and not all(
+            math.isfinite(x) and abs(x) < 2**31 for x in p[:2]
+        ):
+            result = CommandResult(MAV_RESULT_DENIED, "Command parameter is not a number")
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             force = abs(p[1] - 21196.0) < 0.5
             result = v.arm(force=force) if p[0] >= 0.5 else v.disarm(force=force)
         elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
@@ -834,6 +892,9 @@ class AutopilotNode:
             result = v.set_mode(Mode.RTL)
         elif cmd == mavlink.MAV_CMD_DO_SET_HOME:
             result = v.set_home_here() if p[0] >= 0.5 else v.set_home(x_deg, y_deg, z)
+            if result.result == MAV_RESULT_ACCEPTED and self.store is not None:
+                # A home set by command survives a restart (the first fix's does not).
+                self.store.save_home(v.home)
         elif cmd == mavlink.MAV_CMD_DO_REPOSITION:
             speed = None if p[0] <= 0 or math.isnan(p[0]) else float(p[0])
             result = v.go_to(x_deg, y_deg, speed)
@@ -843,7 +904,11 @@ class AutopilotNode:
             mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
             mavlink.MAV_CMD_GET_HOME_POSITION,
         ):
-            msg_id = _REQUEST_COMMAND_MESSAGES.get(cmd, int(p[0]))
+            msg_id = (
+                _REQUEST_COMMAND_MESSAGES[cmd]
+                if cmd != mavlink.MAV_CMD_REQUEST_MESSAGE
+                else int(p[0])
+            )
             extra = self.build(msg_id)
             result = CommandResult(MAV_RESULT_ACCEPTED if extra else MAV_RESULT_DENIED)
         elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -898,6 +963,14 @@ class AutopilotNode:
                 self.store.save_parameters(self.params.table.to_dict())
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters reset to defaults")
         return CommandResult(MAV_RESULT_UNSUPPORTED, f"Storage action {action} unsupported")
+
+    def signing_refused(self, total: int) -> None:
+        """The shell's count of messages refused by MAVLink 2 signing so far; the first
+        refusal is announced (STATUSTEXT), the count goes out in SYS_STATUS.errors_count1."""
+        if total > self.counters.signing_refused:
+            if self.counters.signing_refused == 0:
+                self._status("Unsigned or badly signed message refused", SEVERITY_WARNING)
+            self.counters.signing_refused = total
 
     def replace_parameters(self, table: ParameterTable) -> None:
         """Install a whole parameter table (start-up overrides, PREFLIGHT_STORAGE)."""
