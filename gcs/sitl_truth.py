@@ -152,9 +152,9 @@ class SitlTruth:
     def median_course_error_deg(self) -> float:
         """Median |chi - chi_LOS| since the mission started [deg] (thesis 1.7 asks < 6.2)."""
         metrics, _ = self._mission_metrics()
-        if metrics.course_error_median_deg is None:
+        if metrics.los_course_error_median_deg is None:
             raise TruthQueryError("the boat has not moved: no course to judge")
-        return metrics.course_error_median_deg
+        return metrics.los_course_error_median_deg
 
     # ------------------------------------------------------------------ fences
     def fence_breach_m(self, fence: Sequence[MissionItem]) -> float:

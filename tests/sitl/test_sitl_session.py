@@ -79,13 +79,15 @@ def test_wait_docked_times_out_naming_the_berth_and_needs_one(tmp_path) -> None:
         with pytest.raises(SitlError, match="no NAV_LAND item"):
             boat.wait_docked(within_s=10)
         _started(boat)
-        # Without the docking phase the mission ends at the berth without "Docked: ...".
+        # The berth leg is still being flown 200 s in: the wait names where it stands.
         with pytest.raises(
             WaitTimeout,
-            match=r"wait_docked\(\) at item 6 not seen within 200 s.*last mode HOLD.*"
-            r"reached \[1, 2, 3, 4, 5, 6\], last text 'Mission complete'",
+            match=r"wait_docked\(\) at item 6 not seen within 200 s.*last mode AUTO.*"
+            r"waypoint 6, reached \[1, 2, 3, 4, 5\]",
         ):
             boat.wait_docked(within_s=200)
+        boat.wait_docked(within_s=200)
+        assert boat.truth.distance_to(180.0, 10.0)[-1] < 0.3  # the thesis' berth (180, 10) m
 
 
 def test_a_wait_on_a_disarmed_boat_says_time_stands_still(tmp_path) -> None:
