@@ -25,7 +25,6 @@ from pymavlink.dialects.v20.common import MAV_CMD_NAV_LAND
 
 from autopilot.vehicle.mission_items import MissionItem, split_home
 from gcs.metrics import TruthLogError
-from plant.geodesy import geodetic_to_ned
 from plant.scenario import Scenario
 from plant.truth_log import IMPACT_COLUMN
 
@@ -46,17 +45,12 @@ def mission_berth(
 ) -> tuple[float, float, float] | None:
     """(north_m, east_m, heading_rad) of the mission's first NAV_LAND about the scenario
     origin, None without one."""
+    from gcs.summary import item_ne  # the summary imports this module
+
     _, nav = split_home(items)
     previous = None
     for item in nav:
-        n, e, _ = geodetic_to_ned(
-            math.radians(item.latitude_deg),
-            math.radians(item.longitude_deg),
-            scenario.origin_alt_m,
-            scenario.origin_lat_rad,
-            scenario.origin_lon_rad,
-            scenario.origin_alt_m,
-        )
+        n, e = item_ne(item, scenario)
         if item.command == MAV_CMD_NAV_LAND:
             if not math.isnan(item.param4):
                 heading = math.radians(item.param4)
