@@ -7,19 +7,32 @@ beyond the maximum range means nothing seen. A scan becomes detections:
 
 1. runs of adjacent sectors (the run may wrap past the bow) whose returns differ by less than
    ``GAP_M`` (or ``GAP_FRACTION`` of the range) are one object; a run wider than
-   ``MAX_RUN_SECTORS`` is cut into pieces (a wall as a row of circles);
-2. a run of n sectors of width w seen at nearest range d is a circle whose edges lie inside its
-   outer sectors: half-angle alpha = (n - 1) w / 2 (the midpoint of what the run allows; w / 4
-   for a single sector), radius r = d sin(alpha) / (1 - sin(alpha)) (the circle tangent
-   to both edge rays with its near side at d), centre at d + r along the run's mean bearing,
-   converted to NED with the estimated pose.
+   ``MAX_RUN_SECTORS`` (half the horizon) is cut into pieces (a wall as a row of circles);
+2. a run of n sectors of width w seen at nearest range d gives a first circle whose edges lie
+   inside its outer sectors: half-angle alpha = (n - 1) w / 2 (the midpoint of what the run
+   allows; w / 4 for a single sector), radius r = d sin(alpha) / (1 - sin(alpha)) (the circle
+   tangent to both edge rays with its near side at d), centre at d + r along the run's mean
+   bearing; and its returns are points on the object's surface, each placed at its sector's
+   centre bearing (outside a circle whose nearest point in the sector lies on the ray closest
+   to its centre: a bias to the safe side) and converted to NED with the estimated pose.
 
-Detections are associated with the nearest track whose circle they overlap (with
-``GATE_M`` to spare). A track's centre and radius are running means of its detections; its
-velocity is the least-squares slope of its last ``VELOCITY_WINDOW`` centres (zero below
-``STATIC_SPEED_MPS``, so that bearing noise does not make a rock drift); its confidence is
-1 - 2^-hits. Of two tracks whose circles overlap the one with fewer hits is dropped (an
-object's edge seen alone at a grazing angle); tracks not seen for ``FORGET_S`` are dropped.
+Detections are associated with the nearest track whose circle they overlap (with ``GATE_M``
+to spare). A track keeps the surface points of its last ``POINT_SCANS`` scans, moved to the
+present with its velocity, and fits a circle to them by least squares (the algebraic fit, then
+Gauss-Newton on the geometric distances). The fit is the estimate once the points span an arc
+of ``FIT_MIN_ARC_RAD`` about its centre, lie on it to ``FIT_MAX_RMS_M`` and it subtends, seen
+from the boat, no more than the latest run's sectors (plus one each side) from near enough that
+half a sector there is at most ``FIT_SECTOR_FRACTION`` of its radius; otherwise the running
+means of the first circles are. The radius is never less than half the chord of the
+latest run (its two ends lie on the object) and carries ``RADIUS_MARGIN_M`` for the bearing
+quantisation: a circle seen up close fills many sectors, and its estimate must not shrink as
+the boat nears it. The velocity is the least-squares slope of the last ``VELOCITY_WINDOW``
+centres (zero below ``STATIC_SPEED_MPS``, so that bearing noise does not make a rock drift,
+and zero when the centres lie off their line by more than ``VELOCITY_MAX_RMS_M``: an estimate
+that jumped is no motion); the confidence is 1 - 2^-hits. A track whose centre lies inside a
+larger track's circle is the same object seen in pieces (unless both were seen apart in the
+latest scan): its points join the other's; tracks not seen for
+``FORGET_S`` are dropped.
 """
 
 from __future__ import annotations
@@ -27,14 +40,15 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 #: Returns closer than this [m] (or this fraction of the range) belong to one object.
 GAP_M = 1.0
 GAP_FRACTION = 0.15
-#: Widest run of sectors taken as one circle.
-MAX_RUN_SECTORS = 9
+#: Widest run of sectors taken as one circle (half the horizon).
+MAX_RUN_SECTORS = 36
 #: Association gate beyond the two circles' radii [m].
 GATE_M = 2.0
 #: Weight of a new detection in the running means of centre and radius.
@@ -46,6 +60,20 @@ VELOCITY_MIN_SAMPLES = 10
 #: tenths of a m/s as its range and the sectors it fills change; slower movers are caught by
 #: the replans of a route that became blocked.
 STATIC_SPEED_MPS = 0.5
+#: Centres further than this RMS [m] from their straight line are an estimate that jumped
+#: (two objects seen as one, then apart), not a motion: the velocity stays zero.
+VELOCITY_MAX_RMS_M = 0.5
+#: Scans whose surface points a track keeps for its circle fit.
+POINT_SCANS = 25
+#: A fit counts once its points span this arc about its centre [rad] and lie on it to this
+#: RMS [m] (the radar's range noise is a tenth of that).
+FIT_MIN_ARC_RAD = math.radians(60.0)
+FIT_MAX_RMS_M = 0.3
+FIT_MIN_POINTS = 6
+#: ... and once half a sector at the circle's range is at most this fraction of its radius.
+FIT_SECTOR_FRACTION = 0.25
+#: Added to every estimated radius [m]: the bearing of a return is known to its sector only.
+RADIUS_MARGIN_M = 0.25
 #: Confidence a track needs to count as an obstacle (two detections).
 MIN_CONFIDENCE = 0.75
 #: A track unseen for this long is dropped [s].
@@ -65,12 +93,31 @@ class Track:
     hits: int = 1
     v_north_mps: float = 0.0
     v_east_mps: float = 0.0
+    #: running mean of the detections' first circles (the estimate until a fit counts) [m]
+    mean_radius_m: float = 0.0
+    #: half the chord of the latest run [m], a lower bound of the radius
+    half_chord_m: float = 0.0
+    #: the latest run: the boat (north_m, east_m) and the widest half-angle [rad] a single
+    #: circle filling its sectors can subtend, the sector width [rad]
+    view: tuple[float, float, float, float] = (0.0, 0.0, math.pi, 0.0)
     history: deque = field(default_factory=lambda: deque(maxlen=VELOCITY_WINDOW))
+    #: per scan, an array (k, 3) of surface points (t_s, north_m, east_m)
+    points: deque = field(default_factory=lambda: deque(maxlen=POINT_SCANS))
 
     @property
     def confidence(self) -> float:
         """1 - 2^-hits, in (0, 1)."""
         return 1.0 - 0.5**self.hits
+
+
+class Detection(NamedTuple):
+    """One run of a scan: its first circle (bearing from the bow [rad, clockwise], range of
+    the centre [m], radius [m]) and its returns (bearing from the bow [rad], range [m])."""
+
+    bearing_rad: float
+    range_m: float
+    radius_m: float
+    returns: np.ndarray
 
 
 def detections(
@@ -79,10 +126,9 @@ def detections(
     angle_offset_rad: float,
     max_range_m: float,
     min_range_m: float,
-) -> list[tuple[float, float, float]]:
-    """Circles (bearing from the bow [rad, clockwise], range of the centre [m], radius [m])
-    in one scan (see the module docstring); an empty ``distances_m`` is a scan that saw
-    nothing."""
+) -> list[Detection]:
+    """The runs of one scan (see the module docstring); an empty ``distances_m`` is a scan
+    that saw nothing."""
     if len(distances_m) == 0:
         return []
     d = np.asarray(distances_m, dtype=np.float64)
@@ -126,8 +172,43 @@ def detections(
         alpha = min(max(len(run) - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
         s = math.sin(alpha)
         radius = d_near * s / (1.0 - s)
-        out.append((mean, d_near + radius, radius))
+        returns = np.column_stack((bearings, d[run]))
+        out.append(Detection(mean, d_near + radius, radius, returns))
     return out
+
+
+def fit_circle(points_ne: np.ndarray) -> tuple[float, float, float, float, float] | None:
+    """Least-squares circle through points (k, 2) [m]: the algebraic (Kasa) fit, refined by
+    Gauss-Newton on the geometric distances. Returns (north_m, east_m, radius_m, rms_m,
+    arc_rad), arc_rad the angle the points span about the centre; None when degenerate."""
+    if len(points_ne) < 3:
+        return None
+    mean = points_ne.mean(axis=0)
+    x = points_ne[:, 0] - mean[0]
+    y = points_ne[:, 1] - mean[1]
+    a = np.column_stack((x, y, np.ones_like(x)))
+    sol, *_ = np.linalg.lstsq(a, x * x + y * y, rcond=None)
+    cx, cy = 0.5 * sol[0], 0.5 * sol[1]
+    r2 = sol[2] + cx * cx + cy * cy
+    if not (math.isfinite(r2) and r2 > 0.0):
+        return None
+    r = math.sqrt(r2)
+    for _ in range(5):
+        dx, dy = x - cx, y - cy
+        rho = np.hypot(dx, dy)
+        if float(rho.min()) < 1e-9:
+            return None
+        j = np.column_stack((-dx / rho, -dy / rho, -np.ones_like(rho)))
+        step, *_ = np.linalg.lstsq(j, -(rho - r), rcond=None)
+        cx, cy, r = cx + step[0], cy + step[1], r + step[2]
+        if not (math.isfinite(r) and r > 0.0):
+            return None
+    dx, dy = x - cx, y - cy
+    rms = float(np.sqrt(np.mean((np.hypot(dx, dy) - r) ** 2)))
+    angles = np.sort(np.arctan2(dy, dx))
+    gaps = np.diff(np.concatenate((angles, angles[:1] + 2.0 * math.pi)))
+    arc = 2.0 * math.pi - float(gaps.max())
+    return float(cx + mean[0]), float(cy + mean[1]), float(r), rms, arc
 
 
 class ObstacleMap:
@@ -177,64 +258,96 @@ class ObstacleMap:
         True when it saw something."""
         self.scans += 1
         found = detections(distances_m, increment_rad, angle_offset_rad, max_range_m, min_range_m)
-        for bearing, rng, radius in found:
-            b = psi_rad + bearing
-            self._associate(t_s, north_m + rng * math.cos(b), east_m + rng * math.sin(b), radius)
+        updated: list[Track] = []
+        for det in found:
+            b = psi_rad + det.bearing_rad
+            bearings = psi_rad + det.returns[:, 0]
+            points = np.column_stack(
+                (
+                    np.full(len(bearings), t_s),
+                    north_m + det.returns[:, 1] * np.cos(bearings),
+                    east_m + det.returns[:, 1] * np.sin(bearings),
+                )
+            )
+            track = self._associate(
+                t_s,
+                north_m + det.range_m * math.cos(b),
+                east_m + det.range_m * math.sin(b),
+                det.radius_m,
+                points,
+                updated,
+            )
+            half = (len(det.returns) + 2) * 0.5 * increment_rad
+            track.view = (north_m, east_m, half, increment_rad)
+            updated.append(track)
+        for track in updated:
+            _estimate(track, t_s)
         if found:
-            self._merge_overlapping()
+            self._merge_overlapping(t_s, updated)
         if self.tracks:
             self.tracks = [tr for tr in self.tracks if t_s - tr.t_s <= FORGET_S]
         return bool(found)
 
-    def _merge_overlapping(self) -> None:
-        """Two tracks whose circles overlap are one object seen in pieces: the one with fewer
-        hits is dropped (its detections were of the other's edge)."""
-        tracks = sorted(self.tracks, key=lambda tr: -tr.hits)
+    def _merge_overlapping(self, t_s: float, seen: list[Track]) -> None:
+        """A track whose centre lies inside a larger track's circle is the same object seen
+        in pieces: its points join the larger one's; unless both were seen apart in the
+        latest scan (two objects)."""
+        tracks = sorted(self.tracks, key=lambda tr: -tr.radius_m)
         kept: list[Track] = []
         for tr in tracks:
-            if all(
-                math.hypot(tr.north_m - k.north_m, tr.east_m - k.east_m) > tr.radius_m + k.radius_m
-                for k in kept
-            ):
+            into = next(
+                (
+                    k
+                    for k in kept
+                    if math.hypot(tr.north_m - k.north_m, tr.east_m - k.east_m) < k.radius_m
+                    and not (tr in seen and k in seen)
+                ),
+                None,
+            )
+            if into is None:
                 kept.append(tr)
+                continue
+            into.points.extend(tr.points)
+            into.hits += tr.hits
+            into.t_s = max(into.t_s, tr.t_s)
+            _estimate(into, t_s)
         self.tracks = kept
 
-    def _associate(self, t_s: float, n: float, e: float, r: float) -> None:
+    def _associate(
+        self, t_s: float, n: float, e: float, r: float, points: np.ndarray, taken: list[Track]
+    ) -> Track:
+        """The track the detection updates, or a new one; a track ``taken`` by another run of
+        the same scan is another object."""
         best = None
         best_d = math.inf
         for tr in self.tracks:
+            if tr in taken:
+                continue
             dt = t_s - tr.t_s
             d = math.hypot(n - tr.north_m - tr.v_north_mps * dt, e - tr.east_m - tr.v_east_mps * dt)
             if d <= tr.radius_m + r + GATE_M and d < best_d:
                 best, best_d = tr, d
+        chord = 0.5 * math.hypot(points[-1, 1] - points[0, 1], points[-1, 2] - points[0, 2])
         if best is None:
             if len(self.tracks) >= MAX_TRACKS:
                 self.tracks.sort(key=lambda tr: tr.t_s)
                 del self.tracks[0]
-            tr = Track(n, e, r, t_s)
-            tr.history.append((t_s, n, e))
+            tr = Track(n, e, r, t_s, mean_radius_m=r, half_chord_m=chord)
+            tr.points.append(points)
             self.tracks.append(tr)
-            return
+            return tr
         tr = best
         dt = t_s - tr.t_s
         pn = tr.north_m + tr.v_north_mps * dt
         pe = tr.east_m + tr.v_east_mps * dt
         tr.north_m = pn + GAIN * (n - pn)
         tr.east_m = pe + GAIN * (e - pe)
-        tr.radius_m += GAIN * (r - tr.radius_m)
+        tr.mean_radius_m += GAIN * (r - tr.mean_radius_m)
+        tr.half_chord_m = chord if tr.t_s < t_s else max(tr.half_chord_m, chord)
         tr.t_s = t_s
         tr.hits += 1
-        tr.history.append((t_s, n, e))
-        if len(tr.history) >= VELOCITY_MIN_SAMPLES:
-            h = np.array(tr.history)
-            t = h[:, 0] - h[:, 0].mean()
-            denominator = float(t @ t)
-            if denominator > 0.0:
-                vn = float(t @ (h[:, 1] - h[:, 1].mean())) / denominator
-                ve = float(t @ (h[:, 2] - h[:, 2].mean())) / denominator
-                if math.hypot(vn, ve) < STATIC_SPEED_MPS:
-                    vn = ve = 0.0
-                tr.v_north_mps, tr.v_east_mps = vn, ve
+        tr.points.append(points)
+        return tr
 
     def circles(self, t_s: float) -> np.ndarray:
         """Obstacles now, shape (k, 6): (north_m, east_m, radius_m, confidence, v_north_mps,
@@ -255,3 +368,42 @@ class ObstacleMap:
                     )
                 )
         return np.array(rows, dtype=np.float64).reshape(-1, 6)
+
+
+def _estimate(tr: Track, t_s: float) -> None:
+    """The track's circle and velocity after the scan at ``t_s`` [s]: the fit of its points
+    moved to ``t_s`` with its velocity once it counts, else the running means; then the
+    velocity from the centres."""
+    pts = np.concatenate(tr.points)
+    age = t_s - pts[:, 0]
+    ne = np.column_stack((pts[:, 1] + tr.v_north_mps * age, pts[:, 2] + tr.v_east_mps * age))
+    fit = fit_circle(ne) if len(ne) >= FIT_MIN_POINTS else None
+    radius = tr.mean_radius_m
+    if fit is not None and fit[3] <= FIT_MAX_RMS_M and fit[4] >= FIT_MIN_ARC_RAD:
+        # the fit must look from the boat no wider than the latest run (two objects seen as
+        # one from afar and apart up close fit one large circle that the scan contradicts)
+        # and be near enough that a sector is narrow beside the circle
+        d = math.hypot(fit[0] - tr.view[0], fit[1] - tr.view[1])
+        if (
+            d > fit[2]
+            and math.asin(fit[2] / d) <= tr.view[2]
+            and d * math.sin(0.5 * tr.view[3]) <= FIT_SECTOR_FRACTION * fit[2]
+        ):
+            tr.north_m, tr.east_m, radius = fit[0], fit[1], fit[2]
+    tr.radius_m = max(radius, tr.half_chord_m) + RADIUS_MARGIN_M
+    tr.history.append((t_s, tr.north_m, tr.east_m))
+    if len(tr.history) >= VELOCITY_MIN_SAMPLES:
+        h = np.array(tr.history)
+        t = h[:, 0] - h[:, 0].mean()
+        denominator = float(t @ t)
+        if denominator > 0.0:
+            vn = float(t @ (h[:, 1] - h[:, 1].mean())) / denominator
+            ve = float(t @ (h[:, 2] - h[:, 2].mean())) / denominator
+            off_n = h[:, 1] - h[:, 1].mean() - vn * t
+            off_e = h[:, 2] - h[:, 2].mean() - ve * t
+            if (
+                math.hypot(vn, ve) < STATIC_SPEED_MPS
+                or float(np.sqrt(np.mean(off_n**2 + off_e**2))) > VELOCITY_MAX_RMS_M
+            ):
+                vn = ve = 0.0
+            tr.v_north_mps, tr.v_east_mps = vn, ve

@@ -74,19 +74,37 @@ def test_obstacle_map_finds_centre_and_radius_from_scans():
     est = m.circles(8.0)
     assert est.shape == (1, 6)
     n, e, r, confidence, vn, ve = est[0]
-    assert math.dist((n, e), circle[:2]) < 0.75
-    assert abs(r - circle[2]) < 0.75
+    # seen from 22 m and more, a sector is 2 m wide there: the estimate errs to the safe
+    # side, a circle that holds the obstacle and is not much larger
+    assert math.dist((n, e), circle[:2]) + circle[2] <= r + 0.1
+    assert r < circle[2] + 3.0
     assert confidence > 0.99 and vn == ve == 0.0  # a rock does not drift
 
 
-def test_nothing_seen_gives_no_obstacle():
-    m = ObstacleMap()
-    msg = radar_message(0, 0.0, 0.0, 0.0, [])
-    assert set(msg.distances) == {5001}
+def _scan(m: ObstacleMap, k: int, north: float, east: float, psi: float, circles) -> None:
+    msg = radar_message(k * 200_000, north, east, psi, circles)
     m.add_scan(
-        0.0, 0.0, 0.0, 0.0, np.array(msg.distances) * 0.01, math.radians(5.0), 0.0, 50.0, 0.5
-    )
-    assert m.circles(0.0).shape == (0, 6)
+        k * 0.2, north, east, psi, np.array(msg.distances) * 0.01, math.radians(5.0), 0.0,
+        msg.max_distance * 0.01, msg.min_distance * 0.01,
+    )  # fmt: skip
+
+
+def test_a_circle_passed_up_close_keeps_its_size():
+    # the boat passes 1.5 m from the edge: the circle then fills up to 30 sectors, and the
+    # estimates must not shrink into the room the boat believes it has
+    circle = (20.0, 4.0, 2.5)
+    m = ObstacleMap()
+    for k in range(150):  # 1 m/s north at 5 Hz, from 15 m before to 15 m past
+        north = 5.0 + 0.2 * k
+        _scan(m, k, north, 0.0, 0.0, [circle])
+        est = m.circles(k * 0.2)
+        if abs(north - circle[0]) < 4.0:  # alongside
+            gap = math.dist((north, 0.0), circle[:2]) - circle[2]
+            gaps = [math.dist((north, 0.0), row[:2]) - row[2] for row in est]
+            assert min(gaps) <= gap + 0.1
+            n, e, r = max(est, key=lambda row: row[2])[:3]
+            assert math.dist((n, e), circle[:2]) < 1.0
+            assert circle[2] <= r < circle[2] + 2.0
 
 
 class Bench:

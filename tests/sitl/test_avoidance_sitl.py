@@ -21,6 +21,7 @@ from gcs.metrics import TRUTH_COLUMNS
 from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
 from gcs.sitl import run_sitl, truth_rows
 from plant.geodesy import ned_to_geodetic
+from plant.obstacles import centres_at, load_obstacle_log
 from plant.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -136,3 +137,58 @@ def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(tmp_path: Path) -> 
     assert modes[-1] == 4  # HOLD
     track = _track(tmp_path / "run")
     assert track[:, 0].max() < 40.0 - 0.54  # stopped before the wall
+
+
+def _radar_scenario(path: Path, obstacles: list[dict[str, float]]) -> Path:
+    """The thesis scenario with its [[obstacles]] replaced: they reach the autopilot only
+    through the plant's radar (no fence)."""
+    text = SCENARIO.read_text()
+    head, rest = text.split("[[obstacles]]", 1)
+    tail = rest[rest.index("\n[", 1) :]
+    blocks = "".join(
+        "[[obstacles]]\n" + "".join(f"{k} = {v!r}\n" for k, v in o.items()) + "\n"
+        for o in obstacles
+    )
+    path.write_text(head + blocks + tail.lstrip("\n"))
+    return path
+
+
+def _true_clearance(out: Path) -> np.ndarray:
+    """Per obstacle, the least distance [m] of the true track from its edge where it really
+    was (truth.csv and obstacles.csv)."""
+    rows = truth_rows(out / "truth.csv")
+    x, y = rows[:, TRUTH_COLUMNS.index("x")], rows[:, TRUTH_COLUMNS.index("y")]
+    north, east, radius = centres_at(load_obstacle_log(out / "obstacles.csv"), rows[:, 0])
+    return (np.hypot(x[:, None] - north, y[:, None] - east) - radius).min(axis=0)
+
+
+@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+def test_thesis_mission_around_three_radar_obstacles(tmp_path: Path, controller: str) -> None:
+    scenario = _radar_scenario(
+        tmp_path / "radar.toml",
+        [{"north_m": n, "east_m": e, "radius_m": r} for n, e, r in OBSTACLES],
+    )
+    s = run_sitl(MISSION, scenario, controller, tmp_path / "run", quiet=True, plots=False)
+    assert s["completed"], s["reason"]
+    assert s["waypoints_reached"] == [1, 2, 3, 4, 5, 6]
+    assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
+    clearance = _true_clearance(tmp_path / "run")
+    assert len(clearance) == 3 and clearance.min() > 0.0
+    assert s["replans"] >= 3
+
+
+def test_an_obstacle_moving_across_the_path_is_avoided(tmp_path: Path) -> None:
+    # on the third leg (70, 20) -> (110, 20): from the east at 0.3 m/s, on the path at about
+    # the time the boat comes by
+    crossing = {"north_m": 95.0, "east_m": 50.0, "radius_m": 2.5, "east_mps": -0.3}
+    scenario = _radar_scenario(tmp_path / "moving.toml", [crossing])
+    mission = read_mission_file(MISSION).mission[:5]
+    write_mission_file(tmp_path / "m.plan", MissionFile(mission=mission))
+    s = run_sitl(tmp_path / "m.plan", scenario, "stc", tmp_path / "run", quiet=True, plots=False)
+    assert s["completed"], s["reason"]
+    assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
+    assert _true_clearance(tmp_path / "run").min() > 0.0
+    # it did come in the way: avoided by a replan, not missed by luck
+    assert s["replans"] >= 1
+    obs = load_obstacle_log(tmp_path / "run" / "obstacles.csv")
+    assert obs[:, 3].min() < 20.0 - 2.5  # it crossed the leg's line
