@@ -26,12 +26,13 @@ half a sector there is at most ``FIT_SECTOR_FRACTION`` of its radius; otherwise 
 means of the first circles are. The radius is never less than half the chord of the
 latest run (its two ends lie on the object) and carries ``RADIUS_MARGIN_M`` for the bearing
 quantisation: a circle seen up close fills many sectors, and its estimate must not shrink as
-the boat nears it. The velocity is the least-squares slope of the last ``VELOCITY_WINDOW``
-centres (zero below ``STATIC_SPEED_MPS``, so that bearing noise does not make a rock drift,
-and zero when the centres lie off their line by more than ``VELOCITY_MAX_RMS_M``: an estimate
-that jumped is no motion); the confidence is 1 - 2^-hits. A track whose centre lies inside a
-larger track's circle is the same object seen in pieces (unless both were seen apart in the
-latest scan): its points join the other's; tracks not seen for
+the boat nears it. The velocity is the least-squares slope of the centres of the last
+``VELOCITY_WINDOW`` detections (a fitted centre drifts as its points change), zero below
+``STATIC_SPEED_MPS`` (so that bearing noise does not make a rock drift) and zero when the
+centres lie off their line by more than ``VELOCITY_MAX_RMS_M`` (an estimate that jumped is no
+motion); the confidence is 1 - 2^-hits. A track whose centre lies inside a larger track's
+circle is the same object seen in pieces (unless both were seen apart in the latest scan): its
+points join the other's; tracks not seen for
 ``FORGET_S`` are dropped.
 """
 
@@ -333,6 +334,7 @@ class ObstacleMap:
                 self.tracks.sort(key=lambda tr: tr.t_s)
                 del self.tracks[0]
             tr = Track(n, e, r, t_s, mean_radius_m=r, half_chord_m=chord)
+            tr.history.append((t_s, n, e))
             tr.points.append(points)
             self.tracks.append(tr)
             return tr
@@ -347,6 +349,7 @@ class ObstacleMap:
         tr.t_s = t_s
         tr.hits += 1
         tr.points.append(points)
+        tr.history.append((t_s, n, e))
         return tr
 
     def circles(self, t_s: float) -> np.ndarray:
@@ -391,7 +394,6 @@ def _estimate(tr: Track, t_s: float) -> None:
         ):
             tr.north_m, tr.east_m, radius = fit[0], fit[1], fit[2]
     tr.radius_m = max(radius, tr.half_chord_m) + RADIUS_MARGIN_M
-    tr.history.append((t_s, tr.north_m, tr.east_m))
     if len(tr.history) >= VELOCITY_MIN_SAMPLES:
         h = np.array(tr.history)
         t = h[:, 0] - h[:, 0].mean()
