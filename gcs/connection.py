@@ -30,6 +30,7 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: MAVLink 2 framing
 os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 import math
+import socket
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -58,6 +59,8 @@ __all__ = [
 HEARTBEAT_PERIOD_S = 1.0
 #: Period of the cores' tick() while driving [s of wall clock].
 TICK_PERIOD_S = 0.02
+#: Receive buffer asked for on a UDP link [bytes] (the kernel grants at most net.core.rmem_max).
+RECEIVE_BUFFER_BYTES = 8 << 20
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that overrides the pre-arm checks (ArduPilot, PX4).
 FORCE_ARM_MAGIC = 21196.0
 
@@ -190,6 +193,12 @@ class VehicleConnection:
         except (OSError, ValueError, AttributeError, IndexError) as err:
             # pymavlink raises whatever its URL split or socket call raised
             raise LinkError(f"cannot open link {url!r}: {err}") from err
+        port = getattr(self._link, "port", None)
+        if isinstance(port, socket.socket):
+            # Lockstep telemetry comes many times faster than real time, and some of the run's
+            # figures (chi_d) are computed from it: a ground station that loses the CPU for a
+            # moment must find it still queued, not dropped (the kernel caps this at rmem_max).
+            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         if signing_key is not None:
             self._link.setup_signing(
                 signing_key,

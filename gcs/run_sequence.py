@@ -98,7 +98,7 @@ class RunPlan:
     streams: Mapping[int, int] = field(default_factory=dict)
     timeout_s: float = 600.0
     command_timeout_s: float = 1.0
-    command_retries: int = 5
+    command_retries: int = 8  # as VehicleConnection's commands: 30 % loss each way
     arm_retry_s: float = 0.25
     arm_attempts: int = 200
 

@@ -314,6 +314,7 @@ class UdpLink:
             plant_port=free_udp_port(),
             gcs_port=gcs_port,
             truth_path=self.truth_path,
+            obstacle_path=run_dir / "obstacles.csv",
             plant="udp",
         )
         self.processes: list[subprocess.Popen] = []

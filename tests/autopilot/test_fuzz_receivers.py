@@ -30,9 +30,10 @@ from autopilot.node.node import AutopilotNode
 from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.state_store import StateStore
 from plant.hil_wire import HilDecoder, encode
-from plant.process import PlantLink, TruthLog, _StopRequested
+from plant.process import PlantLink, _StopRequested
 from plant.scenario import load_scenario
 from plant.sim import PlantSim
+from plant.truth_log import TruthLogWriter
 
 SEED = 20261217
 BATCHES = int(os.environ.get("OTTER_FUZZ_BATCHES", "500"))
@@ -246,7 +247,7 @@ def plant_link():
     conn = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{port}", source_system=1, source_component=200, dialect="common"
     )
-    link = PlantLink(conn, sim, TruthLog(None), autopilot_sysid=1, stop=_StopRequested())
+    link = PlantLink(conn, sim, TruthLogWriter(None), autopilot_sysid=1, stop=_StopRequested())
     yield link, sender, port
     conn.close()
     sender.close()

@@ -153,9 +153,9 @@ def test_mode_arm_disarm_round_trip_shows_in_heartbeat(vehicle, watcher):
     assert (done.returncode, done.stdout.strip()) == (0, "disarmed"), done.stderr
     beat = _heartbeat_where(watcher, lambda m: not _armed(m))
     assert beat.custom_mode == Mode.HOLD
-    done = _gcs(url, "mode", "DOCK")
+    done = _gcs(url, "mode", "ACRO")
     assert done.returncode == 1
-    assert "unknown mode 'DOCK'" in done.stderr
+    assert "unknown mode 'ACRO'" in done.stderr
 
 
 def test_watch_prints_status_lines_when_not_a_terminal(vehicle):
