@@ -649,9 +649,27 @@ class Vehicle:
         self.events.append(MissionCurrentChanged())
         self._berth_leg = None
         if target.berth and self.mode is Mode.AUTO:
-            previous = self._route[index - 1] if index > 0 else None
-            start = self.position_ne() if previous is None else (previous.north_m, previous.east_m)
-            self._berth_leg = (target, start)
+            self._berth_leg = (target, self._berth_leg_start(index))
+
+    def _berth_leg_start(self, index: int) -> tuple[float, float]:
+        """Where the berth leg of ``_route[index]`` starts (north, east) [m]: the mission's
+        waypoint before the berth, also after an avoidance replan whose route begins at the
+        berth (a berth without a heading is approached along that leg, not from wherever the
+        boat was when it replanned); the boat's position if the berth is the first target."""
+        if index > 0:
+            previous = self._route[index - 1]
+            return (previous.north_m, previous.east_m)
+        first = first_nav_seq(self.plan)
+        if first is not None and self.origin is not None:
+            try:
+                mission = route_from(self.plan, first, self.origin, self.home_ne())
+            except MissionRunError:
+                mission = []
+            seqs = [t.seq for t in mission]
+            k = seqs.index(self._route[index].seq) if self._route[index].seq in seqs else 0
+            if k > 0:
+                return (mission[k - 1].north_m, mission[k - 1].east_m)
+        return self.position_ne()
 
     def _docking_due(self) -> bool:
         """The berth leg becomes the docking manoeuvre inside the docking radius (at least one
