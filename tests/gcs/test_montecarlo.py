@@ -27,7 +27,7 @@ from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study, export_csv
 from gcs.montecarlo.database import METRIC_COLUMNS, ResultsDatabase, StudyMismatchError
 from gcs.montecarlo.progress import ProgressBar
 from gcs.montecarlo.report import table_b1, write_report
-from gcs.montecarlo.runner import run_study
+from gcs.montecarlo.runner import run_one, run_study
 from gcs.montecarlo.scenarios import (
     draw_scenario,
     path_points_ne,
@@ -94,6 +94,21 @@ def reference_db(mission_path, tmp_path_factory) -> Path:
     outcome = run_study(_study(mission_path), db, workers=1)
     assert outcome.recorded == RUNS * len(CONTROLLERS)
     return db
+
+
+@pytest.mark.slow
+def test_a_berth_without_a_heading_is_docked_along_its_leg_after_an_avoidance_replan(
+    mission_path,
+):
+    # run 0 replans around an obstacle on the berth leg at 1.5 m/s; the berth (param4 NaN)
+    # keeps the heading of the mission's leg into it (38.7 deg), not the bearing from where
+    # the boat was at the replan, so the boat docks square to the quay on its first attempt
+    row = run_one(_study(mission_path, parameters={"WP_SPEED": 1.5}), 0, 0, "stc")
+    assert row["replans"] >= 1 and row["n_obstacles"] >= 1
+    assert row["status"] == "completed" and row["docked"] == 1, row["reason"]
+    assert row["dock_attempts"] == 1
+    assert row["dock_heading_error_deg"] <= 5.0
+    assert row["dock_position_error_m"] <= 0.2
 
 
 # --------------------------------------------------------------------------- draws
