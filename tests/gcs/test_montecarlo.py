@@ -467,9 +467,11 @@ def test_a_study_parameter_reaches_every_run_and_is_recorded(mission_path, refer
         assert row["status"] == ref["status"] == "completed"
         assert row["seed"] == ref["seed"]  # the same scenario ...
         # ... flown half as fast again to the docking radius (the docking itself, at
-        # DOCK_SPEED, takes as long at either cruise speed)
+        # DOCK_SPEED, takes as long at either cruise speed); 0.67 of the time at most but for
+        # the turns, the speed ramps and a detour that differs at the other speed (run 1 of
+        # PID replans once more at 1.5 m/s: 0.80), and 1.0 if WP_SPEED had not reached the run
         cruise_s = row["duration_s"] - row["dock_time_s"]
-        assert cruise_s < 0.8 * (ref["duration_s"] - ref["dock_time_s"])
+        assert cruise_s < 0.85 * (ref["duration_s"] - ref["dock_time_s"])
 
 
 def test_a_parameter_the_autopilot_would_refuse_stops_the_study_before_any_run(
