@@ -29,7 +29,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from gcs.montecarlo.database import ResultsDatabase, study_definition
+from gcs.montecarlo.database import ResultsDatabase, same_values, study_definition
 from gcs.montecarlo.report import (
     LABELS,
     TableB1Row,
@@ -195,13 +195,13 @@ def definition_changes(base: Mapping, other: Mapping) -> list[str]:
                 ("rally", "the rally points differ"),
                 ("scenario_toml", "the base scenario differs"),
             ):
-                if bm[name][part] != om[name][part]:
+                if not same_values(bm[name][part], om[name][part]):
                     changes.append(f"mission {name}: {words}")
     return changes
 
 
 def _same_scenarios(base: Mapping, other: Mapping) -> bool:
-    return all(base.get(k) == other.get(k) for k in _SCENARIO_KEYS)
+    return all(same_values(base.get(k), other.get(k)) for k in _SCENARIO_KEYS)
 
 
 def _wilcoxon_p(differences: list[float]) -> float | None:

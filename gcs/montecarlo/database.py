@@ -145,6 +145,12 @@ def _items(items: tuple[MissionItem, ...]) -> list[dict]:
     return [dataclasses.asdict(item) for item in items]
 
 
+def same_values(a: object, b: object) -> bool:
+    """Two parts of study definitions (JSON values) are equal, NaN equal to NaN (a berth
+    without a heading, NAV_LAND param4 = NaN, is the same berth in both)."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
 def study_definition(study: Study) -> dict:
     """The identity of a study as JSON-ready data (everything but ``runs``).
 
@@ -342,9 +348,11 @@ class ResultsDatabase:
                     f"{self.path}: holds a study already; pass --resume to continue it or "
                     f"choose another --db"
                 )
-            if stored != definition:
+            if not same_values(stored, definition):
                 keys = definition.keys() | stored.keys()
-                differing = sorted(k for k in keys if definition.get(k) != stored.get(k))
+                differing = sorted(
+                    k for k in keys if not same_values(definition.get(k), stored.get(k))
+                )
                 raise StudyMismatchError(
                     f"{self.path}: holds another study (differs in: {', '.join(differing)}); "
                     f"expected the same missions, scenarios, controllers, seed, timeout, "

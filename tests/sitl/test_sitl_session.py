@@ -188,14 +188,19 @@ def test_udp_plant_flies_the_same_mission_with_the_three_programs(tmp_path) -> N
         t2 = boat.wait_reached(2, within_s=30)
         with pytest.raises(SitlError, match="needs plant='internal'"):
             boat.gnss_outage(1.0)
+        t5 = boat.wait_reached(5, within_s=250)
         boat.wait_mission_complete(within_s=250)
         udp_duration = boat.t_complete_s - boat.t_armed_s
     with Sitl(CASE1, out_dir=tmp_path / "internal", plots=False) as boat:
         _started(boat)
         t2_internal = boat.wait_reached(2, within_s=30)
+        t5_internal = boat.wait_reached(5, within_s=250)
         boat.wait_mission_complete(within_s=250)
         internal_duration = boat.t_complete_s - boat.t_armed_s
-    # Over UDP set_mode lands some steps after arming (the boat sails while it travels).
+    # Over UDP set_mode lands some steps after arming (the boat sails while it travels); the
+    # docking at the end (settling on the berth against the current) turns that offset of a
+    # few steps into up to a second or two.
     assert t2 == pytest.approx(t2_internal, abs=0.5)
-    assert udp_duration == pytest.approx(internal_duration, abs=0.5)
+    assert t5 == pytest.approx(t5_internal, abs=0.5)
+    assert udp_duration == pytest.approx(internal_duration, abs=2.0)
     assert {p.name for p in out.iterdir()} >= {"run.tlog", "truth.csv", "plant.log"}
