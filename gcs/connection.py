@@ -14,6 +14,10 @@ Every wait has a deadline on ``time.monotonic()``; every message received (and e
 sent, as MAVProxy's logs do, so a log shows the uploaded mission) goes to the optional
 ``.tlog`` with its wall-clock time (:mod:`gcs.tlog`).
 
+A UDP datagram is parsed whole (a frame cut short is dropped, not completed with the next
+datagram's bytes), and a frame received twice (same sender, sequence number and checksum)
+is passed on once.
+
 Two optional layers under the connection: ``link_faults`` passes every datagram sent and
 received through a seeded faulty channel (:mod:`plant.link_faults`, ``--link-faults``), and
 ``signing_key`` signs everything we send with MAVLink 2 signing and accepts from the vehicle
@@ -32,6 +36,7 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 import math
 import socket
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -61,6 +66,9 @@ HEARTBEAT_PERIOD_S = 1.0
 TICK_PERIOD_S = 0.02
 #: Receive buffer asked for on a UDP link [bytes] (the kernel grants at most net.core.rmem_max).
 RECEIVE_BUFFER_BYTES = 8 << 20
+#: Frames remembered to drop repeats (a repeat comes within a few frames; a sender's
+#: sequence number wraps after 256).
+RECENT_FRAMES = 64
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that overrides the pre-arm checks (ArduPilot, PX4).
 FORCE_ARM_MAGIC = 21196.0
 
@@ -179,6 +187,8 @@ class VehicleConnection:
         self.heartbeat_period_s = heartbeat_period_s
         self.received = 0
         self.bad_data = 0
+        self.duplicates = 0
+        self._recent_frames: deque[tuple[int, ...]] = deque(maxlen=RECENT_FRAMES)
         self.last_statustext: str | None = None
         self._statustexts = StatusTextAssembler()
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
@@ -209,6 +219,9 @@ class VehicleConnection:
         self._faults = None
         if link_faults is not None and not link_faults.is_clean:
             self._install_faults(link_faults)
+        self._datagrams = isinstance(self._link, mavutil.mavudp)
+        if self._datagrams:
+            self._parse_whole_datagrams()
         self._tlog: TlogWriter | None = None
         if tlog_path is not None:
             try:
@@ -243,6 +256,28 @@ class VehicleConnection:
 
         link.recv, link.write = recv, write
         self._faults = (outbound, inbound)
+
+    def _parse_whole_datagrams(self) -> None:
+        """Let pymavlink's stream parser finish one datagram before it reads the next.
+
+        A UDP datagram carries whole frames. pymavlink appends each datagram to what is
+        left of the last, so a frame whose length byte was corrupted would swallow the
+        frames of the datagrams after it; with this, :meth:`recv` drops such a remainder.
+        """
+        link = self._link
+        raw_recv = link.recv
+
+        def recv(n: int | None = None) -> bytes:
+            return b"" if link.mav.buf_len() else raw_recv(n)
+
+        link.recv = recv
+
+    def _drop_cut_short_frame(self) -> None:
+        mav = self._link.mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.bad_data += 1
 
     @property
     def signing_refused(self) -> int:
@@ -340,6 +375,20 @@ class VehicleConnection:
                 if msg.get_type() == "BAD_DATA":
                     self.bad_data += 1
                     continue
+                frame = (
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                    msg.get_seq(),
+                    msg.get_msgId(),
+                    msg.get_crc(),
+                )
+                if frame in self._recent_frames:
+                    # The same frame twice (sequence number and checksum alike) is the
+                    # link repeating itself; answering it twice would confuse the
+                    # protocols (a second PARAM_VALUE echo, a second MISSION_ACK).
+                    self.duplicates += 1
+                    continue
+                self._recent_frames.append(frame)
                 self.received += 1
                 if self._tlog is not None:
                     self._tlog.write(msg, time.time_ns() // 1000)
@@ -348,6 +397,9 @@ class VehicleConnection:
                     if text is not None:
                         self.last_statustext = text
                 return msg
+            if self._datagrams and self._link.mav.buf_len():
+                self._drop_cut_short_frame()
+                continue
             now = time.monotonic()
             if now >= deadline:
                 return None

@@ -17,8 +17,10 @@ received messages and by :meth:`ParameterClient.tick` with the time passed in:
 Values use C-cast encoding (the vehicle declares MAV_AUTOPILOT_ARDUPILOTMEGA): an integer
 parameter's value is the float of the integer. Only one operation runs at a time.
 
-Known race, shared with MAVProxy: over a real link a late answer to an earlier read can
-arrive after PARAM_SET was sent and, carrying the old value, be taken for a refusal.
+Over a real link a late answer to an earlier read or set (a duplicated PARAM_SET echoed
+twice, say) can arrive after PARAM_SET was sent, carrying the old value, which is what a
+refusal looks like (MAVProxy takes it for one). So a set is refused only on the second
+echo with a different value: the first makes the client send PARAM_SET again at once.
 """
 
 from __future__ import annotations
@@ -187,6 +189,7 @@ class _Transfer:
     received: dict[int, ParamValue] = field(default_factory=dict)
     retries_left: int = 0
     deadline_s: float = 0.0
+    mismatched_echoes: int = 0
 
 
 class ParameterClient:
@@ -346,6 +349,9 @@ class ParameterClient:
         # SETTING: the echo decides
         if float(msg.param_value) == self._wire_value(transfer):
             return self._finish(Outcome.DONE, value=value)
+        transfer.mismatched_echoes += 1
+        if transfer.mismatched_echoes == 1:
+            return self._send(self._param_set(), now_s)  # stale, or a refusal: ask again
         return self._finish(
             Outcome.REFUSED,
             value=value,

@@ -50,6 +50,7 @@ _HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")  # len, incompat, compat, seq, 
 _CHECKSUM = struct.Struct("<H")
 _SIGNATURE_STAMP = struct.Struct("<BQ")  # link id, timestamp (6 of its 8 bytes are sent)
 _IFLAG_SIGNED = 0x01
+_CUT_SHORT = "Frame cut short at the end of its datagram"
 
 Message = mavlink.MAVLink_message
 
@@ -207,9 +208,11 @@ def encode(
 class HilDecoder:
     """MAVLink byte stream -> pymavlink messages, fast for :data:`HOT_MESSAGE_IDS`.
 
-    One decoder per byte stream (per peer): a frame that a datagram leaves incomplete waits,
-    in the pymavlink fallback parser, for the bytes of the next one, as pymavlink's own
-    stream parser does.
+    One decoder per peer; :meth:`decode` takes one UDP datagram at a time. A datagram carries
+    whole frames, so a frame it leaves incomplete (its length byte corrupted, say) is
+    returned as BAD_DATA and dropped, never completed with the bytes of the next datagram:
+    a stream parser would swallow up to 280 bytes of the frames that follow, seconds of a
+    ground station's traffic.
 
     Parameters
     ----------
@@ -226,22 +229,28 @@ class HilDecoder:
     """
 
     def __init__(self, signing: mavlink.MAVLinkSigning | None = None) -> None:
-        # robust_parsing: garbage comes back as BAD_DATA messages instead of exceptions, so
-        # one bad frame cannot hide the good frames after it in the same datagram.
-        self._fallback = mavlink.MAVLink(None)
-        self._fallback.robust_parsing = True
         # With a signing state every frame goes through pymavlink, which checks signatures
         # (and refuses unsigned frames its allow_unsigned_callback does not allow).
         self._fast = signing is None
-        if signing is not None:
-            self._fallback.signing = signing
+        self._fallback = self._new_fallback(signing)
         self.bad_crc = 0
         self.fast = 0
 
-    def decode(self, data: bytes) -> list[Message]:
-        """Every message completed by ``data`` (one datagram or one read), in order.
+    @staticmethod
+    def _new_fallback(signing: mavlink.MAVLinkSigning | None) -> mavlink.MAVLink:
+        # robust_parsing: garbage comes back as BAD_DATA messages instead of exceptions, so
+        # one bad frame cannot hide the good frames after it in the same datagram.
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        if signing is not None:
+            parser.signing = signing
+        return parser
 
-        BAD_DATA messages (from the fallback parser) are returned for the caller to count.
+    def decode(self, data: bytes) -> list[Message]:
+        """Every message in ``data`` (one datagram), in order.
+
+        BAD_DATA messages (garbage, refused signatures, a frame cut short at the end) are
+        returned for the caller to count.
         """
         out: list[Message] = []
         end_of_data = len(data)
@@ -272,6 +281,9 @@ class HilDecoder:
             # Signed, MAVLink 1, garbage or a frame cut short: pymavlink takes the rest.
             out.extend(fallback.parse_buffer(data[i:]) or ())
             break
+        if fallback.buf_len():
+            out.append(mavlink.MAVLink_bad_data(fallback.buf[fallback.buf_index :], _CUT_SHORT))
+            self._fallback = self._new_fallback(fallback.signing)
         return out
 
     def _decode_frame(

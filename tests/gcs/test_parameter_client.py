@@ -108,6 +108,23 @@ def test_set_refused_reports_current_value():
     assert "vehicle refused WP_SPEED = 9; its value is 1" in result.reason
 
 
+def test_a_late_echo_of_the_previous_set_is_not_taken_for_a_refusal():
+    """A PARAM_SET duplicated on the way makes the vehicle echo it twice; the second echo
+    arrives after the next set went out and carries the old value."""
+    link = Link(loss=0.0, seed=0)
+    link.run(link.client.start_list(0.0))
+    first = link.client.start_set("WP_SPEED", 1.4, link.now_s)
+    echoes = vehicle_reply(link.vehicle, first.send[0]) + vehicle_reply(link.vehicle, first.send[0])
+    assert link.client.handle(echoes[0], link.now_s).finished.outcome is Outcome.DONE
+    second = link.client.start_set("WP_SPEED", 1.5, link.now_s)
+    stale = link.client.handle(echoes[1], link.now_s)
+    assert stale.finished is None
+    assert [m.get_type() for m in stale.send] == ["PARAM_SET"]  # asked again at once
+    (echo,) = vehicle_reply(link.vehicle, second.send[0])
+    done = link.client.handle(echo, link.now_s).finished
+    assert (done.outcome, done.value.value) == (Outcome.DONE, pytest.approx(1.5))
+
+
 def test_set_of_an_unlisted_parameter_reads_its_type_first():
     link = Link(loss=0.0, seed=0)
     result = link.run(link.client.start_set("CRS_CTRL", 0, 0.0))

@@ -132,17 +132,20 @@ def test_signed_and_mavlink1_frames_go_to_pymavlink():
         assert decoder.fast == 0
 
 
-def test_a_packet_split_over_two_reads_is_decoded_when_complete():
+def test_a_frame_cut_short_by_its_datagram_is_dropped_and_does_not_swallow_the_next():
     rng = np.random.default_rng(6)
     a = encode(_random_message(107, rng), seq=7, system_id=1, component_id=200)
     b = encode(_random_message(113, rng), seq=8, system_id=1, component_id=200)
+    corrupt = bytearray(b)
+    corrupt[1] = 255  # a corrupted length byte: the frame now claims more than was sent
     decoder = HilDecoder()
-    assert [m.get_seq() for m in decoder.decode(a + b[:20])] == [7]
-    assert [m.get_seq() for m in decoder.decode(b[20:])] == [8]
-    # the stream is in step again: the next packet takes the fast path
+    out = decoder.decode(a + bytes(corrupt))
+    assert [m.get_type() for m in out] == ["HIL_SENSOR", "BAD_DATA"]
+    # the next datagrams decode whole, on the fast path, instead of filling the old frame
     before = decoder.fast
+    assert [m.get_seq() for m in decoder.decode(b)] == [8]
     assert [m.get_seq() for m in decoder.decode(a)] == [7]
-    assert decoder.fast == before + 1
+    assert decoder.fast == before + 2
 
 
 def test_garbage_comes_back_as_bad_data_not_as_an_exception():
