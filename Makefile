@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
-	$(BIN)/pytest -q -n 2
+	$(BIN)/pytest -q -n 4 --dist loadgroup
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_plant.py

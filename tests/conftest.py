@@ -9,3 +9,9 @@ from sitl_support import (  # noqa: F401 - fixtures are registered by being impo
     start_autopilot,
     start_plant,
 )
+
+
+def pytest_collection_modifyitems(items: list) -> None:
+    """The ``longest`` tests first (in their collected order), the rest after them: the
+    workers take tests in this order, and a long test taken last is the suite's tail."""
+    items.sort(key=lambda item: item.get_closest_marker("longest") is None)

@@ -253,6 +253,7 @@ def plant_link():
     sender.close()
 
 
+@pytest.mark.longest
 def test_fuzzed_datagrams_never_break_the_node_or_the_plant(node_and_store, plant_link):
     """The property over BATCHES batches, then the figures the issue asks for."""
 

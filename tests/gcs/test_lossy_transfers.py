@@ -27,7 +27,7 @@ MAVPROXY_ROUNDS = 10
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.longest]
 
 
 def _plans() -> tuple[tuple, tuple]:
@@ -66,12 +66,6 @@ def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autop
 
 
 @pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy not installed")
-@pytest.mark.xfail(
-    reason="not met yet: MAVProxy sends a mission's count and list request once, and at 30 % "
-    "loss each way a scripted user gets 6 of 10 rounds through in 10 tries each; see the note "
-    "on issue 15",
-    strict=False,
-)
 def test_mavproxy_uploads_and_lists_every_round_at_30_percent_loss(start_autopilot, tmp_path):
     """MAVProxy sends MISSION_COUNT and MISSION_REQUEST_LIST once, and ignores re-requests of
     the last item once it has sent it: when one of those is lost the vehicle gives the upload

@@ -31,7 +31,8 @@ from plant.scenario import load_scenario
 MISSION = Path("missions/thesis.waypoints")
 SCENARIO = Path("missions/thesis_case2.toml")  # strong current: the harder case
 
-pytestmark = pytest.mark.slow
+# One worker flies the module's five missions (the fixture) for all of its tests.
+pytestmark = [pytest.mark.slow, pytest.mark.longest, pytest.mark.xdist_group("sitl_runs")]
 
 
 @pytest.fixture(scope="module")
