@@ -10,6 +10,13 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,cluster]'
+	# The first run compiles the numba kernels and caches them beside the sources: pay it
+	# here, once per controller, rather than in the first mission or test.
+	for c in pid pidsmc stc; do \
+	  $(BIN)/otter-sitl run missions/thesis.waypoints --scenario missions/thesis_case1.toml \
+	    --plant internal --no-plots --controller $$c --out $(VENV)/compile-run/$$c > /dev/null \
+	    || exit 1; \
+	done
 	touch $(STAMP)
 
 run: $(STAMP)
