@@ -88,9 +88,11 @@ HEARTBEAT_PERIOD_S = 1.0
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 5
 #: Arming is retried while the autopilot answers TEMPORARILY_REJECTED (navigation not ready),
-#: this far apart [s of simulated time], for at most ARM_WITHIN_S.
+#: this far apart [s of simulated time], for at most ARM_WITHIN_S; and at once, at most
+#: ARM_PAUSED_RETRIES times, when the lockstep pauses meanwhile (navigation became ready).
 ARM_RETRY_S = 0.25
 ARM_WITHIN_S = 60.0
+ARM_PAUSED_RETRIES = 3
 #: Streams the session asks for: the mode every 0.1 s of simulated time; off, the streams
 #: neither the session nor the plots read (ATTITUDE at 10 Hz is the costliest to build).
 SESSION_STREAMS_US = {
@@ -545,20 +547,34 @@ class SitlBoat:
             Refused, or still not ready after ARM_WITHIN_S.
         """
         t0 = self.sim_time_s
+        paused_retries = 0
         while True:
             result = self.command(
                 mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0 if force else 0.0
             )
             if result == mavlink.MAV_RESULT_ACCEPTED:
                 break
-            if result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED or (
-                self.sim_time_s - t0 > ARM_WITHIN_S
+            if (
+                result != mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+                or self.sim_time_s - t0 > ARM_WITHIN_S
+                or paused_retries > ARM_PAUSED_RETRIES
             ):
                 raise CommandFailed(
                     f"arming refused at t={self.sim_time_s:.2f} s: "
                     f"{describe_command_result(result)}{self._last_text_note()}"
                 )
-            self._run_for(ARM_RETRY_S, "arming")
+            target = self._link.sim_time_usec + round(ARM_RETRY_S * 1e6)
+            try:
+                self._link.run(
+                    lambda target=target: self._link.sim_time_usec >= target,
+                    self._step,
+                    deadline_usec=None,
+                    busy=_idle,
+                )
+            except LinkPaused:
+                # Navigation became ready after the refusal, and the lockstep pauses a
+                # disarmed boat from then on: time waits for this very command.
+                paused_retries += 1
         self._await(lambda: self.armed, 1.0, "the HEARTBEAT to say armed")
 
     def disarm(self, *, force: bool = False) -> None:
@@ -633,10 +649,6 @@ class SitlBoat:
         _check_duration("step", seconds)
         target = self._link.sim_time_usec + round(seconds * 1e6)
         self._wait(lambda: self._link.sim_time_usec >= target, None, f"step({seconds:g})")
-
-    def _run_for(self, seconds: float, what: str) -> None:
-        target = self._link.sim_time_usec + round(seconds * 1e6)
-        self._wait(lambda: self._link.sim_time_usec >= target, None, what)
 
     def wait_until(
         self, predicate: Callable[[SitlBoat], bool], within_s: float, *, what: str | None = None

@@ -26,6 +26,9 @@ ROUNDS = 20
 MAVPROXY_ROUNDS = 10
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
+#: The autopilot's own wall-clock limit [s]: longer than the slowest round trips on a loaded
+#: machine, so that the test, not the limit, decides.
+AUTOPILOT_LIFETIME_S = 900.0
 
 pytestmark = [pytest.mark.slow, pytest.mark.longest]
 
@@ -46,6 +49,7 @@ def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autop
     autopilot = start_autopilot(
         state_dir=tmp_path / "state",
         gcs_urls=[gcs_url],
+        duration_s=AUTOPILOT_LIFETIME_S,
         extra_args=[f"--link-faults={FAULTS.format(seed=1)}"],
     )
     plans = _plans()
@@ -76,6 +80,7 @@ def test_mavproxy_uploads_and_lists_every_round_at_30_percent_loss(start_autopil
     autopilot = start_autopilot(
         state_dir=tmp_path / "state",
         gcs_urls=[mavproxy_gcs],
+        duration_s=AUTOPILOT_LIFETIME_S,
         extra_args=[f"--link-faults={FAULTS.format(seed=2)}"],
     )
     plans = _plans()
