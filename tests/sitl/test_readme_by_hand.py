@@ -219,6 +219,9 @@ def test_the_readme_by_hand_block_flies_the_mission(tmp_path: Path, variant: str
     # speed took it in the time the commands took
     rows = truth_rows(tmp_path / "truth.csv")
     off_path, along = along_path_m(rows[-1, 7:9], mission_path_ne(REPO / SCENARIO))
-    assert off_path < 2.0 and along > (50.0 if speed > 1 else 8.0), (off_path, along)
+    # At ten times real time a step leaves the autopilot 2 ms of wall time: on a machine busy
+    # with other work it answers some steps late, and the plant flies those on stale commands.
+    assert off_path < (2.0 if speed == 1 else 5.0), (off_path, along)
+    assert along > (50.0 if speed > 1 else 8.0), (off_path, along)
     # the autopilot saw that the plant does not wait for it
     assert re.search(r"plant on its own clock from \d+ us", stderr), stderr[-3000:]

@@ -96,6 +96,8 @@ def test_ground_stations_get_heartbeats_from_an_autopilot_with_a_real_time_plant
         assert arrived - sent < 1.0
 
         # and the telemetry runs on the plant's clock: positions a second apart a second apart
+        # (fresh ones: what queued up while the test waited would be older than it looks)
+        _drain(listener)
         t0, first = _first(listener, "GLOBAL_POSITION_INT", 5.0)
         time.sleep(2.0)
         _drain(listener)
