@@ -55,6 +55,9 @@ class ReplanParameters:
         A* heuristic weight (4.12), >= 1.
     spacing_m : float
         Minimum waypoint spacing [m], larger than the acceptance radius.
+    floor_m : float
+        Closest two waypoints may be where no merge keeps ``spacing_m`` [m], <= spacing_m:
+        the acceptance radius (reaching one never also reaches the next).
     max_turn_rad : float
         Largest deflection at a waypoint [rad] (``route_pruning.max_turn_rad``).
     half_width_m : float
@@ -65,14 +68,20 @@ class ReplanParameters:
     cell_m: float = 0.5
     weight: float = 2.0
     spacing_m: float = 6.0
+    floor_m: float = 4.0
     max_turn_rad: float = math.radians(150.0)
     half_width_m: float = HALF_WIDTH_M
 
     def __post_init__(self) -> None:
-        for name in ("safety_m", "cell_m", "spacing_m", "max_turn_rad", "half_width_m"):
+        for name in ("safety_m", "cell_m", "spacing_m", "floor_m", "max_turn_rad", "half_width_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"ReplanParameters.{name} must be finite and > 0, got {value!r}")
+        if self.floor_m > self.spacing_m:
+            raise ValueError(
+                f"ReplanParameters.floor_m ({self.floor_m!r}) must be <= spacing_m "
+                f"({self.spacing_m!r})"
+            )
         if not (math.isfinite(self.weight) and self.weight >= 1.0):
             raise ValueError(f"ReplanParameters.weight must be >= 1, got {self.weight!r}")
 
@@ -242,7 +251,7 @@ def replan(
     if math.isinf(last):
         return NoPath("No path: the mission ends inside an obstacle")
     route: np.ndarray | NoPath = NoPath("No path: no clear rejoin point on the route")
-    for _ in range(REJOIN_TRIES):
+    for attempt in range(REJOIN_TRIES):
         # a route the pruning cannot space out may fit with the rejoin point further on
         rejoin_s = _rejoin_along(route_ne, cum, last, packed, inflate, p)
         if rejoin_s is None:
@@ -259,12 +268,16 @@ def replan(
         hi = np.max(samples, axis=0) + pad
         if np.any(hi - lo > MAX_GRID_SIDE_M):
             return NoPath("No path: the detour would leave the search area")
-        route = route_in_area(packed, lo, hi, boat_ne, rejoin, p)
+        route = route_in_area(packed, lo, hi, boat_ne, rejoin, p, p.spacing_m)
+        final = rejoin_s >= cum[-1] or attempt == REJOIN_TRIES - 1
+        if isinstance(route, NoPath) and route.spacing and final:
+            # no rejoin point further on: waypoints closer than the spacing, beyond the floor
+            route = route_in_area(packed, lo, hi, boat_ne, rejoin, p, p.floor_m)
         if not isinstance(route, NoPath):
             target = min(int(np.searchsorted(cum, rejoin_s, side="left")), len(route_ne) - 1) - 1
             cells = math.ceil((hi[0] - lo[0]) / p.cell_m) * math.ceil((hi[1] - lo[1]) / p.cell_m)
             return Replan(route, max(target, 0), cells)
-        if not route.spacing or rejoin_s >= cum[-1]:
+        if not route.spacing or final:
             return route
         last = rejoin_s
     return route
@@ -277,10 +290,12 @@ def route_in_area(
     boat_ne: tuple[float, float],
     goal_ne: tuple[float, float],
     p: ReplanParameters,
+    floor_m: float,
 ) -> np.ndarray | NoPath:
     """Steps 3 and 4 of a replan: the grid over the rectangle ``lo``..``hi`` (south-west and
-    north-east corners, (north_m, east_m)), A* from the boat to the goal, pruning; the
-    waypoints (k, 2) [m] from the boat to the goal, or why there are none."""
+    north-east corners, (north_m, east_m)), A* from the boat to the goal, pruning with
+    ``floor_m`` [m] as the closest waypoints may be; the waypoints (k, 2) [m] from the boat
+    to the goal, or why there are none."""
     h = p.cell_m
     rows = math.ceil((hi[0] - lo[0]) / h)
     cols = math.ceil((hi[1] - lo[1]) / h)
@@ -306,7 +321,7 @@ def route_in_area(
     try:
         return prune_route(
             points, packed, margin_m=_check_margin(points[0], packed, p),
-            spacing_m=p.spacing_m, max_turn=p.max_turn_rad,
+            spacing_m=p.spacing_m, floor_m=floor_m, max_turn=p.max_turn_rad,
         )  # fmt: skip
     except PruningError as err:
         return NoPath(f"No path: {err}", spacing=True)

@@ -9,7 +9,9 @@ obstacles with the check margin (``autopilot.avoidance.clearance``):
    (the turning points of the path, Fig. 3.6);
 2. spacing: waypoints closer than the minimum spacing (larger than the acceptance radius R)
    are merged (one dropped, or both replaced by their midpoint), or the first one slides back
-   along its incoming leg until it is far enough, while the segments stay clear;
+   along its incoming leg until it is far enough, while the segments stay clear; a pair none
+   of these can space out stays if it is at least the floor apart (R: reaching one waypoint
+   never also reaches the next);
 3. turns: a corner sharper than the boat can fly is cut into two corners of half the
    deflection, where the legs are long enough and the cut is clear. A boat at speed U with
    the largest turn rate r_max turns on a circle of radius U / r_max; starting the turn when
@@ -82,6 +84,7 @@ def prune_route(
     *,
     margin_m: float,
     spacing_m: float,
+    floor_m: float,
     max_turn: float,
 ) -> np.ndarray:
     """Waypoints (north_m, east_m) from the boat to the rejoin point.
@@ -97,6 +100,8 @@ def prune_route(
         Clearance every segment keeps [m].
     spacing_m : float, keyword-only
         Minimum distance between consecutive waypoints after the first point [m].
+    floor_m : float, keyword-only
+        Distance [m] <= ``spacing_m`` at which a pair that cannot be spaced out is kept.
     max_turn : float, keyword-only
         Largest deflection at a waypoint [rad] (:func:`max_turn_rad`).
 
@@ -108,7 +113,7 @@ def prune_route(
     Raises
     ------
     PruningError
-        If two waypoints closer than ``spacing_m`` cannot be merged with clear segments.
+        If two waypoints closer than ``floor_m`` cannot be merged with clear segments.
     """
     o = obstacles
     args = (o.circles, o.vertices, o.starts, o.inclusion, margin_m)
@@ -120,12 +125,12 @@ def prune_route(
     if len(points) < 2:
         raise PruningError(f"a route needs at least 2 points, got {len(points)}")
     w = [points[k] for k in _line_of_sight(points, *args)]
-    w = _merge_close(w, spacing_m, clear)
+    w = _merge_close(w, spacing_m, floor_m, clear)
     w = _limit_turns(w, spacing_m, max_turn, clear)
     return np.array(w)
 
 
-def _merge_close(w: list, spacing_m: float, clear) -> list:
+def _merge_close(w: list, spacing_m: float, floor_m: float, clear) -> list:
     changed = True
     budget = 4 * len(w) + 10  # every pass drops a point or slides one back toward the boat
     while changed:
@@ -146,10 +151,13 @@ def _merge_close(w: list, spacing_m: float, clear) -> list:
             else:
                 slid = _slide_back(w[k - 1], w[k], w[k + 1], spacing_m, clear)
                 if slid is None:
+                    gap = math.dist(w[k], w[k + 1])
+                    if gap >= floor_m:
+                        continue  # closer than wished, still two waypoints the boat flies
                     what = "the last waypoints" if last else f"waypoints {k} and {k + 1}"
                     raise PruningError(
-                        f"{what} are {math.dist(w[k], w[k + 1]):.2f} m apart (expected"
-                        f" >= {spacing_m:.2f} m) and cannot be merged clear"
+                        f"{what} are {gap:.2f} m apart (expected >= {floor_m:.2f} m) and"
+                        " cannot be merged clear"
                     )
                 w[k] = slid
             changed = True

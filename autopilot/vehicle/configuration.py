@@ -200,6 +200,7 @@ def _avoidance(p: Callable[[str], float], vessel: VesselModel) -> AvoidanceParam
             cell_m=p("OA_CELL_M"),
             weight=p("OA_ASTAR_W"),
             spacing_m=SPACING_PER_RADIUS * radius,
+            floor_m=radius,
             max_turn_rad=max_turn_rad(p("WP_SPEED"), _turn_rate(p), radius),
             half_width_m=0.5 * vessel.hull.beam_m,
         ),

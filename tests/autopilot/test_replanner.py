@@ -9,7 +9,12 @@ import pytest
 
 from autopilot.avoidance.clearance import PackedObstacles, segment_clear
 from autopilot.avoidance.replanner import NoPath, Replan, ReplanParameters, replan
-from autopilot.avoidance.route_pruning import deflection_rad, max_turn_rad
+from autopilot.avoidance.route_pruning import (
+    PruningError,
+    deflection_rad,
+    max_turn_rad,
+    prune_route,
+)
 
 ACCEPTANCE_RADIUS_M = 4.0
 PARAMS = ReplanParameters(spacing_m=1.5 * ACCEPTANCE_RADIUS_M)
@@ -129,3 +134,18 @@ def test_two_overlapping_obstacles_at_a_waypoint_are_passed_from_any_approach():
         assert isinstance(result, Replan), (north, result)
         gaps = np.hypot(*np.diff(result.points_ne[1:], axis=0).T)
         assert np.all(gaps >= PARAMS.spacing_m - 1e-9)
+
+
+def test_a_last_pair_that_cannot_be_spaced_out_is_kept_when_farther_apart_than_the_floor():
+    """The rejoin point 5 m from the turning point before it: the boat cannot see the rejoin
+    point from home (the circle), and sliding the turning point back loses sight of it too.
+    5 m is closer than the wished 6 m but more than the 4 m acceptance radius: fly it."""
+    packed = PackedObstacles.build([[5.3, 3.9, 0.7]])
+    cells = np.array([[0.0, 0.0], [10.0, 0.0], [7.47, 4.31]])
+    args = {"margin_m": 1.29, "spacing_m": 6.0, "max_turn": math.radians(150.0)}
+    with pytest.raises(PruningError, match=r"the last waypoints are 5\.00 m apart"):
+        prune_route(cells, packed, floor_m=6.0, **args)
+    w = prune_route(cells, packed, floor_m=ACCEPTANCE_RADIUS_M, **args)
+    assert w.tolist() == cells.tolist()
+    with pytest.raises(PruningError, match=r"expected >= 5\.50 m"):
+        prune_route(cells, packed, floor_m=5.5, **args)
