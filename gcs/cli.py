@@ -465,7 +465,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_cmd_arm)
     p = sub.add_parser("disarm", help="disarm")
     p.set_defaults(handler=_cmd_disarm)
-    p = sub.add_parser("mode", help="MANUAL, HOLD, DOCK, AUTO, RTL or GUIDED")
+    p = sub.add_parser("mode", help="MANUAL, HOLD, LOITER, DOCK, AUTO, RTL or GUIDED")
     p.add_argument("name")
     p.set_defaults(handler=_cmd_mode)
     p = sub.add_parser("start", help="MAV_CMD_MISSION_START")

@@ -567,8 +567,8 @@ class SitlBoat:
         self.armed = False
 
     def set_mode(self, name: str) -> None:
-        """MAV_CMD_DO_SET_MODE with ArduPilot Rover's custom mode (MANUAL, HOLD, AUTO, RTL,
-        GUIDED).
+        """MAV_CMD_DO_SET_MODE with ArduPilot Rover's custom mode (MANUAL, HOLD, LOITER, DOCK,
+        AUTO, RTL, GUIDED).
 
         Raises
         ------

@@ -550,7 +550,7 @@ class AutopilotNode:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         if v.mode is Mode.MANUAL:
             base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        elif v.mode in (Mode.AUTO, Mode.RTL, Mode.DOCK):
+        elif v.mode in (Mode.AUTO, Mode.RTL, Mode.DOCK, Mode.LOITER):
             base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         elif v.mode is Mode.GUIDED:
             base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED

@@ -71,8 +71,10 @@ class FailsafeConfiguration:
         FS_ACTION: return to launch (else hold).
     ekf_action_hold : bool
         FS_EKF_ACTION: hold once the navigation filter is no longer trusted (else report).
-    disarm_when_done : bool
-        MIS_DONE_BEHAVE: disarm once the mission is complete (else hold armed).
+    mission_done : int
+        MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER, 2 HOLD and disarm once the mission is complete.
+    clear_resume : bool
+        FS_CLEAR_ACTION: resume AUTO when a failsafe clears (else LOITER where the boat is).
     """
 
     arming_check: bool
@@ -81,7 +83,8 @@ class FailsafeConfiguration:
     gcs_system_id: int
     gcs_action_rtl: bool
     ekf_action_hold: bool
-    disarm_when_done: bool
+    mission_done: int
+    clear_resume: bool
 
 
 @dataclass(frozen=True)
@@ -104,6 +107,8 @@ class AutopilotConfiguration:
     docking: DockingParameters
     dock_camera_sigma_m: float
     dock_camera_sigma_per_m: float
+    loiter_radius_m: float
+    loiter_speed_gain: float
 
 
 def _design_blocks(vessel: VesselModel) -> dict[str, object]:

@@ -21,6 +21,7 @@ class Mode(IntEnum):
 
     MANUAL = 0
     HOLD = 4
+    LOITER = 5
     DOCK = 8
     AUTO = 10
     RTL = 11
@@ -37,7 +38,7 @@ def mode_from_name(name: str) -> Mode:
     Raises
     ------
     UnknownModeError
-        If the name is not one of MANUAL, HOLD, DOCK, AUTO, RTL, GUIDED.
+        If the name is not one of MANUAL, HOLD, LOITER, DOCK, AUTO, RTL, GUIDED.
     """
     try:
         return Mode[name.strip().upper()]

@@ -633,11 +633,25 @@ def _guidance_specs() -> list[ParameterSpec]:
             "Growth of the dock camera position noise per metre of distance to the markers.",
         ),
         ParameterSpec(
-            "MIS_DONE_BEHAVE", _I8, 0, 0, 1, "",
-            "What the boat does when the mission is complete: hold position with the"
-            " thrusters active, or hold and disarm (thrusters off).",
-            values={0: "HOLD", 1: "HOLD and disarm"},
-            config="failsafe.disarm_when_done", to_config=bool,
+            "MIS_DONE_BEHAVE", _I8, 0, 0, 2, "",
+            "What the boat does when the mission is complete (ArduPilot Rover's values):"
+            " HOLD (propellers stopped, armed), LOITER at the last waypoint (LOIT_RADIUS),"
+            " or HOLD and disarm. A mission ending on a berth ends docked whatever this says.",
+            values={0: "HOLD", 1: "LOITER", 2: "HOLD and disarm"},
+            config="failsafe.mission_done", to_config=int,
+        ),
+        ParameterSpec(
+            "LOIT_RADIUS", _R, 2.0, 0.5, 100.0, "m",
+            "LOITER (and RTL/GUIDED at their destination): inside this distance of the"
+            " loiter point the boat holds its heading and zero speed over ground; outside it"
+            " drives back (ArduPilot Rover's LOIT_RADIUS).",
+            config="loiter_radius_m",
+        ),
+        ParameterSpec(
+            "LOIT_SPEED_GAIN", _R, 0.5, 0.0, 10.0, "1/s",
+            "LOITER: speed back towards the loiter point per metre outside LOIT_RADIUS,"
+            " at most the cruise speed (ArduPilot Rover's LOIT_SPEED_GAIN); 0 only drifts.",
+            config="loiter_speed_gain",
         ),
     ]  # fmt: skip
 
@@ -902,9 +916,19 @@ def _failsafe_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "FS_EKF_ACTION", _I8, 1, 0, 1, "",
             "Action when the navigation filter is no longer trusted (NAV_POS_SIGMAX):"
-            " report only, or switch to HOLD.",
+            " report only, or switch to HOLD, in which the boat keeps its heading and asks"
+            " for zero surge speed over ground (dead reckoned) instead of stopping its"
+            " propellers, until navigation is trusted again (then FS_CLEAR_ACTION).",
             values={0: "none (report only)", 1: "HOLD"},
             config="failsafe.ekf_action_hold", to_config=bool,
+        ),
+        ParameterSpec(
+            "FS_CLEAR_ACTION", _I8, 0, 0, 1, "",
+            "What follows when a failsafe clears (GCS heartbeat back, navigation trusted"
+            " again): stay, loitering where the boat is (LOITER), or resume the mission"
+            " (AUTO) at the item it was flying to, if it was flying one.",
+            values={0: "LOITER (stay)", 1: "resume AUTO"},
+            config="failsafe.clear_resume", to_config=bool,
         ),
     ]  # fmt: skip
 

@@ -8,10 +8,16 @@ Modes (ArduPilot Rover numbering, see ``autopilot.vehicle.modes``):
 
 - MANUAL: MANUAL_CONTROL sticks drive the propellers (x = forward, r = yaw); no input for
   ``MANUAL_TIMEOUT_S`` of simulated time stops them.
-- HOLD: propellers stopped (ArduPilot Rover's HOLD for a boat without a motor brake).
-- AUTO: fly the MISSION plan from its current item (``autopilot.vehicle.mission_runner``).
-- GUIDED: go to a point (SET_POSITION_TARGET_GLOBAL_INT, DO_REPOSITION) and stop there.
-- RTL: go home and switch to HOLD.
+- HOLD: propellers stopped (ArduPilot Rover's HOLD for a boat without a motor brake); after
+  a navigation failsafe the heading is kept at zero surge speed over ground instead (below).
+- LOITER: hold position against the current around the point where it was entered
+  (``autopilot.vehicle.loiter``, ArduPilot Rover's mode_loiter.cpp, LOIT_RADIUS).
+- AUTO: fly the MISSION plan from its current item (``autopilot.vehicle.mission_runner``);
+  once complete, MIS_DONE_BEHAVE says what follows (HOLD, LOITER, HOLD and disarm), except
+  that a mission ending on its berth ends docked.
+- GUIDED: go to a point (SET_POSITION_TARGET_GLOBAL_INT, DO_REPOSITION) and loiter there.
+- RTL: go home and loiter there (as ArduPilot Rover boats do, the mode stays RTL or GUIDED
+  while the boat loiters at the destination).
 - DOCK: dock on the mission's berth (its NAV_LAND) from where the boat is
   (``autopilot.docking.maneuver``). AUTO enters the same manoeuvre when the berth leg starts;
   the mode then stays AUTO.
@@ -25,7 +31,15 @@ MISSION_CURRENT stay as they are. A fence breach holds the boat (FENCE_ACTION).
 Failsafes: the navigation filter losing trust (FS_EKF_ACTION) and the ground station falling
 silent for FS_GCS_TIMEOUT seconds of *link* time (FS_GCS_ENABLE, FS_ACTION). Link time is the
 shell's monotonic clock: a GCS heartbeat arrives once a wall-clock second whatever the
-simulation speed, so simulated time would trip the failsafe at any speed-up.
+simulation speed, so simulated time would trip the failsafe at any speed-up. The navigation
+failsafe is checked on the step, in simulated time (the filter's clock). While navigation is
+not trusted the boat does not stop dead: HOLD keeps the heading it had and asks for zero surge
+speed over ground (the filter has no estimate of the current to head into, and the heading a
+boat held against the current is the best guess of it). When a failsafe clears, FS_CLEAR_ACTION
+chooses LOITER where the boat is, or AUTO from the mission item it was flying to. A failsafe
+after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
+STATUSTEXT starting with :data:`MISSION_STOPPED` (``Dock failed: ...`` is the other end of a
+mission short of its goal); a ground station's run ends on either.
 """
 
 from __future__ import annotations
@@ -53,6 +67,7 @@ from autopilot.vehicle.configuration import (
     build_configuration,
 )
 from autopilot.vehicle.fence_geometry import fence_in_ned
+from autopilot.vehicle.loiter import LoiterPoint, loiter_reference
 from autopilot.vehicle.mission_items import (
     MAV_MISSION_TYPE_FENCE,
     MissionPlan,
@@ -99,6 +114,13 @@ READY_HEADING_SIGMA_RAD = math.radians(2.0)
 _STOPPED = (0.0, 0.0)
 _MANUAL = Mode.MANUAL
 _HOLD = Mode.HOLD
+_LOITER = Mode.LOITER
+
+#: Start of the STATUSTEXT that says a failsafe has ended the mission short of its goal.
+MISSION_STOPPED = "Mission stopped:"
+
+#: MIS_DONE_BEHAVE values.
+DONE_HOLD, DONE_LOITER, DONE_HOLD_DISARM = 0, 1, 2
 
 #: Docking approach: slower than this over ground the course is taken as the heading [m/s].
 DOCK_COURSE_MIN_MPS = 0.05
@@ -224,6 +246,11 @@ class Vehicle:
         self._gcs_last_heard_s: float | None = None
         self._gcs_failsafe = False
         self._ekf_failsafe = False
+        self._failsafe_mission_seq: int | None = None  # the item AUTO was flying to, if any
+        self._failsafe_mode: Mode | None = None  # the mode the latest failsafe chose
+        # LOITER's point (and RTL's and GUIDED's at their destination); None when not loitering
+        self._loiter: LoiterPoint | None = None
+        self._hold_heading_rad: float | None = None  # HOLD's heading in a navigation failsafe
         self._entering: Mode | None = None
         self._ekf_action_hold = self.config.failsafe.ekf_action_hold
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
@@ -429,6 +456,7 @@ class Vehicle:
             self.home = self.position_geodetic()
         self.armed = True
         self._gcs_failsafe = self._ekf_failsafe = False
+        self._hold_heading_rad = self._failsafe_mission_seq = None
         self._say("Armed")
         self.events.append(TimeMark())
         self._enter(self.mode)
@@ -555,7 +583,7 @@ class Vehicle:
         self._gcs_last_heard_s = link_time_s
         if self._gcs_failsafe:
             self._gcs_failsafe = False
-            self._say("GCS link regained", SEVERITY_NOTICE)
+            self._failsafe_cleared("GCS link regained")
 
     def check_link(self, link_time_s: float) -> None:
         """GCS failsafe check on the link clock (called by the node's timer)."""
@@ -570,8 +598,47 @@ class Vehicle:
             self._gcs_failsafe = True
             action = Mode.RTL if self.config.failsafe.gcs_action_rtl else Mode.HOLD
             self._say(f"GCS failsafe: no heartbeat, {action.name}", SEVERITY_CRITICAL)
-            self.mode = action
-            self._enter(action)
+            self._failsafe_acts(action)
+
+    def _failsafe_acts(self, action: Mode) -> None:
+        """A failsafe switches to ``action``: the mission item AUTO was flying to is kept for
+        FS_CLEAR_ACTION, and a mission that will not resume says so (MISSION_STOPPED)."""
+        if self._failsafe_mission_seq is None and self.mission_state is MissionState.ACTIVE:
+            self._failsafe_mission_seq = self.mission_seq
+            self.mission_state = MissionState.PAUSED
+            self.events.append(MissionCurrentChanged())
+            if not self.config.failsafe.clear_resume:
+                self._say(
+                    f"{MISSION_STOPPED} failsafe {action.name}, FS_CLEAR_ACTION is LOITER",
+                    SEVERITY_CRITICAL,
+                )
+        self._failsafe_mode = action
+        self.mode = action
+        self._enter(action)
+
+    def _ekf_failsafe_cleared(self) -> None:
+        self._ekf_failsafe = False
+        self._hold_heading_rad = None
+        self._failsafe_cleared("EKF failsafe cleared: position trusted")
+
+    def _failsafe_cleared(self, text: str) -> None:
+        """A failsafe has cleared: once none is left, FS_CLEAR_ACTION acts if the boat is still
+        in the mode the failsafe chose (a mode the user chose meanwhile stays)."""
+        if self.in_failsafe or self.mode is not self._failsafe_mode:
+            self._say(text, SEVERITY_NOTICE)
+            if not self.in_failsafe:
+                self._failsafe_mission_seq = None
+            return
+        seq, self._failsafe_mission_seq = self._failsafe_mission_seq, None
+        if self.config.failsafe.clear_resume and seq is not None:
+            self._say(f"{text}, resuming AUTO at item {seq}", SEVERITY_NOTICE)
+            self.mission_seq = seq
+            self.mode = Mode.AUTO
+            self._enter(Mode.AUTO)
+        else:
+            self._say(f"{text}, LOITER", SEVERITY_NOTICE)
+            self.mode = Mode.LOITER
+            self._enter(Mode.LOITER)
 
     # ------------------------------------------------------------------ mode logic
     def _enter(self, mode: Mode) -> None:
@@ -581,6 +648,7 @@ class Vehicle:
         self._los = None
         self._docking = None
         self._berth_leg = None
+        self._loiter = None
         self._entering = mode if self.armed else None
         self.avoidance.reset()
 
@@ -590,6 +658,8 @@ class Vehicle:
             self._start_route()
         elif mode is Mode.RTL:
             self._go_point(self.home_ne())
+        elif mode is Mode.LOITER:
+            self._start_loiter(self.position_ne())
         elif mode is Mode.DOCK:
             target = self._plan_berth()
             if target is None:
@@ -712,24 +782,38 @@ class Vehicle:
         self._route = ()
         self._docking = None
         self._berth_leg = None
+        self._loiter = None
+        self._engaged = False
         if math.dist(here, target) < max(ARRIVAL_RADIUS_M, 1e-3):
             self._los = None
+            self._loiter = LoiterPoint(target[0], target[1], self.nav.psi_rad)
             return
         self._los = LosGuidance([here, target], self.config.los)
-        self._engaged = False
 
-    def _finish_mission(self, *, hold: bool = True) -> None:
-        """Mission complete; ``hold``: switch to HOLD (a docked boat keeps holding its berth
-        in its mode instead)."""
+    def _finish_mission(self, last_ne: tuple[float, float] | None = None) -> None:
+        """Mission complete at its last waypoint ``last_ne`` (north, east) [m]: MIS_DONE_BEHAVE
+        says HOLD or LOITER there; None: docked, the boat keeps holding its berth in its mode."""
         self.mission_state = MissionState.COMPLETE
         self.events.append(MissionCurrentChanged())
         self._say("Mission complete")
         self.events.append(TimeMark())
-        if hold:
-            self.mode = Mode.HOLD
+        behave = self.config.failsafe.mission_done
+        if last_ne is not None:
             self._los = None
-        if self.config.failsafe.disarm_when_done:
+            if behave == DONE_LOITER:
+                self.mode = Mode.LOITER
+                self._say("Mode LOITER")
+                self._start_loiter(last_ne)
+            else:
+                self.mode = Mode.HOLD
+        if behave == DONE_HOLD_DISARM:
             self.disarm()
+
+    def _start_loiter(self, point_ne: tuple[float, float]) -> None:
+        """Loiter at ``point_ne`` (north, east) [m], holding the present heading inside the
+        radius; the chain is engaged afresh on the heading."""
+        self._loiter = LoiterPoint(float(point_ne[0]), float(point_ne[1]), self.nav.psi_rad)
+        self._engaged = False
 
     # ------------------------------------------------------------------ the step
     def control_step(self) -> tuple[float, float]:
@@ -765,19 +849,32 @@ class Vehicle:
                 x = r = 0.0
             self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
             return self.commands
+        if self._ekf_failsafe and nav.trustworthy:
+            self._ekf_failsafe_cleared()
+            mode = self.mode
+            if self._entering is not None:
+                self._enter_now()
         follower = self._los
         docking = self._docking
-        if mode is _HOLD or (follower is None and docking is None):
+        loiter = self._loiter
+        if mode is _HOLD:
+            if self._hold_heading_rad is not None:
+                return self._heading_step(self._hold_heading_rad, 0.0, dt)
+            self.commands = _STOPPED
+            return _STOPPED
+        if follower is None and docking is None and loiter is None:
             self.commands = _STOPPED
             return _STOPPED
         if self._ekf_action_hold and not nav.trustworthy:
             if not self._ekf_failsafe:
                 self._ekf_failsafe = True
                 self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
-                self.mode = Mode.HOLD
-                self._enter(Mode.HOLD)
-            self.commands = _STOPPED
-            return _STOPPED
+                self._hold_heading_rad = nav.psi_rad
+                self._failsafe_acts(Mode.HOLD)
+            # also in a mode chosen during the failsafe, until navigation is trusted again
+            return self._heading_step(self._hold_heading_rad, 0.0, dt)
+        if loiter is not None:
+            return self._loiter_step(loiter, dt)
         if docking is None and self._berth_leg is not None and self._docking_due():
             target, start = self._berth_leg
             self._berth_leg = None
@@ -847,7 +944,7 @@ class Vehicle:
             if event.kind == "docked":
                 self._say(event.text)
                 self.events.append(ItemReached(docking.berth.seq))
-                self._finish_mission(hold=False)
+                self._finish_mission()
             elif event.kind == "failed":
                 self._say(event.text, SEVERITY_WARNING)
                 self.mode = Mode.HOLD
@@ -888,6 +985,33 @@ class Vehicle:
         )
         return self.commands
 
+    def _heading_step(self, psi_r: float, u_r: float, dt: float) -> tuple[float, float]:
+        """The control chain steering the heading to ``psi_r`` [rad] at the surge speed over
+        ground ``u_r`` [m/s] (LOITER, and HOLD in a navigation failsafe)."""
+        nav = self.nav
+        psi, r, u = nav.psi_rad, nav.r_radps, nav.u_mps
+        if not self._engaged:
+            self.loop.engage(psi, r, u)
+            self._engaged = True
+        return self._chain_step(psi, r, u, psi_r, u_r, dt)
+
+    def _loiter_step(self, point: LoiterPoint, dt: float) -> tuple[float, float]:
+        """A step of LOITER (``autopilot.vehicle.loiter``) at ``point``."""
+        nav = self.nav
+        config = self.config
+        psi_r, u_r = loiter_reference(
+            point,
+            nav.north_m,
+            nav.east_m,
+            nav.psi_rad,
+            radius_m=config.loiter_radius_m,
+            gain_per_s=config.loiter_speed_gain,
+            speed_max_mps=self.cruise_speed_mps,
+        )
+        if psi_r != point.heading_rad:
+            self._loiter = point._replace(heading_rad=psi_r)
+        return self._heading_step(psi_r, u_r, dt)
+
     def _finish_reached_step(
         self, follower: LosGuidance, chi: float, r: float, u: float, dt: float
     ) -> tuple[float, float]:
@@ -900,6 +1024,8 @@ class Vehicle:
         self._on_reached(los.reached)
         if self._docking is not None:
             return self._docking_step(self._docking, dt)
+        if self._loiter is not None:
+            return self._loiter_step(self._loiter, dt)
         if self._los is None:
             self.commands = _STOPPED
             return _STOPPED
@@ -915,14 +1041,15 @@ class Vehicle:
                     if route_index + 1 < len(self._route):
                         self._activate(route_index + 1)
                     else:
-                        self._finish_mission()
+                        self._finish_mission((target.north_m, target.east_m))
                         return
             elif path_index == 1:
-                # GUIDED / RTL destination
+                # GUIDED / RTL destination: the boat loiters there, in its mode
+                destination = self._los.waypoints[1]
                 self._los = None
+                self._start_loiter(destination)
                 if self.mode is Mode.RTL:
                     self._say("Reached home")
-                    self.mode = Mode.HOLD
                 else:
                     self._say("Guided: reached target")
                 return

@@ -213,7 +213,7 @@ def test_mavsdk_style_mission_flies_its_first_waypoint() -> None:
     assert reached[:1] == [0], "MAVSDK's seq 0 is a waypoint and must be reached first"
 
 
-def test_rtl_drives_home_and_holds() -> None:
+def test_rtl_drives_home_and_loiters_there() -> None:
     bench = Bench("missions/default.toml")
     bench.run_until_paused()
     start = bench.plant.state[6:8].copy()
@@ -226,10 +226,13 @@ def test_rtl_drives_home_and_holds() -> None:
     assert math.dist(bench.plant.state[6:8], start) > 5.0  # MANUAL_CONTROL drove it away
     assert bench.ack(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == mavlink.MAV_RESULT_ACCEPTED
     bench.fly(60.0)
-    assert bench.node.vehicle.mode is Mode.HOLD
-    assert math.dist(bench.plant.state[6:8], start) < 5.0
     texts = [m.text for m in bench.telemetry if m.get_type() == "STATUSTEXT"]
     assert "Reached home" in texts
+    # As ArduPilot Rover boats do, RTL loiters at home (LOIT_RADIUS 2 m) in its mode.
+    assert bench.node.vehicle.mode is Mode.RTL
+    for _ in range(30):
+        bench.fly(2.0)
+        assert math.dist(bench.plant.state[6:8], start) < 4.0
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
@@ -288,6 +291,12 @@ def test_home_position_after_the_first_fix_and_guided_goto() -> None:
     assert 26.0 < moved[0] < 32.0 and abs(moved[1]) < 3.0
     texts = [m.text for m in bench.telemetry if m.get_type() == "STATUSTEXT"]
     assert "Guided: reached target" in texts
+    # GUIDED then loiters at its target (30 m north of home) instead of letting go.
+    for _ in range(20):
+        bench.fly(3.0)
+        moved = bench.plant.state[6:8] - start
+        assert math.dist(moved, (30.0, 0.0)) < 4.0
+    assert bench.node.vehicle.mode is Mode.GUIDED
 
 
 def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:

@@ -66,7 +66,7 @@ def test_list_returns_every_index_with_count(vehicle):
     out = vehicle.handle(request_list(), 0.0)
     received = on_the_wire(out)
     count = len(vehicle.table)
-    assert count == 72
+    assert count == 75
     assert [m.param_index for m in received] == list(range(count))
     assert {m.param_count for m in received} == {count}
     assert [m.param_id for m in received] == list(vehicle.table.names)
@@ -74,7 +74,7 @@ def test_list_returns_every_index_with_count(vehicle):
 
 
 def test_list_to_component_zero_is_answered_other_system_ignored(vehicle):
-    assert len(vehicle.handle(request_list(target_component=0), 0.0)) == 72
+    assert len(vehicle.handle(request_list(target_component=0), 0.0)) == 75
     assert vehicle.handle(request_list(target_system=2), 0.0) == []
     assert vehicle.handle(request_list(target_component=2), 0.0) == []
 

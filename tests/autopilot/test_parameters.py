@@ -47,6 +47,8 @@ REQUIRED = [
     "DOCK_CAM_NSE",
     "DOCK_CAM_NSE_PM",
     "MIS_DONE_BEHAVE",
+    "LOIT_RADIUS",
+    "LOIT_SPEED_GAIN",
     "SPD_KP",
     "SPD_KI",
     "SPD_IMAX",
@@ -88,6 +90,7 @@ REQUIRED = [
     "FS_GCS_TIMEOUT",
     "FS_ACTION",
     "FS_EKF_ACTION",
+    "FS_CLEAR_ACTION",
     "ARMING_CHECK",
     "OA_ENABLE",
     "OA_RM_FACTOR",
@@ -172,7 +175,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 72
+    assert len(table) == len(REQUIRED) == 75
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -314,7 +317,7 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 72
+    assert len(rows) == 75
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
 

@@ -1,4 +1,4 @@
-"""RTL in the middle of the mission brings the boat home, where it holds."""
+"""RTL in the middle of the mission brings the boat home, where it loiters."""
 
 
 def test_rtl_brings_the_boat_home(sitl):
@@ -10,7 +10,9 @@ def test_rtl_brings_the_boat_home(sitl):
         home_n, home_e = boat.truth.x[0], boat.truth.y[0]
 
         boat.set_mode("RTL")
-        boat.wait_mode("HOLD", within_s=120)
+        boat.wait_until(lambda b: b.truth.distance_to(home_n, home_e)[-1] < 3.0, within_s=120)
+        boat.step(30.0)  # as ArduPilot Rover boats do, RTL loiters at home (LOIT_RADIUS)
 
-        assert boat.truth.distance_to(home_n, home_e)[-1] < 5.0  # m
+        assert boat.mode == "RTL"
+        assert boat.truth.distance_to(home_n, home_e)[-1] < 4.0  # m
         assert any(text == "Reached home" for _, text in boat.statustexts)
