@@ -11,7 +11,9 @@ both paths send the vehicle exactly the same messages in the same order::
     START     MAV_CMD_MISSION_START (selects AUTO; the boat is still disarmed)
     ARM       MAV_CMD_COMPONENT_ARM_DISARM, repeated while TEMPORARILY_REJECTED (navigation
               not ready yet); arming releases the lockstep pause
-    RUNNING   until MISSION_CURRENT says COMPLETE, or the mission timeout
+    RUNNING   until MISSION_CURRENT says COMPLETE, the vehicle says "Dock failed: ..." or
+              "Mission stopped: ..." (a failsafe it will not resume from), or the mission
+              timeout
     DISARM    so that the simulation pauses again and the logs end
     DONE | FAILED
 
@@ -38,6 +40,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.mission_transfer import Outgoing
+from autopilot.vehicle.modes import MISSION_STOPPED
 from gcs.mission_client import MissionClient, MissionTransferError
 from gcs.parameter_client import ClientStep, Outcome, ParameterClient
 from gcs.statustext import StatusTextAssembler
@@ -327,7 +330,8 @@ class RunSequence:
 
     def _on_dock_text(self, text: str, now_s: float) -> list[mavlink.MAVLink_message]:
         """Docking as the vehicle reports it: attempts, docked, or the failure that ends the
-        run (the vehicle has gone HOLD)."""
+        run (the vehicle has gone HOLD); a failsafe after which the mission will not resume
+        (MISSION_STOPPED) ends it too, with the vehicle's text as the reason."""
         result = self.result
         if text.startswith("Docked:"):
             result.docked = True
@@ -337,7 +341,7 @@ class RunSequence:
             number = text.removeprefix("Dock: attempt ").strip()
             if number.isdigit():
                 result.dock_attempts = max(result.dock_attempts, int(number))
-        elif text.startswith("Dock failed:") and self.phase is Phase.RUNNING:
+        elif text.startswith(("Dock failed:", MISSION_STOPPED)) and self.phase is Phase.RUNNING:
             return self._fail(text, now_s)
         return []
 

@@ -28,6 +28,11 @@ class Mode(IntEnum):
     GUIDED = 15
 
 
+#: Start of the STATUSTEXT with which the boat says a failsafe has ended its mission short of
+#: its goal (FS_CLEAR_ACTION = LOITER: it will not resume); ground stations end a run on it.
+MISSION_STOPPED = "Mission stopped:"
+
+
 class UnknownModeError(ValueError):
     """A mode name or number that the boat does not have."""
 

@@ -38,8 +38,8 @@ speed over ground (the filter has no estimate of the current to head into, and t
 boat held against the current is the best guess of it). When a failsafe clears, FS_CLEAR_ACTION
 chooses LOITER where the boat is, or AUTO from the mission item it was flying to. A failsafe
 after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
-STATUSTEXT starting with :data:`MISSION_STOPPED` (``Dock failed: ...`` is the other end of a
-mission short of its goal); a ground station's run ends on either.
+STATUSTEXT starting with ``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is
+the other end of a mission short of its goal); a ground station's run ends on either.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ from autopilot.vehicle.mission_runner import (
     first_nav_seq,
     route_from,
 )
-from autopilot.vehicle.modes import Mode
+from autopilot.vehicle.modes import MISSION_STOPPED, Mode
 from autopilot.vehicle.parameters import ParameterTable
 from autopilot.vehicle.path_following import (
     BAD_POSITION,
@@ -115,9 +115,6 @@ _STOPPED = (0.0, 0.0)
 _MANUAL = Mode.MANUAL
 _HOLD = Mode.HOLD
 _LOITER = Mode.LOITER
-
-#: Start of the STATUSTEXT that says a failsafe has ended the mission short of its goal.
-MISSION_STOPPED = "Mission stopped:"
 
 #: MIS_DONE_BEHAVE values.
 DONE_HOLD, DONE_LOITER, DONE_HOLD_DISARM = 0, 1, 2
@@ -598,18 +595,20 @@ class Vehicle:
             self._gcs_failsafe = True
             action = Mode.RTL if self.config.failsafe.gcs_action_rtl else Mode.HOLD
             self._say(f"GCS failsafe: no heartbeat, {action.name}", SEVERITY_CRITICAL)
-            self._failsafe_acts(action)
+            self._failsafe_acts(action, "GCS")
 
-    def _failsafe_acts(self, action: Mode) -> None:
-        """A failsafe switches to ``action``: the mission item AUTO was flying to is kept for
-        FS_CLEAR_ACTION, and a mission that will not resume says so (MISSION_STOPPED)."""
+    def _failsafe_acts(self, action: Mode, cause: str) -> None:
+        """The ``cause`` failsafe ("EKF", "GCS") switches to ``action``: the mission item AUTO
+        was flying to is kept for FS_CLEAR_ACTION, and a mission that will not resume says so
+        (MISSION_STOPPED)."""
         if self._failsafe_mission_seq is None and self.mission_state is MissionState.ACTIVE:
             self._failsafe_mission_seq = self.mission_seq
             self.mission_state = MissionState.PAUSED
             self.events.append(MissionCurrentChanged())
             if not self.config.failsafe.clear_resume:
                 self._say(
-                    f"{MISSION_STOPPED} failsafe {action.name}, FS_CLEAR_ACTION is LOITER",
+                    f"{MISSION_STOPPED} {cause} failsafe, {action.name}; FS_CLEAR_ACTION"
+                    " is LOITER, the mission will not resume",
                     SEVERITY_CRITICAL,
                 )
         self._failsafe_mode = action
@@ -870,7 +869,7 @@ class Vehicle:
                 self._ekf_failsafe = True
                 self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
                 self._hold_heading_rad = nav.psi_rad
-                self._failsafe_acts(Mode.HOLD)
+                self._failsafe_acts(Mode.HOLD, "EKF")
             # also in a mode chosen during the failsafe, until navigation is trusted again
             return self._heading_step(self._hold_heading_rad, 0.0, dt)
         if loiter is not None:
