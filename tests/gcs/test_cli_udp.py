@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.modes import Mode
@@ -146,6 +147,10 @@ def test_mode_arm_disarm_round_trip_shows_in_heartbeat(vehicle, watcher):
     assert fields is not None, last
     assert float(fields.group(2)) < 0.5  # MANUAL without input: the boat drifts at most
     assert float(fields.group(4)) > 1.0
+    done = _gcs(url, "mode", "LOITER")
+    assert (done.returncode, done.stdout.strip()) == (0, "mode LOITER"), done.stderr
+    beat = _heartbeat_where(watcher, lambda m: m.custom_mode == Mode.LOITER and _armed(m))
+    assert mavutil.mode_string_v10(beat) == "LOITER"  # pymavlink names Rover's mode 5
     done = _gcs(url, "mode", "HOLD")
     assert done.returncode == 0, done.stderr
     _heartbeat_where(watcher, lambda m: m.custom_mode == Mode.HOLD and _armed(m))

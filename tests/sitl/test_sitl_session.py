@@ -158,8 +158,29 @@ def test_ground_station_silence_trips_the_gcs_failsafe(tmp_path) -> None:
         t = boat.wait_mode("RTL", within_s=8)
         assert 3.0 < t - t0 < 5.0  # FS_GCS_TIMEOUT after our last heartbeat
         assert any("GCS failsafe" in text for _, text in boat.statustexts)
+        # the heartbeat is back after 10 s: FS_CLEAR_ACTION 0 (default) stays, loitering
+        t = boat.wait_mode("LOITER", within_s=10)
+        assert 9.0 < t - t0 < 12.0
+        assert "GCS link regained, LOITER" in [text for _, text in boat.statustexts]
         with pytest.raises(SitlError, match="restart_plant: not available"):
             boat.restart_plant()
+
+
+def test_with_resume_chosen_the_mission_goes_on_when_the_ground_station_returns(
+    tmp_path,
+) -> None:
+    params = {"FS_GCS_ENABLE": 1, "FS_GCS_TIMEOUT": 3.0, "FS_ACTION": 0, "FS_CLEAR_ACTION": 1}
+    with Sitl(CASE1, params=params, out_dir=tmp_path / "run", plots=False) as boat:
+        _started(boat)
+        boat.step(5.0)
+        boat.gcs_silence(6.0)
+        boat.wait_mode("HOLD", within_s=8)
+        seq = boat.mission_seq
+        boat.wait_mode("AUTO", within_s=8)
+        texts = [text for _, text in boat.statustexts]
+        assert f"GCS link regained, resuming AUTO at item {seq}" in texts
+        assert not any(text.startswith("Mission stopped:") for text in texts)
+        boat.wait_reached(seq, within_s=60)  # on from the item it was flying to
 
 
 def test_same_seed_same_run_bit_for_bit(tmp_path) -> None:
