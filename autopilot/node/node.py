@@ -7,7 +7,8 @@ Two sides, as in PX4's SITL (``shared/reference/mavlink_interop.md``):
   clock is that ``time_usec``; telemetry streams are due in simulated time.
 - the ground stations: heartbeat, commands (COMMAND_LONG/COMMAND_INT, each ACKed), the
   mission protocol (``autopilot.vehicle.mission_transfer``), the parameter protocol
-  (``autopilot.vehicle.parameter_protocol``), MANUAL_CONTROL, SET_POSITION_TARGET_GLOBAL_INT.
+  (``autopilot.vehicle.parameter_protocol``), MANUAL_CONTROL, SET_POSITION_TARGET_GLOBAL_INT,
+  SET_MODE.
   Protocol timers run on a *link* clock given by the caller (the shell's monotonic clock, or
   a virtual clock in the in-process Monte-Carlo).
 
@@ -810,6 +811,17 @@ class AutopilotNode:
         elif kind == "MANUAL_CONTROL":
             if msg.target == self.system_id:
                 self.vehicle.manual_input(msg.x / 1000.0, msg.r / 1000.0)
+        elif kind == "SET_MODE":
+            # The deprecated message, answered as ArduPilot does: a COMMAND_ACK whose command
+            # is the message id (11).
+            if msg.target_system == self.system_id:
+                result = self._set_mode(msg.base_mode, msg.custom_mode)
+                if result.text:
+                    self._status(result.text, SEVERITY_WARNING)
+                ack = mavlink.MAVLink_command_ack_message(
+                    mavlink.MAVLINK_MSG_ID_SET_MODE, result.result, 0, 0, sender[0], sender[1]
+                )
+                out.append(Outgoing(ack, sender))
         elif kind == "SET_POSITION_TARGET_GLOBAL_INT":
             if self._for_us(msg) and not (msg.type_mask & 0b111):
                 result = self.vehicle.go_to(msg.lat_int * 1e-7, msg.lon_int * 1e-7)

@@ -9,6 +9,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.node.node import CAPABILITIES, AutopilotNode
@@ -309,3 +310,27 @@ def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:
     again = AutopilotNode(store=StateStore(tmp_path))
     assert list(again.missions.plan(0).items) == items
     assert again.vehicle.plan.count == len(items)
+
+
+def test_loiter_is_custom_mode_5_by_command_and_by_set_mode() -> None:
+    node = AutopilotNode()
+    out = [o.message for o in node.handle_gcs(_cmd(mavlink.MAV_CMD_DO_SET_MODE, 1.0, 5.0), 0.0)]
+    [ack] = [m for m in out if m.get_type() == "COMMAND_ACK"]
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and node.vehicle.mode is Mode.LOITER
+    hb = node.heartbeat()
+    assert hb.custom_mode == 5 and mavutil.mode_string_v10(hb) == "LOITER"
+    node.vehicle.set_mode(Mode.HOLD)
+    # the deprecated SET_MODE message, acknowledged with its message id as ArduPilot does
+    msg = mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5)
+    acks = [o.message for o in node.handle_gcs(as_received(msg, *GCS), 0.0)]
+    acks = [m for m in acks if m.get_type() == "COMMAND_ACK"]
+    assert [(m.command, m.result) for m in acks] == [(11, mavlink.MAV_RESULT_ACCEPTED)]
+    assert node.vehicle.mode is Mode.LOITER
+    msg = mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)
+    acks = [o.message for o in node.handle_gcs(as_received(msg, *GCS), 0.0)]
+    acks = [m for m in acks if m.get_type() == "COMMAND_ACK"]
+    assert [(m.command, m.result) for m in acks] == [(11, mavlink.MAV_RESULT_UNSUPPORTED)]
+    assert node.vehicle.mode is Mode.LOITER
+    other = mavlink.MAVLink_set_mode_message(7, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+    node.handle_gcs(as_received(other, *GCS), 0.0)
+    assert node.vehicle.mode is Mode.LOITER  # addressed to another system
