@@ -92,18 +92,18 @@ def test_read_by_name_and_by_index(vehicle):
     (by_name,) = on_the_wire(vehicle.handle(request_read(b"WP_SPEED"), 0.0))
     (by_index,) = on_the_wire(vehicle.handle(request_read(b"IGNORED", index), 0.0))
     for msg in (by_name, by_index):
-        assert (msg.param_id, msg.param_index, msg.param_count) == ("WP_SPEED", index, 72)
+        assert (msg.param_id, msg.param_index, msg.param_count) == ("WP_SPEED", index, 75)
         assert msg.param_value == pytest.approx(1.0)
         assert msg.param_type == mavlink.MAV_PARAM_TYPE_REAL32
 
 
 def test_unknown_read_gets_no_reply_but_an_event(vehicle, events):
     assert vehicle.handle(request_read(b"NO_SUCH"), 0.0) == []
-    assert vehicle.handle(request_read(b"", 72), 0.0) == []
+    assert vehicle.handle(request_read(b"", 75), 0.0) == []
     assert vehicle.handle(request_read(b"WP_SPEED", -2), 0.0) == []
     assert [type(e) for e in events] == [ParameterUnknown] * 3
     assert events[0].name == "NO_SUCH" and events[0].requester == GCS
-    assert "expected param_index 0..71 or -1, got 72" in events[1].reason
+    assert "expected param_index 0..74 or -1, got 75" in events[1].reason
     assert "expected param_index >= -1, got -2" in events[2].reason
 
 
