@@ -34,8 +34,8 @@ shell's monotonic clock: a GCS heartbeat arrives once a wall-clock second whatev
 simulation speed, so simulated time would trip the failsafe at any speed-up. The navigation
 failsafe is checked on the step, in simulated time (the filter's clock). While navigation is
 not trusted the boat does not stop dead: HOLD keeps the heading it had and asks for zero surge
-speed over ground (the filter has no estimate of the current to head into, and the heading a
-boat held against the current is the best guess of it). When a failsafe clears, FS_CLEAR_ACTION
+speed over ground, dead reckoned (the filter has no estimate of the current to head into; a
+boat that was loitering already faces into it). When a failsafe clears, FS_CLEAR_ACTION
 chooses LOITER where the boat is, or AUTO from the mission item it was flying to. A failsafe
 after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
 STATUSTEXT starting with ``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is
@@ -114,10 +114,9 @@ READY_HEADING_SIGMA_RAD = math.radians(2.0)
 _STOPPED = (0.0, 0.0)
 _MANUAL = Mode.MANUAL
 _HOLD = Mode.HOLD
-_LOITER = Mode.LOITER
 
-#: MIS_DONE_BEHAVE values.
-DONE_HOLD, DONE_LOITER, DONE_HOLD_DISARM = 0, 1, 2
+#: MIS_DONE_BEHAVE values (0 is HOLD).
+DONE_LOITER, DONE_HOLD_DISARM = 1, 2
 
 #: Docking approach: slower than this over ground the course is taken as the heading [m/s].
 DOCK_COURSE_MIN_MPS = 0.05
