@@ -21,10 +21,16 @@ class Mode(IntEnum):
 
     MANUAL = 0
     HOLD = 4
+    LOITER = 5
     DOCK = 8
     AUTO = 10
     RTL = 11
     GUIDED = 15
+
+
+#: Start of the STATUSTEXT with which the boat says a failsafe has ended its mission short of
+#: its goal (FS_CLEAR_ACTION = LOITER: it will not resume); ground stations end a run on it.
+MISSION_STOPPED = "Mission stopped:"
 
 
 class UnknownModeError(ValueError):
@@ -37,7 +43,7 @@ def mode_from_name(name: str) -> Mode:
     Raises
     ------
     UnknownModeError
-        If the name is not one of MANUAL, HOLD, DOCK, AUTO, RTL, GUIDED.
+        If the name is not one of MANUAL, HOLD, LOITER, DOCK, AUTO, RTL, GUIDED.
     """
     try:
         return Mode[name.strip().upper()]

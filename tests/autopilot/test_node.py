@@ -9,6 +9,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.node.node import CAPABILITIES, AutopilotNode
@@ -213,7 +214,7 @@ def test_mavsdk_style_mission_flies_its_first_waypoint() -> None:
     assert reached[:1] == [0], "MAVSDK's seq 0 is a waypoint and must be reached first"
 
 
-def test_rtl_drives_home_and_holds() -> None:
+def test_rtl_drives_home_and_loiters_there() -> None:
     bench = Bench("missions/default.toml")
     bench.run_until_paused()
     start = bench.plant.state[6:8].copy()
@@ -226,10 +227,13 @@ def test_rtl_drives_home_and_holds() -> None:
     assert math.dist(bench.plant.state[6:8], start) > 5.0  # MANUAL_CONTROL drove it away
     assert bench.ack(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == mavlink.MAV_RESULT_ACCEPTED
     bench.fly(60.0)
-    assert bench.node.vehicle.mode is Mode.HOLD
-    assert math.dist(bench.plant.state[6:8], start) < 5.0
     texts = [m.text for m in bench.telemetry if m.get_type() == "STATUSTEXT"]
     assert "Reached home" in texts
+    # As ArduPilot Rover boats do, RTL loiters at home (LOIT_RADIUS 2 m) in its mode.
+    assert bench.node.vehicle.mode is Mode.RTL
+    for _ in range(30):
+        bench.fly(2.0)
+        assert math.dist(bench.plant.state[6:8], start) < 4.0
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
@@ -288,6 +292,12 @@ def test_home_position_after_the_first_fix_and_guided_goto() -> None:
     assert 26.0 < moved[0] < 32.0 and abs(moved[1]) < 3.0
     texts = [m.text for m in bench.telemetry if m.get_type() == "STATUSTEXT"]
     assert "Guided: reached target" in texts
+    # GUIDED then loiters at its target (30 m north of home) instead of letting go.
+    for _ in range(20):
+        bench.fly(3.0)
+        moved = bench.plant.state[6:8] - start
+        assert math.dist(moved, (30.0, 0.0)) < 4.0
+    assert bench.node.vehicle.mode is Mode.GUIDED
 
 
 def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:
@@ -300,3 +310,27 @@ def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:
     again = AutopilotNode(store=StateStore(tmp_path))
     assert list(again.missions.plan(0).items) == items
     assert again.vehicle.plan.count == len(items)
+
+
+def test_loiter_is_custom_mode_5_by_command_and_by_set_mode() -> None:
+    node = AutopilotNode()
+    out = [o.message for o in node.handle_gcs(_cmd(mavlink.MAV_CMD_DO_SET_MODE, 1.0, 5.0), 0.0)]
+    [ack] = [m for m in out if m.get_type() == "COMMAND_ACK"]
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED and node.vehicle.mode is Mode.LOITER
+    hb = node.heartbeat()
+    assert hb.custom_mode == 5 and mavutil.mode_string_v10(hb) == "LOITER"
+    node.vehicle.set_mode(Mode.HOLD)
+    # the deprecated SET_MODE message, acknowledged with its message id as ArduPilot does
+    msg = mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 5)
+    acks = [o.message for o in node.handle_gcs(as_received(msg, *GCS), 0.0)]
+    acks = [m for m in acks if m.get_type() == "COMMAND_ACK"]
+    assert [(m.command, m.result) for m in acks] == [(11, mavlink.MAV_RESULT_ACCEPTED)]
+    assert node.vehicle.mode is Mode.LOITER
+    msg = mavlink.MAVLink_set_mode_message(1, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)
+    acks = [o.message for o in node.handle_gcs(as_received(msg, *GCS), 0.0)]
+    acks = [m for m in acks if m.get_type() == "COMMAND_ACK"]
+    assert [(m.command, m.result) for m in acks] == [(11, mavlink.MAV_RESULT_UNSUPPORTED)]
+    assert node.vehicle.mode is Mode.LOITER
+    other = mavlink.MAVLink_set_mode_message(7, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+    node.handle_gcs(as_received(other, *GCS), 0.0)
+    assert node.vehicle.mode is Mode.LOITER  # addressed to another system
