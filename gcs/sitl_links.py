@@ -94,6 +94,8 @@ class MemoryLink:
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
+        #: The HEARTBEAT the link waited for before it was ready (None: the session hears it).
+        self.first_heartbeat: mavlink.MAVLink_message | None = None
         self.plant = PlantSim(scenario)
         self.node = AutopilotNode(None, pause_when_disarmed=True)
         self._vehicle = self.node.system_id
@@ -330,7 +332,7 @@ class UdpLink:
                         cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
                     ),
                 )
-            self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
+            self.first_heartbeat = self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
         except Exception as err:
             self.close()
             raise LinkDown(f"SITL programs did not start: {err} (logs in {run_dir})") from err

@@ -952,6 +952,9 @@ class Sitl:
                 raise SitlError(str(err)) from err
         boat = SitlBoat(self, self._link, self.scenario)
         self.boat = boat
+        if self._link.first_heartbeat is not None:
+            # A paused lockstep may send the next one only much later.
+            boat._observe(self._link.first_heartbeat)
         try:
             boat._await(lambda: boat._heard, 10.0, "the vehicle's first HEARTBEAT")
             streams = dict(SESSION_STREAMS_US)
