@@ -34,6 +34,35 @@ the course: below walking speed course over ground is noise) and the surge loop 
 along-line position with u_r = clip(k_s (-s), -DOCK_SPEED, DOCK_SPEED), which asks for
 reverse thrust when the boat (or the current) carries it past the berth.
 
+The cross-track loop of ALIGN and FINAL. On the line the cross-track error moves with the
+boat's velocity through the water, U_w along the heading psi (its sway is small), plus the
+current's cross component v_c:
+
+    e_dot = U_w sin(psi - psi_b) + v_c  ~=  U_w (psi - psi_b - beta),   beta = -asin(v_c / U_w)
+
+so the heading reference psi_r = psi_b + beta_hat + atan(-e / Delta) gives, with the heading
+tracked and beta_hat = beta, e_dot = -(U_w / Delta) e: a first-order loop of time constant
+T_e = Delta / U_w. The heading itself follows psi_r with a lag of a few seconds, so T_e must be
+several times that lag or the two loops oscillate. Delta = ``lookahead_m`` (2 m) at DOCK_SPEED
+(0.2 m/s) gives T_e = 10 s when U_w is the speed over ground U_g. The surge loop holds the
+speed over ground, though, so in a head current U_w = U_g + |V_c| reaches 3-4 U_g and T_e
+would fall to the heading lag; the error then rings by tenths of a metre along the line and the
+boat reaches the quay beside the berth. Hence the lookahead and the crab filter's time constant
+are both scaled by rho = U_w / U_g (:func:`gain_ratio`, in [1, RHO_MAX]):
+
+    Delta = rho lookahead_m,   tau_beta = rho CRAB_TAU_S,   so  T_e = lookahead_m / U_g
+
+whatever the current. U_w comes from the surge force of the control chain: at a steady speed
+tau_1 = d_u U_w (4.8), the PI's integral carrying the current's share. Where the hull's real
+damping at walking speed is below the linear model's, rho comes out low, toward the
+still-water tuning. beta_hat is the crab angle beta = psi - chi low-pass filtered over
+tau_beta, learnt only at way on (CRAB_MIN_SPEED_MPS) and out of turns (CRAB_R_MAX_RADPS: in a
+turn psi - chi is the turn's sideslip, not the current's); chi must be the course of the
+velocity over ground (the filter's course turns into the heading at walking speed, which would
+hide the crab angle). In a following current stronger than DOCK_SPEED the boat goes astern
+through the water (U_w < 0) and the heading's effect on e changes sign; the loop then relies
+on the crab angle alone (the LOS term then steers weakly the wrong way).
+
 Markers: while the dock camera sees the board its fixes correct the navigation filter
 (``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
 ``lost_s`` inside the final distance aborts. A boat without a camera (never a fix) docks on
@@ -61,9 +90,24 @@ STALL_S = 10.0
 #: first-order filter of time constant CRAB_TAU_S [s].
 CRAB_MIN_SPEED_MPS = 0.15
 CRAB_TAU_S = 5.0
+#: ... and while turning slower than CRAB_R_MAX_RADPS [rad/s].
+CRAB_R_MAX_RADPS = math.radians(2.0)
 
 #: FINAL: distance to go over which the speed falls from DOCK_SPEED to the touch speed [m].
 SLOW_M = 1.0
+
+
+#: Largest factor by which the cross-track loop is slowed for a fast speed through the water.
+RHO_MAX = 4.0
+
+
+def gain_ratio(u_mps: float, u_water_mps: float, params: DockingParameters) -> float:
+    """rho = U_w / U_g >= 1 [-]: how much faster the cross-track error answers the heading
+    than at the speed over ground, from the surge speeds over ground ``u_mps`` and through the
+    water ``u_water_mps`` [m/s], clipped to [1, RHO_MAX]; the speed over ground counts as at
+    least the touch speed."""
+    u_g = max(abs(u_mps), params.touch_speed_mps)
+    return min(RHO_MAX, max(1.0, abs(u_water_mps) / u_g))
 
 
 class DockPhase(IntEnum):
@@ -248,6 +292,7 @@ class DockingManeuver:
         self._settled_since: float | None = None
         self._crab = 0.0
         self._crab_t = t_s
+        self._rho = 1.0
         self._last_fix_s: float | None = None
         self._abort_reason = ""
 
@@ -277,6 +322,8 @@ class DockingManeuver:
         u_mps: float,
         sog_mps: float,
         cruise_mps: float,
+        u_water_mps: float | None = None,
+        r_radps: float = 0.0,
     ) -> DockCommand:
         """One control step: phase transitions, then the references.
 
@@ -292,16 +339,28 @@ class DockingManeuver:
             Estimated surge speed and speed over ground [m/s].
         cruise_mps : float
             Cruise speed [m/s] (APPROACH ramps from it).
+        u_water_mps : float or None
+            Estimated surge speed through the water U_w [m/s] (None: taken as ``u_mps``); it
+            sets the gain of the cross-track loop (see :func:`gain_ratio`).
+        r_radps : float
+            Estimated yaw rate [rad/s]; the crab angle is learnt only while it is below
+            CRAB_R_MAX_RADPS (in a turn psi - chi is the turn's sideslip, not the current's).
         """
         p = self.params
         s, e = self.line_coordinates(north_m, east_m)
         to_go = -s
         heading_error = ssa(psi_rad - self.berth.heading_rad)
         phase = self.phase
-        if phase in (DockPhase.ALIGN, DockPhase.FINAL) and sog_mps >= CRAB_MIN_SPEED_MPS:
-            # the crab angle beta = psi - chi, low-pass filtered (time constant CRAB_TAU_S)
+        self._rho = gain_ratio(u_mps, u_mps if u_water_mps is None else u_water_mps, p)
+        if (
+            phase in (DockPhase.ALIGN, DockPhase.FINAL)
+            and sog_mps >= CRAB_MIN_SPEED_MPS
+            and abs(r_radps) < CRAB_R_MAX_RADPS
+        ):
+            # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
             dt = max(0.0, t_s - self._crab_t)
-            self._crab += min(1.0, dt / CRAB_TAU_S) * ssa(ssa(psi_rad - chi_rad) - self._crab)
+            tau = CRAB_TAU_S * self._rho
+            self._crab += min(1.0, dt / tau) * ssa(ssa(psi_rad - chi_rad) - self._crab)
         self._crab_t = t_s
         if phase is DockPhase.APPROACH:
             entry_dist = math.dist((north_m, east_m), self._entry)
@@ -399,7 +458,7 @@ class DockingManeuver:
             # (reverse is weaker) drives the boat into the quay. The heading reference is the
             # LOS course plus the crab angle learnt on the line (its course, filtered over
             # CRAB_TAU_S, is good where a single sample is not).
-            chi_r = psi_b + math.atan(-e / p.lookahead_m) + self._crab
+            chi_r = psi_b + math.atan(-e / (p.lookahead_m * self._rho)) + self._crab
             # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
             # SLOW_M metres, then linear to the touch speed at the berth
             u_r = p.speed_mps

@@ -212,6 +212,7 @@ class Vehicle:
         self._route: tuple[Target, ...] = ()
         self._route_offset = 0  # path index of _route[0]
         self._docking: DockingManeuver | None = None
+        self._dock_tau_1: float | None = None
         # The berth leg's target and start, flown by path following (and avoidance) until the
         # boat is inside the docking radius, then handed to the docking manoeuvre.
         self._berth_leg: tuple[Target, tuple[float, float]] | None = None
@@ -703,6 +704,7 @@ class Vehicle:
             heading = math.atan2(target.east_m - start[1], target.north_m - start[0])
         berth = Berth(target.seq, target.north_m, target.east_m, heading)
         self._docking = DockingManeuver(berth, self.config.docking, self.position_ne(), self.t_s)
+        self._dock_tau_1 = None
         self._los = None
         self._engaged = False
         self._say(f"Dock: approaching berth {target.seq}")
@@ -833,15 +835,24 @@ class Vehicle:
         """A step of the docking manoeuvre: its references through the control chain, its
         events to the user and the mission."""
         nav = self.nav
+        # The filter's course turns into the heading below NAV's min_speed_for_course (0.2 m/s,
+        # DOCK_SPEED): crabbing into a current at that speed it would jump by the crab angle,
+        # so the manoeuvre (its crab angle) and the approach take the course from the velocity
+        # down to DOCK_COURSE_MIN_MPS.
+        course = nav.psi_rad
+        if nav.sog_mps >= DOCK_COURSE_MIN_MPS:
+            course = math.atan2(nav.vel_e, nav.vel_n)
         cmd = docking.step(
             self.t_s,
             nav.north_m,
             nav.east_m,
             nav.psi_rad,
-            nav.chi_rad,
+            course,
             nav.u_mps,
             nav.sog_mps,
             self.cruise_speed_mps,
+            self._water_speed_mps(),
+            nav.r_radps,
         )
         for event in docking.drain_events():
             if event.kind == "docked":
@@ -859,20 +870,23 @@ class Vehicle:
                 return _STOPPED
             else:
                 self._say(event.text, SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO)
-        # Course over ground on the way in, heading on the berth and astern. The filter's
-        # course turns into the heading below NAV's min_speed_for_course (0.2 m/s, DOCK_SPEED):
-        # crabbing into a current at that speed it would jump by the crab angle, so the
-        # approach takes the course from the velocity down to DOCK_COURSE_MIN_MPS.
-        if cmd.heading or nav.sog_mps < DOCK_COURSE_MIN_MPS:
-            chi = nav.psi_rad
-        else:
-            chi = math.atan2(nav.vel_e, nav.vel_n)
+        # Course over ground on the way in, heading on the berth and astern.
+        chi = nav.psi_rad if cmd.heading else course
         r, u = nav.r_radps, nav.u_mps
         if not self._engaged or cmd.heading != self._dock_heading_mode:
             self.loop.engage(chi, r, u)
             self._engaged = True
             self._dock_heading_mode = cmd.heading
-        return self._chain_step(chi, r, u, cmd.chi_r, cmd.u_r, dt)
+        commands = self._chain_step(chi, r, u, cmd.chi_r, cmd.u_r, dt)
+        self._dock_tau_1 = self._last_output.tau_1
+        return commands
+
+    def _water_speed_mps(self) -> float | None:
+        """Surge speed through the water U_w [m/s] from the surge force the control chain
+        asked for in the previous docking step: at a steady speed the force balances the
+        hull's damping, tau_1 = d_u U_w (4.8). None before the first docking step."""
+        tau_1 = self._dock_tau_1
+        return None if tau_1 is None else tau_1 / self.config.surge.d_u
 
     def _chain_step(
         self, chi: float, r: float, u: float, chi_r: float, u_r: float, dt: float

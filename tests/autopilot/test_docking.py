@@ -25,6 +25,9 @@ from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.modes import Mode
 from gcs.docking_metrics import dock_metrics, mission_berth
 from gcs.inprocess import run_in_process
+from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study
+from gcs.montecarlo.runner import run_one
+from gcs.montecarlo.study import StudyDistributions
 from gcs.run_sequence import RunPlan, quiet_streams
 from plant.dock_camera import DockCameraParameters
 from plant.geodesy import ned_to_geodetic
@@ -114,6 +117,29 @@ def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
     assert not result.completed and figures["docked"] is False
     assert figures["dock_attempts"] == 2
     assert run.node.vehicle.mode is Mode.HOLD
+
+
+@pytest.mark.slow
+def test_a_study_run_in_a_strong_head_current_docks_on_the_line_at_the_first_attempt():
+    # run 57 of the seed-2020 thesis study: 0.46 m/s from 17 deg off the bow. Through the
+    # water the boat makes three times its speed over ground; a cross-track loop tuned for the
+    # speed over ground rang by tenths of a metre and reached the quay beside the berth
+    study = build_study(
+        [MISSIONS / "thesis.waypoints"],
+        [DEFAULT_SCENARIO],
+        controllers=("stc",),
+        seed=2020,
+        runs=58,
+        distributions=StudyDistributions(),
+        timeout_s=600.0,
+    )
+    row = run_one(study, 0, 57, "stc")
+    assert row["V_c0_mps"] == pytest.approx(0.461, abs=1e-3)
+    assert abs(row["beta_c0_deg"]) == pytest.approx(163.4, abs=0.1)
+    assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
+    assert row["dock_position_error_m"] <= 0.1
+    assert row["dock_heading_error_deg"] <= 5.0
+    assert row["impact_speed_mps"] <= 0.2
 
 
 def _maneuver(**changes) -> DockingManeuver:
