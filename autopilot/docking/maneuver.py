@@ -38,30 +38,37 @@ The cross-track loop of ALIGN and FINAL. On the line the cross-track error moves
 boat's velocity through the water, U_w along the heading psi (its sway is small), plus the
 current's cross component v_c:
 
-    e_dot = U_w sin(psi - psi_b) + v_c  ~=  U_w (psi - psi_b - beta),   beta = -asin(v_c / U_w)
+    e_dot = U_w sin(psi - psi_b) + v_c  ~=  U_w cos(beta) (psi - psi_b - beta),
+    beta  = -asin(v_c / U_w)   (the crab angle)
 
 so the heading reference psi_r = psi_b + beta_hat + atan(-e / Delta) gives, with the heading
-tracked and beta_hat = beta, e_dot = -(U_w / Delta) e: a first-order loop of time constant
-T_e = Delta / U_w. The heading itself follows psi_r with a lag of a few seconds, so T_e must be
-several times that lag or the two loops oscillate. Delta = ``lookahead_m`` (2 m) at DOCK_SPEED
-(0.2 m/s) gives T_e = 10 s when U_w is the speed over ground U_g. The surge loop holds the
-speed over ground, though, so in a head current U_w = U_g + |V_c| reaches 3-4 U_g and T_e
-would fall to the heading lag; the error then rings by tenths of a metre along the line and the
-boat reaches the quay beside the berth. Hence the lookahead and the crab filter's time constant
-are both scaled by rho = U_w / U_g (:func:`gain_ratio`, in [1, RHO_MAX]):
+tracked and beta_hat = beta, e_dot = -(U_w cos(beta) / Delta) e: a first-order loop of time
+constant T_e = Delta / (U_w cos beta), U_w cos beta being the water velocity's component along
+the line. The heading follows psi_r with a lag of a few seconds, so T_e must be several times
+that lag or the two loops ring. Delta = ``lookahead_m`` (2 m) at DOCK_SPEED (0.2 m/s) gives
+T_e = 10 s when that component is the speed over ground along the line, s_dot. The surge loop
+holds the speed over ground, though, so in a head current U_w = s_dot + |V_c| reaches 3-4 s_dot
+and T_e falls to the heading lag; the error then rings by tenths of a metre along the line and
+the boat reaches the quay beside the berth. Hence the lookahead and the crab filter's time
+constant are both scaled by rho = U_w cos(psi - psi_b) / s_dot (:func:`gain_ratio`, in
+[1, RHO_MAX]):
 
-    Delta = rho lookahead_m,   tau_beta = rho CRAB_TAU_S,   so  T_e = lookahead_m / U_g
+    Delta = rho lookahead_m,   tau_beta = rho CRAB_TAU_S,   so  T_e ~= lookahead_m / s_dot
 
-whatever the current. U_w comes from the surge force of the control chain: at a steady speed
+whatever the current; in a cross current the crab angle makes U_w cos beta about s_dot and rho
+stays near 1. U_w comes from the surge force of the control chain: at a steady speed
 tau_1 = d_u U_w (4.8), the PI's integral carrying the current's share. Where the hull's real
 damping at walking speed is below the linear model's, rho comes out low, toward the
-still-water tuning. beta_hat is the crab angle beta = psi - chi low-pass filtered over
-tau_beta, learnt only at way on (CRAB_MIN_SPEED_MPS) and out of turns (CRAB_R_MAX_RADPS: in a
-turn psi - chi is the turn's sideslip, not the current's); chi must be the course of the
-velocity over ground (the filter's course turns into the heading at walking speed, which would
-hide the crab angle). In a following current stronger than DOCK_SPEED the boat goes astern
-through the water (U_w < 0) and the heading's effect on e changes sign; the loop then relies
-on the crab angle alone (the LOS term then steers weakly the wrong way).
+still-water tuning. beta_hat is the crab angle psi - chi low-pass filtered over tau_beta,
+learnt at way on (CRAB_MIN_SPEED_MPS); chi must be the course of the velocity over ground (the
+filter's course turns into the heading at walking speed, which would hide the crab angle).
+
+Limits: in a following current stronger than DOCK_SPEED the boat goes astern through the water
+(U_w < 0), the heading's effect on e changes sign and is weak; the learnt crab angle still
+points the track along the line. In a strong cross current the crab angle at DOCK_SPEED can
+leave the camera's field of view, or grow faster than the filter learns it as the boat slows
+into ALIGN; such an approach aborts, and the retry starts on the line with the crab angle
+learnt (it is kept across attempts).
 
 Markers: while the dock camera sees the board its fixes correct the navigation filter
 (``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
@@ -87,11 +94,9 @@ STALL_S = 10.0
 
 
 #: ALIGN, FINAL: the crab angle is learnt while faster than CRAB_MIN_SPEED_MPS [m/s], with a
-#: first-order filter of time constant CRAB_TAU_S [s].
+#: first-order filter of time constant rho CRAB_TAU_S [s] (module docstring).
 CRAB_MIN_SPEED_MPS = 0.15
 CRAB_TAU_S = 5.0
-#: ... and while turning slower than CRAB_R_MAX_RADPS [rad/s].
-CRAB_R_MAX_RADPS = math.radians(2.0)
 
 #: FINAL: distance to go over which the speed falls from DOCK_SPEED to the touch speed [m].
 SLOW_M = 1.0
@@ -101,12 +106,12 @@ SLOW_M = 1.0
 RHO_MAX = 4.0
 
 
-def gain_ratio(u_mps: float, u_water_mps: float, params: DockingParameters) -> float:
-    """rho = U_w / U_g >= 1 [-]: how much faster the cross-track error answers the heading
-    than at the speed over ground, from the surge speeds over ground ``u_mps`` and through the
-    water ``u_water_mps`` [m/s], clipped to [1, RHO_MAX]; the speed over ground counts as at
-    least the touch speed."""
-    u_g = max(abs(u_mps), params.touch_speed_mps)
+def gain_ratio(s_dot_mps: float, u_water_mps: float, params: DockingParameters) -> float:
+    """rho >= 1 [-]: how much faster the cross-track error answers the heading than at the
+    speed over ground, from the speed over ground along the line ``s_dot_mps`` and the water
+    velocity's component along the line ``u_water_mps`` [m/s] (module docstring), clipped to
+    [1, RHO_MAX]; the speed over ground counts as at least the touch speed."""
+    u_g = max(abs(s_dot_mps), params.touch_speed_mps)
     return min(RHO_MAX, max(1.0, abs(u_water_mps) / u_g))
 
 
@@ -173,7 +178,8 @@ class DockingParameters:
     hold_timeout_s : float
         DOCK_HOLD_TIME: longest HOLD_ON_BERTH before an abort [s], > settle_s.
     lookahead_m : float
-        LOS lookahead on the approach line [m], > 0.
+        LOS lookahead on the approach line [m], > 0, for a boat whose speed through the water
+        along the line is its speed over ground; scaled by rho (:func:`gain_ratio`).
     approach_lookahead_m : float
         LOS lookahead toward the line's entry, at cruise speed [m], > 0 (LOS_LOOKAHEAD).
     touch_speed_mps : float
@@ -323,7 +329,6 @@ class DockingManeuver:
         sog_mps: float,
         cruise_mps: float,
         u_water_mps: float | None = None,
-        r_radps: float = 0.0,
     ) -> DockCommand:
         """One control step: phase transitions, then the references.
 
@@ -341,22 +346,19 @@ class DockingManeuver:
             Cruise speed [m/s] (APPROACH ramps from it).
         u_water_mps : float or None
             Estimated surge speed through the water U_w [m/s] (None: taken as ``u_mps``); it
-            sets the gain of the cross-track loop (see :func:`gain_ratio`).
-        r_radps : float
-            Estimated yaw rate [rad/s]; the crab angle is learnt only while it is below
-            CRAB_R_MAX_RADPS (in a turn psi - chi is the turn's sideslip, not the current's).
+            sets the gain of the cross-track loop (:func:`gain_ratio`).
         """
         p = self.params
         s, e = self.line_coordinates(north_m, east_m)
         to_go = -s
         heading_error = ssa(psi_rad - self.berth.heading_rad)
         phase = self.phase
-        self._rho = gain_ratio(u_mps, u_mps if u_water_mps is None else u_water_mps, p)
-        if (
-            phase in (DockPhase.ALIGN, DockPhase.FINAL)
-            and sog_mps >= CRAB_MIN_SPEED_MPS
-            and abs(r_radps) < CRAB_R_MAX_RADPS
-        ):
+        # the cross-track error answers the heading with the water velocity's component
+        # along the line, U_w cos(psi - psi_b); the loop is tuned for the ground's, s_dot
+        u_w = u_mps if u_water_mps is None else u_water_mps
+        s_dot = sog_mps * math.cos(chi_rad - self.berth.heading_rad)
+        self._rho = gain_ratio(s_dot, u_w * math.cos(heading_error), p)
+        if phase in (DockPhase.ALIGN, DockPhase.FINAL) and sog_mps >= CRAB_MIN_SPEED_MPS:
             # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
             dt = max(0.0, t_s - self._crab_t)
             tau = CRAB_TAU_S * self._rho
@@ -457,7 +459,8 @@ class DockingManeuver:
             # answer that noise with full differential thrust, whose net forward thrust
             # (reverse is weaker) drives the boat into the quay. The heading reference is the
             # LOS course plus the crab angle learnt on the line (its course, filtered over
-            # CRAB_TAU_S, is good where a single sample is not).
+            # rho CRAB_TAU_S, is good where a single sample is not); the lookahead is scaled
+            # by rho (module docstring: the cross-track loop).
             chi_r = psi_b + math.atan(-e / (p.lookahead_m * self._rho)) + self._crab
             # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
             # SLOW_M metres, then linear to the touch speed at the berth

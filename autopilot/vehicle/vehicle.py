@@ -852,7 +852,6 @@ class Vehicle:
             nav.sog_mps,
             self.cruise_speed_mps,
             self._water_speed_mps(),
-            nav.r_radps,
         )
         for event in docking.drain_events():
             if event.kind == "docked":

@@ -120,22 +120,23 @@ def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
 
 
 @pytest.mark.slow
-def test_a_study_run_in_a_strong_head_current_docks_on_the_line_at_the_first_attempt():
-    # run 57 of the seed-2020 thesis study: 0.46 m/s from 17 deg off the bow. Through the
-    # water the boat makes three times its speed over ground; a cross-track loop tuned for the
-    # speed over ground rang by tenths of a metre and reached the quay beside the berth
+def test_a_study_run_in_a_strong_following_current_docks_on_the_berth_at_the_first_attempt():
+    # run 20 of the seed-2020 thesis study: 0.31 m/s from astern, more than DOCK_SPEED, so
+    # the boat goes astern through the water. The crab angle is learnt from the course of the
+    # velocity: the filter's course, which turns into the heading at walking speed, hid it,
+    # and the boat reached the quay 0.17 m beside the berth, three times
     study = build_study(
         [MISSIONS / "thesis.waypoints"],
         [DEFAULT_SCENARIO],
         controllers=("stc",),
         seed=2020,
-        runs=58,
+        runs=21,
         distributions=StudyDistributions(),
         timeout_s=600.0,
     )
-    row = run_one(study, 0, 57, "stc")
-    assert row["V_c0_mps"] == pytest.approx(0.461, abs=1e-3)
-    assert abs(row["beta_c0_deg"]) == pytest.approx(163.4, abs=0.1)
+    row = run_one(study, 0, 20, "stc")
+    assert row["V_c0_mps"] == pytest.approx(0.307, abs=1e-3)
+    assert row["beta_c0_deg"] == pytest.approx(0.3, abs=0.1)
     assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
     assert row["dock_position_error_m"] <= 0.1
     assert row["dock_heading_error_deg"] <= 5.0
