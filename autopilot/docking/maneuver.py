@@ -68,7 +68,8 @@ Limits: in a following current stronger than DOCK_SPEED the boat goes astern thr
 points the track along the line. In a strong cross current the crab angle at DOCK_SPEED can
 leave the camera's field of view, or grow faster than the filter learns it as the boat slows
 into ALIGN; such an approach aborts, and the retry starts on the line with the crab angle
-learnt (it is kept across attempts).
+learnt (it is kept across attempts). Where the crab angle the current needs at DOCK_SPEED lies
+outside the field of view, every attempt loses the markers.
 
 Markers: while the dock camera sees the board its fixes correct the navigation filter
 (``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
