@@ -2,7 +2,7 @@
 
 Follows https://mavlink.io/en/services/mission.html: every message that needs an answer
 has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (12 times, or for
-5 s once items flow, see :data:`GROUND_STATION_TIMING`);
+10 s once items flow, see :data:`GROUND_STATION_TIMING`);
 vehicle requests are answered in whatever order they come; a download re-requests the
 expected item when one is lost or out of order and ends with MISSION_ACK ACCEPTED; an
 error MISSION_ACK ends the operation with a :class:`MissionTransferError` naming the
@@ -45,11 +45,13 @@ __all__ = [
 ]
 
 
-GROUND_STATION_TIMING = TransferTiming(max_retries=12)
+GROUND_STATION_TIMING = TransferTiming(max_retries=12, item_max_retries=40)
 """The spec's timeouts, and 12 re-sends of MISSION_COUNT, MISSION_REQUEST_LIST and
 MISSION_CLEAR_ALL instead of its 5: at 30 % loss each way a round trip fails half the time,
 and 6 tries lose about 2 % of the transfers, 13 tries 0.02 % (the 19.5 s until a silent
-vehicle is given up stay below the operations' backstops)."""
+vehicle is given up stay below the operations' backstops). Once items flow, 40 re-sends
+(10 s) instead of the vehicle's 20: a vehicle answers the last item only after it has
+stored the plan (written and synced), which a busy disk can hold up for seconds."""
 
 
 def describe_mission_result(code: int) -> str:

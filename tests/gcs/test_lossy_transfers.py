@@ -24,6 +24,9 @@ ROUNDS = 20
 #: MAVProxy needs its commands typed again after a lost MISSION_COUNT or REQUEST_LIST (some
 #: 30 s of wall time a round on a loaded machine): fewer rounds keep the suite's time.
 MAVPROXY_ROUNDS = 10
+#: ``wp load`` typed at most this often a round: a try gets through with a probability of
+#: about 0.4 (count, last item or list lost), so 10 tries lose a round 0.6 % of the time.
+MAVPROXY_TRIES = 20
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
 #: The autopilot's own wall-clock limit [s]: longer than the slowest round trips on a loaded
@@ -93,7 +96,7 @@ def test_mavproxy_uploads_and_lists_every_round_at_30_percent_loss(start_autopil
         console.expect(r"Detected vehicle 1:1", START_TIMEOUT_S)
         for k in range(MAVPROXY_ROUNDS):
             plan = plans[k % 2]
-            for _attempt in range(10):
+            for _attempt in range(MAVPROXY_TRIES):
                 loads += 1
                 console.send(f"wp load {names[k % 2]}")
                 if not _quietly(console, r"Sent all \d+ waypoints|ACCEPTED", 4.0):
