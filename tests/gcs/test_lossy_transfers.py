@@ -29,6 +29,9 @@ MAVPROXY_ROUNDS = 10
 MAVPROXY_TRIES = 20
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
+#: The autopilots run without a state directory: the protocols over a poor link are what is
+#: tested (crash-safe storage has its own tests), and a disk busy with other tests' output can
+#: hold a synced write, and with it the vehicle's answer, for seconds.
 #: The autopilot's own wall-clock limit [s]: longer than the slowest round trips on a loaded
 #: machine, so that the test, not the limit, decides.
 AUTOPILOT_LIFETIME_S = 900.0
@@ -47,10 +50,9 @@ def _key(items) -> list[tuple]:
     return [(i.seq, i.command, i.x, i.y, i.param1, i.param2) for i in items]
 
 
-def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autopilot, tmp_path):
+def test_otter_gcs_uploads_and_downloads_20_of_20_at_30_percent_loss(start_autopilot):
     gcs_url, client_url = _sitl.gcs_listen_link()
     autopilot = start_autopilot(
-        state_dir=tmp_path / "state",
         gcs_urls=[gcs_url],
         duration_s=AUTOPILOT_LIFETIME_S,
         extra_args=[f"--link-faults={FAULTS.format(seed=1)}"],
@@ -81,7 +83,6 @@ def test_mavproxy_uploads_and_lists_every_round_at_30_percent_loss(start_autopil
     plan it loaded, and the tries are counted."""
     mavproxy_gcs, mavproxy_url = _sitl.gcs_link()
     autopilot = start_autopilot(
-        state_dir=tmp_path / "state",
         gcs_urls=[mavproxy_gcs],
         duration_s=AUTOPILOT_LIFETIME_S,
         extra_args=[f"--link-faults={FAULTS.format(seed=2)}"],

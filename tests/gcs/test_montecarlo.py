@@ -262,6 +262,25 @@ def _wait_for_rows(db: Path, rows: int, proc: subprocess.Popen, timeout_s: float
     return count
 
 
+def _wait_until_group_gone(pgid: int, timeout_s: float = 30.0) -> None:
+    """Wait until no live process of group ``pgid`` is left (a killed one may take a moment
+    to exit; a zombie has closed its files, so it counts as gone)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        alive = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue  # exited while we looked
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                alive.append(stat.parent.name)
+        if not alive:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"processes {alive} of group {pgid} still alive after {timeout_s:g} s")
+
+
 @pytest.mark.slow
 def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
@@ -269,6 +288,7 @@ def test_killed_study_resumes_to_the_uninterrupted_table(mission_path, reference
         assert _wait_for_rows(db, 2, proc) >= 2, "the study recorded no rows within 60 s"
         os.killpg(proc.pid, signal.SIGKILL)  # the study, its forkserver and its workers
         proc.wait(timeout=10)
+        _wait_until_group_gone(proc.pid)  # a worker still exiting holds the database's lock
     with ResultsDatabase(db) as d:
         before = len(d.done())
     assert 2 <= before < RUNS * len(CONTROLLERS)
