@@ -1,7 +1,8 @@
 """Wall time of a user's SITL test (gcs.sitl_session / the pytest plugin's ``sitl`` fixture).
 
 The test is the one of the issue and of ``gcs.sitl_session``'s docstring: the thesis mission
-in Case 2 (strong current) with the STC, seed 3, waiting for item 3 and for HOLD at the end.
+in Case 2 (strong current) with the STC, seed 3, waiting for item 3 and for the mission to
+complete (docked on the berth).
 Prints:
 
 1. the test in a warm process (imports done, numba cache loaded), internal and UDP plant;
@@ -42,7 +43,7 @@ USER_TEST = textwrap.dedent(
             boat.arm(); boat.set_mode("AUTO")
             boat.wait_reached(3, within_s=90)
             assert boat.truth.max_cross_track(legs=[1, 2]) < 2.0
-            boat.wait_mode("HOLD", within_s=200)
+            boat.wait_mission_complete(within_s=400)
     """
 )
 
@@ -69,7 +70,7 @@ def example_test(plant: str, seed: int = 3) -> tuple[float, str, float, float]:
         boat.set_mode("AUTO")
         boat.wait_reached(3, within_s=90)
         e_max = boat.truth.max_cross_track(legs=[1, 2])
-        boat.wait_mode("HOLD", within_s=200)
+        boat.wait_mission_complete(within_s=400)
         digest = hashlib.sha256(boat.truth.rows.tobytes()).hexdigest()[:16]
     return time.perf_counter() - t0, digest, e_max, _cpu_s() - c0
 
