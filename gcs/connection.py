@@ -49,6 +49,7 @@ from gcs.mission_client import ClearDone, DownloadDone, MissionClient, UploadDon
 from gcs.parameter_client import ClientStep, ParameterClient, ParameterResult
 from gcs.statustext import StatusTextAssembler
 from gcs.tlog import TlogWriter
+from plant.hil_wire import drop_partial_frame
 from plant.link_faults import LinkFaults
 
 __all__ = [
@@ -272,13 +273,6 @@ class VehicleConnection:
 
         link.recv = recv
 
-    def _drop_cut_short_frame(self) -> None:
-        mav = self._link.mav
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        self.bad_data += 1
-
     @property
     def signing_refused(self) -> int:
         """Messages refused by signing (unsigned, another key, replayed); 0 without a key."""
@@ -398,7 +392,8 @@ class VehicleConnection:
                         self.last_statustext = text
                 return msg
             if self._datagrams and self._link.mav.buf_len():
-                self._drop_cut_short_frame()
+                drop_partial_frame(self._link.mav)
+                self.bad_data += 1
                 continue
             now = time.monotonic()
             if now >= deadline:

@@ -205,6 +205,16 @@ def encode(
     return frame + stamp + digest[:6]
 
 
+def drop_partial_frame(parser: mavlink.MAVLink) -> bytes:
+    """Empty a pymavlink parser's buffer and return what it held: the start of a frame its
+    datagram cut short, which must not be completed with the next datagram's bytes."""
+    rest = bytes(parser.buf[parser.buf_index :])
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    return rest
+
+
 class HilDecoder:
     """MAVLink byte stream -> pymavlink messages, fast for :data:`HOT_MESSAGE_IDS`.
 
@@ -232,19 +242,14 @@ class HilDecoder:
         # With a signing state every frame goes through pymavlink, which checks signatures
         # (and refuses unsigned frames its allow_unsigned_callback does not allow).
         self._fast = signing is None
-        self._fallback = self._new_fallback(signing)
-        self.bad_crc = 0
-        self.fast = 0
-
-    @staticmethod
-    def _new_fallback(signing: mavlink.MAVLinkSigning | None) -> mavlink.MAVLink:
         # robust_parsing: garbage comes back as BAD_DATA messages instead of exceptions, so
         # one bad frame cannot hide the good frames after it in the same datagram.
-        parser = mavlink.MAVLink(None)
-        parser.robust_parsing = True
+        self._fallback = mavlink.MAVLink(None)
+        self._fallback.robust_parsing = True
         if signing is not None:
-            parser.signing = signing
-        return parser
+            self._fallback.signing = signing
+        self.bad_crc = 0
+        self.fast = 0
 
     def decode(self, data: bytes) -> list[Message]:
         """Every message in ``data`` (one datagram), in order.
@@ -282,8 +287,7 @@ class HilDecoder:
             out.extend(fallback.parse_buffer(data[i:]) or ())
             break
         if fallback.buf_len():
-            out.append(mavlink.MAVLink_bad_data(fallback.buf[fallback.buf_index :], _CUT_SHORT))
-            self._fallback = self._new_fallback(fallback.signing)
+            out.append(mavlink.MAVLink_bad_data(drop_partial_frame(fallback), _CUT_SHORT))
         return out
 
     def _decode_frame(
