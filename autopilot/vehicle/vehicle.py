@@ -786,7 +786,7 @@ class Vehicle:
         self._engaged = False
         if math.dist(here, target) < max(ARRIVAL_RADIUS_M, 1e-3):
             self._los = None
-            self._loiter = LoiterPoint(target[0], target[1], self.nav.psi_rad)
+            self._start_loiter(target)
             return
         self._los = LosGuidance([here, target], self.config.los)
 
