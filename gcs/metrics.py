@@ -602,7 +602,10 @@ def reference_course_error(truth: TruthLog, chi_d_samples: ArrayLike) -> tuple[f
         The plant's true state.
     chi_d_samples : array_like, shape (M, 2)
         (t [s], chi_d [rad]): the autopilot's course reference (its reference model's output)
-        at its times; samples outside the truth's time span are not used.
+        at its times; only samples after the truth's first instant and up to its last are
+        used. The first instant is where a lockstep run was paused before the start: the
+        autopilot repeats its telemetry of that instant at the wall clock's pace for as long
+        as the pause lasts, so how many of them a ground station holds depends on the machine.
 
     Returns
     -------
@@ -614,7 +617,7 @@ def reference_course_error(truth: TruthLog, chi_d_samples: ArrayLike) -> tuple[f
     """
     ref = np.asarray(chi_d_samples, dtype=float).reshape(-1, 2)
     t = truth.t
-    keep = (ref[:, 0] >= t[0] - 1e-9) & (ref[:, 0] <= t[-1] + 1e-9)
+    keep = (ref[:, 0] > t[0] + 1e-9) & (ref[:, 0] <= t[-1] + 1e-9)
     ref = ref[keep]
     if ref.size == 0:
         return None, 0

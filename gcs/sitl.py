@@ -39,22 +39,24 @@ import time
 from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING, NoReturn
 
 from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
-from gcs.docking_metrics import load_impacts
-from gcs.metrics import load_truth
 from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
-from gcs.run_sequence import RunPlan
-from gcs.summary import mission_targets_ne, result_line, summarize
 from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
-from plant.obstacles import load_obstacle_log
-from plant.scenario import Scenario, ScenarioError, load_scenario
+from plant.program_exit import exit_program
+
+# The scenario, the metrics and the ground-station driver (numba's kernels among them) are
+# imported by the functions that use them: ``otter-sitl`` starts its programs first and loads
+# them while the autopilot starts, on the other core.
+if TYPE_CHECKING:
+    import numpy as np
+
+    from plant.scenario import Scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
 STOP_GRACE_S = 5.0
@@ -90,7 +92,7 @@ def stop_program(process: subprocess.Popen) -> int:
 def program_commands(
     scenario: str | os.PathLike[str],
     *,
-    seed: int,
+    seed: int | None,
     plant_port: int,
     gcs_port: int,
     truth_path: Path,
@@ -113,8 +115,9 @@ def program_commands(
         "--listen", f"udpin:127.0.0.1:{plant_port}",
         "--scenario", str(scenario),
         "--truth-log", str(truth_path),
-        "--seed", str(seed),
     ]  # fmt: skip
+    if seed is not None:
+        plant_cmd += ["--seed", str(seed)]
     if obstacle_path is not None:
         plant_cmd += ["--obstacle-log", str(obstacle_path)]
     if speed is not None:
@@ -160,6 +163,8 @@ def _wait_ready(autopilot: subprocess.Popen, log_path: Path) -> None:
 
 def truth_rows(path: Path) -> np.ndarray:
     """The truth CSV as an (N, 17) array in TRUTH_COLUMNS order (exact floats)."""
+    from gcs.metrics import load_truth
+
     return load_truth(path).rows()
 
 
@@ -224,21 +229,18 @@ def run_sitl(
     SitlError
         Bad controller, file or scenario, or a program that would not start.
     """
-    from gcs.run_mission import run_mission_udp  # the UDP ground-station driver
-
     if controller not in COURSE_CONTROLLER_VALUES:
         raise SitlError(
             f"controller {controller!r}: expected one of {', '.join(COURSE_CONTROLLER_VALUES)}"
         )
     try:
         mission = read_mission_file(mission_path)
-        scen: Scenario = load_scenario(scenario)
-    except (MissionFileError, ScenarioError, OSError) as err:
+    except (MissionFileError, OSError) as err:
         raise SitlError(str(err)) from err
     if not mission.mission:
         raise SitlError(f"{mission_path}: no mission items to fly")
-    if seed is not None:
-        scen = scen.with_overrides(seed=seed)
+    if seed is not None and seed < 0:
+        raise SitlError(f"seed {seed!r}: expected an integer >= 0")
     if plant not in PLANT_MODES:
         raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
     try:
@@ -260,7 +262,7 @@ def run_sitl(
     obstacles_path = out / "obstacles.csv"
     programs = program_commands(
         scenario,
-        seed=scen.seed,
+        seed=seed,
         plant_port=plant_port,
         gcs_port=gcs_port,
         truth_path=truth_path,
@@ -284,7 +286,19 @@ def run_sitl(
             # The plant first (it listens), then the autopilot; stopped in the other order.
             for cmd, log_name in programs:
                 processes.insert(0, start(cmd, log_name))
-            if timeout_s is None:  # while the programs start
+            # While the programs start: the scenario (the programs read the same file and
+            # stop on the same error) and the ground-station driver.
+            from gcs.run_mission import run_mission_udp
+            from gcs.run_sequence import RunPlan
+            from plant.scenario import ScenarioError, load_scenario
+
+            try:
+                scen = load_scenario(scenario)
+            except (ScenarioError, OSError) as err:
+                raise SitlError(str(err)) from err
+            if seed is not None:
+                scen = scen.with_overrides(seed=seed)
+            if timeout_s is None:
                 timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
             plan = RunPlan(
                 tuple(mission.mission),
@@ -307,6 +321,10 @@ def run_sitl(
         finally:
             for process in processes:  # the autopilot first: the plant waits for it
                 stop_program(process)
+    from gcs.docking_metrics import load_impacts
+    from gcs.summary import summarize
+    from plant.obstacles import load_obstacle_log
+
     rows = truth_rows(truth_path)
     obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
@@ -340,7 +358,7 @@ def plot_outputs(
     mission items, tlog and, if given, the plant's obstacle log; nothing before the mission
     started."""
     from gcs.plot import plot_run  # matplotlib only when plotting (slow to import)
-    from gcs.summary import truth_between
+    from gcs.summary import mission_targets_ne, truth_between
 
     if result.t_start_s is None or len(rows) < 2:
         return
@@ -419,9 +437,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SitlError as err:
         print(f"otter-sitl: {err}", file=sys.stderr)
         return 2
+    from gcs.summary import result_line
+
     print(f"otter-sitl: {result_line(summary)}; outputs in {args.out}", file=sys.stderr)
     return 0 if summary["completed"] else 1
 
 
+def run() -> NoReturn:
+    """The ``otter-sitl`` command: :func:`main`, its files closed, then out without the
+    interpreter's teardown (:func:`plant.program_exit.exit_program`)."""
+    exit_program(main())
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run()

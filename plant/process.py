@@ -42,6 +42,7 @@ import sys
 import time
 from collections import Counter, deque
 from pathlib import Path
+from typing import NoReturn
 
 os.environ.setdefault("MAVLINK20", "1")
 # mavutil loads this dialect when imported ("all" by default, by far the largest); every
@@ -54,6 +55,7 @@ from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_me
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 from plant.obstacles import ObstacleLog
+from plant.program_exit import exit_program
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim import PlantSim, StepOutput
 from plant.truth_log import TruthLogWriter
@@ -499,5 +501,11 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def run() -> NoReturn:
+    """The ``otter-plant`` command: :func:`main`, its files closed, then out without the
+    interpreter's teardown (:func:`plant.program_exit.exit_program`)."""
+    exit_program(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 #: Returns closer than this [m] (or this fraction of the range) belong to one object.
 GAP_M = 1.0
@@ -184,32 +185,122 @@ def fit_circle(points_ne: np.ndarray) -> tuple[float, float, float, float, float
     arc_rad), arc_rad the angle the points span about the centre; None when degenerate."""
     if len(points_ne) < 3:
         return None
-    mean = points_ne.mean(axis=0)
-    x = points_ne[:, 0] - mean[0]
-    y = points_ne[:, 1] - mean[1]
-    a = np.column_stack((x, y, np.ones_like(x)))
-    sol, *_ = np.linalg.lstsq(a, x * x + y * y, rcond=None)
+    fit = _fit_circle(np.ascontiguousarray(points_ne, dtype=np.float64))
+    return None if math.isnan(fit[2]) else fit
+
+
+@njit(cache=True)
+def _fit_circle(p: np.ndarray) -> tuple[float, float, float, float, float]:
+    """:func:`fit_circle` of at least 3 points (k, 2) [m], radius NaN when degenerate. Each
+    sum and least-squares solve is numpy's own (means as ``mean``: the columns in order, a
+    vector pairwise; the solves by LAPACK's SVD with numpy's default cut-off), so the fit is
+    the same to the last bit as numpy's."""
+    k = p.shape[0]
+    none = (0.0, 0.0, np.nan, 0.0, 0.0)
+    mean_n = 0.0
+    mean_e = 0.0
+    for i in range(k):
+        mean_n += p[i, 0]
+        mean_e += p[i, 1]
+    mean_n /= k
+    mean_e /= k
+    x = p[:, 0] - mean_n
+    y = p[:, 1] - mean_e
+    a = np.empty((k, 3))
+    a[:, 0] = x
+    a[:, 1] = y
+    a[:, 2] = 1.0
+    rcond = np.finfo(np.float64).eps * max(k, 3)
+    sol = np.linalg.lstsq(a, x * x + y * y, rcond)[0]
     cx, cy = 0.5 * sol[0], 0.5 * sol[1]
     r2 = sol[2] + cx * cx + cy * cy
     if not (math.isfinite(r2) and r2 > 0.0):
-        return None
+        return none
     r = math.sqrt(r2)
+    j = np.empty((k, 3))
+    residual = np.empty(k)
     for _ in range(5):
-        dx, dy = x - cx, y - cy
-        rho = np.hypot(dx, dy)
-        if float(rho.min()) < 1e-9:
-            return None
-        j = np.column_stack((-dx / rho, -dy / rho, -np.ones_like(rho)))
-        step, *_ = np.linalg.lstsq(j, -(rho - r), rcond=None)
+        for i in range(k):
+            dx = x[i] - cx
+            dy = y[i] - cy
+            rho = math.hypot(dx, dy)
+            if rho < 1e-9:
+                return none
+            j[i, 0] = -dx / rho
+            j[i, 1] = -dy / rho
+            j[i, 2] = -1.0
+            residual[i] = -(rho - r)
+        step = np.linalg.lstsq(j, residual, rcond)[0]
         cx, cy, r = cx + step[0], cy + step[1], r + step[2]
-        if not (math.isfinite(r) and r > 0.0):
-            return None
-    dx, dy = x - cx, y - cy
-    rms = float(np.sqrt(np.mean((np.hypot(dx, dy) - r) ** 2)))
-    angles = np.sort(np.arctan2(dy, dx))
-    gaps = np.diff(np.concatenate((angles, angles[:1] + 2.0 * math.pi)))
-    arc = 2.0 * math.pi - float(gaps.max())
-    return float(cx + mean[0]), float(cy + mean[1]), float(r), rms, arc
+        if not (math.isfinite(r) and r > 0.0 and math.isfinite(cx) and math.isfinite(cy)):
+            return none
+    angles = np.empty(k)
+    for i in range(k):
+        dx = x[i] - cx
+        dy = y[i] - cy
+        d = math.hypot(dx, dy) - r
+        residual[i] = d * d
+        angles[i] = math.atan2(dy, dx)
+    rms = math.sqrt(_pairwise_sum(residual) / k)
+    angles.sort()
+    widest = angles[0] + 2.0 * math.pi - angles[k - 1]
+    for i in range(1, k):
+        widest = max(widest, angles[i] - angles[i - 1])
+    return cx + mean_n, cy + mean_e, r, rms, 2.0 * math.pi - widest
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray) -> float:
+    """The sum of the vector ``a`` as numpy adds a contiguous vector, so that a mean here
+    equals ``numpy.mean``: blocks of at most 128 in eight running sums, a longer stretch
+    halved (at a multiple of 8) and its halves' sums added. The halving runs on an explicit
+    stack: a cached recursive kernel does not load back."""
+    lo = np.empty(64, dtype=np.int64)
+    n = np.empty(64, dtype=np.int64)
+    left_done = np.zeros(64, dtype=np.bool_)
+    left = np.empty(64)
+    top = 0
+    lo[0], n[0], left_done[0] = 0, a.shape[0], False
+    while True:
+        if n[top] > 128:  # descend into the left half
+            half = n[top] // 2
+            half -= half % 8
+            lo[top + 1], n[top + 1], left_done[top + 1] = lo[top], half, False
+            top += 1
+            continue
+        total = _block_sum(a, lo[top], n[top])
+        top -= 1
+        while top >= 0 and left_done[top]:  # both halves of this stretch are summed
+            total = left[top] + total
+            top -= 1
+        if top < 0:
+            return total
+        left[top], left_done[top] = total, True  # now its right half
+        half = n[top] // 2
+        half -= half % 8
+        lo[top + 1], n[top + 1], left_done[top + 1] = lo[top] + half, n[top] - half, False
+        top += 1
+
+
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's sum of a[lo:lo + n] for n <= 128: eight running sums from n = 8 on."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = a[lo : lo + 8].copy()
+    i = 8
+    while i < n - n % 8:
+        for q in range(8):
+            r[q] += a[lo + i + q]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
 
 
 class ObstacleMap:

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from autopilot.avoidance.a_star import a_star
 from autopilot.avoidance.clearance import PackedObstacles, rasterize, segment_clear
@@ -158,35 +159,73 @@ def blocked_stretch(
     """(first, last) along-track distance [m] of the first stretch of the polyline
     ``route_ne`` that is not clear with ``margin_m``, searched from ``start_along_m`` for
     ``horizon_m`` [m]; the last = inf when the route ends inside it; None if clear."""
+    route_ne = np.ascontiguousarray(route_ne, dtype=np.float64)
+    found, first, last = _blocked_stretch(
+        route_ne,
+        _cumulative_m(route_ne),
+        float(start_along_m),
+        float(step_m),
+        float(horizon_m),
+        packed.circles,
+        packed.vertices,
+        packed.starts,
+        packed.inclusion,
+        float(margin_m),
+    )
+    return (first, last) if found else None
+
+
+def _cumulative_m(route_ne: np.ndarray) -> np.ndarray:
+    """Along-track distance [m] of each vertex of the polyline, 0 first."""
     seg = np.diff(route_ne, axis=0)
-    lengths = np.hypot(seg[:, 0], seg[:, 1])
-    cum = np.concatenate(([0.0], np.cumsum(lengths)))
+    return np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))))
+
+
+@njit(cache=True)
+def _blocked_stretch(
+    route_ne: np.ndarray,
+    cum: np.ndarray,
+    start_m: float,
+    step_m: float,
+    horizon_m: float,
+    circles: np.ndarray,
+    vertices: np.ndarray,
+    starts: np.ndarray,
+    inclusion: np.ndarray,
+    margin_m: float,
+) -> tuple[bool, float, float]:
+    """The walk of :func:`blocked_stretch`: (found, first, last) [m]."""
     total = cum[-1]
-    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin_m)
-    s = start_along_m
-    first = None
+    s = start_m
+    found = False
+    first = 0.0
     while s <= total:
         x, y = point_at(route_ne, cum, s)
-        free = segment_clear(x, y, x, y, *args)
-        if first is None:
-            if s > start_along_m + horizon_m:
-                return None
+        free = segment_clear(x, y, x, y, circles, vertices, starts, inclusion, margin_m)
+        if not found:
+            if s > start_m + horizon_m:
+                return False, 0.0, 0.0
             if not free:
+                found = True
                 first = s
         elif free:
-            return first, s
+            return True, first, s
         s += step_m
-    return None if first is None else (first, math.inf)
+    return found, first, np.inf
 
 
+@njit(cache=True)
 def point_at(route_ne: np.ndarray, cum: np.ndarray, s: float) -> tuple[float, float]:
-    """The point at along-track distance ``s`` [m] of a polyline with cumulative lengths."""
-    k = int(np.searchsorted(cum, s, side="right")) - 1
+    """The point at along-track distance ``s`` [m] of a polyline (k, 2) [m] with cumulative
+    lengths ``cum`` (k,) [m]; clamped to its ends."""
+    k = np.searchsorted(cum, s, side="right") - 1
     k = min(max(k, 0), len(route_ne) - 2)
     length = cum[k + 1] - cum[k]
     t = 0.0 if length <= 0.0 else min(max((s - cum[k]) / length, 0.0), 1.0)
-    a, b = route_ne[k], route_ne[k + 1]
-    return float(a[0] + t * (b[0] - a[0])), float(a[1] + t * (b[1] - a[1]))
+    return (
+        route_ne[k, 0] + t * (route_ne[k + 1, 0] - route_ne[k, 0]),
+        route_ne[k, 1] + t * (route_ne[k + 1, 1] - route_ne[k, 1]),
+    )
 
 
 def along_track_m(route_ne: np.ndarray, point: tuple[float, float]) -> float:
@@ -234,7 +273,7 @@ def replan(
     Replan | NoPath | None
         None when the route ahead is clear within the horizon.
     """
-    route_ne = np.asarray(route_ne, dtype=np.float64)
+    route_ne = np.ascontiguousarray(route_ne, dtype=np.float64)
     p = params
     inflate = p.plan_margin_m
     discs = predicted_circles(circles, boat_ne, speed_mps, inflate)
@@ -244,8 +283,7 @@ def replan(
     if stretch is None:
         return None
     first, last = stretch
-    seg = np.diff(route_ne, axis=0)
-    cum = np.concatenate(([0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))))
+    cum = _cumulative_m(route_ne)
     if first > cum[1]:
         return None  # the way to the active target is clear: a later leg is planned there
     if math.isinf(last):

@@ -33,7 +33,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -47,6 +47,7 @@ from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.outgoing import Outgoing
 from autopilot.vehicle.state_store import StateStore, StateStoreError
 from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
+from plant.program_exit import exit_program
 
 if TYPE_CHECKING:
     # The node, its vehicle and their compiled kernels are imported once the command line
@@ -403,5 +404,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def run() -> NoReturn:
+    """The ``otter-autopilot`` command: :func:`main`, its files closed, then out without the
+    interpreter's teardown (:func:`plant.program_exit.exit_program`)."""
+    exit_program(main())
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run()

@@ -302,9 +302,13 @@ def test_the_thesis_course_error_is_measured_against_the_reference_model_output(
     # true course north (0 rad); chi_d samples 5 Hz: 2 deg then -4 deg -> median |.| 3 deg
     x = np.arange(0.0, 20.0, 0.02)
     truth = make_truth(x=x, y=np.zeros_like(x), psi=0.0, u=1.0)
-    chi_d = [(k * 0.2, math.radians(2.0 if k % 2 else -4.0)) for k in range(50)]
+    chi_d = [(k * 0.2, math.radians(2.0 if k % 2 else -4.0)) for k in range(1, 51)]
     median, samples = reference_course_error(truth, chi_d)
     assert samples == 50 and median == pytest.approx(3.0)
+    # what a paused lockstep run repeats of its first instant, as often as the pause lasts,
+    # is not judged: the figure is the machine's no more than the flight's
+    paused = [(0.0, math.radians(90.0))] * 7
+    assert reference_course_error(truth, paused + chi_d) == (median, 50)
     late = [(t + 1000.0, c) for t, c in chi_d]  # outside the truth's span: nothing to judge
     assert reference_course_error(truth, late) == (None, 0)
     still = make_truth(x=np.zeros(100), y=np.zeros(100), psi=0.0, u=0.0)
