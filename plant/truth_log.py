@@ -10,8 +10,11 @@ current V_c [m/s], beta_c [rad].
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from array import array
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
@@ -19,7 +22,7 @@ if TYPE_CHECKING:
     from plant.obstacles import ObstacleLog
     from plant.sim import PlantSim
 
-__all__ = ["IMPACT_COLUMN", "TRUTH_COLUMNS", "TruthLogWriter"]
+__all__ = ["IMPACT_COLUMN", "TRUTH_COLUMNS", "TruthLogWriter", "format_row"]
 
 TRUTH_COLUMNS: tuple[str, ...] = (
     "t", "u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi", "n1", "n2",
@@ -32,14 +35,27 @@ IMPACT_COLUMN = "impact_mps"
 the step a contact began [m/s] (``PlantSim.impact_mps``), 0 at every other step."""
 
 
+def format_row(values: Iterable[float]) -> str:
+    """One CSV line of floats, newline included. repr() is the shortest text that reads back
+    as the same float: metrics computed from the file equal those computed in memory, bit for
+    bit."""
+    return ",".join(map(repr, values)) + "\n"
+
+
 class TruthLogWriter:
     """CSV truth log: header ``t,u,...,beta_c`` (``,impact_mps`` with ``impact``), one row per
     simulated state.
 
-    Formatting a row (17 shortest-repr floats) costs about as much as a plant step, so the
-    rows are kept as numbers when a step ends and formatted while the plant waits for the
-    autopilot (:meth:`write_pending`), off the lockstep's critical path; at most
-    ``max_pending`` rows wait, and :meth:`close` writes every one.
+    Formatting a row (17 shortest-repr floats) costs about as much as a plant step, so it is
+    kept off the lockstep's critical path, in one of two ways:
+
+    - inline (the default): the rows are kept as numbers when a step ends and formatted while
+      the plant waits for the autopilot (:meth:`write_pending`); at most ``max_pending`` rows
+      wait, and :meth:`close` writes every one;
+    - ``formatter_process=True``, for a plant that never waits (inside the autopilot): the
+      rows go as raw float64 through a pipe to a child process (``python -m
+      plant.truth_log``) that formats and writes them on another core; :meth:`close` waits
+      for it to finish.
 
     Parameters
     ----------
@@ -52,6 +68,14 @@ class TruthLogWriter:
         truth CSV keeps its schema); None logs none.
     impact : bool
         Add the :data:`IMPACT_COLUMN` (a scenario with a quay).
+    formatter_process : bool
+        Format in a child process (see above).
+
+    Raises
+    ------
+    OSError
+        The file cannot be written, or the formatter process failed (at :meth:`close`, or at
+        :meth:`write` once it is gone).
     """
 
     def __init__(
@@ -61,16 +85,27 @@ class TruthLogWriter:
         max_pending: int = 4096,
         obstacle_log: ObstacleLog | None = None,
         impact: bool = False,
+        formatter_process: bool = False,
     ) -> None:
         self._fh: TextIO | None = None
+        self._formatter: subprocess.Popen | None = None
         self._pending: deque[list[float]] = deque()
         self._max_pending = max_pending
         self._obstacles = obstacle_log
         self._impact = impact
-        if path is not None:
-            self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
-            columns = (*TRUTH_COLUMNS, IMPACT_COLUMN) if impact else TRUTH_COLUMNS
-            self._fh.write(",".join(columns) + "\n")
+        if path is None:
+            return
+        columns = (*TRUTH_COLUMNS, IMPACT_COLUMN) if impact else TRUTH_COLUMNS
+        self._fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
+        self._fh.write(",".join(columns) + "\n")
+        if formatter_process:
+            self._fh.close()
+            self._fh = None
+            self._formatter = subprocess.Popen(
+                [sys.executable, "-m", "plant.truth_log", str(path), str(len(columns))],
+                stdin=subprocess.PIPE,
+                bufsize=1 << 16,
+            )
 
     @property
     def pending(self) -> int:
@@ -81,6 +116,11 @@ class TruthLogWriter:
         """Take the current state of ``sim`` as the next row."""
         if self._obstacles is not None:
             self._obstacles.write(sim.time_s)
+        if self._formatter is not None:
+            self._formatter.stdin.write(sim.truth_row().tobytes())
+            if self._impact:
+                self._formatter.stdin.write(array("d", (sim.impact_mps,)).tobytes())
+            return
         if self._fh is None:
             return
         row = sim.truth_row().tolist()
@@ -92,7 +132,10 @@ class TruthLogWriter:
 
     def write_rows(self, rows: Sequence[Sequence[float]]) -> None:
         """Take truth rows (each in :data:`TRUTH_COLUMNS` order) as the next rows."""
-        if self._fh is not None:
+        if self._formatter is not None:
+            for row in rows:
+                self._formatter.stdin.write(array("d", map(float, row)).tobytes())
+        elif self._fh is not None:
             self._pending.extend(list(map(float, row)) for row in rows)
             self.write_pending(len(self._pending))
 
@@ -100,9 +143,7 @@ class TruthLogWriter:
         """Format and write up to ``rows`` of the waiting rows, oldest first."""
         pending, fh = self._pending, self._fh
         for _ in range(min(rows, len(pending))):
-            # repr() is the shortest text that reads back as the same float: metrics computed
-            # from this file equal those computed in memory, bit for bit.
-            fh.write(",".join(map(repr, pending.popleft())) + "\n")
+            fh.write(format_row(pending.popleft()))
 
     def close(self) -> None:
         """Write every waiting row and close the files."""
@@ -113,3 +154,29 @@ class TruthLogWriter:
             self._fh.flush()
             self._fh.close()
             self._fh = None
+        if self._formatter is not None:
+            formatter, self._formatter = self._formatter, None
+            try:
+                formatter.stdin.close()
+            finally:
+                status = formatter.wait()
+            if status != 0:
+                raise OSError(f"the truth log's formatter process exited with status {status}")
+
+
+def _format_stream(path: Path, columns: int) -> None:
+    """The formatter process: float64 rows of ``columns`` values from stdin, appended to
+    ``path`` as CSV lines until stdin closes (a row cut short by a sender that died is
+    dropped)."""
+    row_bytes = 8 * columns
+    source = sys.stdin.buffer
+    with open(path, "a", encoding="ascii", newline="\n") as fh:
+        while chunk := source.read(row_bytes * 256):
+            whole = len(chunk) - len(chunk) % row_bytes
+            values = array("d", chunk[:whole])
+            for k in range(0, len(values), columns):
+                fh.write(format_row(values[k : k + columns]))
+
+
+if __name__ == "__main__":
+    _format_stream(Path(sys.argv[1]), int(sys.argv[2]))

@@ -18,7 +18,7 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
   and holds the last command, zero after 0.5 s of simulated time without one, as
   ``otter-plant --speed`` does;
 - the truth log is the plant's (:class:`plant.truth_log.TruthLogWriter`); its rows are formatted
-  while the simulation stands still and at exit, not between steps.
+  by its formatter process, on another core, not between steps.
 """
 
 from __future__ import annotations
@@ -42,11 +42,6 @@ _Answer = mavlink.MAVLink_hil_actuator_controls_message
 #: a mode switch say, arrive at a wall-clock instant in any SITL); a look is a system call, so
 #: it is made every 2 ms of wall time, not every 20 ms step (a step lasts far less at speed).
 GCS_POLL_S = 0.002
-#: Rows of the truth log kept unformatted while the simulation runs (16 384 rows: 328 s of
-#: simulated time, some 10 MB); beyond that they are written between steps.
-MAX_PENDING_ROWS = 16_384
-#: Truth rows formatted per look at the sockets while the simulation stands still.
-IDLE_ROWS = 64
 
 
 class InternalPlant:
@@ -76,9 +71,9 @@ class InternalPlant:
         self.node = node
         self.truth = TruthLogWriter(
             truth_path,
-            max_pending=MAX_PENDING_ROWS,
             obstacle_log=obstacle_log(obstacle_path, self.sim),
             impact=scenario.dock is not None,
+            formatter_process=True,  # the plant never waits here: format on another core
         )
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
@@ -143,10 +138,6 @@ class InternalPlant:
         self.truth.write(self.sim)
         self._answer = self._deliver()
 
-    def idle(self) -> None:
-        """Use a pause of the simulation: format a few waiting truth rows."""
-        self.truth.write_pending(IDLE_ROWS)
-
     def close(self) -> None:
         """Write every truth row and close the log."""
         self.truth.close()
@@ -194,7 +185,7 @@ def run_internal(
                     continue
                 timeout = 0.0
             else:
-                timeout = 0.0 if plant.truth.pending else SELECT_TIMEOUT_S
+                timeout = SELECT_TIMEOUT_S
         else:
             target = start + (plant.steps + 1) * wall_per_step
             if now >= target:
@@ -204,10 +195,7 @@ def run_internal(
                     continue
             timeout = max(0.0, min(target - now, SELECT_TIMEOUT_S))
         next_poll = now + GCS_POLL_S
-        readable = process.wait_gcs(timeout)
-        if not readable and not plant.answer_due and plant.truth.pending:
-            plant.idle()
-        process.serve_gcs(readable)
+        process.serve_gcs(process.wait_gcs(timeout))
 
 
 def build_internal_plant(
