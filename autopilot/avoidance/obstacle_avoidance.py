@@ -181,7 +181,7 @@ class ObstacleAvoidance:
         action = ", HOLD" if self.params.fence_hold else ""
         return AvoidanceStep(
             ((SEVERITY_CRITICAL, f"Fence breach: {reason}{action}"),),
-            hold=reason if self.params.fence_hold else "",
+            hold=f"Fence breach: {reason}" if self.params.fence_hold else "",
         )
 
     def quiet_s(self, t_s: float, boat_ne: tuple[float, float], speed_mps: float) -> float:

@@ -39,7 +39,9 @@ boat that was loitering already faces into it). When a failsafe clears, FS_CLEAR
 chooses LOITER where the boat is, or AUTO from the mission item it was flying to. A failsafe
 after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
 STATUSTEXT starting with ``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is
-the other end of a mission short of its goal); a ground station's run ends on either.
+the other end of a mission short of its goal); so does an AUTO mission that the obstacle
+avoidance holds (no path, or a fence breach with FENCE_ACTION = HOLD). A ground station's run
+ends on either.
 """
 
 from __future__ import annotations
@@ -1127,7 +1129,10 @@ class Vehicle:
         for severity, text in step.texts:
             self._say(text, severity)
         if step.hold:
+            stopped = self.mode is Mode.AUTO and self.mission_state is MissionState.ACTIVE
             self.set_mode(Mode.HOLD)
+            if stopped:  # nothing resumes it: a ground station's run ends here
+                self._say(f"{MISSION_STOPPED} {step.hold}, HOLD", SEVERITY_CRITICAL)
         elif step.route is not None:
             self._fly_replanned(step.route)
 

@@ -132,9 +132,12 @@ def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(tmp_path: Path) -> 
         plant="internal", timeout_s=60.0,
     )  # fmt: skip
     assert not s["completed"]
-    texts, modes = _texts_and_modes(tmp_path / "run")
+    # the run ends when the vehicle says the mission will not go on, not at its timeout
+    assert s["reason"] == "Mission stopped: No path: obstacles block the way, HOLD"
+    assert s["duration_s"] < 50.0
+    texts, _ = _texts_and_modes(tmp_path / "run")
     assert "No path: obstacles block the way, HOLD" in texts
-    assert modes[-1] == 4  # HOLD
+    assert "Mode HOLD" in texts
     track = _track(tmp_path / "run")
     assert track[:, 0].max() < 40.0 - 0.54  # stopped before the wall
 
