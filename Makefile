@@ -11,12 +11,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,cluster]'
 	# The first run compiles the numba kernels and caches them beside the sources: pay it
-	# here, once per controller, rather than in the first mission or test.
-	for c in pid pidsmc stc; do \
-	  $(BIN)/otter-sitl run missions/thesis.waypoints --scenario missions/thesis_case1.toml \
-	    --plant internal --no-plots --controller $$c --out $(VENV)/compile-run/$$c > /dev/null \
-	    || exit 1; \
-	done
+	# here rather than in the first mission or test. One in-process study run per controller
+	# (radar obstacles, the berth) calls every kernel, with no ground station timing out
+	# while a slow machine compiles.
+	rm -f $(VENV)/compile-run.sqlite
+	$(BIN)/otter-gcs montecarlo --missions missions/thesis.waypoints --runs 1 --workers 1 \
+	  --obstacles-as radar --db $(VENV)/compile-run.sqlite > /dev/null
 	touch $(STAMP)
 
 run: $(STAMP)

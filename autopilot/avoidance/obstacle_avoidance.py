@@ -24,13 +24,15 @@ the wait.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from autopilot.avoidance import replanner
 from autopilot.avoidance.clearance import PackedObstacles, clearance_m
-from autopilot.avoidance.obstacle_map import ObstacleMap
+from autopilot.avoidance.obstacle_map import ObstacleMap, fit_circle
 from autopilot.avoidance.replanner import (
     NoPath,
     Replan,
@@ -39,7 +41,6 @@ from autopilot.avoidance.replanner import (
     blocked_stretch,
     predicted_circles,
     replan,
-    warm_up,
 )
 from autopilot.avoidance.set_based_switching import in_tangent_cone, sigma_and_rate
 
@@ -88,6 +89,16 @@ class AvoidanceParameters:
     def mode_change_radius_m(self, r_o: float) -> float:
         """R_m [m] for an obstacle of radius R_o [m]."""
         return max(self.rm_factor * r_o, r_o + self.replan.plan_margin_m + self.lookahead_m)
+
+
+@functools.cache
+def warm_up() -> None:
+    """Load the avoidance's compiled functions once per process: the replanner's and the
+    circle fit's. A first call costs far more than a check or a replan (on the first run
+    after an install, a compilation of seconds), so the autopilot makes it before it is
+    ready, and no check in flight pays for it."""
+    replanner.warm_up()
+    fit_circle(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]))
 
 
 @dataclass(frozen=True)

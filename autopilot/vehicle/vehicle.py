@@ -54,8 +54,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance
-from autopilot.avoidance.replanner import Replan, warm_up
+from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance, warm_up
+from autopilot.avoidance.replanner import Replan
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
 from autopilot.docking.maneuver import Berth, DockingManeuver
