@@ -69,12 +69,16 @@ points the track along the line. In a strong cross current the crab angle at DOC
 leave the camera's field of view, or grow faster than the filter learns it as the boat slows
 into ALIGN; such an approach aborts, and the retry starts on the line with the crab angle
 learnt (it is kept across attempts). Where the crab angle the current needs at DOCK_SPEED lies
-outside the field of view, every attempt loses the markers.
+outside the field of view the boat goes on without the markers (below).
 
 Markers: while the dock camera sees the board its fixes correct the navigation filter
-(``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
-``lost_s`` inside the final distance aborts. A boat without a camera (never a fix) docks on
-GNSS alone.
+(``autopilot.navigation.berth_fix``); between fixes the filter carries the position on
+(GNSS, inertial), as ArduPilot Rover's DOCK mode keeps the target's last position relative to
+its EKF origin. A loss counts only while the board should be in view (``camera_fov_rad``,
+:data:`MARKER_AHEAD_M`): a crab angle that turns the bow away from it is foreseen, not a
+fault. Once seen in an attempt, markers missed in view for longer than ``lost_s`` in total since
+the last fix, inside the final distance or on the berth, abort. A boat without a camera (never a
+fix) docks on GNSS alone.
 """
 
 from __future__ import annotations
@@ -98,6 +102,19 @@ STALL_S = 10.0
 #: first-order filter of time constant rho CRAB_TAU_S [s] (module docstring).
 CRAB_MIN_SPEED_MPS = 0.15
 CRAB_TAU_S = 5.0
+
+#: FINAL: the crab angle's filter time constant there, over rho [s]. Inside the final
+#: distance the crab angle keeps changing (the current weakens toward the quay, the boat slows
+#: to the touch speed), and a filter as slow as the approach line's lags it by degrees that
+#: carry the boat 0.15-0.2 m across the line by the quay face, beyond DOCK_POS_TOL.
+FINAL_CRAB_TAU_S = 1.5
+
+#: Where the autopilot expects the marker board: on the approach line MARKER_AHEAD_M [m]
+#: beyond the berth (the quay face at the bow of a boat on the berth), and in view when its
+#: bearing from the bow is VIEW_MARGIN_RAD [rad] inside the camera's half field of view (the
+#: margin covers a board hung elsewhere on the face and the estimate's errors).
+MARKER_AHEAD_M = 1.0
+VIEW_MARGIN_RAD = math.radians(10.0)
 
 #: FINAL: distance to go over which the speed falls from DOCK_SPEED to the touch speed [m].
 SLOW_M = 1.0
@@ -169,7 +186,8 @@ class DockingParameters:
     heading_max_rad : float
         DOCK_HDG_MAX: largest heading error allowed inside ``final_m`` [rad], > 0.
     lost_s : float
-        DOCK_LOST_S: longest marker loss tolerated inside ``final_m`` [s], > 0.
+        DOCK_LOST_S: longest marker loss tolerated inside ``final_m`` and on the berth, counted
+        while the board should be in view [s], > 0.
     pos_tol_m : float
         DOCK_POS_TOL: berth position tolerance for DOCKED [m], > 0.
     heading_tol_rad : float
@@ -194,6 +212,9 @@ class DockingParameters:
     press_m : float
         How far beyond the berth the along-line hold aims [m], > 0: the bow presses on the
         quay face.
+    camera_fov_rad : float
+        DOCK_CAM_FOV: half the dock camera's horizontal field of view [rad], in (0, pi/2];
+        only a marker loss while the board should be in it counts toward ``lost_s``.
     """
 
     radius_m: float = 25.0
@@ -215,6 +236,7 @@ class DockingParameters:
     hold_gain_ps: float = 0.3
     settle_speed_mps: float = 0.05
     press_m: float = 0.1
+    camera_fov_rad: float = math.radians(45.0)
 
     def __post_init__(self) -> None:
         for f in self.__dataclass_fields__:
@@ -234,6 +256,10 @@ class DockingParameters:
             raise DockingError(
                 f"DockingParameters.touch_speed_mps must be <= speed_mps={self.speed_mps!r}, "
                 f"got {self.touch_speed_mps!r}"
+            )
+        if self.camera_fov_rad > math.pi / 2.0:
+            raise DockingError(
+                f"DockingParameters.camera_fov_rad must be <= pi/2, got {self.camera_fov_rad!r}"
             )
         if self.hold_timeout_s <= self.settle_s:
             raise DockingError("DockingParameters.hold_timeout_s must be > settle_s")
@@ -301,6 +327,8 @@ class DockingManeuver:
         self._crab_t = t_s
         self._rho = 1.0
         self._last_fix_s: float | None = None
+        self._unseen_s = 0.0
+        self._step_t = t_s
         self._abort_reason = ""
 
     # ------------------------------------------------------------------ geometry
@@ -312,6 +340,7 @@ class DockingManeuver:
     def camera_fix(self, t_s: float) -> None:
         """The dock camera saw the markers at ``t_s`` [s]."""
         self._last_fix_s = t_s
+        self._unseen_s = 0.0
 
     @property
     def active(self) -> bool:
@@ -362,9 +391,12 @@ class DockingManeuver:
         if phase in (DockPhase.ALIGN, DockPhase.FINAL) and sog_mps >= CRAB_MIN_SPEED_MPS:
             # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
             dt = max(0.0, t_s - self._crab_t)
-            tau = CRAB_TAU_S * self._rho
+            tau = (FINAL_CRAB_TAU_S if phase is DockPhase.FINAL else CRAB_TAU_S) * self._rho
             self._crab += min(1.0, dt / tau) * ssa(ssa(psi_rad - chi_rad) - self._crab)
         self._crab_t = t_s
+        if self._last_fix_s is not None and self._markers_expected(e, to_go, heading_error):
+            self._unseen_s += max(0.0, t_s - self._step_t)
+        self._step_t = t_s
         if phase is DockPhase.APPROACH:
             entry_dist = math.dist((north_m, east_m), self._entry)
             on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= p.line_m + 1.0
@@ -377,8 +409,8 @@ class DockingManeuver:
         if phase is DockPhase.FINAL:
             if abs(e) > p.xte_max_m or abs(heading_error) > p.heading_max_rad:
                 phase = self._check_line(t_s, e, heading_error)
-            elif self._markers_lost(t_s):
-                phase = self._abort(t_s, f"markers lost for {t_s - self._last_fix_s:.1f} s")
+            elif self._markers_lost():
+                phase = self._abort(t_s, f"markers lost for {self._unseen_s:.1f} s")
             elif to_go <= p.stop_m or (to_go <= 3.0 * p.stop_m and abs(u_mps) < 0.02):
                 phase = self._go(DockPhase.HOLD_ON_BERTH, t_s)
         if phase in (DockPhase.ALIGN, DockPhase.FINAL):
@@ -406,8 +438,8 @@ class DockingManeuver:
                     )
             else:
                 self._settled_since = None
-                if self._markers_lost(t_s):
-                    phase = self._abort(t_s, f"markers lost for {t_s - self._last_fix_s:.1f} s")
+                if self._markers_lost():
+                    phase = self._abort(t_s, f"markers lost for {self._unseen_s:.1f} s")
                 elif t_s - self._phase_t > p.hold_timeout_s:
                     phase = self._abort(
                         t_s, f"not settled on the berth in {p.hold_timeout_s:g} s ({dist:.2f} m)"
@@ -420,6 +452,7 @@ class DockingManeuver:
                 self.attempts += 1
                 self._start = (north_m, east_m)
                 self._last_fix_s = None
+                self._unseen_s = 0.0
                 phase = self._go(DockPhase.APPROACH, t_s)
                 self.events.append(DockEvent("retry", f"Dock: attempt {self.attempts}"))
         return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
@@ -503,8 +536,15 @@ class DockingManeuver:
             )
         return None
 
-    def _markers_lost(self, t_s: float) -> bool:
-        return self._last_fix_s is not None and t_s - self._last_fix_s > self.params.lost_s
+    def _markers_lost(self) -> bool:
+        return self._last_fix_s is not None and self._unseen_s > self.params.lost_s
+
+    def _markers_expected(self, e: float, to_go: float, heading_error: float) -> bool:
+        """True when the board should be in the camera's view: its bearing from the bow,
+        from the line coordinates e, to_go [m] and the heading error [rad], inside the field
+        of view less the margin."""
+        bearing = math.atan2(-e, max(to_go, 0.0) + MARKER_AHEAD_M) - heading_error
+        return abs(bearing) <= self.params.camera_fov_rad - VIEW_MARGIN_RAD
 
     def drain_events(self) -> list[DockEvent]:
         """Events since the last call, oldest first."""

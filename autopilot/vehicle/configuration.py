@@ -228,6 +228,7 @@ def _docking(p: Callable[[str], float]) -> DockingParameters:
         heading_tol_rad=p("DOCK_HDG_TOL"),
         settle_s=p("DOCK_SETTLE_S"),
         hold_timeout_s=p("DOCK_HOLD_TIME"),
+        camera_fov_rad=p("DOCK_CAM_FOV"),
         touch_speed_mps=min(0.1, p("DOCK_SPEED")),
         approach_lookahead_m=p("LOS_LOOKAHEAD"),
     )

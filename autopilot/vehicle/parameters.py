@@ -603,7 +603,8 @@ def _guidance_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "DOCK_LOST_S", _R, 3.0, 0.5, 30.0, "s",
             "Longest dock camera marker loss tolerated in the final approach and on the berth"
-            " once the markers were seen; a boat that never sees them docks on GNSS.",
+            " once the markers were seen, counted while they should be in view (DOCK_CAM_FOV);"
+            " a boat that never sees them docks on GNSS.",
         ),
         ParameterSpec(
             "DOCK_POS_TOL", _R, 0.15, 0.02, 1.0, "m",
@@ -631,6 +632,12 @@ def _guidance_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "DOCK_CAM_NSE_PM", _R, 0.005, 0.0, 0.1, "m/m",
             "Growth of the dock camera position noise per metre of distance to the markers.",
+        ),
+        ParameterSpec(
+            "DOCK_CAM_FOV", _R, 0.7853982, 0.1, 1.570796, "rad",
+            "Half the dock camera's horizontal field of view. Markers out of it are not"
+            " missed: the boat docks on the navigation filter there and only a loss inside"
+            " it counts toward DOCK_LOST_S.",
         ),
         ParameterSpec(
             "MIS_DONE_BEHAVE", _I8, 0, 0, 2, "",

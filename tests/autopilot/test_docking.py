@@ -143,6 +143,75 @@ def test_a_study_run_in_a_strong_following_current_docks_on_the_berth_at_the_fir
     assert row["impact_speed_mps"] <= 0.2
 
 
+@pytest.mark.slow
+def test_a_crab_angle_that_turns_the_markers_out_of_view_docks_on_the_filter():
+    # run 27 of the seed-2020 thesis study: 0.48 m/s across the line and from astern. The
+    # crab angle the current needs at DOCK_SPEED turns the bow 45-50 deg off the line, out of
+    # the camera's +-45 deg: the boat went on without the markers but took that for a loss
+    # and aborted each attempt ('markers lost for 13.8 s', then HOLD)
+    study = build_study(
+        [MISSIONS / "thesis.waypoints"],
+        [DEFAULT_SCENARIO],
+        controllers=("pidsmc",),
+        seed=2020,
+        runs=28,
+        distributions=StudyDistributions(),
+        timeout_s=600.0,
+    )
+    row = run_one(study, 0, 27, "pidsmc")
+    assert row["V_c0_mps"] == pytest.approx(0.482, abs=1e-3)
+    assert row["beta_c0_deg"] == pytest.approx(-46.2, abs=0.1)
+    assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
+    assert row["dock_position_error_m"] <= 0.15
+    assert row["dock_heading_error_deg"] <= 5.0
+    assert row["impact_speed_mps"] <= 0.2
+
+
+@pytest.mark.slow
+def test_a_study_run_in_a_strong_head_current_reaches_the_quay_on_the_line():
+    # run 57 of the seed-2020 thesis study: 0.46 m/s from ahead and across. The crab angle
+    # grows in the final approach (the boat slows, the current weakens toward the quay); learnt
+    # as slowly as on the approach line it lagged, and the boat met the quay 0.16-0.21 m beside
+    # the berth on every attempt ('not settled on the berth in 30 s', HOLD)
+    study = build_study(
+        [MISSIONS / "thesis.waypoints"],
+        [DEFAULT_SCENARIO],
+        controllers=("pidsmc",),
+        seed=2020,
+        runs=58,
+        distributions=StudyDistributions(),
+        timeout_s=600.0,
+    )
+    row = run_one(study, 0, 57, "pidsmc")
+    assert row["V_c0_mps"] == pytest.approx(0.461, abs=1e-3)
+    assert row["beta_c0_deg"] == pytest.approx(163.4, abs=0.1)
+    assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
+    assert row["dock_position_error_m"] <= 0.12
+    assert row["dock_heading_error_deg"] <= 5.0
+    assert row["impact_speed_mps"] <= 0.2
+
+
+def test_markers_out_of_view_are_not_lost_markers_in_view_are():
+    m = _maneuver()
+    params = m.params
+    m.phase = DockPhase.FINAL
+    m.camera_fix(0.0)
+    # 3 m to go on the line, the bow 50 deg off the berth heading (a crab angle): the board
+    # is out of view, so 5 s without a fix are foreseen
+    t = 0.0
+    while t < 5.0:
+        t += 0.02
+        m.step(t, 177.0, 10.0, math.radians(50.0), 0.0, 0.2, 0.2, 1.0, 0.2)
+    assert m.phase is DockPhase.FINAL and not m.drain_events()
+    # the bow back on the line: the board is in view and its loss counts from here
+    while t < 5.0 + params.lost_s + 0.1:
+        t += 0.02
+        m.step(t, 177.0, 10.0, 0.0, 0.0, 0.2, 0.2, 1.0, 0.2)
+    assert m.phase is DockPhase.BACK_OFF
+    (abort,) = m.drain_events()
+    assert abort.text == f"Dock abort: markers lost for {params.lost_s + 0.02:.1f} s"
+
+
 def _maneuver(**changes) -> DockingManeuver:
     params = dataclasses.replace(DockingParameters(), **changes)
     return DockingManeuver(Berth(2, 180.0, 10.0, 0.0), params, (150.0, 10.0), 0.0)

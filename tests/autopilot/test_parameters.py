@@ -46,6 +46,7 @@ REQUIRED = [
     "DOCK_HOLD_TIME",
     "DOCK_CAM_NSE",
     "DOCK_CAM_NSE_PM",
+    "DOCK_CAM_FOV",
     "MIS_DONE_BEHAVE",
     "LOIT_RADIUS",
     "LOIT_SPEED_GAIN",
@@ -175,7 +176,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 75
+    assert len(table) == len(REQUIRED) == 76
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -317,7 +318,7 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 75
+    assert len(rows) == 76
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
 
