@@ -119,76 +119,55 @@ def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
     assert run.node.vehicle.mode is Mode.HOLD
 
 
-@pytest.mark.slow
-def test_a_study_run_in_a_strong_following_current_docks_on_the_berth_at_the_first_attempt():
-    # run 20 of the seed-2020 thesis study: 0.31 m/s from astern, more than DOCK_SPEED, so
-    # the boat goes astern through the water. The crab angle is learnt from the course of the
-    # velocity: the filter's course, which turns into the heading at walking speed, hid it,
-    # and the boat reached the quay 0.17 m beside the berth, three times
+def _study_run(run: int, controller: str, V_c0_mps: float, beta_c0_deg: float) -> dict:
+    """Row of run ``run`` of the seed-2020 thesis study, checked to have drawn that current."""
     study = build_study(
         [MISSIONS / "thesis.waypoints"],
         [DEFAULT_SCENARIO],
-        controllers=("stc",),
+        controllers=(controller,),
         seed=2020,
-        runs=21,
+        runs=run + 1,
         distributions=StudyDistributions(),
         timeout_s=600.0,
     )
-    row = run_one(study, 0, 20, "stc")
-    assert row["V_c0_mps"] == pytest.approx(0.307, abs=1e-3)
-    assert row["beta_c0_deg"] == pytest.approx(0.3, abs=0.1)
+    row = run_one(study, 0, run, controller)
+    assert row["V_c0_mps"] == pytest.approx(V_c0_mps, abs=1e-3)
+    assert row["beta_c0_deg"] == pytest.approx(beta_c0_deg, abs=0.1)
+    return row
+
+
+def _docked_at_the_first_attempt(row: dict, position_m: float) -> None:
     assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
-    assert row["dock_position_error_m"] <= 0.1
+    assert row["dock_position_error_m"] <= position_m
     assert row["dock_heading_error_deg"] <= 5.0
     assert row["impact_speed_mps"] <= 0.2
+
+
+@pytest.mark.slow
+def test_a_study_run_in_a_strong_following_current_docks_on_the_berth_at_the_first_attempt():
+    # run 20: 0.31 m/s from astern, more than DOCK_SPEED, so the boat goes astern through the
+    # water. The crab angle is learnt from the course of the velocity: the filter's course,
+    # which turns into the heading at walking speed, hid it, and the boat reached the quay
+    # 0.17 m beside the berth, three times
+    _docked_at_the_first_attempt(_study_run(20, "stc", 0.307, 0.3), 0.1)
 
 
 @pytest.mark.slow
 def test_a_crab_angle_that_turns_the_markers_out_of_view_docks_on_the_filter():
-    # run 27 of the seed-2020 thesis study: 0.48 m/s across the line and from astern. The
-    # crab angle the current needs at DOCK_SPEED turns the bow 45-50 deg off the line, out of
-    # the camera's +-45 deg: the boat went on without the markers but took that for a loss
-    # and aborted each attempt ('markers lost for 13.8 s', then HOLD)
-    study = build_study(
-        [MISSIONS / "thesis.waypoints"],
-        [DEFAULT_SCENARIO],
-        controllers=("pidsmc",),
-        seed=2020,
-        runs=28,
-        distributions=StudyDistributions(),
-        timeout_s=600.0,
-    )
-    row = run_one(study, 0, 27, "pidsmc")
-    assert row["V_c0_mps"] == pytest.approx(0.482, abs=1e-3)
-    assert row["beta_c0_deg"] == pytest.approx(-46.2, abs=0.1)
-    assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
-    assert row["dock_position_error_m"] <= 0.15
-    assert row["dock_heading_error_deg"] <= 5.0
-    assert row["impact_speed_mps"] <= 0.2
+    # run 27: 0.48 m/s across the line and from astern. The crab angle the current needs at
+    # DOCK_SPEED turns the bow 45-50 deg off the line, out of the camera's +-45 deg: the boat
+    # went on without the markers but took that for a loss and aborted each attempt ('markers
+    # lost for 13.8 s', then HOLD)
+    _docked_at_the_first_attempt(_study_run(27, "pidsmc", 0.482, -46.2), 0.15)
 
 
 @pytest.mark.slow
 def test_a_study_run_in_a_strong_head_current_reaches_the_quay_on_the_line():
-    # run 57 of the seed-2020 thesis study: 0.46 m/s from ahead and across. The crab angle
-    # grows in the final approach (the boat slows, the current weakens toward the quay); learnt
-    # as slowly as on the approach line it lagged, and the boat met the quay 0.16-0.21 m beside
-    # the berth on every attempt ('not settled on the berth in 30 s', HOLD)
-    study = build_study(
-        [MISSIONS / "thesis.waypoints"],
-        [DEFAULT_SCENARIO],
-        controllers=("pidsmc",),
-        seed=2020,
-        runs=58,
-        distributions=StudyDistributions(),
-        timeout_s=600.0,
-    )
-    row = run_one(study, 0, 57, "pidsmc")
-    assert row["V_c0_mps"] == pytest.approx(0.461, abs=1e-3)
-    assert row["beta_c0_deg"] == pytest.approx(163.4, abs=0.1)
-    assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
-    assert row["dock_position_error_m"] <= 0.12
-    assert row["dock_heading_error_deg"] <= 5.0
-    assert row["impact_speed_mps"] <= 0.2
+    # run 57: 0.46 m/s from ahead and across. The crab angle grows in the final approach (the
+    # boat slows, the current weakens toward the quay); learnt as slowly as on the approach
+    # line it lagged, and the boat met the quay 0.16-0.21 m beside the berth on every attempt
+    # ('not settled on the berth in 30 s', HOLD)
+    _docked_at_the_first_attempt(_study_run(57, "pidsmc", 0.461, 163.4), 0.12)
 
 
 def test_markers_out_of_view_are_not_lost_markers_in_view_are():
