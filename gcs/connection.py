@@ -313,6 +313,10 @@ class VehicleConnection:
         free one, which nobody else can take between choosing and binding it)."""
         return int(self._link.port.getsockname()[1])
 
+    def fileno(self) -> int:
+        """The socket's file descriptor (for ``select`` beside other sockets)."""
+        return self._link.port.fileno()
+
     @property
     def target(self) -> tuple[int, int]:
         """(system, component) of the vehicle's autopilot."""

@@ -99,6 +99,7 @@ def program_commands(
     speed: float | None = None,
     extra_gcs: Sequence[str] = (),
     autopilot_args: Sequence[str] = (),
+    plant_control_port: int | None = None,
 ) -> list[tuple[list[str], str]]:
     """The command lines of the SITL programs and their log names, in start order.
 
@@ -106,7 +107,8 @@ def program_commands(
     sending to it; ``"internal"``: ``otter-autopilot --sim`` alone. The autopilot sends to the
     ground station on ``gcs_port`` of 127.0.0.1 (and to every ``extra_gcs`` URL), with
     ``autopilot_args`` (link faults, signing) added to its command line. The plant
-    writes its true state to ``truth_path`` and, if given, its obstacles to ``obstacle_path``.
+    writes its true state to ``truth_path`` and, if given, its obstacles to ``obstacle_path``;
+    with ``plant_control_port`` it opens its control link there (:mod:`plant.sim_control`).
     """
     plant_cmd = [
         sys.executable, "-m", "plant.process",
@@ -134,6 +136,8 @@ def program_commands(
     autopilot_cmd += autopilot_args
     programs = [(autopilot_cmd, "autopilot.log")]
     if plant == "udp":
+        if plant_control_port is not None:
+            plant_cmd += ["--control", f"udpin:127.0.0.1:{plant_control_port}"]
         programs.insert(0, (plant_cmd, "plant.log"))
     return programs
 

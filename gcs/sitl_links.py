@@ -12,13 +12,18 @@ autopilot node; they differ in who owns simulated time:
   paused (the autopilot's lockstep pause while disarmed), as in the Monte-Carlo.
 - :class:`UdpLink` (``plant="udp"``): ``otter-plant`` and ``otter-autopilot`` as their own
   processes (the plant's HIL link over UDP, DESIGN.md's three programs), the ground station a
-  :class:`gcs.connection.VehicleConnection` on a free port. The plant owns simulated time in
-  lockstep and runs as fast as the autopilot answers; the ground station cannot stop it
-  between two steps, so it reads simulated time from the vehicle's messages
-  (``time_boot_ms``, streamed every 20 ms of simulated time) and judges waits on it. A wait
-  ends at the first message after its condition became true, and simulated time goes on while
-  the test's next line runs (it stands still only while the boat is disarmed). The link clock
-  of the protocol timers is the wall clock, as for ``otter-gcs``.
+  :class:`gcs.connection.VehicleConnection` on a free port. The plant runs in lockstep with
+  its control link open (:mod:`plant.sim_control`), held from its first step, and the link
+  owns simulated time as the memory link does: the plant holds between two waits (and
+  while the autopilot pauses the lockstep, as it does a disarmed boat's), and a wait grants
+  it simulated time in slices of
+  ``UDP_SLICE_S`` (SIM_CMD_RUN_UNTIL), each ended by a round trip to the autopilot (a
+  MAV_CMD_REQUEST_MESSAGE answered after every message of the slice), after which the
+  condition is judged. So a wait ends at the end of the slice in which its condition became
+  true, ``step(seconds)`` and a wait's deadline end on the very step, and what the test sends
+  next lands while the plant holds: at the next step, the same step in every run. A GNSS
+  outage is SIM_GPS_DISABLE set while the plant holds, cleared at a hold before the step at
+  its end. The link clock of the protocol timers is the wall clock, as for ``otter-gcs``.
 
 Both links call ``step(msg, now_s)`` with every message from the vehicle and ``step(None,
 now_s)`` as a timer; what ``step`` returns goes to the vehicle.
@@ -27,7 +32,10 @@ now_s)`` as a timer; what ``step`` returns goes to the vehicle.
 from __future__ import annotations
 
 import copy
+import math
 import os
+import select
+import socket
 import subprocess
 import time
 from collections.abc import Callable, Iterable
@@ -46,8 +54,10 @@ from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
 from plant.hil import sensor_messages
+from plant.hil_wire import drop_partial_frame
 from plant.scenario import Scenario
 from plant.sim import PlantSim
+from plant.sim_control import SIM_CMD_RUN_UNTIL
 
 #: What the ground station does with a vehicle message (or None: a timer tick).
 Step = Callable[[mavlink.MAVLink_message | None, float], list]
@@ -62,12 +72,26 @@ NODE_TICK_STEPS = 5
 UDP_TICK_S = 0.02
 #: Wall time without any message from the vehicle after which the UDP link counts as lost [s].
 UDP_LINK_TIMEOUT_S = 10.0
-#: Wall time without simulated time advancing, while disarmed and idle, after which the UDP
-#: simulation counts as paused [s] (a loaded machine can stall a running one for a while).
-UDP_PAUSE_S = 2.0
 #: Wall time for the programs to start and the autopilot's first HEARTBEAT [s] (their
 #: imports take long on a loaded machine).
 UDP_START_TIMEOUT_S = 60.0
+#: Reports of the plant (one a resend, RESEND_PERIOD_S apart) that it still waits for an
+#: answer the autopilot has decided on, after which a disarmed boat's lockstep counts as
+#: paused.
+PAUSED_STALL_REPORTS = 3
+#: Simulated time a wait grants the UDP plant at once [s]: a wait ends at most this long
+#: after its condition became true.
+UDP_SLICE_S = 0.5
+#: Wall time before the autopilot is asked again for the end of a slice [s].
+COMMAND_RESEND_S = 1.0
+#: Wall time between two sends of a control request without an answer [s].
+CONTROL_RESEND_S = 0.2
+#: Wall time for the plant's control link to answer at all [s].
+CONTROL_TIMEOUT_S = 10.0
+#: Wall time for the autopilot to report a restarted plant [s].
+RESTART_TIMEOUT_S = 30.0
+#: The autopilot's STATUSTEXT on a restarted plant (autopilot.vehicle.vehicle).
+PLANT_RESTARTED_TEXT = "Plant restarted"
 
 
 class LinkPaused(RuntimeError):  # noqa: N818 - a state, not a failure of the link
@@ -132,10 +156,14 @@ class MemoryLink:
         return self._answer is None
 
     # ------------------------------------------------------------------ faults
-    def gnss_outage(self, start_usec: int, end_usec: int) -> None:
-        """No GNSS/INS message reaches the autopilot for start <= t < end [us of sim time]
-        (HIL_GPS and ATTITUDE dropped, as in a scenario outage)."""
-        self._gnss_off.append((start_usec, end_usec))
+    def gnss_outage(self, duration_usec: int, step: Step) -> tuple[int, int]:
+        """No GNSS/INS message reaches the autopilot from the next step for ``duration_usec``
+        [us of simulated time] (HIL_GPS and ATTITUDE dropped, as in a scenario outage);
+        returns the window (start, end) [us], start <= t < end."""
+        window = (self.plant.time_usec, self.plant.time_usec + duration_usec)
+        self._gnss_off.append(window)
+        return window
+
 
     # ------------------------------------------------------------------ exchange
     def _deliver(self, out) -> mavlink.MAVLink_message | None:
@@ -176,6 +204,7 @@ class MemoryLink:
         *,
         deadline_usec: int | None,
         busy: Callable[[], bool],
+        advance: bool = True,
     ) -> bool:
         """Step the simulation until ``until()`` (True) or the deadline (False).
 
@@ -190,6 +219,9 @@ class MemoryLink:
         busy : callable () -> bool
             True while the ground station waits for an answer; while the simulation is
             paused that is what may still change something.
+        advance : bool
+            False for an operation: in memory it is answered within the step it was sent
+            in, so this changes nothing here (see :meth:`UdpLink.run`).
 
         Raises
         ------
@@ -294,11 +326,28 @@ class UdpLink:
         A program did not start, or no HEARTBEAT within UDP_START_TIMEOUT_S.
     """
 
-    def __init__(self, scenario_path: Path, seed: int, run_dir: Path) -> None:
+    def __init__(self, scenario_path: Path, seed: int, run_dir: Path, h_usec: int) -> None:
         from gcs.sitl import free_udp_port, program_commands, stop_program
 
         self._stop_program = stop_program
+        self._free_udp_port = free_udp_port
+        self.h_usec = h_usec
         self.run_dir = run_dir
+        self.restarts = 0
+        self._gnss_windows: list[tuple[int, int]] = []
+        self._gps_disabled = False
+        #: (simulated time [us] of the first step it applies to, name, value) of every
+        #: SIM_* parameter the link set.
+        self.sim_changes: list[tuple[int, str, float]] = []
+        self._ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._ctl.bind(("127.0.0.1", 0))
+        self._ctl.setblocking(False)
+        self._ctl_parser = mavlink.MAVLink(
+            None, srcSystem=GCS_SYSTEM_ID, srcComponent=GCS_COMPONENT_ID
+        )
+        self._ctl_parser.robust_parsing = True
+        self._ctl_port = free_udp_port()
+        self._ctl_replies: list[mavlink.MAVLink_message] = []
         self.truth_path = run_dir / "truth.csv"
         self.tlog_path = run_dir / "run.tlog"
         # our socket first, on a port the kernel picks: nobody else can take it before us
@@ -318,7 +367,10 @@ class UdpLink:
             truth_path=self.truth_path,
             obstacle_path=run_dir / "obstacles.csv",
             plant="udp",
+            plant_control_port=self._ctl_port,
         )
+        commands[0][0].append("--hold")  # simulated time runs only within waits
+        self._plant_cmd = [arg for arg in commands[0][0] if arg != "--hold"]
         self.processes: list[subprocess.Popen] = []
         self._logs = []
         self._closed = False
@@ -338,8 +390,11 @@ class UdpLink:
             raise LinkDown(f"SITL programs did not start: {err} (logs in {run_dir})") from err
         self.sim_time_usec = 0
         self._last_heard = time.monotonic()
-        self._sim_moved = time.monotonic()
+        self._next_tick = time.monotonic()
         self._vehicle_armed = False
+        self._barrier_acked = False
+        self._restart_seen = False
+        self._started = False
 
     @property
     def sim_time_s(self) -> float:
@@ -350,12 +405,107 @@ class UdpLink:
         """The protocol timers' clock: wall time [s]."""
         return time.monotonic()
 
-    def gnss_outage(self, start_usec: int, end_usec: int) -> None:
-        """Not possible: the plant process owns its sensors."""
-        raise NotImplementedError(
-            "a GNSS outage during a run needs plant='internal': over UDP the otter-plant "
-            "process owns its sensors; give gnss_outages=[(start_s, end_s)] to Sitl() instead"
+    def gnss_outage(self, duration_usec: int, step: Step) -> tuple[int, int]:
+        """No GNSS/INS message reaches the autopilot from the step after the hold for
+        ``duration_usec`` [us of simulated time] (SIM_GPS_DISABLE, as
+        :meth:`MemoryLink.gnss_outage`); returns the window (start, end) [us]."""
+        window = (self.sim_time_usec, self.sim_time_usec + duration_usec)
+        self._gnss_windows.append(window)
+        self._apply_gnss(step)
+        return window
+
+    def _apply_gnss(self, step: Step) -> None:
+        """SIM_GPS_DISABLE as the outages want it for the step after the hold."""
+        t_next = self.sim_time_usec + self.h_usec
+        off = any(a <= t_next < b for a, b in self._gnss_windows)
+        if off != self._gps_disabled:
+            self._set_sim_parameter("SIM_GPS_DISABLE", 1.0 if off else 0.0, step)
+            self._gps_disabled = off
+            self.sim_changes.append((t_next, "SIM_GPS_DISABLE", 1.0 if off else 0.0))
+
+    def _next_gnss_change_usec(self) -> int | None:
+        """The step before the next outage end after the hold [us]: the plant must hold there
+        so that the step at the end has its GNSS again."""
+        now, h = self.sim_time_usec, self.h_usec
+        holds = [math.ceil(b / h) * h - h for a, b in self._gnss_windows if b > now + h]
+        later = [t for t in holds if t > now]
+        return min(later) if later else None
+
+    # ------------------------------------------------------------------ the control link
+    def _control_send(self, msg: mavlink.MAVLink_message) -> None:
+        self._ctl.sendto(msg.pack(self._ctl_parser), ("127.0.0.1", self._ctl_port))
+
+    def _control_read(self) -> None:
+        while True:
+            try:
+                data = self._ctl.recv(65535)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                return
+            self._ctl_replies.extend(
+                m for m in self._ctl_parser.parse_buffer(data) or [] if m.get_type() != "BAD_DATA"
+            )
+            drop_partial_frame(self._ctl_parser)
+
+    def _run_until_message(self, t_usec: int) -> mavlink.MAVLink_command_long_message:
+        seconds, micros = divmod(t_usec, 1_000_000)
+        return mavlink.MAVLink_command_long_message(
+            1, 0, SIM_CMD_RUN_UNTIL, 0, float(seconds), float(micros), 0, 0, 0, 0, 0
         )
+
+    def _control_exchange(
+        self,
+        request: mavlink.MAVLink_message,
+        answered: Callable[[mavlink.MAVLink_message], bool],
+        step: Step,
+        what: str,
+    ) -> None:
+        """Send a control request (again every CONTROL_RESEND_S) until ``answered`` says
+        yes to a reply, serving the ground station meanwhile."""
+        self._ctl_replies.clear()
+        self._control_send(request)
+        sent = start = time.monotonic()
+        while True:
+            for reply in self._ctl_replies:
+                if answered(reply):
+                    self._ctl_replies.clear()
+                    return
+            self._ctl_replies.clear()
+            now = time.monotonic()
+            if now - start > CONTROL_TIMEOUT_S:
+                raise LinkDown(f"the plant did not answer {what} in {CONTROL_TIMEOUT_S:g} s")
+            if now - sent > CONTROL_RESEND_S:
+                self._control_send(request)
+                sent = now
+            self._serve_once(step, now + UDP_TICK_S)
+
+    def _set_sim_parameter(self, name: str, value: float, step: Step) -> None:
+        request = mavlink.MAVLink_param_set_message(
+            1, 0, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32
+        )
+        self._control_exchange(
+            request,
+            lambda m: (
+                m.get_type() == "PARAM_VALUE" and m.param_id == name and m.param_value == value
+            ),
+            step,
+            f"{name} = {value:g}",
+        )
+
+    def _hold_after_current(self, step: Step) -> None:
+        """Hold the plant once the step it waits for an answer to is done (the autopilot
+        withholds it: lockstep pause)."""
+        held: list[int] = []
+
+        def answered(reply: mavlink.MAVLink_message) -> bool:
+            if reply.get_type() == "SYSTEM_TIME":
+                held.append(int(reply.time_unix_usec))
+            return reply.get_type() == "COMMAND_ACK" and reply.command == SIM_CMD_RUN_UNTIL
+
+        self._control_exchange(
+            self._run_until_message(self.sim_time_usec), answered, step, "a hold"
+        )
+        if held:
+            self.sim_time_usec = max(self.sim_time_usec, held[-1])
 
     def send(self, messages: Iterable[mavlink.MAVLink_message], step: Step) -> None:
         """Ground-station messages to the vehicle."""
@@ -366,12 +516,17 @@ class UdpLink:
             return
         now = time.monotonic()
         self._last_heard = now
-        if msg.get_type() == "HEARTBEAT":
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
             self._vehicle_armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif kind == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            self._barrier_acked = True
+        elif kind == "STATUSTEXT" and msg.text.startswith(PLANT_RESTARTED_TEXT):
+            self._restart_seen = True
+            self.sim_time_usec = 0  # the new plant's time; later messages stamp it
         time_ms = getattr(msg, "time_boot_ms", None)
         if time_ms is not None and time_ms * 1000 > self.sim_time_usec:
             self.sim_time_usec = time_ms * 1000
-            self._sim_moved = now
 
     def run(
         self,
@@ -380,34 +535,150 @@ class UdpLink:
         *,
         deadline_usec: int | None,
         busy: Callable[[], bool],
+        advance: bool = True,
     ) -> bool:
-        """Serve the link until ``until()`` (True) or the vehicle's simulated time passes the
-        deadline (False); the same contract as :meth:`MemoryLink.run`."""
-        next_tick = time.monotonic()
-        self._sim_moved = time.monotonic()
+        """Serve the link until ``until()`` (True) or simulated time reaches the deadline
+        (False); the same contract as :meth:`MemoryLink.run`. Once the plant holds, only a
+        run that may ``advance`` grants it time, slice by slice; an operation (``advance``
+        False) is carried out while it holds."""
         for process in self.processes:
             if process.poll() is not None:
                 raise LinkDown(f"{process.args[2]} exited with status {process.returncode}")
+        if not self._started:
+            # The plant holds after its first step (--hold) once the autopilot has answered
+            # it: from there on the session starts, as the memory link starts after step 0.
+            self._started = True
+            self._advance_to(0, _never, step, _never)
+        if not advance:
+            return self._serve(until, step, deadline_usec=deadline_usec, busy=busy)
+        seen = until()
+        while not seen:
+            if deadline_usec is not None and self.sim_time_usec >= deadline_usec:
+                return False
+            target = self.sim_time_usec + round(UDP_SLICE_S * 1e6)
+            if deadline_usec is not None:
+                target = min(target, deadline_usec)
+            change = self._next_gnss_change_usec()
+            if change is not None:
+                target = min(target, change)
+            seen = self._advance_to(target, until, step, busy)
+            self._apply_gnss(step)
+            seen = seen or until()
+        return True
+
+    def _serve(
+        self,
+        until: Callable[[], bool],
+        step: Step,
+        *,
+        deadline_usec: int | None,
+        busy: Callable[[], bool],
+    ) -> bool:
+        """Serve the ground station while the plant holds (an operation)."""
         while not until():
             now = time.monotonic()
             if deadline_usec is not None and self.sim_time_usec >= deadline_usec:
                 return False
-            if now - self._last_heard > UDP_LINK_TIMEOUT_S:
-                raise LinkDown(
-                    f"nothing from the autopilot for {now - self._last_heard:.1f} s "
-                    f"(logs in {self.run_dir})"
-                )
-            if now - self._sim_moved > UDP_PAUSE_S and not busy() and not self._vehicle_armed:
-                raise LinkPaused(f"simulation paused at t={self.sim_time_s:.2f} s")
-            if now >= next_tick:
-                self.conn.send_all(step(None, now))
-                next_tick = max(next_tick + UDP_TICK_S, now)
-                continue
-            msg = self.conn.recv(next_tick - now)
-            if msg is not None:
-                self._observe(msg)
-                self.conn.send_all(step(msg, time.monotonic()))
+            self._check_alive(now)
+            self._serve_once(step, now + UDP_TICK_S)
         return True
+
+    def _check_alive(self, now: float) -> None:
+        if now - self._last_heard > UDP_LINK_TIMEOUT_S:
+            raise LinkDown(
+                f"nothing from the autopilot for {now - self._last_heard:.1f} s "
+                f"(logs in {self.run_dir})"
+            )
+
+    def _serve_once(self, step: Step, until_s: float) -> bool:
+        """One message from the vehicle through ``step`` (True), or the timer tick once
+        ``until_s`` [monotonic] has passed with none; control-link replies are collected."""
+        msg = self.conn.recv(0.0)
+        if msg is None:
+            now = time.monotonic()
+            if now >= self._next_tick:
+                self.conn.send_all(step(None, now))
+                self._next_tick = max(self._next_tick + UDP_TICK_S, now)
+                return False
+            wait = max(0.0, min(until_s, self._next_tick) - now)
+            readable = select.select([self.conn.fileno(), self._ctl], [], [], wait)[0]
+            if self._ctl in readable:
+                self._control_read()
+            return False
+        self._observe(msg)
+        self.conn.send_all(step(msg, time.monotonic()))
+        return True
+
+    def _advance_to(
+        self, target_usec: int, until: Callable[[], bool], step: Step, busy: Callable[[], bool]
+    ) -> bool:
+        """Let the plant run until it has sent the step at or after ``target_usec`` and holds,
+        then make sure every message of that stretch is in; True if ``until()`` was true
+        after any of them."""
+        request = self._run_until_message(target_usec)
+        self._ctl_replies.clear()
+        self._control_send(request)
+        sent = time.monotonic()
+        held: int | None = None
+        candidate: int | None = None
+        stalls = 0  # reports that the plant waits for an answer the autopilot has decided on
+        seen = False
+        while held is None:
+            for reply in self._ctl_replies:
+                kind = reply.get_type()
+                if kind == "SYSTEM_TIME":
+                    candidate = int(reply.time_unix_usec)
+                    continue
+                if kind == "COMMAND_ACK" and reply.command == SIM_CMD_RUN_UNTIL:
+                    if reply.result == mavlink.MAV_RESULT_ACCEPTED and (
+                        candidate is not None and candidate >= target_usec
+                    ):
+                        held = candidate
+                    elif reply.result == mavlink.MAV_RESULT_IN_PROGRESS and candidate is not None:
+                        # The plant still waits for the answer to the step at candidate. Once
+                        # the autopilot has stamped a message with that step's time, it has
+                        # decided on that answer (it stamps only after): withheld.
+                        decided = self.sim_time_usec >= candidate // 1000 * 1000
+                        stalls = stalls + 1 if decided else 0
+                candidate = None
+            self._ctl_replies.clear()
+            if held is not None:
+                break
+            now = time.monotonic()
+            self._check_alive(now)
+            if stalls >= PAUSED_STALL_REPORTS and not busy() and not self._vehicle_armed:
+                # the autopilot pauses the lockstep (disarmed): hold once it answers
+                self._hold_after_current(step)
+                raise LinkPaused(f"simulation paused at t={self.sim_time_s:.2f} s")
+            if now - sent > CONTROL_RESEND_S * 5:
+                self._control_send(request)  # lost on the way (it is idempotent)
+                sent = now
+            if self._serve_once(step, now + UDP_TICK_S):
+                seen = seen or until()
+        seen = self._barrier(until, step) or seen
+        self.sim_time_usec = held
+        return seen
+
+    def _barrier(self, until: Callable[[], bool], step: Step) -> bool:
+        """MAV_CMD_REQUEST_MESSAGE(SYSTEM_TIME) to the autopilot and every message until its
+        COMMAND_ACK: the autopilot answers it after the messages of the steps before."""
+        request = mavlink.MAVLink_command_long_message(
+            1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+            float(mavlink.MAVLINK_MSG_ID_SYSTEM_TIME), 0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+        self.conn.send(request)
+        self._barrier_acked = False
+        sent = time.monotonic()
+        seen = False
+        while not self._barrier_acked:
+            now = time.monotonic()
+            self._check_alive(now)
+            if now - sent > COMMAND_RESEND_S:
+                self.conn.send(request)
+                sent = now
+            if self._serve_once(step, now + UDP_TICK_S):
+                seen = seen or until()
+        return seen
 
     def truth_rows(self) -> np.ndarray:
         """The rows the plant has written to ``truth.csv`` (N, 17): while the programs run,
@@ -428,6 +699,50 @@ class UdpLink:
             return rows
         return rows[rows[:, 0] <= self.sim_time_usec * 1e-6 + 1e-9]
 
+    def restart_plant(self, step: Step) -> Path:
+        """Kill the plant process (SIGKILL, as a crash) and start it again, held at its first
+        step; return once the autopilot has reported the restart (its STATUSTEXT
+        "Plant restarted: ..."). The old plant's truth is kept as ``truth-before-restart-N.csv``
+        (N = 1, 2, ...: every state up to the hold it was killed at); the new one writes
+        ``truth.csv`` from its t = 0. Returns the old truth's path.
+
+        Raises
+        ------
+        LinkDown
+            The new plant did not start, or the autopilot did not report it within
+            RESTART_TIMEOUT_S.
+        """
+        plant = self.processes[-1]
+        plant.kill()
+        plant.wait(timeout=RESTART_TIMEOUT_S)
+        self.restarts += 1
+        kept = self.run_dir / f"truth-before-restart-{self.restarts}.csv"
+        self.truth_path.rename(kept)
+        self._ctl_port = self._free_udp_port()
+        cmd = list(self._plant_cmd)
+        cmd[cmd.index("--control") + 1] = f"udpin:127.0.0.1:{self._ctl_port}"
+        log = open(self.run_dir / f"plant-{self.restarts + 1}.log", "w")  # noqa: SIM115
+        self._logs.append(log)
+        self.processes[-1] = subprocess.Popen(
+            [*cmd, "--hold"], stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
+        )
+        self._restart_seen = False
+        self._gnss_windows.clear()
+        self._gps_disabled = False
+        deadline = time.monotonic() + RESTART_TIMEOUT_S
+        while not self._restart_seen:
+            now = time.monotonic()
+            self._check_alive(now)
+            if now > deadline or self.processes[-1].poll() is not None:
+                raise LinkDown(
+                    f"no {PLANT_RESTARTED_TEXT!r} from the autopilot within "
+                    f"{RESTART_TIMEOUT_S:g} s of the new plant's start (logs in {self.run_dir})"
+                )
+            self._serve_once(step, now + UDP_TICK_S)
+        self._barrier(_never, step)  # the rest of the text, the HEARTBEAT in HOLD
+        self.sim_time_usec = 0  # --hold: the new plant holds after its first step (t = 0)
+        return kept
+
     def close(self) -> None:
         """Stop the programs (the autopilot first: the plant waits for it), close the link."""
         self._closed = True
@@ -436,6 +751,11 @@ class UdpLink:
         for log in self._logs:
             log.close()
         self.conn.close()
+        self._ctl.close()
+
+
+def _never() -> bool:
+    return False
 
 
 __all__ = ["LinkDown", "LinkPaused", "MemoryLink", "UdpLink"]

@@ -258,6 +258,8 @@ class SitlBoat:
         self.t_armed_s: float | None = None
         self.t_mission_s: float | None = None
         self.t_complete_s: float | None = None
+        #: (start, end) [s of simulated time] of every outage :meth:`gnss_outage` caused.
+        self.gnss_outages: list[tuple[float, float]] = []
         self._heard = False
         self._texts = StatusTextAssembler()
         self._params = ParameterClient()
@@ -332,7 +334,11 @@ class SitlBoat:
             silent = self._link.link_time_s() < self._silent_until_s
             self._link.send([] if silent else op.start(), self._step)
             self._link.run(
-                lambda: op.done, self._step, deadline_usec=None, busy=lambda: not op.done
+                lambda: op.done,
+                self._step,
+                deadline_usec=None,
+                busy=lambda: not op.done,
+                advance=False,
             )
         except LinkDown as err:
             raise CommandFailed(f"{what}: {err}{self._kept_note()}") from err
@@ -575,7 +581,11 @@ class SitlBoat:
                 # Navigation became ready after the refusal, and the lockstep pauses a
                 # disarmed boat from then on: time waits for this very command.
                 paused_retries += 1
-        self._await(lambda: self.armed, 1.0, "the HEARTBEAT to say armed")
+        # The ACK says it: no wait for the HEARTBEAT, so that what comes next lands at the
+        # step the boat was armed at, whichever the plant.
+        self.armed = True
+        self.t_armed_s = self.sim_time_s
+        self._mark_mission_start()
 
     def disarm(self, *, force: bool = False) -> None:
         """Disarm: the propellers stop and, in lockstep, simulated time stands still."""
@@ -610,16 +620,25 @@ class SitlBoat:
         self._mark_mission_start()
 
     # ------------------------------------------------------------------ faults
-    def gnss_outage(self, duration_s: float) -> None:
-        """From now on, no GNSS/INS message reaches the autopilot for ``duration_s`` [s of
-        simulated time] (as a scenario outage; ``plant="internal"`` only, the UDP plant is
-        given its outages at the start: ``Sitl(gnss_outages=...)``)."""
+    def gnss_outage(self, duration_s: float) -> tuple[float, float]:
+        """From the next step on, no GNSS/INS message reaches the autopilot for
+        ``duration_s`` [s of simulated time], as in a scenario outage. With ``plant="udp"``
+        the plant process is told so on its control link (SIM_GPS_DISABLE, as ArduPilot's
+        SITL takes it) while it holds, so both plants drop the same steps. Returns the
+        window (start, end) [s], start <= t < end, also kept in :attr:`gnss_outages`.
+
+        Raises
+        ------
+        CommandFailed
+            The UDP plant did not answer on its control link.
+        """
         _check_duration("gnss_outage", duration_s)
-        start = self._link.sim_time_usec
         try:
-            self._link.gnss_outage(start, start + round(duration_s * 1e6))
-        except NotImplementedError as err:
-            raise SitlError(str(err)) from err
+            start, end = self._link.gnss_outage(round(duration_s * 1e6), self._step)
+        except LinkDown as err:
+            raise CommandFailed(f"gnss_outage: {err}{self._kept_note()}") from err
+        self.gnss_outages.append((start * 1e-6, end * 1e-6))
+        return start * 1e-6, end * 1e-6
 
     def gcs_silence(self, duration_s: float) -> None:
         """The ground station sends nothing, not even its HEARTBEAT, for ``duration_s`` [s
@@ -629,12 +648,34 @@ class SitlBoat:
         self._silent_until_s = self._link.link_time_s() + duration_s
 
     def restart_plant(self) -> None:
-        """Not available: restarting the plant under a running autopilot needs the
-        reliability tools (a plant that resumes its state) that do not exist yet."""
-        raise SitlError(
-            "restart_plant: not available yet; the plant cannot resume a run's state, so a "
-            "restart would be a new world, not a fault"
-        )
+        """Kill the plant process (SIGKILL, as a crash) and start it again (``plant="udp"``
+        only): a new world from t = 0, the boat back at its start. Returns once the
+        autopilot has said so (STATUSTEXT "Plant restarted: time went back from ... s to
+        0.00 s; navigation reset, HOLD"): it resets its navigation and holds until
+        navigation is ready again, then acts as FS_CLEAR_ACTION says (LOITER, or AUTO from
+        the item it was flying to). Afterwards :attr:`sim_time_s` and :attr:`truth` are the
+        new plant's (``truth-before-restart-N.csv`` in the run's folder keeps the old one);
+        :attr:`reached` and :attr:`statustexts` keep their times of the first plant.
+
+        Raises
+        ------
+        SitlError
+            ``plant="internal"``: there is no plant process to restart.
+        CommandFailed
+            The new plant did not start, or the autopilot did not report the restart.
+        """
+        if self.plant != "udp":
+            raise SitlError(
+                "restart_plant needs plant='udp': the internal plant runs inside the test's "
+                "process, so there is no plant process to kill and start again"
+            )
+        try:
+            self._link.restart_plant(self._step)
+        except LinkDown as err:
+            raise CommandFailed(f"restart_plant: {err}{self._kept_note()}") from err
+        self._truth = None
+        if self.t_mission_s is not None:
+            self.t_mission_s = 0.0
 
     # ------------------------------------------------------------------ time and waits
     def step(self, seconds: float) -> None:
@@ -648,7 +689,7 @@ class SitlBoat:
         """
         _check_duration("step", seconds)
         target = self._link.sim_time_usec + round(seconds * 1e6)
-        self._wait(lambda: self._link.sim_time_usec >= target, None, f"step({seconds:g})")
+        self._wait(_idle, target, f"step({seconds:g})", reaching_deadline_is_success=True)
 
     def wait_until(
         self, predicate: Callable[[SitlBoat], bool], within_s: float, *, what: str | None = None
@@ -733,6 +774,8 @@ class SitlBoat:
         what: str,
         within_s: float | None = None,
         t0: float | None = None,
+        *,
+        reaching_deadline_is_success: bool = False,
     ) -> None:
         t0 = self.sim_time_s if t0 is None else t0
         try:
@@ -747,7 +790,7 @@ class SitlBoat:
             raise WaitTimeout(
                 f"{what}: {err}; {self._describe()}{self._kept_note(save=True)}"
             ) from err
-        if not ok:
+        if not ok and not reaching_deadline_is_success:
             raise WaitTimeout(
                 f"{what} not seen within {within_s:g} s of simulated time "
                 f"(t={t0:.2f} -> {self.sim_time_s:.2f} s); {self._describe()}"
@@ -947,7 +990,12 @@ class Sitl:
             scenario_path = self._run_dir / "scenario.toml"
             scenario_path.write_text(scenario_to_toml(self.scenario), encoding="utf-8")
             try:
-                self._link = UdpLink(scenario_path, self.scenario.seed, self._run_dir)
+                self._link = UdpLink(
+                    scenario_path,
+                    self.scenario.seed,
+                    self._run_dir,
+                    h_usec=round(self.scenario.h_s * 1e6),
+                )
             except LinkDown as err:
                 raise SitlError(str(err)) from err
         boat = SitlBoat(self, self._link, self.scenario)

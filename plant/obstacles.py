@@ -148,6 +148,11 @@ class ObstacleLog:
             self._fh.write(",".join(map(repr, row)) + "\n")
         self._first = False
 
+    def flush(self) -> None:
+        """Hand what is written to the OS (a reader sees every row so far)."""
+        if self._fh is not None:
+            self._fh.flush()
+
     def close(self) -> None:
         if self._fh is not None:
             self._fh.close()

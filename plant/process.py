@@ -26,6 +26,12 @@ reported on stderr at exit.
 ``--link-faults SPEC`` runs the link over a simulated poor radio (:mod:`plant.link_faults`):
 the lockstep's resends must carry it through.
 
+``--control udpin:HOST:PORT`` (lockstep only) opens the plant's control link
+(:mod:`plant.sim_control`): SIM_* parameters at run time (``SIM_GPS_DISABLE``, as in
+ArduPilot's SITL) and a hold at a simulated time, which the SITL test session uses to own
+simulated time as it does with the plant in its own process. ``--hold`` starts held at the
+first step (the session restarting a plant grants it time itself).
+
 SIGINT/SIGTERM stop it cleanly: the truth log (one row per simulated state, t = 0 first) is
 flushed and closed and the socket closed.
 """
@@ -35,6 +41,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import select
 import signal
 import socket
 import struct
@@ -56,6 +63,7 @@ from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_optio
 from plant.obstacles import ObstacleLog
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim import PlantSim, StepOutput
+from plant.sim_control import ControlUrlError, SimControl
 from plant.truth_log import TruthLogWriter
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "missions" / "default.toml"
@@ -105,6 +113,8 @@ class PlantLink:
         Polled by every wait.
     faults : LinkFaults, optional
         Pass every datagram through a faulty channel each way (out: stream 0, in: 1).
+    control : SimControl, optional
+        The control link (SIM_* parameters, hold), read at every step boundary.
     """
 
     def __init__(
@@ -116,8 +126,10 @@ class PlantLink:
         autopilot_sysid: int,
         stop: _StopRequested,
         faults: LinkFaults | None = None,
+        control: SimControl | None = None,
     ) -> None:
         self.conn = conn
+        self.control = control
         self.sim = sim
         self.truth = truth
         self.autopilot_sysid = autopilot_sysid
@@ -143,9 +155,12 @@ class PlantLink:
     def pack(self, out: StepOutput) -> list[bytes]:
         """Encode the messages due for ``out`` once (each takes the next sequence number)."""
         bufs = []
+        gnss = out.gnss
+        if gnss is not None and self.control is not None and self.control.gps_disabled:
+            gnss = None  # SIM_GPS_DISABLE: dropped as a scenario outage drops it
         for msg in sensor_messages(
             out.imu,
-            out.gnss,
+            gnss,
             pressure_alt_m=self._pressure_alt_m,
             radar=out.radar,
             camera=out.camera,
@@ -294,10 +309,16 @@ class PlantLink:
             self._sock.setblocking(True)
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _RECV_TIMEOUT)
         sim = self.sim
+        control = self.control
         command = (0.0, 0.0)
+        last_sent_usec, bufs = -1, []
         while not self.stop.flag:
             if end_usec is not None and out.time_usec >= end_usec:
                 return
+            if control is not None:
+                control.poll(out.time_usec)
+                if control.holds(last_sent_usec) and not self._hold(out, last_sent_usec, bufs):
+                    return  # stopped while holding
             bufs = self.pack(out)
             self.send(bufs)
             if out.imu is not None:
@@ -305,9 +326,32 @@ class PlantLink:
                 if answer is None:
                     return  # stopped while waiting
                 command = answer
+            last_sent_usec = out.time_usec
             out = sim.step_commands(*command)
             self.counts["steps"] += 1
             self.truth.write(sim)
+
+    def _hold(self, out: StepOutput, last_sent_usec: int, bufs: list[bytes]) -> bool:
+        """Hold before sending ``out`` while the control link says so (SIM_CMD_RUN_UNTIL);
+        False if stopped meanwhile. The truth so far is flushed first (the session reads it),
+        and the last step's bytes go out again every RESEND_PERIOD_S: the autopilot answers
+        a repeated step with the answer it gave, and knows its plant is alive."""
+        control = self.control
+        self.truth.flush()
+        control.held_at(last_sent_usec)
+        resend_at = time.monotonic() + RESEND_PERIOD_S
+        while not self.stop.flag:
+            timeout = max(0.0, min(RECV_TIMEOUT_S, resend_at - time.monotonic()))
+            select.select([control.sock], [], [], timeout)
+            control.poll(out.time_usec)
+            if not control.holds(last_sent_usec):
+                return True
+            control.held_at(last_sent_usec)  # a repeated request
+            if time.monotonic() >= resend_at:
+                self.send(bufs)
+                self.counts["hold_resends"] += 1
+                resend_at = time.monotonic() + RESEND_PERIOD_S
+        return False
 
     def _await_answer(self, time_usec: int, bufs: list[bytes]) -> tuple[float, float] | None:
         deadline = time.monotonic() + RESEND_PERIOD_S
@@ -318,6 +362,11 @@ class PlantLink:
                     self.send(bufs)
                     self.counts["resends"] += 1
                     deadline = time.monotonic() + RESEND_PERIOD_S
+                    if self.control is not None:
+                        # read (and acknowledged) while the autopilot pauses the lockstep;
+                        # a change still applies from the next step
+                        self.control.poll(time_usec + round(self.sim.h_s * 1e6))
+                        self.control.stalled(time_usec)
                 continue
             cmd = self._decode(msg)
             if cmd is None:
@@ -380,6 +429,23 @@ def obstacle_log(path: Path | None, sim: PlantSim) -> ObstacleLog | None:
     return None if path is None else ObstacleLog(path, sim.world)
 
 
+def open_control(args: argparse.Namespace) -> SimControl | None:
+    """The control link of ``--control`` (None without it), held at the first step with
+    ``--hold``.
+
+    Raises
+    ------
+    ControlUrlError, OSError
+        A bad URL, or a port that cannot be bound.
+    """
+    if args.control is None:
+        return None
+    control = SimControl(args.control, system_id=args.system_id, component_id=args.component_id)
+    if args.hold:
+        control.limit_usec = 0
+    return control
+
+
 def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="otter-plant", description="Otter USV plant simulator (MAVLink HIL over UDP)."
@@ -427,6 +493,19 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--autopilot-system-id", type=int, default=1, help="accept messages from this system (1)"
     )
+    parser.add_argument(
+        "--control",
+        default=None,
+        metavar="udpin:HOST:PORT",
+        help="control link (lockstep): SIM_* parameters at run time (SIM_GPS_DISABLE) and a "
+        "hold at a simulated time, see plant.sim_control",
+    )
+    parser.add_argument(
+        "--hold",
+        action="store_true",
+        help="with --control: start held after the first step, until the control link grants "
+        "simulated time",
+    )
     add_link_faults_option(parser, links=())
     args = parser.parse_args(argv)
     try:
@@ -443,6 +522,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         value = getattr(args, name)
         if not 1 <= value <= 255:
             parser.error(f"--{name.replace('_', '-')}: expected 1..255, got {value!r}")
+    if args.control is not None and args.speed is not None:
+        parser.error("--control: lockstep only (a real-time plant does not hold)")
+    if args.hold and args.control is None:
+        parser.error("--hold needs --control")
     if args.component_id == mavutil.mavlink.MAV_COMP_ID_AUTOPILOT1:
         parser.error("--component-id: 1 is the autopilot's; the plant must not claim it")
     return args
@@ -456,6 +539,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed is not None:
             scenario = scenario.with_overrides(seed=args.seed)
     except ScenarioError as exc:
+        print(f"otter-plant: {exc}", file=sys.stderr)
+        return 2
+    try:
+        control = open_control(args)
+    except (ControlUrlError, OSError) as exc:
         print(f"otter-plant: {exc}", file=sys.stderr)
         return 2
     sim = PlantSim(scenario)
@@ -481,6 +569,7 @@ def main(argv: list[str] | None = None) -> int:
         autopilot_sysid=args.autopilot_system_id,
         stop=stop,
         faults=args.faults,
+        control=control,
     )
     end_usec = None if args.duration is None else round(args.duration * 1e6)
     try:
@@ -493,6 +582,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         truth.close()
         conn.close()
+        if control is not None:
+            control.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         print(link.report(), file=sys.stderr)

@@ -104,6 +104,15 @@ class TruthLogWriter:
             # from this file equal those computed in memory, bit for bit.
             fh.write(",".join(map(repr, pending.popleft())) + "\n")
 
+    def flush(self) -> None:
+        """Write every waiting row and hand the file to the OS: a reader of the file (a
+        ground station while the plant holds) sees every state so far."""
+        if self._obstacles is not None:
+            self._obstacles.flush()
+        if self._fh is not None:
+            self.write_pending(len(self._pending))
+            self._fh.flush()
+
     def close(self) -> None:
         """Write every waiting row and close the files."""
         if self._obstacles is not None:

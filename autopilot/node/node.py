@@ -252,6 +252,10 @@ class AutopilotNode:
         # Streams on the link clock while simulated time stands still (see tick).
         self._link_schedule = TelemetrySchedule()
         self._time_usec_at_tick = -2
+        # plant link: a current sensor step since the last tick; the link time of the last
+        self._plant_stepped = False
+        self._plant_heard_s: float | None = None
+        self._plant_lost = False
         self._time_mark_due = False
         self._statustext_id = 0
         # Start-up notices (a state file not loaded, ...) go out when the first ground
@@ -417,12 +421,15 @@ class AutopilotNode:
         t_usec = int(msg.time_usec)
         if t_usec == self.time_usec:
             # The plant repeated a step (lost answer, or we paused): answer once released.
+            self._plant_step_heard()
             if self._answered_usec == t_usec:
                 return self._answer
             return self.release_actuator()
         if t_usec < self.time_usec:
-            self.counters.stale_sensor += 1
-            return None
+            if not self._plant_lost:
+                self.counters.stale_sensor += 1
+                return None
+            self._plant_restarted(t_usec)
         values = (msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro)
         # The fields are float32 on the wire (|x| < 3.5e38; the in-process plant rounds them
         # the same way), so their sum is finite exactly when all six are: one check, not six.
@@ -431,11 +438,51 @@ class AutopilotNode:
             return None
         if self.plant_waits and self.time_usec >= 0 and self._answered_usec != self.time_usec:
             self._plant_runs_free()
+        self._plant_step_heard()
         self.time_usec = t_usec
         # One array for both vectors: making an array costs more than taking two views of it.
         imu = np.array(values)
         self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
         return self.release_actuator()
+
+    @property
+    def plant_link_lost(self) -> bool:
+        """No sensor step for FS_PLANT_TIMEOUT (see :meth:`tick`), none since."""
+        return self._plant_lost
+
+    def _plant_step_heard(self) -> None:
+        self._plant_stepped = True
+        if self._plant_lost:
+            self._plant_lost = False
+            self.vehicle.plant_regained()
+
+    def _plant_restarted(self, t_usec: int) -> None:
+        """A lost plant is back with its time gone back: a new plant. Its steps are ours
+        from now on (time base, streams); the vehicle resets its navigation."""
+        self.vehicle.plant_restarted(self.time_usec * 1e-6, t_usec * 1e-6)
+        self._plant_lost = False
+        self.time_usec = self._answered_usec = -1
+        self._answer = None
+        self.schedule.restart_clock()
+        self._time_mark_due = True
+
+    def _check_plant(self, link_time_s: float) -> None:
+        """FS_PLANT_TIMEOUT on the link clock: no sensor step while the plant does not wait
+        for an answer of ours (lockstep pause) is a lost plant link."""
+        if self._plant_stepped or self._plant_heard_s is None:
+            self._plant_stepped = False
+            if self.time_usec >= 0:
+                self._plant_heard_s = link_time_s
+            return
+        withheld = self._answered_usec != self.time_usec
+        silent = link_time_s - self._plant_heard_s
+        if (
+            not self._plant_lost
+            and not withheld
+            and silent > self.vehicle.config.failsafe.plant_timeout_s
+        ):
+            self._plant_lost = True
+            self.vehicle.plant_lost(silent)
 
     def _plant_runs_free(self) -> None:
         """The plant stepped on without the answer we withheld: it does not wait for us."""
@@ -839,6 +886,7 @@ class AutopilotNode:
         position and its status before it is armed (MAVSDK waits for a position)."""
         out = self.missions.tick(link_time_s)
         self.vehicle.check_link(link_time_s)
+        self._check_plant(link_time_s)
         stalled = self.time_usec == self._time_usec_at_tick
         self._time_usec_at_tick = self.time_usec
         if stalled:

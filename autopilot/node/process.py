@@ -58,6 +58,8 @@ if TYPE_CHECKING:
 TICK_S = 0.05
 #: Longest wait in select() [s]; also the resolution of stop requests.
 SELECT_TIMEOUT_S = 0.02
+#: Wall time between our HEARTBEATs to the plant while its link is lost [s].
+PLANT_HELLO_LOST_S = 0.2
 #: Largest datagram of batched messages to a ground station [bytes]: one 1500-byte MTU less the
 #: IPv4 and UDP headers, with room for IP options.
 MAX_DATAGRAM_BYTES = 1400
@@ -227,6 +229,10 @@ class AutopilotProcess:
         now = time.monotonic()
         if not self._plant_heard and now - self._last_plant_hello >= 1.0:
             # The plant (udpin) learns our address from our first packet.
+            self.plant.send(self.node.heartbeat())
+            self._last_plant_hello = now
+        elif self.node.plant_link_lost and now - self._last_plant_hello >= PLANT_HELLO_LOST_S:
+            # A plant started again (a restart) must hear us before it sends anything.
             self.plant.send(self.node.heartbeat())
             self._last_plant_hello = now
         readable, _, _ = select.select([self.plant, *self.gcs], [], [], timeout_s)

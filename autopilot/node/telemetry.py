@@ -89,6 +89,11 @@ class TelemetrySchedule:
             self._next_due[msg_id] = now_usec
         self._earliest = min(self._next_due.values(), default=1 << 62)
 
+    def restart_clock(self) -> None:
+        """Simulated time starts again (a restarted plant): every stream is due at once."""
+        self._next_due = dict.fromkeys(self._next_due, 0)
+        self._earliest = 0
+
     def due(self, now_usec: int) -> list[int]:
         """Message ids due at ``now_usec``, and schedule their next time."""
         if now_usec < self._earliest:

@@ -75,6 +75,9 @@ class FailsafeConfiguration:
         MIS_DONE_BEHAVE: 0 HOLD, 1 LOITER, 2 HOLD and disarm once the mission is complete.
     clear_resume : bool
         FS_CLEAR_ACTION: resume AUTO when a failsafe clears (else LOITER where the boat is).
+    plant_timeout_s : float
+        FS_PLANT_TIMEOUT: link time without a sensor step from the plant, while it is not
+        waiting for our answer, before the plant link counts as lost [s].
     """
 
     arming_check: bool
@@ -85,6 +88,7 @@ class FailsafeConfiguration:
     ekf_action_hold: bool
     mission_done: int
     clear_resume: bool
+    plant_timeout_s: float
 
 
 @dataclass(frozen=True)

@@ -930,6 +930,14 @@ def _failsafe_specs() -> list[ParameterSpec]:
             values={0: "LOITER (stay)", 1: "resume AUTO"},
             config="failsafe.clear_resume", to_config=bool,
         ),
+        ParameterSpec(
+            "FS_PLANT_TIMEOUT", _R, 0.5, 0.1, 10.0, "s",
+            "Plant link failsafe: no sensor step from the plant for this long (link clock),"
+            " while it is not waiting for our answer, is reported as a lost plant link. A"
+            " plant whose time then goes back has restarted: navigation is reset and the boat"
+            " holds until navigation is ready again (then FS_CLEAR_ACTION).",
+            config="failsafe.plant_timeout_s",
+        ),
     ]  # fmt: skip
 
 

@@ -40,6 +40,15 @@ chooses LOITER where the boat is, or AUTO from the mission item it was flying to
 after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
 STATUSTEXT starting with ``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is
 the other end of a mission short of its goal); a ground station's run ends on either.
+
+The plant link (FS_PLANT_TIMEOUT, checked by the node on the link clock): a plant that sends
+no sensor step for that long, while it is not waiting for our answer, is reported lost
+(HEARTBEAT CRITICAL) and reported regained when its steps come back; nothing is commanded
+meanwhile, as nothing asks (a lockstep plant stands still, a real-time one zeroes its thrust
+once the commands go stale). A plant whose time goes back after that has restarted: a new
+world, in which the filter's estimate is stale. The filter is reset and the boat holds
+(propellers stopped) until navigation is ready again on the new plant's data; then
+FS_CLEAR_ACTION acts, as for the other failsafes.
 """
 
 from __future__ import annotations
@@ -245,6 +254,8 @@ class Vehicle:
         self._ekf_failsafe = False
         self._failsafe_mission_seq: int | None = None  # the item AUTO was flying to, if any
         self._failsafe_mode: Mode | None = None  # the mode the latest failsafe chose
+        self._plant_lost = False
+        self._plant_restart_failsafe = False  # held until navigation is ready on a new plant
         # LOITER's point (and RTL's and GUIDED's at their destination); None when not loitering
         self._loiter: LoiterPoint | None = None
         self._hold_heading_rad: float | None = None  # HOLD's heading in a navigation failsafe
@@ -360,8 +371,14 @@ class Vehicle:
 
     @property
     def in_failsafe(self) -> bool:
-        """A GCS or navigation failsafe has acted and not cleared (HEARTBEAT: CRITICAL)."""
-        return self._gcs_failsafe or self._ekf_failsafe
+        """A GCS, navigation or plant link failsafe has acted and not cleared (HEARTBEAT:
+        CRITICAL)."""
+        return (
+            self._gcs_failsafe
+            or self._ekf_failsafe
+            or self._plant_lost
+            or self._plant_restart_failsafe
+        )
 
     @property
     def last_los(self) -> LosOutput | None:
@@ -452,7 +469,7 @@ class Vehicle:
         if self.home is None:
             self.home = self.position_geodetic()
         self.armed = True
-        self._gcs_failsafe = self._ekf_failsafe = False
+        self._gcs_failsafe = self._ekf_failsafe = self._plant_restart_failsafe = False
         self._hold_heading_rad = self._failsafe_mission_seq = None
         self._say("Armed")
         self.events.append(TimeMark())
@@ -597,6 +614,41 @@ class Vehicle:
             self._say(f"GCS failsafe: no heartbeat, {action.name}", SEVERITY_CRITICAL)
             self._failsafe_acts(action, "GCS")
 
+    def plant_lost(self, silent_s: float) -> None:
+        """The node heard no sensor step for ``silent_s`` [s of link clock] (FS_PLANT_TIMEOUT)."""
+        if not self._plant_lost:
+            self._plant_lost = True
+            self._say(f"Plant link lost: no sensor data for {silent_s:.1f} s", SEVERITY_CRITICAL)
+
+    def plant_regained(self) -> None:
+        """Sensor steps again, the plant's time going on: the same plant, nothing is stale."""
+        if self._plant_lost:
+            self._plant_lost = False
+            if self._failsafe_mode is not None:
+                self._failsafe_cleared("Plant link regained")
+            else:
+                self._say("Plant link regained", SEVERITY_NOTICE)
+
+    def plant_restarted(self, last_s: float, now_s: float) -> None:
+        """A lost plant is back with its time gone back from ``last_s`` to ``now_s`` [s]: a
+        new world. The filter starts again from the new plant's data and the boat holds
+        until navigation is ready (then FS_CLEAR_ACTION)."""
+        self._plant_lost = False
+        self.nav = NavigationFilter(self.config.navigation)
+        self._last_control_t = None
+        self._hold_heading_rad = None
+        self._manual = (0.0, 0.0, -math.inf)
+        if math.isfinite(self._avoid_next_s):
+            self._avoid_next_s = 0.0
+        self._say(
+            f"Plant restarted: time went back from {last_s:.2f} s to {now_s:.2f} s; "
+            "navigation reset, HOLD",
+            SEVERITY_CRITICAL,
+        )
+        if self.armed:
+            self._plant_restart_failsafe = True
+            self._failsafe_acts(Mode.HOLD, "Plant restart")
+
     def _failsafe_acts(self, action: Mode, cause: str) -> None:
         """The ``cause`` failsafe ("EKF", "GCS") switches to ``action``: the mission item AUTO
         was flying to is kept for FS_CLEAR_ACTION, and a mission that will not resume says so
@@ -626,9 +678,10 @@ class Vehicle:
         if self.in_failsafe or self.mode is not self._failsafe_mode:
             self._say(text, SEVERITY_NOTICE)
             if not self.in_failsafe:
-                self._failsafe_mission_seq = None
+                self._failsafe_mission_seq = self._failsafe_mode = None
             return
         seq, self._failsafe_mission_seq = self._failsafe_mission_seq, None
+        self._failsafe_mode = None
         if self.config.failsafe.clear_resume and seq is not None:
             self._say(f"{text}, resuming AUTO at item {seq}", SEVERITY_NOTICE)
             self.mission_seq = seq
@@ -838,6 +891,12 @@ class Vehicle:
         if not self.armed or not nav.initialized:
             self.commands = _STOPPED
             return _STOPPED
+        if self._plant_restart_failsafe:
+            if not self.nav_ready:
+                self.commands = _STOPPED
+                return _STOPPED
+            self._plant_restart_failsafe = False
+            self._failsafe_cleared("Plant restart failsafe cleared: navigation ready")
         if self._entering is not None:
             self._enter_now()
         if t >= self._avoid_next_s:

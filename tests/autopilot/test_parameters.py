@@ -91,6 +91,7 @@ REQUIRED = [
     "FS_ACTION",
     "FS_EKF_ACTION",
     "FS_CLEAR_ACTION",
+    "FS_PLANT_TIMEOUT",
     "ARMING_CHECK",
     "OA_ENABLE",
     "OA_RM_FACTOR",
@@ -175,7 +176,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 75
+    assert len(table) == len(REQUIRED) == 76
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -317,7 +318,7 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 75
+    assert len(rows) == 76
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
 

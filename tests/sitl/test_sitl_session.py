@@ -56,8 +56,8 @@ def test_a_wait_that_times_out_names_what_mode_waypoint_and_where_the_logs_are(
         _started(boat)
         with pytest.raises(
             WaitTimeout,
-            match=r"wait_reached\(5\) not seen within 20 s of simulated time \(t=0\.02 -> "
-            r"20\.02 s\); last mode AUTO, armed, waypoint 3, reached \[1, 2\].*"
+            match=r"wait_reached\(5\) not seen within 20 s of simulated time \(t=0\.00 -> "
+            r"20\.00 s\); last mode AUTO, armed, waypoint 3, reached \[1, 2\].*"
             rf"tlog, truth kept in {out}",
         ):
             boat.wait_reached(5, within_s=20)
@@ -162,8 +162,6 @@ def test_ground_station_silence_trips_the_gcs_failsafe(tmp_path) -> None:
         t = boat.wait_mode("LOITER", within_s=10)
         assert 9.0 < t - t0 < 12.0
         assert "GCS link regained, LOITER" in [text for _, text in boat.statustexts]
-        with pytest.raises(SitlError, match="restart_plant: not available"):
-            boat.restart_plant()
 
 
 def test_with_resume_chosen_the_mission_goes_on_when_the_ground_station_returns(
@@ -201,27 +199,76 @@ def test_same_seed_same_run_bit_for_bit(tmp_path) -> None:
     assert reached_a == reached_b
 
 
+def _scripted_in_simulated_time(boat) -> None:
+    """A test timed by simulated time only: every command lands at a defined step."""
+    boat.upload(MISSION)
+    boat.set_mode("AUTO")
+    boat.arm()
+    boat.step(12.0)
+    assert boat.gnss_outage(4.0) == (12.0, 16.0)
+    boat.step(8.0)
+    boat.set_mode("RTL")
+    boat.step(6.0)
+
+
 @pytest.mark.slow
-def test_udp_plant_flies_the_same_mission_with_the_three_programs(tmp_path) -> None:
+def test_udp_plant_flies_the_internal_flight_bit_for_bit_with_a_gnss_outage(tmp_path) -> None:
+    out = tmp_path / "udp"
+    with Sitl(CASE1, plant="udp", out_dir=out, plots=False, keep=True) as boat:
+        _scripted_in_simulated_time(boat)
+        assert boat.sim_time_s == 26.0  # step() over UDP stops on the very step, as in memory
+        udp_rows = boat.truth.rows.copy()
+        udp_texts = [text for _, text in boat.statustexts]
+        assert boat.mode == "RTL" and boat.gnss_outages == [(12.0, 16.0)]
+    with Sitl(CASE1, out_dir=tmp_path / "internal", plots=False) as boat:
+        _scripted_in_simulated_time(boat)
+        internal_rows = boat.truth.rows.copy()
+    assert udp_rows.shape == internal_rows.shape == (1301, 17)
+    assert udp_rows.tobytes() == internal_rows.tobytes()
+    assert "Mode RTL" in udp_texts
+    # the plant's log names the first step without GNSS and the first with it again
+    plant_log = (out / "plant.log").read_text()
+    assert "otter-plant: t=12.020 s SIM_GPS_DISABLE 1" in plant_log
+    assert "otter-plant: t=16.000 s SIM_GPS_DISABLE 0" in plant_log
+    assert {p.name for p in out.iterdir()} >= {"run.tlog", "truth.csv", "plant.log"}
+
+
+@pytest.mark.slow
+def test_a_restarted_udp_plant_is_reported_and_the_boat_does_not_fly_on(tmp_path) -> None:
     out = tmp_path / "udp"
     with Sitl(CASE1, plant="udp", out_dir=out, plots=False, keep=True) as boat:
         _started(boat)
-        t2 = boat.wait_reached(2, within_s=30)
-        with pytest.raises(SitlError, match="needs plant='internal'"):
-            boat.gnss_outage(1.0)
-        t5 = boat.wait_reached(5, within_s=250)
-        boat.wait_mission_complete(within_s=250)
-        udp_duration = boat.t_complete_s - boat.t_armed_s
-    with Sitl(CASE1, out_dir=tmp_path / "internal", plots=False) as boat:
-        _started(boat)
-        t2_internal = boat.wait_reached(2, within_s=30)
-        t5_internal = boat.wait_reached(5, within_s=250)
-        boat.wait_mission_complete(within_s=250)
-        internal_duration = boat.t_complete_s - boat.t_armed_s
-    # Over UDP set_mode lands some steps after arming (the boat sails while it travels); the
-    # docking at the end (settling on the berth against the current) turns that offset of a
-    # few steps into up to a second or two.
-    assert t2 == pytest.approx(t2_internal, abs=0.5)
-    assert t5 == pytest.approx(t5_internal, abs=0.5)
-    assert udp_duration == pytest.approx(internal_duration, abs=2.0)
-    assert {p.name for p in out.iterdir()} >= {"run.tlog", "truth.csv", "plant.log"}
+        boat.step(15.0)
+        assert boat.mode == "AUTO" and boat.mission_seq == 2
+        boat.restart_plant()
+        texts = [text for _, text in boat.statustexts]
+        assert "Plant link lost: no sensor data for 0.5 s" in texts
+        assert (
+            "Plant restarted: time went back from 15.00 s to 0.00 s; navigation reset, HOLD"
+            in texts
+        )
+        assert boat.mode == "HOLD" and boat.sim_time_s == 0.0
+        # FS_CLEAR_ACTION 0 (default): once navigation is ready on the new plant, LOITER
+        boat.wait_mode("LOITER", within_s=5)
+        assert "Plant restart failsafe cleared: navigation ready, LOITER" in [
+            text for _, text in boat.statustexts
+        ]
+        assert any(text.startswith("Mission stopped: Plant restart failsafe") for text in texts)
+        boat.step(20.0)
+        assert boat.mode == "LOITER" and boat.mission_seq == 2
+        rows = boat.truth.rows
+        start = rows[0, 7:9]
+        # it stays near where the new plant put it instead of flying on to item 2 (20 m on)
+        assert np.hypot(*(rows[:, 7:9] - start).T).max() < 4.0
+    before = np.loadtxt(out / "truth-before-restart-1.csv", delimiter=",", skiprows=1)
+    # the first plant's truth, kept up to the state after the step it held at when killed
+    assert before[-1, 0] == 15.02
+    assert (out / "plant-2.log").exists()
+
+
+def test_restart_plant_needs_the_udp_plant(tmp_path) -> None:
+    with (
+        Sitl(CASE1, out_dir=tmp_path / "run", plots=False) as boat,
+        pytest.raises(SitlError, match="restart_plant needs plant='udp'"),
+    ):
+        boat.restart_plant()
