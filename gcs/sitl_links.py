@@ -164,7 +164,6 @@ class MemoryLink:
         self._gnss_off.append(window)
         return window
 
-
     # ------------------------------------------------------------------ exchange
     def _deliver(self, out) -> mavlink.MAVLink_message | None:
         gnss = out.gnss

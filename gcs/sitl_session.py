@@ -27,13 +27,15 @@ Time. Waits count SIMULATED seconds, so a test means the same on any machine. Tw
   ``step(seconds)`` stops exactly ``seconds`` later; commands take effect at the same
   simulated time in every run: the same seed and script give the same run, bit for bit.
 - ``plant="udp"``: ``otter-plant`` and ``otter-autopilot`` as their own processes over UDP
-  (:class:`gcs.sitl_links.UdpLink`). The plant owns simulated time in lockstep and does not
-  stop for the test: waits and ``step`` end at the first message past their condition, and
-  the boat sails on while the test runs its next line. Uploads, parameters and a mode chosen
-  before arming happen while the autopilot holds simulated time (disarmed); commands while
-  armed land at whatever simulated time they arrive, so only the internal plant promises the
-  same run bit for bit. ``truth`` is the plant's CSV up to the simulated time of the last message
-  the session read (the plant is ahead of it), all of it once the ``with`` has ended.
+  (:class:`gcs.sitl_links.UdpLink`). The plant holds between two calls of the test (its
+  control link, :mod:`plant.sim_control`) and a wait grants it simulated time
+  ``UDP_SLICE_S`` (0.5 s) at a time: a wait ends at the end of the slice in which its
+  condition came true, ``step(seconds)`` and a wait's deadline end on the very step, and a
+  command lands at the next step, as in memory. A test timed by simulated time only
+  (``step``, ``gnss_outage``, commands between them) therefore flies the internal plant's
+  flight bit for bit; one that waits on a condition is repeatable bit for bit but may end its
+  wait up to a slice later than in memory. ``truth`` is the plant's CSV up to the step the
+  plant holds at. ``restart_plant`` exists only here.
 
 In lockstep the autopilot holds simulated time while it is disarmed and its navigation is
 ready: a wait on a disarmed boat cannot pass, and says so at once.
