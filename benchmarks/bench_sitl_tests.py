@@ -8,8 +8,8 @@ Prints:
 1. the test in a warm process (imports done, numba cache loaded), internal and UDP plant;
 2. the first test of a process (what a one-test pytest run pays: imports, first run);
 3. 20 such tests (seeds 0..19) under ``pytest -n 2``, whole command;
-4. whether three runs of one seed give the same truth, bit for bit (over UDP the mode command
-   lands while the boat is armed, at whatever simulated time it arrives: not promised).
+4. whether three runs of one seed give the same truth, bit for bit (both plants: over UDP
+   the plant holds between the test's calls, so every command lands at a defined step).
 
 Targets (issue): 1.5 s internal and 4 s UDP whole-test, 20 tests under ``pytest -n 2`` in 30 s.
 

@@ -14,16 +14,17 @@ autopilot node; they differ in who owns simulated time:
   processes (the plant's HIL link over UDP, DESIGN.md's three programs), the ground station a
   :class:`gcs.connection.VehicleConnection` on a free port. The plant runs in lockstep with
   its control link open (:mod:`plant.sim_control`), held from its first step, and the link
-  owns simulated time as the memory link does: the plant holds between two waits (and
-  while the autopilot pauses the lockstep, as it does a disarmed boat's), and a wait grants
-  it simulated time in slices of
-  ``UDP_SLICE_S`` (SIM_CMD_RUN_UNTIL), each ended by a round trip to the autopilot (a
-  MAV_CMD_REQUEST_MESSAGE answered after every message of the slice), after which the
-  condition is judged. So a wait ends at the end of the slice in which its condition became
-  true, ``step(seconds)`` and a wait's deadline end on the very step, and what the test sends
-  next lands while the plant holds: at the next step, the same step in every run. A GNSS
-  outage is SIM_GPS_DISABLE set while the plant holds, cleared at a hold before the step at
-  its end. The link clock of the protocol timers is the wall clock, as for ``otter-gcs``.
+  owns simulated time as the memory link does: the plant holds between two waits (and while
+  the autopilot pauses the lockstep, as it does a disarmed boat's), and a wait grants it
+  simulated time in slices of ``UDP_SLICE_S`` (SIM_CMD_RUN_UNTIL), each ended by a round
+  trip to the autopilot (a MAV_CMD_REQUEST_MESSAGE answered after every message of the
+  slice), after which the condition is judged (once a slice: a predicate may read
+  ``truth``). So a wait ends at the end of the first slice after which its condition is
+  true, ``step(seconds)`` and a wait's deadline end on the very step, and what the test
+  sends next lands while the plant holds: at the next step, the same step in every run. A
+  GNSS outage is SIM_GPS_DISABLE set while the plant holds, cleared at a hold before the step
+  at its end.
+  The link clock of the protocol timers is the wall clock, as for ``otter-gcs``.
 
 Both links call ``step(msg, now_s)`` with every message from the vehicle and ``step(None,
 now_s)`` as a timer; what ``step`` returns goes to the vehicle.
@@ -547,7 +548,7 @@ class UdpLink:
             # The plant holds after its first step (--hold) once the autopilot has answered
             # it: from there on the session starts, as the memory link starts after step 0.
             self._started = True
-            self._advance_to(0, _never, step, _never)
+            self._advance_to(0, step, _never)
         if not advance:
             return self._serve(until, step, deadline_usec=deadline_usec, busy=busy)
         seen = until()
@@ -560,9 +561,9 @@ class UdpLink:
             change = self._next_gnss_change_usec()
             if change is not None:
                 target = min(target, change)
-            seen = self._advance_to(target, until, step, busy)
+            self._advance_to(target, step, busy)
             self._apply_gnss(step)
-            seen = seen or until()
+            seen = until()
         return True
 
     def _serve(
@@ -608,12 +609,9 @@ class UdpLink:
         self.conn.send_all(step(msg, time.monotonic()))
         return True
 
-    def _advance_to(
-        self, target_usec: int, until: Callable[[], bool], step: Step, busy: Callable[[], bool]
-    ) -> bool:
+    def _advance_to(self, target_usec: int, step: Step, busy: Callable[[], bool]) -> None:
         """Let the plant run until it has sent the step at or after ``target_usec`` and holds,
-        then make sure every message of that stretch is in; True if ``until()`` was true
-        after any of them."""
+        then make sure every message of that stretch is in."""
         request = self._run_until_message(target_usec)
         self._ctl_replies.clear()
         self._control_send(request)
@@ -621,7 +619,6 @@ class UdpLink:
         held: int | None = None
         candidate: int | None = None
         stalls = 0  # reports that the plant waits for an answer the autopilot has decided on
-        seen = False
         while held is None:
             for reply in self._ctl_replies:
                 kind = reply.get_type()
@@ -652,13 +649,11 @@ class UdpLink:
             if now - sent > CONTROL_RESEND_S * 5:
                 self._control_send(request)  # lost on the way (it is idempotent)
                 sent = now
-            if self._serve_once(step, now + UDP_TICK_S):
-                seen = seen or until()
-        seen = self._barrier(until, step) or seen
+            self._serve_once(step, now + UDP_TICK_S)
+        self._barrier(step)
         self.sim_time_usec = held
-        return seen
 
-    def _barrier(self, until: Callable[[], bool], step: Step) -> bool:
+    def _barrier(self, step: Step) -> None:
         """MAV_CMD_REQUEST_MESSAGE(SYSTEM_TIME) to the autopilot and every message until its
         COMMAND_ACK: the autopilot answers it after the messages of the steps before."""
         request = mavlink.MAVLink_command_long_message(
@@ -668,16 +663,13 @@ class UdpLink:
         self.conn.send(request)
         self._barrier_acked = False
         sent = time.monotonic()
-        seen = False
         while not self._barrier_acked:
             now = time.monotonic()
             self._check_alive(now)
             if now - sent > COMMAND_RESEND_S:
                 self.conn.send(request)
                 sent = now
-            if self._serve_once(step, now + UDP_TICK_S):
-                seen = seen or until()
-        return seen
+            self._serve_once(step, now + UDP_TICK_S)
 
     def truth_rows(self) -> np.ndarray:
         """The rows the plant has written to ``truth.csv`` (N, 17): while the programs run,
@@ -738,7 +730,7 @@ class UdpLink:
                     f"{RESTART_TIMEOUT_S:g} s of the new plant's start (logs in {self.run_dir})"
                 )
             self._serve_once(step, now + UDP_TICK_S)
-        self._barrier(_never, step)  # the rest of the text, the HEARTBEAT in HOLD
+        self._barrier(step)  # the rest of the text, the HEARTBEAT in HOLD
         self.sim_time_usec = 0  # --hold: the new plant holds after its first step (t = 0)
         return kept
 

@@ -29,13 +29,14 @@ Time. Waits count SIMULATED seconds, so a test means the same on any machine. Tw
 - ``plant="udp"``: ``otter-plant`` and ``otter-autopilot`` as their own processes over UDP
   (:class:`gcs.sitl_links.UdpLink`). The plant holds between two calls of the test (its
   control link, :mod:`plant.sim_control`) and a wait grants it simulated time
-  ``UDP_SLICE_S`` (0.5 s) at a time: a wait ends at the end of the slice in which its
-  condition came true, ``step(seconds)`` and a wait's deadline end on the very step, and a
-  command lands at the next step, as in memory. A test timed by simulated time only
-  (``step``, ``gnss_outage``, commands between them) therefore flies the internal plant's
-  flight bit for bit; one that waits on a condition is repeatable bit for bit but may end its
-  wait up to a slice later than in memory. ``truth`` is the plant's CSV up to the step the
-  plant holds at. ``restart_plant`` exists only here.
+  ``UDP_SLICE_S`` (0.5 s) at a time, judging its condition after each: a wait ends at the
+  end of the first slice after which its condition is true, ``step(seconds)`` and a
+  wait's deadline end on the very step, and a command lands at the next step, as in
+  memory. A test timed by simulated time only (``step``, ``gnss_outage``, commands between
+  them) therefore flies the internal plant's flight bit for bit; one that waits on a
+  condition is repeatable bit for bit but may end its wait up to a slice later than in
+  memory. ``truth`` is the plant's CSV up to the step the plant holds at.
+  ``restart_plant`` exists only here.
 
 In lockstep the autopilot holds simulated time while it is disarmed and its navigation is
 ready: a wait on a disarmed boat cannot pass, and says so at once.
@@ -698,7 +699,7 @@ class SitlBoat:
     ) -> float:
         """Wait until ``predicate(boat)`` is true, for at most ``within_s`` simulated seconds;
         returns the simulated time it became true [s]. The predicate is checked after every
-        plant step (internal) or every message (UDP): keep it cheap (``boat.mode``,
+        plant step (internal) or every slice of UDP_SLICE_S (UDP): keep it cheap (``boat.mode``,
         ``boat.sim_time_s``, ``boat.truth.position_ne`` ...).
 
         Raises

@@ -340,9 +340,11 @@ class PlantLink:
         self.truth.flush()
         control.held_at(last_sent_usec)
         resend_at = time.monotonic() + RESEND_PERIOD_S
+        waits = [control.sock] if self._sock is None else [control.sock, self._sock]
         while not self.stop.flag:
             timeout = max(0.0, min(RECV_TIMEOUT_S, resend_at - time.monotonic()))
-            select.select([control.sock], [], [], timeout)
+            if self._sock in select.select(waits, [], [], timeout)[0]:
+                self._drop_held_answers()
             control.poll(out.time_usec)
             if not control.holds(last_sent_usec):
                 return True
@@ -352,6 +354,17 @@ class PlantLink:
                 self.counts["hold_resends"] += 1
                 resend_at = time.monotonic() + RESEND_PERIOD_S
         return False
+
+    def _drop_held_answers(self) -> None:
+        """Read and drop what the autopilot sent while the plant holds (its answers to the
+        repeated step), so that a long hold does not fill the socket's buffer."""
+        while True:
+            try:
+                _, address = self._sock.recvfrom(65535, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                return
+            self._clients.add(address)
+            self.counts["answers_while_held"] += 1
 
     def _await_answer(self, time_usec: int, bufs: list[bytes]) -> tuple[float, float] | None:
         deadline = time.monotonic() + RESEND_PERIOD_S

@@ -61,7 +61,7 @@ def test_a_wait_that_times_out_names_what_mode_waypoint_and_where_the_logs_are(
             rf"tlog, truth kept in {out}",
         ):
             boat.wait_reached(5, within_s=20)
-        assert boat.sim_time_s == pytest.approx(20.02)
+        assert boat.sim_time_s == pytest.approx(20.0)
         with pytest.raises(WaitTimeout, match=r"wait_mode\('RTL'\) not seen within 1 s"):
             boat.wait_mode("RTL", within_s=1)
         with pytest.raises(WaitTimeout, match=r"wait_until\(far_north\) not seen within 3 s"):
@@ -156,7 +156,8 @@ def test_ground_station_silence_trips_the_gcs_failsafe(tmp_path) -> None:
         t0 = boat.sim_time_s
         boat.gcs_silence(10.0)
         t = boat.wait_mode("RTL", within_s=8)
-        assert 3.0 < t - t0 < 5.0  # FS_GCS_TIMEOUT after our last heartbeat
+        # FS_GCS_TIMEOUT after our last heartbeat, which went out at most 1 s before the silence
+        assert 2.0 < t - t0 < 5.0
         assert any("GCS failsafe" in text for _, text in boat.statustexts)
         # the heartbeat is back after 10 s: FS_CLEAR_ACTION 0 (default) stays, loitering
         t = boat.wait_mode("LOITER", within_s=10)
