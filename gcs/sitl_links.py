@@ -561,9 +561,11 @@ class UdpLink:
             change = self._next_gnss_change_usec()
             if change is not None:
                 target = min(target, change)
-            self._advance_to(target, step, busy)
+            paused = not self._advance_to(target, step, busy)
             self._apply_gnss(step)
             seen = until()
+            if paused and not seen:
+                raise LinkPaused(f"simulation paused at t={self.sim_time_s:.2f} s")
         return True
 
     def _serve(
@@ -609,9 +611,10 @@ class UdpLink:
         self.conn.send_all(step(msg, time.monotonic()))
         return True
 
-    def _advance_to(self, target_usec: int, step: Step, busy: Callable[[], bool]) -> None:
+    def _advance_to(self, target_usec: int, step: Step, busy: Callable[[], bool]) -> bool:
         """Let the plant run until it has sent the step at or after ``target_usec`` and holds,
-        then make sure every message of that stretch is in."""
+        then make sure every message of that stretch is in; False if the autopilot paused
+        the lockstep (a disarmed boat) first: the plant then holds after that step."""
         request = self._run_until_message(target_usec)
         self._ctl_replies.clear()
         self._control_send(request)
@@ -645,13 +648,15 @@ class UdpLink:
             if stalls >= PAUSED_STALL_REPORTS and not busy() and not self._vehicle_armed:
                 # the autopilot pauses the lockstep (disarmed): hold once it answers
                 self._hold_after_current(step)
-                raise LinkPaused(f"simulation paused at t={self.sim_time_s:.2f} s")
+                self._barrier(step)
+                return False
             if now - sent > CONTROL_RESEND_S * 5:
                 self._control_send(request)  # lost on the way (it is idempotent)
                 sent = now
             self._serve_once(step, now + UDP_TICK_S)
         self._barrier(step)
         self.sim_time_usec = held
+        return True
 
     def _barrier(self, step: Step) -> None:
         """MAV_CMD_REQUEST_MESSAGE(SYSTEM_TIME) to the autopilot and every message until its

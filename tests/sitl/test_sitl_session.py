@@ -243,7 +243,9 @@ def test_a_restarted_udp_plant_is_reported_and_the_boat_does_not_fly_on(tmp_path
         assert boat.mode == "AUTO" and boat.mission_seq == 2
         boat.restart_plant()
         texts = [text for _, text in boat.statustexts]
-        assert "Plant link lost: no sensor data for 0.5 s" in texts
+        # reported after FS_PLANT_TIMEOUT (0.5 s) of the autopilot's wall clock, give or
+        # take its 50 ms timer and the machine's load
+        assert any(text.startswith("Plant link lost: no sensor data for") for text in texts)
         assert (
             "Plant restarted: time went back from 15.00 s to 0.00 s; navigation reset, HOLD"
             in texts
