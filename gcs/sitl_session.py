@@ -33,9 +33,10 @@ Time. Waits count SIMULATED seconds, so a test means the same on any machine. Tw
   end of the first slice after which its condition is true, ``step(seconds)`` and a
   wait's deadline end on the very step, and a command lands at the next step, as in
   memory. A test timed by simulated time only (``step``, ``gnss_outage``, commands between
-  them) therefore flies the internal plant's flight bit for bit; one that waits on a
-  condition is repeatable bit for bit but may end its wait up to a slice later than in
-  memory. ``truth`` is the plant's CSV up to the step the plant holds at.
+  them) therefore flies the internal plant's flight bit for bit while the radar and the dock
+  camera see nothing (the internal plant does not pass their readings on; the UDP plant
+  does); one that waits on a condition is repeatable bit for bit but may end its wait up to
+  a slice later than in memory. ``truth`` is the plant's CSV up to the step the plant holds at.
   ``restart_plant`` exists only here.
 
 In lockstep the autopilot holds simulated time while it is disarmed and its navigation is
