@@ -336,9 +336,6 @@ class UdpLink:
         self.restarts = 0
         self._gnss_windows: list[tuple[int, int]] = []
         self._gps_disabled = False
-        #: (simulated time [us] of the first step it applies to, name, value) of every
-        #: SIM_* parameter the link set.
-        self.sim_changes: list[tuple[int, str, float]] = []
         self._ctl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._ctl.bind(("127.0.0.1", 0))
         self._ctl.setblocking(False)
@@ -421,7 +418,6 @@ class UdpLink:
         if off != self._gps_disabled:
             self._set_sim_parameter("SIM_GPS_DISABLE", 1.0 if off else 0.0, step)
             self._gps_disabled = off
-            self.sim_changes.append((t_next, "SIM_GPS_DISABLE", 1.0 if off else 0.0))
 
     def _next_gnss_change_usec(self) -> int | None:
         """The step before the next outage end after the hold [us]: the plant must hold there
@@ -623,6 +619,7 @@ class UdpLink:
         candidate: int | None = None
         stalls = 0  # reports that the plant waits for an answer the autopilot has decided on
         while held is None:
+            self._control_read()  # also while the vehicle's messages keep coming
             for reply in self._ctl_replies:
                 kind = reply.get_type()
                 if kind == "SYSTEM_TIME":
