@@ -145,6 +145,15 @@ class TruthLogWriter:
         for _ in range(min(rows, len(pending))):
             fh.write(format_row(pending.popleft()))
 
+    def flush(self) -> None:
+        """Write every waiting row and hand the file to the OS: a reader of the file (a
+        ground station while the plant holds) sees every state so far."""
+        if self._obstacles is not None:
+            self._obstacles.flush()
+        if self._fh is not None:
+            self.write_pending(len(self._pending))
+            self._fh.flush()
+
     def close(self) -> None:
         """Write every waiting row and close the files."""
         if self._obstacles is not None:
