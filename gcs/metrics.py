@@ -71,13 +71,18 @@ _TWO_PI = 2.0 * math.pi
 SUMMARY_FIELD_DOCS: dict[str, str] = {
     "duration_s": "time from the first to the last truth sample used [s]",
     "cross_track_median_m": (
-        "median over all truth samples of |e| [m], e the signed distance (3.31c) of the TRUE "
-        "position to the active leg (leg switching as the autopilot's LOS: inside the "
-        "acceptance radius of the leg end, or past it along-track), e > 0 to starboard"
+        "median over the path-following truth samples (from the start until the docking "
+        "manoeuvre takes over, 'Dock: approaching'; the docking has its own figures) of |e| "
+        "[m], e the signed distance (3.31c) of the TRUE position to the active leg of the "
+        "mission (leg switching as the autopilot's LOS: inside the acceptance radius of the "
+        "leg end, or past it along-track), e > 0 to starboard"
     ),
-    "cross_track_max_m": "maximum over all truth samples of |e| [m], e as cross_track_median_m",
+    "cross_track_max_m": (
+        "maximum over the path-following truth samples of |e| [m], e as cross_track_median_m"
+    ),
     "los_course_error_median_deg": (
-        "median of |wrap(chi - chi_LOS)| [deg] over samples with speed over ground >= 0.05 m/s; "
+        "median of |wrap(chi - chi_LOS)| [deg] over the path-following samples (as "
+        "cross_track_median_m) with speed over ground >= 0.05 m/s; "
         "chi = TRUE course over ground atan2 of the true NED velocity, chi_LOS = alpha_k + "
         "atan(-e/Delta) (3.31a) from the TRUE position (not the autopilot's reference-model "
         "chi_d: see course_error_median_deg); null when no sample moved"
@@ -571,7 +576,8 @@ REFERENCE_FIELD_DOCS: dict[str, str] = {
     "course_error_median_deg": (
         "the thesis' chi~ (Table B.1): median of |wrap(chi - chi_d)| [deg], chi_d the output of "
         "the autopilot's course reference model (NAMED_VALUE_FLOAT chi_d, 5 Hz), chi the TRUE "
-        "course over ground at the same time, over samples with speed over ground >= 0.05 m/s; "
+        "course over ground at the same time, over the path-following samples (as "
+        "cross_track_median_m) with speed over ground >= 0.05 m/s; "
         "null when the autopilot sent no chi_d while moving"
     ),
     "min_clearance_m": (

@@ -140,6 +140,10 @@ class RunResult:
         The vehicle reported "Docked: ..." (the mission then completes on the berth).
     dock_attempts : int
         Docking attempts begun ("Dock: approaching ...", "Dock: attempt N"), 0 without one.
+    t_dock_start_s : float or None
+        Simulated time [s] at which the docking manoeuvre took the boat over (the first
+        "Dock: approaching ..."; the time of the vehicle's latest timed message before it),
+        None if it never docked: the path following ends there.
     """
 
     completed: bool = False
@@ -155,6 +159,7 @@ class RunResult:
     replan_ms_max: float = 0.0
     docked: bool = False
     dock_attempts: int = 0
+    t_dock_start_s: float | None = None
 
     def link_duration_s(self) -> float | None:
         """Link-clock time from arming to completion [s] (wall time over UDP)."""
@@ -337,6 +342,8 @@ class RunSequence:
             result.docked = True
         elif text.startswith("Dock: approaching"):
             result.dock_attempts = max(result.dock_attempts, 1)
+            if result.t_dock_start_s is None:
+                result.t_dock_start_s = self.sim_time_s
         elif text.startswith("Dock: attempt "):
             number = text.removeprefix("Dock: attempt ").strip()
             if number.isdigit():

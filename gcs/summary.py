@@ -189,7 +189,19 @@ def summarize(
     metrics = compute_metrics(truth, path, acceptance_radius_m=acceptance_radius_m)
     figures = metrics.summary()
     duration = float(truth.t[-1] - truth.t[0])
-    chi_tilde_deg, _ = reference_course_error(truth, result.chi_d)
+    # The errors measure path following (thesis Table B.1): they end where the docking
+    # manoeuvre takes the boat over, which has its own figures (gcs.docking_metrics).
+    following, chi_d = figures, result.chi_d
+    t_dock = result.t_dock_start_s
+    if t_dock is not None:
+        chi_d = [sample for sample in chi_d if sample[0] <= t_dock]
+        if np.count_nonzero(truth.t <= t_dock) >= 2:
+            following = compute_metrics(
+                truth, path, t_end_s=t_dock, acceptance_radius_m=acceptance_radius_m
+            ).summary()
+        else:  # docked from the start: no path following to measure
+            following = dict.fromkeys(figures)
+    chi_tilde_deg, _ = reference_course_error(truth, chi_d)
     if obstacle_rows is None:
         obstacle_rows = ObstacleWorld(scenario.obstacles).track(truth_rows[:, 0])
     min_clearance, collisions = obstacle_figures(truth, obstacle_rows)
@@ -197,10 +209,10 @@ def summarize(
     mission_length = float(np.sum(np.hypot(legs[:, 0], legs[:, 1])))
     summary.update(
         duration_s=duration,
-        cross_track_median_m=figures["cross_track_median_m"],
-        cross_track_max_m=figures["cross_track_max_m"],
+        cross_track_median_m=following["cross_track_median_m"],
+        cross_track_max_m=following["cross_track_max_m"],
         course_error_median_deg=chi_tilde_deg,
-        los_course_error_median_deg=figures["los_course_error_median_deg"],
+        los_course_error_median_deg=following["los_course_error_median_deg"],
         energy=figures["energy_tau2"],
         path_length_m=figures["path_length_m"],
         extra_length_m=figures["path_length_m"] - mission_length,

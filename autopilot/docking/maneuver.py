@@ -71,6 +71,15 @@ into ALIGN; such an approach aborts, and the retry starts on the line with the c
 learnt (it is kept across attempts). Where the crab angle the current needs at DOCK_SPEED lies
 outside the field of view, every attempt loses the markers.
 
+Obstacles: the manoeuvre reads the circles of the obstacle map
+(:meth:`DockingManeuver.see_obstacles`), inflated by the avoidance's margin (half width +
+safety). The approach line ends short of the
+nearest circle that crosses it: its entry A moves toward B (:func:`clear_line_m`), so that the
+approach, the back-off and the retry stay on water known to be clear; a line blocked closer
+than ``final_m`` to B cannot be flown and the manoeuvre fails with the obstacle named (the
+vehicle goes HOLD). Backing off stops where the boat comes within the margin of a circle, as
+ArduPilot's simple avoidance stops a Rover short of a proximity obstacle in either direction.
+
 Markers: while the dock camera sees the board its fixes correct the navigation filter
 (``autopilot.navigation.berth_fix``); once seen in an attempt, losing them for longer than
 ``lost_s`` inside the final distance aborts. A boat without a camera (never a fix) docks on
@@ -80,6 +89,7 @@ GNSS alone.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple
@@ -114,6 +124,48 @@ def gain_ratio(s_dot_mps: float, u_water_mps: float, params: DockingParameters) 
     [1, RHO_MAX]; the speed over ground counts as at least the touch speed."""
     u_g = max(abs(s_dot_mps), params.touch_speed_mps)
     return min(RHO_MAX, max(1.0, abs(u_water_mps) / u_g))
+
+
+def clear_line_m(
+    berth: Berth, line_m: float, circles: Sequence[Sequence[float]], margin_m: float
+) -> tuple[float, tuple[float, float, float] | None]:
+    """How much of the approach line before the berth is clear of obstacles [m].
+
+    Parameters
+    ----------
+    berth : Berth
+        The berth; the line runs through it along its heading.
+    line_m : float
+        Length of the line before the berth [m] (DOCK_LINE_LEN).
+    circles : sequence of (north_m, east_m, radius_m)
+        Obstacles [m], local NED.
+    margin_m : float
+        Clearance the boat keeps from their edges [m].
+
+    Returns
+    -------
+    clear_m : float
+        Distance before the berth [m], in [0, line_m], up to which the line keeps ``margin_m``
+        from every circle: the nearest point where an inflated circle crosses it.
+    blocker : (north_m, east_m, radius_m) or None
+        The circle that shortens the line, None when the whole line is clear.
+    """
+    c, s_ = math.cos(berth.heading_rad), math.sin(berth.heading_rad)
+    clear, blocker = line_m, None
+    for n, e, r in circles:
+        dn, de = n - berth.north_m, e - berth.east_m
+        to_go = -(dn * c + de * s_)  # of the centre, along the line toward B
+        off = -dn * s_ + de * c
+        reach = r + margin_m
+        if abs(off) >= reach:
+            continue
+        half = math.sqrt(reach * reach - off * off)
+        if to_go + half <= 0.0:
+            continue  # beyond the berth
+        near = max(0.0, to_go - half)
+        if near < clear:
+            clear, blocker = near, (float(n), float(e), float(r))
+    return clear, blocker
 
 
 class DockPhase(IntEnum):
@@ -289,10 +341,11 @@ class DockingManeuver:
         self.t_start_s = t_s
         self.events: list[DockEvent] = []
         self._c, self._s = math.cos(berth.heading_rad), math.sin(berth.heading_rad)
-        self._entry = (
-            berth.north_m - params.line_m * self._c,
-            berth.east_m - params.line_m * self._s,
-        )
+        self._line_m = params.line_m
+        self._entry = self._entry_at(params.line_m)
+        self._circles: Sequence[Sequence[float]] = ()
+        self._margin_m = 0.0
+        self._blocked = ""
         self._start = start_ne
         self._phase_t = t_s
         self._moving_t = t_s
@@ -308,6 +361,38 @@ class DockingManeuver:
         """(s, e) [m]: along-line coordinate (negative before B) and cross-track error."""
         dn, de = north_m - self.berth.north_m, east_m - self.berth.east_m
         return dn * self._c + de * self._s, -dn * self._s + de * self._c
+
+    def _entry_at(self, line_m: float) -> tuple[float, float]:
+        return (self.berth.north_m - line_m * self._c, self.berth.east_m - line_m * self._s)
+
+    @property
+    def line_m(self) -> float:
+        """Length of the approach line in use [m]: DOCK_LINE_LEN, or less where an obstacle
+        crosses it (:func:`clear_line_m`)."""
+        return self._line_m
+
+    def see_obstacles(self, circles: Sequence[Sequence[float]], margin_m: float) -> None:
+        """The obstacles known now: circles (north_m, east_m, radius_m) [m], local NED, kept
+        ``margin_m`` [m] clear of their edges; the approach line ends short of them. A line
+        clear for less than ``final_m`` makes the next step fail (module docstring)."""
+        self._circles = circles
+        self._margin_m = margin_m
+        line_m, blocker = clear_line_m(self.berth, self.params.line_m, circles, margin_m)
+        if line_m != self._line_m:
+            self._line_m = line_m
+            self._entry = self._entry_at(line_m)
+        self._blocked = ""
+        if blocker is not None and line_m < self.params.final_m:
+            self._blocked = (
+                f"approach line blocked by an obstacle at {blocker[0]:.0f},{blocker[1]:.0f} m "
+                f"r {blocker[2]:.1f} m, {line_m:.1f} m before the berth"
+            )
+
+    def _near_obstacle(self, north_m: float, east_m: float) -> bool:
+        """The boat is within the margin of an obstacle's edge."""
+        return any(
+            math.hypot(north_m - n, east_m - e) - r < self._margin_m for n, e, r in self._circles
+        )
 
     def camera_fix(self, t_s: float) -> None:
         """The dock camera saw the markers at ``t_s`` [s]."""
@@ -365,9 +450,13 @@ class DockingManeuver:
             tau = CRAB_TAU_S * self._rho
             self._crab += min(1.0, dt / tau) * ssa(ssa(psi_rad - chi_rad) - self._crab)
         self._crab_t = t_s
+        if self._blocked and phase in (DockPhase.APPROACH, DockPhase.ALIGN, DockPhase.BACK_OFF):
+            phase = self._go(DockPhase.FAILED, t_s)
+            self.events.append(DockEvent("failed", f"Dock failed: {self._blocked}"))
+            return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
         if phase is DockPhase.APPROACH:
             entry_dist = math.dist((north_m, east_m), self._entry)
-            on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= p.line_m + 1.0
+            on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= self._line_m + 1.0
             if -p.stop_m < to_go <= p.final_m and not on_line:
                 phase = self._check_line(t_s, e, 0.0) or phase
             elif entry_dist <= p.lookahead_m or on_line:
@@ -412,7 +501,9 @@ class DockingManeuver:
                     phase = self._abort(
                         t_s, f"not settled on the berth in {p.hold_timeout_s:g} s ({dist:.2f} m)"
                     )
-        if phase is DockPhase.BACK_OFF and to_go >= p.line_m:
+        if phase is DockPhase.BACK_OFF and (
+            to_go >= self._line_m or self._near_obstacle(north_m, east_m)
+        ):
             if self.attempts > p.retries:
                 phase = self._go(DockPhase.FAILED, t_s)
                 self.events.append(DockEvent("failed", f"Dock failed: {self._abort_reason}"))

@@ -52,11 +52,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from autopilot.avoidance.clearance import PackedObstacles, segment_clear
 from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance
 from autopilot.avoidance.replanner import Replan, warm_up
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
-from autopilot.docking.maneuver import Berth, DockingManeuver
+from autopilot.docking.maneuver import Berth, DockingManeuver, clear_line_m
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
@@ -744,13 +745,50 @@ class Vehicle:
         """The berth leg becomes the docking manoeuvre inside the docking radius (at least one
         acceptance radius beyond the waypoint's, so that path following never reaches the berth
         itself), once no obstacle is being avoided and the boat is back on the mission route."""
-        target, _ = self._berth_leg
+        target, start = self._berth_leg
         radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
-        if math.dist(self.position_ne(), (target.north_m, target.east_m)) > radius:
+        here = self.position_ne()
+        if math.dist(here, (target.north_m, target.east_m)) > radius:
             return False
         los = self._los
         on_detour = los is not None and los.active_index < self._route_offset
-        return not (self.avoidance.avoiding or on_detour)
+        if self.avoidance.avoiding or on_detour:
+            return False
+        if self.avoidance.map.empty:
+            return True
+        # The approach steers straight for the line's entry: while a known obstacle lies in
+        # between, the berth leg stays with path following, whose avoidance goes round it.
+        berth = self._berth(target, start)
+        circles = self._obstacle_circles()
+        line_m, _ = clear_line_m(berth, self.config.docking.line_m, circles, self._dock_margin_m)
+        entry = (
+            berth.north_m - line_m * math.cos(berth.heading_rad),
+            berth.east_m - line_m * math.sin(berth.heading_rad),
+        )
+        packed = PackedObstacles.build(circles)
+        return segment_clear(
+            here[0], here[1], entry[0], entry[1], packed.circles, packed.vertices,
+            packed.starts, packed.inclusion, self.config.avoidance.replan.check_margin_m,
+        )  # fmt: skip
+
+    @property
+    def _dock_margin_m(self) -> float:
+        """Clearance the docking keeps from obstacle edges [m]: the avoidance's plan margin
+        (half width + safety)."""
+        return self.config.avoidance.replan.plan_margin_m
+
+    def _obstacle_circles(self) -> np.ndarray:
+        """The obstacle map's circles now, shape (k, 3): (north_m, east_m, radius_m) [m]."""
+        return np.ascontiguousarray(self.avoidance.map.circles(self.t_s)[:, :3])
+
+    @staticmethod
+    def _berth(target: Target, start: tuple[float, float]) -> Berth:
+        """The berth of ``target``; one without a heading (NAV_LAND param4 NaN) is approached
+        along the line from ``start`` (north, east) [m]."""
+        heading = target.heading_rad
+        if heading is None:
+            heading = math.atan2(target.east_m - start[1], target.north_m - start[0])
+        return Berth(target.seq, target.north_m, target.east_m, heading)
 
     def _plan_berth(self) -> Target | None:
         """The berth of the stored mission (its first NAV_LAND) in local NED, None if it has
@@ -767,10 +805,7 @@ class Vehicle:
     def _begin_docking(self, target: Target, start: tuple[float, float]) -> None:
         """Hand the boat to the docking manoeuvre for the berth ``target``; a berth without
         a heading (NAV_LAND param4 NaN) is approached along the line from ``start``."""
-        heading = target.heading_rad
-        if heading is None:
-            heading = math.atan2(target.east_m - start[1], target.north_m - start[0])
-        berth = Berth(target.seq, target.north_m, target.east_m, heading)
+        berth = self._berth(target, start)
         self._docking = DockingManeuver(berth, self.config.docking, self.position_ne(), self.t_s)
         self._dock_tau_1 = None
         self._los = None
@@ -937,6 +972,8 @@ class Vehicle:
         course = nav.psi_rad
         if nav.sog_mps >= DOCK_COURSE_MIN_MPS:
             course = math.atan2(nav.vel_e, nav.vel_n)
+        if not self.avoidance.map.empty:
+            docking.see_obstacles(self._obstacle_circles(), self._dock_margin_m)
         cmd = docking.step(
             self.t_s,
             nav.north_m,

@@ -68,9 +68,9 @@ RUN_COLUMN_DOCS: tuple[tuple[str, str, str], ...] = (
     ("completed", "INTEGER", "1 if the vehicle reported the mission complete"),
     ("reason", "TEXT", "why the run ended"),
     ("duration_s", "REAL", "time from arming to completion (or the end) [s]"),
-    ("cross_track_median_m", "REAL", "median |e| of the run [m]"),
-    ("cross_track_max_m", "REAL", "max |e| of the run [m]"),
-    ("course_error_median_deg", "REAL", "median |chi - chi_d| of the run [deg] (thesis' chi~)"),
+    ("cross_track_median_m", "REAL", "median |e| of the path following (until docking) [m]"),
+    ("cross_track_max_m", "REAL", "max |e| of the path following (until docking) [m]"),
+    ("course_error_median_deg", "REAL", "median |chi - chi_d| until docking [deg] (thesis' chi~)"),
     ("energy", "REAL", "energy (4.7) int tau_1^2 + tau_6^2 dt [-]"),
     ("path_length_m", "REAL", "distance travelled [m]"),
     ("final_distance_m", "REAL", "distance of the end to the last waypoint [m]"),
@@ -87,7 +87,7 @@ RUN_COLUMN_DOCS: tuple[tuple[str, str, str], ...] = (
     ("wall_s", "REAL", "wall time of the run [s] (machine dependent)"),
     ("real_time_factor", "REAL", "simulated / wall time (machine dependent)"),
     # added later: a database made before them gets them on opening (ALTER TABLE)
-    ("los_course_error_median_deg", "REAL", "median |chi - chi_LOS| of the run [deg]"),
+    ("los_course_error_median_deg", "REAL", "median |chi - chi_LOS| until docking [deg]"),
     (
         "min_clearance_m",
         "REAL",

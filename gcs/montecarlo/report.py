@@ -12,10 +12,14 @@ given beside). The per-run figures come from :mod:`gcs.summary` (true state; chi
 autopilot's course reference chi_d as the thesis defines it, and beside it against the LOS
 course from the true position; see ``gcs.metrics``).
 
+Path following and docking are measured apart: the per-run errors end where the docking
+manoeuvre takes the boat over (:mod:`gcs.summary`), the docking has its own section
+(:mod:`gcs.montecarlo.docking_report`).
+
 Rates: success = completed runs / runs; collision = runs whose TRUE track entered an
-obstacle's safe circle R_o (where it really was) / runs with obstacles; docking: n/a until
-docking exists. Obstacles: collisions summed, the smallest clearance, the median extra length
-sailed beyond the mission path, the most replans in a run.
+obstacle's safe circle R_o (where it really was) / runs with obstacles; docking = runs that
+docked / runs of a mission with a berth. Obstacles: collisions summed, the smallest
+clearance, the median extra length sailed beyond the mission path, the most replans in a run.
 
 Outputs in ``out_dir``: ``report.md``, ``table_b1.csv``, ``fig_5_12_iterations.png``,
 ``fig_5_13_histograms.png``, ``fig_5_14_boxplots.png``.
@@ -326,7 +330,10 @@ def write_study_report(
         "",
         "Aggregation: median over completed runs of the per-run median |e| and |course error|, "
         "and of the energy (4.7) (see `gcs/montecarlo/report.py` for why the median of medians "
-        "and how the thesis' listing differs).",
+        "and how the thesis' listing differs). The errors measure path following, as the "
+        "thesis' Table B.1 does: each run's medians end where the docking manoeuvre takes the "
+        "boat over ('Dock: approaching'); the docking is measured by its own figures below. "
+        "Energy and time cover the whole run.",
         "",
     ]
     missions = sorted({t.mission for t in table})

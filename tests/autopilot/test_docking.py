@@ -9,9 +9,11 @@ docking phases' unit behaviour.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autopilot.docking.maneuver import (
@@ -20,17 +22,21 @@ from autopilot.docking.maneuver import (
     DockingManeuver,
     DockingParameters,
     DockPhase,
+    clear_line_m,
 )
 from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.modes import Mode
 from gcs.docking_metrics import dock_metrics, mission_berth
 from gcs.inprocess import run_in_process
+from gcs.metrics import TruthLog, compute_metrics, obstacle_figures
 from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study
 from gcs.montecarlo.runner import run_one
 from gcs.montecarlo.study import StudyDistributions
 from gcs.run_sequence import RunPlan, quiet_streams
+from gcs.summary import mission_targets_ne, summarize, truth_between
 from plant.dock_camera import DockCameraParameters
 from plant.geodesy import ned_to_geodetic
+from plant.obstacles import Obstacle
 from plant.scenario import InitialPose, load_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -184,6 +190,116 @@ def test_retries_used_up_fail_with_the_reason():
     assert m.phase is DockPhase.FAILED
     events = m.drain_events()
     assert events[-1].text == "Dock failed: 2.00 m off the approach line"
+
+
+def test_the_approach_line_ends_short_of_an_obstacle_across_it():
+    berth = Berth(2, 180.0, 10.0, 0.0)  # heading north: the line runs south of (180, 10)
+    # study run 44's obstacle, 13 m before the berth on the line, kept 2 m clear of its edge
+    line_m, blocker = clear_line_m(berth, 10.0, [(167.0, 10.0, 2.6)], 2.0)
+    assert line_m == pytest.approx(13.0 - 4.6) and blocker == (167.0, 10.0, 2.6)
+    # 3 m beside the line with 4 m of reach: crosses it over +-sqrt(7) m about 12 m out
+    line_m, _ = clear_line_m(berth, 10.0, [(168.0, 13.0, 2.0)], 2.0)
+    assert line_m == pytest.approx(12.0 - math.sqrt(7.0))
+    # beside the line beyond the reach, beyond the berth, farther out than the line: clear
+    far = [(172.0, 16.0, 2.0), (190.0, 10.0, 3.0), (160.0, 10.0, 2.0)]
+    assert clear_line_m(berth, 10.0, far, 2.0) == (10.0, None)
+    # over the berth itself: nothing of the line is clear
+    assert clear_line_m(berth, 10.0, [(181.0, 10.0, 1.0)], 2.0)[0] == 0.0
+
+
+def test_a_blocked_line_fails_with_the_obstacle_and_a_back_off_stops_short_of_it():
+    m = _maneuver()
+    m.see_obstacles([(176.0, 10.0, 1.0)], 2.0)  # crosses the line 1 m before the berth
+    m.step(0.0, 160.0, 10.0, 0.0, 0.0, 1.0, 1.0, 1.0)
+    assert m.phase is DockPhase.FAILED
+    assert m.drain_events()[-1].text == (
+        "Dock failed: approach line blocked by an obstacle at 176,10 m r 1.0 m, 1.0 m before "
+        "the berth"
+    )
+    # an obstacle 13 m out shortens the line to 8.4 m: the back-off ends there, not at 10 m
+    m = _maneuver()
+    m.see_obstacles([(167.0, 10.0, 2.6)], 2.0)
+    assert m.line_m == pytest.approx(8.4)
+    m.step(0.0, 177.0, 12.0, 0.0, 0.0, 0.2, 0.2, 1.0)  # 2 m off the line, 3 m out: abort
+    assert m.phase is DockPhase.BACK_OFF
+    m.step(20.0, 171.7, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)
+    assert m.phase is DockPhase.BACK_OFF
+    m.step(21.0, 171.5, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)
+    assert m.phase is DockPhase.APPROACH and m.attempts == 2
+    # off the line, the back-off also stops where the boat comes within the margin of an edge
+    m = _maneuver()
+    m.see_obstacles([(172.0, 13.5, 1.0)], 2.0)
+    m.step(0.0, 177.0, 12.0, 0.0, 0.0, 0.2, 0.2, 1.0)
+    m.step(10.0, 175.0, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)  # 2.4 m from its edge
+    assert m.phase is DockPhase.BACK_OFF
+    m.step(15.0, 174.4, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)  # 1.8 m from its edge
+    assert m.phase is DockPhase.APPROACH
+
+
+@pytest.mark.slow
+def test_an_obstacle_across_the_approach_line_ends_in_hold_with_the_reason_untouched():
+    # 1.5 m radius, 2.5 m beside the line 3.5 m before the berth: the line is clear for
+    # about a metre only, less than DOCK_FINAL_DIST
+    scenario = _near(160.0, 10.0, surge=0.5, obstacles=(Obstacle(176.5, 12.5, 1.5),))
+    run, figures = _fly(scenario, _mission((160.0, 10.0)))
+    result = run.sequence.result
+    assert result.reason.startswith("Dock failed: approach line blocked by an obstacle at ")
+    assert "Mode HOLD" in result.statustexts and run.node.vehicle.mode is Mode.HOLD
+    assert not figures["docked"]
+    clearance, collisions = obstacle_figures(TruthLog.from_rows(run.truth), run.obstacles)
+    assert collisions == 0 and clearance > 5.0
+
+
+@pytest.mark.slow
+def test_study_run_44_docks_without_backing_into_the_obstacle_before_the_berth():
+    # the seed-2020 study's run 44 (0.40 m/s current; an obstacle of 2.62 m radius on the
+    # approach line 13 m before the berth): PID-SMC aborted on lost markers and backed off
+    # along the line 0.78 m into the obstacle; the line now ends short of it
+    study = build_study(
+        [MISSIONS / "thesis.waypoints"],
+        [DEFAULT_SCENARIO],
+        controllers=("pidsmc",),
+        seed=2020,
+        runs=45,
+        distributions=StudyDistributions(),
+        timeout_s=600.0,
+    )
+    row = run_one(study, 0, 44, "pidsmc")
+    assert json.loads(row["obstacles"])[0][:2] == pytest.approx([167.0, 10.0], abs=0.01)
+    assert row["collisions"] == 0 and row["min_clearance_m"] > 1.0
+    assert row["docked"] == 1 and row["dock_attempts"] == 2, row["reason"]
+
+
+@pytest.mark.slow
+def test_the_path_following_errors_end_where_the_docking_begins():
+    # Table B.1 measures path following: two flights that differ only in their docking
+    # (DOCK_SPEED) give the same errors; the docking's slow crabbing approach is left out
+    scenario = _near(130.0, 10.0, surge=1.0, obstacles=())
+    mission = _mission((130.0, 10.0))
+    summaries = []
+    for speed in (0.2, 0.3):
+        run, _ = _fly(scenario, mission, DOCK_SPEED=speed)
+        result = run.sequence.result
+        assert result.docked and result.t_dock_start_s is not None
+        summary = summarize(
+            mission_name="berth", mission_items=mission, scenario=scenario, controller="stc",
+            seed=scenario.seed, result=result, truth_rows=run.truth, wall_s=1.0,
+            obstacle_rows=run.obstacles, impacts_mps=run.impacts,
+        )  # fmt: skip
+        summaries.append(summary)
+        truth = truth_between(run.truth, result.t_start_s, result.t_complete_s, "berth")
+        path = mission_targets_ne(mission, scenario, (130.0, 10.0))[-2:]  # to 1e-7 deg
+        following = compute_metrics(truth, path, t_end_s=result.t_dock_start_s)
+        whole = compute_metrics(truth, path)
+        assert summary["cross_track_median_m"] == following.cross_track_median_m
+        assert summary["cross_track_median_m"] != whole.cross_track_median_m
+        assert result.t_dock_start_s == pytest.approx(
+            truth.t[np.argmax(np.hypot(truth.x - 180.0, truth.y - 10.0) <= 25.0)], abs=0.25
+        )
+    slow, fast = summaries
+    assert slow["duration_s"] > fast["duration_s"] + 10.0
+    for key in ("cross_track_median_m", "course_error_median_deg", "los_course_error_median_deg"):
+        assert slow[key] == fast[key], key
 
 
 def test_parameters_are_checked():
