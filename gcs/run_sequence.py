@@ -141,9 +141,10 @@ class RunResult:
     dock_attempts : int
         Docking attempts begun ("Dock: approaching ...", "Dock: attempt N"), 0 without one.
     t_dock_start_s : float or None
-        Simulated time [s] at which the docking manoeuvre took the boat over (the first
-        "Dock: approaching ..."; the time of the vehicle's latest timed message before it),
-        None if it never docked: the path following ends there.
+        Simulated time [s] at which the docking manoeuvre took the boat over: of the last
+        chi_d before the first "Dock: approaching ..." (at most its 0.2 s period early; the
+        mission's start if none came yet), None if it never docked. The path following ends
+        there.
     """
 
     completed: bool = False
@@ -343,7 +344,14 @@ class RunSequence:
         elif text.startswith("Dock: approaching"):
             result.dock_attempts = max(result.dock_attempts, 1)
             if result.t_dock_start_s is None:
-                result.t_dock_start_s = self.sim_time_s
+                # the time of the course reference last sent before the text: the same
+                # samples whatever else the link carries (in process or over UDP)
+                if result.chi_d:
+                    result.t_dock_start_s = result.chi_d[-1][0]
+                elif result.t_start_s is not None:
+                    result.t_dock_start_s = result.t_start_s
+                else:
+                    result.t_dock_start_s = self.sim_time_s
         elif text.startswith("Dock: attempt "):
             number = text.removeprefix("Dock: attempt ").strip()
             if number.isdigit():

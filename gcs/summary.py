@@ -191,7 +191,10 @@ def summarize(
     duration = float(truth.t[-1] - truth.t[0])
     # The errors measure path following (thesis Table B.1): they end where the docking
     # manoeuvre takes the boat over, which has its own figures (gcs.docking_metrics).
-    following, chi_d = figures, result.chi_d
+    # chi_d from after the start: the sample of the arming step reaches a UDP ground station
+    # in some runs and not in others, depending on when its arming is answered
+    following = figures
+    chi_d = [sample for sample in result.chi_d if sample[0] > t0 + 1e-9]
     t_dock = result.t_dock_start_s
     if t_dock is not None:
         chi_d = [sample for sample in chi_d if sample[0] <= t_dock]

@@ -397,8 +397,10 @@ def test_a_run_that_raises_is_recorded_and_the_rest_complete(mission_path, tmp_p
             assert row["seed"] == draw_scenario_seed(study, 0, i)
         else:
             assert row["status"] == "completed" and row["error"] is None
-            # the short mission's legs are mostly detour around its obstacles and docking
-            assert 0.0 < row["cross_track_median_m"] < 2.0
+            # the short mission's path following (the docking starts 25 m before its berth)
+            # is mostly detour around its obstacles: their circles (R_o 2-3 m, larger as the
+            # radar estimates them, plus the plan margin) are passed metres off the path
+            assert 0.0 < row["cross_track_median_m"] < 8.0
 
 
 def draw_scenario_raises(study, run_index: int) -> bool:
