@@ -125,22 +125,27 @@ def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
     assert run.node.vehicle.mode is Mode.HOLD
 
 
+def _study_run(run_index: int, controller: str) -> dict:
+    """The row of run ``run_index`` of the seed-2020 thesis study (radar obstacles)."""
+    study = build_study(
+        [MISSIONS / "thesis.waypoints"],
+        [DEFAULT_SCENARIO],
+        controllers=(controller,),
+        seed=2020,
+        runs=run_index + 1,
+        distributions=StudyDistributions(),
+        timeout_s=600.0,
+    )
+    return run_one(study, 0, run_index, controller)
+
+
 @pytest.mark.slow
 def test_a_study_run_in_a_strong_following_current_docks_on_the_berth_at_the_first_attempt():
     # run 20 of the seed-2020 thesis study: 0.31 m/s from astern, more than DOCK_SPEED, so
     # the boat goes astern through the water. The crab angle is learnt from the course of the
     # velocity: the filter's course, which turns into the heading at walking speed, hid it,
     # and the boat reached the quay 0.17 m beside the berth, three times
-    study = build_study(
-        [MISSIONS / "thesis.waypoints"],
-        [DEFAULT_SCENARIO],
-        controllers=("stc",),
-        seed=2020,
-        runs=21,
-        distributions=StudyDistributions(),
-        timeout_s=600.0,
-    )
-    row = run_one(study, 0, 20, "stc")
+    row = _study_run(20, "stc")
     assert row["V_c0_mps"] == pytest.approx(0.307, abs=1e-3)
     assert row["beta_c0_deg"] == pytest.approx(0.3, abs=0.1)
     assert row["docked"] == 1 and row["dock_attempts"] == 1, row["reason"]
@@ -255,16 +260,7 @@ def test_study_run_44_docks_without_backing_into_the_obstacle_before_the_berth()
     # the seed-2020 study's run 44 (0.40 m/s current; an obstacle of 2.62 m radius on the
     # approach line 13 m before the berth): PID-SMC aborted on lost markers and backed off
     # along the line 0.78 m into the obstacle; the line now ends short of it
-    study = build_study(
-        [MISSIONS / "thesis.waypoints"],
-        [DEFAULT_SCENARIO],
-        controllers=("pidsmc",),
-        seed=2020,
-        runs=45,
-        distributions=StudyDistributions(),
-        timeout_s=600.0,
-    )
-    row = run_one(study, 0, 44, "pidsmc")
+    row = _study_run(44, "pidsmc")
     assert json.loads(row["obstacles"])[0][:2] == pytest.approx([167.0, 10.0], abs=0.01)
     assert row["collisions"] == 0 and row["min_clearance_m"] > 1.0
     assert row["docked"] == 1 and row["dock_attempts"] == 2, row["reason"]
