@@ -140,6 +140,11 @@ class RunResult:
         The vehicle reported "Docked: ..." (the mission then completes on the berth).
     dock_attempts : int
         Docking attempts begun ("Dock: approaching ...", "Dock: attempt N"), 0 without one.
+    t_dock_start_s : float or None
+        Simulated time [s] at which the docking manoeuvre took the boat over: of the last
+        chi_d before the first "Dock: approaching ..." (at most its 0.2 s period early; the
+        mission's start if none came yet), None if it never docked. The path following ends
+        there.
     """
 
     completed: bool = False
@@ -155,6 +160,7 @@ class RunResult:
     replan_ms_max: float = 0.0
     docked: bool = False
     dock_attempts: int = 0
+    t_dock_start_s: float | None = None
 
     def link_duration_s(self) -> float | None:
         """Link-clock time from arming to completion [s] (wall time over UDP)."""
@@ -337,6 +343,15 @@ class RunSequence:
             result.docked = True
         elif text.startswith("Dock: approaching"):
             result.dock_attempts = max(result.dock_attempts, 1)
+            if result.t_dock_start_s is None:
+                # the time of the course reference last sent before the text: the same
+                # samples whatever else the link carries (in process or over UDP)
+                if result.chi_d:
+                    result.t_dock_start_s = result.chi_d[-1][0]
+                elif result.t_start_s is not None:
+                    result.t_dock_start_s = result.t_start_s
+                else:
+                    result.t_dock_start_s = self.sim_time_s
         elif text.startswith("Dock: attempt "):
             number = text.removeprefix("Dock: attempt ").strip()
             if number.isdigit():
