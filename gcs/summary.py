@@ -191,10 +191,9 @@ def summarize(
     duration = float(truth.t[-1] - truth.t[0])
     # The errors measure path following (thesis Table B.1): they end where the docking
     # manoeuvre takes the boat over, which has its own figures (gcs.docking_metrics).
-    # chi_d from after the start: the sample of the arming step reaches a UDP ground station
-    # in some runs and not in others, depending on when its arming is answered
+    # reference_course_error leaves out the chi_d of the arming instant itself.
     following = figures
-    chi_d = [sample for sample in result.chi_d if sample[0] > t0 + 1e-9]
+    chi_d = result.chi_d
     t_dock = result.t_dock_start_s
     if t_dock is not None:
         chi_d = [sample for sample in chi_d if sample[0] <= t_dock]
