@@ -94,9 +94,8 @@ class AvoidanceParameters:
 @functools.cache
 def warm_up() -> None:
     """Load the avoidance's compiled functions once per process: the replanner's and the
-    circle fit's. A first call costs far more than a check or a replan (on the first run
-    after an install, a compilation of seconds), so the autopilot makes it before it is
-    ready, and no check in flight pays for it."""
+    circle fit's. A first call costs far more than a check or a replan, so the vehicle makes
+    it as soon as it knows a fence or gets a radar scan, before an obstacle is near."""
     replanner.warm_up()
     fit_circle(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]))
 

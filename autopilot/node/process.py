@@ -366,11 +366,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             internal.close()
         return 2
     process = AutopilotProcess(node, plant, gcs, internal)
-    # The avoidance's kernels are first called in flight, at the first obstacle; loaded here
-    # (compiled, on the first run after an install), no ground station waits for them.
-    from autopilot.avoidance.obstacle_avoidance import warm_up
-
-    warm_up()
     print(
         f"otter-autopilot: ready, system {sysid}; plant "
         f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "
