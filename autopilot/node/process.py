@@ -366,16 +366,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             internal.close()
         return 2
     process = AutopilotProcess(node, plant, gcs, internal)
-    if plant is not None:
-        # The autopilot's first compiled kernels (numba's start, then the avoidance's, which
-        # flight calls first at an obstacle) load here, while the plant process starts on the
-        # other core, rather than in the lockstep, where the plant would wait for them. A
-        # ground station hears the vehicle first; what it asks meanwhile is answered after.
-        from autopilot.avoidance.obstacle_avoidance import warm_up
-
-        for link in gcs:
-            link.send(node.heartbeat())
-        warm_up()
     print(
         f"otter-autopilot: ready, system {sysid}; plant "
         f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "
