@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from plant.scenario import Obstacle
+from plant.truth_log import format_row
 
 __all__ = [
     "OBSTACLE_COLUMNS",
@@ -144,8 +145,7 @@ class ObstacleLog:
         if self._fh is None or (not self._first and self._world.moving.size == 0):
             return
         for row in self._world.log_rows(t_s, first=self._first):
-            # repr: the shortest text that reads back as the same float
-            self._fh.write(",".join(map(repr, row)) + "\n")
+            self._fh.write(format_row(row))
         self._first = False
 
     def flush(self) -> None:
