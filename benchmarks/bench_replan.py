@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from autopilot.avoidance.clearance import PackedObstacles
-from autopilot.avoidance.replanner import NoPath, ReplanParameters, route_in_area, warm_up
+from autopilot.avoidance.obstacle_avoidance import warm_up
+from autopilot.avoidance.replanner import NoPath, ReplanParameters, route_in_area
 
 LENGTH_M, WIDTH_M = 200.0, 100.0
 TARGET_P99_MS = 20.0

@@ -30,6 +30,10 @@ TRUTH_COLUMNS: tuple[str, ...] = (
 )  # fmt: skip
 """Columns of ``PlantSim.truth_row`` and of the truth CSV, in order."""
 
+_FLUSH_MARK = b"\x5a\x5a\x5a\x5a\xe5\xf7\xf4\x7f"
+"""A signalling NaN with a payload of its own (little-endian float64): no arithmetic produces
+one, so a row of them in the formatter's stream can only be :meth:`TruthLogWriter.flush`."""
+
 IMPACT_COLUMN = "impact_mps"
 """Truth log column after TRUTH_COLUMNS in scenarios with a quay: the speed into the quay at
 the step a contact began [m/s] (``PlantSim.impact_mps``), 0 at every other step."""
@@ -54,8 +58,8 @@ class TruthLogWriter:
       wait, and :meth:`close` writes every one;
     - ``formatter_process=True``, for a plant that never waits (inside the autopilot): the
       rows go as raw float64 through a pipe to a child process (``python -m
-      plant.truth_log``) that formats and writes them on another core; :meth:`close` waits
-      for it to finish.
+      plant.truth_log``) that formats and writes them on another core; :meth:`flush` and
+      :meth:`close` wait for it to have written every row.
 
     Parameters
     ----------
@@ -104,8 +108,10 @@ class TruthLogWriter:
             self._formatter = subprocess.Popen(
                 [sys.executable, "-m", "plant.truth_log", str(path), str(len(columns))],
                 stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
                 bufsize=1 << 16,
             )
+            self._flush_row = _FLUSH_MARK * len(columns)
 
     @property
     def pending(self) -> int:
@@ -147,12 +153,24 @@ class TruthLogWriter:
 
     def flush(self) -> None:
         """Write every waiting row and hand the file to the OS: a reader of the file (a
-        ground station while the plant holds) sees every state so far."""
+        ground station while the plant holds) sees every state so far. With the formatter
+        process, wait until it has written them.
+
+        Raises
+        ------
+        OSError
+            The formatter process is gone.
+        """
         if self._obstacles is not None:
             self._obstacles.flush()
         if self._fh is not None:
             self.write_pending(len(self._pending))
             self._fh.flush()
+        if self._formatter is not None:
+            self._formatter.stdin.write(self._flush_row)
+            self._formatter.stdin.flush()
+            if self._formatter.stdout.read(1) != b"\n":
+                raise OSError("the truth log's formatter process exited before the flush")
 
     def close(self) -> None:
         """Write every waiting row and close the files."""
@@ -176,15 +194,34 @@ class TruthLogWriter:
 def _format_stream(path: Path, columns: int) -> None:
     """The formatter process: float64 rows of ``columns`` values from stdin, appended to
     ``path`` as CSV lines until stdin closes (a row cut short by a sender that died is
-    dropped)."""
+    dropped). A row of :data:`_FLUSH_MARK` is a flush: the file is flushed and a newline
+    written to stdout."""
     row_bytes = 8 * columns
-    source = sys.stdin.buffer
+    flush_row = _FLUSH_MARK * columns
+    source, acks = sys.stdin.buffer, sys.stdout.buffer
+    rest = b""
     with open(path, "a", encoding="ascii", newline="\n") as fh:
-        while chunk := source.read(row_bytes * 256):
-            whole = len(chunk) - len(chunk) % row_bytes
-            values = array("d", chunk[:whole])
-            for k in range(0, len(values), columns):
-                fh.write(format_row(values[k : k + columns]))
+        while chunk := source.read1(row_bytes * 256):
+            data = rest + chunk
+            whole = len(data) - len(data) % row_bytes
+            rest = data[whole:]
+            start = search = 0
+            while (mark := data.find(flush_row, search, whole)) >= 0:
+                if mark % row_bytes:  # the bytes of two rows: not a mark
+                    search = mark + 1
+                    continue
+                _format_rows(fh, data[start:mark], columns)
+                fh.flush()
+                acks.write(b"\n")
+                acks.flush()
+                start = search = mark + row_bytes
+            _format_rows(fh, data[start:whole], columns)
+
+
+def _format_rows(fh: TextIO, data: bytes, columns: int) -> None:
+    values = array("d", data)
+    for k in range(0, len(values), columns):
+        fh.write(format_row(values[k : k + columns]))
 
 
 if __name__ == "__main__":

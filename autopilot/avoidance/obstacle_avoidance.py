@@ -96,7 +96,11 @@ def warm_up() -> None:
     """Load the avoidance's compiled functions once per process: the replanner's and the
     circle fit's. A first call costs far more than a check or a replan, so the vehicle makes
     it as soon as it knows a fence or gets a radar scan, before an obstacle is near."""
-    replanner.warm_up()
+    replanner.replan(
+        (0.0, 0.0), 1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 0.0, 2.0, 0, 0]]),
+        (), (np.array([[-30.0, -30.0], [-30.0, 30.0], [70.0, 30.0], [70.0, -30.0]]),),
+        replanner.ReplanParameters(), 40.0,
+    )  # fmt: skip
     fit_circle(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]))
 
 

@@ -19,7 +19,6 @@ Everything is in local NED metres, deterministic (no clock, no randomness).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -363,17 +362,6 @@ def route_in_area(
         )  # fmt: skip
     except PruningError as err:
         return NoPath(f"No path: {err}", spacing=True)
-
-
-@functools.cache
-def warm_up() -> None:
-    """Load the compiled functions once per process (a first call costs far more than a
-    replan), so that no replan in flight pays for it."""
-    replan(
-        (0.0, 0.0), 1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 0.0, 2.0, 0, 0]]),
-        (), (np.array([[-30.0, -30.0], [-30.0, 30.0], [70.0, 30.0], [70.0, -30.0]]),),
-        ReplanParameters(), 40.0,
-    )  # fmt: skip
 
 
 def _check_margin(boat: np.ndarray, packed: PackedObstacles, p: ReplanParameters) -> float:

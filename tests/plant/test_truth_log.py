@@ -48,6 +48,22 @@ def test_rows_given_at_once_go_through_the_formatter_process_too(tmp_path):
     assert piped.read_bytes() == inline.read_bytes()
 
 
+def test_a_flush_shows_a_reader_every_row_the_formatter_process_was_given(tmp_path):
+    path = tmp_path / "truth.csv"
+    rows = np.random.default_rng(3).normal(size=(2 * STEPS, 17))
+    writer = TruthLogWriter(path, formatter_process=True)
+    written = 0
+    try:
+        for count in (1, 5, STEPS):  # fewer rows than one read of the process, then more
+            writer.write_rows(rows[written : written + count].tolist())
+            written += count
+            writer.flush()
+            assert len(path.read_text().splitlines()) == 1 + written  # the header and each row
+    finally:
+        writer.close()
+    np.testing.assert_array_equal(np.loadtxt(path, delimiter=",", skiprows=1), rows[:written])
+
+
 def test_a_formatter_process_that_died_is_an_error_at_close(tmp_path):
     writer = TruthLogWriter(tmp_path / "truth.csv", formatter_process=True)
     writer._formatter.send_signal(signal.SIGKILL)
