@@ -49,7 +49,7 @@ from gcs.mission_client import ClearDone, DownloadDone, MissionClient, UploadDon
 from gcs.parameter_client import ClientStep, ParameterClient, ParameterResult
 from gcs.statustext import StatusTextAssembler
 from gcs.tlog import TlogWriter
-from plant.hil_wire import drop_partial_frame
+from plant.hil_wire import drop_partial_frame, use_checked_signatures
 from plant.link_faults import LinkFaults
 
 __all__ = [
@@ -217,6 +217,7 @@ class VehicleConnection:
                 allow_unsigned_callback=lambda _mav, msg_id: msg_id in _GCS_UNSIGNED_ALLOWED,
                 link_id=0,
             )
+            use_checked_signatures(self._link.mav)
         self._faults = None
         if link_faults is not None and not link_faults.is_clean:
             self._install_faults(link_faults)

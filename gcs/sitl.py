@@ -47,7 +47,12 @@ from gcs.mission_file import MissionFileError, read_mission_file
 from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
-from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
+from plant.link_faults import (
+    LinkFaultsError,
+    add_link_faults_option,
+    faults_per_link,
+    named_links,
+)
 from plant.program_exit import exit_program
 
 # The scenario, the metrics and the ground-station driver (numba's kernels among them) are
@@ -248,11 +253,11 @@ def run_sitl(
     if plant not in PLANT_MODES:
         raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
     try:
-        faults = faults_per_link(list(link_faults), ("plant", "gcs"))
+        faults_per_link(list(link_faults), ("plant", "gcs"))  # a bad spec fails here
         key = load_signing_key(signing_key_file, signing_passphrase_file)
     except (LinkFaultsError, SigningKeyError) as err:
         raise SitlError(str(err)) from err
-    if plant == "internal" and "plant" in faults and not faults["plant"].is_clean:
+    if plant == "internal" and "plant" in named_links(list(link_faults)):
         raise SitlError("--link-faults plant: --plant internal has no plant link")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

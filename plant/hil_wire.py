@@ -29,6 +29,7 @@ BAD_DATA.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import operator
 import os
@@ -49,6 +50,8 @@ CHECKSUM_LEN = 2
 _HEADER_AFTER_MAGIC = struct.Struct("<BBBBBBHB")  # len, incompat, compat, seq, sys, comp, id
 _CHECKSUM = struct.Struct("<H")
 _SIGNATURE_STAMP = struct.Struct("<BQ")  # link id, timestamp (6 of its 8 bytes are sent)
+_STAMP_PARTS = struct.Struct("<IH")  # the 48-bit timestamp as sent: low 32 bits, high 16
+_NEW_STREAM_SLACK = 6_000_000  # one minute [10 us], as the C library and pymavlink allow
 _IFLAG_SIGNED = 0x01
 _CUT_SHORT = "Frame cut short at the end of its datagram"
 
@@ -205,6 +208,53 @@ def encode(
     return frame + stamp + digest[:6]
 
 
+def check_signature(
+    parser: mavlink.MAVLink, msgbuf: bytearray, src_system: int, src_component: int
+) -> bool:
+    """The MAVLink 2 signature check of a received frame, in the reference C library's order
+    (``mavlink_signature_check``): the signature first, then the replay check; only a frame
+    that passes both moves its stream's timestamp (and ours).
+
+    pymavlink's own ``check_signature`` stores the timestamp before it compares the
+    signature. The signature block is outside the CRC, so one frame whose timestamp bytes a
+    radio corrupted, or one forged by anyone without the key, would set the stream's
+    timestamp into the future and every genuine frame after it would be refused as a replay.
+    Install it on a parser with :func:`use_checked_signatures`.
+
+    Parameters
+    ----------
+    parser : pymavlink MAVLink
+        The parser whose ``signing`` state (key, stream timestamps) is used.
+    msgbuf : bytearray
+        The whole frame, signature block included.
+    src_system, src_component : int
+        Its sender.
+    """
+    signing = parser.signing
+    digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()
+    if digest[:6] != bytes(msgbuf[-6:]):
+        return False
+    link_id = msgbuf[-13]
+    low, high = _STAMP_PARTS.unpack(msgbuf[-12:-6])
+    timestamp = low | high << 32
+    stream = (link_id, src_system, src_component)
+    last = signing.stream_timestamps.get(stream)
+    if last is not None:
+        if timestamp <= last:
+            return False  # a replay, or a frame reordered behind a newer one
+    elif timestamp + _NEW_STREAM_SLACK < signing.timestamp:
+        return False  # a new stream more than a minute behind our clock
+    signing.stream_timestamps[stream] = timestamp
+    signing.timestamp = max(signing.timestamp, timestamp)
+    return True
+
+
+def use_checked_signatures(parser: mavlink.MAVLink) -> None:
+    """Make ``parser`` check signatures with :func:`check_signature` (pymavlink calls
+    ``parser.check_signature`` for every signed frame once its ``signing`` has a key)."""
+    parser.check_signature = functools.partial(check_signature, parser)
+
+
 def drop_partial_frame(parser: mavlink.MAVLink) -> bytes:
     """Empty a pymavlink parser's buffer and return what it held: the start of a frame its
     datagram cut short, which must not be completed with the next datagram's bytes."""
@@ -248,6 +298,7 @@ class HilDecoder:
         self._fallback.robust_parsing = True
         if signing is not None:
             self._fallback.signing = signing
+            use_checked_signatures(self._fallback)
         self.bad_crc = 0
         self.fast = 0
 

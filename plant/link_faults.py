@@ -39,6 +39,7 @@ __all__ = [
     "LinkFaultsError",
     "add_link_faults_option",
     "faults_per_link",
+    "named_links",
 ]
 
 REORDER_HOLD_S = 0.1
@@ -269,6 +270,14 @@ def faults_per_link(specs: list[str], links: tuple[str, ...]) -> dict[str, LinkF
             faults = LinkFaults.parse(spec)
             out.update(dict.fromkeys(links, faults))
     return out
+
+
+def named_links(specs: list[str]) -> set[str]:
+    """The links that ``--link-faults`` options name (``LINK:SPEC``); a spec without a name
+    applies to every link a program has, and names none."""
+    return {
+        name for name, sep, _ in (spec.partition(":") for spec in specs) if sep and "=" not in name
+    }
 
 
 def add_link_faults_option(parser: argparse.ArgumentParser, *, links: tuple[str, ...]) -> None:

@@ -9,10 +9,15 @@ Design (shared/DESIGN.md, "Time"; PX4's simulator link):
 - Lockstep (default): for each IMU sample k it sends HIL_SENSOR (+ HIL_GPS and ATTITUDE when
   the GNSS is due, see :mod:`plant.hil`), then waits for a HIL_ACTUATOR_CONTROLS whose
   ``time_usec`` equals that HIL_SENSOR's and which has the LOCKSTEP flag, then integrates to
-  k + 1. Without an answer for 100 ms (wall) it resends the *same bytes* of step k (UDP loses
-  packets; the autopilot must answer duplicates idempotently) and keeps waiting, forever: the
-  autopilot may pause the simulation by not answering. Resending identical bytes (same
-  MAVLink sequence numbers) keeps the stream a function of the seed alone.
+  k + 1. Without an answer it resends the *same bytes* of step k (UDP loses packets; the
+  autopilot must answer duplicates idempotently) and keeps waiting, forever: the autopilot
+  may pause the simulation by not answering. The wait before a resend is TCP's
+  retransmission timeout (RFC 6298: smoothed round trip plus four deviations, doubled on
+  each resend, a round trip measured only on an answer to a step sent once), kept between
+  RESEND_MIN_S and RESEND_PERIOD_S: a lost datagram costs a few milliseconds, not a
+  tenth of a second, and a paused autopilot gets one resend every RESEND_PERIOD_S.
+  Resending identical bytes (same MAVLink sequence numbers) keeps the stream a function of
+  the seed alone.
 - Real time (``--speed X``): steps on the wall clock at X times real time, holds the last
   valid command, and uses zero thrust after 0.5 s of simulated time without one.
 
@@ -71,14 +76,18 @@ from plant.truth_log import TruthLogWriter
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "missions" / "default.toml"
 PLANT_COMPONENT_ID = mavutil.mavlink.MAV_COMP_ID_IMU
 RESEND_PERIOD_S = 0.1
-"""Wall time without an answer before the sensors of a step are sent again [s]."""
+"""Longest wall time without an answer before the sensors of a step are sent again [s]."""
+RESEND_MIN_S = 0.005
+"""Shortest wall time before a resend [s]: a few times what an autopilot step takes with its
+telemetry, so that an answer that is merely late is seldom resent for."""
 STALE_COMMAND_S = 0.5
 """Real-time mode: simulated time without a command before thrust is zeroed [s]."""
 _STALE_COMMAND_US = round(STALE_COMMAND_S * 1e6)
 _POLL_S = 0.05
-RECV_TIMEOUT_S = 0.02
+RECV_TIMEOUT_S = 0.004
 """Lockstep, udpin: longest blocking read [s] before the stop flag and the resend deadline
-are looked at again."""
+are looked at again. The kernel rounds it up to its timer ticks (Linux: two ticks, 8 ms at
+250 Hz), which is how late a resend may be."""
 _RECV_TIMEOUT = struct.pack("ll", 0, round(RECV_TIMEOUT_S * 1e6))  # struct timeval
 
 
@@ -137,6 +146,9 @@ class PlantLink:
         self.autopilot_sysid = autopilot_sysid
         self.stop = stop
         self.counts: Counter[str] = Counter()
+        self._srtt_s: float | None = None
+        self._rttvar_s = 0.0
+        self._rto_s = RESEND_PERIOD_S  # until a round trip is measured (RFC 6298 (2.1))
         self.ignored_types: Counter[str] = Counter()
         # udpin learns the peer from its first datagram; other connection kinds know it.
         self.peer_heard = not getattr(conn, "udp_server", False)
@@ -369,19 +381,24 @@ class PlantLink:
             self.counts["answers_while_held"] += 1
 
     def _await_answer(self, time_usec: int, bufs: list[bytes]) -> tuple[float, float] | None:
-        deadline = time.monotonic() + RESEND_PERIOD_S
+        sent = time.monotonic()
+        deadline, stall_at, resent = sent + self._rto_s, sent + RESEND_PERIOD_S, False
         while not self.stop.flag:
             msg = self.receive(deadline, block=True)
             if msg is None:
-                if time.monotonic() >= deadline:
+                now = time.monotonic()
+                if now >= deadline:
                     self.send(bufs)
                     self.counts["resends"] += 1
-                    deadline = time.monotonic() + RESEND_PERIOD_S
-                    if self.control is not None:
-                        # read (and acknowledged) while the autopilot pauses the lockstep;
-                        # a change still applies from the next step
-                        self.control.poll(time_usec + round(self.sim.h_s * 1e6))
-                        self.control.stalled(time_usec)
+                    resent = True
+                    self._rto_s = min(2.0 * self._rto_s, RESEND_PERIOD_S)
+                    deadline = now + self._rto_s
+                if now >= stall_at and self.control is not None:
+                    # read (and acknowledged) while the autopilot pauses the lockstep;
+                    # a change still applies from the next step
+                    self.control.poll(time_usec + round(self.sim.h_s * 1e6))
+                    self.control.stalled(time_usec)
+                    stall_at = now + RESEND_PERIOD_S
                 continue
             cmd = self._decode(msg)
             if cmd is None:
@@ -393,8 +410,21 @@ class PlantLink:
             elif not cmd.lockstep:
                 self.counts["controls_without_lockstep_flag"] += 1
             else:
+                if not resent:
+                    self._round_trip(time.monotonic() - sent)
                 return cmd.c_left, cmd.c_right
         return None
+
+    def _round_trip(self, rtt_s: float) -> None:
+        """RFC 6298 (2.2)-(2.3): the smoothed round trip and its deviation, and from them the
+        wait before a resend."""
+        if self._srtt_s is None:
+            self._srtt_s, self._rttvar_s = rtt_s, 0.5 * rtt_s
+        else:
+            self._rttvar_s = 0.75 * self._rttvar_s + 0.25 * abs(self._srtt_s - rtt_s)
+            self._srtt_s = 0.875 * self._srtt_s + 0.125 * rtt_s
+        rto_s = self._srtt_s + 4.0 * self._rttvar_s
+        self._rto_s = min(max(rto_s, RESEND_MIN_S), RESEND_PERIOD_S)
 
     def run_realtime(self, out: StepOutput, speed: float, end_usec: int | None) -> None:
         """Step on the wall clock at ``speed`` x real time until stopped or ``end_usec``."""

@@ -46,7 +46,12 @@ from autopilot.node.signing import (
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.outgoing import Outgoing
 from autopilot.vehicle.state_store import StateStore, StateStoreError
-from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
+from plant.link_faults import (
+    LinkFaultsError,
+    add_link_faults_option,
+    faults_per_link,
+    named_links,
+)
 from plant.program_exit import exit_program
 
 if TYPE_CHECKING:
@@ -145,6 +150,8 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         args.plant = args.plant or "udpout:127.0.0.1:4560"
     elif args.plant is not None:
         parser.error("--plant and --sim exclude each other (--sim runs the plant here)")
+    elif "plant" in named_links(args.link_faults):
+        parser.error("--link-faults plant: --sim has no plant link (the plant runs here)")
     if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0.0):
         parser.error(f"--speed: expected a real-time factor > 0, got {args.speed!r}")
     if args.seed is not None and args.seed < 0:

@@ -10,7 +10,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
-from plant.hil_wire import HOT_MESSAGE_IDS, HilDecoder, encode
+from plant.hil_wire import HOT_MESSAGE_IDS, HilDecoder, encode, use_checked_signatures
 
 
 def _f32(rng: np.random.Generator, n: int) -> list[float]:
@@ -130,6 +130,44 @@ def test_signed_and_mavlink1_frames_go_to_pymavlink():
         (theirs,) = mavlink.MAVLink(None).parse_buffer(data)
         _same_message(ours, theirs)
         assert decoder.fast == 0
+
+
+def _signing(key: bytes, timestamp: int) -> mavlink.MAVLinkSigning:
+    state = mavlink.MAVLinkSigning()
+    state.secret_key, state.sign_outgoing, state.timestamp = key, True, timestamp
+    return state
+
+
+def test_a_frame_with_a_corrupted_signature_stamp_locks_no_stream_out():
+    # The signature block is outside the CRC: a radio that flips a bit of its timestamp, or
+    # anyone without the key, hands the receiver a frame of a far future time.
+    key = bytes(range(32))
+    frames = [
+        encode(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3), seq=k, system_id=255,
+               component_id=190, signing=_signing(key, 1_000 + k))
+        for k in range(3)
+    ]  # fmt: skip
+    forged = bytearray(frames[0])
+    forged[-8] ^= 0x80  # the timestamp's top byte: some 89 years ahead
+    decoder = HilDecoder(signing=_signing(key, 1_000))
+    out = [
+        m.get_type()
+        for data in (bytes(forged), frames[1], frames[2], frames[1])
+        for m in decoder.decode(data)
+    ]
+    assert out == ["BAD_DATA", "HEARTBEAT", "HEARTBEAT", "BAD_DATA"]  # the last one a replay
+    # pymavlink's own check stores the forged time first and refuses every genuine frame
+    theirs = mavlink.MAVLink(None)
+    theirs.robust_parsing = True
+    theirs.signing = _signing(key, 1_000)
+    plain = [m.get_type() for data in (bytes(forged), frames[1]) for m in theirs.parse_buffer(data)]
+    assert plain == ["BAD_DATA", "BAD_DATA"]
+    ours = mavlink.MAVLink(None)
+    ours.robust_parsing = True
+    ours.signing = _signing(key, 1_000)
+    use_checked_signatures(ours)
+    mended = [m.get_type() for data in (bytes(forged), frames[1]) for m in ours.parse_buffer(data)]
+    assert mended == ["BAD_DATA", "HEARTBEAT"]
 
 
 def test_a_frame_cut_short_by_its_datagram_is_dropped_and_does_not_swallow_the_next():

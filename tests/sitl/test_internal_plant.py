@@ -34,6 +34,7 @@ def _autopilot(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess
         (["--speed", "2"], "--speed needs --sim"),
         (["--sim", str(SCENARIO), "--speed", "-1"], "real-time factor > 0"),
         (["--sim", str(SCENARIO), "--seed", "-4"], "integer >= 0"),
+        (["--sim", str(SCENARIO), "--link-faults", "plant:loss=0.1"], "--sim has no plant link"),
     ],
 )
 def test_bad_options_exit_2_with_the_reason(args: list[str], message: str) -> None:
