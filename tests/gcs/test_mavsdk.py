@@ -344,3 +344,45 @@ def test_mavsdk_sees_the_position_while_disarmed(vehicle):
         assert distance < 3.0
 
     _run(session, server, autopilot)
+
+
+def test_mavsdk_reads_a_signed_boat_but_its_unsigned_arm_is_refused(
+    start_autopilot, start_plant, tmp_path
+):
+    # MAVSDK has no MAVLink 2 signing (mavlink/MAVSDK#1060): it reads what a boat with a key
+    # sends (its MAVLink library ignores signatures it has no key for), and the boat refuses
+    # every command it sends.
+    from mavsdk_grpc.action import ActionError
+
+    key = tmp_path / "signing.key"
+    key.write_text("5a" * 32)
+    key.chmod(0o600)
+    plant = start_plant(SCENARIO, tmp_path / "truth.csv", duration_s=600)
+    port = _sitl.free_udp_port()
+    autopilot = start_autopilot(
+        state_dir=tmp_path / "state",
+        gcs_urls=[f"udpout:127.0.0.1:{port}"],
+        plant_url=plant.autopilot_url,
+        extra_args=["--signing-key", str(key)],
+    )
+    server = MavsdkServer(f"udpin://127.0.0.1:{port}", tmp_path / "mavsdk_server.log")
+    start = read_mission_file(WAYPOINTS).mission[1]
+
+    async def session() -> None:
+        drone = await _connect(server)
+        position = await _first_where(
+            drone.telemetry.position, lambda p: True, STEP_TIMEOUT_S, "position of a signed boat"
+        )
+        distance = _distance_m(
+            position.latitude_deg, position.longitude_deg, start.x * DEG_E7, start.y * DEG_E7
+        )
+        assert distance < 3.0
+        with pytest.raises(ActionError):
+            await drone.action.arm()
+        armed = await _first_where(drone.telemetry.armed, lambda a: True, STEP_TIMEOUT_S, "armed")
+        assert armed is False
+
+    try:
+        _run(session, server, autopilot)
+    finally:
+        server.stop()
