@@ -57,6 +57,8 @@ def main() -> None:
         accel_bias_rw_mps2_sqrts=0.002,
         gyro_noise_radps=0.003,
         gyro_bias_rw_radps_sqrts=1e-4,
+        attitude_gyro_noise_radps=3.5e-4,
+        attitude_gyro_bias_rw_radps_sqrts=3e-6,
     )
     H5, R5, _, _ = kf.build_measurement_models(0.02, 0.03, math.radians(0.2))
     F, Q, B = model[0], model[1], model[2][:, :3]

@@ -20,6 +20,14 @@ duplicate or out-of-order samples are ignored and counted.
 Through GNSS gaps the filter dead-reckons (predict only). ``trustworthy`` is False when the
 1-sigma position uncertainty (semi-major axis of the position ellipse) exceeds
 ``pos_sigma_max_m``.
+
+Bound of a GNSS outage (the INS silent too) at 1 m/s, measured in the thesis mission, cases 1
+and 2, seeds 1-3, outages starting at 30 s (a straight leg), 60 s and 100 s (both over a
+turn), with the plant's sensor models: after 30 s the 1-sigma is 3.1-3.3 m and the true
+position error at most 3.9 m (median 1.5 m; mean NEES 1.1 for 2 degrees of freedom, i.e.
+consistent); after 60 s the 1-sigma is 16 m. The uncertainty grows as about t^2.3, driven by
+the tilt drift of the roll/pitch gyro bias (:mod:`autopilot.navigation.kalman`). The default
+``pos_sigma_max_m`` of 4 m keeps a 30 s outage trusted and stops trusting about 33 s in.
 """
 
 from __future__ import annotations
@@ -78,9 +86,20 @@ class NavigationParameters:
     accel_bias_rw_mps2_sqrts : float
         Random walk of the heading-frame accelerometer bias [m/s^2/sqrt(s)], > 0. Default 0.002.
     gyro_noise_radps : float
-        White heading-rate error per IMU sample [rad/s], > 0. Default 0.003.
+        White heading-rate error per IMU sample [rad/s], > 0. Default 0.003: the MEMS gyro
+        noise (3.46e-4 rad/s at 50 Hz) and the error of holding a sample's rate over the step
+        in a turn (r_dot dt / 2).
     gyro_bias_rw_radps_sqrts : float
         Random walk of the heading-rate bias [rad/s/sqrt(s)], > 0. Default 1e-4.
+    attitude_gyro_noise_radps : float
+        White roll/pitch-rate error per IMU sample [rad/s] of the roll/pitch side filters,
+        > 0. Default 3.5e-4: the MEMS gyro of ``plant.sensors`` (ICM-42688-P,
+        0.0028 deg/s/sqrt(Hz)) at 50 Hz, 0.0028 deg/s x sqrt(50) = 3.46e-4 rad/s.
+    attitude_gyro_bias_rw_radps_sqrts : float
+        Random walk of the roll/pitch Euler-rate biases [rad/s/sqrt(s)], > 0. Default 3e-6:
+        the turn-on bias (+-0.5 deg/s) is constant over a run, and the walk lets it drift by
+        1e-4 rad/s (1 % of that offset) in 20 min. The roll bias known to ~1e-5 rad/s is what
+        keeps a 30 s outage within ``pos_sigma_max_m`` (module docstring).
     gnss_pos_sigma_m : float
         GNSS horizontal position noise per axis [m], > 0. Default 0.02 (Table 4.1).
     gnss_vel_sigma_mps : float
@@ -96,7 +115,9 @@ class NavigationParameters:
         then starts from the course over ground (if faster than ``min_speed_for_course_mps``)
         or 0. Default pi.
     pos_sigma_max_m : float
-        Trust threshold on the 1-sigma position uncertainty [m], > 0. Default 2.0.
+        Trust threshold on the 1-sigma position uncertainty [m], > 0. Default 4.0: a 30 s
+        GNSS outage at 1 m/s reaches 3.3 m (true error at most 3.9 m, module docstring) and
+        stays trusted; trust is lost about 33 s into an outage.
     min_speed_for_course_mps : float
         Below this speed over ground [m/s] the course is taken as the heading, >= 0.
         Default 0.2.
@@ -118,13 +139,15 @@ class NavigationParameters:
     accel_bias_rw_mps2_sqrts: float = 0.002
     gyro_noise_radps: float = 0.003
     gyro_bias_rw_radps_sqrts: float = 1e-4
+    attitude_gyro_noise_radps: float = 3.5e-4
+    attitude_gyro_bias_rw_radps_sqrts: float = 3e-6
     gnss_pos_sigma_m: float = 0.02
     gnss_vel_sigma_mps: float = 0.03
     gnss_heading_sigma_rad: float = math.radians(0.2)
     accel_bias_sigma0_mps2: float = 0.2
     gyro_bias_sigma0_radps: float = 0.02
     heading_sigma0_rad: float = math.pi
-    pos_sigma_max_m: float = 2.0
+    pos_sigma_max_m: float = 4.0
     min_speed_for_course_mps: float = 0.2
     imu_dt_max_s: float = 0.1
     gnss_max_latency_s: float = 0.1
@@ -137,6 +160,8 @@ class NavigationParameters:
             "accel_bias_rw_mps2_sqrts",
             "gyro_noise_radps",
             "gyro_bias_rw_radps_sqrts",
+            "attitude_gyro_noise_radps",
+            "attitude_gyro_bias_rw_radps_sqrts",
             "gnss_pos_sigma_m",
             "gnss_vel_sigma_mps",
             "gnss_heading_sigma_rad",
@@ -435,6 +460,8 @@ class NavigationFilter:
             accel_bias_rw_mps2_sqrts=p.accel_bias_rw_mps2_sqrts,
             gyro_noise_radps=p.gyro_noise_radps,
             gyro_bias_rw_radps_sqrts=p.gyro_bias_rw_radps_sqrts,
+            attitude_gyro_noise_radps=p.attitude_gyro_noise_radps,
+            attitude_gyro_bias_rw_radps_sqrts=p.attitude_gyro_bias_rw_radps_sqrts,
         )
         if len(self._models) < 64:  # jittery clocks must not grow the cache forever
             self._models[key] = model

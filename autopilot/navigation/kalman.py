@@ -40,6 +40,13 @@ biases from the 10 Hz INS samples (bias known to ~1e-4 rad/s after 10 s) and smo
 the main filter stays linear); while the INS is silent the growth of their angle variance,
 times g^2, is added to the process noise of the bias (pitch -> b_x, roll -> b_y), so that the
 position uncertainty of a dead-reckoning stretch includes the attitude drift.
+The side filters have their own process noise, the sensor's (the white noise of the MEMS gyro
+of ``plant.sensors``, a nearly constant bias): the tilt left after t seconds of an outage is
+dominated by the error of the Euler-rate bias, and g times it integrated twice, g db t^3 / 6,
+is the largest dead-reckoning error (a roll-rate bias known only to 2e-4 rad/s costs 10 m
+after 30 s). The heading chain's noise is larger: it also covers the error of holding a
+sample's rate over the step while the yaw rate changes in a turn (r_dot dt / 2, 1e-3 rad/s at
+0.1 rad/s^2), where roll and pitch of the boat change slowly.
 
 Per axis the chain is p' = v, v' = a - b, b' = w_b; heading psi' = psi_dot_m - b_g, b_g' = w_g.
 For the bias expressed in NED F, B and Q are constant for a fixed dt;
@@ -207,8 +214,10 @@ def build_process_model(
     accel_bias_rw_mps2_sqrts: float,
     gyro_noise_radps: float,
     gyro_bias_rw_radps_sqrts: float,
+    attitude_gyro_noise_radps: float,
+    attitude_gyro_bias_rw_radps_sqrts: float,
 ) -> NDArray[np.float64]:
-    """F, Q and B of one prediction step (bias in NED).
+    """F, Q and B of one prediction step (bias in NED), and Q of the roll/pitch side filters.
 
     Parameters
     ----------
@@ -222,12 +231,15 @@ def build_process_model(
         1-sigma white heading-rate error per IMU sample [rad/s] (held over dt).
     gyro_bias_rw_radps_sqrts : float
         Gyro-bias random walk [rad/s/sqrt(s)].
+    attitude_gyro_noise_radps, attitude_gyro_bias_rw_radps_sqrts : float
+        The same two for the roll and pitch side filters [angle, Euler-rate bias].
 
     Returns
     -------
-    ndarray, shape (3, 8, 8)
-        ``[F, Q, B_padded]``: transition F, process noise Q, and the control matrix B in the
-        first 3 columns of the third slice (the rest zero).
+    ndarray, shape (4, 8, 8)
+        ``[F, Q, B_padded, Q_att_padded]``: transition F, process noise Q, the control matrix
+        B in the first 3 columns of the third slice, and the 2x2 process noise of each
+        [angle, bias] side filter in the top-left of the fourth (the rest zero).
     """
     dt = float(dt_s)
     F = np.eye(NX)
@@ -258,7 +270,11 @@ def build_process_model(
     for r in range(2):
         for c in range(2):
             Q[hidx[r], hidx[c]] = q_head[r, c]
-    return np.stack([F, Q, B])
+    # angle' = rate - b, b' = w: the chain of [psi, b_g] with the attitude's own noise
+    Q_att = np.zeros((NX, NX))
+    Q_att[:2, :2] = s2 @ q_continuous_white_noise(2, dt, attitude_gyro_bias_rw_radps_sqrts**2) @ s2
+    Q_att[0, 0] += (dt * attitude_gyro_noise_radps) ** 2
+    return np.stack([F, Q, B, Q_att])
 
 
 def build_measurement_models(
@@ -650,10 +666,10 @@ def imu_predict(
         th_dot = cphi * gyro_b[1] - sphi * gyro_b[2] - att[A_B_THETA]
         att[A_PHI] = phi + dt * phi_dot
         att[A_THETA] = th + dt * th_dot
-        # angle' = rate - b, b' = w: the same chain and Q as [psi, b_g]
-        q00 = model[1, IX_PSI, IX_PSI]
-        q01 = model[1, IX_PSI, IX_BG]
-        q11 = model[1, IX_BG, IX_BG]
+        # angle' = rate - b, b' = w: the chain of [psi, b_g], its Q in the model's 4th slice
+        q00 = model[3, 0, 0]
+        q01 = model[3, 0, 1]
+        q11 = model[3, 1, 1]
         p_phi_before = att[A_P_PHI]
         p_theta_before = att[A_P_THETA]
         for i in (A_P_PHI, A_P_THETA):

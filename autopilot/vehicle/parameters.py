@@ -875,6 +875,18 @@ def _navigation_specs() -> list[ParameterSpec]:
             config="navigation.gyro_bias_rw_radps_sqrts",
         ),
         ParameterSpec(
+            "NAV_AGYR_NSE", _R, _NAV.attitude_gyro_noise_radps, 0.00001, 1.0, "rad/s",
+            "Navigation filter: gyro white-noise standard deviation of the roll/pitch"
+            " estimate (process noise; the MEMS gyro at 50 Hz).",
+            config="navigation.attitude_gyro_noise_radps",
+        ),
+        ParameterSpec(
+            "NAV_AGYRB_NSE", _R, _NAV.attitude_gyro_bias_rw_radps_sqrts, 0.0, 0.1, "rad/s^2",
+            "Navigation filter: roll/pitch gyro bias random-walk rate; the smaller, the"
+            " longer a GNSS/INS outage stays trusted; 0 freezes the bias.",
+            config="navigation.attitude_gyro_bias_rw_radps_sqrts",
+        ),
+        ParameterSpec(
             "NAV_GPS_P_NSE", _R, 0.02, 0.001, 50.0, "m",
             "Navigation filter: GNSS horizontal position noise standard deviation"
             " (thesis Table 4.1: 2 cm).",
@@ -894,7 +906,10 @@ def _navigation_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "NAV_POS_SIGMAX", _R, _NAV.pos_sigma_max_m, 0.1, 100.0, "m",
             "Navigation filter: the position is no longer trusted once its 1-sigma"
-            " horizontal uncertainty exceeds this (for example in a long GNSS gap).",
+            " horizontal uncertainty exceeds this (for example in a long GNSS gap). The"
+            " default keeps a 30 s GNSS outage at 1 m/s trusted (1-sigma 3.3 m, true error"
+            " at most 3.9 m measured in the thesis mission) and stops trusting about 33 s"
+            " into an outage.",
             config="navigation.pos_sigma_max_m",
         ),
     ]  # fmt: skip

@@ -17,6 +17,8 @@ SIGMAS = dict(
     accel_bias_rw_mps2_sqrts=0.002,
     gyro_noise_radps=0.003,
     gyro_bias_rw_radps_sqrts=1e-4,
+    attitude_gyro_noise_radps=3.5e-4,
+    attitude_gyro_bias_rw_radps_sqrts=3e-6,
 )
 
 
@@ -56,7 +58,7 @@ def test_the_running_autopilot_does_not_import_filterpy():
 
 def test_process_model_blocks():
     dt = 0.02
-    F, Q, B = kf.build_process_model(dt, **SIGMAS)
+    F, Q, B, Q_att = kf.build_process_model(dt, **SIGMAS)
     qa, qb = SIGMAS["accel_noise_mps2"] ** 2, SIGMAS["accel_bias_rw_mps2_sqrts"] ** 2
     qg, qbg = SIGMAS["gyro_noise_radps"] ** 2, SIGMAS["gyro_bias_rw_radps_sqrts"] ** 2
     # per axis chain p' = v, v' = a - b (piecewise-constant white accel, continuous bias walk)
@@ -70,6 +72,13 @@ def test_process_model_blocks():
     assert Q[kf.IX_N, kf.IX_E] == 0.0  # axes independent
     assert Q[kf.IX_PSI, kf.IX_PSI] == pytest.approx(dt**2 * qg + dt**3 / 3 * qbg, rel=1e-12)
     assert Q[kf.IX_PSI, kf.IX_BG] == pytest.approx(-(dt**2) / 2 * qbg, rel=1e-12)
+    # the roll/pitch side filters' [angle, bias] chain, with the attitude's own noise
+    qa_g = SIGMAS["attitude_gyro_noise_radps"] ** 2
+    qa_b = SIGMAS["attitude_gyro_bias_rw_radps_sqrts"] ** 2
+    assert Q_att[0, 0] == pytest.approx(dt**2 * qa_g + dt**3 / 3 * qa_b, rel=1e-12)
+    assert Q_att[0, 1] == Q_att[1, 0] == pytest.approx(-(dt**2) / 2 * qa_b, rel=1e-12)
+    assert Q_att[1, 1] == pytest.approx(dt * qa_b, rel=1e-12)
+    assert not Q_att[2:].any() and not Q_att[:, 2:].any()
     np.testing.assert_array_equal(Q, Q.T)
     assert np.linalg.eigvalsh(Q).min() > -1e-20
     # exact for a constant acceleration: p = p0 + v0 dt + a dt^2 / 2
@@ -215,7 +224,7 @@ def test_attitude_side_filter_agrees_with_filterpy_and_learns_the_gyro_bias():
     rng = np.random.default_rng(5)
     dt = 0.02
     model = kf.build_process_model(dt, **SIGMAS)
-    Q2 = model[1][np.ix_([kf.IX_PSI, kf.IX_BG], [kf.IX_PSI, kf.IX_BG])]
+    Q2 = model[3][:2, :2]
     var = math.radians(0.1) ** 2
     buf, work = kf.new_state_buffer(), np.zeros(kf.NW)
     _x, P, att, _d = kf.state_views(buf)

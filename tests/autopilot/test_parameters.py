@@ -83,6 +83,8 @@ REQUIRED = [
     "NAV_ACCB_NSE",
     "NAV_GYR_NSE",
     "NAV_GYRB_NSE",
+    "NAV_AGYR_NSE",
+    "NAV_AGYRB_NSE",
     "NAV_GPS_P_NSE",
     "NAV_GPS_V_NSE",
     "NAV_HDG_NSE",
@@ -177,7 +179,7 @@ def test_table_refuses_duplicates_and_empty():
 def test_every_required_parameter_is_declared(table):
     missing = sorted(set(REQUIRED) - set(table.names))
     assert missing == []
-    assert len(table) == len(REQUIRED) == 77
+    assert len(table) == len(REQUIRED) == 79
     assert all(len(name) <= 16 for name in table.names)
 
 
@@ -319,7 +321,7 @@ def test_markdown_command_prints_every_parameter(capsys):
     assert main(["--markdown"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "`" in line]
-    assert len(rows) == 77
+    assert len(rows) == 79
     assert "| 1 | `CRS_CTRL` | INT8 | 2 | 0 .. 2 | - |" in out
     assert "Values: 0 = PID, 1 = PID-SMC, 2 = STC." in out
 
