@@ -66,7 +66,7 @@ def test_list_returns_every_index_with_count(vehicle):
     out = vehicle.handle(request_list(), 0.0)
     received = on_the_wire(out)
     count = len(vehicle.table)
-    assert count == 77
+    assert count == 79
     assert [m.param_index for m in received] == list(range(count))
     assert {m.param_count for m in received} == {count}
     assert [m.param_id for m in received] == list(vehicle.table.names)
@@ -74,7 +74,7 @@ def test_list_returns_every_index_with_count(vehicle):
 
 
 def test_list_to_component_zero_is_answered_other_system_ignored(vehicle):
-    assert len(vehicle.handle(request_list(target_component=0), 0.0)) == 77
+    assert len(vehicle.handle(request_list(target_component=0), 0.0)) == 79
     assert vehicle.handle(request_list(target_system=2), 0.0) == []
     assert vehicle.handle(request_list(target_component=2), 0.0) == []
 
@@ -92,18 +92,18 @@ def test_read_by_name_and_by_index(vehicle):
     (by_name,) = on_the_wire(vehicle.handle(request_read(b"WP_SPEED"), 0.0))
     (by_index,) = on_the_wire(vehicle.handle(request_read(b"IGNORED", index), 0.0))
     for msg in (by_name, by_index):
-        assert (msg.param_id, msg.param_index, msg.param_count) == ("WP_SPEED", index, 77)
+        assert (msg.param_id, msg.param_index, msg.param_count) == ("WP_SPEED", index, 79)
         assert msg.param_value == pytest.approx(1.0)
         assert msg.param_type == mavlink.MAV_PARAM_TYPE_REAL32
 
 
 def test_unknown_read_gets_no_reply_but_an_event(vehicle, events):
     assert vehicle.handle(request_read(b"NO_SUCH"), 0.0) == []
-    assert vehicle.handle(request_read(b"", 77), 0.0) == []
+    assert vehicle.handle(request_read(b"", 79), 0.0) == []
     assert vehicle.handle(request_read(b"WP_SPEED", -2), 0.0) == []
     assert [type(e) for e in events] == [ParameterUnknown] * 3
     assert events[0].name == "NO_SUCH" and events[0].requester == GCS
-    assert "expected param_index 0..76 or -1, got 77" in events[1].reason
+    assert "expected param_index 0..78 or -1, got 79" in events[1].reason
     assert "expected param_index >= -1, got -2" in events[2].reason
 
 

@@ -214,7 +214,7 @@ def test_missing_indices_re_requested_by_index():
     for msg in step.send:
         (reply,) = vehicle_reply(vehicle, msg)
         step = client.handle(reply, 1.3)
-    assert step.finished.outcome is Outcome.DONE and len(step.finished.values) == 77
+    assert step.finished.outcome is Outcome.DONE and len(step.finished.values) == 79
 
 
 # -- with 30 % loss each way -------------------------------------------------------------
