@@ -938,9 +938,10 @@ def _failsafe_specs() -> list[ParameterSpec]:
         ParameterSpec(
             "FS_EKF_ACTION", _I8, 1, 0, 1, "",
             "Action when the navigation filter is no longer trusted (NAV_POS_SIGMAX):"
-            " report only, or switch to HOLD, in which the boat keeps its heading and asks"
-            " for zero surge speed over ground (dead reckoned) instead of stopping its"
-            " propellers, until navigation is trusted again (then FS_CLEAR_ACTION).",
+            " report only, or switch to HOLD, in which the boat heads into the current"
+            " estimated while navigation was trusted at low thrust (its speed through the"
+            " water, at most 0.5 m/s) instead of stopping its propellers, until navigation is"
+            " trusted again (then FS_CLEAR_ACTION).",
             values={0: "none (report only)", 1: "HOLD"},
             config="failsafe.ekf_action_hold", to_config=bool,
         ),

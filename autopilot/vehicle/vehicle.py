@@ -9,7 +9,7 @@ Modes (ArduPilot Rover numbering, see ``autopilot.vehicle.modes``):
 - MANUAL: MANUAL_CONTROL sticks drive the propellers (x = forward, r = yaw); no input for
   ``MANUAL_TIMEOUT_S`` of simulated time stops them.
 - HOLD: propellers stopped (ArduPilot Rover's HOLD for a boat without a motor brake); after
-  a navigation failsafe the heading is kept at zero surge speed over ground instead (below).
+  a navigation failsafe the boat heads into the estimated current at low thrust (below).
 - LOITER: hold position against the current around the point where it was entered
   (``autopilot.vehicle.loiter``, ArduPilot Rover's mode_loiter.cpp, LOIT_RADIUS).
 - AUTO: fly the MISSION plan from its current item (``autopilot.vehicle.mission_runner``);
@@ -33,15 +33,16 @@ silent for FS_GCS_TIMEOUT seconds of *link* time (FS_GCS_ENABLE, FS_ACTION). Lin
 shell's monotonic clock: a GCS heartbeat arrives once a wall-clock second whatever the
 simulation speed, so simulated time would trip the failsafe at any speed-up. The navigation
 failsafe is checked on the step, in simulated time (the filter's clock). While navigation is
-not trusted the boat does not stop dead: HOLD keeps the heading it had and asks for zero surge
-speed over ground, dead reckoned (the filter has no estimate of the current to head into; a
-boat that was loitering already faces into it). When a failsafe clears, FS_CLEAR_ACTION
-chooses LOITER where the boat is, or AUTO from the mission item it was flying to. A failsafe
-after which the mission will not resume (FS_CLEAR_ACTION = LOITER) says so once, in a
-STATUSTEXT starting with ``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is
-the other end of a mission short of its goal); so does an AUTO mission that the obstacle
-avoidance holds (no path, or a fence breach with FENCE_ACTION = HOLD). A ground station's run
-ends on either.
+not trusted the boat does not stop dead: HOLD heads into the current estimated while it was
+trusted (``autopilot.navigation.water_current``) at its speed through the water, at most
+UNTRUSTED_SPEED_MAX_MPS, taken from the surge model (4.8) rather than the dead-reckoned
+velocity; without an estimate yet it keeps the heading it had at zero surge speed over
+ground. When a failsafe clears, FS_CLEAR_ACTION chooses LOITER where the boat is, or AUTO
+from the mission item it was flying to. A failsafe after which the mission will not resume
+(FS_CLEAR_ACTION = LOITER) says so once, in a STATUSTEXT starting with
+``autopilot.vehicle.modes.MISSION_STOPPED`` (``Dock failed: ...`` is the other end of a
+mission short of its goal); so does an AUTO mission that the obstacle avoidance holds (no
+path, or a fence breach with FENCE_ACTION = HOLD). A ground station's run ends on either.
 
 The plant link (FS_PLANT_TIMEOUT, checked by the node on the link clock): a plant that sends
 no sensor step for that long, while it is not waiting for our answer, is reported lost
@@ -73,6 +74,7 @@ from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.navigation.measurements import AttitudeSample, GnssSample, ImuSample
+from autopilot.navigation.water_current import CurrentEstimator
 from autopilot.vehicle.configuration import (
     AutopilotConfiguration,
     VesselModel,
@@ -130,6 +132,13 @@ _HOLD = Mode.HOLD
 #: MIS_DONE_BEHAVE values (0 is HOLD).
 DONE_LOITER, DONE_HOLD_DISARM = 1, 2
 
+#: The current estimate is sampled this often [s of simulated time] while navigation is
+#: trusted and its latest GNSS fix is younger than CURRENT_GNSS_MAX_AGE_S [s].
+CURRENT_SAMPLE_S = 1.0
+CURRENT_GNSS_MAX_AGE_S = 0.5
+#: While navigation is not trusted the boat heads into the estimated current at its speed
+#: through the water, but no faster than this [m/s]: low thrust.
+UNTRUSTED_SPEED_MAX_MPS = 0.5
 #: Docking approach: slower than this over ground the course is taken as the heading [m/s].
 DOCK_COURSE_MIN_MPS = 0.05
 
@@ -262,6 +271,10 @@ class Vehicle:
         # LOITER's point (and RTL's and GUIDED's at their destination); None when not loitering
         self._loiter: LoiterPoint | None = None
         self._hold_heading_rad: float | None = None  # HOLD's heading in a navigation failsafe
+        self.current = CurrentEstimator()
+        """The ocean current, estimated while navigation is trusted (water_current)."""
+        self._current_next_s = 0.0
+        self._u_water_mps = 0.0  # surge through the water of the model (4.8), untrusted HOLD
         self._entering: Mode | None = None
         self._ekf_action_hold = self.config.failsafe.ekf_action_hold
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
@@ -638,6 +651,8 @@ class Vehicle:
         until navigation is ready (then FS_CLEAR_ACTION)."""
         self._plant_lost = False
         self.nav = NavigationFilter(self.config.navigation)
+        self.current.reset()
+        self._current_next_s = 0.0
         self._last_control_t = None
         self._hold_heading_rad = None
         self._manual = (0.0, 0.0, -math.inf)
@@ -922,6 +937,8 @@ class Vehicle:
         last = self._last_control_t
         dt = 0.0 if last is None or not t > last else t - last
         self._last_control_t = t
+        if t >= self._current_next_s:
+            self._sample_current(t)
         self._output_in_out = False
         self._last_output = None
         nav = self.nav
@@ -955,7 +972,7 @@ class Vehicle:
         loiter = self._loiter
         if mode is _HOLD:
             if self._hold_heading_rad is not None:
-                return self._heading_step(self._hold_heading_rad, 0.0, dt)
+                return self._untrusted_step(dt)
             self.commands = _STOPPED
             return _STOPPED
         if follower is None and docking is None and loiter is None:
@@ -966,9 +983,13 @@ class Vehicle:
                 self._ekf_failsafe = True
                 self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
                 self._hold_heading_rad = nav.psi_rad
+                # surge through the water: over ground minus the current's part along the bow
+                vc_n, vc_e = self.current.velocity_ne
+                c, s = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
+                self._u_water_mps = nav.u_mps - (c * vc_n + s * vc_e)
                 self._failsafe_acts(Mode.HOLD, "EKF")
             # also in a mode chosen during the failsafe, until navigation is trusted again
-            return self._heading_step(self._hold_heading_rad, 0.0, dt)
+            return self._untrusted_step(dt)
         if loiter is not None:
             return self._loiter_step(loiter, dt)
         if docking is None and self._berth_leg is not None and self._docking_due():
@@ -1093,6 +1114,40 @@ class Vehicle:
             shaft_speed_to_command(out.n2, inv_max, inv_min),
         )
         return self.commands
+
+    def _sample_current(self, t: float) -> None:
+        """A sample of the current estimate from the chain's surge force of the step before,
+        u_r = tau_1 / d_u (4.8), while navigation is trusted and fed by GNSS."""
+        self._current_next_s = t + CURRENT_SAMPLE_S
+        nav = self.nav
+        out = self.last_output
+        if out is None or not nav.trustworthy or nav.time_since_gnss_s > CURRENT_GNSS_MAX_AGE_S:
+            return
+        u_r = out.tau_1 / self.config.surge.d_u
+        self.current.update(t, nav.vel_n, nav.vel_e, nav.psi_rad, nav.r_radps, u_r)
+
+    def _untrusted_step(self, dt: float) -> tuple[float, float]:
+        """HOLD while navigation is not trusted: head into the estimated current and ask for
+        a surge speed through the water equal to its speed (at most UNTRUSTED_SPEED_MAX_MPS),
+        so that the boat stays near where it lost trust instead of drifting off. The speed
+        through the water is the surge model's response to the chain's own force,
+        m_u u_dot + d_u u = tau_1 (4.8), not the dead-reckoned speed, whose error grows
+        without GNSS. Without a current estimate: the heading it had, at zero surge speed over
+        ground (dead reckoned)."""
+        current = self.current
+        if not current.valid:
+            return self._heading_step(self._hold_heading_rad, 0.0, dt)
+        nav = self.nav
+        psi, r, u = nav.psi_rad, nav.r_radps, self._u_water_mps
+        psi_r = math.atan2(-math.sin(current.direction_rad), -math.cos(current.direction_rad))
+        u_r = min(current.speed_mps, UNTRUSTED_SPEED_MAX_MPS)
+        if not self._engaged:
+            self.loop.engage(psi, r, u)
+            self._engaged = True
+        commands = self._chain_step(psi, r, u, psi_r, u_r, dt)
+        surge = self.config.surge
+        self._u_water_mps = u + dt * (self._last_output.tau_1 - surge.d_u * u) / surge.m_u
+        return commands
 
     def _heading_step(self, psi_r: float, u_r: float, dt: float) -> tuple[float, float]:
         """The control chain steering the heading to ``psi_r`` [rad] at the surge speed over

@@ -3,9 +3,9 @@
 Through 30 s without GNSS (60..90 s, over the turn at the second waypoint) navigation
 dead-reckons on the IMU and stays trusted: its 1-sigma reaches about 3.3 m, below
 NAV_POS_SIGMAX (4 m), the true error stays below that too, and the mission goes on to its berth.
-A longer outage (60..180 s) loses trust about 33 s in; the boat keeps its heading at zero speed
-over ground until GNSS is back, then FS_CLEAR_ACTION chooses: resume the mission, or loiter
-where it is, in which case the ground station's run ends at once with the reason.
+A longer outage (60..180 s) loses trust about 33 s in; the boat heads into the current it
+estimated at low thrust until GNSS is back, then FS_CLEAR_ACTION chooses: resume the mission,
+or loiter where it is, in which case the ground station's run ends at once with the reason.
 """
 
 import numpy as np
@@ -111,6 +111,7 @@ def test_with_stay_chosen_the_boat_loiters_where_navigation_is_trusted_again(sit
             lambda b: any(text.startswith("EKF failsafe:") for _, text in b.statustexts),
             within_s=120,
         )
+        fs_ne = boat.truth.position_ne
         t_loiter = boat.wait_mode("LOITER", within_s=120)
         loiter_ne = boat.truth.position_ne
         boat.step(90.0)
@@ -118,9 +119,11 @@ def test_with_stay_chosen_the_boat_loiters_where_navigation_is_trusted_again(sit
         truth = boat.truth
         assert 90.0 < t_fs < 100.0 and 180.0 <= t_loiter < 182.0  # s: trust lost, GNSS back
         assert boat.mode == "LOITER"
-        # untrusted, it held its heading at zero surge speed over ground (dead reckoned);
-        # then it loiters around the point where navigation was trusted again, where HOLD
-        # with the propellers off drifted 0.46 m/s x 90 s = 41 m
+        # untrusted for 87 s, it headed into the current it had estimated, at its speed
+        # through the water: it stayed near where it lost trust, where the propellers off
+        # would have drifted 0.46 m/s x 87 s = 40 m
+        assert np.hypot(loiter_ne[0] - fs_ne[0], loiter_ne[1] - fs_ne[1]) < 8.0  # m
+        # then it loiters around the point where navigation was trusted again
         after = truth.t >= t_loiter
         assert np.max(truth.distance_to(*loiter_ne)[after]) < 4.0  # m
         assert any(
