@@ -2,7 +2,7 @@
 
 First on a seeded synthetic kinematic boat run (its own truth generator), then on the real
 plant core (plant.sim.PlantSim) driven open loop: straight, a turn with differential thrust
-through 180 deg, a 10 s GNSS/INS outage; the plant's readings are converted to the
+through 180 deg, a 10 s and a 30 s GNSS/INS outage; the plant's readings are converted to the
 estimator's measurement types as the autopilot's MAVLink node does (lat/lon -> NED with
 plant.geodesy) and compared with the plant's true state.
 """
@@ -269,7 +269,7 @@ def test_gnss_gap_10s_dead_reckoning_keeps_error_under_2m():
     tsg = np.array([e.time_since_gnss_s for e in ests])
     assert tsg[in_gap].max() == pytest.approx(10.08, abs=1e-6)  # last fix 11.9 s, next 22.0 s
     assert sig[in_gap].max() > 5 * sig[run.t < 12.0][-1]  # uncertainty grows honestly
-    assert all(e.trustworthy for e in ests[1:])  # 10 s stays within the 2 m threshold
+    assert all(e.trustworthy for e in ests[1:])  # 10 s stays within the trust threshold
     assert err[in_gap].max() < 3.0 * sig[in_gap][np.argmax(err[in_gap])]
     after = run.t > 24.0
     assert err[after].max() < 0.05  # GNSS back: converged again
@@ -432,15 +432,16 @@ def _ned_velocity(s: np.ndarray) -> tuple[float, float]:
     return vn, ve
 
 
-@pytest.fixture(scope="module")
-def plant_run():
+def _plant_run(outage_s: tuple[float, float], duration_s: float) -> np.ndarray:
+    """The plant driven open loop at about 1 m/s with a starboard turn (15..35 s) and one
+    GNSS/INS outage; a row per estimate: truth, estimate, 1-sigma, trust, raw GNSS."""
     scenario = Scenario(
         seed=7,
         initial=InitialPose(
             north_m=5.0, east_m=-3.0, heading_rad=math.radians(150.0), surge_mps=1.0
         ),
         current=CurrentParameters(V_c0=0.15, beta_c0=math.radians(60.0), fixed=True),
-        gnss=GnssParameters(outages_s=(PLANT_OUTAGE,)),
+        gnss=GnssParameters(outages_s=(outage_s,)),
     )
     sim = PlantSim(scenario)
     origin = scenario.origin
@@ -472,7 +473,7 @@ def plant_run():
             )  # fmt: skip
 
     feed(sim.reset())
-    for k in range(round(PLANT_DURATION_S / sim.h_s)):
+    for k in range(round(duration_s / sim.h_s)):
         t = k * sim.h_s
         if 15.0 <= t < 35.0:  # left harder than right: turn to starboard (through 180 deg)
             n_l, n_r = 0.8 * n_max, 0.45 * n_max
@@ -480,6 +481,11 @@ def plant_run():
             n_l = n_r = 0.6 * n_max
         feed(sim.step(n_l, n_r))
     return np.array(rec)
+
+
+@pytest.fixture(scope="module")
+def plant_run():
+    return _plant_run(PLANT_OUTAGE, PLANT_DURATION_S)
 
 
 def test_plant_run_filter_beats_raw_gnss(plant_run):
@@ -518,5 +524,22 @@ def test_plant_run_outage_dead_reckoning(plant_run):
     sigma = r[:, 16]
     assert sigma[gap].max() > 10 * sigma[(t > 5.0) & (t < PLANT_OUTAGE[0])].max()
     assert (err[gap] < 3.0 * sigma[gap] + 0.05).all()
-    assert (r[:, 17] == (sigma <= 2.0)).all()  # trustworthy follows the 2 m threshold
+    sigma_max = NavigationParameters().pos_sigma_max_m
+    assert (r[:, 17] == (sigma <= sigma_max)).all()  # trustworthy follows the threshold
     assert err[t > PLANT_OUTAGE[1] + 3.0].max() < 0.05  # GNSS back: converged again
+
+
+def test_plant_run_30_s_outage_at_1_mps_stays_trusted_within_the_bound():
+    """The estimator docstring's bound: 30 s without GNSS/INS on a straight run at 1 m/s
+    (after the turn; a turning boat averages its hull-fixed errors out) stays trusted, its
+    1-sigma below NAV_POS_SIGMAX's 4 m, and the true error below that too."""
+    outage = (36.0, 66.0)
+    r = _plant_run(outage, 68.0)
+    t = r[:, 0]
+    gap = (t >= outage[0]) & (t < outage[1])
+    assert np.hypot(r[gap, 3], r[gap, 4]).mean() == pytest.approx(1.0, abs=0.1)  # m/s
+    err = np.hypot(r[:, 8] - r[:, 1], r[:, 9] - r[:, 2])
+    sigma_max = NavigationParameters().pos_sigma_max_m
+    assert r[gap, 17].all()
+    assert 1.0 < r[gap, 16].max() < sigma_max  # m: grows honestly, stays trusted
+    assert err[gap].max() < sigma_max  # m
