@@ -58,7 +58,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import Enum, IntEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -147,6 +147,81 @@ class MissionState(IntEnum):
     ACTIVE = 3
     PAUSED = 4
     COMPLETE = 5
+
+
+class AutoPhase(Enum):
+    """What AUTO is doing (:attr:`Vehicle.auto_phase`), a state machine of its own::
+
+        ENTERING    AUTO chosen (or re-entered: new plan, new current item, arming); the
+                    route is built at the next control step, from the current item (items
+                    within the acceptance radius count as reached); no route -> HOLD
+        ROUTE       path following (LOS guidance and the control chain in one compiled step)
+                    along the mission's targets, each reached -> MISSION_ITEM_REACHED and the
+                    next one; an avoidance replan -> DETOUR; the berth's leg -> BERTH_LEG;
+                    the last target -> COMPLETE
+        DETOUR      path following on the replanned points round the obstacles, back to
+                    ROUTE (or BERTH_LEG) at the rejoin point; no path or a fence breach
+                    (FENCE_ACTION HOLD) -> HOLD
+        BERTH_LEG   path following toward the berth (NAV_LAND) until the boat is inside the
+                    docking radius, off any detour, with a clear line to the approach's
+                    entry -> DOCKING; a replan -> DETOUR
+        DOCKING     the docking manoeuvre (``autopilot.docking.maneuver``); docked ->
+                    COMPLETE; failed ("Dock failed: ...") -> HOLD
+        COMPLETE    MIS_DONE_BEHAVE: HOLD, LOITER at the last waypoint, or HOLD and disarm;
+                    docked: AUTO holds the berth
+
+    A failsafe, or any other mode chosen, leaves AUTO from every phase; a failsafe that
+    clears with FS_CLEAR_ACTION = AUTO comes back through ENTERING at the item it left.
+    """
+
+    ENTERING = "entering"
+    ROUTE = "route"
+    DETOUR = "detour"
+    BERTH_LEG = "berth leg"
+    DOCKING = "docking"
+    COMPLETE = "complete"
+
+
+@dataclass(frozen=True)
+class Transition:
+    """How a mode change is carried out (:meth:`Vehicle._change_mode`); the module's
+    ``_REQUESTED`` .. ``_SILENT`` name the six ways the vehicle changes mode.
+
+    Attributes
+    ----------
+    checked : bool
+        A request: refused if the mode cannot be entered, a no-op if it is the mode already.
+    announce : bool
+        "Mode X" STATUSTEXT when the mode changes.
+    pause_mission : bool
+        An ACTIVE mission left for a mode other than AUTO becomes PAUSED.
+    enter : bool
+        Exit of the old mode and deferred entry of the new one; False: the caller sets the
+        new mode's state itself.
+    """
+
+    checked: bool = False
+    announce: bool = False
+    pause_mission: bool = False
+    enter: bool = False
+
+
+#: A mode the user asked for (DO_SET_MODE, and a fence breach's HOLD).
+_REQUESTED = Transition(checked=True, announce=True, pause_mission=True, enter=True)
+#: MISSION_START: AUTO, entered again from its new current item when it is AUTO already.
+_STARTED = Transition(announce=True, enter=True)
+#: The mode already, entered again: a new plan or current item in AUTO, arming.
+_REENTER = Transition(enter=True)
+#: A failsafe acting or clearing: its own STATUSTEXT names the mode; an ACTIVE mission is
+#: paused by the failsafe (it keeps the item to resume), not here.
+_FAILSAFE = Transition(enter=True)
+#: Announced, the new mode's state set by the caller: GUIDED's target, LOITER at a finished
+#: mission's last waypoint, HOLD after a failed docking (the caller pauses the mission).
+_ANNOUNCED = Transition(announce=True)
+#: A silent HOLD: after an AUTO or DOCK entry that found no route or berth, and at the end of
+#: a mission (MIS_DONE_BEHAVE HOLD); the guidance is gone already, the avoidance keeps its
+#: state, the HEARTBEAT shows the mode.
+_SILENT = Transition()
 
 
 class CommandResult(NamedTuple):
@@ -402,6 +477,24 @@ class Vehicle:
         return self._last_output
 
     @property
+    def auto_phase(self) -> AutoPhase | None:
+        """AUTO's phase (:class:`AutoPhase`), None in any other mode."""
+        if self.mode is not Mode.AUTO:
+            return None
+        if self.mission_state is MissionState.COMPLETE:
+            return AutoPhase.COMPLETE
+        if self._docking is not None:
+            return AutoPhase.DOCKING
+        los = self._los
+        if los is None:
+            return AutoPhase.ENTERING
+        if los.active_index < self._route_offset:
+            return AutoPhase.DETOUR
+        if self._berth_leg is not None:
+            return AutoPhase.BERTH_LEG
+        return AutoPhase.ROUTE
+
+    @property
     def target_ne(self) -> tuple[float, float] | None:
         """The point guidance steers to (north, east) [m], None when not following a path."""
         if self._los is None:
@@ -452,7 +545,7 @@ class Vehicle:
         )
         self.events.append(MissionCurrentChanged())
         if self.mode is Mode.AUTO and self.armed:
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _REENTER)
 
     # ------------------------------------------------------------------ commands
     def arm(self, *, force: bool = False) -> CommandResult:
@@ -476,7 +569,7 @@ class Vehicle:
         self._hold_heading_rad = self._failsafe_mission_seq = None
         self._say("Armed")
         self.events.append(TimeMark())
-        self._enter(self.mode)
+        self._change_mode(self.mode, _REENTER)
         return ACCEPTED
 
     def disarm(self, *, force: bool = False) -> CommandResult:
@@ -492,21 +585,7 @@ class Vehicle:
 
     def set_mode(self, mode: Mode) -> CommandResult:
         """Change mode. AUTO needs a mission; GUIDED is entered by a target command."""
-        if mode is Mode.AUTO and first_nav_seq(self.plan) is None:
-            return CommandResult(MAV_RESULT_FAILED, "AUTO: no mission loaded")
-        if mode is Mode.DOCK and self._plan_berth() is None:
-            return CommandResult(
-                MAV_RESULT_FAILED, "DOCK: no berth (NAV_LAND) in the mission, or no position"
-            )
-        if mode is self.mode:
-            return ACCEPTED
-        self.mode = mode
-        self._say(f"Mode {mode.name}")
-        if mode is not Mode.AUTO and self.mission_state is MissionState.ACTIVE:
-            self.mission_state = MissionState.PAUSED
-            self.events.append(MissionCurrentChanged())
-        self._enter(mode)
-        return ACCEPTED
+        return self._change_mode(mode, _REQUESTED)
 
     def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
         """MAV_CMD_MISSION_START: AUTO from ``first`` (0 = the first item)."""
@@ -522,10 +601,7 @@ class Vehicle:
         self.mission_seq = seq
         self.mission_state = MissionState.NOT_STARTED
         self.events.append(MissionCurrentChanged())
-        if self.mode is not Mode.AUTO:
-            self.mode = Mode.AUTO
-            self._say("Mode AUTO")
-        self._enter(Mode.AUTO)
+        self._change_mode(Mode.AUTO, _STARTED)
         return ACCEPTED
 
     def set_mission_current(self, seq: int) -> CommandResult:
@@ -539,7 +615,7 @@ class Vehicle:
             self.mission_state = MissionState.NOT_STARTED
         self.events.append(MissionCurrentChanged())
         if self.mode is Mode.AUTO and self.armed:
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _REENTER)
         return ACCEPTED
 
     def change_speed(self, speed_mps: float) -> CommandResult:
@@ -585,9 +661,7 @@ class Vehicle:
             if result.result != MAV_RESULT_ACCEPTED:
                 return result
         target = self.origin.to_ned(lat_deg, lon_deg)
-        if self.mode is not Mode.GUIDED:
-            self.mode = Mode.GUIDED
-            self._say("Mode GUIDED")
+        self._change_mode(Mode.GUIDED, _ANNOUNCED)
         self._go_point(target)
         return ACCEPTED
 
@@ -667,8 +741,7 @@ class Vehicle:
                     SEVERITY_CRITICAL,
                 )
         self._failsafe_mode = action
-        self.mode = action
-        self._enter(action)
+        self._change_mode(action, _FAILSAFE)
 
     def _ekf_failsafe_cleared(self) -> None:
         self._ekf_failsafe = False
@@ -688,26 +761,71 @@ class Vehicle:
         if self.config.failsafe.clear_resume and seq is not None:
             self._say(f"{text}, resuming AUTO at item {seq}", SEVERITY_NOTICE)
             self.mission_seq = seq
-            self.mode = Mode.AUTO
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _FAILSAFE)
         else:
             self._say(f"{text}, LOITER", SEVERITY_NOTICE)
-            self.mode = Mode.LOITER
-            self._enter(Mode.LOITER)
+            self._change_mode(Mode.LOITER, _FAILSAFE)
 
     # ------------------------------------------------------------------ mode logic
-    def _enter(self, mode: Mode) -> None:
-        # The route is built at the next control step, from the estimate of that step: a
-        # command's effect then does not depend on when between two steps it arrived.
+    def _change_mode(self, mode: Mode, how: Transition) -> CommandResult:
+        """The one place the mode changes: to ``mode``, the way ``how`` says.
+
+        In this order: the checks of a requested mode (refused: nothing changes; the mode
+        it already is: accepted, nothing changes), the mode, its "Mode X" STATUSTEXT if it
+        changed, a mission ACTIVE left for a mode other than AUTO marked PAUSED, then the
+        exit of the old mode (its guidance, docking, loiter point and avoidance state
+        dropped) and the entry of the new one, deferred to the next control step (armed
+        only). A transition without ``how.enter`` leaves the old state to the caller, which
+        sets the new mode's own (GUIDED's target, a loiter point, a stop); see
+        :class:`Transition` for which transition skips what.
+        """
+        if how.checked:
+            refusal = self._mode_refusal(mode)
+            if refusal is not None:
+                return refusal
+            if mode is self.mode:
+                return ACCEPTED
+        changed = mode is not self.mode
+        self.mode = mode
+        if how.announce and changed:
+            self._say(f"Mode {mode.name}")
+        if (
+            how.pause_mission
+            and mode is not Mode.AUTO
+            and self.mission_state is MissionState.ACTIVE
+        ):
+            self.mission_state = MissionState.PAUSED
+            self.events.append(MissionCurrentChanged())
+        if how.enter:
+            self._exit_mode()
+            # The new mode's route is built at the next control step, from the estimate of that
+            # step: a command's effect then does not depend on when between two steps it arrived.
+            self._entering = mode if self.armed else None
+            self.avoidance.reset()
+        return ACCEPTED
+
+    def _mode_refusal(self, mode: Mode) -> CommandResult | None:
+        """Why a requested ``mode`` cannot be entered, None if it can: AUTO needs a mission,
+        DOCK a berth."""
+        if mode is Mode.AUTO and first_nav_seq(self.plan) is None:
+            return CommandResult(MAV_RESULT_FAILED, "AUTO: no mission loaded")
+        if mode is Mode.DOCK and self._plan_berth() is None:
+            return CommandResult(
+                MAV_RESULT_FAILED, "DOCK: no berth (NAV_LAND) in the mission, or no position"
+            )
+        return None
+
+    def _exit_mode(self) -> None:
+        """Drop the state of the mode being left: guidance, docking, berth leg, loiter point,
+        and the chain's engagement."""
         self._engaged = False
         self._los = None
         self._docking = None
         self._berth_leg = None
         self._loiter = None
-        self._entering = mode if self.armed else None
-        self.avoidance.reset()
 
     def _enter_now(self) -> None:
+        """The deferred entry of the mode (at the control step after the transition)."""
         mode, self._entering = self._entering, None
         if mode is Mode.AUTO:
             self._start_route()
@@ -719,7 +837,7 @@ class Vehicle:
             target = self._plan_berth()
             if target is None:
                 self._say("DOCK: no berth (NAV_LAND) in the mission", SEVERITY_WARNING)
-                self.mode = Mode.HOLD
+                self._change_mode(Mode.HOLD, _SILENT)
                 return
             self.mission_seq = target.seq
             self.mission_state = MissionState.ACTIVE
@@ -736,7 +854,7 @@ class Vehicle:
             route = route_from(self.plan, self.mission_seq, self.origin, self.home_ne())
         except MissionRunError as err:
             self._say(f"Mission: {err}", SEVERITY_WARNING)
-            self.mode = Mode.HOLD
+            self._change_mode(Mode.HOLD, _SILENT)
             return
         here = self.position_ne()
         radius = self.config.los.acceptance_radius_m
@@ -891,11 +1009,10 @@ class Vehicle:
         if last_ne is not None:
             self._los = None
             if behave == DONE_LOITER:
-                self.mode = Mode.LOITER
-                self._say("Mode LOITER")
+                self._change_mode(Mode.LOITER, _ANNOUNCED)
                 self._start_loiter(last_ne)
             else:
-                self.mode = Mode.HOLD
+                self._change_mode(Mode.HOLD, _SILENT)
         if behave == DONE_HOLD_DISARM:
             self.disarm()
 
@@ -1053,8 +1170,7 @@ class Vehicle:
                 self._finish_mission()
             elif event.kind == "failed":
                 self._say(event.text, SEVERITY_WARNING)
-                self.mode = Mode.HOLD
-                self._say("Mode HOLD")
+                self._change_mode(Mode.HOLD, _ANNOUNCED)
                 self._docking = None
                 self.mission_state = MissionState.PAUSED
                 self.events.append(MissionCurrentChanged())
