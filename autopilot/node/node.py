@@ -32,6 +32,7 @@ import struct
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,13 +40,13 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.angles import ssa
 from autopilot.navigation.measurements import AttitudeSample, ImuSample, MeasurementError
+from autopilot.node import telemetry_messages
 from autopilot.node.protocol_version import (
     MAVLINK_MSG_ID_PROTOCOL_VERSION,
-    protocol_version_message,
 )
 from autopilot.node.telemetry import MessageIntervalError, TelemetrySchedule
+from autopilot.node.telemetry_messages import NodeState
 from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.mission_items import MissionItem, MissionPlan
 from autopilot.vehicle.mission_transfer import MissionTransfer
@@ -76,41 +77,6 @@ from autopilot.vehicle.vehicle import (
 )
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
-FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 official
-CAPABILITIES = (
-    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
-)
-#: Sensor bits reported in SYS_STATUS (present, enabled and healthy when working).
-SENSORS = (
-    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
-    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | mavlink.MAV_SYS_STATUS_GEOFENCE
-    | mavlink.MAV_SYS_STATUS_AHRS
-)
-_NAV_SENSORS = mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS
-#: Pre-arm checks (MAVSDK's is_armable): present and enabled always, healthy when they pass.
-_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
-#: Streams that need a navigation solution.
-_NEEDS_POSITION = frozenset(
-    {
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-        mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-        mavlink.MAVLINK_MSG_ID_ATTITUDE,
-        mavlink.MAVLINK_MSG_ID_VFR_HUD,
-        mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT,
-        mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
-    }
-)
 _FLOAT32 = struct.Struct("<ff")
 #: A radar scan that saw nothing (every sector beyond max_distance or not covered).
 _NOTHING_SEEN = np.zeros(0)
@@ -148,13 +114,38 @@ def _float32_pair(a: float, b: float) -> tuple[float, float]:
     return _FLOAT32.unpack(_FLOAT32.pack(a, b))
 
 
-def _cdeg(angle_rad: float) -> int:
-    """Heading in centidegrees 0..35999."""
-    return round(math.degrees(angle_rad) * 100.0) % 36000
+class CommandArgs(NamedTuple):
+    """The arguments of a COMMAND_LONG or COMMAND_INT, in one form.
+
+    Attributes
+    ----------
+    command : int
+        MAV_CMD.
+    p : tuple of 4 float
+        param1..param4.
+    x_deg, y_deg : float
+        Latitude and longitude [deg] (COMMAND_INT's x, y in degE7; COMMAND_LONG's param5, 6).
+    z : float
+        Altitude [m] (param7 or z).
+    """
+
+    command: int
+    p: tuple[float, float, float, float]
+    x_deg: float
+    y_deg: float
+    z: float
+
+    @classmethod
+    def of(cls, msg: mavlink.MAVLink_message) -> CommandArgs:
+        """The arguments of ``msg`` (COMMAND_LONG or COMMAND_INT)."""
+        p = (msg.param1, msg.param2, msg.param3, msg.param4)
+        if msg.get_type() == "COMMAND_INT":
+            return cls(msg.command, p, msg.x * 1e-7, msg.y * 1e-7, msg.z)
+        return cls(msg.command, p, msg.param5, msg.param6, msg.param7)
 
 
-def _deg_int(angle_rad: float) -> int:
-    return round(math.degrees(angle_rad)) % 360
+#: A command handler's answer: its result and the messages it asked for.
+CommandReply = tuple[CommandResult, list[mavlink.MAVLink_message]]
 
 
 @dataclass
@@ -221,27 +212,6 @@ class AutopilotNode:
         self.vehicle.replan_timer = time.perf_counter  # RPLN_MS: wall time, telemetry only
         self.vehicle.drain_events()
         self.schedule = TelemetrySchedule()
-        self._builders: dict[int, Callable[[], object]] = {
-            mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
-            mavlink.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
-            mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
-            mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
-            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
-            mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
-            mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self._autopilot_version,
-            MAVLINK_MSG_ID_PROTOCOL_VERSION: protocol_version_message,
-            mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output_raw,
-            mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw_int,
-            mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
-            mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position_ned,
-            mavlink.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
-            mavlink.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
-            mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self._nav_controller_output,
-            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._named_values,
-            mavlink.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
-            mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT: self._avoidance_values,
-            mavlink.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY: self._obstacles,
-        }
         self.counters = NodeCounters()
         self.time_usec = -1
         self._answered_usec = -1
@@ -515,7 +485,9 @@ class AutopilotNode:
         self._collect_events()
         if self._time_mark_due:
             self._time_mark_due = False
-            self._outbox.append(Outgoing(self._system_time(), None))
+            self._outbox.append(
+                Outgoing(telemetry_messages.system_time(self.vehicle, self.node_state()), None)
+            )
         self._stream(self.time_usec)
         return answer
 
@@ -558,7 +530,9 @@ class AutopilotNode:
             elif isinstance(event, MissionCurrentChanged):
                 self._outbox.append(Outgoing(self._mission_current(), None))
             elif isinstance(event, Replanned):
-                self._outbox.append(Outgoing(self._route_message(event), None))
+                self._outbox.append(
+                    Outgoing(telemetry_messages.route(event, self.node_state()), None)
+                )
             elif isinstance(event, TimeMark):
                 # Stamped with the next control step: that is when the event takes effect,
                 # whether the command arrived just before the step (UDP) or just after the
@@ -570,262 +544,27 @@ class AutopilotNode:
             self._outbox.extend(Outgoing(m, None) for m in self.build(msg_id))
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:
-        """The messages of one stream (or REQUEST_MESSAGE) for the current state; [] if the
-        state has nothing to say yet (e.g. no position before the first fix)."""
-        builder = self._builders.get(msg_id)
-        if builder is None:
-            return []
-        v = self.vehicle
-        if msg_id in _NEEDS_POSITION and not v.nav.initialized:
-            return []
-        if msg_id == mavlink.MAVLINK_MSG_ID_GPS_RAW_INT and self._last_gps is None:
-            return []
-        if msg_id == mavlink.MAVLINK_MSG_ID_HOME_POSITION and (v.home is None or v.origin is None):
-            return []
-        result = builder()
-        return result if isinstance(result, list) else [result]
+        """The messages of one stream (or REQUEST_MESSAGE) for the current state
+        (``autopilot.node.telemetry_messages.build``)."""
+        return telemetry_messages.build(msg_id, self.vehicle, self.node_state())
+
+    def node_state(self) -> NodeState:
+        """The node's side of what telemetry says."""
+        return NodeState(
+            self.time_usec, self.system_id, self._last_gps, self.counters.signing_refused
+        )
 
     @property
     def time_boot_ms(self) -> int:
         """Simulated time [ms] (uint32 wrap)."""
-        return (max(self.time_usec, 0) // 1000) & 0xFFFFFFFF
+        return self.node_state().time_boot_ms
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT: boat, ArduPilot numbering (see autopilot.vehicle.modes)."""
-        v = self.vehicle
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if v.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if v.mode is Mode.MANUAL:
-            base |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        elif v.mode in (Mode.AUTO, Mode.RTL, Mode.DOCK, Mode.LOITER):
-            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-        elif v.mode is Mode.GUIDED:
-            base |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-        base |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED if v.mode is not Mode.MANUAL else 0
-        if not v.nav.initialized:
-            status = mavlink.MAV_STATE_BOOT
-        elif v.in_failsafe:
-            status = mavlink.MAV_STATE_CRITICAL
-        else:
-            status = mavlink.MAV_STATE_ACTIVE if v.armed else mavlink.MAV_STATE_STANDBY
-        return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_SURFACE_BOAT,
-            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-            base,
-            int(v.mode),
-            status,
-            3,
-        )
-
-    def _sys_status(self) -> mavlink.MAVLink_sys_status_message:
-        v = self.vehicle
-        health = SENSORS if v.nav.initialized and v.nav.trustworthy else SENSORS & ~_NAV_SENSORS
-        if v.nav_ready or v.armed:
-            health |= _PREARM
-        # errors_count1: messages refused by MAVLink 2 signing (unsigned, wrong key, replay).
-        refused = min(self.counters.signing_refused, _UINT16_MAX)
-        return mavlink.MAVLink_sys_status_message(
-            SENSORS | _PREARM, SENSORS | _PREARM, health, 0, _UINT16_MAX, -1, -1, 0, 0, refused,
-            0, 0, 0,
-        )  # fmt: skip
-
-    def _system_time(self) -> mavlink.MAVLink_system_time_message:
-        return mavlink.MAVLink_system_time_message(0, self.time_boot_ms)
+        return telemetry_messages.heartbeat(self.vehicle, self.node_state())
 
     def _mission_current(self) -> mavlink.MAVLink_mission_current_message:
-        v = self.vehicle
-        return mavlink.MAVLink_mission_current_message(
-            v.mission_seq, v.plan.count, int(v.mission_state), 1 if v.mode is Mode.AUTO else 0
-        )
-
-    def _extended_sys_state(self) -> mavlink.MAVLink_extended_sys_state_message:
-        return mavlink.MAVLink_extended_sys_state_message(
-            mavlink.MAV_VTOL_STATE_UNDEFINED, mavlink.MAV_LANDED_STATE_UNDEFINED
-        )
-
-    def _battery_status(self) -> mavlink.MAVLink_battery_status_message:
-        # No battery model: every field says "unknown", as the spec defines it.
-        return mavlink.MAVLink_battery_status_message(
-            0, 0, 0, _INT16_MAX, [_UINT16_MAX] * 10, -1, -1, -1, -1, 0, 0, [0, 0, 0, 0], 0, 0
-        )
-
-    def _autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
-        return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES,
-            FLIGHT_SW_VERSION,
-            0,
-            0,
-            0,
-            [0] * 8,
-            [0] * 8,
-            [0] * 8,
-            0,
-            0,
-            0x4F54544552000000 + self.system_id,
-            [0] * 18,
-        )
-
-    def _servo_output_raw(self) -> mavlink.MAVLink_servo_output_raw_message:
-        c1, c2 = self.vehicle.commands
-        return mavlink.MAVLink_servo_output_raw_message(
-            max(self.time_usec, 0) & 0xFFFFFFFF,
-            0,
-            round(1500 + 500 * c1),
-            round(1500 + 500 * c2),
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-        )
-
-    def _gps_raw_int(self) -> mavlink.MAVLink_gps_raw_int_message:
-        g = self._last_gps
-        return mavlink.MAVLink_gps_raw_int_message(
-            g.time_usec,
-            g.fix_type,
-            g.lat,
-            g.lon,
-            g.alt,
-            g.eph,
-            g.epv,
-            g.vel,
-            g.cog,
-            g.satellites_visible,
-            g.alt,
-            20,
-            40,
-            3,
-            20,
-            g.yaw,
-        )
-
-    def _global_position_int(self) -> mavlink.MAVLink_global_position_int_message:
-        v = self.vehicle
-        nav = v.nav
-        lat, lon, alt = v.position_geodetic()
-        home_alt = v.home[2] if v.home else alt
-        return mavlink.MAVLink_global_position_int_message(
-            self.time_boot_ms,
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000),
-            round((alt - home_alt) * 1000),
-            round(nav.vel_n * 100),
-            round(nav.vel_e * 100),
-            0,
-            _cdeg(nav.psi_rad),
-        )
-
-    def _local_position_ned(self) -> mavlink.MAVLink_local_position_ned_message:
-        nav = self.vehicle.nav
-        return mavlink.MAVLink_local_position_ned_message(
-            self.time_boot_ms, nav.north_m, nav.east_m, 0.0, nav.vel_n, nav.vel_e, 0.0
-        )
-
-    def _attitude(self) -> mavlink.MAVLink_attitude_message:
-        est = self.vehicle.nav.estimate()
-        return mavlink.MAVLink_attitude_message(
-            self.time_boot_ms, est.roll_rad, est.pitch_rad, est.psi_rad, 0.0, 0.0, est.r_radps
-        )
-
-    def _vfr_hud(self) -> mavlink.MAVLink_vfr_hud_message:
-        v = self.vehicle
-        # VFR_HUD.throttle is uint16 percent: reversing propellers read as 0.
-        throttle = min(100, max(0, round(50.0 * (v.commands[0] + v.commands[1]))))
-        return mavlink.MAVLink_vfr_hud_message(
-            max(v.nav.u_mps, 0.0), v.nav.sog_mps, _deg_int(v.nav.psi_rad), throttle, 0.0, 0.0
-        )
-
-    def _nav_controller_output(self) -> mavlink.MAVLink_nav_controller_output_message:
-        v = self.vehicle
-        los, out = v.last_los, v.last_output
-        if los is None or out is None:
-            return mavlink.MAVLink_nav_controller_output_message(
-                0.0, 0.0, _deg_int(v.nav.chi_rad) if v.nav.initialized else 0, 0, 0, 0.0, 0.0, 0.0
-            )
-        bearing = 0
-        target = v.target_ne
-        if target is not None:
-            n, e = target
-            bearing = _deg_int(math.atan2(e - v.nav.east_m, n - v.nav.north_m))
-        return mavlink.MAVLink_nav_controller_output_message(
-            0.0,
-            0.0,
-            round(math.degrees(ssa(out.chi_d))),
-            bearing,
-            min(int(los.distance_to_waypoint_m), _UINT16_MAX),
-            0.0,
-            out.u_d - v.nav.u_mps,
-            los.e,
-        )
-
-    def _named_values(self) -> list[mavlink.MAVLink_message]:
-        v = self.vehicle
-        t = self.time_boot_ms
-        values = [("u", v.nav.u_mps), ("chi", v.nav.chi_rad)]
-        if v.last_output is not None:
-            values += [("u_d", v.last_output.u_d), ("chi_d", v.last_output.chi_d)]
-        if v.avoidance.active:
-            values.append(("RPLN_MS", v.replan_ms_max))
-        return [
-            mavlink.MAVLink_named_value_float_message(t, name.encode(), x) for name, x in values
-        ]
-
-    def _avoidance_values(self) -> list[mavlink.MAVLink_message]:
-        """NAMED_VALUE_INT AVOID (0 following, 1 avoiding) and REPLANS, once avoidance knows
-        something (fence or radar)."""
-        a = self.vehicle.avoidance
-        if not a.active:
-            return []
-        t = self.time_boot_ms
-        return [
-            mavlink.MAVLink_named_value_int_message(t, b"AVOID", int(a.avoiding)),
-            mavlink.MAVLink_named_value_int_message(t, b"REPLANS", a.replans),
-        ]
-
-    def _obstacles(self) -> list[mavlink.MAVLink_message]:
-        """DEBUG_FLOAT_ARRAY "OBST" per estimated obstacle: [north_m, east_m, radius_m,
-        confidence, v_north_mps, v_east_mps], array_id = obstacle index."""
-        v = self.vehicle
-        if not v.avoidance.active:
-            return []
-        t = max(self.time_usec, 0)
-        circles = v.avoidance.map.circles(t * 1e-6)
-        return [
-            mavlink.MAVLink_debug_float_array_message(
-                t, b"OBST", k, [float(x) for x in row] + [0.0] * 52
-            )
-            for k, row in enumerate(circles[:_UINT16_MAX])
-        ]
-
-    def _route_message(self, event: Replanned) -> mavlink.MAVLink_debug_float_array_message:
-        """DEBUG_FLOAT_ARRAY "ROUTE": [n0, e0, n1, e1, ...] of up to 29 points, NaN after."""
-        data = [float(x) for p in event.points_ne[:29] for x in p]
-        data += [math.nan] * (58 - len(data))
-        return mavlink.MAVLink_debug_float_array_message(
-            max(self.time_usec, 0), b"ROUTE", event.number & 0xFFFF, data
-        )
-
-    def _home_position(self) -> mavlink.MAVLink_home_position_message:
-        v = self.vehicle
-        lat, lon, alt = v.home
-        n, e = v.home_ne()
-        return mavlink.MAVLink_home_position_message(
-            round(lat * 1e7),
-            round(lon * 1e7),
-            round(alt * 1000),
-            n,
-            e,
-            0.0,
-            [1.0, 0.0, 0.0, 0.0],
-            0.0,
-            0.0,
-            0.0,
-            max(self.time_usec, 0),
-        )
+        return telemetry_messages.mission_current(self.vehicle, self.node_state())
 
     # ------------------------------------------------------------------ GCS side
     def handle_gcs(self, msg: mavlink.MAVLink_message, link_time_s: float) -> list[Outgoing]:
@@ -924,75 +663,81 @@ class AutopilotNode:
 
     # ------------------------------------------------------------------ commands
     def _command(self, msg: mavlink.MAVLink_message, sender: tuple[int, int]) -> list[Outgoing]:
-        is_int = msg.get_type() == "COMMAND_INT"
+        """COMMAND_LONG / COMMAND_INT: the handler of its MAV_CMD (:data:`_COMMANDS`), its
+        COMMAND_ACK and any messages it asked for."""
         cmd = msg.command
-        p = (msg.param1, msg.param2, msg.param3, msg.param4)
-        if is_int:
-            x_deg, y_deg, z = msg.x * 1e-7, msg.y * 1e-7, msg.z
-        else:
-            x_deg, y_deg, z = msg.param5, msg.param6, msg.param7
+        args = CommandArgs.of(msg)
         extra: list[mavlink.MAVLink_message] = []
-        v = self.vehicle
+        handler = _COMMANDS.get(cmd)
         if cmd in _INTEGER_PARAM_COMMANDS and not all(
-            math.isfinite(x) and abs(x) < 2**31 for x in p[:2]
+            math.isfinite(x) and abs(x) < 2**31 for x in args.p[:2]
         ):
             result = CommandResult(MAV_RESULT_DENIED, "Command parameter is not a number")
-        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = abs(p[1] - 21196.0) < 0.5
-            result = v.arm(force=force) if p[0] >= 0.5 else v.disarm(force=force)
-        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            result = self._set_mode(p[0], p[1])
-        elif cmd == mavlink.MAV_CMD_MISSION_START:
-            result = v.mission_start(int(p[0]), int(p[1]))
-        elif cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            result = v.set_mission_current(int(p[0]))
-        elif cmd == mavlink.MAV_CMD_DO_CHANGE_SPEED:
-            result = v.change_speed(float(p[1]))
-        elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            result = v.set_mode(Mode.RTL)
-        elif cmd == mavlink.MAV_CMD_DO_SET_HOME:
-            result = v.set_home_here() if p[0] >= 0.5 else v.set_home(x_deg, y_deg, z)
-            if result.result == MAV_RESULT_ACCEPTED and self.store is not None:
-                # A home set by command survives a restart (the first fix's does not).
-                self.store.save_home(v.home)
-        elif cmd == mavlink.MAV_CMD_DO_REPOSITION:
-            speed = None if p[0] <= 0 or math.isnan(p[0]) else float(p[0])
-            result = v.go_to(x_deg, y_deg, speed)
-        elif cmd in (
-            mavlink.MAV_CMD_REQUEST_MESSAGE,
-            mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
-            mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION,
-            mavlink.MAV_CMD_GET_HOME_POSITION,
-        ):
-            msg_id = (
-                _REQUEST_COMMAND_MESSAGES[cmd]
-                if cmd != mavlink.MAV_CMD_REQUEST_MESSAGE
-                else int(p[0])
-            )
-            extra = self.build(msg_id)
-            result = CommandResult(MAV_RESULT_ACCEPTED if extra else MAV_RESULT_DENIED)
-        elif cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            try:
-                self.schedule.set_interval(int(p[0]), int(p[1]), max(self.time_usec, 0))
-                self._link_schedule.set_interval(int(p[0]), int(p[1]), 0)
-                result = CommandResult(MAV_RESULT_ACCEPTED)
-            except MessageIntervalError as err:
-                result = CommandResult(MAV_RESULT_DENIED, str(err)[:50])
-        elif cmd == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
-            msg_id = int(p[0])
-            extra = [
-                mavlink.MAVLink_message_interval_message(msg_id, self.schedule.interval_us(msg_id))
-            ]
-            result = CommandResult(MAV_RESULT_ACCEPTED)
-        elif cmd == mavlink.MAV_CMD_PREFLIGHT_STORAGE:
-            result = self._preflight_storage(int(p[0]))
-        else:
+        elif handler is None:
             self.counters.unsupported_commands += 1
             result = CommandResult(MAV_RESULT_UNSUPPORTED)
+        else:
+            result, extra = handler(self, args)
         if result.text:
             self._status(result.text, SEVERITY_WARNING if result.result else SEVERITY_INFO)
         ack = mavlink.MAVLink_command_ack_message(cmd, result.result, 0, 0, sender[0], sender[1])
         return [Outgoing(ack, sender), *(Outgoing(m, sender) for m in extra)]
+
+    def _cmd_arm_disarm(self, a: CommandArgs) -> CommandReply:
+        # param2 21196: forced (ArduPilot's magic number), no pre-arm checks
+        force = abs(a.p[1] - 21196.0) < 0.5
+        v = self.vehicle
+        return (v.arm(force=force) if a.p[0] >= 0.5 else v.disarm(force=force)), []
+
+    def _cmd_set_mode(self, a: CommandArgs) -> CommandReply:
+        return self._set_mode(a.p[0], a.p[1]), []
+
+    def _cmd_mission_start(self, a: CommandArgs) -> CommandReply:
+        return self.vehicle.mission_start(int(a.p[0]), int(a.p[1])), []
+
+    def _cmd_set_mission_current(self, a: CommandArgs) -> CommandReply:
+        return self.vehicle.set_mission_current(int(a.p[0])), []
+
+    def _cmd_change_speed(self, a: CommandArgs) -> CommandReply:
+        return self.vehicle.change_speed(float(a.p[1])), []
+
+    def _cmd_return_to_launch(self, a: CommandArgs) -> CommandReply:
+        return self.vehicle.set_mode(Mode.RTL), []
+
+    def _cmd_set_home(self, a: CommandArgs) -> CommandReply:
+        v = self.vehicle
+        result = v.set_home_here() if a.p[0] >= 0.5 else v.set_home(a.x_deg, a.y_deg, a.z)
+        if result.result == MAV_RESULT_ACCEPTED and self.store is not None:
+            # A home set by command survives a restart (the first fix's does not).
+            self.store.save_home(v.home)
+        return result, []
+
+    def _cmd_reposition(self, a: CommandArgs) -> CommandReply:
+        speed = None if a.p[0] <= 0 or math.isnan(a.p[0]) else float(a.p[0])
+        return self.vehicle.go_to(a.x_deg, a.y_deg, speed), []
+
+    def _cmd_request_message(self, a: CommandArgs) -> CommandReply:
+        msg_id = _REQUEST_COMMAND_MESSAGES.get(a.command)
+        extra = self.build(int(a.p[0]) if msg_id is None else msg_id)
+        return CommandResult(MAV_RESULT_ACCEPTED if extra else MAV_RESULT_DENIED), extra
+
+    def _cmd_set_message_interval(self, a: CommandArgs) -> CommandReply:
+        try:
+            self.schedule.set_interval(int(a.p[0]), int(a.p[1]), max(self.time_usec, 0))
+            self._link_schedule.set_interval(int(a.p[0]), int(a.p[1]), 0)
+        except MessageIntervalError as err:
+            return CommandResult(MAV_RESULT_DENIED, str(err)[:50]), []
+        return CommandResult(MAV_RESULT_ACCEPTED), []
+
+    def _cmd_get_message_interval(self, a: CommandArgs) -> CommandReply:
+        msg_id = int(a.p[0])
+        interval = mavlink.MAVLink_message_interval_message(
+            msg_id, self.schedule.interval_us(msg_id)
+        )
+        return CommandResult(MAV_RESULT_ACCEPTED), [interval]
+
+    def _cmd_preflight_storage(self, a: CommandArgs) -> CommandReply:
+        return self._preflight_storage(int(a.p[0])), []
 
     def _set_mode(self, base_mode: float, custom_mode: float) -> CommandResult:
         if not int(base_mode) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -1038,3 +783,24 @@ class AutopilotNode:
             table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
         )
         self.vehicle.apply_parameters(table)
+
+
+#: The node's commands: MAV_CMD -> handler (COMMAND_LONG and COMMAND_INT alike); any other
+#: command is answered MAV_RESULT_UNSUPPORTED.
+_COMMANDS: dict[int, Callable[[AutopilotNode, CommandArgs], CommandReply]] = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: AutopilotNode._cmd_arm_disarm,
+    mavlink.MAV_CMD_DO_SET_MODE: AutopilotNode._cmd_set_mode,
+    mavlink.MAV_CMD_MISSION_START: AutopilotNode._cmd_mission_start,
+    mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: AutopilotNode._cmd_set_mission_current,
+    mavlink.MAV_CMD_DO_CHANGE_SPEED: AutopilotNode._cmd_change_speed,
+    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: AutopilotNode._cmd_return_to_launch,
+    mavlink.MAV_CMD_DO_SET_HOME: AutopilotNode._cmd_set_home,
+    mavlink.MAV_CMD_DO_REPOSITION: AutopilotNode._cmd_reposition,
+    mavlink.MAV_CMD_REQUEST_MESSAGE: AutopilotNode._cmd_request_message,
+    mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: AutopilotNode._cmd_request_message,
+    mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION: AutopilotNode._cmd_request_message,
+    mavlink.MAV_CMD_GET_HOME_POSITION: AutopilotNode._cmd_request_message,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: AutopilotNode._cmd_set_message_interval,
+    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: AutopilotNode._cmd_get_message_interval,
+    mavlink.MAV_CMD_PREFLIGHT_STORAGE: AutopilotNode._cmd_preflight_storage,
+}

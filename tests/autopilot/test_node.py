@@ -12,7 +12,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.node.node import CAPABILITIES, AutopilotNode
+from autopilot.node.node import AutopilotNode
+from autopilot.node.telemetry_messages import CAPABILITIES
 from autopilot.vehicle.mission_items import MissionItem, MissionPlan
 from autopilot.vehicle.modes import Mode
 from gcs.mavlink_wire import as_received
