@@ -47,7 +47,19 @@ from autopilot.guidance.los import LosGuidance
 from autopilot.guidance.speed_profile import surge_ramp
 from autopilot.vehicle.mission_items import MAV_MISSION_TYPE_FENCE, MissionItem, MissionPlan
 from autopilot.vehicle.mission_runner import first_nav_seq, route_from
-from autopilot.vehicle.path_following import F_CHI_R, F_D_FINAL, OK
+from autopilot.vehicle.path_following import (
+    F_CHI_R,
+    F_D_FINAL,
+    I_APPROACH_RADIUS,
+    I_BERTH,
+    I_CHI,
+    I_DT,
+    I_R,
+    I_U,
+    I_U_CRUISE,
+    I_U_DOCK,
+    OK,
+)
 from autopilot.vehicle.vehicle import MissionState, Vehicle
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "support"))
@@ -168,12 +180,13 @@ def _record_parts(controller: str, frames: tuple[SensorFrame, ...]):
         chain_inputs.append(args)
         return loop_step(*args)
 
-    def recording_kernel(los_b, legs, chain, out, north, east, chi, r, u, u_cruise, berth,
-                         u_dock, radius, dt, *scales):  # fmt: skip
-        result = kernel(los_b, legs, chain, out, north, east, chi, r, u, u_cruise, berth,
-                        u_dock, radius, dt, *scales)  # fmt: skip
+    def recording_kernel(los_b, legs, chain, inp, out):
+        result = kernel(los_b, legs, chain, inp, out)
         if result[0] == OK:
-            u_r = surge_ramp(u_cruise, u_dock, radius, out[F_D_FINAL]) if berth else u_cruise
+            chi, r, u, dt = (float(inp[i]) for i in (I_CHI, I_R, I_U, I_DT))
+            u_r = float(inp[I_U_CRUISE])
+            if inp[I_BERTH] != 0.0:
+                u_r = surge_ramp(u_r, inp[I_U_DOCK], inp[I_APPROACH_RADIUS], out[F_D_FINAL])
             chain_inputs.append((chi, r, u, float(out[F_CHI_R]), float(u_r), dt))
         return result
 

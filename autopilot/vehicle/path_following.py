@@ -26,6 +26,24 @@ from autopilot.guidance.speed_profile import surge_ramp_jit
 #: Status of :func:`path_following_step`.
 OK, REACHED, BAD_POSITION, BAD_CONTROL_INPUT = range(4)
 
+# Layout of the input array: the estimate and dt, the references, the command scaling.
+(
+    I_NORTH,
+    I_EAST,
+    I_CHI,
+    I_R,
+    I_U,
+    I_DT,
+    I_U_CRUISE,
+    I_BERTH,
+    I_U_DOCK,
+    I_APPROACH_RADIUS,
+    I_INV_N_MAX,
+    I_INV_N_MIN_ABS,
+) = range(12)
+#: Length of the input array.
+I_SIZE = 12
+
 # Layout of the output array: the LOS output, then the chain's.
 (
     F_CHI_R,
@@ -63,19 +81,8 @@ def path_following_step(
     los_b: np.ndarray,
     legs: np.ndarray,
     chain: np.ndarray,
+    inp: np.ndarray,
     out: np.ndarray,
-    north_m: float,
-    east_m: float,
-    chi: float,
-    r: float,
-    u: float,
-    u_cruise: float,
-    berth: bool,
-    u_dock: float,
-    approach_radius_m: float,
-    dt: float,
-    inv_n_max: float,
-    inv_n_min_abs: float,
 ) -> tuple[int, float, float]:
     """One step; (status, left command, right command), commands in [-1, 1].
 
@@ -85,22 +92,17 @@ def path_following_step(
         The LosGuidance's buffer and legs (``autopilot.guidance.los``).
     chain : ndarray
         The ControlLoop's buffer (``autopilot.control.control_loop``).
+    inp : ndarray, shape (I_SIZE,)
+        The inputs (layout ``I_*``): estimated position ``I_NORTH``, ``I_EAST`` [m], local
+        NED; estimated course ``I_CHI`` [rad], yaw rate ``I_R`` [rad/s], surge speed ``I_U``
+        [m/s]; ``I_DT`` the time since the previous step [s], >= 0; ``I_U_CRUISE`` the
+        cruise speed [m/s]; ``I_BERTH`` 1.0 when the active target is a berth (the surge
+        reference then ramps down with the distance to it), else 0.0; ``I_U_DOCK`` and
+        ``I_APPROACH_RADIUS``, docking speed [m/s] and ramp radius [m] of the speed profile
+        (used with ``I_BERTH``); ``I_INV_N_MAX``, ``I_INV_N_MIN_ABS``, 1 / n_max and
+        1 / |n_min| [s/rad] of the command scaling.
     out : ndarray, shape (F_SIZE,)
         Receives the LOS and chain outputs (layout ``F_*``).
-    north_m, east_m : float
-        Estimated position [m], local NED.
-    chi, r, u : float
-        Estimated course [rad], yaw rate [rad/s], surge speed [m/s].
-    u_cruise : float
-        Cruise speed [m/s].
-    berth : bool
-        The active target is a berth: the surge reference ramps down with the distance to it.
-    u_dock, approach_radius_m : float
-        Docking speed [m/s] and ramp radius [m] of the speed profile (used when ``berth``).
-    dt : float
-        Time since the previous step [s], >= 0.
-    inv_n_max, inv_n_min_abs : float
-        1 / n_max and 1 / |n_min| [s/rad] of the command scaling.
 
     Returns
     -------
@@ -109,6 +111,13 @@ def path_following_step(
         LOS part, the chain untouched, commands 0); BAD_POSITION / BAD_CONTROL_INPUT: a
         non-finite input or a negative dt, nothing changed.
     """
+    north_m = inp[I_NORTH]
+    east_m = inp[I_EAST]
+    chi = inp[I_CHI]
+    r = inp[I_R]
+    u = inp[I_U]
+    dt = inp[I_DT]
+    u_cruise = inp[I_U_CRUISE]
     if north_m - north_m != 0.0 or east_m - east_m != 0.0 or not dt >= 0.0:
         return BAD_POSITION, 0.0, 0.0
     if (chi - chi) + (r - r) + (u - u) + (u_cruise - u_cruise) != 0.0:
@@ -125,7 +134,10 @@ def path_following_step(
     out[F_FINAL] = 1.0 if final else 0.0
     if k != k_before or out[F_FINAL] != final_before:
         return REACHED, 0.0, 0.0
-    u_r = surge_ramp_jit(u_cruise, u_dock, approach_radius_m, d_final) if berth else u_cruise
+    if inp[I_BERTH] != 0.0:
+        u_r = surge_ramp_jit(u_cruise, inp[I_U_DOCK], inp[I_APPROACH_RADIUS], d_final)
+    else:
+        u_r = u_cruise
     ok, n1, n2, tau_1, tau_6, chi_d, u_d, saturated = control_chain_step(
         chain, chi, r, u, chi_r, u_r, dt
     )
@@ -138,4 +150,6 @@ def path_following_step(
     out[F_CHI_D] = chi_d
     out[F_U_D] = u_d
     out[F_SATURATED] = 1.0 if saturated else 0.0
+    inv_n_max = inp[I_INV_N_MAX]
+    inv_n_min_abs = inp[I_INV_N_MIN_ABS]
     return OK, _command(n1, inv_n_max, inv_n_min_abs), _command(n2, inv_n_max, inv_n_min_abs)

@@ -97,7 +97,31 @@ from autopilot.vehicle.modes import MISSION_STOPPED, Mode
 from autopilot.vehicle.parameters import ParameterTable
 from autopilot.vehicle.path_following import (
     BAD_POSITION,
+    F_ALONG,
+    F_CHI_D,
+    F_CHI_R,
+    F_D_FINAL,
+    F_D_WAYPOINT,
+    F_E,
+    F_FINAL,
+    F_LEG,
+    F_N1,
+    F_N2,
+    F_SATURATED,
     F_SIZE,
+    F_TAU_1,
+    F_TAU_6,
+    F_U_D,
+    I_CHI,
+    I_DT,
+    I_EAST,
+    I_INV_N_MAX,
+    I_INV_N_MIN_ABS,
+    I_NORTH,
+    I_R,
+    I_SIZE,
+    I_U,
+    I_U_CRUISE,
     OK,
     REACHED,
     path_following_step,
@@ -309,6 +333,7 @@ class Vehicle:
         # The compiled step leaves its outputs in _follow_out; last_los / last_output are
         # built from it only when read (telemetry rates), else they are the objects below.
         self._follow_out = np.zeros(F_SIZE)
+        self._follow_in = np.zeros(I_SIZE)  # the berth ramp's inputs stay 0 (off)
         self._los_in_out = False
         self._output_in_out = False
         self._last_los: LosOutput | None = None
@@ -341,6 +366,8 @@ class Vehicle:
         self._ekf_action_hold = self.config.failsafe.ekf_action_hold
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
+        self._follow_in[I_INV_N_MAX] = self._inv_n_max
+        self._follow_in[I_INV_N_MIN_ABS] = self._inv_n_min_abs
         # avoidance: the next check time [s] (inf while nothing is known), the fence plan,
         # the start of the route's first mission leg, the route index of the active target
         self.avoidance = ObstacleAvoidance(self.config.avoidance)
@@ -462,17 +489,27 @@ class Vehicle:
     def last_los(self) -> LosOutput | None:
         """The guidance output of the latest step that followed a path (None before any)."""
         if self._los_in_out:
-            o = self._follow_out.tolist()
-            self._last_los = LosOutput(*o[:5], int(o[5]), (), o[6] != 0.0)
+            self._last_los = self._los_from_out(())
             self._los_in_out = False
         return self._last_los
+
+    def _los_from_out(self, reached: tuple[int, ...]) -> LosOutput:
+        """The LOS part of the compiled step's output (layout ``F_*``)."""
+        o = self._follow_out.tolist()
+        return LosOutput(
+            o[F_CHI_R], o[F_E], o[F_ALONG], o[F_D_WAYPOINT], o[F_D_FINAL], int(o[F_LEG]),
+            reached, o[F_FINAL] != 0.0,
+        )  # fmt: skip
 
     @property
     def last_output(self) -> ControlOutput | None:
         """The control chain's output of the latest step, None if it did not run."""
         if self._output_in_out:
             o = self._follow_out.tolist()
-            self._last_output = ControlOutput(*o[7:13], o[13] != 0.0)
+            self._last_output = ControlOutput(
+                o[F_N1], o[F_N2], o[F_TAU_1], o[F_TAU_6], o[F_CHI_D], o[F_U_D],
+                o[F_SATURATED] != 0.0,
+            )  # fmt: skip
             self._output_in_out = False
         return self._last_output
 
@@ -1057,17 +1094,12 @@ class Vehicle:
             self._avoidance_check(t)
         mode = self.mode
         if mode is _MANUAL:
-            x, r, t_in = self._manual
-            if t - t_in > MANUAL_TIMEOUT_S:
-                x = r = 0.0
-            self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
-            return self.commands
+            return self._manual_step(t)
         if self._ekf_failsafe and nav.trustworthy:
             self._ekf_failsafe_cleared()
             mode = self.mode
             if self._entering is not None:
                 self._enter_now()
-        follower = self._los
         docking = self._docking
         loiter = self._loiter
         if mode is _HOLD:
@@ -1075,7 +1107,7 @@ class Vehicle:
                 return self._heading_step(self._hold_heading_rad, 0.0, dt)
             self.commands = _STOPPED
             return _STOPPED
-        if follower is None and docking is None and loiter is None:
+        if self._los is None and docking is None and loiter is None:
             self.commands = _STOPPED
             return _STOPPED
         if self._ekf_action_hold and not nav.trustworthy:
@@ -1095,6 +1127,23 @@ class Vehicle:
             docking = self._docking
         if docking is not None:
             return self._docking_step(docking, dt)
+        return self._follow_path(self._los, dt)
+
+    def _manual_step(self, t: float) -> tuple[float, float]:
+        """MANUAL: the sticks mixed to the two propellers, stopped once they are older than
+        MANUAL_TIMEOUT_S at ``t`` [s]."""
+        x, r, t_in = self._manual
+        if t - t_in > MANUAL_TIMEOUT_S:
+            x = r = 0.0
+        self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
+        return self.commands
+
+    def _follow_path(self, follower: LosGuidance, dt: float) -> tuple[float, float]:
+        """Path following on ``follower``: LOS guidance and the control chain in one compiled
+        step (inputs and outputs in the ``I_*`` / ``F_*`` layouts of
+        ``autopilot.vehicle.path_following``); a step that reaches a waypoint is finished in
+        Python (:meth:`_finish_reached_step`)."""
+        nav = self.nav
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
         north, east = nav.north_m, nav.east_m
         loop = self.loop
@@ -1102,27 +1151,18 @@ class Vehicle:
             loop.engage(chi, r, u)
             self._engaged = True
         los_b, legs = follower.kernel_arrays
-        out = self._follow_out
         u_cruise = self.cruise_speed_mps
-        # the kernel's berth ramp stays off: a berth leg is flown by the docking manoeuvre
-        status, c1, c2 = path_following_step(
-            los_b,
-            legs,
-            loop.buffer,
-            out,
-            north,
-            east,
-            chi,
-            r,
-            u,
-            u_cruise,
-            False,
-            0.0,
-            0.0,
-            dt,
-            self._inv_n_max,
-            self._inv_n_min_abs,
-        )
+        # the kernel's berth ramp stays off (I_BERTH = 0): a berth leg is flown by the docking
+        # manoeuvre
+        inp = self._follow_in
+        inp[I_NORTH] = north
+        inp[I_EAST] = east
+        inp[I_CHI] = chi
+        inp[I_R] = r
+        inp[I_U] = u
+        inp[I_U_CRUISE] = u_cruise
+        inp[I_DT] = dt
+        status, c1, c2 = path_following_step(los_b, legs, loop.buffer, inp, self._follow_out)
         if status == OK:
             self._los_in_out = self._output_in_out = True
             self.commands = commands = (c1, c2)
@@ -1243,7 +1283,10 @@ class Vehicle:
         """The rest of a step in which waypoints were reached: the mission logic first (it may
         change speed, berth or route, or end the mission), then the chain."""
         o = self._follow_out.tolist()
-        los = follower.output((*o[:5], int(o[5]), o[6] != 0.0))
+        los = follower.output(
+            (o[F_CHI_R], o[F_E], o[F_ALONG], o[F_D_WAYPOINT], o[F_D_FINAL], int(o[F_LEG]),
+             o[F_FINAL] != 0.0)
+        )  # fmt: skip
         self._los_in_out = False
         self._last_los = los
         self._on_reached(los.reached)

@@ -23,6 +23,19 @@ from autopilot.vehicle.path_following import (
     F_N1,
     F_N2,
     F_SIZE,
+    I_APPROACH_RADIUS,
+    I_BERTH,
+    I_CHI,
+    I_DT,
+    I_EAST,
+    I_INV_N_MAX,
+    I_INV_N_MIN_ABS,
+    I_NORTH,
+    I_R,
+    I_SIZE,
+    I_U,
+    I_U_CRUISE,
+    I_U_DOCK,
     OK,
     REACHED,
     path_following_step,
@@ -40,24 +53,15 @@ def _config(controller: str):
 
 def _step(los, loop, out, thr, north, east, chi, r, u, dt=H, *, berth=False):
     los_b, legs = los.kernel_arrays
-    return path_following_step(
-        los_b,
-        legs,
-        loop.buffer,
-        out,
-        north,
-        east,
-        chi,
-        r,
-        u,
-        1.0,  # cruise speed [m/s]
-        berth,
-        0.2,  # docking speed [m/s]
-        25.0,  # ramp radius [m]
-        dt,
-        1.0 / thr.n_max,
-        -1.0 / thr.n_min,
-    )
+    inp = np.zeros(I_SIZE)
+    inp[[I_NORTH, I_EAST, I_CHI, I_R, I_U, I_DT]] = (north, east, chi, r, u, dt)
+    inp[I_U_CRUISE] = 1.0  # cruise speed [m/s]
+    inp[I_BERTH] = 1.0 if berth else 0.0
+    inp[I_U_DOCK] = 0.2  # docking speed [m/s]
+    inp[I_APPROACH_RADIUS] = 25.0  # ramp radius [m]
+    inp[I_INV_N_MAX] = 1.0 / thr.n_max
+    inp[I_INV_N_MIN_ABS] = -1.0 / thr.n_min
+    return path_following_step(los_b, legs, loop.buffer, inp, out)
 
 
 def _track(n: int):
