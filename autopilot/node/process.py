@@ -84,7 +84,8 @@ def _parse_param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"--param {text!r}: {value!r} is not a number") from None
 
 
-def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+def _parser() -> argparse.ArgumentParser:
+    """The ``otter-autopilot`` command line."""
     parser = argparse.ArgumentParser(
         prog="otter-autopilot", description="Otter USV autopilot (MAVLink 2, HIL lockstep)."
     )
@@ -133,6 +134,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     add_link_faults_option(parser, links=("plant", "gcs"))
     add_signing_options(parser)
+    return parser
+
+
+def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The arguments, checked across options (``--sim`` and what needs it, ranges)."""
+    parser = _parser()
     args = parser.parse_args(argv)
     try:
         args.faults = faults_per_link(args.link_faults, ("plant", "gcs"))
@@ -311,23 +318,11 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     return node
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
-    args = _parse_args(argv)
-    from autopilot.vehicle.parameters import ParameterError
-
-    try:
-        node = build_node(args)
-    except (ParameterError, StateStoreError) as err:
-        print(f"otter-autopilot: {err}", file=sys.stderr)
-        return 2
-    for text in node.notices:
-        print(f"otter-autopilot: {text}", file=sys.stderr)
-    try:
-        key = load_signing_key(args.signing_key, args.signing_passphrase_file)
-    except SigningKeyError as err:
-        print(f"otter-autopilot: {err}", file=sys.stderr)
-        return 2
+def _open_links(
+    args: argparse.Namespace, node: AutopilotNode, key: bytes | None
+) -> tuple[UdpLink | None, list[UdpLink], InternalPlant | None] | None:
+    """The plant link (or the plant core inside, ``--sim``) and the ground-station links;
+    None, said on stderr, when one cannot be opened."""
     sysid = node.system_id
     plant = internal = None
     try:
@@ -345,7 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )
             except ScenarioError as err:
                 print(f"otter-autopilot: {err}", file=sys.stderr)
-                return 2
+                return None
         streams = None if key is None else new_signing_state(key)
         gcs = [
             UdpLink(
@@ -364,7 +359,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"otter-autopilot: {err}", file=sys.stderr)
         if internal is not None:
             internal.close()
+        return None
+    return plant, gcs, internal
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
+    args = _parse_args(argv)
+    from autopilot.vehicle.parameters import ParameterError
+
+    try:
+        node = build_node(args)
+    except (ParameterError, StateStoreError) as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
         return 2
+    for text in node.notices:
+        print(f"otter-autopilot: {text}", file=sys.stderr)
+    try:
+        key = load_signing_key(args.signing_key, args.signing_passphrase_file)
+    except SigningKeyError as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
+    links = _open_links(args, node, key)
+    if links is None:
+        return 2
+    plant, gcs, internal = links
+    sysid = node.system_id
     process = AutopilotProcess(node, plant, gcs, internal)
     print(
         f"otter-autopilot: ready, system {sysid}; plant "
@@ -392,22 +412,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         process.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        c = node.counters
-        nav = node.vehicle.nav
-        print(
-            f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
-            f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
-            f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
-            f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
-            f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
-            f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
-            + ("" if plant is None else f"plant {plant.bad_packets}, ")
-            + f"gcs {sum(link.bad_packets for link in gcs)}",
-            file=sys.stderr,
-        )
-        if internal is not None:
-            print(f"otter-autopilot: {internal.report()}", file=sys.stderr)
+        _report(node, plant, gcs, internal)
     return 0
+
+
+def _report(
+    node: AutopilotNode, plant: UdpLink | None, gcs: list[UdpLink], internal: InternalPlant | None
+) -> None:
+    """The closing diagnostics on stderr: where simulated time stopped, what was ignored."""
+    c = node.counters
+    nav = node.vehicle.nav
+    print(
+        f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
+        f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
+        f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
+        f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
+        f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
+        f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
+        + ("" if plant is None else f"plant {plant.bad_packets}, ")
+        + f"gcs {sum(link.bad_packets for link in gcs)}",
+        file=sys.stderr,
+    )
+    if internal is not None:
+        print(f"otter-autopilot: {internal.report()}", file=sys.stderr)
 
 
 def run() -> NoReturn:

@@ -1111,13 +1111,7 @@ class Vehicle:
             self.commands = _STOPPED
             return _STOPPED
         if self._ekf_action_hold and not nav.trustworthy:
-            if not self._ekf_failsafe:
-                self._ekf_failsafe = True
-                self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
-                self._hold_heading_rad = nav.psi_rad
-                self._failsafe_acts(Mode.HOLD, "EKF")
-            # also in a mode chosen during the failsafe, until navigation is trusted again
-            return self._heading_step(self._hold_heading_rad, 0.0, dt)
+            return self._ekf_failsafe_step(dt)
         if loiter is not None:
             return self._loiter_step(loiter, dt)
         if docking is None and self._berth_leg is not None and self._docking_due():
@@ -1128,6 +1122,17 @@ class Vehicle:
         if docking is not None:
             return self._docking_step(docking, dt)
         return self._follow_path(self._los, dt)
+
+    def _ekf_failsafe_step(self, dt: float) -> tuple[float, float]:
+        """Navigation not trusted (FS_EKF_ACTION HOLD): the failsafe acts once, and the boat
+        keeps its heading at zero surge speed, also in a mode chosen during the failsafe,
+        until navigation is trusted again."""
+        if not self._ekf_failsafe:
+            self._ekf_failsafe = True
+            self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
+            self._hold_heading_rad = self.nav.psi_rad
+            self._failsafe_acts(Mode.HOLD, "EKF")
+        return self._heading_step(self._hold_heading_rad, 0.0, dt)
 
     def _manual_step(self, t: float) -> tuple[float, float]:
         """MANUAL: the sticks mixed to the two propellers, stopped once they are older than
