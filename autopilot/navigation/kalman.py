@@ -376,12 +376,30 @@ def kf_update(
     MHT = work[o : o + n * m].reshape((n, m))
     o += n * m
     M = work[o : o + n * n].reshape((n, n))
+    _innovation(y, z, H, x)
+    _hp_and_pht(HP, PHT, H, P)
+    _innovation_covariance(S, H, PHT, R)
+    _spd_inverse(S, Si)
+    _gain_and_state(K, x, PHT, Si, y)
+    _joseph_covariance(P, M, MHT, G, K, H, HP, R)
+
+
+@njit(cache=True)
+def _innovation(y: NDArray[np.float64], z, H, x) -> None:
+    """y = z - H x (:func:`kf_update`)."""
+    m = z.shape[0]
+    n = x.shape[0]
     for i in range(m):
         s = z[i]
         for k in range(n):
             s -= H[i, k] * x[k]
         y[i] = s
-    # H P and P H^T
+
+
+@njit(cache=True)
+def _hp_and_pht(HP: NDArray[np.float64], PHT: NDArray[np.float64], H, P) -> None:
+    """H P and P H^T, the zeros of H skipped (:func:`kf_update`)."""
+    m, n = H.shape
     for i in range(m):
         for j in range(n):
             HP[i, j] = 0.0
@@ -392,7 +410,12 @@ def kf_update(
                 for j in range(n):
                     HP[i, j] += h * P[k, j]
                     PHT[j, i] += P[j, k] * h
-    # S = H P H^T + R
+
+
+@njit(cache=True)
+def _innovation_covariance(S: NDArray[np.float64], H, PHT, R) -> None:
+    """S = H P H^T + R from P H^T (:func:`kf_update`)."""
+    m, n = H.shape
     for i in range(m):
         for j in range(m):
             S[i, j] = R[i, j]
@@ -401,7 +424,13 @@ def kf_update(
             if h != 0.0:
                 for j in range(m):
                     S[i, j] += h * PHT[k, j]
-    # S^-1 by Gauss-Jordan elimination (S is symmetric positive definite: no pivoting needed)
+
+
+@njit(cache=True)
+def _spd_inverse(S: NDArray[np.float64], Si: NDArray[np.float64]) -> None:
+    """Si = S^-1 by Gauss-Jordan elimination, S overwritten (S is symmetric positive
+    definite: no pivoting needed)."""
+    m = S.shape[0]
     for i in range(m):
         for j in range(m):
             Si[i, j] = 1.0 if i == j else 0.0
@@ -417,7 +446,12 @@ def kf_update(
                     for j in range(m):
                         S[r, j] -= f * S[c, j]
                         Si[r, j] -= f * Si[c, j]
-    # K = P H^T S^-1, x = x + K y
+
+
+@njit(cache=True)
+def _gain_and_state(K: NDArray[np.float64], x: NDArray[np.float64], PHT, Si, y) -> None:
+    """K = P H^T S^-1, x = x + K y (:func:`kf_update`)."""
+    n, m = K.shape
     for i in range(n):
         s = 0.0
         for j in range(m):
@@ -427,6 +461,22 @@ def kf_update(
             K[i, j] = kij
             s += kij * y[j]
         x[i] += s
+
+
+@njit(cache=True)
+def _joseph_covariance(
+    P: NDArray[np.float64],
+    M: NDArray[np.float64],
+    MHT: NDArray[np.float64],
+    G: NDArray[np.float64],
+    K,
+    H,
+    HP,
+    R,
+) -> None:
+    """P = (I - K H) P (I - K H)^T + K R K^T as M = P - K (H P), G = K R - M H^T,
+    P = M + G K^T (:func:`kf_update`); M, MHT, G scratch."""
+    n, m = K.shape
     # M = P - K (H P)
     for i in range(n):
         for j in range(n):
@@ -606,6 +656,59 @@ def state_views(
 
 
 @njit(cache=True)
+def _propagate_attitude(
+    att: NDArray[np.float64],
+    model: NDArray[np.float64],
+    gyro_b: NDArray[np.float64],
+    dt: float,
+    stale: bool,
+) -> tuple[float, float]:
+    """Roll and pitch advanced over ``dt`` [s] with the bias-corrected gyro, with their
+    side-filter covariance (:func:`imu_predict`, ``ATT_PROPAGATE``); the growth of the two
+    angle variances [rad^2] when ``stale`` (``ATT_PROPAGATE_STALE``), else (0, 0)."""
+    growth_phi = 0.0
+    growth_theta = 0.0
+    phi = att[A_PHI]
+    th = att[A_THETA]
+    sphi = math.sin(phi)
+    cphi = math.cos(phi)
+    tth = math.tan(th)
+    # Euler-angle kinematics T_Theta, roll and pitch rows (Fossen 2011, Sec. 2.2.1)
+    phi_dot = gyro_b[0] + sphi * tth * gyro_b[1] + cphi * tth * gyro_b[2] - att[A_B_PHI]
+    th_dot = cphi * gyro_b[1] - sphi * gyro_b[2] - att[A_B_THETA]
+    att[A_PHI] = phi + dt * phi_dot
+    att[A_THETA] = th + dt * th_dot
+    # angle' = rate - b, b' = w: the same chain and Q as [psi, b_g]
+    q00 = model[1, IX_PSI, IX_PSI]
+    q01 = model[1, IX_PSI, IX_BG]
+    q11 = model[1, IX_BG, IX_BG]
+    p_phi_before = att[A_P_PHI]
+    p_theta_before = att[A_P_THETA]
+    for i in (A_P_PHI, A_P_THETA):
+        p00 = att[i]
+        p01 = att[i + 1]
+        p11 = att[i + 2]
+        att[i] = p00 - 2.0 * dt * p01 + dt * dt * p11 + q00
+        att[i + 1] = p01 - dt * p11 + q01
+        att[i + 2] = p11 + q11
+    if stale:
+        growth_phi = max(att[A_P_PHI] - p_phi_before, 0.0)
+        growth_theta = max(att[A_P_THETA] - p_theta_before, 0.0)
+    return growth_phi, growth_theta
+
+
+@njit(cache=True)
+def _attitude_from_gravity(att: NDArray[np.float64], accel_b: NDArray[np.float64]) -> None:
+    """Roll and pitch from the accelerometer's gravity direction (``ATT_FROM_GRAVITY``)."""
+    # At rest f_b = -R^T g_n = g (sin(theta), -sin(phi) cos(theta), -cos(phi) cos(theta)).
+    f0 = accel_b[0]
+    f1 = accel_b[1]
+    f2 = accel_b[2]
+    att[A_PHI] = math.atan2(-f1, -f2)
+    att[A_THETA] = math.atan2(f0, math.sqrt(f1 * f1 + f2 * f2))
+
+
+@njit(cache=True)
 def imu_predict(
     buf: NDArray[np.float64],
     work: NDArray[np.float64],
@@ -640,39 +743,11 @@ def imu_predict(
     growth_phi = 0.0
     growth_theta = 0.0
     if attitude_mode != ATT_FROM_GRAVITY:
-        phi = att[A_PHI]
-        th = att[A_THETA]
-        sphi = math.sin(phi)
-        cphi = math.cos(phi)
-        tth = math.tan(th)
-        # Euler-angle kinematics T_Theta, roll and pitch rows (Fossen 2011, Sec. 2.2.1)
-        phi_dot = gyro_b[0] + sphi * tth * gyro_b[1] + cphi * tth * gyro_b[2] - att[A_B_PHI]
-        th_dot = cphi * gyro_b[1] - sphi * gyro_b[2] - att[A_B_THETA]
-        att[A_PHI] = phi + dt * phi_dot
-        att[A_THETA] = th + dt * th_dot
-        # angle' = rate - b, b' = w: the same chain and Q as [psi, b_g]
-        q00 = model[1, IX_PSI, IX_PSI]
-        q01 = model[1, IX_PSI, IX_BG]
-        q11 = model[1, IX_BG, IX_BG]
-        p_phi_before = att[A_P_PHI]
-        p_theta_before = att[A_P_THETA]
-        for i in (A_P_PHI, A_P_THETA):
-            p00 = att[i]
-            p01 = att[i + 1]
-            p11 = att[i + 2]
-            att[i] = p00 - 2.0 * dt * p01 + dt * dt * p11 + q00
-            att[i + 1] = p01 - dt * p11 + q01
-            att[i + 2] = p11 + q11
-        if attitude_mode == ATT_PROPAGATE_STALE:
-            growth_phi = max(att[A_P_PHI] - p_phi_before, 0.0)
-            growth_theta = max(att[A_P_THETA] - p_theta_before, 0.0)
+        growth_phi, growth_theta = _propagate_attitude(
+            att, model, gyro_b, dt, attitude_mode == ATT_PROPAGATE_STALE
+        )
     else:
-        # At rest f_b = -R^T g_n = g (sin(theta), -sin(phi) cos(theta), -cos(phi) cos(theta)).
-        f0 = accel_b[0]
-        f1 = accel_b[1]
-        f2 = accel_b[2]
-        att[A_PHI] = math.atan2(-f1, -f2)
-        att[A_THETA] = math.atan2(f0, math.sqrt(f1 * f1 + f2 * f2))
+        _attitude_from_gravity(att, accel_b)
     Fk = work[0 : NX * NX].reshape((NX, NX))
     Qk = work[NX * NX : 2 * NX * NX].reshape((NX, NX))
     u = work[2 * NX * NX : 2 * NX * NX + NU]
