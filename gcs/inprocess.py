@@ -3,7 +3,7 @@
 The three programs' cores, wired by an in-memory MAVLink link: message objects instead of
 UDP datagrams, nothing of the autopilot bypassed (the node's HIL handling, mission and
 parameter protocols, navigation filter, guidance and controllers all run). This is what the
-Monte-Carlo runs, hundreds of times faster than the three processes over UDP, and it gives
+Monte-Carlo runs, far faster than the three processes over UDP, and it gives
 the same summary for the same seed (``tests/sitl/test_sitl_runs.py`` checks it against
 ``otter-sitl``):
 

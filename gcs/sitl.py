@@ -22,8 +22,8 @@ flying on its own.
 ``--plant internal`` runs the plant core inside ``otter-autopilot --sim`` instead of as its own
 process (no ``plant.log``; the autopilot writes ``truth.csv``): ArduPilot's SITL arrangement,
 physics in the autopilot binary and MAVLink to the ground stations only. The flight is the
-same, bit for bit; only the HIL round trip over UDP, which bounds the three programs at some
-70x real time, is gone.
+same, bit for bit; only the HIL round trip over UDP, which bounds the speed of the three
+programs, is gone (``benchmarks/`` has the figures).
 """
 
 from __future__ import annotations
@@ -216,10 +216,10 @@ def run_sitl(
     plant : str
         "udp": ``otter-plant`` as its own process, HIL over UDP (DESIGN.md's three programs);
         "internal": the plant core inside ``otter-autopilot --sim`` (ArduPilot's SITL
-        arrangement; the same flight, some three times faster).
+        arrangement; the same flight, faster: no HIL round trip over UDP).
     plots : bool
-        Write the PNG figures (about 2.5 s; ``otter-gcs plot DIR/run.tlog`` draws them from
-        the log later).
+        Write the PNG figures (``otter-gcs plot DIR/run.tlog`` draws them from the log at any
+        time).
     link_faults : sequence of str
         ``--link-faults`` specs, ``[LINK:]SPEC`` with LINK ``plant`` (the HIL link) or
         ``gcs`` (the autopilot's link to this ground station; its faults act in the
@@ -405,13 +405,13 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default="udp",
         choices=PLANT_MODES,
         help="udp: otter-plant as its own process (default); internal: the plant core inside "
-        "otter-autopilot (--sim), the same flight some three times faster",
+        "otter-autopilot (--sim), the same flight, faster",
     )
     run.add_argument(
         "--no-plots",
         action="store_true",
-        help="skip the PNG figures (about 2.5 s; otter-gcs plot DIR/run.tlog draws them from the "
-        "log later)",
+        help="skip the PNG figures (otter-gcs plot DIR/run.tlog draws them from the log at any "
+        "time)",
     )
     add_link_faults_option(run, links=("plant", "gcs"))
     add_signing_options(run)

@@ -29,11 +29,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from plant.geodesy import wrap_pi
+
 __all__ = ["DockCamera", "DockCameraParameters", "DockCameraReading"]
-
-
-def _wrap(angle: float) -> float:
-    return math.pi - (math.pi - angle) % (2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -162,7 +160,7 @@ class DockCamera:
             return False  # at or behind the face
         if math.hypot(dn, de) > self.params.range_m:
             return False
-        bearing = _wrap(math.atan2(de, dn) - psi_rad)
+        bearing = wrap_pi(math.atan2(de, dn) - psi_rad)
         return abs(bearing) <= self.params.fov_half_rad
 
     def observe(
@@ -193,7 +191,7 @@ class DockCamera:
         dn, de = d.north_m - north_m, d.east_m - east_m
         c, s = math.cos(psi_rad), math.sin(psi_rad)
         x, y, z = c * dn + s * de, -s * dn + c * de, -down_m
-        yaw = _wrap(d.heading_rad - psi_rad)
+        yaw = wrap_pi(d.heading_rad - psi_rad)
         if g is not None:
             board = math.hypot(self._board[0] - north_m, self._board[1] - east_m)
             sigma_p = p.position_sigma_m + p.position_sigma_per_m * board
@@ -201,5 +199,5 @@ class DockCamera:
             x += sigma_p * g[0]
             y += sigma_p * g[1]
             z += sigma_p * g[2]
-            yaw = _wrap(yaw + sigma_psi * g[3])
+            yaw = wrap_pi(yaw + sigma_psi * g[3])
         return DockCameraReading(int(time_usec), x, y, z, yaw, math.sqrt(x * x + y * y + z * z))
