@@ -30,7 +30,7 @@ import math
 import os
 import struct
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -48,7 +48,7 @@ from autopilot.node.protocol_version import (
 from autopilot.node.telemetry import MessageIntervalError, TelemetrySchedule
 from autopilot.node.telemetry_messages import NodeState
 from autopilot.vehicle.configuration import VesselModel, default_parameter_table
-from autopilot.vehicle.mission_items import MissionItem, MissionPlan
+from autopilot.vehicle.mission_items import MissionPlan
 from autopilot.vehicle.mission_transfer import MissionTransfer
 from autopilot.vehicle.modes import Mode, UnknownModeError, mode_from_number
 from autopilot.vehicle.parameter_protocol import (
@@ -59,7 +59,13 @@ from autopilot.vehicle.parameter_protocol import (
     ParameterUnknown,
 )
 from autopilot.vehicle.parameters import ParameterTable
-from autopilot.vehicle.state_store import StateStore, StateStoreError
+from autopilot.vehicle.state_store import (
+    Persist,
+    SaveHome,
+    SaveParameters,
+    SavePlan,
+    StoredState,
+)
 from autopilot.vehicle.vehicle import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -171,8 +177,11 @@ class AutopilotNode:
         The boat the controllers are designed for.
     table : ParameterTable, optional
         Parameter values; defaults derived from ``vessel``.
-    store : StateStore, optional
-        Persistence of parameters and plans (``--state-dir``); None keeps them in memory.
+    stored : StoredState, optional
+        What the state directory (``--state-dir``) held at start
+        (``autopilot.vehicle.state_store.load_state``); with it the node asks its shell to
+        keep parameters, plans and a home set by command (:meth:`drain_saves`). None keeps
+        them in memory only.
     pause_when_disarmed : bool
         Withhold the actuator answer while disarmed and ready (lockstep determinism), as long
         as the plant waits for it (see :attr:`plant_waits`).
@@ -183,23 +192,28 @@ class AutopilotNode:
         vessel: VesselModel | None = None,
         table: ParameterTable | None = None,
         *,
-        store: StateStore | None = None,
+        stored: StoredState | None = None,
         pause_when_disarmed: bool = True,
     ) -> None:
         self.vessel = vessel or VesselModel.otter()
-        self.store = store
+        #: Persistent: the shell carries out the saves (False: nothing is kept).
+        self.persistent = stored is not None
+        self._saves: list[Persist] = []
         self.pause_when_disarmed = pause_when_disarmed
         #: False once the plant sent a step without our answer to the previous one.
         self.plant_waits = True
-        self.notices: list[str] = []
         table = table or default_parameter_table(self.vessel)
         plans: dict[int, MissionPlan] = {}
-        self._stored_home: tuple[float, float, float] | None = None
-        if store is not None:
-            table, plans = self._load_state(store, table)
+        #: The parameter values in storage, as last loaded or saved (PREFLIGHT_STORAGE read).
+        self._stored_parameters: Mapping[str, float | int] = {}
+        self.notices: list[str] = []
+        if stored is not None:
+            table, plans = stored.table, dict(stored.plans)
+            self._stored_parameters = stored.parameters
+            self.notices = list(stored.notices)
         self.vehicle = Vehicle(self.vessel, table)
-        if self._stored_home is not None:
-            self.vehicle.set_home(*self._stored_home)
+        if stored is not None and stored.home is not None:
+            self.vehicle.set_home(*stored.home)
         self.system_id = int(table.get("SYSID_THISMAV"))
         self.params = ParameterProtocol(
             table, system_id=self.system_id, component_id=COMPONENT_ID, on_event=self._on_param
@@ -233,47 +247,20 @@ class AutopilotNode:
         self._unannounced = list(self.notices)
 
     # ------------------------------------------------------------------ persistence
-    def _load_state(
-        self, store: StateStore, table: ParameterTable
-    ) -> tuple[ParameterTable, dict[int, MissionPlan]]:
-        try:
-            restored = table.restore(store.load_parameters())
-            table = restored.table
-            for name in restored.unknown:
-                self.notices.append(f"Stored parameter {name} is unknown, ignored")
-            for name in restored.rejected:
-                self.notices.append(f"Stored parameter {name} out of range, default kept")
-        except StateStoreError as err:
-            self._quarantine(store, store.parameters_path, f"Parameters not loaded: {err}")
-        plans: dict[int, MissionPlan] = {}
-        for mission_type in (0, 1, 2):
-            try:
-                items = [MissionItem(**d) for d in store.load_plan(mission_type)]
-                plans[mission_type] = MissionPlan(mission_type, tuple(items))
-            except (StateStoreError, ValueError, TypeError) as err:
-                text = f"Plan type {mission_type} not loaded: {err}"
-                self._quarantine(store, store.plan_path(mission_type), text)
-        try:
-            self._stored_home = store.load_home()
-        except StateStoreError as err:
-            self._quarantine(store, store.home_path, f"Home not loaded: {err}")
-        return table, plans
+    def drain_saves(self) -> list[Persist]:
+        """What the shell should keep since the last call, oldest first
+        (``StateStore.carry_out``); always empty without a state directory."""
+        saves, self._saves = self._saves, []
+        return saves
 
-    def _quarantine(self, store: StateStore, path: object, text: str) -> None:
-        """An unusable state file: moved aside (defaults used), announced and logged."""
-        try:
-            aside = store.quarantine(path)
-            text += f"; moved to {aside.name}"
-        except OSError as err:
-            text += f"; could not move it aside: {err.strerror}"
-        self.notices.append(text)
+    def _save(self, event: Persist) -> None:
+        if self.persistent:
+            if isinstance(event, SaveParameters):
+                self._stored_parameters = event.values
+            self._saves.append(event)
 
     def _on_plan_changed(self, plan: MissionPlan) -> None:
-        if self.store is not None:
-            self.store.save_plan(
-                plan.mission_type,
-                [{f: getattr(i, f) for f in MissionItem.__dataclass_fields__} for i in plan],
-            )
+        self._save(SavePlan.of(plan))
         if plan.mission_type == mavlink.MAV_MISSION_TYPE_MISSION:
             self.vehicle.set_plan(plan)
         elif plan.mission_type == mavlink.MAV_MISSION_TYPE_FENCE:
@@ -281,8 +268,7 @@ class AutopilotNode:
 
     def _on_param(self, event: object) -> None:
         if isinstance(event, ParameterChanged):
-            if self.store is not None:
-                self.store.save_parameters(event.table.to_dict())
+            self._save(SaveParameters(event.table.to_dict()))
             self.vehicle.apply_parameters(event.table)
             self._status(f"{event.name} set to {event.new_value:g}")
         elif isinstance(event, ParameterRefused):
@@ -707,9 +693,9 @@ class AutopilotNode:
     def _cmd_set_home(self, a: CommandArgs) -> CommandReply:
         v = self.vehicle
         result = v.set_home_here() if a.p[0] >= 0.5 else v.set_home(a.x_deg, a.y_deg, a.z)
-        if result.result == MAV_RESULT_ACCEPTED and self.store is not None:
+        if result.result == MAV_RESULT_ACCEPTED:
             # A home set by command survives a restart (the first fix's does not).
-            self.store.save_home(v.home)
+            self._save(SaveHome(v.home))
         return result, []
 
     def _cmd_reposition(self, a: CommandArgs) -> CommandReply:
@@ -751,21 +737,20 @@ class AutopilotNode:
 
     def _preflight_storage(self, action: int) -> CommandResult:
         table = self.params.table
-        if action == 0:  # read from storage
-            if self.store is None:
+        if action == 0:  # read from storage (the node is its only writer: what it last kept)
+            if not self.persistent:
                 return CommandResult(MAV_RESULT_FAILED, "No state directory")
-            restored = table.restore(self.store.load_parameters())
+            restored = table.restore(self._stored_parameters)
             self.replace_parameters(restored.table)
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters loaded")
         if action == 1:  # write to storage
-            if self.store is None:
+            if not self.persistent:
                 return CommandResult(MAV_RESULT_FAILED, "No state directory")
-            self.store.save_parameters(table.to_dict())
+            self._save(SaveParameters(table.to_dict()))
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters saved")
         if action == 2:  # reset to defaults
             self.replace_parameters(table.defaults())
-            if self.store is not None:
-                self.store.save_parameters(self.params.table.to_dict())
+            self._save(SaveParameters(self.params.table.to_dict()))
             return CommandResult(MAV_RESULT_ACCEPTED, "Parameters reset to defaults")
         return CommandResult(MAV_RESULT_UNSUPPORTED, f"Storage action {action} unsupported")
 

@@ -45,7 +45,7 @@ from autopilot.node.signing import (
 )
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.outgoing import Outgoing
-from autopilot.vehicle.state_store import StateStore, StateStoreError
+from autopilot.vehicle.state_store import StateStore, StateStoreError, load_state
 from plant.link_faults import LinkFaultsError, add_link_faults_option, faults_per_link
 from plant.program_exit import exit_program
 
@@ -168,6 +168,7 @@ class AutopilotProcess:
         plant: UdpLink | None,
         gcs: list[UdpLink],
         internal: InternalPlant | None = None,
+        store: StateStore | None = None,
     ) -> None:
         if (plant is None) == (internal is None):
             raise ValueError("exactly one of a plant link and an internal plant is needed")
@@ -175,6 +176,7 @@ class AutopilotProcess:
         self.plant = plant
         self.internal = internal
         self.gcs = gcs
+        self.store = store
         self._plant_heard = False
         self._last_tick = -1.0
         self._last_plant_hello = -10.0
@@ -188,7 +190,13 @@ class AutopilotProcess:
         MAVSDK and QGroundControl parse them all): the 5 Hz streams fall due on the same step,
         and eight system calls and ground-station wake-ups become one. A datagram stays under
         ``MAX_DATAGRAM_BYTES`` so that it is not fragmented on an Ethernet or Wi-Fi link.
+
+        What the node asked to keep is written first (``--state-dir``): an acknowledged
+        upload or parameter is on disk before its acknowledgement leaves.
         """
+        if self.store is not None:
+            for event in self.node.drain_saves():
+                self.store.carry_out(event)
         batch: list[list[bytes]] = []  # per message, its packet for each link of destination
         size = 0
         destination: tuple[int | None, list[UdpLink]] | None = None
@@ -291,8 +299,9 @@ class AutopilotProcess:
             link.close()
 
 
-def build_node(args: argparse.Namespace) -> AutopilotNode:
-    """The node core from the command line (state directory and parameter overrides).
+def build_node(args: argparse.Namespace) -> tuple[AutopilotNode, StateStore | None]:
+    """The node core from the command line (state directory and parameter overrides), and
+    the state directory's store if there is one.
 
     Raises
     ------
@@ -303,11 +312,12 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 
     vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
     store = None if args.state_dir is None else StateStore(args.state_dir)
     node = AutopilotNode(
         vessel,
-        default_parameter_table(vessel),
-        store=store,
+        table,
+        stored=None if store is None else load_state(store, table),
         pause_when_disarmed=not args.no_lockstep_pause,
     )
     if args.param:
@@ -315,7 +325,7 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
         table = table.update(dict(args.param))
         node.replace_parameters(table)
         node.system_id = int(table.get("SYSID_THISMAV"))
-    return node
+    return node, store
 
 
 def _open_links(
@@ -369,7 +379,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from autopilot.vehicle.parameters import ParameterError
 
     try:
-        node = build_node(args)
+        node, store = build_node(args)
     except (ParameterError, StateStoreError) as err:
         print(f"otter-autopilot: {err}", file=sys.stderr)
         return 2
@@ -385,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     plant, gcs, internal = links
     sysid = node.system_id
-    process = AutopilotProcess(node, plant, gcs, internal)
+    process = AutopilotProcess(node, plant, gcs, internal, store)
     print(
         f"otter-autopilot: ready, system {sysid}; plant "
         f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "

@@ -8,8 +8,12 @@ crash at any moment (``kill -9`` mid-write included) leaves the previous file or
 one, whole.
 
 Reading never guesses: a corrupt, truncated (checksum or JSON wrong) or foreign file raises
-:class:`StateStoreError` naming the file; the node then moves it aside
-(:meth:`StateStore.quarantine`, ``NAME.corrupt-N``), says so and starts with the defaults. Parameter
+:class:`StateStoreError` naming the file; :func:`load_state` then moves it aside
+(:meth:`StateStore.quarantine`, ``NAME.corrupt-N``), says so and starts with the defaults.
+
+The node core never touches the directory: the shell loads the state before the node starts
+(:func:`load_state`) and carries out what the node asks to keep (:class:`SaveParameters`,
+:class:`SavePlan`, :class:`SaveHome`, with :meth:`StateStore.carry_out`). Parameter
 names a newer build no longer declares are returned as stored, for
 :meth:`autopilot.vehicle.parameters.ParameterTable.restore` to report.
 
@@ -26,10 +30,25 @@ import math
 import os
 import tempfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["FORMAT_VERSION", "PLAN_NAMES", "StateStore", "StateStoreError"]
+from autopilot.vehicle.mission_items import MissionItem, MissionPlan
+from autopilot.vehicle.parameters import ParameterTable
+
+__all__ = [
+    "FORMAT_VERSION",
+    "PLAN_NAMES",
+    "Persist",
+    "SaveHome",
+    "SaveParameters",
+    "SavePlan",
+    "StateStore",
+    "StateStoreError",
+    "StoredState",
+    "load_state",
+]
 
 FORMAT_VERSION = 2
 """Version 2 adds the checksum; version 1 files (no checksum) are still read."""
@@ -46,6 +65,39 @@ _HOME_FORMAT = "otter-sitl/home"
 class StateStoreError(ValueError):
     """A state file is unreadable, corrupt, of another format or version, or a value to be
     saved cannot be stored; the message names the file."""
+
+
+@dataclass(frozen=True)
+class SaveParameters:
+    """Keep these parameter values (name -> value), all of them."""
+
+    values: Mapping[str, float | int]
+
+
+@dataclass(frozen=True)
+class SavePlan:
+    """Keep this plan: ``mission_type`` (0 mission, 1 fence, 2 rally) and its items as
+    MissionItem fields."""
+
+    mission_type: int
+    items: tuple[Mapping[str, Any], ...]
+
+    @classmethod
+    def of(cls, plan: MissionPlan) -> SavePlan:
+        """The event that keeps ``plan``."""
+        fields = MissionItem.__dataclass_fields__
+        return cls(plan.mission_type, tuple({f: getattr(i, f) for f in fields} for i in plan))
+
+
+@dataclass(frozen=True)
+class SaveHome:
+    """Keep this home set by command: (latitude [deg], longitude [deg], altitude [m, AMSL])."""
+
+    home: tuple[float, float, float]
+
+
+#: What the node asks its shell to keep.
+Persist = SaveParameters | SavePlan | SaveHome
 
 
 class StateStore:
@@ -91,6 +143,15 @@ class StateStore:
             n += 1
         os.replace(path, aside)
         return aside
+
+    def carry_out(self, event: Persist) -> None:
+        """Write what the node asked to keep (atomically, as each ``save_*``)."""
+        if isinstance(event, SaveParameters):
+            self.save_parameters(event.values)
+        elif isinstance(event, SavePlan):
+            self.save_plan(event.mission_type, list(event.items))
+        else:
+            self.save_home(event.home)
 
     # -- home ------------------------------------------------------------------------------
 
@@ -249,6 +310,72 @@ class StateStore:
         if not isinstance(items, list) or not all(isinstance(item, dict) for item in items):
             raise StateStoreError(f"{target}: expected 'items' as a list of objects")
         return items
+
+
+@dataclass(frozen=True)
+class StoredState:
+    """What a state directory held when the autopilot started (:func:`load_state`).
+
+    Attributes
+    ----------
+    table : ParameterTable
+        The defaults with the stored values restored.
+    parameters : dict of str to float or int
+        The stored parameter values as read (what PREFLIGHT_STORAGE reads back).
+    plans : dict of int to MissionPlan
+        The plans that loaded, by mission type.
+    home : tuple of 3 float or None
+        A home set by command (lat [deg], lon [deg], alt [m]), None if none.
+    notices : tuple of str
+        What the user should hear: values ignored, files not loaded and moved aside.
+    """
+
+    table: ParameterTable
+    parameters: Mapping[str, float | int]
+    plans: Mapping[int, MissionPlan]
+    home: tuple[float, float, float] | None
+    notices: tuple[str, ...]
+
+
+def load_state(store: StateStore, table: ParameterTable) -> StoredState:
+    """Read the state directory over the defaults ``table``; an unusable file is moved aside
+    (:meth:`StateStore.quarantine`) and announced in ``notices``, its defaults used."""
+    notices: list[str] = []
+
+    def quarantine(path: Path, text: str) -> None:
+        try:
+            aside = store.quarantine(path)
+            text += f"; moved to {aside.name}"
+        except OSError as err:
+            text += f"; could not move it aside: {err.strerror}"
+        notices.append(text)
+
+    parameters: dict[str, float | int] = {}
+    try:
+        parameters = store.load_parameters()
+        restored = table.restore(parameters)
+        table = restored.table
+        for name in restored.unknown:
+            notices.append(f"Stored parameter {name} is unknown, ignored")
+        for name in restored.rejected:
+            notices.append(f"Stored parameter {name} out of range, default kept")
+    except StateStoreError as err:
+        quarantine(store.parameters_path, f"Parameters not loaded: {err}")
+        parameters = {}
+    plans: dict[int, MissionPlan] = {}
+    for mission_type in (0, 1, 2):
+        try:
+            items = [MissionItem(**d) for d in store.load_plan(mission_type)]
+            plans[mission_type] = MissionPlan(mission_type, tuple(items))
+        except (StateStoreError, ValueError, TypeError) as err:
+            text = f"Plan type {mission_type} not loaded: {err}"
+            quarantine(store.plan_path(mission_type), text)
+    home = None
+    try:
+        home = store.load_home()
+    except StateStoreError as err:
+        quarantine(store.home_path, f"Home not loaded: {err}")
+    return StoredState(table, parameters, plans, home, tuple(notices))
 
 
 def _check_mission_type(mission_type: int) -> int:

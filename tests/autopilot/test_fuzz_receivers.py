@@ -27,8 +27,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.node.node import AutopilotNode
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.mission_items import MissionItem
-from autopilot.vehicle.state_store import StateStore
+from autopilot.vehicle.state_store import StateStore, load_state
 from plant.hil_wire import HilDecoder, encode
 from plant.process import PlantLink, _StopRequested
 from plant.scenario import load_scenario
@@ -230,7 +231,8 @@ def _received(msg):
 @pytest.fixture(scope="module")
 def node_and_store(tmp_path_factory):
     store = StateStore(tmp_path_factory.mktemp("fuzz") / "state")
-    return AutopilotNode(store=store), store
+    table = default_parameter_table(VesselModel.otter())
+    return AutopilotNode(stored=load_state(store, table)), store
 
 
 @pytest.fixture(scope="module")
@@ -290,6 +292,8 @@ def test_fuzzed_datagrams_never_break_the_node_or_the_plant(node_and_store, plan
                 node.handle_plant(msg)
             node.tick(t)
             node.drain()
+            for event in node.drain_saves():  # what the shell does with them
+                store.carry_out(event)
             COUNTS["node"] += 1
             if before is not None:
                 assert _stored(node) == before, "a damaged datagram changed the stored state"

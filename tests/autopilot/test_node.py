@@ -14,8 +14,10 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.node.node import AutopilotNode
 from autopilot.node.telemetry_messages import CAPABILITIES
+from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 from autopilot.vehicle.mission_items import MissionItem, MissionPlan
 from autopilot.vehicle.modes import Mode
+from autopilot.vehicle.state_store import StateStore, load_state
 from gcs.mavlink_wire import as_received
 from gcs.mission_file import read_mission_file
 from plant.hil import sensor_messages
@@ -247,14 +249,24 @@ def test_nonfinite_sensor_is_counted_and_ignored(bad: float) -> None:
     assert node.counters.bad_sensor == 1
 
 
-def test_change_speed_home_and_storage_commands(tmp_path) -> None:
-    from autopilot.vehicle.state_store import StateStore
+def _persistent_node(store: StateStore) -> AutopilotNode:
+    """A node started on ``store``'s state, as otter-autopilot --state-dir starts it."""
+    return AutopilotNode(stored=load_state(store, default_parameter_table(VesselModel.otter())))
 
+
+def _keep(node: AutopilotNode, store: StateStore) -> None:
+    """What the shell does with the node's saves."""
+    for event in node.drain_saves():
+        store.carry_out(event)
+
+
+def test_change_speed_home_and_storage_commands(tmp_path) -> None:
     store = StateStore(tmp_path / "state")
-    node = AutopilotNode(store=store)
+    node = _persistent_node(store)
 
     def ack(command: int, *params: float) -> tuple[int, list]:
         out = [o.message for o in node.handle_gcs(_cmd(command, *params), 0.0)]
+        _keep(node, store)
         return out[0].result, out[1:]
 
     assert ack(mavlink.MAV_CMD_DO_CHANGE_SPEED, 1.0, 1.5)[0] == mavlink.MAV_RESULT_ACCEPTED
@@ -271,6 +283,16 @@ def test_change_speed_home_and_storage_commands(tmp_path) -> None:
     assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 0.0)[0] == mavlink.MAV_RESULT_ACCEPTED
     assert node.params.table.get("WP_SPEED") == 1.0
     assert ack(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 2.0)[0] == mavlink.MAV_RESULT_ACCEPTED
+    assert store.load_home()[:2] == pytest.approx((63.44, 10.40), abs=1e-5)  # float32 params
+    assert store.load_parameters() == node.params.table.to_dict()
+
+
+def test_without_a_state_directory_nothing_is_kept_and_storage_commands_fail() -> None:
+    node = AutopilotNode()
+    out = [o.message for o in node.handle_gcs(_cmd(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 1.0), 0.0)]
+    assert out[0].result == mavlink.MAV_RESULT_FAILED
+    node.handle_gcs(_cmd(mavlink.MAV_CMD_DO_SET_HOME, 0.0, 0, 0, 0, 63.44, 10.40, 0.0), 0.0)
+    assert node.drain_saves() == []
 
 
 def test_home_position_after_the_first_fix_and_guided_goto() -> None:
@@ -302,13 +324,13 @@ def test_home_position_after_the_first_fix_and_guided_goto() -> None:
 
 
 def test_plans_and_parameters_survive_a_restart(tmp_path) -> None:
-    from autopilot.vehicle.state_store import StateStore
-
     items = _items("missions/thesis.waypoints")
-    node = AutopilotNode(store=StateStore(tmp_path))
+    store = StateStore(tmp_path)
+    node = _persistent_node(store)
     node._on_plan_changed(MissionPlan(0, tuple(items)))  # what an accepted upload calls
     node._on_param(None)  # unknown events are ignored
-    again = AutopilotNode(store=StateStore(tmp_path))
+    _keep(node, store)
+    again = _persistent_node(StateStore(tmp_path))
     assert list(again.missions.plan(0).items) == items
     assert again.vehicle.plan.count == len(items)
 
