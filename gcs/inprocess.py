@@ -34,14 +34,13 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from autopilot.vehicle.configuration import VesselModel
 from gcs.mavlink_wire import as_received
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence
-from plant.hil import sensor_messages
 from plant.link_faults import LinkFaults
 from plant.scenario import Scenario
-from plant.sim import PlantSim
 
 #: Exchanges allowed while the simulation is paused before the run is declared stuck.
 MAX_PAUSED_EXCHANGES = 200_000
@@ -142,16 +141,16 @@ def run_in_process(
         If the simulation stays paused without the ground station making progress.
     """
     wall0 = time.perf_counter()
-    plant = PlantSim(scenario)
-    out = plant.reset(seed)
     node = AutopilotNode(vessel, pause_when_disarmed=True)
+    # the plant's first sensors reach the node here; no truth file, the rows are kept below
+    internal = InternalPlant(scenario, node, None, seed=seed)
+    plant = internal.sim
     sequence = RunSequence(plan)
     limit_usec = round(((plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s) * 1e6)
     rows = [plant.truth_row()]
     impacts = [plant.impact_mps]
     pause_offset = 0.0
     vehicle_id = (node.system_id, COMPONENT_ID)
-    pressure_alt_m = scenario.origin_alt_m  # the barometer fields otter-plant sends
 
     def to_gcs(outgoing: list, link_t: float) -> None:
         """Vehicle output to the ground station, its answers back, until both are quiet."""
@@ -199,20 +198,11 @@ def run_in_process(
             pump(link_t)
 
     while not sequence.finished:
-        answer = node.handle_plant_messages(
-            sensor_messages(
-                out.imu,
-                out.gnss,
-                pressure_alt_m=pressure_alt_m,
-                radar=out.radar,
-                camera=out.camera,
-            )
-        )
         link_t = plant.time_s + pause_offset
         to_gcs(node.drain(), link_t)  # also delivers what a faulty link delayed
         to_vehicle(sequence.tick(link_t), link_t)
         paused = 0
-        while answer is None and not sequence.finished:
+        while not internal.answer_due and not sequence.finished:
             paused += 1
             if paused > MAX_PAUSED_EXCHANGES:
                 raise InProcessError(
@@ -223,14 +213,14 @@ def run_in_process(
             link_t = plant.time_s + pause_offset
             to_gcs(node.tick(link_t), link_t)
             to_vehicle(sequence.tick(link_t), link_t)
-            answer = node.release_actuator()
+            internal.accept(node.release_actuator())
             to_gcs(node.drain(), link_t)
-        if sequence.finished or answer is None:
+        if sequence.finished or not internal.answer_due:
             break
         if plant.time_usec >= limit_usec:
             sequence.result.reason = sequence.result.reason or "simulation time limit"
             break
-        out = plant.step_commands(answer.controls[0], answer.controls[1])
+        internal.step_lockstep()  # the step, then its sensors to the node
         rows.append(plant.truth_row())
         impacts.append(plant.impact_mps)
     truth = np.array(rows)

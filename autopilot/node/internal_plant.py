@@ -45,7 +45,9 @@ GCS_POLL_S = 0.002
 
 
 class InternalPlant:
-    """The plant core wired to an :class:`AutopilotNode` by message objects.
+    """The plant core wired to an :class:`AutopilotNode` by message objects: the one lockstep
+    composition of the two, used by ``otter-autopilot --sim`` and the in-process Monte-Carlo
+    (``gcs.inprocess``).
 
     Parameters
     ----------
@@ -58,6 +60,9 @@ class InternalPlant:
         first).
     obstacle_path : Path, optional
         Obstacle CSV (:mod:`plant.obstacles`), as ``otter-plant --obstacle-log`` writes it.
+    seed : int, optional
+        Restart the plant with this seed (:meth:`plant.sim.PlantSim.reset`) instead of the
+        scenario's.
     """
 
     def __init__(
@@ -66,6 +71,8 @@ class InternalPlant:
         node: AutopilotNode,
         truth_path: Path | None,
         obstacle_path: Path | None = None,
+        *,
+        seed: int | None = None,
     ) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
@@ -77,7 +84,7 @@ class InternalPlant:
         )
         self.truth.write(self.sim)
         self._pressure_alt_m = scenario.origin_alt_m
-        self._out: StepOutput = self.sim.initial_output
+        self._out: StepOutput = self.sim.initial_output if seed is None else self.sim.reset(seed)
         self._answer = self._deliver()
         self._command = (0.0, 0.0)
         self._command_usec: int | None = None
