@@ -45,7 +45,7 @@ from autopilot.node.signing import (
 )
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.outgoing import Outgoing
-from autopilot.vehicle.state_store import StateStore, StateStoreError
+from autopilot.vehicle.state_store import StateStore, StateStoreError, load_state
 from plant.link_faults import (
     LinkFaultsError,
     add_link_faults_option,
@@ -89,7 +89,8 @@ def _parse_param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"--param {text!r}: {value!r} is not a number") from None
 
 
-def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+def _parser() -> argparse.ArgumentParser:
+    """The ``otter-autopilot`` command line."""
     parser = argparse.ArgumentParser(
         prog="otter-autopilot", description="Otter USV autopilot (MAVLink 2, HIL lockstep)."
     )
@@ -138,6 +139,12 @@ def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     add_link_faults_option(parser, links=("plant", "gcs"))
     add_signing_options(parser)
+    return parser
+
+
+def _parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The arguments, checked across options (``--sim`` and what needs it, ranges)."""
+    parser = _parser()
     args = parser.parse_args(argv)
     try:
         args.faults = faults_per_link(args.link_faults, ("plant", "gcs"))
@@ -168,6 +175,7 @@ class AutopilotProcess:
         plant: UdpLink | None,
         gcs: list[UdpLink],
         internal: InternalPlant | None = None,
+        store: StateStore | None = None,
     ) -> None:
         if (plant is None) == (internal is None):
             raise ValueError("exactly one of a plant link and an internal plant is needed")
@@ -175,6 +183,7 @@ class AutopilotProcess:
         self.plant = plant
         self.internal = internal
         self.gcs = gcs
+        self.store = store
         self._plant_heard = False
         self._last_tick = -1.0
         self._last_plant_hello = -10.0
@@ -188,7 +197,13 @@ class AutopilotProcess:
         MAVSDK and QGroundControl parse them all): the 5 Hz streams fall due on the same step,
         and eight system calls and ground-station wake-ups become one. A datagram stays under
         ``MAX_DATAGRAM_BYTES`` so that it is not fragmented on an Ethernet or Wi-Fi link.
+
+        What the node asked to keep is written first (``--state-dir``): an acknowledged
+        upload or parameter is on disk before its acknowledgement leaves.
         """
+        if self.store is not None:
+            for event in self.node.drain_saves():
+                self.store.carry_out(event)
         batch: list[list[bytes]] = []  # per message, its packet for each link of destination
         size = 0
         destination: tuple[int | None, list[UdpLink]] | None = None
@@ -291,8 +306,9 @@ class AutopilotProcess:
             link.close()
 
 
-def build_node(args: argparse.Namespace) -> AutopilotNode:
-    """The node core from the command line (state directory and parameter overrides).
+def build_node(args: argparse.Namespace) -> tuple[AutopilotNode, StateStore | None]:
+    """The node core from the command line (state directory and parameter overrides), and
+    the state directory's store if there is one.
 
     Raises
     ------
@@ -303,11 +319,12 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
     from autopilot.vehicle.configuration import VesselModel, default_parameter_table
 
     vessel = VesselModel.otter()
+    table = default_parameter_table(vessel)
     store = None if args.state_dir is None else StateStore(args.state_dir)
     node = AutopilotNode(
         vessel,
-        default_parameter_table(vessel),
-        store=store,
+        table,
+        stored=None if store is None else load_state(store, table),
         pause_when_disarmed=not args.no_lockstep_pause,
     )
     if args.param:
@@ -315,26 +332,14 @@ def build_node(args: argparse.Namespace) -> AutopilotNode:
         table = table.update(dict(args.param))
         node.replace_parameters(table)
         node.system_id = int(table.get("SYSID_THISMAV"))
-    return node
+    return node, store
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
-    args = _parse_args(argv)
-    from autopilot.vehicle.parameters import ParameterError
-
-    try:
-        node = build_node(args)
-    except (ParameterError, StateStoreError) as err:
-        print(f"otter-autopilot: {err}", file=sys.stderr)
-        return 2
-    for text in node.notices:
-        print(f"otter-autopilot: {text}", file=sys.stderr)
-    try:
-        key = load_signing_key(args.signing_key, args.signing_passphrase_file)
-    except SigningKeyError as err:
-        print(f"otter-autopilot: {err}", file=sys.stderr)
-        return 2
+def _open_links(
+    args: argparse.Namespace, node: AutopilotNode, key: bytes | None
+) -> tuple[UdpLink | None, list[UdpLink], InternalPlant | None] | None:
+    """The plant link (or the plant core inside, ``--sim``) and the ground-station links;
+    None, said on stderr, when one cannot be opened."""
     sysid = node.system_id
     plant = internal = None
     try:
@@ -352,7 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )
             except ScenarioError as err:
                 print(f"otter-autopilot: {err}", file=sys.stderr)
-                return 2
+                return None
         streams = None if key is None else new_signing_state(key)
         gcs = [
             UdpLink(
@@ -371,8 +376,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"otter-autopilot: {err}", file=sys.stderr)
         if internal is not None:
             internal.close()
+        return None
+    return plant, gcs, internal
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
+    args = _parse_args(argv)
+    from autopilot.vehicle.parameters import ParameterError
+
+    try:
+        node, store = build_node(args)
+    except (ParameterError, StateStoreError) as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
         return 2
-    process = AutopilotProcess(node, plant, gcs, internal)
+    for text in node.notices:
+        print(f"otter-autopilot: {text}", file=sys.stderr)
+    try:
+        key = load_signing_key(args.signing_key, args.signing_passphrase_file)
+    except SigningKeyError as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
+    links = _open_links(args, node, key)
+    if links is None:
+        return 2
+    plant, gcs, internal = links
+    sysid = node.system_id
+    process = AutopilotProcess(node, plant, gcs, internal, store)
     print(
         f"otter-autopilot: ready, system {sysid}; plant "
         f"{args.plant or f'inside (--sim {args.sim})'}; ground stations "
@@ -399,22 +429,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         process.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        c = node.counters
-        nav = node.vehicle.nav
-        print(
-            f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
-            f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
-            f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
-            f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
-            f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
-            f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
-            + ("" if plant is None else f"plant {plant.bad_packets}, ")
-            + f"gcs {sum(link.bad_packets for link in gcs)}",
-            file=sys.stderr,
-        )
-        if internal is not None:
-            print(f"otter-autopilot: {internal.report()}", file=sys.stderr)
+        _report(node, plant, gcs, internal)
     return 0
+
+
+def _report(
+    node: AutopilotNode, plant: UdpLink | None, gcs: list[UdpLink], internal: InternalPlant | None
+) -> None:
+    """The closing diagnostics on stderr: where simulated time stopped, what was ignored."""
+    c = node.counters
+    nav = node.vehicle.nav
+    print(
+        f"otter-autopilot: stopped at t={node.time_usec / 1e6:.2f} s; {c.gnss_fixes} GNSS "
+        f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
+        f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
+        f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
+        f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
+        f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
+        + ("" if plant is None else f"plant {plant.bad_packets}, ")
+        + f"gcs {sum(link.bad_packets for link in gcs)}",
+        file=sys.stderr,
+    )
+    if internal is not None:
+        print(f"otter-autopilot: {internal.report()}", file=sys.stderr)
 
 
 def run() -> NoReturn:

@@ -59,7 +59,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import Enum, IntEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -99,7 +99,31 @@ from autopilot.vehicle.modes import MISSION_STOPPED, Mode
 from autopilot.vehicle.parameters import ParameterTable
 from autopilot.vehicle.path_following import (
     BAD_POSITION,
+    F_ALONG,
+    F_CHI_D,
+    F_CHI_R,
+    F_D_FINAL,
+    F_D_WAYPOINT,
+    F_E,
+    F_FINAL,
+    F_LEG,
+    F_N1,
+    F_N2,
+    F_SATURATED,
     F_SIZE,
+    F_TAU_1,
+    F_TAU_6,
+    F_U_D,
+    I_CHI,
+    I_DT,
+    I_EAST,
+    I_INV_N_MAX,
+    I_INV_N_MIN_ABS,
+    I_NORTH,
+    I_R,
+    I_SIZE,
+    I_U,
+    I_U_CRUISE,
     OK,
     REACHED,
     path_following_step,
@@ -156,6 +180,81 @@ class MissionState(IntEnum):
     ACTIVE = 3
     PAUSED = 4
     COMPLETE = 5
+
+
+class AutoPhase(Enum):
+    """What AUTO is doing (:attr:`Vehicle.auto_phase`), a state machine of its own::
+
+        ENTERING    AUTO chosen (or re-entered: new plan, new current item, arming); the
+                    route is built at the next control step, from the current item (items
+                    within the acceptance radius count as reached); no route -> HOLD
+        ROUTE       path following (LOS guidance and the control chain in one compiled step)
+                    along the mission's targets, each reached -> MISSION_ITEM_REACHED and the
+                    next one; an avoidance replan -> DETOUR; the berth's leg -> BERTH_LEG;
+                    the last target -> COMPLETE
+        DETOUR      path following on the replanned points round the obstacles, back to
+                    ROUTE (or BERTH_LEG) at the rejoin point; no path or a fence breach
+                    (FENCE_ACTION HOLD) -> HOLD
+        BERTH_LEG   path following toward the berth (NAV_LAND) until the boat is inside the
+                    docking radius, off any detour, with a clear line to the approach's
+                    entry -> DOCKING; a replan -> DETOUR
+        DOCKING     the docking manoeuvre (``autopilot.docking.maneuver``); docked ->
+                    COMPLETE; failed ("Dock failed: ...") -> HOLD
+        COMPLETE    MIS_DONE_BEHAVE: HOLD, LOITER at the last waypoint, or HOLD and disarm;
+                    docked: AUTO holds the berth
+
+    A failsafe, or any other mode chosen, leaves AUTO from every phase; a failsafe that
+    clears with FS_CLEAR_ACTION = AUTO comes back through ENTERING at the item it left.
+    """
+
+    ENTERING = "entering"
+    ROUTE = "route"
+    DETOUR = "detour"
+    BERTH_LEG = "berth leg"
+    DOCKING = "docking"
+    COMPLETE = "complete"
+
+
+@dataclass(frozen=True)
+class Transition:
+    """How a mode change is carried out (:meth:`Vehicle._change_mode`); the module's
+    ``_REQUESTED`` .. ``_SILENT`` name the six ways the vehicle changes mode.
+
+    Attributes
+    ----------
+    checked : bool
+        A request: refused if the mode cannot be entered, a no-op if it is the mode already.
+    announce : bool
+        "Mode X" STATUSTEXT when the mode changes.
+    pause_mission : bool
+        An ACTIVE mission left for a mode other than AUTO becomes PAUSED.
+    enter : bool
+        Exit of the old mode and deferred entry of the new one; False: the caller sets the
+        new mode's state itself.
+    """
+
+    checked: bool = False
+    announce: bool = False
+    pause_mission: bool = False
+    enter: bool = False
+
+
+#: A mode the user asked for (DO_SET_MODE, and a fence breach's HOLD).
+_REQUESTED = Transition(checked=True, announce=True, pause_mission=True, enter=True)
+#: MISSION_START: AUTO, entered again from its new current item when it is AUTO already.
+_STARTED = Transition(announce=True, enter=True)
+#: The mode already, entered again: a new plan or current item in AUTO, arming.
+_REENTER = Transition(enter=True)
+#: A failsafe acting or clearing: its own STATUSTEXT names the mode; an ACTIVE mission is
+#: paused by the failsafe (it keeps the item to resume), not here.
+_FAILSAFE = Transition(enter=True)
+#: Announced, the new mode's state set by the caller: GUIDED's target, LOITER at a finished
+#: mission's last waypoint, HOLD after a failed docking (the caller pauses the mission).
+_ANNOUNCED = Transition(announce=True)
+#: A silent HOLD: after an AUTO or DOCK entry that found no route or berth, and at the end of
+#: a mission (MIS_DONE_BEHAVE HOLD); the guidance is gone already, the avoidance keeps its
+#: state, the HEARTBEAT shows the mode.
+_SILENT = Transition()
 
 
 class CommandResult(NamedTuple):
@@ -243,6 +342,7 @@ class Vehicle:
         # The compiled step leaves its outputs in _follow_out; last_los / last_output are
         # built from it only when read (telemetry rates), else they are the objects below.
         self._follow_out = np.zeros(F_SIZE)
+        self._follow_in = np.zeros(I_SIZE)  # the berth ramp's inputs stay 0 (off)
         self._los_in_out = False
         self._output_in_out = False
         self._last_los: LosOutput | None = None
@@ -279,6 +379,8 @@ class Vehicle:
         self._ekf_action_hold = self.config.failsafe.ekf_action_hold
         self._inv_n_max = 1.0 / vessel.thrusters.n_max
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
+        self._follow_in[I_INV_N_MAX] = self._inv_n_max
+        self._follow_in[I_INV_N_MIN_ABS] = self._inv_n_min_abs
         # avoidance: the next check time [s] (inf while nothing is known), the fence plan,
         # the start of the route's first mission leg, the route index of the active target
         self.avoidance = ObstacleAvoidance(self.config.avoidance)
@@ -400,19 +502,47 @@ class Vehicle:
     def last_los(self) -> LosOutput | None:
         """The guidance output of the latest step that followed a path (None before any)."""
         if self._los_in_out:
-            o = self._follow_out.tolist()
-            self._last_los = LosOutput(*o[:5], int(o[5]), (), o[6] != 0.0)
+            self._last_los = self._los_from_out(())
             self._los_in_out = False
         return self._last_los
+
+    def _los_from_out(self, reached: tuple[int, ...]) -> LosOutput:
+        """The LOS part of the compiled step's output (layout ``F_*``)."""
+        o = self._follow_out.tolist()
+        return LosOutput(
+            o[F_CHI_R], o[F_E], o[F_ALONG], o[F_D_WAYPOINT], o[F_D_FINAL], int(o[F_LEG]),
+            reached, o[F_FINAL] != 0.0,
+        )  # fmt: skip
 
     @property
     def last_output(self) -> ControlOutput | None:
         """The control chain's output of the latest step, None if it did not run."""
         if self._output_in_out:
             o = self._follow_out.tolist()
-            self._last_output = ControlOutput(*o[7:13], o[13] != 0.0)
+            self._last_output = ControlOutput(
+                o[F_N1], o[F_N2], o[F_TAU_1], o[F_TAU_6], o[F_CHI_D], o[F_U_D],
+                o[F_SATURATED] != 0.0,
+            )  # fmt: skip
             self._output_in_out = False
         return self._last_output
+
+    @property
+    def auto_phase(self) -> AutoPhase | None:
+        """AUTO's phase (:class:`AutoPhase`), None in any other mode."""
+        if self.mode is not Mode.AUTO:
+            return None
+        if self.mission_state is MissionState.COMPLETE:
+            return AutoPhase.COMPLETE
+        if self._docking is not None:
+            return AutoPhase.DOCKING
+        los = self._los
+        if los is None:
+            return AutoPhase.ENTERING
+        if los.active_index < self._route_offset:
+            return AutoPhase.DETOUR
+        if self._berth_leg is not None:
+            return AutoPhase.BERTH_LEG
+        return AutoPhase.ROUTE
 
     @property
     def target_ne(self) -> tuple[float, float] | None:
@@ -465,7 +595,7 @@ class Vehicle:
         )
         self.events.append(MissionCurrentChanged())
         if self.mode is Mode.AUTO and self.armed:
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _REENTER)
 
     # ------------------------------------------------------------------ commands
     def arm(self, *, force: bool = False) -> CommandResult:
@@ -489,7 +619,7 @@ class Vehicle:
         self._hold_heading_rad = self._failsafe_mission_seq = None
         self._say("Armed")
         self.events.append(TimeMark())
-        self._enter(self.mode)
+        self._change_mode(self.mode, _REENTER)
         return ACCEPTED
 
     def disarm(self, *, force: bool = False) -> CommandResult:
@@ -505,21 +635,7 @@ class Vehicle:
 
     def set_mode(self, mode: Mode) -> CommandResult:
         """Change mode. AUTO needs a mission; GUIDED is entered by a target command."""
-        if mode is Mode.AUTO and first_nav_seq(self.plan) is None:
-            return CommandResult(MAV_RESULT_FAILED, "AUTO: no mission loaded")
-        if mode is Mode.DOCK and self._plan_berth() is None:
-            return CommandResult(
-                MAV_RESULT_FAILED, "DOCK: no berth (NAV_LAND) in the mission, or no position"
-            )
-        if mode is self.mode:
-            return ACCEPTED
-        self.mode = mode
-        self._say(f"Mode {mode.name}")
-        if mode is not Mode.AUTO and self.mission_state is MissionState.ACTIVE:
-            self.mission_state = MissionState.PAUSED
-            self.events.append(MissionCurrentChanged())
-        self._enter(mode)
-        return ACCEPTED
+        return self._change_mode(mode, _REQUESTED)
 
     def mission_start(self, first: int = 0, last: int = 0) -> CommandResult:
         """MAV_CMD_MISSION_START: AUTO from ``first`` (0 = the first item)."""
@@ -535,10 +651,7 @@ class Vehicle:
         self.mission_seq = seq
         self.mission_state = MissionState.NOT_STARTED
         self.events.append(MissionCurrentChanged())
-        if self.mode is not Mode.AUTO:
-            self.mode = Mode.AUTO
-            self._say("Mode AUTO")
-        self._enter(Mode.AUTO)
+        self._change_mode(Mode.AUTO, _STARTED)
         return ACCEPTED
 
     def set_mission_current(self, seq: int) -> CommandResult:
@@ -552,7 +665,7 @@ class Vehicle:
             self.mission_state = MissionState.NOT_STARTED
         self.events.append(MissionCurrentChanged())
         if self.mode is Mode.AUTO and self.armed:
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _REENTER)
         return ACCEPTED
 
     def change_speed(self, speed_mps: float) -> CommandResult:
@@ -598,9 +711,7 @@ class Vehicle:
             if result.result != MAV_RESULT_ACCEPTED:
                 return result
         target = self.origin.to_ned(lat_deg, lon_deg)
-        if self.mode is not Mode.GUIDED:
-            self.mode = Mode.GUIDED
-            self._say("Mode GUIDED")
+        self._change_mode(Mode.GUIDED, _ANNOUNCED)
         self._go_point(target)
         return ACCEPTED
 
@@ -682,8 +793,7 @@ class Vehicle:
                     SEVERITY_CRITICAL,
                 )
         self._failsafe_mode = action
-        self.mode = action
-        self._enter(action)
+        self._change_mode(action, _FAILSAFE)
 
     def _ekf_failsafe_cleared(self) -> None:
         self._ekf_failsafe = False
@@ -703,26 +813,71 @@ class Vehicle:
         if self.config.failsafe.clear_resume and seq is not None:
             self._say(f"{text}, resuming AUTO at item {seq}", SEVERITY_NOTICE)
             self.mission_seq = seq
-            self.mode = Mode.AUTO
-            self._enter(Mode.AUTO)
+            self._change_mode(Mode.AUTO, _FAILSAFE)
         else:
             self._say(f"{text}, LOITER", SEVERITY_NOTICE)
-            self.mode = Mode.LOITER
-            self._enter(Mode.LOITER)
+            self._change_mode(Mode.LOITER, _FAILSAFE)
 
     # ------------------------------------------------------------------ mode logic
-    def _enter(self, mode: Mode) -> None:
-        # The route is built at the next control step, from the estimate of that step: a
-        # command's effect then does not depend on when between two steps it arrived.
+    def _change_mode(self, mode: Mode, how: Transition) -> CommandResult:
+        """The one place the mode changes: to ``mode``, the way ``how`` says.
+
+        In this order: the checks of a requested mode (refused: nothing changes; the mode
+        it already is: accepted, nothing changes), the mode, its "Mode X" STATUSTEXT if it
+        changed, a mission ACTIVE left for a mode other than AUTO marked PAUSED, then the
+        exit of the old mode (its guidance, docking, loiter point and avoidance state
+        dropped) and the entry of the new one, deferred to the next control step (armed
+        only). A transition without ``how.enter`` leaves the old state to the caller, which
+        sets the new mode's own (GUIDED's target, a loiter point, a stop); see
+        :class:`Transition` for which transition skips what.
+        """
+        if how.checked:
+            refusal = self._mode_refusal(mode)
+            if refusal is not None:
+                return refusal
+            if mode is self.mode:
+                return ACCEPTED
+        changed = mode is not self.mode
+        self.mode = mode
+        if how.announce and changed:
+            self._say(f"Mode {mode.name}")
+        if (
+            how.pause_mission
+            and mode is not Mode.AUTO
+            and self.mission_state is MissionState.ACTIVE
+        ):
+            self.mission_state = MissionState.PAUSED
+            self.events.append(MissionCurrentChanged())
+        if how.enter:
+            self._exit_mode()
+            # The new mode's route is built at the next control step, from the estimate of that
+            # step: a command's effect then does not depend on when between two steps it arrived.
+            self._entering = mode if self.armed else None
+            self.avoidance.reset()
+        return ACCEPTED
+
+    def _mode_refusal(self, mode: Mode) -> CommandResult | None:
+        """Why a requested ``mode`` cannot be entered, None if it can: AUTO needs a mission,
+        DOCK a berth."""
+        if mode is Mode.AUTO and first_nav_seq(self.plan) is None:
+            return CommandResult(MAV_RESULT_FAILED, "AUTO: no mission loaded")
+        if mode is Mode.DOCK and self._plan_berth() is None:
+            return CommandResult(
+                MAV_RESULT_FAILED, "DOCK: no berth (NAV_LAND) in the mission, or no position"
+            )
+        return None
+
+    def _exit_mode(self) -> None:
+        """Drop the state of the mode being left: guidance, docking, berth leg, loiter point,
+        and the chain's engagement."""
         self._engaged = False
         self._los = None
         self._docking = None
         self._berth_leg = None
         self._loiter = None
-        self._entering = mode if self.armed else None
-        self.avoidance.reset()
 
     def _enter_now(self) -> None:
+        """The deferred entry of the mode (at the control step after the transition)."""
         mode, self._entering = self._entering, None
         if mode is Mode.AUTO:
             self._start_route()
@@ -734,7 +889,7 @@ class Vehicle:
             target = self._plan_berth()
             if target is None:
                 self._say("DOCK: no berth (NAV_LAND) in the mission", SEVERITY_WARNING)
-                self.mode = Mode.HOLD
+                self._change_mode(Mode.HOLD, _SILENT)
                 return
             self.mission_seq = target.seq
             self.mission_state = MissionState.ACTIVE
@@ -751,7 +906,7 @@ class Vehicle:
             route = route_from(self.plan, self.mission_seq, self.origin, self.home_ne())
         except MissionRunError as err:
             self._say(f"Mission: {err}", SEVERITY_WARNING)
-            self.mode = Mode.HOLD
+            self._change_mode(Mode.HOLD, _SILENT)
             return
         here = self.position_ne()
         radius = self.config.los.acceptance_radius_m
@@ -906,11 +1061,10 @@ class Vehicle:
         if last_ne is not None:
             self._los = None
             if behave == DONE_LOITER:
-                self.mode = Mode.LOITER
-                self._say("Mode LOITER")
+                self._change_mode(Mode.LOITER, _ANNOUNCED)
                 self._start_loiter(last_ne)
             else:
-                self.mode = Mode.HOLD
+                self._change_mode(Mode.HOLD, _SILENT)
         if behave == DONE_HOLD_DISARM:
             self.disarm()
 
@@ -957,17 +1111,12 @@ class Vehicle:
             self._avoidance_check(t)
         mode = self.mode
         if mode is _MANUAL:
-            x, r, t_in = self._manual
-            if t - t_in > MANUAL_TIMEOUT_S:
-                x = r = 0.0
-            self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
-            return self.commands
+            return self._manual_step(t)
         if self._ekf_failsafe and nav.trustworthy:
             self._ekf_failsafe_cleared()
             mode = self.mode
             if self._entering is not None:
                 self._enter_now()
-        follower = self._los
         docking = self._docking
         loiter = self._loiter
         if mode is _HOLD:
@@ -975,21 +1124,11 @@ class Vehicle:
                 return self._untrusted_step(dt)
             self.commands = _STOPPED
             return _STOPPED
-        if follower is None and docking is None and loiter is None:
+        if self._los is None and docking is None and loiter is None:
             self.commands = _STOPPED
             return _STOPPED
         if self._ekf_action_hold and not nav.trustworthy:
-            if not self._ekf_failsafe:
-                self._ekf_failsafe = True
-                self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
-                self._hold_heading_rad = nav.psi_rad
-                # surge through the water: over ground minus the current's part along the bow
-                vc_n, vc_e = self.current.velocity_ne
-                c, s = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
-                self._u_water_mps = nav.u_mps - (c * vc_n + s * vc_e)
-                self._failsafe_acts(Mode.HOLD, "EKF")
-            # also in a mode chosen during the failsafe, until navigation is trusted again
-            return self._untrusted_step(dt)
+            return self._ekf_failsafe_step(dt)
         if loiter is not None:
             return self._loiter_step(loiter, dt)
         if docking is None and self._berth_leg is not None and self._docking_due():
@@ -999,6 +1138,39 @@ class Vehicle:
             docking = self._docking
         if docking is not None:
             return self._docking_step(docking, dt)
+        return self._follow_path(self._los, dt)
+
+    def _ekf_failsafe_step(self, dt: float) -> tuple[float, float]:
+        """Navigation not trusted (FS_EKF_ACTION HOLD): the failsafe acts once, and the boat
+        heads into the estimated current (:meth:`_untrusted_step`), also in a mode chosen
+        during the failsafe, until navigation is trusted again."""
+        if not self._ekf_failsafe:
+            nav = self.nav
+            self._ekf_failsafe = True
+            self._say("EKF failsafe: position not trustworthy, HOLD", SEVERITY_CRITICAL)
+            self._hold_heading_rad = nav.psi_rad
+            # surge through the water: over ground minus the current's part along the bow
+            vc_n, vc_e = self.current.velocity_ne
+            c, s = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
+            self._u_water_mps = nav.u_mps - (c * vc_n + s * vc_e)
+            self._failsafe_acts(Mode.HOLD, "EKF")
+        return self._untrusted_step(dt)
+
+    def _manual_step(self, t: float) -> tuple[float, float]:
+        """MANUAL: the sticks mixed to the two propellers, stopped once they are older than
+        MANUAL_TIMEOUT_S at ``t`` [s]."""
+        x, r, t_in = self._manual
+        if t - t_in > MANUAL_TIMEOUT_S:
+            x = r = 0.0
+        self.commands = (max(-1.0, min(1.0, x + r)), max(-1.0, min(1.0, x - r)))
+        return self.commands
+
+    def _follow_path(self, follower: LosGuidance, dt: float) -> tuple[float, float]:
+        """Path following on ``follower``: LOS guidance and the control chain in one compiled
+        step (inputs and outputs in the ``I_*`` / ``F_*`` layouts of
+        ``autopilot.vehicle.path_following``); a step that reaches a waypoint is finished in
+        Python (:meth:`_finish_reached_step`)."""
+        nav = self.nav
         chi, r, u = nav.chi_rad, nav.r_radps, nav.u_mps
         north, east = nav.north_m, nav.east_m
         loop = self.loop
@@ -1006,27 +1178,18 @@ class Vehicle:
             loop.engage(chi, r, u)
             self._engaged = True
         los_b, legs = follower.kernel_arrays
-        out = self._follow_out
         u_cruise = self.cruise_speed_mps
-        # the kernel's berth ramp stays off: a berth leg is flown by the docking manoeuvre
-        status, c1, c2 = path_following_step(
-            los_b,
-            legs,
-            loop.buffer,
-            out,
-            north,
-            east,
-            chi,
-            r,
-            u,
-            u_cruise,
-            False,
-            0.0,
-            0.0,
-            dt,
-            self._inv_n_max,
-            self._inv_n_min_abs,
-        )
+        # the kernel's berth ramp stays off (I_BERTH = 0): a berth leg is flown by the docking
+        # manoeuvre
+        inp = self._follow_in
+        inp[I_NORTH] = north
+        inp[I_EAST] = east
+        inp[I_CHI] = chi
+        inp[I_R] = r
+        inp[I_U] = u
+        inp[I_U_CRUISE] = u_cruise
+        inp[I_DT] = dt
+        status, c1, c2 = path_following_step(los_b, legs, loop.buffer, inp, self._follow_out)
         if status == OK:
             self._los_in_out = self._output_in_out = True
             self.commands = commands = (c1, c2)
@@ -1074,8 +1237,7 @@ class Vehicle:
                 self._finish_mission()
             elif event.kind == "failed":
                 self._say(event.text, SEVERITY_WARNING)
-                self.mode = Mode.HOLD
-                self._say("Mode HOLD")
+                self._change_mode(Mode.HOLD, _ANNOUNCED)
                 self._docking = None
                 self.mission_state = MissionState.PAUSED
                 self.events.append(MissionCurrentChanged())
@@ -1182,7 +1344,10 @@ class Vehicle:
         """The rest of a step in which waypoints were reached: the mission logic first (it may
         change speed, berth or route, or end the mission), then the chain."""
         o = self._follow_out.tolist()
-        los = follower.output((*o[:5], int(o[5]), o[6] != 0.0))
+        los = follower.output(
+            (o[F_CHI_R], o[F_E], o[F_ALONG], o[F_D_WAYPOINT], o[F_D_FINAL], int(o[F_LEG]),
+             o[F_FINAL] != 0.0)
+        )  # fmt: skip
         self._los_in_out = False
         self._last_los = los
         self._on_reached(los.reached)
