@@ -11,7 +11,7 @@ obstacles with the check margin (``autopilot.avoidance.clearance``):
    are merged (one dropped, or both replaced by their midpoint), or the first one slides back
    along its incoming leg until it is far enough, while the segments stay clear; a pair none
    of these can space out stays if it is at least the floor apart (R: reaching one waypoint
-   never also reaches the next);
+   never also reaches the next), and a pair closer than the floor slides back to the floor;
 3. turns: a corner sharper than the boat can fly is cut into two corners of half the
    deflection, where the legs are long enough and the cut is clear. A boat at speed U with
    the largest turn rate r_max turns on a circle of radius U / r_max; starting the turn when
@@ -150,10 +150,13 @@ def _merge_close(w: list, spacing_m: float, floor_m: float, clear) -> list:
                 w[k : k + 2] = [0.5 * (w[k] + w[k + 1])]
             else:
                 slid = _slide_back(w[k - 1], w[k], w[k + 1], spacing_m, clear)
+                gap = math.dist(w[k], w[k + 1])
+                if slid is None and gap >= floor_m:
+                    continue  # closer than wished, still two waypoints the boat flies
                 if slid is None:
-                    gap = math.dist(w[k], w[k + 1])
-                    if gap >= floor_m:
-                        continue  # closer than wished, still two waypoints the boat flies
+                    # closer than the floor: as far back as the floor still flies both
+                    slid = _slide_back(w[k - 1], w[k], w[k + 1], floor_m, clear)
+                if slid is None:
                     what = "the last waypoints" if last else f"waypoints {k} and {k + 1}"
                     raise PruningError(
                         f"{what} are {gap:.2f} m apart (expected >= {floor_m:.2f} m) and"

@@ -311,6 +311,17 @@ def test_study_run_44_docks_without_backing_into_the_obstacle_before_the_berth()
 
 
 @pytest.mark.slow
+def test_study_run_5_replans_past_an_obstacle_seen_too_large_before_the_berth_and_docks():
+    # the seed-2020 study's run 5 (PID-SMC): the obstacle 15 m before the berth, estimated at
+    # r 7.7 m from 40 m off, reaches to 0.2 m short of the berth; the replan's last turning
+    # point came 2.14 m before the berth and the mission stopped ('No path: the last
+    # waypoints are 2.14 m apart')
+    row = _study_run(5, "pidsmc", 0.150, -96.9)
+    assert row["collisions"] == 0 and row["min_clearance_m"] > 0.5
+    assert row["docked"] == 1, row["reason"]
+
+
+@pytest.mark.slow
 def test_the_path_following_errors_end_where_the_docking_begins():
     # Table B.1 measures path following: two flights that differ only in their docking
     # (DOCK_SPEED) give the same errors; the docking's slow crabbing approach is left out

@@ -149,3 +149,27 @@ def test_a_last_pair_that_cannot_be_spaced_out_is_kept_when_farther_apart_than_t
     assert w.tolist() == cells.tolist()
     with pytest.raises(PruningError, match=r"expected >= 5\.50 m"):
         prune_route(cells, packed, floor_m=5.5, **args)
+
+
+def test_a_last_pair_closer_than_the_floor_slides_back_to_the_floor_rather_than_fail():
+    """The seed-2020 study's PID-SMC run 5: the rejoin point is the route's end, 0.2 m beyond
+    an obstacle estimated at r 7.66 m; A*'s last turning point lies 2.14 m before it, the end
+    is hidden from the point before, and no point of the leg 6 m from the end sees it. The
+    turning point slides back along its leg until it is one floor (the acceptance radius)
+    from the end: a route the boat flies, not a mission stopped."""
+    circles = [[132.99, -19.71, 3.58], [170.08, -20.12, 7.66], [124.81, -17.13, 2.78]]
+    packed = PackedObstacles.build(circles)
+    cells = np.array(
+        [[129.06, -23.7], [134.62, -25.64], [174.12, -29.64], [180.12, -22.14], [179.99, -20.01]]
+    )
+    margin = PARAMS.check_margin_m
+    w = prune_route(
+        cells, packed, margin_m=margin, spacing_m=6.0, floor_m=ACCEPTANCE_RADIUS_M,
+        max_turn=PARAMS.max_turn_rad,
+    )  # fmt: skip
+    assert w[0].tolist() == cells[0].tolist() and w[-1].tolist() == cells[-1].tolist()
+    gaps = np.hypot(*np.diff(w[1:], axis=0).T)
+    assert np.all(gaps >= ACCEPTANCE_RADIUS_M - 1e-9), gaps
+    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin)
+    for a, b in itertools.pairwise(w):
+        assert segment_clear(a[0], a[1], b[0], b[1], *args)
