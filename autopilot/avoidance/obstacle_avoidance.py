@@ -321,15 +321,18 @@ class ObstacleAvoidance:
         """The route being flown is not clear, with the pruning's margin, within the horizon."""
         p = self.params
         circles = self.map.circles(t_s)
+        if len(path_ne) < 2:
+            return False
+        path_ne = np.asarray(path_ne, dtype=np.float64)
         discs = predicted_circles(
-            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m
-        )
+            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m,
+            tuple(path_ne[-1]),
+        )  # fmt: skip
         packed = PackedObstacles.build(
             discs, self.map.exclusion_polygons, self.map.inclusion_polygons
         )
-        if packed.empty or len(path_ne) < 2:
+        if packed.empty:
             return False
-        path_ne = np.asarray(path_ne, dtype=np.float64)
         return (
             blocked_stretch(
                 path_ne,

@@ -127,12 +127,22 @@ class NoPath:
 
 
 def predicted_circles(
-    circles: np.ndarray, boat_ne: tuple[float, float], speed_mps: float, extra_m: float
+    circles: np.ndarray,
+    boat_ne: tuple[float, float],
+    speed_mps: float,
+    extra_m: float,
+    end_ne: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Discs (north_m, east_m, radius_m) of the obstacles ``circles`` (rows north_m, east_m,
     radius_m, v_north_mps, v_east_mps), a moving one repeated along its track from now until
     the boat at ``speed_mps`` could be past it (its distance plus 2 (radius + ``extra_m``) [m]),
-    at most MAX_PREDICTION_S, in steps of half its radius."""
+    at most MAX_PREDICTION_S, in steps of half its radius.
+
+    A moving obstacle whose track comes within its radius + ``extra_m`` of ``end_ne`` [m] (the
+    route's end, where the boat arrives to stay) is one disc where it is now: it will have
+    passed the end by the time the boat waits there, or its speed is a misestimate of
+    something static (a circle fitted to a changing view drifts), and the replans follow it
+    as it moves; only where it is can make the route end inside it."""
     out = []
     u = max(speed_mps, 0.1)
     for n, e, r, vn, ve in np.asarray(circles, dtype=np.float64).reshape(-1, 5):
@@ -142,10 +152,23 @@ def predicted_circles(
             continue
         horizon = min(MAX_PREDICTION_S, (math.dist(boat_ne, (n, e)) + 2.0 * (r + extra_m)) / u)
         steps = max(1, math.ceil(speed * horizon / (0.5 * r)))
-        for k in range(steps + 1):
-            t = horizon * k / steps
-            out.append((n + vn * t, e + ve * t, r))
+        times = [horizon * k / steps for k in range(steps + 1)]
+        track = [(n + vn * t, e + ve * t, r) for t in times]
+        if end_ne is not None and _track_reaches(track[0][:2], track[-1][:2], end_ne, r + extra_m):
+            track = track[:1]
+        out.extend(track)
     return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _track_reaches(
+    a: tuple[float, float], b: tuple[float, float], point: tuple[float, float], reach_m: float
+) -> bool:
+    """The segment a -> b [m] passes within ``reach_m`` [m] of ``point``."""
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    t = 0.0 if length2 == 0.0 else ((point[0] - a[0]) * dn + (point[1] - a[1]) * de) / length2
+    t = min(max(t, 0.0), 1.0)
+    return math.dist((a[0] + t * dn, a[1] + t * de), point) <= reach_m
 
 
 def blocked_stretch(
@@ -276,7 +299,7 @@ def replan(
     route_ne = np.ascontiguousarray(route_ne, dtype=np.float64)
     p = params
     inflate = p.plan_margin_m
-    discs = predicted_circles(circles, boat_ne, speed_mps, inflate)
+    discs = predicted_circles(circles, boat_ne, speed_mps, inflate, tuple(route_ne[-1]))
     packed = PackedObstacles.build(discs, exclusion_polygons, inclusion_polygons)
     s0 = along_track_m(route_ne, boat_ne)
     stretch = blocked_stretch(route_ne, s0, packed, inflate, 0.5 * p.cell_m, horizon_m)

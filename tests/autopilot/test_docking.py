@@ -311,6 +311,16 @@ def test_study_run_44_docks_without_backing_into_the_obstacle_before_the_berth()
 
 
 @pytest.mark.slow
+def test_study_run_44_with_stc_docks_past_an_obstacle_whose_estimate_drifts_toward_the_berth():
+    # the same run with STC: from 26 m off, the obstacle's estimated centre drifts 0.62 m/s
+    # toward the berth; swept along that velocity it covered the berth and the mission
+    # stopped ('No path: the mission ends inside an obstacle')
+    row = _study_run(44, "stc", 0.402, -53.3)
+    assert row["collisions"] == 0 and row["min_clearance_m"] > 1.0
+    assert row["docked"] == 1, row["reason"]
+
+
+@pytest.mark.slow
 def test_study_run_5_replans_past_an_obstacle_seen_too_large_before_the_berth_and_docks():
     # the seed-2020 study's run 5 (PID-SMC): the obstacle 15 m before the berth, estimated at
     # r 7.7 m from 40 m off, reaches to 0.2 m short of the berth; the replan's last turning

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from autopilot.avoidance.clearance import PackedObstacles, segment_clear
-from autopilot.avoidance.replanner import NoPath, Replan, ReplanParameters, replan
+from autopilot.avoidance.replanner import (
+    NoPath,
+    Replan,
+    ReplanParameters,
+    predicted_circles,
+    replan,
+)
 from autopilot.avoidance.route_pruning import (
     PruningError,
     deflection_rad,
@@ -173,3 +179,28 @@ def test_a_last_pair_closer_than_the_floor_slides_back_to_the_floor_rather_than_
     args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin)
     for a, b in itertools.pairwise(w):
         assert segment_clear(a[0], a[1], b[0], b[1], *args)
+
+
+def test_a_moving_obstacle_whose_sweep_covers_the_route_end_is_planned_where_it_is_now():
+    """The seed-2020 study's STC run 44: the obstacle 13 m before the berth, static, estimated
+    as moving 0.62 m/s toward the berth. Swept along that velocity it covers the berth, and
+    the mission stopped ('No path: the mission ends inside an obstacle'); where it is now, the
+    route to the berth is clear."""
+    boat = (153.58, -18.33)
+    route = np.array([[175.5, -15.95], [180.0, -19.98]])
+    moving = np.array([[168.25, -20.03, 4.22, 0.62, -0.02]])
+    result = replan(boat, 1.0, route, moving, (), (), ReplanParameters(), 73.8)
+    assert not isinstance(result, NoPath), result.reason
+    # the same obstacle sitting on the route's end is no path, moving or not
+    for velocity in ((0.0, 0.0), (0.62, -0.02)):
+        on_end = np.array([[178.0, -20.0, 4.22, *velocity]])
+        result = replan(boat, 1.0, route, on_end, (), (), ReplanParameters(), 73.8)
+        assert isinstance(result, NoPath) and result.reason.endswith("ends inside an obstacle")
+
+
+def test_a_moving_obstacle_crossing_the_route_before_its_end_is_still_passed_where_it_will_be():
+    # the sweep of an obstacle crossing 25 m ahead does not reach the end 100 m on: the
+    # replan goes round where it will be, as far as the boat needs to get past it
+    moving = np.array([[45.0, -12.0, 2.0, 0.0, 0.5]])
+    discs = predicted_circles(moving, (20.0, 0.0), 1.0, PARAMS.plan_margin_m, end_ne=(120.0, 0.0))
+    assert len(discs) > 1 and discs[-1, 1] > 0.0
