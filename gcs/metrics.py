@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -463,6 +464,90 @@ def _active_legs(
     return leg, legs_completed
 
 
+def _leg_cross_track(
+    x: NDArray[np.float64], y: NDArray[np.float64], wp: NDArray[np.float64], leg: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cross-track error e (3.31c) [m] and leg angle alpha_k (3.31b) [rad] per sample."""
+    p0 = wp[leg]
+    d = wp[leg + 1] - p0
+    alpha_k = np.arctan2(d[:, 1], d[:, 0])  # (3.31b)
+    e = -(x - p0[:, 0]) * np.sin(alpha_k) + (y - p0[:, 1]) * np.cos(alpha_k)  # (3.31c)
+    return e, alpha_k
+
+
+def active_route_cross_track(
+    truth: TruthLog,
+    waypoints_ne: ArrayLike,
+    routes: Sequence[tuple[float, ArrayLike]],
+    *,
+    t_end_s: float | None = None,
+    acceptance_radius_m: float = 4.0,
+) -> NDArray[np.float64]:
+    """Cross-track error e (3.31c) [m] per truth sample against the route being flown, as the
+    thesis' listing measures it against its replanned waypoints: the mission path until the
+    first replan, then each replanned route followed by the mission's targets after the leg
+    its last point (the rejoin point) lies on, from the replan's time on.
+
+    Parameters
+    ----------
+    truth : TruthLog
+    waypoints_ne : array_like, shape (K, 2)
+        The mission path (north, east) [m] in the truth's frame (as :func:`compute_metrics`).
+    routes : sequence of (t_s, points)
+        Each replan's time [s] and its points (P, 2) [m] in the truth's frame, from the boat
+        to the rejoin point, in time order.
+    t_end_s : float, optional
+        Use only samples with t <= t_end_s [s]; default the whole log.
+    acceptance_radius_m : float
+        LOS acceptance radius [m], > 0.
+
+    Returns
+    -------
+    ndarray
+        e [m] of the samples up to ``t_end_s``.
+    """
+    wp = _check_waypoints(waypoints_ne)
+    n = len(truth) if t_end_s is None else int(np.searchsorted(truth.t, t_end_s, side="right"))
+    t, x, y = truth.t[:n], truth.x[:n], truth.y[:n]
+    paths = [(-math.inf, wp)]
+    for t_k, points in routes:
+        paths.append((t_k, _route_path(np.asarray(points, dtype=float), wp)))
+    out = []
+    for k, (t_k, path) in enumerate(paths):
+        t_next = paths[k + 1][0] if k + 1 < len(paths) else math.inf
+        sl = slice(int(np.searchsorted(t, t_k)), int(np.searchsorted(t, t_next)))
+        if sl.stop <= sl.start or len(path) < 2:
+            continue
+        leg, _ = _active_legs(x[sl], y[sl], path, acceptance_radius_m)
+        out.append(_leg_cross_track(x[sl], y[sl], path, leg)[0])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+#: A mission target this close to a route's rejoin point [m] is that point (float32 on the
+#: wire, the autopilot's origin a GNSS fix).
+_REJOIN_TOLERANCE_M = 0.5
+
+
+def _route_path(points: NDArray[np.float64], wp: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A replanned route continued by the mission's targets after the leg of ``wp`` nearest
+    to its last point; consecutive points closer than 1 mm merged."""
+    rejoin = points[-1]
+    a, b = wp[:-1], wp[1:]
+    d = b - a
+    along = np.clip(np.sum((rejoin - a) * d, axis=1) / np.sum(d * d, axis=1), 0.0, 1.0)
+    foot = a + along[:, None] * d
+    leg = int(np.argmin(np.hypot(*(foot - rejoin).T)))
+    rest = wp[leg + 1 :]
+    if len(rest) and math.dist(rest[0], rejoin) <= _REJOIN_TOLERANCE_M:
+        rest = rest[1:]
+    path = [p for p in np.vstack((points, rest))]
+    merged = [path[0]]
+    for p in path[1:]:
+        if math.dist(merged[-1], p) >= 1e-3:
+            merged.append(p)
+    return np.array(merged).reshape(-1, 2)
+
+
 def compute_metrics(
     truth: TruthLog,
     waypoints_ne: ArrayLike,
@@ -520,10 +605,7 @@ def compute_metrics(
     t, x, y = truth.t[sl], truth.x[sl], truth.y[sl]
 
     leg, legs_completed = _active_legs(x, y, wp, acceptance_radius_m)
-    p0 = wp[leg]
-    d = wp[leg + 1] - p0
-    alpha_k = np.arctan2(d[:, 1], d[:, 0])  # (3.31b)
-    e = -(x - p0[:, 0]) * np.sin(alpha_k) + (y - p0[:, 1]) * np.cos(alpha_k)  # (3.31c)
+    e, alpha_k = _leg_cross_track(x, y, wp, leg)
     chi_los = wrap_pi(alpha_k + np.arctan(-e / lookahead_m))  # (3.31a)
 
     x_dot, y_dot = truth.ned_velocity()
@@ -579,6 +661,13 @@ REFERENCE_FIELD_DOCS: dict[str, str] = {
         "course over ground at the same time, over the path-following samples (as "
         "cross_track_median_m) with speed over ground >= 0.05 m/s; "
         "null when the autopilot sent no chi_d while moving"
+    ),
+    "route_cross_track_median_m": (
+        "median over the path-following samples (as cross_track_median_m) of |e| [m], e against "
+        "the route being flown: the mission path until the first replan, then each replanned "
+        "route (DEBUG_FLOAT_ARRAY ROUTE, from its time on) continued by the mission's targets "
+        "after its rejoin point, as the thesis' listing measures e against its active "
+        "waypoints; null without samples"
     ),
     "min_clearance_m": (
         "min over time and obstacles of |p - c_k| - R_o,k [m]: TRUE position p to the nearest "

@@ -145,6 +145,13 @@ class RunResult:
         chi_d before the first "Dock: approaching ..." (at most its 0.2 s period early; the
         mission's start if none came yet), None if it never docked. The path following ends
         there.
+    routes : list of (t_s, points)
+        The avoidance's replanned routes (DEBUG_FLOAT_ARRAY "ROUTE") at their time_usec [s]:
+        points ((north_m, east_m), ...) from the boat to the rejoin point, in the autopilot's
+        local NED [m], as float32 on the wire.
+    home : (lat_deg, lon_deg, north_m, east_m) or None
+        The last HOME_POSITION: home's position and where it lies in the autopilot's local
+        NED [m] (the frame of ``routes``).
     """
 
     completed: bool = False
@@ -161,6 +168,8 @@ class RunResult:
     docked: bool = False
     dock_attempts: int = 0
     t_dock_start_s: float | None = None
+    routes: list[tuple[float, tuple[tuple[float, float], ...]]] = field(default_factory=list)
+    home: tuple[float, float, float, float] | None = None
 
     def link_duration_s(self) -> float | None:
         """Link-clock time from arming to completion [s] (wall time over UDP)."""
@@ -287,6 +296,17 @@ class RunSequence:
             self.result.reached.append(msg.seq)
         elif kind in ("NAMED_VALUE_FLOAT", "NAMED_VALUE_INT"):
             self._named_value(kind, msg)
+        elif kind == "DEBUG_FLOAT_ARRAY" and _text(msg.name) == "ROUTE":
+            # float32 as on the wire: the in-process link hands over the node's Python floats
+            data = [_float32(x) for x in msg.data]
+            points = tuple(
+                (n, e) for n, e in zip(data[0::2], data[1::2], strict=True) if math.isfinite(n)
+            )
+            self.result.routes.append((msg.time_usec * 1e-6, points))
+        elif kind == "HOME_POSITION":
+            self.result.home = (
+                msg.latitude * 1e-7, msg.longitude * 1e-7, _float32(msg.x), _float32(msg.y)
+            )  # fmt: skip
         if self.phase is Phase.CONNECT:
             if kind == "HEARTBEAT":
                 self.phase = Phase.PARAMS
@@ -319,10 +339,7 @@ class RunSequence:
 
     def _named_value(self, kind: str, msg: mavlink.MAVLink_message) -> None:
         """Record the named values the run's figures use (see :class:`RunResult`)."""
-        name = msg.name
-        if isinstance(name, bytes | bytearray):  # in memory: as the node built it
-            name = name.decode("ascii", errors="replace")
-        name = name.rstrip("\x00")
+        name = _text(msg.name)
         result = self.result
         if kind == "NAMED_VALUE_FLOAT":
             # float32 as on the wire: the in-process link hands over the node's Python float
@@ -454,6 +471,18 @@ def _command_name(command: int) -> str:
     return entry.name if entry else str(command)
 
 
+def _float32(value: float) -> float:
+    """``value`` rounded to float32, as the wire carries it."""
+    return _FLOAT32.unpack(_FLOAT32.pack(value))[0]
+
+
+def _text(name: str | bytes) -> str:
+    """A MAVLink char array as text (bytes in memory, as the node built it)."""
+    if isinstance(name, bytes | bytearray):
+        name = name.decode("ascii", errors="replace")
+    return name.rstrip("\x00")
+
+
 def quiet_streams() -> dict[int, int]:
     """SET_MESSAGE_INTERVAL requests that stop every stream a mission run does not read
     (the in-process Monte-Carlo uses them: fewer messages, same flight)."""
@@ -466,6 +495,8 @@ def quiet_streams() -> dict[int, int]:
         # chi_d and the avoidance's replan figures (RunResult)
         mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,
         mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+        # the frame of the replanned routes
+        mavlink.MAVLINK_MSG_ID_HOME_POSITION,
     }
     return {msg_id: -1 for msg_id in DEFAULT_INTERVALS_US if msg_id not in keep}
 

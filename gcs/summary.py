@@ -32,6 +32,7 @@ from autopilot.vehicle.mission_items import MissionItem, split_home
 from gcs.docking_metrics import DOCK_KEYS, dock_metrics, mission_berth
 from gcs.metrics import (
     TruthLog,
+    active_route_cross_track,
     compute_metrics,
     obstacle_figures,
     reference_course_error,
@@ -52,6 +53,7 @@ SUMMARY_KEYS = (
     "duration_s",
     "cross_track_median_m",
     "cross_track_max_m",
+    "route_cross_track_median_m",
     "course_error_median_deg",
     "los_course_error_median_deg",
     "energy",
@@ -99,6 +101,25 @@ def mission_targets_ne(
         if item.command == MAV_CMD_NAV_LAND:
             break
     return targets
+
+
+def routes_in_truth_frame(
+    result: RunResult, scenario: Scenario, start_ne: tuple[float, float]
+) -> list[tuple[float, np.ndarray]]:
+    """The replanned routes of ``result`` (autopilot's local NED) about the scenario origin:
+    moved by where the autopilot's origin lies, from its HOME_POSITION (home's position and
+    local NED); without one, the boat's true start ``start_ne`` [m] (the origin is the
+    boat's first GNSS fix)."""
+    if result.home is None:
+        shift = np.asarray(start_ne, dtype=float)
+    else:
+        lat, lon, north, east = result.home
+        n, e, _ = geodetic_to_ned(
+            math.radians(lat), math.radians(lon), scenario.origin_alt_m,
+            scenario.origin_lat_rad, scenario.origin_lon_rad, scenario.origin_alt_m,
+        )  # fmt: skip
+        shift = np.array([float(n) - north, float(e) - east])
+    return [(t, np.asarray(points, dtype=float) + shift) for t, points in result.routes]
 
 
 def truth_between(rows: np.ndarray, t0: float, t1: float | None, source: str) -> TruthLog:
@@ -166,6 +187,7 @@ def summarize(
             duration_s=0.0,
             cross_track_median_m=None,
             cross_track_max_m=None,
+            route_cross_track_median_m=None,
             course_error_median_deg=None,
             los_course_error_median_deg=None,
             min_clearance_m=None,
@@ -204,6 +226,10 @@ def summarize(
         else:  # docked from the start: no path following to measure
             following = dict.fromkeys(figures)
     chi_tilde_deg, _ = reference_course_error(truth, chi_d)
+    route_e = active_route_cross_track(
+        truth, path, routes_in_truth_frame(result, scenario, home), t_end_s=t_dock,
+        acceptance_radius_m=acceptance_radius_m,
+    )  # fmt: skip
     if obstacle_rows is None:
         obstacle_rows = ObstacleWorld(scenario.obstacles).track(truth_rows[:, 0])
     min_clearance, collisions = obstacle_figures(truth, obstacle_rows)
@@ -213,6 +239,7 @@ def summarize(
         duration_s=duration,
         cross_track_median_m=following["cross_track_median_m"],
         cross_track_max_m=following["cross_track_max_m"],
+        route_cross_track_median_m=float(np.median(np.abs(route_e))) if len(route_e) else None,
         course_error_median_deg=chi_tilde_deg,
         los_course_error_median_deg=following["los_course_error_median_deg"],
         energy=figures["energy_tau2"],

@@ -97,6 +97,11 @@ RUN_COLUMN_DOCS: tuple[tuple[str, str, str], ...] = (
     ("extra_length_m", "REAL", "path_length_m minus the mission path's length [m]"),
     ("replans", "INTEGER", "replans of the avoidance (NAMED_VALUE_INT REPLANS; 0 if none)"),
     ("replan_ms_max", "REAL", "longest replan [ms wall] (NAMED_VALUE_FLOAT RPLN_MS; machine)"),
+    (
+        "route_cross_track_median_m",
+        "REAL",
+        "median |e| against the route flown (replanned, as the thesis' listing) [m]",
+    ),
 )
 RUN_COLUMNS: tuple[str, ...] = tuple(c for c, _, _ in RUN_COLUMN_DOCS)
 

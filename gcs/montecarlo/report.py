@@ -74,7 +74,11 @@ class TableB1Row:
     runs, completed, failed, errors : int
         Rows by status.
     median_cross_track_m : float or None
-        Median over completed runs of the per-run median |e| [m].
+        Median over completed runs of the per-run median |e| [m], e against the uploaded
+        mission path.
+    median_route_cross_track_m : float or None
+        The same with e against the route flown (the replanned waypoints, then the mission's
+        from the rejoin point on), as the thesis' listing measures it [m].
     median_course_error_deg : float or None
         Median over completed runs of the per-run median |chi~| [deg], chi~ = chi - chi_d
         against the autopilot's course reference model (the thesis' definition).
@@ -115,6 +119,7 @@ class TableB1Row:
     min_clearance_m: float | None = None
     median_extra_length_m: float | None = None
     replans_max: int = 0
+    median_route_cross_track_m: float | None = None
 
 
 def _median(values: Sequence[object]) -> float | None:
@@ -162,6 +167,9 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
                 min_clearance_m=min((c for c in clearances if c is not None), default=None),
                 median_extra_length_m=_median([r["extra_length_m"] for r in ok]),
                 replans_max=max((int(r["replans"] or 0) for r in group), default=0),
+                median_route_cross_track_m=_median(
+                    [r.get("route_cross_track_median_m") for r in ok]
+                ),
             )
         )
     return table
@@ -344,16 +352,17 @@ def write_study_report(
             "",
             "### Table B.1 (ours beside the thesis')",
             "",
-            "| Controller | runs (completed) | Total median e | thesis | Total median chi~ | "
-            "thesis | chi - chi_LOS | Median energy | thesis |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "| Controller | runs (completed) | Total median e | thesis | e to the uploaded path | "
+            "Total median chi~ | thesis | chi - chi_LOS | Median energy | thesis |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for t in mrows:
             th = THESIS_TABLE_B1.get(t.controller)
             lines.append(
                 f"| {LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
-                f"{format_value(t.median_cross_track_m, '.4f', ' m')} | "
+                f"{format_value(t.median_route_cross_track_m, '.4f', ' m')} | "
                 f"{'' if th is None else f'{th[0]:.3f} m'} | "
+                f"{format_value(t.median_cross_track_m, '.4f', ' m')} | "
                 f"{format_value(t.median_course_error_deg, '.3f', '°')} | "
                 f"{'' if th is None else f'{th[1]:.2f}°'} | "
                 f"{format_value(t.median_los_course_error_deg, '.3f', '°')} | "
@@ -396,6 +405,10 @@ def write_study_report(
             )
         lines += [
             "",
+            "e: the cross-track error against the route flown, the replanned waypoints while "
+            "they are flown and the mission's from the rejoin point on (the thesis' listing "
+            "measures it against its active waypoints); 'e to the uploaded path' against the "
+            "mission's own legs throughout. "
             "chi~ = chi - chi_d, chi_d the output of the autopilot's course reference model "
             "(the thesis' definition, Table B.1 and its listing); chi - chi_LOS is against the "
             "LOS course from the true position instead.",

@@ -204,6 +204,7 @@ def run_one(study: Study, mission_index: int, run_index: int, controller: str) -
         duration_s=summary["duration_s"],
         cross_track_median_m=summary["cross_track_median_m"],
         cross_track_max_m=summary["cross_track_max_m"],
+        route_cross_track_median_m=summary["route_cross_track_median_m"],
         course_error_median_deg=summary["course_error_median_deg"],
         los_course_error_median_deg=summary["los_course_error_median_deg"],
         energy=summary["energy"],

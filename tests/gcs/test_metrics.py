@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -346,3 +347,29 @@ def test_summary_gives_path_length_extra_length_and_the_avoidance_figures():
     assert (summary["collisions"], summary["replans"]) == (0, 2)
     assert summary["course_error_median_deg"] is None  # no chi_d telemetry
     assert "replan_ms_max" in WALL_TIME_KEYS and "replan_ms_max" not in comparable(summary)
+
+
+def test_the_cross_track_error_against_the_route_flown_follows_each_replan_from_its_time():
+    """A mission due north; at t = 20 s a replan sends the boat round an obstacle, 5 m east,
+    rejoining at 50 m north; the boat flies exactly that route, switching at each waypoint
+    (an acceptance radius of 1 cm). Against the route flown e is 0; against the uploaded path
+    it is the detour's offset."""
+    from gcs.metrics import active_route_cross_track
+
+    route = np.array([[20.0, 0.0], [30.0, 5.0], [40.0, 5.0], [50.0, 0.0]])
+    legs = [np.column_stack((np.linspace(0.0, 20.0, 1001)[:-1], np.zeros(1000)))]
+    for a, b in itertools.pairwise(route):
+        legs.append(np.linspace(a, b, 501)[:-1])
+    legs.append(np.column_stack((np.linspace(50.0, 100.0, 2501), np.zeros(2501))))
+    track = np.vstack(legs)
+    truth = make_truth(x=track[:, 0], y=track[:, 1], psi=0.0, u=1.0)
+    t_replan = float(truth.t[1000])
+    mission = [(0.0, 0.0), (100.0, 0.0)]
+    e = active_route_cross_track(truth, mission, [(t_replan, route)], acceptance_radius_m=0.01)
+    assert len(e) == len(truth) and np.max(np.abs(e)) < 1e-9
+    uploaded = compute_metrics(truth, mission)
+    assert uploaded.cross_track_max_m == pytest.approx(5.0)
+    # before its time the replan is not the route: the boat 5 m off the mission path then
+    late = float(truth.t[2000])
+    early = active_route_cross_track(truth, mission, [(late, route)], acceptance_radius_m=0.01)
+    assert np.max(np.abs(early)) == pytest.approx(5.0)
