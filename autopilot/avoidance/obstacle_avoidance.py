@@ -301,6 +301,11 @@ class ObstacleAvoidance:
             p.horizon_m + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
         )
         if result is None:
+            if following_ok and texts:
+                # entered for the fence only, and the replanner has nothing to plan yet (the
+                # zone lies on a later leg, planned round when that leg is flown)
+                self.avoiding = False
+                return _NOTHING
             return AvoidanceStep(tuple(texts))
         if isinstance(result, NoPath):
             self.avoiding = False

@@ -46,3 +46,20 @@ def test_boundary_breach_report_only_when_fence_action_says_so():
     assert a.fence_violation(0.0, 0.0) == ""
     step = a.check_fence(12.0, 0.0)
     assert not step.hold and step.texts == ((2, "Fence breach: outside the fence boundary"),)
+
+
+def test_a_fence_zone_on_a_later_leg_is_not_avoided_before_that_leg():
+    # the zone lies on the leg after the active one, within the horizon: the replanner plans
+    # round it once that leg is flown, and until then the boat follows its path, without the
+    # "Avoid: fence ahead" / "Avoid: clear" pair it said at every check
+    zone = np.array([[26.0, 20.0], [26.0, 30.0], [34.0, 30.0], [34.0, 20.0]])
+    a = ObstacleAvoidance(PARAMS)
+    a.set_fence(np.zeros((0, 3)), (zone,), ())
+    route = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 60.0]])
+    texts = []
+    for k in range(30):
+        boat = (10.0 + 0.2 * k, 0.0)
+        step = a.check(0.2 * k, boat, (1.0, 0.0), 1.0, route, route, False)
+        texts += step.texts
+        assert step.route is None and not step.hold and not a.avoiding
+    assert texts == []
