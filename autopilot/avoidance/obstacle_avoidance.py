@@ -305,6 +305,11 @@ class ObstacleAvoidance:
             p.horizon_m + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
         )
         if result is None:
+            if following_ok and texts:
+                # entered for the fence only, and the replanner has nothing to plan yet (the
+                # zone lies on a later leg, planned round when that leg is flown)
+                self.avoiding = False
+                return _NOTHING
             return AvoidanceStep(tuple(texts))
         if isinstance(result, NoPath):
             self.avoiding = False
@@ -325,15 +330,18 @@ class ObstacleAvoidance:
         """The route being flown is not clear, with the pruning's margin, within the horizon."""
         p = self.params
         circles = self.map.circles(t_s)
+        if len(path_ne) < 2:
+            return False
+        path_ne = np.asarray(path_ne, dtype=np.float64)
         discs = predicted_circles(
-            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m
-        )
+            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m,
+            tuple(path_ne[-1]),
+        )  # fmt: skip
         packed = PackedObstacles.build(
             discs, self.map.exclusion_polygons, self.map.inclusion_polygons
         )
-        if packed.empty or len(path_ne) < 2:
+        if packed.empty:
             return False
-        path_ne = np.asarray(path_ne, dtype=np.float64)
         return (
             blocked_stretch(
                 path_ne,
