@@ -378,11 +378,11 @@ def test_a_run_that_raises_is_recorded_and_the_rest_complete(mission_path, tmp_p
         mission_path,
         controllers=("stc",),
         runs=4,
-        seed=14,
+        seed=11,
         distributions=StudyDistributions(V_c0_max_mps=0.8),
     )
     bad = {i for i in range(4) if draw_scenario_raises(study, i)}
-    assert bad and len(bad) < 4, "seed 14 should draw both valid and invalid runs"
+    assert bad and len(bad) < 4, "seed 11 should draw both valid and invalid runs"
     db = tmp_path / "err.sqlite"
     outcome = run_study(study, db, workers=2)
     assert outcome.recorded == 4
