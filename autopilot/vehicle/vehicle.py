@@ -64,12 +64,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.avoidance.clearance import PackedObstacles, segment_clear
 from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance, warm_up
 from autopilot.avoidance.replanner import Replan
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
-from autopilot.docking.maneuver import Berth, DockingManeuver, clear_line_m
+from autopilot.docking.handover import approach_clear
+from autopilot.docking.maneuver import Berth, DockingManeuver
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
@@ -969,31 +969,23 @@ class Vehicle:
     def _docking_due(self) -> bool:
         """The berth leg becomes the docking manoeuvre inside the docking radius (at least one
         acceptance radius beyond the waypoint's, so that path following never reaches the berth
-        itself), once no obstacle is being avoided and the boat is back on the mission route."""
+        itself), once the straight way from the boat to the approach line's entry is clear:
+        also in the middle of an avoidance detour, whose rejoin point can lie past the entry
+        (``autopilot.docking.handover``)."""
         target, start = self._berth_leg
         radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
         here = self.position_ne()
         if math.dist(here, (target.north_m, target.east_m)) > radius:
             return False
-        los = self._los
-        on_detour = los is not None and los.active_index < self._route_offset
-        if self.avoidance.avoiding or on_detour:
-            return False
-        if self.avoidance.map.empty:
+        m = self.avoidance.map
+        if m.empty:
             return True
-        # The approach steers straight for the line's entry: while a known obstacle lies in
-        # between, the berth leg stays with path following, whose avoidance goes round it.
-        berth = self._berth(target, start)
-        circles = self._obstacle_circles()
-        line_m, _ = clear_line_m(berth, self.config.docking.line_m, circles, self._dock_margin_m)
-        entry = (
-            berth.north_m - line_m * math.cos(berth.heading_rad),
-            berth.east_m - line_m * math.sin(berth.heading_rad),
-        )
-        packed = PackedObstacles.build(circles)
-        return segment_clear(
-            here[0], here[1], entry[0], entry[1], packed.circles, packed.vertices,
-            packed.starts, packed.inclusion, self.config.avoidance.replan.check_margin_m,
+        replan = self.config.avoidance.replan
+        return approach_clear(
+            here, self._berth(target, start), self.config.docking.line_m,
+            m.circles(self.t_s)[:, [0, 1, 2, 4, 5]], self.cruise_speed_mps,
+            replan.plan_margin_m, replan.check_margin_m, m.exclusion_polygons,
+            m.inclusion_polygons,
         )  # fmt: skip
 
     @property
@@ -1134,6 +1126,7 @@ class Vehicle:
         if docking is None and self._berth_leg is not None and self._docking_due():
             target, start = self._berth_leg
             self._berth_leg = None
+            self.avoidance.reset()  # a detour handed over: the docking keeps its own clearance
             self._begin_docking(target, start)
             docking = self._docking
         if docking is not None:

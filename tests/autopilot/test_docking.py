@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from autopilot.docking.handover import approach_clear, line_entry
 from autopilot.docking.maneuver import (
     Berth,
     DockingError,
@@ -282,6 +283,62 @@ def test_a_blocked_line_fails_with_the_obstacle_and_a_back_off_stops_short_of_it
     assert m.phase is DockPhase.BACK_OFF
     m.step(15.0, 174.4, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0)  # 1.8 m from its edge
     assert m.phase is DockPhase.APPROACH
+
+
+#: Plan and check margins of the avoidance's defaults [m]: half width 0.54 + safety 1.5, and
+#: half width + half the safety.
+PLAN_MARGIN_M, CHECK_MARGIN_M = 2.04, 1.29
+
+
+def _way_clear(boat_ne, obstacles, **polygons) -> bool:
+    berth = Berth(2, 180.0, 10.0, 0.0)
+    rows = np.array(obstacles, dtype=float).reshape(-1, 5)
+    return approach_clear(
+        boat_ne, berth, 10.0, rows, 1.0, PLAN_MARGIN_M, CHECK_MARGIN_M, **polygons
+    )
+
+
+def test_a_detour_beside_the_line_hands_over_once_the_way_to_the_entry_is_clear():
+    # study run 35's obstacle, 19 m before the berth on the line; the detour passes it 6 m to
+    # port and rejoined the line 2 m before the berth, past the entry at 10 m
+    obstacle = (161.2, 10.0, 2.65, 0.0, 0.0)
+    assert line_entry(Berth(2, 180.0, 10.0, 0.0), 10.0, [obstacle[:3]], PLAN_MARGIN_M) == (
+        170.0,
+        10.0,
+    )
+    # beside it, short of its centre: the straight way to the entry passes 0.6 m from its
+    # edge, inside the check margin
+    assert not _way_clear((155.0, 16.0), [obstacle])
+    # a metre past its centre, 6.5 m beside the line: 2.9 m from its edge, the docking takes
+    # over, 8 m short of the entry
+    assert _way_clear((162.0, 16.5), [obstacle])
+
+
+def test_the_hand_over_waits_for_a_moving_obstacle_and_the_fence_across_the_way():
+    here = (162.0, 16.5)
+    # 10 m to port of the way, still: clear; the same crossing it at 0.5 m/s: not yet
+    assert _way_clear(here, [(166.0, 2.0, 1.0, 0.0, 0.0)])
+    assert not _way_clear(here, [(166.0, 2.0, 1.0, 0.0, 0.5)])
+    # a fence exclusion zone on the way
+    zone = np.array([(165.0, 12.0), (165.0, 14.5), (167.0, 14.5), (167.0, 12.0)])
+    assert _way_clear(here, [])
+    assert not _way_clear(here, [], exclusion_polygons=[zone])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("run", "controller", "V_c0_mps", "beta_c0_deg"),
+    [(35, "pid", 0.124, 18.8), (45, "stc", 0.152, 133.0)],
+)
+def test_study_runs_whose_detour_rejoins_past_the_line_entry_dock_at_the_first_attempt(
+    run, controller, V_c0_mps, beta_c0_deg
+):
+    # an obstacle 16-19 m before the berth: the detour's last point came 1.9-2.1 m before the
+    # berth, 7 m beside the line after its turning point; docking began there, 2 m off the
+    # line inside the final distance, aborted and docked at the second attempt
+    row = _study_run(run, controller, V_c0_mps, beta_c0_deg)
+    assert row["collisions"] == 0 and row["min_clearance_m"] > 1.0
+    _docked_at_the_first_attempt(row, 0.1)
 
 
 @pytest.mark.slow
