@@ -63,6 +63,12 @@ still-water tuning. beta_hat is the crab angle psi - chi low-pass filtered over 
 learnt at way on (CRAB_MIN_SPEED_MPS); chi must be the course of the velocity over ground (the
 filter's course turns into the heading at walking speed, which would hide the crab angle).
 
+Backing off, the loop runs astern: e_dot = -U_w sin(psi - psi_b) + v_c, so psi_r = psi_b +
+delta_hat + atan(e / Delta) turns the bow toward the error (the stern away from it) and
+delta = asin(v_c / U_w) meets the current. delta_hat starts at -beta_hat at the abort and is
+learnt as psi - chi + pi (astern along the line the track is psi_b + pi) with the same filter,
+so that the boat backs off along the line to the entry, where the retry begins on it.
+
 Limits: in a following current stronger than DOCK_SPEED the boat goes astern through the water
 (U_w < 0), the heading's effect on e changes sign and is weak; the learnt crab angle still
 points the track along the line. In a strong cross current the crab angle at DOCK_SPEED can
@@ -377,6 +383,7 @@ class DockingManeuver:
         self._moving_t = t_s
         self._settled_since: float | None = None
         self._crab = 0.0
+        self._crab_astern = 0.0
         self._crab_t = t_s
         self._rho = 1.0
         self._last_fix_s: float | None = None
@@ -478,6 +485,16 @@ class DockingManeuver:
             dt = max(0.0, t_s - self._crab_t)
             tau = (FINAL_CRAB_TAU_S if phase is DockPhase.FINAL else CRAB_TAU_S) * self._rho
             self._crab += min(1.0, dt / tau) * ssa(ssa(psi_rad - chi_rad) - self._crab)
+        elif (
+            phase is DockPhase.BACK_OFF
+            and sog_mps >= CRAB_MIN_SPEED_MPS
+            and math.cos(chi_rad - self.berth.heading_rad) < 0.0
+        ):
+            # astern along the line the track is chi = psi_b + pi: delta = psi - chi + pi
+            dt = max(0.0, t_s - self._crab_t)
+            tau = CRAB_TAU_S * self._rho
+            delta = ssa(psi_rad - chi_rad + math.pi)
+            self._crab_astern += min(1.0, dt / tau) * ssa(delta - self._crab_astern)
         self._crab_t = t_s
         if self._blocked and phase in (DockPhase.APPROACH, DockPhase.ALIGN, DockPhase.BACK_OFF):
             phase = self._go(DockPhase.FAILED, t_s)
@@ -594,7 +611,13 @@ class DockingManeuver:
                 u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
             return DockCommand(ssa(chi_r), u_r, True)
         if phase is DockPhase.BACK_OFF:
-            return DockCommand(psi_b, -p.speed_mps, True)
+            # Astern the cross-track error answers the heading with the opposite sign,
+            # e_dot = -U_w sin(psi - psi_b) + v_c: the LOS term turns the bow toward the error
+            # and the current is met by delta = asin(v_c / U_w) = -beta, learnt astern from
+            # the forward crab angle (module docstring), so the boat backs off along the line
+            # as it approached, rather than drifting off it with the current.
+            chi_r = psi_b + math.atan(e / (p.lookahead_m * self._rho)) + self._crab_astern
+            return DockCommand(ssa(chi_r), -p.speed_mps, True)
         if phase is DockPhase.FAILED:
             return DockCommand(psi_b, 0.0, True)
         # HOLD_ON_BERTH, DOCKED: heading psi_b, along-line position hold aimed press_m into
@@ -613,6 +636,7 @@ class DockingManeuver:
 
     def _abort(self, t_s: float, reason: str) -> DockPhase:
         self._abort_reason = reason
+        self._crab_astern = -self._crab
         self.events.append(DockEvent("abort", f"Dock abort: {reason}"))
         return self._go(DockPhase.BACK_OFF, t_s)
 

@@ -114,6 +114,25 @@ def test_a_badly_misaligned_start_aborts_backs_off_and_retries():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("beta_c0_deg", [90.0, -90.0])
+def test_in_a_cross_current_the_back_off_holds_the_approach_line(beta_c0_deg):
+    # the misaligned start in 0.5 m/s across the line (the shore's decay leaves about half of
+    # it by the berth): backing off with the bow on the berth's heading the boat was carried
+    # 6-10 m across the line over its 7 m
+    current = dataclasses.replace(
+        CASE1.current, V_c0=0.5, beta_c0=math.radians(beta_c0_deg), fixed=True
+    )
+    run, figures = _fly(_near(177.0, 7.0, surge=0.2, current=current), _mission((177.0, 7.0)))
+    assert figures["docked"] and figures["dock_attempts"] == 2, run.sequence.result.statustexts
+    truth = TruthLog.from_rows(run.truth)
+    astern = np.flatnonzero(truth.u < -0.1)  # the back-off: the only time the boat goes astern
+    assert len(astern) and truth.x[astern[-1]] < 171.0  # backed off to about 10 m out
+    e = truth.y[astern] - BERTH_NE[1]
+    assert abs(e[-1]) <= 0.75  # DOCK_XTE_MAX: the retry starts on the line
+    assert np.max(np.abs(e)) <= abs(e[0]) + 0.5
+
+
+@pytest.mark.slow
 def test_a_berth_inside_the_quay_ends_in_hold_with_the_reason():
     # the berth charted 2 m behind the quay face: the bow stops at the face, 3 m short
     mission = _mission((165.0, 10.0), berth_ne=(184.0, 10.0))
@@ -227,6 +246,31 @@ def test_the_phases_to_docked_and_the_hold_astern_past_the_berth():
     m.step(5.5, 180.0, 10.02, 0.01, 0.01, 0.0, 0.0, 1.0)
     assert m.phase is DockPhase.DOCKED
     assert [e.kind for e in m.drain_events()] == ["docked"]
+
+
+def test_the_back_off_turns_the_bow_toward_the_line_and_meets_the_current_astern():
+    m = _maneuver()
+    # on the line in ALIGN, crabbing 0.2 rad to starboard of the track: the crab angle is learnt
+    t = 0.0
+    while t < 30.0:
+        t += 0.02
+        m.step(t, 171.0, 10.0, 0.2, 0.0, 0.2, 0.2, 1.0, 0.2)
+    assert m.phase is DockPhase.ALIGN and m.crab_rad == pytest.approx(0.2, abs=1e-3)
+    m.step(t, 177.0, 12.0, 0.2, 0.0, 0.2, 0.2, 1.0, 0.2)  # 2 m off the line, 3 m out: abort
+    assert m.phase is DockPhase.BACK_OFF
+    # 2 m to starboard: the bow turns to starboard, so that going astern the stern comes back
+    # to port; the current that set the boat to port ahead sets it to port astern too, and is
+    # met with the bow turned the other way, by -beta
+    cmd = m.step(t, 176.0, 12.0, 0.0, 0.0, -0.2, 0.2, 1.0, -0.2)
+    assert cmd.heading and cmd.u_r < 0.0
+    assert cmd.chi_r == pytest.approx(math.atan(2.0 / 2.0) - 0.2, abs=1e-3)
+    # astern on the line, its track straight back (chi = psi_b + pi) with the bow 0.3 rad to
+    # starboard: that offset is learnt and held
+    while t < 90.0:
+        t += 0.02
+        cmd = m.step(t, 175.0, 10.0, 0.3, math.pi, -0.2, 0.2, 1.0, -0.2)
+    assert m.phase is DockPhase.BACK_OFF
+    assert cmd.chi_r == pytest.approx(0.3, abs=1e-3)
 
 
 def test_retries_used_up_fail_with_the_reason():
