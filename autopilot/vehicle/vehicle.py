@@ -193,11 +193,12 @@ class AutoPhase(Enum):
                     next one; an avoidance replan -> DETOUR; the berth's leg -> BERTH_LEG;
                     the last target -> COMPLETE
         DETOUR      path following on the replanned points round the obstacles, back to
-                    ROUTE (or BERTH_LEG) at the rejoin point; no path or a fence breach
-                    (FENCE_ACTION HOLD) -> HOLD
+                    ROUTE (or BERTH_LEG) at the rejoin point; a detour on the berth leg ->
+                    DOCKING as BERTH_LEG does; no path or a fence breach (FENCE_ACTION HOLD)
+                    -> HOLD
         BERTH_LEG   path following toward the berth (NAV_LAND) until the boat is inside the
-                    docking radius, off any detour, with a clear line to the approach's
-                    entry -> DOCKING; a replan -> DETOUR
+                    docking radius with a clear straight way to the approach line's entry
+                    (``autopilot.docking.handover``) -> DOCKING; a replan -> DETOUR
         DOCKING     the docking manoeuvre (``autopilot.docking.maneuver``); docked ->
                     COMPLETE; failed ("Dock failed: ...") -> HOLD
         COMPLETE    MIS_DONE_BEHAVE: HOLD, LOITER at the last waypoint, or HOLD and disarm;
