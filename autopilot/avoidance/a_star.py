@@ -50,102 +50,62 @@ def _less(fa: float, ga: float, ia: int, fb: float, gb: float, ib: int) -> bool:
 
 
 @njit(cache=True)
-def _a_star(
-    blocked: np.ndarray,
-    si: int,
-    sj: int,
-    gi: int,
-    gj: int,
-    weight: float,
-    di: np.ndarray,
-    dj: np.ndarray,
-    cost: np.ndarray,
-) -> tuple[np.ndarray, float, int]:
-    rows, cols = blocked.shape
-    n = rows * cols
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
-    cap = 1024
-    hf = np.empty(cap)
-    hg = np.empty(cap)
-    hi = np.empty(cap, dtype=np.int64)
-    size = 0
-    start = si * cols + sj
-    goal = gi * cols + gj
-    g[start] = 0.0
-    hf[0] = weight * _octile(si, sj, gi, gj)
-    hg[0] = 0.0
-    hi[0] = start
-    size = 1
-    expanded = 0
-    while size > 0:
-        # pop the root
-        g0, c = hg[0], hi[0]
-        size -= 1
-        if size > 0:
-            lf, lg, li = hf[size], hg[size], hi[size]
-            k = 0
-            while True:
-                child = 2 * k + 1
-                if child >= size:
-                    break
-                if child + 1 < size and _less(
-                    hf[child + 1], hg[child + 1], hi[child + 1], hf[child], hg[child], hi[child]
-                ):
-                    child += 1
-                if _less(hf[child], hg[child], hi[child], lf, lg, li):
-                    hf[k], hg[k], hi[k] = hf[child], hg[child], hi[child]
-                    k = child
-                else:
-                    break
-            hf[k], hg[k], hi[k] = lf, lg, li
-        if closed[c] or g0 > g[c]:
-            continue  # a stale entry
-        closed[c] = True
-        expanded += 1
-        if c == goal:
+def _heap_pop(heap: tuple, size: int) -> tuple[float, int, int]:
+    """Remove the root of the open list's ``size`` entries: its G, its cell and the new size.
+    The last entry sifts down from the root."""
+    hf, hg, hi = heap
+    g0, c = hg[0], hi[0]
+    size -= 1
+    if size > 0:
+        lf, lg, li = hf[size], hg[size], hi[size]
+        k = 0
+        while True:
+            child = 2 * k + 1
+            if child >= size:
+                break
+            if child + 1 < size and _less(
+                hf[child + 1], hg[child + 1], hi[child + 1], hf[child], hg[child], hi[child]
+            ):
+                child += 1
+            if _less(hf[child], hg[child], hi[child], lf, lg, li):
+                hf[k], hg[k], hi[k] = hf[child], hg[child], hi[child]
+                k = child
+            else:
+                break
+        hf[k], hg[k], hi[k] = lf, lg, li
+    return g0, c, size
+
+
+@njit(cache=True)
+def _heap_push(heap: tuple, size: int, entry: tuple[float, float, int]) -> tuple[tuple, int]:
+    """Add the entry (F, G, cell) to the open list of ``size`` entries, doubling its arrays
+    when full; the open list and its new size."""
+    hf, hg, hi = heap
+    if size == len(hf):
+        cap = 2 * len(hf)
+        hf2 = np.empty(cap)
+        hg2 = np.empty(cap)
+        hi2 = np.empty(cap, dtype=np.int64)
+        hf2[:size] = hf[:size]
+        hg2[:size] = hg[:size]
+        hi2[:size] = hi[:size]
+        hf, hg, hi = hf2, hg2, hi2
+    nf, ng, nc = entry
+    k = size
+    while k > 0:
+        p = (k - 1) // 2
+        if _less(nf, ng, nc, hf[p], hg[p], hi[p]):
+            hf[k], hg[k], hi[k] = hf[p], hg[p], hi[p]
+            k = p
+        else:
             break
-        ci = c // cols
-        cj = c - ci * cols
-        for m in range(8):
-            ni = ci + di[m]
-            nj = cj + dj[m]
-            if ni < 0 or nj < 0 or ni >= rows or nj >= cols or blocked[ni, nj]:
-                continue
-            if m >= 4 and (blocked[ci, nj] or blocked[ni, cj]):
-                continue  # no squeezing diagonally past a blocked corner
-            nc = ni * cols + nj
-            if closed[nc]:
-                continue
-            ng = g0 + cost[m]
-            if ng >= g[nc]:
-                continue
-            g[nc] = ng
-            parent[nc] = c
-            if size == cap:
-                cap *= 2
-                hf2 = np.empty(cap)
-                hg2 = np.empty(cap)
-                hi2 = np.empty(cap, dtype=np.int64)
-                hf2[:size] = hf[:size]
-                hg2[:size] = hg[:size]
-                hi2[:size] = hi[:size]
-                hf, hg, hi = hf2, hg2, hi2
-            nf = ng + weight * _octile(ni, nj, gi, gj)
-            # sift up
-            k = size
-            size += 1
-            while k > 0:
-                p = (k - 1) // 2
-                if _less(nf, ng, nc, hf[p], hg[p], hi[p]):
-                    hf[k], hg[k], hi[k] = hf[p], hg[p], hi[p]
-                    k = p
-                else:
-                    break
-            hf[k], hg[k], hi[k] = nf, ng, nc
-    if not closed[goal]:
-        return np.empty((0, 2), dtype=np.int64), np.inf, expanded
+    hf[k], hg[k], hi[k] = nf, ng, nc
+    return (hf, hg, hi), size + 1
+
+
+@njit(cache=True)
+def _trace_path(parent: np.ndarray, start: int, goal: int, cols: int) -> np.ndarray:
+    """The cells (row, column) from start to goal, following ``parent`` back from the goal."""
     length = 1
     c = goal
     while c != start:
@@ -157,7 +117,55 @@ def _a_star(
         path[k, 0] = c // cols
         path[k, 1] = c - (c // cols) * cols
         c = parent[c]
-    return path, g[goal], expanded
+    return path
+
+
+@njit(cache=True)
+def _a_star(
+    blocked: np.ndarray, start_cell: tuple[int, int], goal_cell: tuple[int, int], weight: float
+) -> tuple[np.ndarray, float, int]:
+    rows, cols = blocked.shape
+    si, sj = start_cell
+    gi, gj = goal_cell
+    n = rows * cols
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    start = si * cols + sj
+    goal = gi * cols + gj
+    g[start] = 0.0
+    heap = (np.empty(1024), np.empty(1024), np.empty(1024, dtype=np.int64))
+    heap, size = _heap_push(heap, 0, (weight * _octile(si, sj, gi, gj), 0.0, start))
+    expanded = 0
+    while size > 0:
+        g0, c, size = _heap_pop(heap, size)
+        if closed[c] or g0 > g[c]:
+            continue  # a stale entry
+        closed[c] = True
+        expanded += 1
+        if c == goal:
+            break
+        ci = c // cols
+        cj = c - ci * cols
+        for m in range(8):
+            ni = ci + _DI[m]
+            nj = cj + _DJ[m]
+            if ni < 0 or nj < 0 or ni >= rows or nj >= cols or blocked[ni, nj]:
+                continue
+            if m >= 4 and (blocked[ci, nj] or blocked[ni, cj]):
+                continue  # no squeezing diagonally past a blocked corner
+            nc = ni * cols + nj
+            if closed[nc]:
+                continue
+            ng = g0 + _COST[m]
+            if ng >= g[nc]:
+                continue
+            g[nc] = ng
+            parent[nc] = c
+            heap, size = _heap_push(heap, size, (ng + weight * _octile(ni, nj, gi, gj), ng, nc))
+    if not closed[goal]:
+        return np.empty((0, 2), dtype=np.int64), np.inf, expanded
+    return _trace_path(parent, start, goal, cols), g[goal], expanded
 
 
 def a_star(
@@ -199,13 +207,8 @@ def a_star(
             raise GridSearchError(f"{name} cell {(i, j)} is blocked")
     path, length, _ = _a_star(
         np.ascontiguousarray(blocked),
-        int(start[0]),
-        int(start[1]),
-        int(goal[0]),
-        int(goal[1]),
+        (int(start[0]), int(start[1])),
+        (int(goal[0]), int(goal[1])),
         float(weight),
-        _DI,
-        _DJ,
-        _COST,
     )
     return path, float(length)
