@@ -2,7 +2,8 @@
 boundaries, in local NED metres; compiled, because A*'s grid and the route pruning ask it
 for tens of thousands of cells and segments per replan (thesis 3.5).
 
-The world is packed into arrays once per replan (:class:`PackedObstacles`):
+The world is packed into arrays once per replan (:class:`PackedObstacles`, a named tuple
+that the compiled checks take as one argument):
 
 - ``circles``: shape (k, 3), rows (north_m, east_m, radius_m): exclusion discs;
 - ``vertices``: shape (m, 2), the vertices (north_m, east_m) of every polygon, one after the
@@ -10,22 +11,22 @@ The world is packed into arrays once per replan (:class:`PackedObstacles`):
   ``inclusion``: shape (p,), True for a boundary the boat must stay inside, False for an
   exclusion zone.
 
-A point or segment is *clear* with a margin c [m] when it keeps more than c from every
-exclusion disc and polygon (it is outside them and farther than c from their edges) and
-stays inside every inclusion polygon, more than c from its edges.
+Points are (north_m, east_m) tuples. A point or segment is *clear* with a margin c [m] when
+it keeps more than c from every exclusion disc and polygon (it is outside them and farther
+than c from their edges) and stays inside every inclusion polygon, more than c from its
+edges.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 
-@dataclass(frozen=True)
-class PackedObstacles:
+class PackedObstacles(NamedTuple):
     """Obstacles and boundaries as the compiled checks read them (see the module docstring)."""
 
     circles: np.ndarray
@@ -63,7 +64,10 @@ class PackedObstacles:
 
 
 @njit(cache=True)
-def _point_segment_distance(px: float, py: float, ax: float, ay: float, bx: float, by: float):
+def _point_segment_distance(p: tuple, a: tuple, b: tuple) -> float:
+    px, py = p
+    ax, ay = a
+    bx, by = b
     dx = bx - ax
     dy = by - ay
     d2 = dx * dx + dy * dy
@@ -77,31 +81,37 @@ def _point_segment_distance(px: float, py: float, ax: float, ay: float, bx: floa
 
 
 @njit(cache=True)
-def _cross(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
-    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+def _cross(a: tuple, b: tuple, c: tuple) -> float:
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
 
 
 @njit(cache=True)
-def segment_distance(ax, ay, bx, by, cx, cy, dx, dy) -> float:
+def segment_distance(a: tuple, b: tuple, c: tuple, d: tuple) -> float:
     """Distance [m] between segments a-b and c-d (0 when they cross)."""
-    d1 = _cross(cx, cy, dx, dy, ax, ay)
-    d2 = _cross(cx, cy, dx, dy, bx, by)
-    d3 = _cross(ax, ay, bx, by, cx, cy)
-    d4 = _cross(ax, ay, bx, by, dx, dy)
+    d1 = _cross(c, d, a)
+    d2 = _cross(c, d, b)
+    d3 = _cross(a, b, c)
+    d4 = _cross(a, b, d)
     if ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and (
         (d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)
     ):
         return 0.0
     return min(
-        _point_segment_distance(ax, ay, cx, cy, dx, dy),
-        _point_segment_distance(bx, by, cx, cy, dx, dy),
-        _point_segment_distance(cx, cy, ax, ay, bx, by),
-        _point_segment_distance(dx, dy, ax, ay, bx, by),
+        _point_segment_distance(a, c, d),
+        _point_segment_distance(b, c, d),
+        _point_segment_distance(c, a, b),
+        _point_segment_distance(d, a, b),
     )
 
 
 @njit(cache=True)
-def _inside(px: float, py: float, vertices: np.ndarray, s: int, e: int) -> bool:
+def _vertex(vertices: np.ndarray, i: int) -> tuple[float, float]:
+    return vertices[i, 0], vertices[i, 1]
+
+
+@njit(cache=True)
+def _inside(p: tuple, vertices: np.ndarray, s: int, e: int) -> bool:
+    px, py = p
     inside = False
     j = e - 1
     for i in range(s, e):
@@ -114,51 +124,31 @@ def _inside(px: float, py: float, vertices: np.ndarray, s: int, e: int) -> bool:
 
 
 @njit(cache=True)
-def segment_clear(
-    ax: float,
-    ay: float,
-    bx: float,
-    by: float,
-    circles: np.ndarray,
-    vertices: np.ndarray,
-    starts: np.ndarray,
-    inclusion: np.ndarray,
-    margin: float,
-) -> bool:
+def segment_clear(a: tuple, b: tuple, obstacles: PackedObstacles, margin: float) -> bool:
     """True when the segment a-b [m] is clear with ``margin`` [m] (a point when a == b)."""
+    circles, vertices, starts, inclusion = obstacles
     for k in range(circles.shape[0]):
-        if (
-            _point_segment_distance(circles[k, 0], circles[k, 1], ax, ay, bx, by)
-            <= circles[k, 2] + margin
-        ):
+        if _point_segment_distance(_vertex(circles, k), a, b) <= circles[k, 2] + margin:
             return False
     for q in range(starts.shape[0] - 1):
         s = starts[q]
         e = starts[q + 1]
-        if _inside(ax, ay, vertices, s, e) != inclusion[q]:
+        if _inside(a, vertices, s, e) != inclusion[q]:
             return False
         j = e - 1
         for i in range(s, e):
-            d = segment_distance(
-                ax, ay, bx, by, vertices[j, 0], vertices[j, 1], vertices[i, 0], vertices[i, 1]
-            )
-            if d <= margin:
+            if segment_distance(a, b, _vertex(vertices, j), _vertex(vertices, i)) <= margin:
                 return False
             j = i
     return True
 
 
 @njit(cache=True)
-def clearance_m(
-    px: float,
-    py: float,
-    circles: np.ndarray,
-    vertices: np.ndarray,
-    starts: np.ndarray,
-    inclusion: np.ndarray,
-) -> float:
+def clearance_m(p: tuple, obstacles: PackedObstacles) -> float:
     """Signed clearance [m] of a point: the distance to the nearest obstacle edge or boundary,
     negative inside an exclusion zone or outside an inclusion boundary; inf if there is none."""
+    circles, vertices, starts, inclusion = obstacles
+    px, py = p
     best = np.inf
     for k in range(circles.shape[0]):
         d = math.hypot(px - circles[k, 0], py - circles[k, 1]) - circles[k, 2]
@@ -170,14 +160,9 @@ def clearance_m(
         d = np.inf
         j = e - 1
         for i in range(s, e):
-            d = min(
-                d,
-                _point_segment_distance(
-                    px, py, vertices[j, 0], vertices[j, 1], vertices[i, 0], vertices[i, 1]
-                ),
-            )
+            d = min(d, _point_segment_distance(p, _vertex(vertices, j), _vertex(vertices, i)))
             j = i
-        if _inside(px, py, vertices, s, e) != inclusion[q]:
+        if _inside(p, vertices, s, e) != inclusion[q]:
             d = -d
         if d < best:
             best = d
@@ -194,18 +179,14 @@ def _cell_range(lo: float, hi: float, origin: float, h: float, n: int) -> tuple[
 
 @njit(cache=True)
 def _block_outside(
-    blocked: np.ndarray,
-    north0_m: float,
-    east0_m: float,
-    h: float,
-    vertices: np.ndarray,
-    s: int,
-    e: int,
+    blocked: np.ndarray, origin_ne: tuple, h: float, vertices: np.ndarray, span: tuple
 ) -> None:
-    """Block the cells outside polygon s..e: column by column, the crossings of the column's
-    northward ray with the edges, computed as :func:`_inside` computes them, so that a cell
-    is outside here exactly when ``_inside`` says so."""
+    """Block the cells outside polygon ``vertices[span[0]:span[1]]``: column by column, the
+    crossings of the column's northward ray with the edges, computed as :func:`_inside`
+    computes them, so that a cell is outside here exactly when ``_inside`` says so."""
+    north0_m, east0_m = origin_ne
     rows, cols = blocked.shape
+    s, e = span
     crossings = np.empty(e - s)
     for j in range(cols):
         py = east0_m + (j + 0.5) * h
@@ -229,23 +210,12 @@ def _block_outside(
 
 
 @njit(cache=True)
-def rasterize(
-    north0_m: float,
-    east0_m: float,
-    cell_m: float,
-    rows: int,
-    cols: int,
-    circles: np.ndarray,
-    vertices: np.ndarray,
-    starts: np.ndarray,
-    inclusion: np.ndarray,
-    margin: float,
-) -> np.ndarray:
-    """The occupancy grid: cell (i, j), centred at (north0 + (i + 0.5) h, east0 + (j + 0.5) h),
-    is blocked when its centre is not clear with ``margin`` [m] (the test of
-    :func:`segment_clear` for a point, made obstacle by obstacle over its bounding box)."""
-    h = cell_m
-    blocked = np.zeros((rows, cols), dtype=np.bool_)
+def _block_discs(
+    blocked: np.ndarray, origin_ne: tuple, h: float, circles: np.ndarray, margin: float
+) -> None:
+    """Block the cells whose centre lies within ``margin`` [m] of an exclusion disc."""
+    north0_m, east0_m = origin_ne
+    rows, cols = blocked.shape
     for k in range(circles.shape[0]):
         cx, cy, reach = circles[k, 0], circles[k, 1], circles[k, 2] + margin
         i0, i1 = _cell_range(cx - reach, cx + reach, north0_m, h, rows)
@@ -254,39 +224,84 @@ def rasterize(
             x = north0_m + (i + 0.5) * h
             for j in range(j0, j1):
                 y = east0_m + (j + 0.5) * h
-                if _point_segment_distance(cx, cy, x, y, x, y) <= reach:
+                if _point_segment_distance((cx, cy), (x, y), (x, y)) <= reach:
                     blocked[i, j] = True
+
+
+@njit(cache=True)
+def _block_inside(
+    blocked: np.ndarray,
+    origin_ne: tuple,
+    h: float,
+    vertices: np.ndarray,
+    span: tuple,
+    margin: float,
+) -> None:
+    """Block the cells inside exclusion polygon ``vertices[span[0]:span[1]]``, over its
+    bounding box widened by ``margin`` [m]."""
+    north0_m, east0_m = origin_ne
+    rows, cols = blocked.shape
+    s, e = span
+    i0, i1 = _cell_range(
+        vertices[s:e, 0].min() - margin, vertices[s:e, 0].max() + margin, north0_m, h, rows
+    )
+    j0, j1 = _cell_range(
+        vertices[s:e, 1].min() - margin, vertices[s:e, 1].max() + margin, east0_m, h, cols
+    )
+    for i in range(i0, i1):
+        x = north0_m + (i + 0.5) * h
+        for j in range(j0, j1):
+            if not blocked[i, j]:
+                y = east0_m + (j + 0.5) * h
+                if _inside((x, y), vertices, s, e):
+                    blocked[i, j] = True
+
+
+@njit(cache=True)
+def _block_band(
+    blocked: np.ndarray,
+    origin_ne: tuple,
+    h: float,
+    vertices: np.ndarray,
+    span: tuple,
+    margin: float,
+) -> None:
+    """Block the cells within ``margin`` [m] of each edge of polygon
+    ``vertices[span[0]:span[1]]``."""
+    north0_m, east0_m = origin_ne
+    rows, cols = blocked.shape
+    s, e = span
+    m = e - 1
+    for n in range(s, e):
+        ax, ay, bx, by = vertices[m, 0], vertices[m, 1], vertices[n, 0], vertices[n, 1]
+        i0, i1 = _cell_range(min(ax, bx) - margin, max(ax, bx) + margin, north0_m, h, rows)
+        j0, j1 = _cell_range(min(ay, by) - margin, max(ay, by) + margin, east0_m, h, cols)
+        for i in range(i0, i1):
+            x = north0_m + (i + 0.5) * h
+            for j in range(j0, j1):
+                if not blocked[i, j]:
+                    y = east0_m + (j + 0.5) * h
+                    if segment_distance((x, y), (x, y), (ax, ay), (bx, by)) <= margin:
+                        blocked[i, j] = True
+        m = n
+
+
+@njit(cache=True)
+def rasterize(
+    origin_ne: tuple, cell_m: float, shape: tuple, obstacles: PackedObstacles, margin: float
+) -> np.ndarray:
+    """The occupancy grid of ``shape`` (rows, cols): cell (i, j), centred at
+    (north0 + (i + 0.5) h, east0 + (j + 0.5) h) for ``origin_ne`` = (north0, east0) [m] and
+    ``cell_m`` = h [m], is blocked when its centre is not clear with ``margin`` [m] (the test
+    of :func:`segment_clear` for a point, made obstacle by obstacle over its bounding box)."""
+    circles, vertices, starts, inclusion = obstacles
+    blocked = np.zeros(shape, dtype=np.bool_)
+    _block_discs(blocked, origin_ne, cell_m, circles, margin)
     for q in range(starts.shape[0] - 1):
-        s = starts[q]
-        e = starts[q + 1]
+        span = (starts[q], starts[q + 1])
         if inclusion[q]:
-            _block_outside(blocked, north0_m, east0_m, h, vertices, s, e)
+            _block_outside(blocked, origin_ne, cell_m, vertices, span)
         else:
-            i0, i1 = _cell_range(
-                vertices[s:e, 0].min() - margin, vertices[s:e, 0].max() + margin, north0_m, h, rows
-            )
-            j0, j1 = _cell_range(
-                vertices[s:e, 1].min() - margin, vertices[s:e, 1].max() + margin, east0_m, h, cols
-            )
-            for i in range(i0, i1):
-                x = north0_m + (i + 0.5) * h
-                for j in range(j0, j1):
-                    if not blocked[i, j]:
-                        y = east0_m + (j + 0.5) * h
-                        if _inside(x, y, vertices, s, e):
-                            blocked[i, j] = True
-        # the band within the margin of each edge
-        m = e - 1
-        for n in range(s, e):
-            ax, ay, bx, by = vertices[m, 0], vertices[m, 1], vertices[n, 0], vertices[n, 1]
-            i0, i1 = _cell_range(min(ax, bx) - margin, max(ax, bx) + margin, north0_m, h, rows)
-            j0, j1 = _cell_range(min(ay, by) - margin, max(ay, by) + margin, east0_m, h, cols)
-            for i in range(i0, i1):
-                x = north0_m + (i + 0.5) * h
-                for j in range(j0, j1):
-                    if not blocked[i, j]:
-                        y = east0_m + (j + 0.5) * h
-                        if segment_distance(x, y, x, y, ax, ay, bx, by) <= margin:
-                            blocked[i, j] = True
-            m = n
+            _block_inside(blocked, origin_ne, cell_m, vertices, span, margin)
+        _block_band(blocked, origin_ne, cell_m, vertices, span, margin)
     return blocked

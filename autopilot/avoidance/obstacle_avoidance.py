@@ -97,10 +97,16 @@ def warm_up() -> None:
     circle fit's. A first call costs far more than a check or a replan, so the vehicle makes
     it as soon as it knows a fence or gets a radar scan, before an obstacle is near."""
     replanner.replan(
-        (0.0, 0.0), 1.0, np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 0.0, 2.0, 0, 0]]),
-        (), (np.array([[-30.0, -30.0], [-30.0, 30.0], [70.0, 30.0], [70.0, -30.0]]),),
-        replanner.ReplanParameters(), 40.0,
-    )  # fmt: skip
+        (0.0, 0.0),
+        np.array([[0.0, 0.0], [40.0, 0.0]]),
+        speed_mps=1.0,
+        circles=np.array([[20.0, 0.0, 2.0, 0, 0]]),
+        inclusion_polygons=(
+            np.array([[-30.0, -30.0], [-30.0, 30.0], [70.0, 30.0], [70.0, -30.0]]),
+        ),
+        params=replanner.ReplanParameters(),
+        horizon_m=40.0,
+    )
     fit_circle(np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]))
 
 
@@ -166,18 +172,7 @@ class ObstacleAvoidance:
             (self._fence_exclusion, "inside a fence exclusion zone"),
             (self._fence_inclusion, "outside the fence boundary"),
         ):
-            if (
-                not packed.empty
-                and clearance_m(
-                    north_m,
-                    east_m,
-                    packed.circles,
-                    packed.vertices,
-                    packed.starts,
-                    packed.inclusion,
-                )
-                < 0.0
-            ):
+            if not packed.empty and clearance_m((north_m, east_m), packed) < 0.0:
                 return text
         return ""
 
@@ -220,7 +215,7 @@ class ObstacleAvoidance:
                     packed.starts,
                     np.zeros(len(packed.starts) - 1, dtype=np.bool_),
                 )
-                d = abs(clearance_m(boat_ne[0], boat_ne[1], *_arrays(edges)))
+                d = abs(clearance_m((boat_ne[0], boat_ne[1]), edges))
                 gap = min(gap, d - p.horizon_m)
         closing = speed_mps + v_obstacles + CLOSING_MARGIN_MPS
         return min(MAX_QUIET_S, max(p.check_period_s, gap / closing))
@@ -233,6 +228,7 @@ class ObstacleAvoidance:
     def check(
         self,
         t_s: float,
+        *,
         boat_ne: tuple[float, float],
         velocity_ne: tuple[float, float],
         speed_mps: float,
@@ -246,15 +242,15 @@ class ObstacleAvoidance:
         ----------
         t_s : float
             Simulated time [s].
-        boat_ne, velocity_ne : (float, float)
+        boat_ne, velocity_ne : (float, float), keyword-only
             Estimated position [m] and velocity [m/s], local NED.
-        speed_mps : float
+        speed_mps : float, keyword-only
             Cruise speed [m/s].
-        mission_route_ne : ndarray, shape (n + 1, 2)
+        mission_route_ne : ndarray, shape (n + 1, 2), keyword-only
             The active mission leg's start and the targets still to reach [m].
-        active_path_ne : ndarray, shape (m, 2)
+        active_path_ne : ndarray, shape (m, 2), keyword-only
             The route being flown: the active leg's start, then the points still to reach [m].
-        on_replanned_points : bool
+        on_replanned_points : bool, keyword-only
             The boat still steers to a replanned waypoint.
         """
         p = self.params
@@ -262,19 +258,10 @@ class ObstacleAvoidance:
             self.avoiding = False
             return _NOTHING
         circles = self.map.circles(t_s)
-        following_ok = True
-        worst = None
-        for n, e, r, _, vn, ve in circles:
-            sigma, rate = sigma_and_rate(
-                boat_ne[0], boat_ne[1], velocity_ne[0], velocity_ne[1], n, e, vn, ve
-            )
-            if not in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r)):
-                following_ok = False
-                worst = (n, e, r)
-                break
+        worst = _first_conflict(p, circles, boat_ne, velocity_ne)
         polygons = self.map.exclusion_polygons or self.map.inclusion_polygons
         if not self.avoiding:
-            if following_ok and not (
+            if worst is None and not (
                 polygons and self._blocked(t_s, boat_ne, speed_mps, active_path_ne)
             ):
                 return _NOTHING
@@ -286,7 +273,7 @@ class ObstacleAvoidance:
             )
             texts = [(SEVERITY_WARNING, f"Avoid: {what}")]
         else:
-            if following_ok and not on_replanned_points:
+            if worst is None and not on_replanned_points:
                 self.avoiding = False
                 return AvoidanceStep(((SEVERITY_INFO, "Avoid: clear, following the path"),))
             if t_s - self._last_replan_s < p.replan_period_s or not self._blocked(
@@ -294,18 +281,37 @@ class ObstacleAvoidance:
             ):
                 return _NOTHING
             texts = []
-        result = replan(
+        result = self._replan(boat_ne, speed_mps, mission_route_ne, circles)
+        return self._outcome(t_s, result, texts, fence_only=worst is None)
+
+    def _replan(
+        self,
+        boat_ne: tuple[float, float],
+        speed_mps: float,
+        mission_route_ne: np.ndarray,
+        circles: np.ndarray,
+    ) -> Replan | NoPath | None:
+        """The replanner on the map's obstacles (their velocities with them) and fence, with
+        the horizon widened by the mode-change radius of the largest obstacle."""
+        p = self.params
+        return replan(
             boat_ne,
-            speed_mps,
             mission_route_ne,
-            circles[:, [0, 1, 2, 4, 5]],
-            self.map.exclusion_polygons,
-            self.map.inclusion_polygons,
-            p.replan,
-            p.horizon_m + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
+            speed_mps=speed_mps,
+            circles=circles[:, [0, 1, 2, 4, 5]],
+            exclusion_polygons=self.map.exclusion_polygons,
+            inclusion_polygons=self.map.inclusion_polygons,
+            params=p.replan,
+            horizon_m=p.horizon_m
+            + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
         )
+
+    def _outcome(
+        self, t_s: float, result: Replan | NoPath | None, texts: list, *, fence_only: bool
+    ) -> AvoidanceStep:
+        """What a replan asks of the vehicle, after the ``texts`` of this check."""
         if result is None:
-            if following_ok and texts:
+            if fence_only and texts:
                 # entered for the fence only, and the replanner has nothing to plan yet (the
                 # zone lies on a later leg, planned round when that leg is flown)
                 self.avoiding = False
@@ -345,15 +351,28 @@ class ObstacleAvoidance:
         return (
             blocked_stretch(
                 path_ne,
-                along_track_m(path_ne, boat_ne),
                 packed,
-                p.replan.check_margin_m,
-                0.5 * p.replan.cell_m,
-                p.horizon_m,
+                start_along_m=along_track_m(path_ne, boat_ne),
+                margin_m=p.replan.check_margin_m,
+                step_m=0.5 * p.replan.cell_m,
+                horizon_m=p.horizon_m,
             )
             is not None
         )
 
 
-def _arrays(packed: PackedObstacles) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    return packed.circles, packed.vertices, packed.starts, packed.inclusion
+def _first_conflict(
+    p: AvoidanceParameters,
+    circles: np.ndarray,
+    boat_ne: tuple[float, float],
+    velocity_ne: tuple[float, float],
+) -> tuple[float, float, float] | None:
+    """The first obstacle (north_m, east_m, radius_m) whose relative motion leaves the tangent
+    cone of its mode-change radius (set-based switching); None while following is safe."""
+    for n, e, r, _, vn, ve in circles:
+        sigma, rate = sigma_and_rate(
+            boat_ne[0], boat_ne[1], velocity_ne[0], velocity_ne[1], n, e, vn, ve
+        )
+        if not in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r)):
+            return (n, e, r)
+    return None

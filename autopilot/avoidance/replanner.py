@@ -172,8 +172,9 @@ def _track_reaches(
 
 def blocked_stretch(
     route_ne: np.ndarray,
-    start_along_m: float,
     packed: PackedObstacles,
+    *,
+    start_along_m: float,
     margin_m: float,
     step_m: float,
     horizon_m: float,
@@ -185,13 +186,8 @@ def blocked_stretch(
     found, first, last = _blocked_stretch(
         route_ne,
         _cumulative_m(route_ne),
-        float(start_along_m),
-        float(step_m),
-        float(horizon_m),
-        packed.circles,
-        packed.vertices,
-        packed.starts,
-        packed.inclusion,
+        (float(start_along_m), float(step_m), float(horizon_m)),
+        packed,
         float(margin_m),
     )
     return (first, last) if found else None
@@ -207,23 +203,20 @@ def _cumulative_m(route_ne: np.ndarray) -> np.ndarray:
 def _blocked_stretch(
     route_ne: np.ndarray,
     cum: np.ndarray,
-    start_m: float,
-    step_m: float,
-    horizon_m: float,
-    circles: np.ndarray,
-    vertices: np.ndarray,
-    starts: np.ndarray,
-    inclusion: np.ndarray,
+    walk: tuple[float, float, float],
+    obstacles: PackedObstacles,
     margin_m: float,
 ) -> tuple[bool, float, float]:
-    """The walk of :func:`blocked_stretch`: (found, first, last) [m]."""
+    """The walk of :func:`blocked_stretch`, ``walk`` = (start, step, horizon) [m]:
+    (found, first, last) [m]."""
+    start_m, step_m, horizon_m = walk
     total = cum[-1]
     s = start_m
     found = False
     first = 0.0
     while s <= total:
         x, y = point_at(route_ne, cum, s)
-        free = segment_clear(x, y, x, y, circles, vertices, starts, inclusion, margin_m)
+        free = segment_clear((x, y), (x, y), obstacles, margin_m)
         if not found:
             if s > start_m + horizon_m:
                 return False, 0.0, 0.0
@@ -264,11 +257,12 @@ def along_track_m(route_ne: np.ndarray, point: tuple[float, float]) -> float:
 
 def replan(
     boat_ne: tuple[float, float],
-    speed_mps: float,
     route_ne: np.ndarray,
+    *,
+    speed_mps: float,
     circles: np.ndarray,
-    exclusion_polygons: list | tuple,
-    inclusion_polygons: list | tuple,
+    exclusion_polygons: list | tuple = (),
+    inclusion_polygons: list | tuple = (),
     params: ReplanParameters,
     horizon_m: float,
 ) -> Replan | NoPath | None:
@@ -278,16 +272,16 @@ def replan(
     ----------
     boat_ne : (float, float)
         Boat position [m], local NED.
-    speed_mps : float
-        Cruise speed [m/s] (the prediction of moving obstacles).
     route_ne : ndarray, shape (n + 1, 2)
         The mission route: the active leg's start, then the n targets still to reach [m].
-    circles : ndarray, shape (k, 5)
+    speed_mps : float, keyword-only
+        Cruise speed [m/s] (the prediction of moving obstacles).
+    circles : ndarray, shape (k, 5), keyword-only
         Obstacles (north_m, east_m, radius_m, v_north_mps, v_east_mps).
-    exclusion_polygons, inclusion_polygons : sequence of ndarray (m, 2)
+    exclusion_polygons, inclusion_polygons : sequence of ndarray (m, 2), keyword-only
         Fence polygons [m], local NED.
-    params : ReplanParameters
-    horizon_m : float
+    params : ReplanParameters, keyword-only
+    horizon_m : float, keyword-only
         How far along the route ahead of the boat a blocked stretch is looked for [m].
 
     Returns
@@ -300,20 +294,45 @@ def replan(
     inflate = p.plan_margin_m
     discs = predicted_circles(circles, boat_ne, speed_mps, inflate, tuple(route_ne[-1]))
     packed = PackedObstacles.build(discs, exclusion_polygons, inclusion_polygons)
-    s0 = along_track_m(route_ne, boat_ne)
-    stretch = blocked_stretch(route_ne, s0, packed, inflate, 0.5 * p.cell_m, horizon_m)
+    stretch = blocked_stretch(
+        route_ne,
+        packed,
+        start_along_m=along_track_m(route_ne, boat_ne),
+        margin_m=inflate,
+        step_m=0.5 * p.cell_m,
+        horizon_m=horizon_m,
+    )
     if stretch is None:
         return None
-    first, last = stretch
     cum = _cumulative_m(route_ne)
-    if first > cum[1]:
+    if stretch[0] > cum[1]:
         return None  # the way to the active target is clear: a later leg is planned there
-    if math.isinf(last):
+    if math.isinf(stretch[1]):
         return NoPath("No path: the mission ends inside an obstacle")
+    pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
+    return _detour(boat_ne, (route_ne, cum), stretch, packed, p, pad_m=pad)
+
+
+def _detour(
+    boat_ne: tuple[float, float],
+    polyline: tuple[np.ndarray, np.ndarray],
+    stretch: tuple[float, float],
+    packed: PackedObstacles,
+    p: ReplanParameters,
+    *,
+    pad_m: float,
+) -> Replan | NoPath:
+    """Steps 2 to 4 of a replan round the blocked ``stretch`` (first, last) [m] along the
+    mission route (``polyline``: its vertices (k, 2) [m] and cumulative lengths [m]): the
+    rejoin point after it, the search area round the boat, the stretch and the rejoin point
+    padded by ``pad_m`` [m], and the route in it; a rejoin point further on when the pruning
+    cannot space the waypoints out."""
+    route_ne, cum = polyline
+    first, last = stretch
     route: np.ndarray | NoPath = NoPath("No path: no clear rejoin point on the route")
     for attempt in range(REJOIN_TRIES):
         # a route the pruning cannot space out may fit with the rejoin point further on
-        rejoin_s = _rejoin_along(route_ne, cum, last, packed, inflate, p)
+        rejoin_s = _rejoin_along(route_ne, cum, last, packed, p.plan_margin_m, p)
         if rejoin_s is None:
             return route
         rejoin = point_at(route_ne, cum, rejoin_s)
@@ -323,9 +342,8 @@ def replan(
             rejoin,
             *(point_at(route_ne, cum, s) for s in np.linspace(first, last, 8)),
         ]
-        pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
-        lo = np.min(samples, axis=0) - pad
-        hi = np.max(samples, axis=0) + pad
+        lo = np.min(samples, axis=0) - pad_m
+        hi = np.max(samples, axis=0) + pad_m
         if np.any(hi - lo > MAX_GRID_SIDE_M):
             return NoPath("No path: the detour would leave the search area")
         route = route_in_area(packed, lo, hi, boat_ne, rejoin, p, p.spacing_m)
@@ -359,10 +377,7 @@ def route_in_area(
     h = p.cell_m
     rows = math.ceil((hi[0] - lo[0]) / h)
     cols = math.ceil((hi[1] - lo[1]) / h)
-    blocked = rasterize(
-        lo[0], lo[1], h, rows, cols, packed.circles, packed.vertices, packed.starts,
-        packed.inclusion, p.plan_margin_m,
-    )  # fmt: skip
+    blocked = rasterize((lo[0], lo[1]), h, (rows, cols), packed, p.plan_margin_m)
     start = _nearest_free(blocked, lo, h, boat_ne)
     goal = _nearest_free(blocked, lo, h, goal_ne)
     if start is None:
@@ -390,9 +405,9 @@ def route_in_area(
 def _check_margin(boat: np.ndarray, packed: PackedObstacles, p: ReplanParameters) -> float:
     # A boat already inside the check margin (an obstacle seen late) must still get a route
     # out: the segments keep at least what the boat has now.
-    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
+    here = (boat[0], boat[1])
     margin = p.check_margin_m
-    while margin > 0.0 and not segment_clear(boat[0], boat[1], boat[0], boat[1], *args, margin):
+    while margin > 0.0 and not segment_clear(here, here, packed, margin):
         margin -= 0.25
     return max(margin, 0.0)
 
@@ -407,7 +422,6 @@ def _rejoin_along(
 ) -> float | None:
     """Along-track distance of the rejoin point: the route clear from it for one spacing, one
     spacing after the blocked stretch (or the route's end)."""
-    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin_m)
     total = cum[-1]
     step = 0.5 * p.cell_m
     s = last_blocked_m
@@ -417,7 +431,7 @@ def _rejoin_along(
         t = s
         while t <= min(s + p.spacing_m, total):
             x, y = point_at(route_ne, cum, t)
-            if not segment_clear(x, y, x, y, *args):
+            if not segment_clear((x, y), (x, y), packed, margin_m):
                 ok = False
                 s = t + step
                 break

@@ -37,21 +37,16 @@ class PruningError(ValueError):
 
 
 @njit(cache=True)
-def _line_of_sight(points, circles, vertices, starts, inclusion, margin) -> np.ndarray:
+def _line_of_sight(points: np.ndarray, obstacles: PackedObstacles, margin: float) -> np.ndarray:
     n = points.shape[0]
     keep = [0]
     anchor = 0
     while anchor < n - 1:
         j = anchor + 1
         while j + 1 < n and segment_clear(
-            points[anchor, 0],
-            points[anchor, 1],
-            points[j + 1, 0],
-            points[j + 1, 1],
-            circles,
-            vertices,
-            starts,
-            inclusion,
+            (points[anchor, 0], points[anchor, 1]),
+            (points[j + 1, 0], points[j + 1, 1]),
+            obstacles,
             margin,
         ):
             j += 1
@@ -115,16 +110,14 @@ def prune_route(
     PruningError
         If two waypoints closer than ``floor_m`` cannot be merged with clear segments.
     """
-    o = obstacles
-    args = (o.circles, o.vertices, o.starts, o.inclusion, margin_m)
 
     def clear(a: np.ndarray, b: np.ndarray) -> bool:
-        return segment_clear(a[0], a[1], b[0], b[1], *args)
+        return segment_clear((a[0], a[1]), (b[0], b[1]), obstacles, margin_m)
 
     points = np.ascontiguousarray(cells_ne, dtype=np.float64)
     if len(points) < 2:
         raise PruningError(f"a route needs at least 2 points, got {len(points)}")
-    w = [points[k] for k in _line_of_sight(points, *args)]
+    w = [points[k] for k in _line_of_sight(points, obstacles, margin_m)]
     w = _merge_close(w, spacing_m, floor_m, clear)
     w = _limit_turns(w, spacing_m, max_turn, clear)
     return np.array(w)

@@ -361,13 +361,7 @@ class Vehicle:
         self._manual = (0.0, 0.0, -math.inf)  # x, r in [-1, 1], time [s]
         self._engaged = False
         self._last_control_t: float | None = None
-        self._gcs_last_heard_s: float | None = None
-        self._gcs_failsafe = False
-        self._ekf_failsafe = False
-        self._failsafe_mission_seq: int | None = None  # the item AUTO was flying to, if any
-        self._failsafe_mode: Mode | None = None  # the mode the latest failsafe chose
-        self._plant_lost = False
-        self._plant_restart_failsafe = False  # held until navigation is ready on a new plant
+        self._init_failsafe_state()
         # LOITER's point (and RTL's and GUIDED's at their destination); None when not loitering
         self._loiter: LoiterPoint | None = None
         self._hold_heading_rad: float | None = None  # HOLD's heading in a navigation failsafe
@@ -381,16 +375,30 @@ class Vehicle:
         self._inv_n_min_abs = -1.0 / vessel.thrusters.n_min
         self._follow_in[I_INV_N_MAX] = self._inv_n_max
         self._follow_in[I_INV_N_MIN_ABS] = self._inv_n_min_abs
-        # avoidance: the next check time [s] (inf while nothing is known), the fence plan,
+        self._init_avoidance_state()
+        #: The shell's wall clock [s] for RPLN_MS (a measurement only, never a decision).
+        self.replan_timer = None
+        self.replan_ms_max = 0.0
+
+    def _init_failsafe_state(self) -> None:
+        """The failsafes' state before anything is heard: none active."""
+        self._gcs_last_heard_s: float | None = None
+        self._gcs_failsafe = False
+        self._ekf_failsafe = False
+        self._failsafe_mission_seq: int | None = None  # the item AUTO was flying to, if any
+        self._failsafe_mode: Mode | None = None  # the mode the latest failsafe chose
+        self._plant_lost = False
+        self._plant_restart_failsafe = False  # held until navigation is ready on a new plant
+
+    def _init_avoidance_state(self) -> None:
+        """The avoidance and the route state it reads."""
+        # the next check time [s] (inf while nothing is known), the fence plan,
         # the start of the route's first mission leg, the route index of the active target
         self.avoidance = ObstacleAvoidance(self.config.avoidance)
         self._avoid_next_s = math.inf
         self._fence_plan = MissionPlan(MAV_MISSION_TYPE_FENCE)
         self._route_start: tuple[float, float] = (0.0, 0.0)
         self._route_index = 0
-        #: The shell's wall clock [s] for RPLN_MS (a measurement only, never a decision).
-        self.replan_timer = None
-        self.replan_ms_max = 0.0
 
     # ------------------------------------------------------------------ configuration
     def apply_parameters(self, table: ParameterTable) -> None:
@@ -990,11 +998,9 @@ class Vehicle:
             berth.north_m - line_m * math.cos(berth.heading_rad),
             berth.east_m - line_m * math.sin(berth.heading_rad),
         )
-        packed = PackedObstacles.build(circles)
         return segment_clear(
-            here[0], here[1], entry[0], entry[1], packed.circles, packed.vertices,
-            packed.starts, packed.inclusion, self.config.avoidance.replan.check_margin_m,
-        )  # fmt: skip
+            here, entry, PackedObstacles.build(circles), self.config.avoidance.replan.check_margin_m
+        )
 
     @property
     def _dock_margin_m(self) -> float:
@@ -1435,9 +1441,14 @@ class Vehicle:
             nav = self.nav
             t0 = self.replan_timer() if self.replan_timer is not None else 0.0
             step = avoid.check(
-                t, here, (nav.vel_n, nav.vel_e), self.cruise_speed_mps, mission, path,
-                los.active_index < self._route_offset,
-            )  # fmt: skip
+                t,
+                boat_ne=here,
+                velocity_ne=(nav.vel_n, nav.vel_e),
+                speed_mps=self.cruise_speed_mps,
+                mission_route_ne=mission,
+                active_path_ne=path,
+                on_replanned_points=los.active_index < self._route_offset,
+            )
             if step.route is not None and self.replan_timer is not None:
                 self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
         speed = max(self.cruise_speed_mps, self.nav.sog_mps)

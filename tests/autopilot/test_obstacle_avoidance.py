@@ -59,7 +59,15 @@ def test_a_fence_zone_on_a_later_leg_is_not_avoided_before_that_leg():
     texts = []
     for k in range(30):
         boat = (10.0 + 0.2 * k, 0.0)
-        step = a.check(0.2 * k, boat, (1.0, 0.0), 1.0, route, route, False)
+        step = a.check(
+            0.2 * k,
+            boat_ne=boat,
+            velocity_ne=(1.0, 0.0),
+            speed_mps=1.0,
+            mission_route_ne=route,
+            active_path_ne=route,
+            on_replanned_points=False,
+        )
         texts += step.texts
         assert step.route is None and not step.hold and not a.avoiding
     assert texts == []

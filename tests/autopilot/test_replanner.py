@@ -42,7 +42,7 @@ def test_pruned_route_is_spaced_and_clear(seed):
     circles[:, 1] = rng.uniform(-3.0, 3.0, k)
     circles[:, 2] = rng.uniform(2.0, 3.0, k)
     boat = (circles[:, 0].min() - 12.0, 0.5)
-    result = replan(boat, 1.0, ROUTE, circles, (), (), PARAMS, 200.0)
+    result = replan(boat, ROUTE, speed_mps=1.0, circles=circles, params=PARAMS, horizon_m=200.0)
     assert isinstance(result, Replan), result
     w = result.points_ne
     assert tuple(w[0]) == boat
@@ -59,19 +59,32 @@ def test_pruned_route_is_spaced_and_clear(seed):
 
 def test_clear_route_needs_no_replan():
     circles = np.array([[60.0, 20.0, 2.5, 0.0, 0.0]])
-    assert replan((10.0, 0.0), 1.0, ROUTE, circles, (), (), PARAMS, 200.0) is None
+    assert (
+        replan((10.0, 0.0), ROUTE, speed_mps=1.0, circles=circles, params=PARAMS, horizon_m=200.0)
+        is None
+    )
 
 
 def test_obstacle_on_a_later_leg_waits_for_that_leg():
     circles = np.array([[120.0, 30.0, 2.5, 0.0, 0.0]])
-    assert replan((10.0, 0.0), 1.0, ROUTE, circles, (), (), PARAMS, 400.0) is None
+    assert (
+        replan((10.0, 0.0), ROUTE, speed_mps=1.0, circles=circles, params=PARAMS, horizon_m=400.0)
+        is None
+    )
 
 
 def test_a_wall_across_the_way_inside_the_boundary_is_no_path():
     boundary = np.array([[-20.0, -20.0], [-20.0, 20.0], [150.0, 20.0], [150.0, -20.0]])
     wall = np.array([[60.0, -30.0], [60.0, 30.0], [64.0, 30.0], [64.0, -30.0]])
     result = replan(
-        (20.0, 0.0), 1.0, ROUTE[:2], np.zeros((0, 5)), (wall,), (boundary,), PARAMS, 200.0
+        (20.0, 0.0),
+        ROUTE[:2],
+        speed_mps=1.0,
+        circles=np.zeros((0, 5)),
+        exclusion_polygons=(wall,),
+        inclusion_polygons=(boundary,),
+        params=PARAMS,
+        horizon_m=200.0,
     )
     assert isinstance(result, NoPath)
     assert result.reason == "No path: obstacles block the way"
@@ -80,19 +93,28 @@ def test_a_wall_across_the_way_inside_the_boundary_is_no_path():
 def test_the_route_stays_inside_the_inclusion_boundary():
     boundary = np.array([[-20.0, -8.0], [-20.0, 8.0], [150.0, 8.0], [150.0, -8.0]])
     circles = np.array([[60.0, 1.0, 3.0, 0.0, 0.0]])
-    result = replan((40.0, 0.0), 1.0, ROUTE[:2], circles, (), (boundary,), PARAMS, 200.0)
+    result = replan(
+        (40.0, 0.0),
+        ROUTE[:2],
+        speed_mps=1.0,
+        circles=circles,
+        inclusion_polygons=(boundary,),
+        params=PARAMS,
+        horizon_m=200.0,
+    )
     assert isinstance(result, Replan)
     packed = PackedObstacles.build((), (), (boundary,))
     for a, b in zip(result.points_ne[:-1], result.points_ne[1:], strict=True):
-        args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
-        assert segment_clear(a[0], a[1], b[0], b[1], *args, PARAMS.check_margin_m)
+        assert segment_clear(tuple(a), tuple(b), packed, PARAMS.check_margin_m)
     assert np.all(result.points_ne[:, 1] < 0.0 + 1e-9) or np.all(result.points_ne[:, 1] > -1e-9)
 
 
 def test_a_moving_obstacle_is_passed_where_it_will_be():
     # crossing from the west at 0.5 m/s, 25 m ahead on the route; at 1 m/s the boat meets it
     moving = np.array([[45.0, -12.0, 2.0, 0.0, 0.5]])
-    result = replan((20.0, 0.0), 1.0, ROUTE[:2], moving, (), (), PARAMS, 100.0)
+    result = replan(
+        (20.0, 0.0), ROUTE[:2], speed_mps=1.0, circles=moving, params=PARAMS, horizon_m=100.0
+    )
     assert isinstance(result, Replan)
     w = result.points_ne
     # fly the route at 1 m/s and keep clear of the obstacle's true position at every moment
@@ -108,7 +130,9 @@ def test_turns_are_limited_to_what_the_boat_flies():
     limit = max_turn_rad(1.0, 0.3, ACCEPTANCE_RADIUS_M)
     params = ReplanParameters(spacing_m=6.0, max_turn_rad=limit)
     circles = np.array([[50.0, 0.0, 3.0, 0.0, 0.0]])
-    result = replan((30.0, 0.0), 1.0, ROUTE[:2], circles, (), (), params, 200.0)
+    result = replan(
+        (30.0, 0.0), ROUTE[:2], speed_mps=1.0, circles=circles, params=params, horizon_m=200.0
+    )
     w = result.points_ne
     for a, b, c in zip(w[:-2], w[1:-1], w[2:], strict=True):
         assert deflection_rad(a, b, c) <= limit + 1e-9
@@ -122,12 +146,11 @@ def test_the_grid_blocks_exactly_the_cells_whose_centre_is_not_clear():
     wall = np.array([[10.0, 5.0], [12.0, 25.0], [15.0, 24.0], [13.0, 4.0]])
     boundary = np.array([[-2.0, -2.0], [-2.0, 32.0], [20.0, 40.0], [42.0, 32.0], [42.0, -2.0]])
     packed = PackedObstacles.build(circles, (wall,), (boundary,))
-    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion)
-    grid = rasterize(-5.0, -5.0, 0.5, 100, 90, *args, 1.3)
+    grid = rasterize((-5.0, -5.0), 0.5, (100, 90), packed, 1.3)
     for i in range(0, 100, 3):
         for j in range(0, 90, 3):
             x, y = -5.0 + (i + 0.5) * 0.5, -5.0 + (j + 0.5) * 0.5
-            assert grid[i, j] == (not segment_clear(x, y, x, y, *args, 1.3)), (i, j)
+            assert grid[i, j] == (not segment_clear((x, y), (x, y), packed, 1.3)), (i, j)
 
 
 def test_two_overlapping_obstacles_at_a_waypoint_are_passed_from_any_approach():
@@ -136,7 +159,7 @@ def test_two_overlapping_obstacles_at_a_waypoint_are_passed_from_any_approach():
     circles = np.array([[62.6, -8.5, 2.0, 0, 0], [55.3, -7.1, 2.8, 0, 0]])
     for north in np.arange(38.0, 48.0, 0.5):
         boat = (float(north), -4.0 - 0.2 * (north - 20.0))
-        result = replan(boat, 1.0, route, circles, (), (), PARAMS, 60.0)
+        result = replan(boat, route, speed_mps=1.0, circles=circles, params=PARAMS, horizon_m=60.0)
         assert isinstance(result, Replan), (north, result)
         gaps = np.hypot(*np.diff(result.points_ne[1:], axis=0).T)
         assert np.all(gaps >= PARAMS.spacing_m - 1e-9)
@@ -176,9 +199,9 @@ def test_a_last_pair_closer_than_the_floor_slides_back_to_the_floor_rather_than_
     assert w[0].tolist() == cells[0].tolist() and w[-1].tolist() == cells[-1].tolist()
     gaps = np.hypot(*np.diff(w[1:], axis=0).T)
     assert np.all(gaps >= ACCEPTANCE_RADIUS_M - 1e-9), gaps
-    args = (packed.circles, packed.vertices, packed.starts, packed.inclusion, margin)
+
     for a, b in itertools.pairwise(w):
-        assert segment_clear(a[0], a[1], b[0], b[1], *args)
+        assert segment_clear(tuple(a), tuple(b), packed, margin)
 
 
 def test_a_moving_obstacle_whose_sweep_covers_the_route_end_is_planned_where_it_is_now():
@@ -189,12 +212,16 @@ def test_a_moving_obstacle_whose_sweep_covers_the_route_end_is_planned_where_it_
     boat = (153.58, -18.33)
     route = np.array([[175.5, -15.95], [180.0, -19.98]])
     moving = np.array([[168.25, -20.03, 4.22, 0.62, -0.02]])
-    result = replan(boat, 1.0, route, moving, (), (), ReplanParameters(), 73.8)
+    result = replan(
+        boat, route, speed_mps=1.0, circles=moving, params=ReplanParameters(), horizon_m=73.8
+    )
     assert not isinstance(result, NoPath), result.reason
     # the same obstacle sitting on the route's end is no path, moving or not
     for velocity in ((0.0, 0.0), (0.62, -0.02)):
         on_end = np.array([[178.0, -20.0, 4.22, *velocity]])
-        result = replan(boat, 1.0, route, on_end, (), (), ReplanParameters(), 73.8)
+        result = replan(
+            boat, route, speed_mps=1.0, circles=on_end, params=ReplanParameters(), horizon_m=73.8
+        )
         assert isinstance(result, NoPath) and result.reason.endswith("ends inside an obstacle")
 
 

@@ -112,10 +112,7 @@ def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path) -> None:
     assert s["completed"], s["reason"]
     track = _track(tmp_path / "run")
     inside = PackedObstacles.build((), (), (np.array(corridor),))
-    margins = [
-        clearance_m(n, e, inside.circles, inside.vertices, inside.starts, inside.inclusion)
-        for n, e in track[::10]
-    ]
+    margins = [clearance_m((n, e), inside) for n, e in track[::10]]
     assert min(margins) > 0.0
     assert np.hypot(track[:, 0] - 45.0, track[:, 1] - 26.0).min() > 2.5
 
