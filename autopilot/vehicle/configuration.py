@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 from autopilot.avoidance.obstacle_avoidance import AvoidanceParameters
@@ -117,7 +116,8 @@ class AutopilotConfiguration:
 
 def _design_blocks(vessel: VesselModel) -> dict[str, object]:
     """The configuration blocks before the table is applied: gains and limits derived from the
-    design model (pole placement (4.10), actuator authority), the other cores' own defaults."""
+    design model (pole placement (4.10), actuator authority, the hull's half width the
+    avoidance keeps clear), the other cores' own defaults."""
     hull, thrusters = vessel.hull, vessel.thrusters
     return {
         "surge": SurgeGains.from_model(hull, thrusters),
@@ -128,7 +128,13 @@ def _design_blocks(vessel: VesselModel) -> dict[str, object]:
         "surge_reference": ReferenceModelParameters.surge(),
         "los": LosParameters(),
         "navigation": NavigationParameters(),
+        "avoidance": AvoidanceParameters(replan=ReplanParameters(half_width_m=0.5 * hull.beam_m)),
+        "docking": DockingParameters(),
     }
+
+
+#: The blocks with fields derived from other blocks' values (:func:`_derived_changes`).
+_DERIVED_BLOCKS = ("avoidance", "docking")
 
 
 def model_derived_defaults(vessel: VesselModel) -> dict[str, float]:
@@ -153,7 +159,9 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
     """Turn parameter values into the cores' frozen configurations.
 
     Every parameter with a ``config`` path sets that field (through its ``to_config``); the
-    design blocks keep what no parameter sets (output ranges, step clamps).
+    design blocks keep what no parameter sets (output ranges, step clamps), and the
+    avoidance's and docking's derived fields follow from the guidance they serve
+    (:func:`_derived_changes`).
 
     Raises
     ------
@@ -161,7 +169,7 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         (from the dataclasses' validation) if a combination of values is inconsistent.
     """
     blocks = _design_blocks(vessel)
-    changes: dict[str, dict[str, object]] = {name: {} for name in (*blocks, "failsafe")}
+    changes: dict[str, dict] = {name: {} for name in (*blocks, "failsafe")}
     top: dict[str, object] = {}
     for spec in table.specs:
         if spec.config is None:
@@ -169,18 +177,45 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
         value = table.get(spec.name)
         if spec.to_config is not None:
             value = spec.to_config(value)
-        block, _, name = spec.config.rpartition(".")
-        (changes[block] if block else top)[name] = value
+        *path, name = spec.config.split(".")
+        target = changes[path[0]] if path else top
+        for part in path[1:]:
+            target = target.setdefault(part, {})
+        target[name] = value
+    configured = {
+        name: _replaced(base, changes[name])
+        for name, base in blocks.items()
+        if name not in _DERIVED_BLOCKS
+    }
+    docking_speed = changes["docking"].get("speed_mps", blocks["docking"].speed_mps)
+    for name, derived in _derived_changes(configured, top, docking_speed).items():
+        configured[name] = _replaced(blocks[name], _merged(changes[name], derived))
     return AutopilotConfiguration(
-        **{name: dataclasses.replace(base, **changes[name]) for name, base in blocks.items()},
+        **configured,
         **top,
         failsafe=FailsafeConfiguration(**changes["failsafe"]),
         allocation=AllocationParameters.from_model(vessel.hull, vessel.thrusters),
-        avoidance=_avoidance(table.get, vessel),
-        docking=_docking(table.get),
-        dock_camera_sigma_m=table.get("DOCK_CAM_NSE"),
-        dock_camera_sigma_per_m=table.get("DOCK_CAM_NSE_PM"),
     )
+
+
+def _replaced(base: object, changes: dict) -> object:
+    """``base`` with ``changes`` applied, a nested dict changing a nested block, each block
+    built (and validated) once."""
+    return dataclasses.replace(
+        base,
+        **{
+            name: _replaced(getattr(base, name), value) if isinstance(value, dict) else value
+            for name, value in changes.items()
+        },
+    )
+
+
+def _merged(a: dict, b: dict) -> dict:
+    """The nested dicts ``a`` and ``b`` in one (``b`` wins)."""
+    out = dict(a)
+    for name, value in b.items():
+        out[name] = _merged(out.get(name, {}), value) if isinstance(value, dict) else value
+    return out
 
 
 #: Waypoint spacing of a replanned route as a multiple of the acceptance radius (> 1, so
@@ -188,51 +223,36 @@ def build_configuration(table: ParameterTable, vessel: VesselModel) -> Autopilot
 SPACING_PER_RADIUS = 1.5
 
 
-def _turn_rate(p: Callable[[str], float]) -> float:
+def _turn_rate(course_reference: ReferenceModelParameters) -> float:
     """The course rate [rad/s] a replanned corner may ask for: the mean rate of a 90 deg
     turn of the course reference model under its acceleration limit a (half accelerating,
     half braking: 0.5 sqrt(a pi / 2)), at most its rate limit."""
-    return min(p("CRS_REF_RMAX"), 0.5 * math.sqrt(0.5 * math.pi * p("CRS_REF_AMAX")))
-
-
-def _avoidance(p: Callable[[str], float], vessel: VesselModel) -> AvoidanceParameters:
-    """The avoidance settings, derived from the OA_* parameters and the guidance they serve."""
-    radius = p("WP_RADIUS")
-    return AvoidanceParameters(
-        enabled=p("OA_ENABLE") == 1,
-        rm_factor=p("OA_RM_FACTOR"),
-        horizon_m=p("OA_HORIZON_M"),
-        lookahead_m=p("LOS_LOOKAHEAD"),
-        fence_hold=p("FENCE_ACTION") == 1,
-        replan=ReplanParameters(
-            safety_m=p("OA_SAFETY_M"),
-            cell_m=p("OA_CELL_M"),
-            weight=p("OA_ASTAR_W"),
-            spacing_m=SPACING_PER_RADIUS * radius,
-            floor_m=radius,
-            max_turn_rad=max_turn_rad(p("WP_SPEED"), _turn_rate(p), radius),
-            half_width_m=0.5 * vessel.hull.beam_m,
-        ),
+    return min(
+        course_reference.rate_max, 0.5 * math.sqrt(0.5 * math.pi * course_reference.accel_max)
     )
 
 
-def _docking(p: Callable[[str], float]) -> DockingParameters:
-    """The docking manoeuvre's settings from the DOCK_* parameters (the touch speed and the
-    approach lookahead derived from DOCK_SPEED and LOS_LOOKAHEAD)."""
-    return DockingParameters(
-        radius_m=p("DOCK_RADIUS"),
-        speed_mps=p("DOCK_SPEED"),
-        retries=int(p("DOCK_RETRIES")),
-        line_m=p("DOCK_LINE_LEN"),
-        final_m=p("DOCK_FINAL_DIST"),
-        xte_max_m=p("DOCK_XTE_MAX"),
-        heading_max_rad=p("DOCK_HDG_MAX"),
-        lost_s=p("DOCK_LOST_S"),
-        pos_tol_m=p("DOCK_POS_TOL"),
-        heading_tol_rad=p("DOCK_HDG_TOL"),
-        settle_s=p("DOCK_SETTLE_S"),
-        hold_timeout_s=p("DOCK_HOLD_TIME"),
-        camera_fov_rad=p("DOCK_CAM_FOV"),
-        touch_speed_mps=min(0.1, p("DOCK_SPEED")),
-        approach_lookahead_m=p("LOS_LOOKAHEAD"),
-    )
+def _derived_changes(
+    configured: dict[str, object], top: dict[str, object], docking_speed_mps: float
+) -> dict[str, dict]:
+    """The avoidance's and docking's fields that follow from the guidance they serve: the
+    LOS lookahead, a replanned route's spacing, floor and corner limit from the acceptance
+    radius, cruise speed and course reference model, and the speed the berth is touched at
+    (at most the docking speed)."""
+    los: LosParameters = configured["los"]
+    radius = los.acceptance_radius_m
+    turn_rate = _turn_rate(configured["course_reference"])
+    return {
+        "avoidance": {
+            "lookahead_m": los.lookahead_m,
+            "replan": {
+                "spacing_m": SPACING_PER_RADIUS * radius,
+                "floor_m": radius,
+                "max_turn_rad": max_turn_rad(top["cruise_speed_mps"], turn_rate, radius),
+            },
+        },
+        "docking": {
+            "touch_speed_mps": min(0.1, docking_speed_mps),
+            "approach_lookahead_m": los.lookahead_m,
+        },
+    }

@@ -111,8 +111,9 @@ class ParameterSpec:
         The value is read at start-up only (for example the system id).
     config : str or None
         Where the value goes in ``autopilot.vehicle.configuration.AutopilotConfiguration``:
-        ``"block.field"`` (``"stc.alpha_max"``) or a top-level ``"field"``; the same path gives
-        the model-derived default back. None: read by name where it is used (the system id).
+        ``"block.field"`` (``"stc.alpha_max"``), a field of a nested block
+        (``"avoidance.replan.cell_m"``) or a top-level ``"field"``; the same path gives the
+        model-derived default back. None: read by name where it is used (the system id).
     to_config : callable or None
         Stored value -> configuration value where it is not the number itself (an enumeration
         to its name, a flag to bool, a limit floored above 0).
@@ -570,74 +571,89 @@ def _guidance_specs() -> list[ParameterSpec]:
             "DOCK_RADIUS", _R, 25.0, 1.0, 200.0, "m",
             "Distance to the final waypoint / berth inside which the boat slows from"
             " WP_SPEED to DOCK_SPEED (docking phase).",
+            config="docking.radius_m",
         ),
         ParameterSpec(
             "DOCK_SPEED", _R, 0.2, 0.05, 1.0, "m/s",
             "Surge speed of the final approach to the berth (thesis: 0.2 m/s).",
+            config="docking.speed_mps",
         ),
         ParameterSpec(
             "DOCK_RETRIES", _I8, 2, 0, 5, "",
             "New docking attempts after an abort (back off along the approach line and try"
             " again); when they are used up the boat reports 'Dock failed' and goes HOLD.",
+            config="docking.retries", to_config=int,
         ),
         ParameterSpec(
             "DOCK_LINE_LEN", _R, 10.0, 3.0, 50.0, "m",
             "Length of the approach line before the berth, along the berth heading"
             " (NAV_LAND param4); the boat lines up on it before the final approach.",
+            config="docking.line_m",
         ),
         ParameterSpec(
             "DOCK_FINAL_DIST", _R, 4.0, 1.0, 20.0, "m",
             "Distance to the berth at which the final approach starts; inside it the boat"
             " aborts when off the approach line (DOCK_XTE_MAX, DOCK_HDG_MAX) or when the"
             " markers are lost for DOCK_LOST_S. Less than DOCK_LINE_LEN.",
+            config="docking.final_m",
         ),
         ParameterSpec(
             "DOCK_XTE_MAX", _R, 0.75, 0.1, 5.0, "m",
             "Largest cross-track error from the approach line tolerated in the final approach.",
+            config="docking.xte_max_m",
         ),
         ParameterSpec(
             "DOCK_HDG_MAX", _R, 1.047198, 0.05, 1.5, "rad",
             "Largest heading error from the berth heading tolerated in the final approach"
             " (the crab angle into a cross current counts).",
+            config="docking.heading_max_rad",
         ),
         ParameterSpec(
             "DOCK_LOST_S", _R, 3.0, 0.5, 30.0, "s",
             "Longest dock camera marker loss tolerated in the final approach and on the berth"
             " once the markers were seen, counted while they should be in view (DOCK_CAM_FOV);"
             " a boat that never sees them docks on GNSS.",
+            config="docking.lost_s",
         ),
         ParameterSpec(
             "DOCK_POS_TOL", _R, 0.15, 0.02, 1.0, "m",
             "Estimated distance from the berth point within which the boat counts as docked.",
+            config="docking.pos_tol_m",
         ),
         ParameterSpec(
             "DOCK_HDG_TOL", _R, 0.05235988, 0.005, 0.5, "rad",
             "Heading error from the berth heading within which the boat counts as docked.",
+            config="docking.heading_tol_rad",
         ),
         ParameterSpec(
             "DOCK_SETTLE_S", _R, 2.0, 0.0, 30.0, "s",
             "Time on the berth within DOCK_POS_TOL and DOCK_HDG_TOL, at rest, before"
             " 'Docked'.",
+            config="docking.settle_s",
         ),
         ParameterSpec(
             "DOCK_HOLD_TIME", _R, 30.0, 5.0, 600.0, "s",
             "Longest time on the berth without settling before an abort. More than"
             " DOCK_SETTLE_S.",
+            config="docking.hold_timeout_s",
         ),
         ParameterSpec(
             "DOCK_CAM_NSE", _R, 0.02, 0.001, 1.0, "m",
             "Dock camera position noise (1-sigma per axis) at zero distance, for the fusion"
             " of its berth fix with the navigation filter.",
+            config="dock_camera_sigma_m",
         ),
         ParameterSpec(
             "DOCK_CAM_NSE_PM", _R, 0.005, 0.0, 0.1, "m/m",
             "Growth of the dock camera position noise per metre of distance to the markers.",
+            config="dock_camera_sigma_per_m",
         ),
         ParameterSpec(
             "DOCK_CAM_FOV", _R, 0.7853982, 0.1, 1.570796, "rad",
             "Half the dock camera's horizontal field of view. Markers out of it are not"
             " missed: the boat docks on the navigation filter there and only a loss inside"
             " it counts toward DOCK_LOST_S.",
+            config="docking.camera_fov_rad",
         ),
         ParameterSpec(
             "MIS_DONE_BEHAVE", _I8, 0, 0, 2, "",
@@ -972,37 +988,44 @@ def _avoidance_specs() -> list[ParameterSpec]:
             " replanning around radar obstacles and fence exclusion zones. Fence breaches and"
             " the arming check act either way.",
             values=_DISABLED_ENABLED,
+            config="avoidance.enabled", to_config=bool,
         ),
         ParameterSpec(
             "OA_RM_FACTOR", _R, 4.0, 1.1, 20.0, "",
             "Mode-change radius R_m as a multiple of the obstacle's safe radius R_o (3.40;"
             " thesis 4.7.1: 4); R_m is never less than R_o + OA_SAFETY_M + half beam +"
             " LOS_LOOKAHEAD.",
+            config="avoidance.rm_factor",
         ),
         ParameterSpec(
             "OA_SAFETY_M", _R, 1.5, 0.1, 20.0, "m",
             "Safety margin around every obstacle beyond the boat's half beam (0.54 m): A*"
             " keeps all of it, the pruned route segments at least half of it.",
+            config="avoidance.replan.safety_m",
         ),
         ParameterSpec(
             "OA_ASTAR_W", _R, 2.0, 1.0, 10.0, "",
             "A* heuristic weight (4.12): 1 gives the shortest path, w a path at most w times"
             " longer found with fewer cells expanded (thesis: 2).",
+            config="avoidance.replan.weight",
         ),
         ParameterSpec(
             "OA_CELL_M", _R, 0.5, 0.1, 5.0, "m",
             "Cell side of the A* grid.",
+            config="avoidance.replan.cell_m",
         ),
         ParameterSpec(
             "OA_HORIZON_M", _R, 40.0, 5.0, 500.0, "m",
             "How far along the route ahead fence polygons and the fence boundary are looked"
             " for, and a blocked stretch is searched when replanning.",
+            config="avoidance.horizon_m",
         ),
         ParameterSpec(
             "FENCE_ACTION", _I8, 1, 0, 1, "",
             "Action on a fence breach (inside an exclusion zone or outside the inclusion"
             " boundary): report only, or switch to HOLD. Arming inside a zone is refused.",
             values={0: "report only", 1: "HOLD"},
+            config="avoidance.fence_hold", to_config=bool,
         ),
     ]  # fmt: skip
 

@@ -330,8 +330,9 @@ def test_markdown_command_prints_every_parameter(capsys):
 
 
 def _configured(config, path: str):
-    block, _, name = path.rpartition(".")
-    return getattr(getattr(config, block) if block else config, name)
+    for name in path.split("."):
+        config = getattr(config, name)
+    return config
 
 
 def _otter_table_and_configuration():
@@ -349,12 +350,9 @@ def _otter_table_and_configuration():
 def test_every_declared_path_is_a_configuration_field_and_reads_back_the_value():
     _, table, config = _otter_table_and_configuration()
     mapped = [spec for spec in table.specs if spec.config is not None]
-    # SYSID_THISMAV is the node's identity; the avoidance block is derived from several
-    # parameters at once (configuration._avoidance), and so is the docking block
-    # (configuration._docking).
-    derived = {spec.name for spec in table.specs if spec.name.startswith(("OA_", "DOCK_"))}
+    # SYSID_THISMAV is the node's identity, read by name where it is used
     unmapped = {spec.name for spec in table.specs} - {spec.name for spec in mapped}
-    assert unmapped == {"SYSID_THISMAV", "FENCE_ACTION", *derived}
+    assert unmapped == {"SYSID_THISMAV"}
     for spec in mapped:
         value = table.get(spec.name)
         expected = value if spec.to_config is None else spec.to_config(value)
