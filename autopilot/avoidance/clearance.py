@@ -229,61 +229,47 @@ def _block_discs(
 
 
 @njit(cache=True)
-def _block_inside(
-    blocked: np.ndarray,
-    origin_ne: tuple,
-    h: float,
-    vertices: np.ndarray,
-    span: tuple,
-    margin: float,
+def _polygon_hit(p: tuple, polygon: tuple, edge: int, margin: float) -> bool:
+    """Point ``p`` [m] inside ``polygon`` (vertices, first, end) when ``edge`` < 0, else
+    within ``margin`` [m] of its edge from the vertex before ``edge`` to ``edge``."""
+    vertices, s, e = polygon
+    if edge < 0:
+        return _inside(p, vertices, s, e)
+    before = e - 1 if edge == s else edge - 1
+    return segment_distance(p, p, _vertex(vertices, before), _vertex(vertices, edge)) <= margin
+
+
+@njit(cache=True)
+def _block_polygon_part(
+    blocked: np.ndarray, grid: tuple, polygon: tuple, edge: int, margin: float
 ) -> None:
-    """Block the cells inside exclusion polygon ``vertices[span[0]:span[1]]``, over its
-    bounding box widened by ``margin`` [m]."""
-    north0_m, east0_m = origin_ne
+    """Block the cells of ``grid`` (origin (north0, east0) [m], cell side h [m]) that
+    :func:`_polygon_hit` finds for ``edge``, searched over that part's bounding box widened
+    by ``margin`` [m]."""
+    (north0_m, east0_m), h = grid
+    vertices, s, e = polygon
     rows, cols = blocked.shape
-    s, e = span
-    i0, i1 = _cell_range(
-        vertices[s:e, 0].min() - margin, vertices[s:e, 0].max() + margin, north0_m, h, rows
-    )
-    j0, j1 = _cell_range(
-        vertices[s:e, 1].min() - margin, vertices[s:e, 1].max() + margin, east0_m, h, cols
-    )
+    if edge < 0:
+        n_lo, n_hi = vertices[s:e, 0].min(), vertices[s:e, 0].max()
+        e_lo, e_hi = vertices[s:e, 1].min(), vertices[s:e, 1].max()
+    else:
+        before = e - 1 if edge == s else edge - 1
+        ax, ay, bx, by = (
+            vertices[before, 0],
+            vertices[before, 1],
+            vertices[edge, 0],
+            vertices[edge, 1],
+        )
+        n_lo, n_hi, e_lo, e_hi = min(ax, bx), max(ax, bx), min(ay, by), max(ay, by)
+    i0, i1 = _cell_range(n_lo - margin, n_hi + margin, north0_m, h, rows)
+    j0, j1 = _cell_range(e_lo - margin, e_hi + margin, east0_m, h, cols)
     for i in range(i0, i1):
         x = north0_m + (i + 0.5) * h
         for j in range(j0, j1):
             if not blocked[i, j]:
                 y = east0_m + (j + 0.5) * h
-                if _inside((x, y), vertices, s, e):
+                if _polygon_hit((x, y), polygon, edge, margin):
                     blocked[i, j] = True
-
-
-@njit(cache=True)
-def _block_band(
-    blocked: np.ndarray,
-    origin_ne: tuple,
-    h: float,
-    vertices: np.ndarray,
-    span: tuple,
-    margin: float,
-) -> None:
-    """Block the cells within ``margin`` [m] of each edge of polygon
-    ``vertices[span[0]:span[1]]``."""
-    north0_m, east0_m = origin_ne
-    rows, cols = blocked.shape
-    s, e = span
-    m = e - 1
-    for n in range(s, e):
-        ax, ay, bx, by = vertices[m, 0], vertices[m, 1], vertices[n, 0], vertices[n, 1]
-        i0, i1 = _cell_range(min(ax, bx) - margin, max(ax, bx) + margin, north0_m, h, rows)
-        j0, j1 = _cell_range(min(ay, by) - margin, max(ay, by) + margin, east0_m, h, cols)
-        for i in range(i0, i1):
-            x = north0_m + (i + 0.5) * h
-            for j in range(j0, j1):
-                if not blocked[i, j]:
-                    y = east0_m + (j + 0.5) * h
-                    if segment_distance((x, y), (x, y), (ax, ay), (bx, by)) <= margin:
-                        blocked[i, j] = True
-        m = n
 
 
 @njit(cache=True)
@@ -298,10 +284,12 @@ def rasterize(
     blocked = np.zeros(shape, dtype=np.bool_)
     _block_discs(blocked, origin_ne, cell_m, circles, margin)
     for q in range(starts.shape[0] - 1):
-        span = (starts[q], starts[q + 1])
+        s, e = starts[q], starts[q + 1]
         if inclusion[q]:
-            _block_outside(blocked, origin_ne, cell_m, vertices, span)
+            _block_outside(blocked, origin_ne, cell_m, vertices, (s, e))
         else:
-            _block_inside(blocked, origin_ne, cell_m, vertices, span, margin)
-        _block_band(blocked, origin_ne, cell_m, vertices, span, margin)
+            _block_polygon_part(blocked, (origin_ne, cell_m), (vertices, s, e), -1, margin)
+        # the band within the margin of each edge
+        for n in range(s, e):
+            _block_polygon_part(blocked, (origin_ne, cell_m), (vertices, s, e), n, margin)
     return blocked
