@@ -567,6 +567,11 @@ def _guidance_specs() -> list[ParameterSpec]:
             "Cruise surge speed along the mission legs (thesis: 1 m/s).",
             config="cruise_speed_mps",
         ),
+    ]  # fmt: skip
+
+
+def _docking_specs() -> list[ParameterSpec]:
+    return [
         ParameterSpec(
             "DOCK_RADIUS", _R, 25.0, 1.0, 200.0, "m",
             "Distance to the final waypoint / berth inside which the boat slows from"
@@ -615,6 +620,11 @@ def _guidance_specs() -> list[ParameterSpec]:
             " a boat that never sees them docks on GNSS.",
             config="docking.lost_s",
         ),
+    ]  # fmt: skip
+
+
+def _berth_specs() -> list[ParameterSpec]:
+    return [
         ParameterSpec(
             "DOCK_POS_TOL", _R, 0.15, 0.02, 1.0, "m",
             "Estimated distance from the berth point within which the boat counts as docked.",
@@ -655,6 +665,11 @@ def _guidance_specs() -> list[ParameterSpec]:
             " it counts toward DOCK_LOST_S.",
             config="docking.camera_fov_rad",
         ),
+    ]  # fmt: skip
+
+
+def _mission_end_specs() -> list[ParameterSpec]:
+    return [
         ParameterSpec(
             "MIS_DONE_BEHAVE", _I8, 0, 0, 2, "",
             "What the boat does when the mission is complete (ArduPilot Rover's values):"
@@ -731,6 +746,11 @@ def _course_specs() -> list[ParameterSpec]:
             " about 2 * 120 N * 0.395 m = 95 N.m of yaw moment.",
             config="pid.integral_limit_Nm", to_config=_positive_limit, equation="(3.44b)",
         ),
+    ]  # fmt: skip
+
+
+def _pid_smc_specs() -> list[ParameterSpec]:
+    return [
         ParameterSpec(
             "SMC_LAMBDA", _R, 1.25, 0.01, 10.0, "1/s",
             "PID-SMC sliding-surface weight lambda (3.57), near the course bandwidth"
@@ -768,6 +788,11 @@ def _course_specs() -> list[ParameterSpec]:
             config="pidsmc.boundary_layer", to_config=_SMC_BOUNDARY_LAYERS.__getitem__,
             equation="(3.55), (3.56)",
         ),
+    ]  # fmt: skip
+
+
+def _super_twisting_specs() -> list[ParameterSpec]:
+    return [
         ParameterSpec(
             "STC_OMEGA", _R, 17.0, 0.01, 200.0, "",
             "STC adaptation rate omega of the gain alpha (3.74a), Table 4.4.",
@@ -863,7 +888,7 @@ def _reference_model_specs() -> list[ParameterSpec]:
     ]  # fmt: skip
 
 
-def _navigation_specs() -> list[ParameterSpec]:
+def _inertial_specs() -> list[ParameterSpec]:
     # The filter's own defaults (one source), imported here: the estimator's imports are slow,
     # and a ground station reading the enumerations above does not need them.
     from autopilot.navigation.estimator import NavigationParameters
@@ -902,6 +927,14 @@ def _navigation_specs() -> list[ParameterSpec]:
             " longer a GNSS/INS outage stays trusted; 0 freezes the bias.",
             config="navigation.attitude_gyro_bias_rw_radps_sqrts",
         ),
+    ]  # fmt: skip
+
+
+def _aiding_specs() -> list[ParameterSpec]:
+    from autopilot.navigation.estimator import NavigationParameters
+
+    _NAV = NavigationParameters()
+    return [
         ParameterSpec(
             "NAV_GPS_P_NSE", _R, 0.02, 0.001, 50.0, "m",
             "Navigation filter: GNSS horizontal position noise standard deviation"
@@ -1034,7 +1067,13 @@ def _avoidance_specs() -> list[ParameterSpec]:
 # and pass to default_parameter_specs; their declared ranges stay as written above.
 MODEL_DERIVED_NAMES: frozenset[str] = frozenset(
     spec.name
-    for group in (_surge_specs, _course_specs, _reference_model_specs)
+    for group in (
+        _surge_specs,
+        _course_specs,
+        _pid_smc_specs,
+        _super_twisting_specs,
+        _reference_model_specs,
+    )
     for spec in group()
     if spec.mav_type is MavParamType.REAL32
 )
@@ -1070,10 +1109,16 @@ def default_parameter_specs(model_defaults: Mapping[str, float]) -> tuple[Parame
     for group in (
         _system_specs,
         _guidance_specs,
+        _docking_specs,
+        _berth_specs,
+        _mission_end_specs,
         _surge_specs,
         _course_specs,
+        _pid_smc_specs,
+        _super_twisting_specs,
         _reference_model_specs,
-        _navigation_specs,
+        _inertial_specs,
+        _aiding_specs,
         _failsafe_specs,
         _avoidance_specs,
     ):
