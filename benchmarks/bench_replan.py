@@ -64,7 +64,9 @@ def main() -> None:
     for _ in range(args.cases):
         packed, start, goal = _case(rng)
         t0 = time.perf_counter()
-        route = route_in_area(packed, lo, hi, start, goal, params, params.spacing_m)
+        route = route_in_area(
+            packed, lo, hi, boat_ne=start, goal_ne=goal, params=params, floor_m=params.spacing_m
+        )
         times.append(1e3 * (time.perf_counter() - t0))
         if isinstance(route, NoPath):
             no_path += 1

@@ -41,12 +41,21 @@ def _octile(i: int, j: int, gi: int, gj: int) -> float:
 
 
 @njit(cache=True)
-def _less(fa: float, ga: float, ia: int, fb: float, gb: float, ib: int) -> bool:
+def _less(a: tuple[float, float, int], b: tuple[float, float, int]) -> bool:
+    """Entry a (F, G, cell) comes before entry b in the open list."""
+    fa, ga, ia = a
+    fb, gb, ib = b
     if fa != fb:
         return fa < fb
     if ga != gb:
         return ga > gb
     return ia < ib
+
+
+@njit(cache=True)
+def _entry(heap: tuple, k: int) -> tuple[float, float, int]:
+    """Entry k (F, G, cell) of the open list."""
+    return heap[0][k], heap[1][k], heap[2][k]
 
 
 @njit(cache=True)
@@ -63,11 +72,9 @@ def _heap_pop(heap: tuple, size: int) -> tuple[float, int, int]:
             child = 2 * k + 1
             if child >= size:
                 break
-            if child + 1 < size and _less(
-                hf[child + 1], hg[child + 1], hi[child + 1], hf[child], hg[child], hi[child]
-            ):
+            if child + 1 < size and _less(_entry(heap, child + 1), _entry(heap, child)):
                 child += 1
-            if _less(hf[child], hg[child], hi[child], lf, lg, li):
+            if _less(_entry(heap, child), (lf, lg, li)):
                 hf[k], hg[k], hi[k] = hf[child], hg[child], hi[child]
                 k = child
             else:
@@ -94,7 +101,7 @@ def _heap_push(heap: tuple, size: int, entry: tuple[float, float, int]) -> tuple
     k = size
     while k > 0:
         p = (k - 1) // 2
-        if _less(nf, ng, nc, hf[p], hg[p], hi[p]):
+        if _less(entry, (hf[p], hg[p], hi[p])):
             hf[k], hg[k], hi[k] = hf[p], hg[p], hi[p]
             k = p
         else:

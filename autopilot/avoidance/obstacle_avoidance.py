@@ -370,9 +370,7 @@ def _first_conflict(
     """The first obstacle (north_m, east_m, radius_m) whose relative motion leaves the tangent
     cone of its mode-change radius (set-based switching); None while following is safe."""
     for n, e, r, _, vn, ve in circles:
-        sigma, rate = sigma_and_rate(
-            boat_ne[0], boat_ne[1], velocity_ne[0], velocity_ne[1], n, e, vn, ve
-        )
+        sigma, rate = sigma_and_rate(boat_ne, velocity_ne, (n, e), (vn, ve))
         if not in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r)):
             return (n, e, r)
     return None

@@ -332,7 +332,7 @@ def _detour(
     route: np.ndarray | NoPath = NoPath("No path: no clear rejoin point on the route")
     for attempt in range(REJOIN_TRIES):
         # a route the pruning cannot space out may fit with the rejoin point further on
-        rejoin_s = _rejoin_along(route_ne, cum, last, packed, p.plan_margin_m, p)
+        rejoin_s = _rejoin_along(polyline, last, packed, p)
         if rejoin_s is None:
             return route
         rejoin = point_at(route_ne, cum, rejoin_s)
@@ -346,11 +346,15 @@ def _detour(
         hi = np.max(samples, axis=0) + pad_m
         if np.any(hi - lo > MAX_GRID_SIDE_M):
             return NoPath("No path: the detour would leave the search area")
-        route = route_in_area(packed, lo, hi, boat_ne, rejoin, p, p.spacing_m)
+        route = route_in_area(
+            packed, lo, hi, boat_ne=boat_ne, goal_ne=rejoin, params=p, floor_m=p.spacing_m
+        )
         final = rejoin_s >= cum[-1] or attempt == REJOIN_TRIES - 1
         if isinstance(route, NoPath) and route.spacing and final:
             # no rejoin point further on: waypoints closer than the spacing, beyond the floor
-            route = route_in_area(packed, lo, hi, boat_ne, rejoin, p, p.floor_m)
+            route = route_in_area(
+                packed, lo, hi, boat_ne=boat_ne, goal_ne=rejoin, params=p, floor_m=p.floor_m
+            )
         if not isinstance(route, NoPath):
             target = min(int(np.searchsorted(cum, rejoin_s, side="left")), len(route_ne) - 1) - 1
             cells = math.ceil((hi[0] - lo[0]) / p.cell_m) * math.ceil((hi[1] - lo[1]) / p.cell_m)
@@ -365,15 +369,17 @@ def route_in_area(
     packed: PackedObstacles,
     lo: np.ndarray,
     hi: np.ndarray,
+    *,
     boat_ne: tuple[float, float],
     goal_ne: tuple[float, float],
-    p: ReplanParameters,
+    params: ReplanParameters,
     floor_m: float,
 ) -> np.ndarray | NoPath:
     """Steps 3 and 4 of a replan: the grid over the rectangle ``lo``..``hi`` (south-west and
     north-east corners, (north_m, east_m)), A* from the boat to the goal, pruning with
     ``floor_m`` [m] as the closest waypoints may be; the waypoints (k, 2) [m] from the boat
     to the goal, or why there are none."""
+    p = params
     h = p.cell_m
     rows = math.ceil((hi[0] - lo[0]) / h)
     cols = math.ceil((hi[1] - lo[1]) / h)
@@ -413,15 +419,16 @@ def _check_margin(boat: np.ndarray, packed: PackedObstacles, p: ReplanParameters
 
 
 def _rejoin_along(
-    route_ne: np.ndarray,
-    cum: np.ndarray,
+    polyline: tuple[np.ndarray, np.ndarray],
     last_blocked_m: float,
     packed: PackedObstacles,
-    margin_m: float,
     p: ReplanParameters,
 ) -> float | None:
-    """Along-track distance of the rejoin point: the route clear from it for one spacing, one
-    spacing after the blocked stretch (or the route's end)."""
+    """Along-track distance of the rejoin point on the route (``polyline``: vertices (k, 2)
+    [m] and cumulative lengths [m]): the route clear with the plan margin from it for one
+    spacing, one spacing after the blocked stretch (or the route's end)."""
+    route_ne, cum = polyline
+    margin_m = p.plan_margin_m
     total = cum[-1]
     step = 0.5 * p.cell_m
     s = last_blocked_m

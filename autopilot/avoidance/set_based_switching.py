@@ -21,19 +21,19 @@ import math
 
 
 def sigma_and_rate(
-    north_m: float,
-    east_m: float,
-    v_north_mps: float,
-    v_east_mps: float,
-    obstacle_north_m: float,
-    obstacle_east_m: float,
-    obstacle_v_north_mps: float = 0.0,
-    obstacle_v_east_mps: float = 0.0,
+    boat_ne: tuple[float, float],
+    velocity_ne: tuple[float, float],
+    obstacle_ne: tuple[float, float],
+    obstacle_velocity_ne: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[float, float]:
-    """(sigma [m], sigma_dot [m/s]) of (3.37)-(3.38), relative velocity for moving obstacles;
+    """(sigma [m], sigma_dot [m/s]) of (3.37)-(3.38) for the boat at ``boat_ne`` [m] moving
+    at ``velocity_ne`` [m/s] and an obstacle centred at ``obstacle_ne`` [m] moving at
+    ``obstacle_velocity_ne`` [m/s] (relative velocity), all (north, east) in local NED;
     sigma_dot = 0 on the centre itself."""
-    dx = north_m - obstacle_north_m
-    dy = east_m - obstacle_east_m
+    v_north_mps, v_east_mps = velocity_ne
+    obstacle_v_north_mps, obstacle_v_east_mps = obstacle_velocity_ne
+    dx = boat_ne[0] - obstacle_ne[0]
+    dy = boat_ne[1] - obstacle_ne[1]
     sigma = math.hypot(dx, dy)  # (3.37)
     if sigma == 0.0:
         return 0.0, 0.0

@@ -11,12 +11,12 @@ R_O, R_M = 2.5, 10.0
 
 
 def test_sigma_and_its_rate_for_a_boat_heading_at_the_obstacle():
-    sigma, rate = sigma_and_rate(0.0, 0.0, 1.0, 0.0, 20.0, 0.0)
+    sigma, rate = sigma_and_rate((0.0, 0.0), (1.0, 0.0), (20.0, 0.0))
     assert sigma == 20.0 and rate == -1.0
     # a moving obstacle: the relative velocity counts (3.38)
-    sigma, rate = sigma_and_rate(0.0, 0.0, 1.0, 0.0, 20.0, 0.0, -0.5, 0.0)
+    sigma, rate = sigma_and_rate((0.0, 0.0), (1.0, 0.0), (20.0, 0.0), (-0.5, 0.0))
     assert rate == -1.5
-    assert sigma_and_rate(3.0, 4.0, 1.0, 1.0, 3.0, 4.0) == (0.0, 0.0)
+    assert sigma_and_rate((3.0, 4.0), (1.0, 1.0), (3.0, 4.0)) == (0.0, 0.0)
 
 
 @pytest.mark.parametrize("seed", range(5))
