@@ -81,8 +81,5 @@ def approach_clear(
         obstacles, boat_ne, speed_mps, plan_margin_m, (berth.north_m, berth.east_m)
     )
     packed = PackedObstacles.build(discs, exclusion_polygons, inclusion_polygons)
-    clear = segment_clear(
-        float(boat_ne[0]), float(boat_ne[1]), entry[0], entry[1], packed.circles,
-        packed.vertices, packed.starts, packed.inclusion, check_margin_m,
-    )  # fmt: skip
-    return bool(clear)
+    here = (float(boat_ne[0]), float(boat_ne[1]))
+    return bool(segment_clear(here, entry, packed, check_margin_m))
