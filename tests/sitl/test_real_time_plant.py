@@ -85,7 +85,8 @@ def test_ground_stations_get_heartbeats_from_an_autopilot_with_a_real_time_plant
         arrived, _ = _first(listener, "HEARTBEAT", 10.0)
         assert arrived - ready < 2.0
 
-        # a client that connects to the udpin link: its HEARTBEAT, ours back within 1 s
+        # a client that connects to the udpin link: its HEARTBEAT, ours back within 2 s (the
+        # first radar scan may be loading the avoidance's compiled functions at that moment)
         gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         hello = mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
@@ -93,7 +94,7 @@ def test_ground_stations_get_heartbeats_from_an_autopilot_with_a_real_time_plant
         sent = time.monotonic()
         client.sendto(hello, ("127.0.0.1", in_port))
         arrived, _ = _first(client, "HEARTBEAT", 10.0)
-        assert arrived - sent < 1.0
+        assert arrived - sent < 2.0
 
         # and the telemetry runs on the plant's clock: positions a second apart a second apart
         # (fresh ones: what queued up while the test waited would be older than it looks)
