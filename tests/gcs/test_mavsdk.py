@@ -329,19 +329,21 @@ def test_mavsdk_uploads_flies_and_finishes_a_mission(vehicle):
     assert autopilot.running, autopilot.log_text()
 
 
+async def _distance_from_start_m(drone, what: str) -> float:
+    """How far MAVSDK's first position lies from the mission's start [m]."""
+    start = read_mission_file(WAYPOINTS).mission[1]
+    position = await _first_where(drone.telemetry.position, lambda p: True, STEP_TIMEOUT_S, what)
+    return _distance_m(
+        position.latitude_deg, position.longitude_deg, start.x * DEG_E7, start.y * DEG_E7
+    )
+
+
 def test_mavsdk_sees_the_position_while_disarmed(vehicle):
     server, autopilot = vehicle
-    start = read_mission_file(WAYPOINTS).mission[1]
 
     async def session() -> None:
         drone = await _connect(server)
-        position = await _first_where(
-            drone.telemetry.position, lambda p: True, STEP_TIMEOUT_S, "position while disarmed"
-        )
-        distance = _distance_m(
-            position.latitude_deg, position.longitude_deg, start.x * DEG_E7, start.y * DEG_E7
-        )
-        assert distance < 3.0
+        assert await _distance_from_start_m(drone, "position while disarmed") < 3.0
 
     _run(session, server, autopilot)
 
@@ -366,17 +368,10 @@ def test_mavsdk_reads_a_signed_boat_but_its_unsigned_arm_is_refused(
         extra_args=["--signing-key", str(key)],
     )
     server = MavsdkServer(f"udpin://127.0.0.1:{port}", tmp_path / "mavsdk_server.log")
-    start = read_mission_file(WAYPOINTS).mission[1]
 
     async def session() -> None:
         drone = await _connect(server)
-        position = await _first_where(
-            drone.telemetry.position, lambda p: True, STEP_TIMEOUT_S, "position of a signed boat"
-        )
-        distance = _distance_m(
-            position.latitude_deg, position.longitude_deg, start.x * DEG_E7, start.y * DEG_E7
-        )
-        assert distance < 3.0
+        assert await _distance_from_start_m(drone, "position of a signed boat") < 3.0
         with pytest.raises(ActionError):
             await drone.action.arm()
         armed = await _first_where(drone.telemetry.armed, lambda a: True, STEP_TIMEOUT_S, "armed")
