@@ -259,25 +259,28 @@ def faults_per_link(specs: list[str], links: tuple[str, ...]) -> dict[str, LinkF
     """
     out: dict[str, LinkFaults] = {}
     for spec in specs:
-        name, sep, rest = spec.partition(":")
-        if sep and "=" not in name:
+        name, rest = _split_link(spec)
+        if name is not None:
             if name not in links:
                 raise LinkFaultsError(
                     f"link faults {spec!r}: no link {name!r}; expected one of {', '.join(links)}"
                 )
             out[name] = LinkFaults.parse(rest)
         else:
-            faults = LinkFaults.parse(spec)
-            out.update(dict.fromkeys(links, faults))
+            out.update(dict.fromkeys(links, LinkFaults.parse(rest)))
     return out
 
 
 def named_links(specs: list[str]) -> set[str]:
     """The links that ``--link-faults`` options name (``LINK:SPEC``); a spec without a name
     applies to every link a program has, and names none."""
-    return {
-        name for name, sep, _ in (spec.partition(":") for spec in specs) if sep and "=" not in name
-    }
+    return {name for name, _ in map(_split_link, specs) if name is not None}
+
+
+def _split_link(spec: str) -> tuple[str | None, str]:
+    """``LINK:SPEC`` -> (LINK, SPEC); a spec without a link name -> (None, spec)."""
+    name, sep, rest = spec.partition(":")
+    return (name, rest) if sep and "=" not in name else (None, spec)
 
 
 def add_link_faults_option(parser: argparse.ArgumentParser, *, links: tuple[str, ...]) -> None:

@@ -6,14 +6,12 @@ link the run does not have is refused."""
 from __future__ import annotations
 
 import json
-import os
 import secrets
 import subprocess
 import sys
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil
+from gcs.tlog import iter_tlog
 
 MISSION = "missions/thesis.waypoints"
 SCENARIO = "missions/thesis_case1.toml"
@@ -33,11 +31,7 @@ def _otter_sitl(out: Path, *args: str, timeout: float = 180.0) -> subprocess.Com
 
 
 def _frames(tlog: Path) -> list[bytes]:
-    log = mavutil.mavlink_connection(str(tlog))
-    frames = []
-    while (msg := log.recv_match()) is not None:
-        frames.append(bytes(msg.get_msgbuf()))
-    return frames
+    return [bytes(msg.get_msgbuf()) for _, msg in iter_tlog(tlog)]
 
 
 def test_a_signed_mission_over_a_poor_radio_completes_on_its_berth(tmp_path: Path) -> None:
