@@ -232,8 +232,7 @@ class ObstacleAvoidance:
         boat_ne: tuple[float, float],
         velocity_ne: tuple[float, float],
         speed_mps: float,
-        mission_route_ne: np.ndarray,
-        active_path_ne: np.ndarray,
+        route_ne: np.ndarray,
         on_replanned_points: bool,
     ) -> AvoidanceStep:
         """One check in AUTO.
@@ -246,10 +245,11 @@ class ObstacleAvoidance:
             Estimated position [m] and velocity [m/s], local NED.
         speed_mps : float, keyword-only
             Cruise speed [m/s].
-        mission_route_ne : ndarray, shape (n + 1, 2), keyword-only
-            The active mission leg's start and the targets still to reach [m].
-        active_path_ne : ndarray, shape (m, 2), keyword-only
-            The route being flown: the active leg's start, then the points still to reach [m].
+        route_ne : ndarray, shape (n + 1, 2), keyword-only
+            The route being flown [m]: the active leg's start, then the n points still to
+            reach, a detour's replanned points first, then the mission's targets. A replan
+            plans along it, so a detour that becomes blocked is planned round again, not only
+            the mission beyond its rejoin point.
         on_replanned_points : bool, keyword-only
             The boat still steers to a replanned waypoint.
         """
@@ -262,7 +262,7 @@ class ObstacleAvoidance:
         polygons = self.map.exclusion_polygons or self.map.inclusion_polygons
         if not self.avoiding:
             if worst is None and not (
-                polygons and self._blocked(t_s, boat_ne, speed_mps, active_path_ne)
+                polygons and self._blocked(t_s, boat_ne, speed_mps, route_ne)
             ):
                 return _NOTHING
             self.avoiding = True
@@ -277,18 +277,18 @@ class ObstacleAvoidance:
                 self.avoiding = False
                 return AvoidanceStep(((SEVERITY_INFO, "Avoid: clear, following the path"),))
             if t_s - self._last_replan_s < p.replan_period_s or not self._blocked(
-                t_s, boat_ne, speed_mps, active_path_ne
+                t_s, boat_ne, speed_mps, route_ne
             ):
                 return _NOTHING
             texts = []
-        result = self._replan(boat_ne, speed_mps, mission_route_ne, circles)
+        result = self._replan(boat_ne, speed_mps, route_ne, circles)
         return self._outcome(t_s, result, texts, fence_only=worst is None)
 
     def _replan(
         self,
         boat_ne: tuple[float, float],
         speed_mps: float,
-        mission_route_ne: np.ndarray,
+        route_ne: np.ndarray,
         circles: np.ndarray,
     ) -> Replan | NoPath | None:
         """The replanner on the map's obstacles (their velocities with them) and fence, with
@@ -296,7 +296,7 @@ class ObstacleAvoidance:
         p = self.params
         return replan(
             boat_ne,
-            mission_route_ne,
+            route_ne,
             speed_mps=speed_mps,
             circles=circles[:, [0, 1, 2, 4, 5]],
             exclusion_polygons=self.map.exclusion_polygons,

@@ -302,7 +302,8 @@ class Replanned:
     number : int
         Replans so far, this one included.
     points_ne : tuple of (float, float)
-        The new route from the boat to the rejoin point [m], local NED.
+        The detour to be flown [m], local NED: from the boat to its rejoin point on the
+        mission's route, through the points of an earlier detour it rejoins.
     """
 
     number: int
@@ -398,7 +399,6 @@ class Vehicle:
         self.avoidance = ObstacleAvoidance(self.config.avoidance)
         self._avoid_next_s = math.inf
         self._fence_plan = MissionPlan(MAV_MISSION_TYPE_FENCE)
-        self._route_start: tuple[float, float] = (0.0, 0.0)
         self._route_index = 0
 
     # ------------------------------------------------------------------ configuration
@@ -936,7 +936,6 @@ class Vehicle:
             path[0] = here if math.dist(here, path[1]) >= 1e-3 else (path[1][0] - 1.0, path[1][1])
         self._route = route
         self._route_offset = 1
-        self._route_start = path[0]
         self._los = LosGuidance(path, self.config.los)
         self.mission_state = MissionState.ACTIVE
         self.events.append(TimeMark())
@@ -1429,10 +1428,7 @@ class Vehicle:
         step = avoid.check_fence(*here)
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
             los = self._los
-            i = self._route_index
-            before = self._route[i - 1] if i > 0 else None
-            start = self._route_start if before is None else (before.north_m, before.east_m)
-            mission = np.array([start, *((g.north_m, g.east_m) for g in self._route[i:])])
+            detour_left = self._route_offset - los.active_index
             path = np.array(los.waypoints[los.active_index - 1 :])
             nav = self.nav
             t0 = self.replan_timer() if self.replan_timer is not None else 0.0
@@ -1441,9 +1437,8 @@ class Vehicle:
                 boat_ne=here,
                 velocity_ne=(nav.vel_n, nav.vel_e),
                 speed_mps=self.cruise_speed_mps,
-                mission_route_ne=mission,
-                active_path_ne=path,
-                on_replanned_points=los.active_index < self._route_offset,
+                route_ne=path,
+                on_replanned_points=detour_left > 0,
             )
             if step.route is not None and self.replan_timer is not None:
                 self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
@@ -1457,30 +1452,33 @@ class Vehicle:
             if stopped:  # nothing resumes it: a ground station's run ends here
                 self._say(f"{MISSION_STOPPED} {step.hold}, HOLD", SEVERITY_CRITICAL)
         elif step.route is not None:
-            self._fly_replanned(step.route)
+            self._fly_replanned(step.route, max(detour_left, 0))
 
-    def _fly_replanned(self, plan: Replan) -> None:
-        """Guidance on the replanned points, then on to the mission targets from the one the
-        rejoin point lies before; targets skipped over (inside an inflated obstacle) count as
-        reached."""
+    def _fly_replanned(self, plan: Replan, detour_left: int) -> None:
+        """Guidance on the replanned points, then on along the route the replan was made on
+        (the ``detour_left`` points of an earlier detour still ahead, then the mission's
+        targets) from the point its rejoin point lies before; mission targets skipped over
+        (inside an inflated obstacle) count as reached."""
+        los = self._los
+        detour = [tuple(p) for p in los.waypoints[los.active_index : self._route_offset]]
+        kept = detour[plan.rejoin_target :]  # the earlier detour's points beyond the rejoin
         route = self._route[self._route_index :]
-        for target in route[: plan.rejoin_target]:
+        skipped = max(plan.rejoin_target - detour_left, 0)
+        for target in route[:skipped]:
             text = f"Avoid: waypoint {target.seq} too close to an obstacle, skipped"
             self._say(text, SEVERITY_WARNING)
             self.events.append(ItemReached(target.seq))
-        route = route[plan.rejoin_target :]
+        route = route[skipped:]
         points: list[tuple[float, float]] = []
-        for p in plan.points_ne:
+        for p in (*plan.points_ne, *kept):
             if not points or math.dist(points[-1], p) >= 1e-3:
                 points.append((float(p[0]), float(p[1])))
+        flown = tuple(points)  # the detour as flown, its last point on the mission's route
         if len(points) > 1 and math.dist(points[-1], (route[0].north_m, route[0].east_m)) < 1e-3:
             points.pop()
         path = [*points, *((g.north_m, g.east_m) for g in route)]
         self._route = route
         self._route_offset = len(points)
-        self._route_start = points[-1]
         self._los = LosGuidance(path, self.config.los)
         self._activate(0)
-        self.events.append(
-            Replanned(self.avoidance.replans, tuple(tuple(map(float, p)) for p in plan.points_ne))
-        )
+        self.events.append(Replanned(self.avoidance.replans, flown))

@@ -239,3 +239,35 @@ def test_leaving_the_inclusion_boundary_holds_with_a_statustext():
     assert "Fence breach: outside the fence boundary, HOLD" in bench.texts()
     x = bench.plant.state
     assert math.dist((x[6], x[7]), (0.0, 30.0)) < 12.0
+
+
+def test_an_obstacle_that_appears_on_the_detour_is_planned_round_too():
+    # A second obstacle (a boat that stopped, say) appears on the detour's way after the first
+    # replan, off the mission's route: the detour is replanned round it, then the boat goes on.
+    bench = Bench(circles=[OBSTACLE])
+    mission = read_mission_file("missions/thesis.waypoints").mission
+    plan = MissionPlan(0, tuple(mission))
+    bench.node.missions._plans[0] = plan
+    bench.node.vehicle.set_plan(plan)
+    bench.run_until_paused()
+    assert bench.ack(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
+    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    v = bench.node.vehicle
+    while v.avoidance.replans == 0:
+        bench.fly(0.2)
+        assert bench.plant.time_s < 60.0, "no replan round the first obstacle"
+    # on the detour's way 12 m ahead of the boat, in the plant's frame ((0, 30) m east)
+    los = v._los
+    boat = np.array(v.position_ne())
+    ahead = np.array(los.waypoints[los.active_index]) - boat
+    n, e = boat + 12.0 * ahead / np.linalg.norm(ahead)
+    second = (float(n), float(e) + 30.0, 2.0)
+    assert math.dist(second[:2], OBSTACLE[:2]) > OBSTACLE[2] + second[2] + 2.0
+    bench.circles = [OBSTACLE, second]
+    start = len(bench.track)
+    bench.fly(70.0)
+    track = np.array(bench.track[start:])
+    for n, e, r in (OBSTACLE, second):
+        assert (np.hypot(track[:, 0] - n, track[:, 1] - e) - r).min() > 0.5
+    assert v.avoidance.replans >= 2
+    assert v.mode is Mode.AUTO and v.mission_seq >= 3

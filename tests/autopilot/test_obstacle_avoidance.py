@@ -64,8 +64,7 @@ def test_a_fence_zone_on_a_later_leg_is_not_avoided_before_that_leg():
             boat_ne=boat,
             velocity_ne=(1.0, 0.0),
             speed_mps=1.0,
-            mission_route_ne=route,
-            active_path_ne=route,
+            route_ne=route,
             on_replanned_points=False,
         )
         texts += step.texts
