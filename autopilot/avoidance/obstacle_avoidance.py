@@ -262,7 +262,8 @@ class ObstacleAvoidance:
         polygons = self.map.exclusion_polygons or self.map.inclusion_polygons
         if not self.avoiding:
             if worst is None and not (
-                polygons and self._blocked(t_s, boat_ne, speed_mps, route_ne)
+                polygons
+                and self._blocked(t_s, boat_ne, speed_mps, route_ne, p.replan.check_margin_m)
             ):
                 return _NOTHING
             self.avoiding = True
@@ -277,7 +278,7 @@ class ObstacleAvoidance:
                 self.avoiding = False
                 return AvoidanceStep(((SEVERITY_INFO, "Avoid: clear, following the path"),))
             if t_s - self._last_replan_s < p.replan_period_s or not self._blocked(
-                t_s, boat_ne, speed_mps, route_ne
+                t_s, boat_ne, speed_mps, route_ne, p.replan.replan_margin_m
             ):
                 return _NOTHING
             texts = []
@@ -331,9 +332,14 @@ class ObstacleAvoidance:
         return AvoidanceStep(tuple(texts), route=result)
 
     def _blocked(
-        self, t_s: float, boat_ne: tuple[float, float], speed_mps: float, path_ne: np.ndarray
+        self,
+        t_s: float,
+        boat_ne: tuple[float, float],
+        speed_mps: float,
+        path_ne: np.ndarray,
+        margin_m: float,
     ) -> bool:
-        """The route being flown is not clear, with the pruning's margin, within the horizon."""
+        """The route being flown is not clear by ``margin_m`` [m] within the horizon."""
         p = self.params
         circles = self.map.circles(t_s)
         if len(path_ne) < 2:
@@ -353,7 +359,7 @@ class ObstacleAvoidance:
                 path_ne,
                 packed,
                 start_along_m=along_track_m(path_ne, boat_ne),
-                margin_m=p.replan.check_margin_m,
+                margin_m=margin_m,
                 step_m=0.5 * p.replan.cell_m,
                 horizon_m=p.horizon_m,
             )

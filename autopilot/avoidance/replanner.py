@@ -95,6 +95,15 @@ class ReplanParameters:
         """Clearance every pruned segment keeps [m]: half width + half the safety margin."""
         return self.half_width_m + 0.5 * self.safety_m
 
+    @property
+    def replan_margin_m(self) -> float:
+        """Clearance under which a replanned route is planned again [m]: half width + a
+        quarter of the safety margin. Below the pruned segments' clearance, so that an
+        obstacle estimate refined by a few centimetres toward a segment that keeps exactly
+        that clearance does not replan the detour at every check, to the other side of the
+        obstacle as often as not."""
+        return self.half_width_m + 0.25 * self.safety_m
+
 
 @dataclass(frozen=True)
 class Replan:
