@@ -3,10 +3,12 @@ interface fixes OBSTACLE_DISTANCE, the fence's arming check and breach failsafe.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 
 import numpy as np
+import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -105,6 +107,37 @@ def test_a_circle_passed_up_close_keeps_its_size():
             n, e, r = max(est, key=lambda row: row[2])[:3]
             assert math.dist((n, e), circle[:2]) < 1.0
             assert circle[2] <= r < circle[2] + 2.0
+
+
+@pytest.mark.parametrize(("seed", "lateral_m"), [(0, 0.0), (1, 3.0)])
+def test_a_buoy_approached_from_50_m_is_estimated_within_1_5_m_of_its_size_from_36_m_in(
+    seed, lateral_m
+):
+    # a 2.5 m buoy dead ahead (or 3 m to the side) of a boat at 1.5 m/s with a slight yaw
+    # wobble, seen by the plant's radar with its range noise: within 36 m a sector is at most
+    # 3 m wide, and neither the radius nor the centre may err by more than half of that
+    from plant.radar import Radar, RadarParameters
+
+    centre, radius = np.array([[55.0, lateral_m]]), np.array([2.5])
+    radar = Radar(RadarParameters(), np.random.default_rng(seed))
+    m = ObstacleMap()
+    for k in range(200):
+        t = 0.2 * k
+        north, psi = 5.0 + 1.5 * t, 0.05 * math.sin(0.3 * t)
+        range_m = math.hypot(centre[0, 0] - north, centre[0, 1])
+        if range_m - radius[0] < 3.0:
+            break
+        scan = radar.scan(round(t * 1e6), north, 0.0, psi, centre, radius)
+        m.add_scan(
+            t, north, 0.0, psi, np.array(scan.distances_cm) * 0.01, math.radians(5.0), 0.0,
+            scan.max_distance_cm * 0.01, 0.5,
+        )  # fmt: skip
+        if range_m <= 36.0:  # the estimates that hold the buoy's centre
+            held = [row for row in m.circles(t) if math.dist(row[:2], centre[0]) < row[2]]
+            assert held, range_m
+            for n, e, r, *_ in held:
+                assert r - radius[0] < 1.5, (range_m, r)
+                assert math.dist((n, e), centre[0]) < 1.5, (range_m, n, e)
 
 
 class Bench:
@@ -256,13 +289,20 @@ def test_an_obstacle_that_appears_on_the_detour_is_planned_round_too():
     while v.avoidance.replans == 0:
         bench.fly(0.2)
         assert bench.plant.time_s < 60.0, "no replan round the first obstacle"
-    # on the detour's way 12 m ahead of the boat, in the plant's frame ((0, 30) m east)
+    # on the detour's way at least 12 m ahead of the boat and clear of the first obstacle,
+    # in the plant's frame ((0, 30) m east of the autopilot's)
     los = v._los
-    boat = np.array(v.position_ne())
-    ahead = np.array(los.waypoints[los.active_index]) - boat
-    n, e = boat + 12.0 * ahead / np.linalg.norm(ahead)
-    second = (float(n), float(e) + 30.0, 2.0)
-    assert math.dist(second[:2], OBSTACLE[:2]) > OBSTACLE[2] + second[2] + 2.0
+    way = np.array([v.position_ne(), *los.waypoints[los.active_index : v._route_offset]])
+    second = None
+    for a, b in itertools.pairwise(way):
+        for f in np.linspace(0.0, 1.0, 50):
+            n, e = a + f * (b - a)
+            candidate = (float(n), float(e) + 30.0, 2.0)
+            ahead = math.dist(way[0], (n, e))
+            apart = math.dist(candidate[:2], OBSTACLE[:2]) - OBSTACLE[2] - candidate[2]
+            if second is None and ahead >= 12.0 and apart > 2.0:
+                second = candidate
+    assert second is not None, way
     bench.circles = [OBSTACLE, second]
     start = len(bench.track)
     bench.fly(70.0)
