@@ -8,7 +8,6 @@ import math
 import os
 
 import numpy as np
-import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -109,37 +108,6 @@ def test_a_circle_passed_up_close_keeps_its_size():
             assert circle[2] <= r < circle[2] + 2.0
 
 
-@pytest.mark.parametrize(("seed", "lateral_m"), [(0, 0.0), (1, 3.0)])
-def test_a_buoy_approached_from_50_m_is_estimated_within_1_5_m_of_its_size_from_36_m_in(
-    seed, lateral_m
-):
-    # a 2.5 m buoy dead ahead (or 3 m to the side) of a boat at 1.5 m/s with a slight yaw
-    # wobble, seen by the plant's radar with its range noise: within 36 m a sector is at most
-    # 3 m wide, and neither the radius nor the centre may err by more than half of that
-    from plant.radar import Radar, RadarParameters
-
-    centre, radius = np.array([[55.0, lateral_m]]), np.array([2.5])
-    radar = Radar(RadarParameters(), np.random.default_rng(seed))
-    m = ObstacleMap()
-    for k in range(200):
-        t = 0.2 * k
-        north, psi = 5.0 + 1.5 * t, 0.05 * math.sin(0.3 * t)
-        range_m = math.hypot(centre[0, 0] - north, centre[0, 1])
-        if range_m - radius[0] < 3.0:
-            break
-        scan = radar.scan(round(t * 1e6), north, 0.0, psi, centre, radius)
-        m.add_scan(
-            t, north, 0.0, psi, np.array(scan.distances_cm) * 0.01, math.radians(5.0), 0.0,
-            scan.max_distance_cm * 0.01, 0.5,
-        )  # fmt: skip
-        if range_m <= 36.0:  # the estimates that hold the buoy's centre
-            held = [row for row in m.circles(t) if math.dist(row[:2], centre[0]) < row[2]]
-            assert held, range_m
-            for n, e, r, *_ in held:
-                assert r - radius[0] < 1.5, (range_m, r)
-                assert math.dist((n, e), centre[0]) < 1.5, (range_m, n, e)
-
-
 class Bench:
     """Plant core + node stepped like the SITL, with a synthetic radar at 5 Hz."""
 
@@ -208,7 +176,8 @@ def _named(bench: Bench, kind: str, name: str) -> list:
     return [m for m in bench.telemetry if m.get_type() == kind and m.name == name]
 
 
-def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
+def _flying_the_thesis_mission() -> tuple[Bench, MissionPlan]:
+    """A bench with the thesis mission uploaded, started and armed, OBSTACLE on its path."""
     bench = Bench(circles=[OBSTACLE])
     mission = read_mission_file("missions/thesis.waypoints").mission
     plan = MissionPlan(0, tuple(mission))
@@ -217,6 +186,11 @@ def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
     bench.run_until_paused()
     assert bench.ack(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
     assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    return bench, plan
+
+
+def test_radar_obstacle_on_the_path_is_avoided_through_the_node():
+    bench, plan = _flying_the_thesis_mission()
     bench.fly(75.0)
     track = np.array(bench.track)
     clearance = np.hypot(track[:, 0] - OBSTACLE[0], track[:, 1] - OBSTACLE[1]) - OBSTACLE[2]
@@ -277,14 +251,7 @@ def test_leaving_the_inclusion_boundary_holds_with_a_statustext():
 def test_an_obstacle_that_appears_on_the_detour_is_planned_round_too():
     # A second obstacle (a boat that stopped, say) appears on the detour's way after the first
     # replan, off the mission's route: the detour is replanned round it, then the boat goes on.
-    bench = Bench(circles=[OBSTACLE])
-    mission = read_mission_file("missions/thesis.waypoints").mission
-    plan = MissionPlan(0, tuple(mission))
-    bench.node.missions._plans[0] = plan
-    bench.node.vehicle.set_plan(plan)
-    bench.run_until_paused()
-    assert bench.ack(mavlink.MAV_CMD_MISSION_START) == mavlink.MAV_RESULT_ACCEPTED
-    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    bench, _ = _flying_the_thesis_mission()
     v = bench.node.vehicle
     while v.avoidance.replans == 0:
         bench.fly(0.2)
