@@ -27,7 +27,7 @@ from gcs.run_sequence import (
 )
 from plant.link_faults import LinkFaults
 
-__all__ = ["run_mission_udp"]
+__all__ = ["open_vehicle_link", "run_mission_on", "run_mission_udp"]
 
 #: Wait for the first HEARTBEAT before the run is given up [s of wall clock].
 CONNECT_TIMEOUT_S = 10.0
@@ -91,11 +91,42 @@ def run_mission_udp(
     gcs.connection.LinkError
         ``url`` cannot be opened or the tlog cannot be created.
     """
-    if not wall_timeout_s > 0:
-        raise ValueError(f"wall_timeout_s: expected > 0 s, got {wall_timeout_s!r}")
-    sequence = RunSequence(plan, target_system=target_system)
-    tell = status if status is not None else (lambda _text: None)
-    with VehicleConnection(
+    with open_vehicle_link(
+        url,
+        tlog_path=tlog_path,
+        target_system=target_system,
+        link_faults=link_faults,
+        signing_key=signing_key,
+    ) as link:
+        return run_mission_on(
+            link,
+            plan,
+            wall_timeout_s=wall_timeout_s,
+            status=status,
+            connect_timeout_s=connect_timeout_s,
+            link_timeout_s=link_timeout_s,
+        )
+
+
+def open_vehicle_link(
+    url: str,
+    *,
+    tlog_path: Path | None = None,
+    target_system: int = 1,
+    link_faults: LinkFaults | None = None,
+    signing_key: bytes | None = None,
+) -> VehicleConnection:
+    """The ground station's link to the vehicle at ``url`` as :func:`run_mission_udp` opens
+    it (our identity, tlog, faults, signing; the arguments as there). A ``udpin`` link is
+    bound once this returns, so it may be opened before the vehicle starts: its first
+    HEARTBEAT then waits in the socket instead of being lost.
+
+    Raises
+    ------
+    gcs.connection.LinkError
+        ``url`` cannot be opened or the tlog cannot be created.
+    """
+    return VehicleConnection(
         url,
         system_id=GCS_SYSTEM_ID,
         component_id=GCS_COMPONENT_ID,
@@ -103,60 +134,84 @@ def run_mission_udp(
         tlog_path=tlog_path,
         link_faults=link_faults,
         signing_key=signing_key,
-    ) as link:
-        heartbeat = link.wait_heartbeat(connect_timeout_s)
-        shown = {"phase": sequence.phase, "reached": 0}
+    )
 
-        def report() -> None:
-            if sequence.phase is not shown["phase"]:
-                shown["phase"] = sequence.phase
-                tell(f"phase {sequence.phase.value}")
-            reached = sequence.result.reached
-            for seq in reached[shown["reached"] :]:
-                tell(f"reached {seq} at t={sequence.sim_time_s:.1f} s")
-            shown["reached"] = len(reached)
 
-        last_heard = [time.monotonic()]
-        lost: list[str] = []
+def run_mission_on(
+    link: VehicleConnection,
+    plan: RunPlan,
+    *,
+    wall_timeout_s: float = 3600.0,
+    status: Callable[[str], None] | None = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    link_timeout_s: float = LINK_TIMEOUT_S,
+) -> RunResult:
+    """:func:`run_mission_udp` on a link already open (:func:`open_vehicle_link`); the
+    arguments and the result as there. The link stays open.
 
-        def step(msg: object, now_s: float) -> list:
-            if msg is None:
-                silent_s = now_s - last_heard[0]
-                if silent_s > link_timeout_s:
-                    lost.append(
-                        f"link lost: nothing from system {target_system} for {silent_s:.1f} s "
-                        f"in phase {sequence.phase.value}"
-                    )
-                    return []
-                out = sequence.tick(now_s)
-            else:
-                if link.is_from_vehicle(msg):
-                    last_heard[0] = now_s
-                out = sequence.handle(msg, now_s)
-            report()
-            return out
+    Raises
+    ------
+    gcs.connection.VehicleUnreachable
+        No HEARTBEAT within ``connect_timeout_s``.
+    """
+    if not wall_timeout_s > 0:
+        raise ValueError(f"wall_timeout_s: expected > 0 s, got {wall_timeout_s!r}")
+    target_system = link.target_system
+    sequence = RunSequence(plan, target_system=target_system)
+    tell = status if status is not None else (lambda _text: None)
+    heartbeat = link.wait_heartbeat(connect_timeout_s)
+    shown = {"phase": sequence.phase, "reached": 0}
 
-        link.send_all(sequence.start(time.monotonic()))
-        link.send_all(step(heartbeat, time.monotonic()))
-        try:
-            link.drive(
-                step,
-                lambda: sequence.finished or bool(lost),
-                wall_timeout_s,
-                what="mission run",
-            )
-            if lost:
-                sequence.result.completed = False
-                sequence.result.reason = lost[0]
-        except OperationTimeoutError:
-            result = sequence.result
-            result.completed = False
-            result.reason = (
-                f"wall-clock timeout after {wall_timeout_s:g} s in phase {sequence.phase.value}"
-            )
-            if sequence.phase in (Phase.ARM, Phase.RUNNING, Phase.DISARM):
-                result.reason += _disarm(link)
-            return result
+    def report() -> None:
+        if sequence.phase is not shown["phase"]:
+            shown["phase"] = sequence.phase
+            tell(f"phase {sequence.phase.value}")
+        reached = sequence.result.reached
+        for seq in reached[shown["reached"] :]:
+            tell(f"reached {seq} at t={sequence.sim_time_s:.1f} s")
+        shown["reached"] = len(reached)
+
+    last_heard = [time.monotonic()]
+    lost: list[str] = []
+
+    def step(msg: object, now_s: float) -> list:
+        if msg is None:
+            silent_s = now_s - last_heard[0]
+            if silent_s > link_timeout_s:
+                lost.append(
+                    f"link lost: nothing from system {target_system} for {silent_s:.1f} s "
+                    f"in phase {sequence.phase.value}"
+                )
+                return []
+            out = sequence.tick(now_s)
+        else:
+            if link.is_from_vehicle(msg):
+                last_heard[0] = now_s
+            out = sequence.handle(msg, now_s)
+        report()
+        return out
+
+    link.send_all(sequence.start(time.monotonic()))
+    link.send_all(step(heartbeat, time.monotonic()))
+    try:
+        link.drive(
+            step,
+            lambda: sequence.finished or bool(lost),
+            wall_timeout_s,
+            what="mission run",
+        )
+        if lost:
+            sequence.result.completed = False
+            sequence.result.reason = lost[0]
+    except OperationTimeoutError:
+        result = sequence.result
+        result.completed = False
+        result.reason = (
+            f"wall-clock timeout after {wall_timeout_s:g} s in phase {sequence.phase.value}"
+        )
+        if sequence.phase in (Phase.ARM, Phase.RUNNING, Phase.DISARM):
+            result.reason += _disarm(link)
+        return result
     return sequence.result
 
 

@@ -297,7 +297,7 @@ def run_sitl(
                 processes.insert(0, start(cmd, log_name))
             # While the programs start: the scenario (the programs read the same file and
             # stop on the same error) and the ground-station driver.
-            from gcs.run_mission import run_mission_udp
+            from gcs.run_mission import open_vehicle_link, run_mission_on
             from gcs.run_sequence import RunPlan
             from plant.scenario import ScenarioError, load_scenario
 
@@ -316,16 +316,17 @@ def run_sitl(
                 parameters=parameters,
                 timeout_s=timeout_s,
             )
+            # Bound before the autopilot is ready: its first HEARTBEAT waits in the socket
+            # rather than being lost, which would cost the run a heartbeat period.
+            link = logs.enter_context(
+                open_vehicle_link(
+                    f"udpin:127.0.0.1:{gcs_port}", tlog_path=tlog_path, signing_key=key
+                )
+            )
             _wait_ready(processes[0], out / "autopilot.log")
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
-            result = run_mission_udp(
-                f"udpin:127.0.0.1:{gcs_port}",
-                plan,
-                tlog_path=tlog_path,
-                status=status,
-                signing_key=key,
-            )
+            result = run_mission_on(link, plan, status=status)
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
             for process in processes:  # the autopilot first: the plant waits for it

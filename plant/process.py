@@ -54,7 +54,7 @@ import sys
 import time
 from collections import Counter, deque
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 os.environ.setdefault("MAVLINK20", "1")
 # mavutil loads this dialect when imported ("all" by default, by far the largest); every
@@ -69,9 +69,13 @@ from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_optio
 from plant.obstacles import ObstacleLog
 from plant.program_exit import exit_program
 from plant.scenario import ScenarioError, load_scenario
-from plant.sim import PlantSim, StepOutput
 from plant.sim_control import ControlUrlError, SimControl
 from plant.truth_log import TruthLogWriter
+
+# The simulation core loads its compiled step when imported (numba's start among it): main()
+# imports it once the command line is read and the socket is bound.
+if TYPE_CHECKING:
+    from plant.sim import PlantSim, StepOutput
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "missions" / "default.toml"
 PLANT_COMPONENT_ID = mavutil.mavlink.MAV_COMP_ID_IMU
@@ -591,6 +595,15 @@ def main(argv: list[str] | None = None) -> int:
     except (ControlUrlError, OSError) as exc:
         print(f"otter-plant: {exc}", file=sys.stderr)
         return 2
+    # Bound before the core loads: an autopilot's first HEARTBEAT waits in the socket.
+    conn = mavutil.mavlink_connection(
+        args.listen,
+        source_system=args.system_id,
+        source_component=args.component_id,
+        dialect="common",
+    )
+    from plant.sim import PlantSim
+
     sim = PlantSim(scenario)
     out = sim.initial_output
 
@@ -600,12 +613,6 @@ def main(argv: list[str] | None = None) -> int:
         args.truth_log,
         obstacle_log=obstacle_log(args.obstacle_log, sim),
         impact=scenario.dock is not None,
-    )
-    conn = mavutil.mavlink_connection(
-        args.listen,
-        source_system=args.system_id,
-        source_component=args.component_id,
-        dialect="common",
     )
     link = PlantLink(
         conn,

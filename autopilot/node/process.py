@@ -30,6 +30,7 @@ import select
 import signal
 import struct
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -64,8 +65,9 @@ if TYPE_CHECKING:
 TICK_S = 0.05
 #: Longest wait in select() [s]; also the resolution of stop requests.
 SELECT_TIMEOUT_S = 0.02
-#: Wall time between our HEARTBEATs to the plant while its link is lost [s].
-PLANT_HELLO_LOST_S = 0.2
+#: Wall time between our HEARTBEATs to the plant until it is heard and while its link is lost
+#: [s]: a plant that binds its socket just after our first one was sent starts this soon after.
+PLANT_HELLO_S = 0.2
 #: Largest datagram of batched messages to a ground station [bytes]: one 1500-byte MTU less the
 #: IPv4 and UDP headers, with room for IP options.
 MAX_DATAGRAM_BYTES = 1400
@@ -250,12 +252,10 @@ class AutopilotProcess:
     def step_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
         """Wait for input once and handle everything that arrived."""
         now = time.monotonic()
-        if not self._plant_heard and now - self._last_plant_hello >= 1.0:
-            # The plant (udpin) learns our address from our first packet.
-            self.plant.send(self.node.heartbeat())
-            self._last_plant_hello = now
-        elif self.node.plant_link_lost and now - self._last_plant_hello >= PLANT_HELLO_LOST_S:
-            # A plant started again (a restart) must hear us before it sends anything.
+        # The plant (udpin) learns our address from our first packet; a plant started again
+        # (a restart) must hear us before it sends anything.
+        unheard = not self._plant_heard or self.node.plant_link_lost
+        if unheard and now - self._last_plant_hello >= PLANT_HELLO_S:
             self.plant.send(self.node.heartbeat())
             self._last_plant_hello = now
         readable, _, _ = select.select([self.plant, *self.gcs], [], [], timeout_s)
@@ -419,6 +419,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         if internal is None:
+            process.step_once(0.0)  # the first HEARTBEATs leave before the kernels load
+            _load_kernels_meanwhile()
             while keep_going():
                 process.step_once()
         else:
@@ -431,6 +433,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(sig, handler)
         _report(node, plant, gcs, internal)
     return 0
+
+
+def _load_kernels_meanwhile() -> None:
+    """Load numba and the avoidance's compiled functions in a thread beside the event loop.
+
+    With its own plant process the autopilot has nothing to compute until the plant's first
+    sensors; the plant loads its own kernels meanwhile, on another core. Loaded here, the
+    autopilot's kernels are ready when those sensors come instead of making the lockstep wait
+    for them after. The event loop answers ground stations meanwhile (the loading releases the
+    interpreter lock at every switch interval and in LLVM's calls); a step that needs a
+    kernel still loading waits for numba's compiler lock, so the flight is the same.
+    """
+    from autopilot.avoidance.obstacle_avoidance import warm_up
+
+    threading.Thread(target=warm_up, name="kernel loading", daemon=True).start()
 
 
 def _report(
