@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import socket
@@ -67,6 +68,10 @@ if TYPE_CHECKING:
 STOP_GRACE_S = 5.0
 #: Longest wall-clock wait for the autopilot to be ready [s] (a first run compiles its kernels).
 READY_TIMEOUT_S = 300.0
+#: Wall time between arming attempts while the vehicle's navigation waits for the plant's
+#: first sensors [s]: the plant process may still be loading its kernels when the autopilot is
+#: ready. Simulated time stands still until the boat is armed, so this costs only wall time.
+ARM_RETRY_S = 0.05
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
 
@@ -315,6 +320,8 @@ def run_sitl(
                 tuple(mission.rally),
                 parameters=parameters,
                 timeout_s=timeout_s,
+                arm_retry_s=ARM_RETRY_S,
+                arm_attempts=math.ceil(READY_TIMEOUT_S / ARM_RETRY_S),
             )
             # Bound before the autopilot is ready: its first HEARTBEAT waits in the socket
             # rather than being lost, which would cost the run a heartbeat period.
