@@ -526,7 +526,13 @@ class AutopilotNode:
                 self._time_mark_due = True
 
     def _stream(self, now_usec: int, schedule: TelemetrySchedule | None = None) -> None:
+        # A ground station times an event by the first SYSTEM_TIME after it. While the current
+        # step is answered and a time mark waits for the next one (a plant slow to send it),
+        # a SYSTEM_TIME of the standing time would be taken for the mark: it is left out.
+        mark_waits = self._time_mark_due and self._answered_usec == self.time_usec
         for msg_id in (schedule or self.schedule).due(now_usec):
+            if mark_waits and msg_id == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME:
+                continue
             self._outbox.extend(Outgoing(m, None) for m in self.build(msg_id))
 
     def build(self, msg_id: int) -> list[mavlink.MAVLink_message]:

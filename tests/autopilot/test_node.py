@@ -357,3 +357,28 @@ def test_loiter_is_custom_mode_5_by_command_and_by_set_mode() -> None:
     other = mavlink.MAVLink_set_mode_message(7, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
     node.handle_gcs(as_received(other, *GCS), 0.0)
     assert node.vehicle.mode is Mode.LOITER  # addressed to another system
+
+
+def test_the_first_system_time_after_arming_is_its_step_even_while_the_plant_is_late() -> None:
+    # A ground station times arming (and the mission's completion) by the first SYSTEM_TIME
+    # after it: the step at which the event takes effect, the same in every run of a seed.
+    # Arming between two steps (a node that answers while disarmed, or a lockstep plant's
+    # first steps) waits for the next one; a plant slow to send it leaves simulated time
+    # standing, and the link-clock telemetry of a standing time must not send an earlier
+    # SYSTEM_TIME first.
+    bench = Bench()
+    bench.node = AutopilotNode(pause_when_disarmed=False)
+    answer = bench.feed()
+    while not bench.node.vehicle.nav_ready:
+        bench.step(answer)
+        answer = bench.feed()
+    bench.step(answer)  # the plant has the next step, not sent yet
+    assert bench.ack(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED
+    out: list[mavlink.MAVLink_message] = []
+    for link_time_s in (10.0, 10.1, 11.2, 12.3):  # the node's link timers while it waits
+        out += [o.message for o in bench.node.tick(link_time_s)]
+    bench.telemetry.clear()
+    assert bench.feed() is not None
+    out += bench.telemetry
+    times_ms = [m.time_boot_ms for m in out if m.get_type() == "SYSTEM_TIME"]
+    assert times_ms and times_ms[0] == bench.plant.time_usec // 1000
