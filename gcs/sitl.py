@@ -7,8 +7,9 @@ controller, upload, MISSION_START, arm, log until complete or timeout, disarm), 
 and writes into DIR:
 
 - ``run.tlog``: every MAVLink message the ground station received;
-- ``truth.csv``: the plant's true state every step;
-- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`);
+- ``truth.csv``: the plant's true state every step, up to the mission's completion
+  (:mod:`gcs.log_end`: the same seed gives the same file);
+- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`), as long;
 - ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
 - the plots of :func:`gcs.plot.plot_run` (unless ``--no-plots``);
 - ``plant.log``, ``autopilot.log``: the two programs' stderr.
@@ -339,9 +340,12 @@ def run_sitl(
             for process in processes:  # the autopilot first: the plant waits for it
                 stop_program(process)
     from gcs.docking_metrics import load_impacts
+    from gcs.log_end import end_logs_at
     from gcs.summary import summarize
     from plant.obstacles import load_obstacle_log
 
+    if result.completed and result.t_complete_s is not None:
+        end_logs_at((truth_path, obstacles_path), result.t_complete_s)
     rows = truth_rows(truth_path)
     obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(

@@ -3,7 +3,8 @@
 The thesis mission (Torvund 2020, ch. 5) with each course controller must complete with
 every waypoint reached in order, the thesis' requirements (1.7) met and the boat docked on the
 berth (position within 0.2 m, heading within 5 deg, impact at most 0.2 m/s), judged from the
-plant's true state; the same seed must give the same summary twice, and the in-process
+plant's true state; the same seed must give the same summary and the same logs twice (however
+late the ground station disarms after the completion), and the in-process
 Monte-Carlo path and the plant inside the autopilot (``--plant internal``) must give the same
 summary as the UDP path.
 """
@@ -23,7 +24,7 @@ from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
 from gcs.inprocess import run_in_process
 from gcs.metrics import load_truth
 from gcs.mission_file import read_mission_file
-from gcs.run_sequence import RunPlan
+from gcs.run_sequence import MISSION_STATE_COMPLETE, RunPlan, RunSequence
 from gcs.sitl import run_sitl, truth_rows
 from gcs.summary import comparable, summarize
 from plant.scenario import load_scenario
@@ -31,7 +32,7 @@ from plant.scenario import load_scenario
 MISSION = Path("missions/thesis.waypoints")
 SCENARIO = Path("missions/thesis_case2.toml")  # strong current: the harder case
 
-# One worker flies the module's five missions (the fixture) for all of its tests.
+# One worker flies the module's six missions (the fixture) for all of its tests.
 pytestmark = [pytest.mark.slow, pytest.mark.longest, pytest.mark.xdist_group("sitl_runs")]
 
 
@@ -45,8 +46,25 @@ def sitl_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     runs["stc_internal"] = run_sitl(
         MISSION, SCENARIO, "stc", out / "stc_internal", quiet=True, plant="internal"
     )
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(RunSequence, "handle", _slow_at_completion(RunSequence.handle))
+        runs["stc_slow_gcs"] = run_sitl(
+            MISSION, SCENARIO, "stc", out / "stc_slow_gcs", quiet=True, plant="internal"
+        )
     runs["_dir"] = out
     return runs
+
+
+def _slow_at_completion(handle):
+    """RunSequence.handle of a ground station that loses the CPU for half a second when it
+    reads the mission's completion: the lockstep runs on meanwhile, before it disarms."""
+
+    def slow(sequence: RunSequence, msg, now_s: float):
+        if msg.get_type() == "MISSION_CURRENT" and msg.mission_state == MISSION_STATE_COMPLETE:
+            time.sleep(0.5)
+        return handle(sequence, msg, now_s)
+
+    return slow
 
 
 @pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
@@ -75,6 +93,22 @@ def test_same_seed_gives_identical_summaries(sitl_runs: dict) -> None:
     assert comparable(sitl_runs["stc"]) == comparable(sitl_runs["stc_again"])
 
 
+def test_same_seed_gives_identical_logs_however_late_the_ground_station_disarms(
+    sitl_runs: dict,
+) -> None:
+    # The logs end at the mission's completion, not where the disarm caught the lockstep up:
+    # byte for byte the same over UDP twice, with the plant inside, and with a slow station.
+    folder = sitl_runs["_dir"]
+    for name in ("truth.csv", "obstacles.csv"):
+        first = (folder / "stc" / name).read_bytes()
+        for run in ("stc_again", "stc_internal", "stc_slow_gcs"):
+            assert (folder / run / name).read_bytes() == first, (run, name)
+    t_end = truth_rows(folder / "stc" / "truth.csv")[-1, 0]
+    s = sitl_runs["stc"]
+    assert t_end == pytest.approx(s["duration_s"] + 0.02)  # armed at the second step
+    assert comparable(sitl_runs["stc_slow_gcs"]) == comparable(s)
+
+
 def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
     scenario = load_scenario(SCENARIO)
     mission = read_mission_file(MISSION)
@@ -99,18 +133,15 @@ def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
 
 
 def test_plant_inside_the_autopilot_flies_the_udp_flight(sitl_runs: dict) -> None:
-    # Same summary, and the same true states bit for bit until the shorter log ends: after
-    # mission complete the boat goes on until the ground station's disarm pauses it, at a
-    # moment of the wall clock.
+    # Same summary, and the same true states bit for bit.
     internal, udp = sitl_runs["stc_internal"], sitl_runs["stc"]
     assert internal["completed"], internal["reason"]
     assert comparable(internal) == comparable(udp)
     folder = sitl_runs["_dir"] / "stc_internal"
     rows_internal = truth_rows(folder / "truth.csv")
     rows_udp = truth_rows(sitl_runs["_dir"] / "stc" / "truth.csv")
-    n = min(len(rows_internal), len(rows_udp))
-    assert rows_udp[n - 1, 0] > udp["duration_s"]  # the whole flight is compared
-    np.testing.assert_array_equal(rows_internal[:n], rows_udp[:n])
+    assert rows_udp[-1, 0] > udp["duration_s"]  # the whole flight is compared
+    np.testing.assert_array_equal(rows_internal, rows_udp)
     files = {p.name for p in folder.iterdir()}
     assert {"run.tlog", "truth.csv", "summary.json", "track.png", "autopilot.log"} <= files
     assert "plant.log" not in files
