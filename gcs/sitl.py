@@ -7,8 +7,9 @@ controller, upload, MISSION_START, arm, log until complete or timeout, disarm), 
 and writes into DIR:
 
 - ``run.tlog``: every MAVLink message the ground station received;
-- ``truth.csv``: the plant's true state every step;
-- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`);
+- ``truth.csv``: the plant's true state every step, up to the mission's completion
+  (:mod:`gcs.log_end`: the same seed gives the same file);
+- ``obstacles.csv``: where the obstacles really were (:mod:`plant.obstacles`), as long;
 - ``summary.json``: see :data:`gcs.summary.SUMMARY_KEYS` (errors from the true state);
 - the plots of :func:`gcs.plot.plot_run` (unless ``--no-plots``);
 - ``plant.log``, ``autopilot.log``: the two programs' stderr.
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import socket
@@ -67,6 +69,10 @@ if TYPE_CHECKING:
 STOP_GRACE_S = 5.0
 #: Longest wall-clock wait for the autopilot to be ready [s] (a first run compiles its kernels).
 READY_TIMEOUT_S = 300.0
+#: Wall time between arming attempts while the vehicle's navigation waits for the plant's
+#: first sensors [s]: the plant process may still be loading its kernels when the autopilot is
+#: ready. Simulated time stands still until the boat is armed, so this costs only wall time.
+ARM_RETRY_S = 0.05
 #: Where the plant runs: its own process over UDP, or inside the autopilot (``--sim``).
 PLANT_MODES = ("udp", "internal")
 
@@ -297,7 +303,7 @@ def run_sitl(
                 processes.insert(0, start(cmd, log_name))
             # While the programs start: the scenario (the programs read the same file and
             # stop on the same error) and the ground-station driver.
-            from gcs.run_mission import run_mission_udp
+            from gcs.run_mission import open_vehicle_link, run_mission_on
             from gcs.run_sequence import RunPlan
             from plant.scenario import ScenarioError, load_scenario
 
@@ -315,25 +321,31 @@ def run_sitl(
                 tuple(mission.rally),
                 parameters=parameters,
                 timeout_s=timeout_s,
+                arm_retry_s=ARM_RETRY_S,
+                arm_attempts=math.ceil(READY_TIMEOUT_S / ARM_RETRY_S),
+            )
+            # Bound before the autopilot is ready: its first HEARTBEAT waits in the socket
+            # rather than being lost, which would cost the run a heartbeat period.
+            link = logs.enter_context(
+                open_vehicle_link(
+                    f"udpin:127.0.0.1:{gcs_port}", tlog_path=tlog_path, signing_key=key
+                )
             )
             _wait_ready(processes[0], out / "autopilot.log")
             wall0 = time.perf_counter()
             status = None if quiet else (lambda text: print(f"otter-sitl: {text}", file=sys.stderr))
-            result = run_mission_udp(
-                f"udpin:127.0.0.1:{gcs_port}",
-                plan,
-                tlog_path=tlog_path,
-                status=status,
-                signing_key=key,
-            )
+            result = run_mission_on(link, plan, status=status)
             wall = result.link_duration_s() or (time.perf_counter() - wall0)
         finally:
             for process in processes:  # the autopilot first: the plant waits for it
                 stop_program(process)
     from gcs.docking_metrics import load_impacts
+    from gcs.log_end import end_logs_at
     from gcs.summary import summarize
     from plant.obstacles import load_obstacle_log
 
+    if result.completed and result.t_complete_s is not None:
+        end_logs_at((truth_path, obstacles_path), result.t_complete_s)
     rows = truth_rows(truth_path)
     obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
