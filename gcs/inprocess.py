@@ -7,8 +7,10 @@ Monte-Carlo runs, far faster than the three processes over UDP, and it gives
 the same summary for the same seed (``tests/sitl/test_sitl_runs.py`` checks it against
 ``otter-sitl``):
 
-- the plant's messages are built by ``plant.hil`` with their floats rounded to float32, as
-  the wire does; the node rounds its actuator commands the same way;
+- the plant's sensors reach the node as the fields of its HIL messages, built by
+  ``plant.hil`` with their floats rounded to float32 as the wire does
+  (:class:`autopilot.node.internal_plant.InternalPlant`); the node rounds its actuator
+  commands the same way;
 - messages from the ground station to the vehicle are packed and parsed
   (``gcs.mavlink_wire.as_received``), exactly what the UDP path delivers; they are few;
 - messages from the vehicle to the ground station only get a header (the ground station
@@ -213,7 +215,7 @@ def run_in_process(
             link_t = plant.time_s + pause_offset
             to_gcs(node.tick(link_t), link_t)
             to_vehicle(sequence.tick(link_t), link_t)
-            internal.accept(node.release_actuator())
+            internal.accept(node.release_commands())
             to_gcs(node.drain(), link_t)
         if sequence.finished or not internal.answer_due:
             break

@@ -32,6 +32,7 @@ import functools
 import math
 import struct
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -111,6 +112,148 @@ def _barometer_fields(pressure_alt_m: float, temperature_degC: float) -> tuple[f
     )
 
 
+class HilSensorFields(NamedTuple):
+    """The fields of a HIL_SENSOR in the dialect's order, floats as float32 on the wire.
+
+    A message for the node without the message object: it reads the same attributes from
+    either (``get_type`` included), so both carry exactly the same values.
+    """
+
+    time_usec: int
+    xacc: float
+    yacc: float
+    zacc: float
+    xgyro: float
+    ygyro: float
+    zgyro: float
+    xmag: float
+    ymag: float
+    zmag: float
+    abs_pressure: float
+    diff_pressure: float
+    pressure_alt: float
+    temperature: float
+    fields_updated: int
+    id: int
+
+    def get_type(self) -> str:
+        """The MAVLink message name."""
+        return "HIL_SENSOR"
+
+    def message(self) -> mavlink2.MAVLink_hil_sensor_message:
+        """The message object carrying these fields."""
+        return mavlink2.MAVLink_hil_sensor_message(*self)
+
+
+class HilGpsFields(NamedTuple):
+    """The fields of a HIL_GPS in the dialect's order (see :class:`HilSensorFields`)."""
+
+    time_usec: int
+    fix_type: int
+    lat: int
+    lon: int
+    alt: int
+    eph: int
+    epv: int
+    vel: int
+    vn: int
+    ve: int
+    vd: int
+    cog: int
+    satellites_visible: int
+    id: int
+    yaw: int
+
+    def get_type(self) -> str:
+        """The MAVLink message name."""
+        return "HIL_GPS"
+
+    def message(self) -> mavlink2.MAVLink_hil_gps_message:
+        """The message object carrying these fields."""
+        return mavlink2.MAVLink_hil_gps_message(*self)
+
+
+class AttitudeFields(NamedTuple):
+    """The fields of an ATTITUDE in the dialect's order (see :class:`HilSensorFields`)."""
+
+    time_boot_ms: int
+    roll: float
+    pitch: float
+    yaw: float
+    rollspeed: float
+    pitchspeed: float
+    yawspeed: float
+
+    def get_type(self) -> str:
+        """The MAVLink message name."""
+        return "ATTITUDE"
+
+    def message(self) -> mavlink2.MAVLink_attitude_message:
+        """The message object carrying these fields."""
+        return mavlink2.MAVLink_attitude_message(*self)
+
+
+class LandingTargetFields(NamedTuple):
+    """The fields of a LANDING_TARGET in the dialect's order (see :class:`HilSensorFields`)."""
+
+    time_usec: int
+    target_num: int
+    frame: int
+    angle_x: float
+    angle_y: float
+    distance: float
+    size_x: float
+    size_y: float
+    x: float
+    y: float
+    z: float
+    q: list[float]
+    type: int
+    position_valid: int
+
+    def get_type(self) -> str:
+        """The MAVLink message name."""
+        return "LANDING_TARGET"
+
+    def message(self) -> mavlink2.MAVLink_landing_target_message:
+        """The message object carrying these fields."""
+        return mavlink2.MAVLink_landing_target_message(*self)
+
+
+#: A plant step's sensors to the autopilot: the fields of a message, or the message itself.
+SensorRecord = (
+    HilSensorFields
+    | HilGpsFields
+    | AttitudeFields
+    | LandingTargetFields
+    | mavlink2.MAVLink_obstacle_distance_message
+)
+_FIELD_RECORDS = (HilSensorFields, HilGpsFields, AttitudeFields, LandingTargetFields)
+
+
+def hil_sensor_fields(
+    reading: ImuReading,
+    *,
+    pressure_alt_m: float = 0.0,
+    temperature_degC: float = _ISA_T0_DEGC,
+    sensor_id: int = 0,
+) -> HilSensorFields:
+    """The HIL_SENSOR fields of one IMU reading (see :func:`hil_sensor_from_imu`)."""
+    # Round to float32 here, as the wire does, so that what is handed over in memory (the
+    # in-process runs) carries exactly what the autopilot would parse from UDP. tolist() hands
+    # struct Python floats (same values; indexing the arrays would make numpy scalars).
+    ax, ay, az, wx, wy, wz, mx, my, mz = _FLOAT32_X9.unpack(
+        _FLOAT32_X9.pack(
+            *reading.accel_b.tolist(), *reading.gyro_b.tolist(), *reading.mag_b.tolist()
+        )
+    )
+    p_abs, p_alt, temp = _barometer_fields(pressure_alt_m, temperature_degC)
+    return HilSensorFields(
+        int(reading.time_usec), ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, 0.0, p_alt, temp,
+        HIL_SENSOR_FIELDS_UPDATED, sensor_id,
+    )  # fmt: skip
+
+
 def hil_sensor_from_imu(
     reading: ImuReading,
     *,
@@ -131,22 +274,12 @@ def hil_sensor_from_imu(
     sensor_id : int
         HIL_SENSOR.id, 0 for the first IMU.
     """
-    # Round to float32 here, as the wire does, so that a message handed over in memory (the
-    # in-process Monte-Carlo) carries exactly what the autopilot would parse from UDP. tolist()
-    # hands struct Python floats (same values; indexing the arrays would make numpy scalars).
-    ax, ay, az, wx, wy, wz, mx, my, mz = _FLOAT32_X9.unpack(
-        _FLOAT32_X9.pack(
-            *reading.accel_b.tolist(), *reading.gyro_b.tolist(), *reading.mag_b.tolist()
-        )
-    )
-    p_abs, p_alt, temp = _barometer_fields(pressure_alt_m, temperature_degC)
-    # Positional, in the dialect's field order (a third cheaper than keywords on the 50 Hz path):
-    # time_usec, acc, gyro, mag, abs_pressure, diff_pressure, pressure_alt, temperature,
-    # fields_updated, id.
-    return mavlink2.MAVLink_hil_sensor_message(
-        int(reading.time_usec), ax, ay, az, wx, wy, wz, mx, my, mz, p_abs, 0.0, p_alt, temp,
-        HIL_SENSOR_FIELDS_UPDATED, sensor_id,
-    )  # fmt: skip
+    return hil_sensor_fields(
+        reading,
+        pressure_alt_m=pressure_alt_m,
+        temperature_degC=temperature_degC,
+        sensor_id=sensor_id,
+    ).message()
 
 
 def _cdeg_0_35999(angle_rad: float) -> int:
@@ -159,6 +292,38 @@ def _clamp_int16(value_cm: float) -> int:
     if c > _INT16_MAX:
         return _INT16_MAX
     return c if c >= -_INT16_MAX else -_INT16_MAX
+
+
+def hil_gps_fields(
+    reading: GnssReading,
+    *,
+    fix_type: int = mavlink2.GPS_FIX_TYPE_RTK_FIXED,
+    eph: int = 80,
+    epv: int = 120,
+    satellites_visible: int = 20,
+    gps_id: int = 0,
+) -> HilGpsFields:
+    """The HIL_GPS fields of one GNSS/INS reading (see :func:`hil_gps_from_gnss`)."""
+    yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
+    # Python floats: round() of a numpy scalar costs ten times more (same result).
+    v = reading.vel_ned.tolist()
+    return HilGpsFields(
+        int(reading.time_usec),  # time_usec
+        fix_type,
+        round(math.degrees(reading.lat_rad) * 1e7),  # lat
+        round(math.degrees(reading.lon_rad) * 1e7),  # lon
+        round(reading.alt_m * 1e3),  # alt
+        eph,
+        epv,
+        min(_UINT16_MAX - 1, round(reading.sog_mps * 100.0)),  # vel
+        _clamp_int16(v[0] * 100.0),  # vn
+        _clamp_int16(v[1] * 100.0),  # ve
+        _clamp_int16(v[2] * 100.0),  # vd
+        _cdeg_0_35999(reading.cog_rad),  # cog
+        satellites_visible,
+        gps_id,  # id
+        yaw_cdeg if yaw_cdeg != 0 else 36000,  # yaw
+    )
 
 
 def hil_gps_from_gnss(
@@ -190,27 +355,28 @@ def hil_gps_from_gnss(
     ``cog`` is in centidegrees 0..35999; ``yaw`` (the dual-antenna heading) likewise, except
     that north is sent as 36000 because 0 means "not available".
     """
-    yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
-    # Python floats: round() of a numpy scalar costs ten times more (same result).
-    v = reading.vel_ned.tolist()
-    # Positional, in the dialect's field order (keywords cost a third more).
-    return mavlink2.MAVLink_hil_gps_message(
-        int(reading.time_usec),  # time_usec
-        fix_type,
-        round(math.degrees(reading.lat_rad) * 1e7),  # lat
-        round(math.degrees(reading.lon_rad) * 1e7),  # lon
-        round(reading.alt_m * 1e3),  # alt
-        eph,
-        epv,
-        min(_UINT16_MAX - 1, round(reading.sog_mps * 100.0)),  # vel
-        _clamp_int16(v[0] * 100.0),  # vn
-        _clamp_int16(v[1] * 100.0),  # ve
-        _clamp_int16(v[2] * 100.0),  # vd
-        _cdeg_0_35999(reading.cog_rad),  # cog
-        satellites_visible,
-        gps_id,  # id
-        yaw_cdeg if yaw_cdeg != 0 else 36000,  # yaw
-    )
+    return hil_gps_fields(
+        reading,
+        fix_type=fix_type,
+        eph=eph,
+        epv=epv,
+        satellites_visible=satellites_visible,
+        gps_id=gps_id,
+    ).message()
+
+
+def attitude_fields(reading: GnssReading, gyro_b: np.ndarray) -> AttitudeFields:
+    """The ATTITUDE fields of a GNSS/INS reading (see :func:`attitude_from_ins`)."""
+    roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
+        _FLOAT32_X6.pack(
+            reading.roll_rad,
+            reading.pitch_rad,
+            reading.heading_rad,
+            # Python floats from an array: unpacking it would make numpy scalars, slowly
+            *(gyro_b.tolist() if type(gyro_b) is np.ndarray else gyro_b),
+        )
+    )  # float32 as on the wire (see hil_sensor_fields)
+    return AttitudeFields((int(reading.time_usec) // 1000) & 0xFFFFFFFF, roll, pitch, yaw, p, q, r)
 
 
 def attitude_from_ins(
@@ -226,29 +392,12 @@ def attitude_from_ins(
         Body rates p, q, r [rad/s] for rollspeed/pitchspeed/yawspeed (the IMU sample of the
         same time).
     """
-    roll, pitch, yaw, p, q, r = _FLOAT32_X6.unpack(
-        _FLOAT32_X6.pack(
-            reading.roll_rad,
-            reading.pitch_rad,
-            reading.heading_rad,
-            # Python floats from an array: unpacking it would make numpy scalars, slowly
-            *(gyro_b.tolist() if type(gyro_b) is np.ndarray else gyro_b),
-        )
-    )  # float32 as on the wire (see hil_sensor_from_imu)
-    # time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed (dialect order)
-    return mavlink2.MAVLink_attitude_message(
-        (int(reading.time_usec) // 1000) & 0xFFFFFFFF, roll, pitch, yaw, p, q, r
-    )
+    return attitude_fields(reading, gyro_b).message()
 
 
-def landing_target_from_camera(
-    reading: DockCameraReading,
-) -> mavlink2.MAVLink_landing_target_message:
-    """LANDING_TARGET (positional form) from one dock camera frame.
-
-    ``angle_x`` / ``angle_y`` carry the bearing and elevation of the berth point [rad] for
-    readers of the angular form; floats are rounded to float32 as on the wire.
-    """
+def landing_target_fields(reading: DockCameraReading) -> LandingTargetFields:
+    """The LANDING_TARGET fields of one dock camera frame (see
+    :func:`landing_target_from_camera`)."""
     x, y, z, yaw, distance = (
         reading.x_m,
         reading.y_m,
@@ -262,12 +411,51 @@ def landing_target_from_camera(
     f = _FLOAT32_X9.unpack(
         _FLOAT32_X9.pack(angle_x, angle_y, distance, x, y, z, *q[:1], *q[3:], 0.0)
     )
-    # time_usec, target_num, frame, angle_x, angle_y, distance, size_x, size_y, x, y, z, q,
-    # type, position_valid (dialect order)
-    return mavlink2.MAVLink_landing_target_message(
+    return LandingTargetFields(
         int(reading.time_usec), 0, mavlink2.MAV_FRAME_BODY_FRD, f[0], f[1], f[2], 0.0, 0.0,
         f[3], f[4], f[5], [f[6], 0.0, 0.0, f[7]], mavlink2.LANDING_TARGET_TYPE_VISION_FIDUCIAL, 1,
     )  # fmt: skip
+
+
+def landing_target_from_camera(
+    reading: DockCameraReading,
+) -> mavlink2.MAVLink_landing_target_message:
+    """LANDING_TARGET (positional form) from one dock camera frame.
+
+    ``angle_x`` / ``angle_y`` carry the bearing and elevation of the berth point [rad] for
+    readers of the angular form; floats are rounded to float32 as on the wire.
+    """
+    return landing_target_fields(reading).message()
+
+
+def sensor_records(
+    imu: ImuReading | None,
+    gnss: GnssReading | None,
+    *,
+    pressure_alt_m: float = 0.0,
+    radar: RadarScan | None = None,
+    camera: DockCameraReading | None = None,
+) -> list[SensorRecord]:
+    """Every message due for one plant step, in sending order, as the fields it carries
+    (OBSTACLE_DISTANCE as its message object).
+
+    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading), then
+    LANDING_TARGET (if a dock camera frame) and OBSTACLE_DISTANCE (if a radar scan). ATTITUDE
+    needs body rates: it takes them from the IMU reading of the same step, or zeros when the
+    GNSS sample falls between IMU samples.
+    """
+    out: list[SensorRecord] = []
+    if imu is not None:
+        out.append(hil_sensor_fields(imu, pressure_alt_m=pressure_alt_m))
+    if gnss is not None:
+        out.append(hil_gps_fields(gnss))
+        gyro = imu.gyro_b if imu is not None else np.zeros(3)
+        out.append(attitude_fields(gnss, gyro))
+    if camera is not None:
+        out.append(landing_target_fields(camera))
+    if radar is not None:
+        out.append(obstacle_distance_message(radar))
+    return out
 
 
 def sensor_messages(
@@ -278,25 +466,14 @@ def sensor_messages(
     radar: RadarScan | None = None,
     camera: DockCameraReading | None = None,
 ) -> list[mavlink2.MAVLink_message]:
-    """Every message due for one plant step, in sending order.
-
-    HIL_SENSOR (if an IMU reading), then HIL_GPS and ATTITUDE (if a GNSS reading), then
-    LANDING_TARGET (if a dock camera frame) and OBSTACLE_DISTANCE (if a radar scan). ATTITUDE
-    needs body rates: it takes them from the IMU reading of the same step, or zeros when the
-    GNSS sample falls between IMU samples.
-    """
-    out: list[mavlink2.MAVLink_message] = []
-    if imu is not None:
-        out.append(hil_sensor_from_imu(imu, pressure_alt_m=pressure_alt_m))
-    if gnss is not None:
-        out.append(hil_gps_from_gnss(gnss))
-        gyro = imu.gyro_b if imu is not None else np.zeros(3)
-        out.append(attitude_from_ins(gnss, gyro))
-    if camera is not None:
-        out.append(landing_target_from_camera(camera))
-    if radar is not None:
-        out.append(obstacle_distance_message(radar))
-    return out
+    """Every message due for one plant step, in sending order (:func:`sensor_records` as
+    message objects)."""
+    return [
+        r.message() if isinstance(r, _FIELD_RECORDS) else r
+        for r in sensor_records(
+            imu, gnss, pressure_alt_m=pressure_alt_m, radar=radar, camera=camera
+        )
+    ]
 
 
 def actuator_controls_message(

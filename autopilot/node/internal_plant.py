@@ -8,10 +8,12 @@ by compiling the physics into the autopilot binary (``--model rover``, SIM_Rover
 MAVLink for the ground stations only; this is the same arrangement, opt-in:
 
 - the plant core (:class:`plant.sim.PlantSim`, the scenario, its seed) steps inside this
-  process, and its sensors reach the node as the very HIL message objects the in-process
-  Monte-Carlo uses (:func:`plant.hil.sensor_messages`: floats rounded to float32 as on the
-  wire), so the node, vehicle, filter, guidance and controllers run exactly as over UDP and
-  the flight is bit for bit the one of the three programs (``tests/sitl/test_sitl_runs.py``);
+  process, and its sensors reach the node as the fields of the HIL messages, without the
+  message objects (:func:`plant.hil.sensor_records`: floats rounded to float32 as on the
+  wire); the node's handlers of those messages take them, and answer with the two float32
+  commands instead of a HIL_ACTUATOR_CONTROLS. The node, vehicle, filter, guidance and
+  controllers run exactly as over UDP and the flight is bit for bit the one of the three
+  programs (``tests/sitl/test_sitl_runs.py``);
 - the ground stations talk to it over UDP as to any ``otter-autopilot``;
 - lockstep: the plant steps as soon as the node answers and stands still while the node
   withholds its answer (disarmed), as the UDP plant does; ``--speed X`` steps on the wall clock
@@ -27,15 +29,16 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from autopilot.node.node import AutopilotNode, mavlink
+from autopilot.node.node import AutopilotNode
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
-from plant.hil import sensor_messages
+from plant.hil import sensor_records
 from plant.process import command_is_stale, obstacle_log
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput
 from plant.truth_log import TruthLogWriter
 
-_Answer = mavlink.MAVLink_hil_actuator_controls_message
+#: The node's answer to a step: the propeller commands (left, right) in [-1, 1].
+_Answer = tuple[float, float]
 
 #: Wall time between two looks at the ground-station sockets while the simulation runs [s].
 #: The flight does not depend on the ground station while it runs (commands that change it,
@@ -45,9 +48,9 @@ GCS_POLL_S = 0.002
 
 
 class InternalPlant:
-    """The plant core wired to an :class:`AutopilotNode` by message objects: the one lockstep
-    composition of the two, used by ``otter-autopilot --sim`` and the in-process Monte-Carlo
-    (``gcs.inprocess``).
+    """The plant core wired to an :class:`AutopilotNode` by the fields of the HIL messages:
+    the one lockstep composition of the two, used by ``otter-autopilot --sim`` and the
+    in-process Monte-Carlo (``gcs.inprocess``).
 
     Parameters
     ----------
@@ -98,10 +101,10 @@ class InternalPlant:
 
     def _deliver(self) -> _Answer | None:
         """The current step's sensors to the node, in the UDP plant's sending order; the
-        node's HIL_ACTUATOR_CONTROLS answer, or None while it withholds it."""
+        node's commands, or None while it withholds them."""
         out = self._out
-        return self.node.handle_plant_messages(
-            sensor_messages(
+        return self.node.handle_plant_step(
+            sensor_records(
                 out.imu,
                 out.gnss,
                 pressure_alt_m=self._pressure_alt_m,
@@ -111,8 +114,8 @@ class InternalPlant:
         )
 
     def accept(self, answer: _Answer | None) -> None:
-        """An answer the node released outside :meth:`_deliver` (after a ground-station
-        message armed the boat, or on a link timer)."""
+        """Commands the node released outside :meth:`_deliver` (after a ground-station
+        message armed the boat, or on a link timer: :meth:`AutopilotNode.release_commands`)."""
         if answer is not None:
             self._answer = answer
 
@@ -127,12 +130,12 @@ class InternalPlant:
         answer = self._answer
         if answer is None:
             raise RuntimeError("lockstep step without the autopilot's answer")
-        self._advance(answer.controls[0], answer.controls[1])
+        self._advance(*answer)
 
     def step_realtime(self) -> None:
         """Integrate one step with the last command (zero once stale), deliver the sensors."""
         if self._answer is not None:
-            self._command = (self._answer.controls[0], self._answer.controls[1])
+            self._command = self._answer
             self._command_usec = self.sim.time_usec
         stale = command_is_stale(self._command_usec, self.sim.time_usec)
         if stale and self._command_usec is not None:

@@ -20,8 +20,12 @@ does not wait) shows itself by sending the next step while the answer to the las
 withheld, which a lockstep plant never does: from then on every step is answered, so that the
 boat is controlled and its telemetry flows while the plant's time runs on.
 
-The same node runs in the ``otter-autopilot`` process (UDP) and in the in-process
-Monte-Carlo (message objects), so both paths execute identical code.
+The same node runs in the ``otter-autopilot`` process (UDP) and in the in-process runs
+(``--sim`` and the Monte-Carlo), so both paths execute identical code. In process the plant's
+sensors arrive as the fields of their messages (``plant.hil.sensor_records``, float32 as on
+the wire) and the answer is the two commands (:meth:`AutopilotNode.handle_plant_step`,
+:meth:`AutopilotNode.release_commands`); the handlers read the same attributes from a field
+record as from a message, so every check, counter and the lockstep pause are the same code.
 """
 
 from __future__ import annotations
@@ -80,6 +84,13 @@ from autopilot.vehicle.vehicle import (
     StatusText,
     TimeMark,
     Vehicle,
+)
+from plant.hil import (
+    AttitudeFields,
+    HilGpsFields,
+    HilSensorFields,
+    LandingTargetFields,
+    SensorRecord,
 )
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
@@ -229,6 +240,10 @@ class AutopilotNode:
         self.counters = NodeCounters()
         self.time_usec = -1
         self._answered_usec = -1
+        # the answer to the step of _answered_usec: its commands, its arming state, its
+        # HIL_ACTUATOR_CONTROLS (built when a message is asked for)
+        self._commands: tuple[float, float] | None = None
+        self._answer_base_mode = 0
         self._answer: mavlink.MAVLink_message | None = None
         self._outbox: list[Outgoing] = []
         self._pending_events: list[Outgoing] = []
@@ -279,6 +294,37 @@ class AutopilotNode:
     # ------------------------------------------------------------------ plant side
     def handle_plant(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
         """Process a message from the plant; returns the actuator answer, if one is due."""
+        return None if self._plant_input(msg) is None else self._answer_message()
+
+    def handle_plant_messages(
+        self, messages: Iterable[mavlink.MAVLink_message]
+    ) -> mavlink.MAVLink_message | None:
+        """The messages of one plant step, in order (what one plant datagram carries); the
+        actuator answer one of them produced, if any."""
+        return None if self.handle_plant_step(messages) is None else self._answer_message()
+
+    def handle_plant_step(
+        self, records: Iterable[SensorRecord | mavlink.MAVLink_message]
+    ) -> tuple[float, float] | None:
+        """The messages of one plant step, in order, as message objects or as the fields they
+        carry (``plant.hil.sensor_records``: the in-process plant builds no message); the
+        propeller commands (left, right) in [-1, 1], float32 as HIL_ACTUATOR_CONTROLS carries
+        them, if one of them was answered.
+
+        Each record goes through the handler of its message: the same checks, counters and
+        lockstep pause as a message from UDP.
+        """
+        commands = None
+        for record in records:
+            answered = self._plant_input(record)
+            if answered is not None:
+                commands = answered
+        return commands
+
+    def _plant_input(
+        self, msg: SensorRecord | mavlink.MAVLink_message
+    ) -> tuple[float, float] | None:
+        """One plant message (or its fields) to its handler; the commands if it was answered."""
         kind = msg.get_type()
         if kind == "HIL_SENSOR":
             return self._on_sensor(msg)
@@ -287,31 +333,23 @@ class AutopilotNode:
         elif kind == "OBSTACLE_DISTANCE":
             self._on_obstacle_distance(msg)
         elif kind == "ATTITUDE":
-            try:
-                sample = AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
-            except MeasurementError:
-                self.counters.bad_sensor += 1  # NaN/Inf attitude
-                return None
-            self.vehicle.handle_attitude(sample)
+            self._on_attitude(msg)
         elif kind == "LANDING_TARGET":
             self._on_landing_target(msg)
         else:
             self.counters.foreign += 1
         return None
 
-    def handle_plant_messages(
-        self, messages: Iterable[mavlink.MAVLink_message]
-    ) -> mavlink.MAVLink_message | None:
-        """The messages of one plant step, in order (what one plant datagram carries); the
-        actuator answer one of them produced, if any."""
-        answer = None
-        for msg in messages:
-            reply = self.handle_plant(msg)
-            if reply is not None:
-                answer = reply
-        return answer
+    def _on_attitude(self, msg: AttitudeFields | mavlink.MAVLink_message) -> None:
+        """The INS roll and pitch."""
+        try:
+            sample = AttitudeSample(msg.time_boot_ms * 1e-3, float(msg.roll), float(msg.pitch))
+        except MeasurementError:
+            self.counters.bad_sensor += 1  # NaN/Inf attitude
+            return
+        self.vehicle.handle_attitude(sample)
 
-    def _on_landing_target(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_landing_target(self, msg: LandingTargetFields | mavlink.MAVLink_message) -> None:
         """The dock camera's berth fix (positional LANDING_TARGET in MAV_FRAME_BODY_FRD)."""
         if msg.position_valid != 1 or msg.frame != mavlink.MAV_FRAME_BODY_FRD:
             self.counters.foreign += 1
@@ -322,7 +360,7 @@ class AutopilotNode:
             return
         self.vehicle.handle_landing_target(msg.time_usec * 1e-6, x, y)
 
-    def _on_gps(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_gps(self, msg: HilGpsFields | mavlink.MAVLink_message) -> None:
         if msg.fix_type < mavlink.GPS_FIX_TYPE_3D_FIX:
             return
         lat_deg, lon_deg = msg.lat * 1e-7, msg.lon * 1e-7
@@ -373,14 +411,16 @@ class AutopilotNode:
             msg.min_distance * 0.01,
         )
 
-    def _on_sensor(self, msg: mavlink.MAVLink_message) -> mavlink.MAVLink_message | None:
+    def _on_sensor(
+        self, msg: HilSensorFields | mavlink.MAVLink_message
+    ) -> tuple[float, float] | None:
         t_usec = int(msg.time_usec)
         if t_usec == self.time_usec:
             # The plant repeated a step (lost answer, or we paused): answer once released.
             self._plant_step_heard()
             if self._answered_usec == t_usec:
-                return self._answer
-            return self.release_actuator()
+                return self._commands
+            return self.release_commands()
         if t_usec < self.time_usec:
             if not self._plant_lost:
                 self.counters.stale_sensor += 1
@@ -399,7 +439,7 @@ class AutopilotNode:
         # One array for both vectors: making an array costs more than taking two views of it.
         imu = np.array(values)
         self.vehicle.handle_imu(ImuSample(t_usec * 1e-6, imu[0:3], imu[3:6]))
-        return self.release_actuator()
+        return self.release_commands()
 
     @property
     def plant_link_lost(self) -> bool:
@@ -418,6 +458,7 @@ class AutopilotNode:
         self.vehicle.plant_restarted(self.time_usec * 1e-6, t_usec * 1e-6)
         self._plant_lost = False
         self.time_usec = self._answered_usec = -1
+        self._commands = None
         self._answer = None
         self.schedule.restart_clock()
         self._time_mark_due = True
@@ -447,7 +488,14 @@ class AutopilotNode:
         self._status("Plant runs on its own clock: lockstep pause off")
 
     def release_actuator(self) -> mavlink.MAVLink_message | None:
-        """The answer to the current step, unless the lockstep pause holds it back."""
+        """The answer to the current step (HIL_ACTUATOR_CONTROLS), unless the lockstep pause
+        holds it back or it was given already (:meth:`release_commands`)."""
+        return None if self.release_commands() is None else self._answer_message()
+
+    def release_commands(self) -> tuple[float, float] | None:
+        """The propeller commands (left, right) in [-1, 1] answering the current step, float32
+        as HIL_ACTUATOR_CONTROLS carries them; None while the lockstep pause holds them back,
+        before the first step and once the step was answered."""
         if self.time_usec < 0 or self._answered_usec == self.time_usec:
             return None
         if self.pause_when_disarmed and self.plant_waits and self.vehicle.lockstep_paused:
@@ -455,18 +503,9 @@ class AutopilotNode:
                 self.counters.first_pause_usec = self.time_usec
             self._collect_events()
             return None
-        c_left, c_right = _float32_pair(*self.vehicle.control_step())
-        controls = [0.0] * 16
-        controls[0] = c_left
-        controls[1] = c_right
-        base_mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.vehicle.armed else 0
-        answer = mavlink.MAVLink_hil_actuator_controls_message(
-            self.time_usec,
-            controls,
-            base_mode | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
-        )
-        self._answer = answer
+        commands = self._commands = _float32_pair(*self.vehicle.control_step())
+        self._answer_base_mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.vehicle.armed else 0
+        self._answer = None
         self._answered_usec = self.time_usec
         self._collect_events()
         if self._time_mark_due:
@@ -475,7 +514,20 @@ class AutopilotNode:
                 Outgoing(telemetry_messages.system_time(self.vehicle, self.node_state()), None)
             )
         self._stream(self.time_usec)
-        return answer
+        return commands
+
+    def _answer_message(self) -> mavlink.MAVLink_hil_actuator_controls_message:
+        """HIL_ACTUATOR_CONTROLS of the last answered step (:meth:`release_commands`)."""
+        if self._answer is None:
+            controls = [0.0] * 16
+            controls[0], controls[1] = self._commands
+            self._answer = mavlink.MAVLink_hil_actuator_controls_message(
+                self._answered_usec,
+                controls,
+                self._answer_base_mode | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                mavlink.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            )
+        return self._answer
 
     # ------------------------------------------------------------------ telemetry out
     def drain(self) -> list[Outgoing]:

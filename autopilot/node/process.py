@@ -239,12 +239,13 @@ class AutopilotProcess:
         for i, link in enumerate(links):
             link.send_bytes(b"".join(packed[i] for packed in batch), target_system=target)
 
-    def _plant_answer(self, answer: object) -> None:
-        if answer is None:
-            return
+    def _release(self) -> None:
+        """The answer the node held back, to the plant once released (an arm came in)."""
         if self.internal is not None:
-            self.internal.accept(answer)
-        else:
+            self.internal.accept(self.node.release_commands())
+            return
+        answer = self.node.release_actuator()
+        if answer is not None:
             self.plant.send(answer)
 
     def step_once(self, timeout_s: float = SELECT_TIMEOUT_S) -> None:
@@ -264,7 +265,9 @@ class AutopilotProcess:
             # would almost always be a failed system call (a resend is read on the next pass).
             for msg, _address in self.plant.receive(max_datagrams=1):
                 self._plant_heard = True
-                self._plant_answer(self.node.handle_plant(msg))
+                answer = self.node.handle_plant(msg)
+                if answer is not None:
+                    self.plant.send(answer)
             self.route(self.node.drain())
         self.serve_gcs(readable)
 
@@ -285,7 +288,7 @@ class AutopilotProcess:
                     self.route(self.node.handle_gcs(msg, now))
                 for address in link.take_new_peers():
                     link.send_bytes(link.pack(self.node.heartbeat()), address=address)
-                self._plant_answer(self.node.release_actuator())
+                self._release()
                 self.route(self.node.drain())
         if self.gcs and self.gcs[0].signing is not None:
             # One signing state checks every ground-station link.
@@ -293,7 +296,7 @@ class AutopilotProcess:
         if now - self._last_tick >= TICK_S:
             self._last_tick = now
             self.route(self.node.tick(now))
-            self._plant_answer(self.node.release_actuator())
+            self._release()
             self.route(self.node.drain())
 
     def close(self) -> None:

@@ -1,0 +1,172 @@
+"""A plant step handed to the node as message fields (the in-process runs) or as message
+objects (UDP): the same values, the same handlers, the same answers and counters."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.node.node import AutopilotNode
+from autopilot.vehicle.mission_items import MissionPlan
+from gcs.mavlink_wire import as_received
+from gcs.mission_file import read_mission_file
+from plant.dock_camera import DockCamera, DockCameraParameters
+from plant.hil import (
+    landing_target_fields,
+    sensor_messages,
+    sensor_records,
+)
+from plant.scenario import load_scenario
+from plant.sensors import ImuReading
+from plant.sim import PlantSim
+
+SCENARIO = "missions/thesis_case1.toml"
+PLANT_ID = (1, 200)
+
+
+def _fields(msg: mavlink2.MAVLink_message) -> list:
+    return [getattr(msg, name) for name in msg.get_fieldnames()]
+
+
+def test_the_fields_of_a_plant_step_are_what_the_wire_delivers():
+    plant = PlantSim(load_scenario(SCENARIO))
+    out = plant.initial_output
+    seen = set()
+    for _ in range(30):
+        records = sensor_records(out.imu, out.gnss, pressure_alt_m=12.5, radar=out.radar)
+        messages = sensor_messages(out.imu, out.gnss, pressure_alt_m=12.5, radar=out.radar)
+        assert [r.get_type() for r in records] == [m.get_type() for m in messages]
+        for record, msg in zip(records, messages, strict=True):
+            # packed and parsed as the UDP autopilot gets it: float32 and integers alike
+            received = as_received(msg, *PLANT_ID)
+            if isinstance(record, tuple):
+                assert list(record) == _fields(received) == _fields(msg)
+            seen.add(record.get_type())
+        out = plant.step_commands(0.3, 0.3)
+    assert {"HIL_SENSOR", "HIL_GPS", "ATTITUDE"} <= seen
+
+
+def test_a_landing_target_s_fields_are_what_the_wire_delivers():
+    dock = load_scenario("missions/thesis_case1.toml").dock
+    assert dock is not None
+    camera = DockCamera(DockCameraParameters(noise=False), dock, None)
+    reading = camera.observe(7_000_000, dock.north_m - 6.0, dock.east_m - 1.0, 0.0, 0.1)
+    assert reading is not None
+    record = landing_target_fields(reading)
+    received = as_received(record.message(), *PLANT_ID)
+    assert list(record) == _fields(received)
+
+
+class _Twins:
+    """Two nodes on one plant: one fed the fields of each step, one its messages."""
+
+    def __init__(self) -> None:
+        self.plant = PlantSim(load_scenario(SCENARIO))
+        self.fast = AutopilotNode()
+        self.wire = AutopilotNode()
+        mission = read_mission_file("missions/thesis.waypoints").mission
+        for node in (self.fast, self.wire):
+            node.vehicle.set_plan(MissionPlan(0, tuple(mission)))
+        self.out = self.plant.initial_output
+        self.answers: list[tuple[float, float] | None] = []
+
+    def deliver(self, imu: ImuReading | None = None) -> tuple[tuple | None, object]:
+        out = self.out
+        imu = out.imu if imu is None else imu
+        commands = self.fast.handle_plant_step(sensor_records(imu, out.gnss, radar=out.radar))
+        answer = self.wire.handle_plant_messages(
+            as_received(m, *PLANT_ID) for m in sensor_messages(imu, out.gnss, radar=out.radar)
+        )
+        return commands, answer
+
+    def release(self) -> tuple[tuple | None, object]:
+        return self.fast.release_commands(), self.wire.release_actuator()
+
+    def agree(self, commands: tuple | None, answer: object) -> tuple[float, float] | None:
+        if commands is None:
+            assert answer is None
+            return None
+        assert answer is not None
+        assert (answer.controls[0], answer.controls[1]) == commands
+        assert answer.time_usec == self.fast.time_usec == self.wire.time_usec
+        return commands
+
+    def arm_when_paused(self, commands: tuple | None, answer: object) -> tuple[float, float]:
+        if commands is None and answer is None:
+            for node in (self.fast, self.wire):
+                assert node.vehicle.mission_start().result == mavlink2.MAV_RESULT_ACCEPTED
+                assert node.vehicle.arm().result == mavlink2.MAV_RESULT_ACCEPTED
+            commands, answer = self.release()
+        released = self.agree(commands, answer)
+        assert released is not None
+        return released
+
+    def step(self, commands: tuple[float, float]) -> None:
+        self.out = self.plant.step_commands(*commands)
+
+
+def _telemetry(node: AutopilotNode) -> list[tuple]:
+    return [
+        (o.message.get_type(), *_fields(o.message))
+        for o in node.drain()
+        if o.message.get_type() != "NAMED_VALUE_FLOAT" or o.message.name != b"RPLN_MS"
+    ]
+
+
+def test_a_flight_fed_fields_answers_as_the_flight_fed_messages():
+    twins = _Twins()
+    for _ in range(1500):  # 30 s: the lockstep pause, the start, the first legs
+        commands = twins.arm_when_paused(*twins.deliver())
+        assert _telemetry(twins.fast) == _telemetry(twins.wire)
+        twins.step(commands)
+    assert twins.fast.vehicle.armed and twins.fast.vehicle.mission_state.name == "ACTIVE"
+    assert commands != (0.0, 0.0)
+    assert twins.fast.counters == twins.wire.counters
+    assert twins.fast.counters.gnss_fixes > 0
+
+
+def test_a_nan_imu_sample_is_a_bad_sensor_on_both_paths_and_a_repeat_is_answered_once():
+    twins = _Twins()
+    for _ in range(20):
+        twins.step(twins.arm_when_paused(*twins.deliver()))
+    out = twins.out
+    broken = out.imu._replace(accel_b=np.array([math.nan, 0.0, -9.81]))
+    assert twins.deliver(broken) == (None, None)
+    assert twins.fast.counters.bad_sensor == twins.wire.counters.bad_sensor == 1
+    # the good sample of the same step is answered, and a repeat of it gets the same answer
+    # without a second control step
+    first = twins.agree(*twins.deliver())
+    control_t = twins.fast.vehicle._last_control_t
+    again_fast, again_wire = twins.deliver()
+    assert again_fast == first and twins.agree(again_fast, again_wire) == first
+    assert twins.fast.vehicle._last_control_t == control_t
+    assert twins.release() == (None, None)  # answered already
+    assert twins.fast.counters == twins.wire.counters
+
+
+def test_a_step_from_the_past_is_stale_on_both_paths():
+    twins = _Twins()
+    for _ in range(20):
+        twins.step(twins.arm_when_paused(*twins.deliver()))
+    old = twins.out.imu._replace(time_usec=twins.out.imu.time_usec - 40_000)
+    twins.deliver()
+    assert twins.deliver(old) == (None, None)
+    assert twins.fast.counters.stale_sensor == twins.wire.counters.stale_sensor == 1
+
+
+@pytest.mark.parametrize("kind", ["HIL_SENSOR", "HIL_GPS", "ATTITUDE"])
+def test_a_record_and_its_message_build_the_same_message(kind: str):
+    plant = PlantSim(load_scenario(SCENARIO))
+    out = plant.initial_output
+    while out.gnss is None:
+        out = plant.step_commands(0.0, 0.0)
+    (record,) = [r for r in sensor_records(out.imu, out.gnss) if r.get_type() == kind]
+    (msg,) = [m for m in sensor_messages(out.imu, out.gnss) if m.get_type() == kind]
+    assert record.message().pack(mavlink2.MAVLink(None)) == msg.pack(mavlink2.MAVLink(None))
