@@ -172,7 +172,9 @@ def run_in_process(
             outgoing += node.handle_gcs(as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t)
         to_gcs(outgoing, link_t)
 
-    if link_faults is not None and not link_faults.is_clean:
+    # a faulty link delivers delayed datagrams on its clock: every step looks at it
+    quiet_link = link_faults is None or link_faults.is_clean
+    if not quiet_link:
         down = _FaultyWire(link_faults, 0, vehicle_id)
         up = _FaultyWire(link_faults, 1, (GCS_SYSTEM_ID, GCS_COMPONENT_ID))
 
@@ -225,6 +227,18 @@ def run_in_process(
         internal.step_lockstep()  # the step, then its sensors to the node
         rows.append(plant.truth_row())
         impacts.append(plant.impact_mps)
+        # Steps without an event for the ground station: nothing from the vehicle, no timer of
+        # the sequence, the answer given. The exchanges above would find nothing to do.
+        while (
+            quiet_link
+            and sequence.waiting
+            and internal.answer_due
+            and not node.has_output
+            and plant.time_usec < limit_usec
+        ):
+            internal.step_lockstep()
+            rows.append(plant.truth_row())
+            impacts.append(plant.impact_mps)
     truth = np.array(rows)
     obstacles = plant.world.track(truth[:, 0])
     return InProcessRun(

@@ -221,6 +221,12 @@ class RunSequence:
         """True in DONE or FAILED."""
         return self.phase in _ENDED
 
+    @property
+    def waiting(self) -> bool:
+        """True while the mission runs with no command outstanding: :meth:`tick` has nothing
+        to send, only a message from the vehicle can move the sequence on."""
+        return self.phase is Phase.RUNNING and self._command is None
+
     # ------------------------------------------------------------------ helpers
     def _fail(self, reason: str, now_s: float) -> list[mavlink.MAVLink_message]:
         """End the run with ``reason``; a boat that may be armed is disarmed first."""

@@ -530,6 +530,11 @@ class AutopilotNode:
         return self._answer
 
     # ------------------------------------------------------------------ telemetry out
+    @property
+    def has_output(self) -> bool:
+        """True when :meth:`drain` has messages for the ground stations."""
+        return bool(self._outbox)
+
     def drain(self) -> list[Outgoing]:
         """Messages for the ground stations produced since the last call."""
         out, self._outbox = self._outbox, []

@@ -87,3 +87,25 @@ def test_over_a_faulty_in_process_link_the_plan_arrives_whole_and_the_boat_start
     stored = run.node.missions.plan(0)
     assert [i.seq for i in stored] == list(range(len(_mission())))
     assert [(i.x, i.y) for i in stored] == [(i.x, i.y) for i in _mission()]
+
+
+def test_a_running_sequence_waiting_for_the_vehicle_sends_nothing_on_its_timers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the in-process run steps without exchanges while the sequence waits: its timers must
+    # then have nothing to send
+    ticks: list[tuple[bool, int]] = []
+    tick = RunSequence.tick
+
+    def recorded(self: RunSequence, now_s: float) -> list:
+        waiting = self.waiting
+        out = tick(self, now_s)
+        ticks.append((waiting, len(out)))
+        return out
+
+    monkeypatch.setattr(RunSequence, "tick", recorded)
+    plan = RunPlan(_mission(), streams=quiet_streams(), timeout_s=5.0)
+    run = run_in_process(load_scenario(SCENARIO), plan)
+    assert run.sequence.result.reason == "timeout after 5 s"
+    assert any(waiting for waiting, _ in ticks)
+    assert all(sent == 0 for waiting, sent in ticks if waiting)

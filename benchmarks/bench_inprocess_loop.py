@@ -1,0 +1,117 @@
+"""Where a 50 Hz step of the in-process run goes, on the thesis mission (the Monte-Carlo's
+speed target, 1000x real time per core, is 20 us per step).
+
+    .venv/bin/python benchmarks/bench_inprocess_loop.py [--repeat 3]
+
+Flies runs of missions/thesis.waypoints in the thesis world (the Monte-Carlo's draws, seed
+2020, PID, PID-SMC and STC in turn) through ``gcs.montecarlo.runner.run_one`` and prints, for
+the fastest of ``--repeat`` rounds, microseconds per simulated step of:
+
+- the plant core (``PlantSim.step_commands``: dynamics, thrusters, current, sensors, radar,
+  dock camera);
+- the autopilot's step (``InternalPlant._deliver``: the sensors as message fields, the node's
+  handlers, the filter, guidance, the controller, modes and failsafes, telemetry due);
+- the combined in-process loop (``run_in_process`` wall time over its steps: the two above,
+  the ground station's sequence, the truth rows, the summary), and its real-time factor
+  (simulated time from arming to completion over wall time, as the study's rows give it).
+
+``bench_sitl.py --plant internal,udp`` gives the real-time factors of ``otter-sitl run
+--plant internal`` and over UDP; ``bench_montecarlo.py`` the study's runs/s on 1 and 2 workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from autopilot.node.internal_plant import InternalPlant
+from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study
+from gcs.montecarlo.runner import run_one
+from gcs.montecarlo.study import StudyDistributions
+from plant.sim import PlantSim
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS_MISSION = ROOT / "missions" / "thesis.waypoints"
+CONTROLLERS = ("pid", "pidsmc", "stc")
+BUDGET_US = 20.0  # 1 / (1000 x 50 Hz)
+
+
+class _Timed:
+    """Wall time spent in one method of a class, over all its calls, while installed."""
+
+    def __init__(self, cls: type, name: str) -> None:
+        self.cls, self.name = cls, name
+        self.original = getattr(cls, name)
+        self.seconds = 0.0
+        self.calls = 0
+
+    def __enter__(self) -> _Timed:
+        original, clock = self.original, time.perf_counter
+
+        def timed(*args, **kwargs):
+            t0 = clock()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds += clock() - t0
+                self.calls += 1
+
+        setattr(self.cls, self.name, timed)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        setattr(self.cls, self.name, self.original)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="rounds of three runs")
+    args = parser.parse_args()
+    study = build_study(
+        [THESIS_MISSION],
+        [DEFAULT_SCENARIO],
+        controllers=CONTROLLERS,
+        seed=2020,
+        runs=args.repeat,
+        distributions=StudyDistributions(),
+        timeout_s=300.0,
+    )
+    run_one(study, 0, 0, "pid")  # warm-up: kernels loaded, caches filled
+    best: dict[str, float] | None = None
+    for run_index in range(args.repeat):
+        for controller in CONTROLLERS:
+            # the loop alone first, then its parts (the timers cost a little themselves)
+            t0 = time.perf_counter()
+            row = run_one(study, 0, run_index, controller)
+            wall = time.perf_counter() - t0
+            with (
+                _Timed(PlantSim, "step_commands") as plant,
+                _Timed(InternalPlant, "_deliver") as autopilot,
+            ):
+                run_one(study, 0, run_index, controller)
+            steps = plant.calls
+            figures = {
+                "plant core": plant.seconds / steps * 1e6,
+                "autopilot step (sensors in, commands out)": autopilot.seconds / steps * 1e6,
+                "combined in-process loop": wall / steps * 1e6,
+                "real-time factor": row["duration_s"] / row["wall_s"],
+            }
+            loop = "combined in-process loop"
+            if best is None or figures[loop] < best[loop]:
+                best = figures
+            print(
+                f"run {run_index} {controller:<6} {steps} steps, "
+                f"{figures['combined in-process loop']:.1f} us/step, "
+                f"{figures['real-time factor']:.0f}x real time"
+            )
+    assert best is not None
+    print("fastest run:")
+    for name, value in best.items():
+        unit = "x" if name == "real-time factor" else " us/step"
+        print(f"  {name:<44} {value:8.1f}{unit}")
+    print(f"  (1000x real time is {BUDGET_US:.0f} us/step)")
+
+
+if __name__ == "__main__":
+    main()
