@@ -11,9 +11,14 @@ the fastest of ``--repeat`` rounds, microseconds per simulated step of:
   dock camera);
 - the autopilot's step (``InternalPlant._deliver``: the sensors as message fields, the node's
   handlers, the filter, guidance, the controller, modes and failsafes, telemetry due);
-- the combined in-process loop (``run_in_process`` wall time over its steps: the two above,
-  the ground station's sequence, the truth rows, the summary), and its real-time factor
-  (simulated time from arming to completion over wall time, as the study's rows give it).
+- the parts of that step: the filter, the control step (path following, docking, avoidance
+  checks), the radar scans into the obstacle map, the telemetry streams;
+- the combined in-process loop (``run_one``'s wall and CPU time over its steps: the two
+  above, the ground station's sequence, the truth rows, the summary), and its real-time
+  factor (simulated time from arming to completion over wall time, as the study's rows give
+  it).
+
+CPU time is the steadier figure on a machine shared with other work.
 
 ``bench_sitl.py --plant internal,udp`` gives the real-time factors of ``otter-sitl run
 --plant internal`` and over UDP; ``bench_montecarlo.py`` the study's runs/s on 1 and 2 workers.
@@ -25,10 +30,13 @@ import argparse
 import time
 from pathlib import Path
 
+from autopilot.navigation.estimator import NavigationFilter
 from autopilot.node.internal_plant import InternalPlant
+from autopilot.node.node import AutopilotNode
+from autopilot.vehicle.vehicle import Vehicle
 from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study
 from gcs.montecarlo.runner import run_one
-from gcs.montecarlo.study import StudyDistributions
+from gcs.montecarlo.study import Study, StudyDistributions
 from plant.sim import PlantSim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,6 +72,42 @@ class _Timed:
         setattr(self.cls, self.name, self.original)
 
 
+#: What the autopilot's step is made of (each timed on its own run: timers nest).
+AUTOPILOT_PARTS = (
+    (NavigationFilter, "handle_imu", "filter predict (IMU)"),
+    (Vehicle, "handle_gnss", "filter GNSS update"),
+    (Vehicle, "control_step", "control step (modes, guidance, control)"),
+    (Vehicle, "_follow_path", "  of which path following"),
+    (Vehicle, "_docking_step", "  of which docking"),
+    (Vehicle, "_avoidance_check", "  of which avoidance checks"),
+    (Vehicle, "handle_obstacle_distance", "radar scans into the obstacle map"),
+    (AutopilotNode, "_stream", "telemetry streams due"),
+)
+
+
+def _one_run(study: Study, run_index: int, controller: str) -> dict[str, float]:
+    """The figures of one run: the loop alone first, then its parts (timers cost a little)."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    row = run_one(study, 0, run_index, controller)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    with _Timed(PlantSim, "step_commands") as plant, _Timed(InternalPlant, "_deliver") as step:
+        run_one(study, 0, run_index, controller)
+    steps = plant.calls
+    figures = {
+        "plant core": plant.seconds / steps * 1e6,
+        "autopilot step (sensors in, commands out)": step.seconds / steps * 1e6,
+    }
+    for cls, name, label in AUTOPILOT_PARTS:
+        with _Timed(cls, name) as part:
+            run_one(study, 0, run_index, controller)
+        figures[f"  {label}"] = part.seconds / steps * 1e6
+    figures["combined in-process loop"] = wall / steps * 1e6
+    figures["combined in-process loop, CPU time"] = cpu / steps * 1e6
+    figures["real-time factor"] = row["duration_s"] / row["wall_s"]
+    figures["steps"] = steps
+    return figures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="rounds of three runs")
@@ -78,38 +122,25 @@ def main() -> None:
         timeout_s=300.0,
     )
     run_one(study, 0, 0, "pid")  # warm-up: kernels loaded, caches filled
+    loop = "combined in-process loop, CPU time"
     best: dict[str, float] | None = None
     for run_index in range(args.repeat):
         for controller in CONTROLLERS:
-            # the loop alone first, then its parts (the timers cost a little themselves)
-            t0 = time.perf_counter()
-            row = run_one(study, 0, run_index, controller)
-            wall = time.perf_counter() - t0
-            with (
-                _Timed(PlantSim, "step_commands") as plant,
-                _Timed(InternalPlant, "_deliver") as autopilot,
-            ):
-                run_one(study, 0, run_index, controller)
-            steps = plant.calls
-            figures = {
-                "plant core": plant.seconds / steps * 1e6,
-                "autopilot step (sensors in, commands out)": autopilot.seconds / steps * 1e6,
-                "combined in-process loop": wall / steps * 1e6,
-                "real-time factor": row["duration_s"] / row["wall_s"],
-            }
-            loop = "combined in-process loop"
+            figures = _one_run(study, run_index, controller)
             if best is None or figures[loop] < best[loop]:
                 best = figures
             print(
-                f"run {run_index} {controller:<6} {steps} steps, "
-                f"{figures['combined in-process loop']:.1f} us/step, "
+                f"run {run_index} {controller:<6} {figures['steps']:.0f} steps, "
+                f"{figures['combined in-process loop']:.1f} us/step wall, "
+                f"{figures[loop]:.1f} us/step CPU, "
                 f"{figures['real-time factor']:.0f}x real time"
             )
     assert best is not None
-    print("fastest run:")
+    print("the run of least CPU time per step:")
     for name, value in best.items():
-        unit = "x" if name == "real-time factor" else " us/step"
-        print(f"  {name:<44} {value:8.1f}{unit}")
+        if name != "steps":
+            unit = "x" if name == "real-time factor" else " us/step"
+            print(f"  {name:<46} {value:8.1f}{unit}")
     print(f"  (1000x real time is {BUDGET_US:.0f} us/step)")
 
 

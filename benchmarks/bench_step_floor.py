@@ -4,12 +4,14 @@ does anything (the Monte-Carlo's speed target, 1000x real time per core, is 20 u
     .venv/bin/python benchmarks/bench_step_floor.py [--steps 12500]
 
 Prints microseconds per step of the plant core (``PlantSim.step_commands``: dynamics,
-thrusters, current, sensor noise), of its HIL messages as the in-memory link carries them
-(``plant.hil.sensor_messages``: HIL_SENSOR every step, HIL_GPS + ATTITUDE every fifth, float32
-as on the wire) and of the autopilot's HIL_ACTUATOR_CONTROLS answer object, and what is left of
-the 20 us for the autopilot node (filter, guidance, control, modes, telemetry) and the ground
-station. ``bench_estimator.py`` and ``bench_control.py`` give the autopilot's compiled kernels
-alone; ``bench_montecarlo.py`` the whole step.
+thrusters, current, sensor noise), of the fields of its HIL messages as the in-process runs hand
+them to the node (``plant.hil.sensor_records``: HIL_SENSOR every step, HIL_GPS + ATTITUDE every
+fifth, float32 as on the wire), and what is left of the 20 us for the autopilot node (filter,
+guidance, control, modes, telemetry) and the ground station. For comparison it also prints the
+message objects a memory link of messages would build (``plant.hil.sensor_messages`` and the
+HIL_ACTUATOR_CONTROLS answer), which the in-process runs do not. ``bench_estimator.py`` and
+``bench_control.py`` give the autopilot's compiled kernels alone, ``bench_inprocess_loop.py``
+the whole step and its parts.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from plant.hil import sensor_messages
+from plant.hil import sensor_messages, sensor_records
 from plant.scenario import load_scenario
 from plant.sim import PlantSim
 
@@ -51,6 +53,11 @@ def main() -> None:
     # 50 consecutive outputs (10 GNSS samples among them), converted over and over
     outputs = [plant.step_commands(0.30, 0.31) for _ in range(50)]
 
+    def records(n: int) -> None:
+        for k in range(n):
+            out = outputs[k % 50]
+            sensor_records(out.imu, out.gnss, pressure_alt_m=0.0)
+
     def messages(n: int) -> None:
         for k in range(n):
             out = outputs[k % 50]
@@ -64,11 +71,16 @@ def main() -> None:
 
     parts = {
         "plant core step": _best_us(plant_steps, args.steps),
-        "plant HIL messages (GNSS steps amortized)": _best_us(messages, args.steps),
-        "HIL_ACTUATOR_CONTROLS answer object": _best_us(answers, args.steps),
+        "plant HIL fields (GNSS steps amortized)": _best_us(records, args.steps),
     }
     for name, us in parts.items():
         print(f"{name:<44} {us:6.2f} us/step")
+    print("not in the in-process runs:")
+    for name, fn in (
+        ("plant HIL message objects", messages),
+        ("HIL_ACTUATOR_CONTROLS answer object", answers),
+    ):
+        print(f"  {name:<42} {_best_us(fn, args.steps):6.2f} us/step")
     total = sum(parts.values())
     print(f"{'sum':<44} {total:6.2f} us/step")
     print(
