@@ -24,15 +24,21 @@ Table 4.1: lat/lon 1e-7 deg (1.1 cm north, 0.5 cm east at 63 deg N; rounding err
 Magnetometer: the constant Earth field of :class:`plant.sensors.ImuParameters` rotated into the
 body frame. Barometer: the ISA pressure at the given altitude, 15 degC; the boat is on the
 water surface, so these are constants for the autopilot's sake, not a sensor model.
+
+Each sensor message is built from its fields (``*_fields`` -> :class:`HilSensorFields`, ...:
+the values in the dialect's order, floats rounded to float32 once, there), and the in-process
+runs hand the node those field records instead of message objects
+(:func:`sensor_records`): the node's handlers read the same attributes from either, so the
+values are the wire's whichever way a step arrives.
 """
 
 from __future__ import annotations
 
+import collections
 import functools
 import math
 import struct
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -112,112 +118,34 @@ def _barometer_fields(pressure_alt_m: float, temperature_degC: float) -> tuple[f
     )
 
 
-class HilSensorFields(NamedTuple):
-    """The fields of a HIL_SENSOR in the dialect's order, floats as float32 on the wire.
+def _field_record(message_class: type[mavlink2.MAVLink_message]) -> type[tuple]:
+    """A tuple class of the fields of ``message_class``: the dialect's names in the dialect's
+    order, its ``get_type()``, and ``message()`` for the message object carrying them.
 
     A message for the node without the message object: it reads the same attributes from
-    either (``get_type`` included), so both carry exactly the same values.
+    either, so both carry exactly the same values.
     """
+    kind = message_class.msgname
+    name = kind.title().replace("_", "") + "Fields"
+    fields = collections.namedtuple(name, message_class.fieldnames)
 
-    time_usec: int
-    xacc: float
-    yacc: float
-    zacc: float
-    xgyro: float
-    ygyro: float
-    zgyro: float
-    xmag: float
-    ymag: float
-    zmag: float
-    abs_pressure: float
-    diff_pressure: float
-    pressure_alt: float
-    temperature: float
-    fields_updated: int
-    id: int
-
-    def get_type(self) -> str:
+    def get_type(self: tuple) -> str:
         """The MAVLink message name."""
-        return "HIL_SENSOR"
+        return kind
 
-    def message(self) -> mavlink2.MAVLink_hil_sensor_message:
+    def message(self: tuple) -> mavlink2.MAVLink_message:
         """The message object carrying these fields."""
-        return mavlink2.MAVLink_hil_sensor_message(*self)
+        return message_class(*self)
+
+    doc = f"The fields of a {kind} in the dialect's order, floats as float32 on the wire."
+    namespace = {"__slots__": (), "__doc__": doc, "get_type": get_type, "message": message}
+    return type(name, (fields,), namespace)
 
 
-class HilGpsFields(NamedTuple):
-    """The fields of a HIL_GPS in the dialect's order (see :class:`HilSensorFields`)."""
-
-    time_usec: int
-    fix_type: int
-    lat: int
-    lon: int
-    alt: int
-    eph: int
-    epv: int
-    vel: int
-    vn: int
-    ve: int
-    vd: int
-    cog: int
-    satellites_visible: int
-    id: int
-    yaw: int
-
-    def get_type(self) -> str:
-        """The MAVLink message name."""
-        return "HIL_GPS"
-
-    def message(self) -> mavlink2.MAVLink_hil_gps_message:
-        """The message object carrying these fields."""
-        return mavlink2.MAVLink_hil_gps_message(*self)
-
-
-class AttitudeFields(NamedTuple):
-    """The fields of an ATTITUDE in the dialect's order (see :class:`HilSensorFields`)."""
-
-    time_boot_ms: int
-    roll: float
-    pitch: float
-    yaw: float
-    rollspeed: float
-    pitchspeed: float
-    yawspeed: float
-
-    def get_type(self) -> str:
-        """The MAVLink message name."""
-        return "ATTITUDE"
-
-    def message(self) -> mavlink2.MAVLink_attitude_message:
-        """The message object carrying these fields."""
-        return mavlink2.MAVLink_attitude_message(*self)
-
-
-class LandingTargetFields(NamedTuple):
-    """The fields of a LANDING_TARGET in the dialect's order (see :class:`HilSensorFields`)."""
-
-    time_usec: int
-    target_num: int
-    frame: int
-    angle_x: float
-    angle_y: float
-    distance: float
-    size_x: float
-    size_y: float
-    x: float
-    y: float
-    z: float
-    q: list[float]
-    type: int
-    position_valid: int
-
-    def get_type(self) -> str:
-        """The MAVLink message name."""
-        return "LANDING_TARGET"
-
-    def message(self) -> mavlink2.MAVLink_landing_target_message:
-        """The message object carrying these fields."""
-        return mavlink2.MAVLink_landing_target_message(*self)
+HilSensorFields = _field_record(mavlink2.MAVLink_hil_sensor_message)
+HilGpsFields = _field_record(mavlink2.MAVLink_hil_gps_message)
+AttitudeFields = _field_record(mavlink2.MAVLink_attitude_message)
+LandingTargetFields = _field_record(mavlink2.MAVLink_landing_target_message)
 
 
 #: A plant step's sensors to the autopilot: the fields of a message, or the message itself.
@@ -238,7 +166,19 @@ def hil_sensor_fields(
     temperature_degC: float = _ISA_T0_DEGC,
     sensor_id: int = 0,
 ) -> HilSensorFields:
-    """The HIL_SENSOR fields of one IMU reading (see :func:`hil_sensor_from_imu`)."""
+    """The HIL_SENSOR fields of one IMU reading.
+
+    Parameters
+    ----------
+    reading : ImuReading
+        accel_b [m/s^2] (specific force, FRD), gyro_b [rad/s], mag_b [gauss].
+    pressure_alt_m : float
+        Altitude for the barometer fields [m] (abs_pressure is the ISA pressure there).
+    temperature_degC : float
+        Temperature field [degC].
+    sensor_id : int
+        HIL_SENSOR.id, 0 for the first IMU.
+    """
     # Round to float32 here, as the wire does, so that what is handed over in memory (the
     # in-process runs) carries exactly what the autopilot would parse from UDP. tolist() hands
     # struct Python floats (same values; indexing the arrays would make numpy scalars).
@@ -255,31 +195,10 @@ def hil_sensor_fields(
 
 
 def hil_sensor_from_imu(
-    reading: ImuReading,
-    *,
-    pressure_alt_m: float = 0.0,
-    temperature_degC: float = _ISA_T0_DEGC,
-    sensor_id: int = 0,
+    reading: ImuReading, **options: float
 ) -> mavlink2.MAVLink_hil_sensor_message:
-    """HIL_SENSOR from one IMU reading.
-
-    Parameters
-    ----------
-    reading : ImuReading
-        accel_b [m/s^2] (specific force, FRD), gyro_b [rad/s], mag_b [gauss].
-    pressure_alt_m : float
-        Altitude for the barometer fields [m] (abs_pressure is the ISA pressure there).
-    temperature_degC : float
-        Temperature field [degC].
-    sensor_id : int
-        HIL_SENSOR.id, 0 for the first IMU.
-    """
-    return hil_sensor_fields(
-        reading,
-        pressure_alt_m=pressure_alt_m,
-        temperature_degC=temperature_degC,
-        sensor_id=sensor_id,
-    ).message()
+    """HIL_SENSOR from one IMU reading (``options`` as for :func:`hil_sensor_fields`)."""
+    return hil_sensor_fields(reading, **options).message()
 
 
 def _cdeg_0_35999(angle_rad: float) -> int:
@@ -303,7 +222,26 @@ def hil_gps_fields(
     satellites_visible: int = 20,
     gps_id: int = 0,
 ) -> HilGpsFields:
-    """The HIL_GPS fields of one GNSS/INS reading (see :func:`hil_gps_from_gnss`)."""
+    """The HIL_GPS fields of one GNSS/INS reading.
+
+    Parameters
+    ----------
+    reading : GnssReading
+        Position [rad, rad, m], velocity NED [m/s], course and heading [rad].
+    fix_type : int
+        GPS_FIX_TYPE; 6 = RTK fixed (the Ellipse-D's RTK mode), 3 = 3-D fix.
+    eph, epv : int
+        HDOP and VDOP times 100 (0.8 and 1.2: typical open-sky figures).
+    satellites_visible : int
+        Number of satellites.
+    gps_id : int
+        HIL_GPS.id, 0 for the first receiver.
+
+    Notes
+    -----
+    ``cog`` is in centidegrees 0..35999; ``yaw`` (the dual-antenna heading) likewise, except
+    that north is sent as 36000 because 0 means "not available".
+    """
     yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
     # Python floats: round() of a numpy scalar costs ten times more (same result).
     v = reading.vel_ned.tolist()
@@ -326,43 +264,9 @@ def hil_gps_fields(
     )
 
 
-def hil_gps_from_gnss(
-    reading: GnssReading,
-    *,
-    fix_type: int = mavlink2.GPS_FIX_TYPE_RTK_FIXED,
-    eph: int = 80,
-    epv: int = 120,
-    satellites_visible: int = 20,
-    gps_id: int = 0,
-) -> mavlink2.MAVLink_hil_gps_message:
-    """HIL_GPS from one GNSS/INS reading.
-
-    Parameters
-    ----------
-    reading : GnssReading
-        Position [rad, rad, m], velocity NED [m/s], course and heading [rad].
-    fix_type : int
-        GPS_FIX_TYPE; 6 = RTK fixed (the Ellipse-D's RTK mode), 3 = 3-D fix.
-    eph, epv : int
-        HDOP and VDOP times 100 (0.8 and 1.2: typical open-sky figures).
-    satellites_visible : int
-        Number of satellites.
-    gps_id : int
-        HIL_GPS.id, 0 for the first receiver.
-
-    Notes
-    -----
-    ``cog`` is in centidegrees 0..35999; ``yaw`` (the dual-antenna heading) likewise, except
-    that north is sent as 36000 because 0 means "not available".
-    """
-    return hil_gps_fields(
-        reading,
-        fix_type=fix_type,
-        eph=eph,
-        epv=epv,
-        satellites_visible=satellites_visible,
-        gps_id=gps_id,
-    ).message()
+def hil_gps_from_gnss(reading: GnssReading, **options: int) -> mavlink2.MAVLink_hil_gps_message:
+    """HIL_GPS from one GNSS/INS reading (``options`` as for :func:`hil_gps_fields`)."""
+    return hil_gps_fields(reading, **options).message()
 
 
 def attitude_fields(reading: GnssReading, gyro_b: np.ndarray) -> AttitudeFields:

@@ -161,12 +161,19 @@ def test_a_step_from_the_past_is_stale_on_both_paths():
     assert twins.fast.counters.stale_sensor == twins.wire.counters.stale_sensor == 1
 
 
-@pytest.mark.parametrize("kind", ["HIL_SENSOR", "HIL_GPS", "ATTITUDE"])
-def test_a_record_and_its_message_build_the_same_message(kind: str):
+@pytest.mark.parametrize("kind", ["HIL_SENSOR", "HIL_GPS", "ATTITUDE", "LANDING_TARGET"])
+def test_a_record_s_field_names_are_the_dialect_s_in_its_order(kind: str):
+    # the message is built from the record by position: a field out of place would put a
+    # value under another name on the wire
     plant = PlantSim(load_scenario(SCENARIO))
     out = plant.initial_output
     while out.gnss is None:
         out = plant.step_commands(0.0, 0.0)
-    (record,) = [r for r in sensor_records(out.imu, out.gnss) if r.get_type() == kind]
-    (msg,) = [m for m in sensor_messages(out.imu, out.gnss) if m.get_type() == kind]
-    assert record.message().pack(mavlink2.MAVLink(None)) == msg.pack(mavlink2.MAVLink(None))
+    dock = load_scenario(SCENARIO).dock
+    camera = DockCamera(DockCameraParameters(noise=False), dock, None)
+    reading = camera.observe(out.time_usec, dock.north_m - 6.0, dock.east_m - 1.0, 0.0, 0.1)
+    records = [*sensor_records(out.imu, out.gnss), landing_target_fields(reading)]
+    (record,) = [r for r in records if r.get_type() == kind]
+    by_name = type(record.message())(**record._asdict())
+    assert record.message().pack(mavlink2.MAVLink(None)) == by_name.pack(mavlink2.MAVLink(None))
+    assert list(record._fields) == record.message().get_fieldnames()
