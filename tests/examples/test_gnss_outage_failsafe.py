@@ -30,10 +30,10 @@ def _run(outages, clear_action: int, monkeypatch=None):
     estimate after every plant step: rows (t, north, east, 1-sigma, trusted), local NED."""
     estimates = []
     if monkeypatch is not None:
-        handle = AutopilotNode.handle_plant_messages
+        handle = AutopilotNode.handle_plant_step  # the in-process plant's way in
 
-        def recording(node, messages):
-            answer = handle(node, messages)
+        def recording(node, records):
+            answer = handle(node, records)
             nav = node.vehicle.nav
             if nav.initialized:
                 estimates.append(
@@ -41,7 +41,7 @@ def _run(outages, clear_action: int, monkeypatch=None):
                 )
             return answer
 
-        monkeypatch.setattr(AutopilotNode, "handle_plant_messages", recording)
+        monkeypatch.setattr(AutopilotNode, "handle_plant_step", recording)
     scenario = scenario_for_test(CASE2, gnss_outages=outages)
     plan = RunPlan(
         tuple(read_mission_file(MISSION).mission),
