@@ -138,7 +138,13 @@ def _field_record(message_class: type[mavlink2.MAVLink_message]) -> type[tuple]:
         return message_class(*self)
 
     doc = f"The fields of a {kind} in the dialect's order, floats as float32 on the wire."
-    namespace = {"__slots__": (), "__doc__": doc, "get_type": get_type, "message": message}
+    namespace = {
+        "__slots__": (),
+        "__doc__": doc,
+        "get_type": get_type,
+        "message": message,
+        "message_class": message_class,  # what plant.hil_wire.encode packs it as
+    }
     return type(name, (fields,), namespace)
 
 

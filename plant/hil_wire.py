@@ -144,13 +144,21 @@ HOT_MESSAGE_IDS = frozenset(_SPECS)
 """HIL_SENSOR (107), HIL_GPS (113), ATTITUDE (30), HIL_ACTUATOR_CONTROLS (93)."""
 
 
-_PACKERS: dict[type, tuple[struct.Struct, bytes, Callable[[Message], tuple]]] = {}
+_PACKERS: dict[type, tuple[struct.Struct, bytes, Callable[[Message], tuple], int]] = {}
 
 
-def _packer(cls: type) -> tuple[struct.Struct, bytes, Callable[[Message], tuple]]:
+def _packer(cls: type) -> tuple[struct.Struct, bytes, Callable[[Message], tuple], int]:
     packer = _PACKERS.get(cls)
     if packer is None:
-        packer = _PACKERS[cls] = (cls.unpacker, bytes((cls.crc_extra,)), payload_fields(cls))
+        # a record of a message's fields (plant.hil) packs as the message it stands for; the
+        # id by class: HIL_SENSOR and HIL_GPS have a field named ``id`` that hides the class's
+        wire = getattr(cls, "message_class", cls)
+        packer = _PACKERS[cls] = (
+            wire.unpacker,
+            bytes((wire.crc_extra,)),
+            payload_fields(wire),
+            wire.id,
+        )
     return packer
 
 
@@ -167,7 +175,8 @@ def encode(
     Parameters
     ----------
     msg : pymavlink message
-        Any message of the dialect (or a class generated the same way).
+        Any message of the dialect (or a class generated the same way), or a record of one's
+        fields (``plant.hil.HilSensorFields`` and the like: its ``message_class``).
     seq : int
         Packet sequence number, 0..255.
     system_id, component_id : int
@@ -186,11 +195,9 @@ def encode(
     Unlike ``msg.pack``, the message object is left as it is (no header or buffer is stored
     on it).
     """
-    payload_struct, crc_extra, fields = _packer(type(msg))
+    payload_struct, crc_extra, fields, msgid = _packer(type(msg))
     # MAVLink 2 drops trailing zero bytes of the payload but sends at least one.
     payload = payload_struct.pack(*fields(msg)).rstrip(b"\x00") or b"\x00"
-    # By class: HIL_SENSOR and HIL_GPS have a field named ``id`` that hides the class's.
-    msgid = type(msg).id
     incompat = 0 if signing is None else _IFLAG_SIGNED
     core = (
         _HEADER_AFTER_MAGIC.pack(

@@ -63,7 +63,7 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 from pymavlink import mavutil
 
-from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_messages
+from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_records
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 from plant.obstacles import ObstacleLog
@@ -167,12 +167,13 @@ class PlantLink:
     # -- sending -----------------------------------------------------------------------------
 
     def pack(self, out: StepOutput) -> list[bytes]:
-        """Encode the messages due for ``out`` once (each takes the next sequence number)."""
+        """Encode the messages due for ``out`` once (each takes the next sequence number),
+        from the fields of each: no message object."""
         bufs = []
         gnss = out.gnss
         if gnss is not None and self.control is not None and self.control.gps_disabled:
             gnss = None  # SIM_GPS_DISABLE: dropped as a scenario outage drops it
-        for msg in sensor_messages(
+        for msg in sensor_records(
             out.imu,
             gnss,
             pressure_alt_m=self._pressure_alt_m,

@@ -177,3 +177,24 @@ def test_a_record_s_field_names_are_the_dialect_s_in_its_order(kind: str):
     by_name = type(record.message())(**record._asdict())
     assert record.message().pack(mavlink2.MAVLink(None)) == by_name.pack(mavlink2.MAVLink(None))
     assert list(record._fields) == record.message().get_fieldnames()
+
+
+def test_the_udp_plant_sends_a_record_as_the_bytes_of_its_message():
+    from plant.hil_wire import encode
+
+    plant = PlantSim(load_scenario(SCENARIO))
+    out = plant.initial_output
+    while out.gnss is None or out.radar is None:
+        out = plant.step_commands(0.2, 0.2)
+    dock = load_scenario(SCENARIO).dock
+    camera = DockCamera(DockCameraParameters(noise=False), dock, None)
+    reading = camera.observe(out.time_usec, dock.north_m - 6.0, dock.east_m - 1.0, 0.0, 0.1)
+    records = sensor_records(out.imu, out.gnss, radar=out.radar, camera=reading)
+    assert len(records) == 5
+    messages = sensor_messages(out.imu, out.gnss, radar=out.radar, camera=reading)
+    for seq, (record, msg) in enumerate(zip(records, messages, strict=True)):
+        sent = encode(record, seq=seq, system_id=1, component_id=200)
+        assert sent == encode(msg, seq=seq, system_id=1, component_id=200)
+        sender = mavlink2.MAVLink(None, srcSystem=1, srcComponent=200)
+        sender.seq = seq
+        assert sent == msg.pack(sender)
