@@ -7,8 +7,10 @@ Monte-Carlo runs, far faster than the three processes over UDP, and it gives
 the same summary for the same seed (``tests/sitl/test_sitl_runs.py`` checks it against
 ``otter-sitl``):
 
-- the plant's messages are built by ``plant.hil`` with their floats rounded to float32, as
-  the wire does; the node rounds its actuator commands the same way;
+- the plant's sensors reach the node as the fields of its HIL messages, built by
+  ``plant.hil`` with their floats rounded to float32 as the wire does
+  (:class:`autopilot.node.internal_plant.InternalPlant`); the node rounds its actuator
+  commands the same way;
 - messages from the ground station to the vehicle are packed and parsed
   (``gcs.mavlink_wire.as_received``), exactly what the UDP path delivers; they are few;
 - messages from the vehicle to the ground station only get a header (the ground station
@@ -170,7 +172,9 @@ def run_in_process(
             outgoing += node.handle_gcs(as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t)
         to_gcs(outgoing, link_t)
 
-    if link_faults is not None and not link_faults.is_clean:
+    # a faulty link delivers delayed datagrams on its clock: every step looks at it
+    quiet_link = link_faults is None or link_faults.is_clean
+    if not quiet_link:
         down = _FaultyWire(link_faults, 0, vehicle_id)
         up = _FaultyWire(link_faults, 1, (GCS_SYSTEM_ID, GCS_COMPONENT_ID))
 
@@ -213,7 +217,7 @@ def run_in_process(
             link_t = plant.time_s + pause_offset
             to_gcs(node.tick(link_t), link_t)
             to_vehicle(sequence.tick(link_t), link_t)
-            internal.accept(node.release_actuator())
+            internal.accept(node.release_commands())
             to_gcs(node.drain(), link_t)
         if sequence.finished or not internal.answer_due:
             break
@@ -223,6 +227,18 @@ def run_in_process(
         internal.step_lockstep()  # the step, then its sensors to the node
         rows.append(plant.truth_row())
         impacts.append(plant.impact_mps)
+        # Steps without an event for the ground station: nothing from the vehicle, no timer of
+        # the sequence, the answer given. The exchanges above would find nothing to do.
+        while (
+            quiet_link
+            and sequence.waiting
+            and internal.answer_due
+            and not node.has_output
+            and plant.time_usec < limit_usec
+        ):
+            internal.step_lockstep()
+            rows.append(plant.truth_row())
+            impacts.append(plant.impact_mps)
     truth = np.array(rows)
     obstacles = plant.world.track(truth[:, 0])
     return InProcessRun(
