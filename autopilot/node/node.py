@@ -165,11 +165,24 @@ class CommandArgs(NamedTuple):
 CommandReply = tuple[CommandResult, list[mavlink.MAVLink_message]]
 
 
+#: The time field of each plant message besides HIL_SENSOR. A message no later than the last
+#: one of its kind handled is a copy: a plant that resends a step whose answer it missed
+#: resends all its messages, and a radar scan or a camera fix handled twice is a different
+#: flight from the one where the answer arrived.
+_PLANT_TIME_FIELDS = {
+    "HIL_GPS": "time_usec",
+    "ATTITUDE": "time_boot_ms",
+    "OBSTACLE_DISTANCE": "time_usec",
+    "LANDING_TARGET": "time_usec",
+}
+
+
 @dataclass
 class NodeCounters:
     """What the node ignored, for the shell's diagnostics."""
 
     stale_sensor: int = 0
+    repeated_sensor: int = 0
     bad_sensor: int = 0
     foreign: int = 0
     unsupported_commands: int = 0
@@ -240,6 +253,7 @@ class AutopilotNode:
         self.counters = NodeCounters()
         self.time_usec = -1
         self._answered_usec = -1
+        self._plant_stamps: dict[str, int] = {}  # kind -> time field of the last one handled
         # the answer to the step of _answered_usec: its commands, its arming state, its
         # HIL_ACTUATOR_CONTROLS (built when a message is asked for)
         self._commands: tuple[float, float] | None = None
@@ -328,6 +342,13 @@ class AutopilotNode:
         kind = msg.get_type()
         if kind == "HIL_SENSOR":
             return self._on_sensor(msg)
+        field = _PLANT_TIME_FIELDS.get(kind)
+        if field is not None:
+            stamp = getattr(msg, field)
+            if stamp <= self._plant_stamps.get(kind, -1):
+                self.counters.repeated_sensor += 1
+                return None
+            self._plant_stamps[kind] = stamp
         if kind == "HIL_GPS":
             self._on_gps(msg)
         elif kind == "OBSTACLE_DISTANCE":
@@ -458,6 +479,7 @@ class AutopilotNode:
         self.vehicle.plant_restarted(self.time_usec * 1e-6, t_usec * 1e-6)
         self._plant_lost = False
         self.time_usec = self._answered_usec = -1
+        self._plant_stamps.clear()
         self._commands = None
         self._answer = None
         self.schedule.restart_clock()

@@ -198,3 +198,23 @@ def test_the_udp_plant_sends_a_record_as_the_bytes_of_its_message():
         sender = mavlink2.MAVLink(None, srcSystem=1, srcComponent=200)
         sender.seq = seq
         assert sent == msg.pack(sender)
+
+
+def test_a_repeated_step_s_fix_attitude_and_radar_scan_are_handled_once_on_both_paths():
+    # the plant resends a whole step when it misses the answer: the copies of its HIL_GPS,
+    # ATTITUDE and OBSTACLE_DISTANCE must not reach the filter and the obstacle map again
+    twins = _Twins()
+    while True:
+        twins.step(twins.arm_when_paused(*twins.deliver()))
+        if twins.out.gnss is not None and twins.out.radar is not None:
+            break
+    first = twins.agree(*twins.deliver())
+    fixes = twins.fast.counters.gnss_fixes
+    scans = twins.fast.vehicle.avoidance.map.scans
+    assert twins.agree(*twins.deliver()) == first
+    for node in (twins.fast, twins.wire):
+        assert node.counters.gnss_fixes == fixes
+        assert node.vehicle.avoidance.map.scans == scans
+        assert node.vehicle.nav.ignored_gnss_count == 0
+        assert node.counters.repeated_sensor == 3  # HIL_GPS, ATTITUDE, OBSTACLE_DISTANCE
+    assert twins.fast.counters == twins.wire.counters
