@@ -9,7 +9,7 @@ temporary folders and prints the real-time factor of each run (simulated time fr
 completion over the wall time of the same span, as in summary.json) and their median:
 
 - ``udp``: the plant, the autopilot and the ground station as three processes, HIL over UDP
-  on 127.0.0.1 every step (DESIGN.md's three programs);
+  on 127.0.0.1 every step (docs/design.md's three programs);
 - ``internal``: the plant core inside ``otter-autopilot --sim``, the ground station over UDP
   (ArduPilot's SITL arrangement, which its 200x is measured with).
 

@@ -1,6 +1,6 @@
 """The ground station's MAVLink link to one vehicle, and the loop that runs pure cores over it.
 
-The shell half of the ground station (DESIGN.md, "pure cores, thin shells"): the protocol
+The shell half of the ground station (docs/design.md, "pure cores, thin shells"): the protocol
 cores (:class:`gcs.mission_client.MissionClient`, :class:`gcs.parameter_client.ParameterClient`,
 :class:`gcs.run_sequence.RunSequence`) decide what to send; this module owns the socket, the
 wall clock and the log. It follows what pymavlink and MAVProxy do (one connection factory

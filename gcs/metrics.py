@@ -1,8 +1,8 @@
 """Run metrics from the plant's true state: the figures of a run's ``summary.json``.
 
-Thesis (shared/seed) section 4.5 and 5.3, and the "Controller simulations" listing: per run
-the median of |cross-track error|, the median of |course error| and the energy (4.7)
-``int_0^t_end (tau_1^2 + tau_6^2) dt``. Everything here is computed from the plant's truth
+The thesis (Torvund 2020, see README.md) section 4.5 and 5.3, and the "Controller simulations"
+listing: per run the median of |cross-track error|, the median of |course error| and the energy
+(4.7) ``int_0^t_end (tau_1^2 + tau_6^2) dt``. Everything here is computed from the plant's truth
 log and the mission alone, never from what the autopilot reports, so a wrong estimator or a
 wrong guidance implementation shows up in the figures instead of hiding in them.
 

@@ -1,6 +1,6 @@
 """Fly one mission over a real MAVLink link: :class:`gcs.run_sequence.RunSequence` on UDP.
 
-The shell of ``otter-gcs run`` and of ``otter-sitl run`` (DESIGN.md, "The ground station"):
+The shell of ``otter-gcs run`` and of ``otter-sitl run`` (docs/design.md, "The ground station"):
 the sequence core decides every message (connect, parameters, streams, upload, MISSION_START,
 arm, run until MISSION_CURRENT says COMPLETE, disarm); this module only connects, keeps our
 HEARTBEAT going at 1 Hz, ticks the core every ~20 ms of wall clock and logs every message to

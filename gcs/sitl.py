@@ -225,7 +225,7 @@ def run_sitl(
     params : dict, optional
         Further parameters to set before the start.
     plant : str
-        "udp": ``otter-plant`` as its own process, HIL over UDP (DESIGN.md's three programs);
+        "udp": ``otter-plant`` as its own process, HIL over UDP (docs/design.md's three programs);
         "internal": the plant core inside ``otter-autopilot --sim`` (ArduPilot's SITL
         arrangement; the same flight, faster: no HIL round trip over UDP).
     plots : bool

@@ -11,7 +11,7 @@ autopilot node; they differ in who owns simulated time:
   The link clock is simulated time, plus 1 ms for every exchange while the simulation is
   paused (the autopilot's lockstep pause while disarmed), as in the Monte-Carlo.
 - :class:`UdpLink` (``plant="udp"``): ``otter-plant`` and ``otter-autopilot`` as their own
-  processes (the plant's HIL link over UDP, DESIGN.md's three programs), the ground station a
+  processes (the plant's HIL link over UDP, docs/design.md's three programs), the ground station a
   :class:`gcs.connection.VehicleConnection` on a free port. The plant runs in lockstep with
   its control link open (:mod:`plant.sim_control`), held from its first step, and the link
   owns simulated time as the memory link does: the plant holds between two waits (and while

@@ -12,7 +12,7 @@ pymavlink's tools print and use to skip corrupt records (they reject jumps of mo
 days). Simulated time is carried inside the packets themselves (``time_boot_ms``,
 ``time_usec``); keeping the writer free of any clock keeps it a pure file format.
 
-This module serves the run logging of the design (DESIGN.md, "The ground station"); the
+This module serves the run logging of the design (docs/design.md, "The ground station"); the
 metrics and plots built from the log follow thesis sections 4.5 and 5.3.
 """
 

@@ -1,6 +1,6 @@
 """The live one-line status of ``otter-gcs watch``: what a skipper glances at.
 
-Built from the telemetry a map and HUD expect (shared/reference/mavlink_interop.md):
+Built from the telemetry a map and HUD expect (docs/mavlink_interop.md):
 HEARTBEAT (mode from ArduPilot Rover's custom-mode table, see autopilot.vehicle.modes; the
 armed bit), MISSION_CURRENT (waypoint seq/total), VFR_HUD (speed over ground),
 NAV_CONTROLLER_OUTPUT (cross-track error of LOS guidance, thesis 3.3, e in (3.37)) and the

@@ -1,6 +1,6 @@
 """MAVLink HIL messages from and to plant readings (pure conversion, no sockets).
 
-The plant talks to the autopilot as PX4's simulators do (shared/reference/mavlink_interop.md):
+The plant talks to the autopilot as PX4's simulators do (docs/mavlink_interop.md):
 
 - HIL_SENSOR for every IMU sample (accelerometer, gyro, magnetometer, barometer fields);
 - HIL_GPS at the GNSS rate: position, velocity, course and the dual-antenna heading (``yaw``);

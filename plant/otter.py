@@ -26,8 +26,9 @@ NED position and ZYX Euler angles), SI units, radians.
 
 References
 ----------
-Thesis (shared/seed) ch. 3.2, 4.3, Appendix A and C; T. I. Fossen, Handbook of Marine Craft
-Hydrodynamics and Motion Control (2011), MSS toolbox ``otter.m``, ``m2c.m``, ``Hoerner.m``.
+The thesis (Torvund 2020, see README.md) ch. 3.2, 4.3, Appendix A and C; T. I. Fossen, Handbook
+of Marine Craft Hydrodynamics and Motion Control (2011), MSS toolbox ``otter.m``, ``m2c.m``,
+``Hoerner.m``.
 """
 
 from __future__ import annotations

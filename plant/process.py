@@ -1,6 +1,6 @@
 """``otter-plant``: the plant as a MAVLink process on UDP (the shell around :mod:`plant.sim`).
 
-Design (shared/DESIGN.md, "Time"; PX4's simulator link):
+Design (docs/design.md, "Time"; PX4's simulator link):
 
 - The plant listens (default ``udpin:127.0.0.1:4560``). It sends nothing until it has heard
   a MAVLink message from the autopilot's system id (UDP: the autopilot, connecting with

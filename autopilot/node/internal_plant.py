@@ -1,6 +1,6 @@
 """The plant core inside the autopilot process: ``otter-autopilot --sim SCENARIO``.
 
-The default SITL is DESIGN.md's three programs, the plant and the autopilot exchanging
+The default SITL is docs/design.md's three programs, the plant and the autopilot exchanging
 HIL_SENSOR / HIL_ACTUATOR_CONTROLS over UDP every 20 ms step. That round trip between two
 Python processes (two process switches, five system calls, cold caches on every switch) is what
 limits the lockstep's speed (``benchmarks/bench_sitl.py``). ArduPilot's own SITL gets its speed

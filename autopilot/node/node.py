@@ -1,6 +1,6 @@
 """The autopilot's MAVLink node as a pure core: messages in, messages out.
 
-Two sides, as in PX4's SITL (``shared/reference/mavlink_interop.md``):
+Two sides, as in PX4's SITL (``docs/mavlink_interop.md``):
 
 - the plant (HIL): HIL_GPS and ATTITUDE feed the navigation filter, every HIL_SENSOR is one
   control step answered by one HIL_ACTUATOR_CONTROLS with the same ``time_usec``. The node's

@@ -4,7 +4,7 @@ Follows https://mavlink.io/en/services/mission.html (upload, download, clear; ti
 1500 ms default / 250 ms per item, retries as in :class:`TransferTiming`; an error ACK
 cancels and the old plan stays)
 and what MAVProxy, MAVSDK and QGroundControl were seen to need
-(shared/reference/mavlink_interop.md): requests are MISSION_REQUEST_INT addressed to the
+(docs/mavlink_interop.md): requests are MISSION_REQUEST_INT addressed to the
 sender's sysid/compid with mission_type echoed, legacy MISSION_REQUEST/MISSION_ITEM are
 accepted, and a download does not wait for the final MISSION_ACK (MAVProxy sends none).
 

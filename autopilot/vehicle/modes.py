@@ -3,7 +3,7 @@
 The heartbeat declares ``MAV_AUTOPILOT_ARDUPILOTMEGA`` with ``MAV_TYPE_SURFACE_BOAT`` and the
 custom mode numbers of ArduPilot Rover. That is the only combination in which pymavlink,
 MAVProxy, MAVSDK and QGroundControl agree on the mode names (see
-``shared/reference/mavlink_interop.md``): pymavlink and MAVProxy name any non-PX4 boat's modes
+``docs/mavlink_interop.md``): pymavlink and MAVProxy name any non-PX4 boat's modes
 from Rover's table, MAVSDK decodes Rover numbers only for the ArduPilot autopilot field (its
 ``start_mission`` then sends ``DO_SET_MODE(129, 10)`` = AUTO) and QGroundControl loads its
 ArduPilot plugin. Consequence: QGroundControl shows ArduPilot Rover's mode list (only the modes

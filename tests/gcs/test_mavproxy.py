@@ -4,7 +4,7 @@ MAVProxy (``pip install mavproxy``, in the ``test`` extra) runs headless: its co
 commands from a pipe on stdin and prints to stdout, so the test types what a user would
 (``wp load``, ``wp list``, ``wp save``, ``param set``) and waits for MAVProxy's own replies,
 each with a deadline. What MAVProxy did is then checked from the other side with otter-gcs
-over a second GCS link of the autopilot (shared/reference/mavlink_interop.md lists what
+over a second GCS link of the autopilot (docs/mavlink_interop.md lists what
 MAVProxy needs: requests addressed to it, no final download ACK, the full parameter list
 before ``param set``, MAVFTP answered with NAK).
 """

@@ -6,7 +6,7 @@ gRPC client of the ``mavsdk_server`` binary bundled in its wheel. The test start
 itself (so its log is a file the assertion messages quote, and teardown stops it) listening on
 ``udpin://127.0.0.1:P``, where the autopilot sends with ``--gcs udpout:127.0.0.1:P``.
 
-What MAVSDK needs from the vehicle is listed in shared/reference/mavlink_interop.md: a
+What MAVSDK needs from the vehicle is listed in docs/mavlink_interop.md: a
 heartbeat of component 1 with MAV_AUTOPILOT_ARDUPILOTMEGA (so it reads custom_mode with
 ArduPilot Rover's numbers: HOLD 4, AUTO 10 shown as MISSION), MISSION_REQUEST_INT in order,
 MAVSDK's first item kept as a waypoint (it sends no home item), items downloaded in the frame
