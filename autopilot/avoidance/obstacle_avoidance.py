@@ -282,12 +282,13 @@ class ObstacleAvoidance:
             ):
                 return _NOTHING
             texts = []
-        result = self._replan(boat_ne, speed_mps, route_ne, circles)
+        result = self._replan(boat_ne, velocity_ne, speed_mps, route_ne, circles)
         return self._outcome(t_s, result, texts, fence_only=worst is None)
 
     def _replan(
         self,
         boat_ne: tuple[float, float],
+        velocity_ne: tuple[float, float],
         speed_mps: float,
         route_ne: np.ndarray,
         circles: np.ndarray,
@@ -305,6 +306,7 @@ class ObstacleAvoidance:
             params=p.replan,
             horizon_m=p.horizon_m
             + 2.0 * p.mode_change_radius_m(float(circles[:, 2].max(initial=0.0))),
+            velocity_ne=velocity_ne,
         )
 
     def _outcome(

@@ -39,6 +39,12 @@ REJOIN_TRIES = 3
 STATIC_SPEED_MPS = 0.05
 #: Longest prediction of a moving obstacle [s].
 MAX_PREDICTION_S = 120.0
+#: A replan starts where the boat will be this long [s] on along its course over ground, if
+#: the way there is clear: it cannot turn at once, and a route that begins by turning across
+#: an obstacle close by (or back to the other side of it) is one it would not fly.
+COMMIT_S = 2.0
+#: Slower than this [m/s] the boat can turn on the spot: the replan starts where it is.
+COMMIT_MIN_SPEED_MPS = 0.3
 
 
 @dataclass(frozen=True)
@@ -274,6 +280,7 @@ def replan(
     inclusion_polygons: list | tuple = (),
     params: ReplanParameters,
     horizon_m: float,
+    velocity_ne: tuple[float, float] = (0.0, 0.0),
 ) -> Replan | NoPath | None:
     """Plan around what blocks the route ahead.
 
@@ -292,6 +299,9 @@ def replan(
     params : ReplanParameters, keyword-only
     horizon_m : float, keyword-only
         How far along the route ahead of the boat a blocked stretch is looked for [m].
+    velocity_ne : (float, float), keyword-only
+        The boat's velocity over ground [m/s], local NED: the search starts ``COMMIT_S``
+        along it (:func:`committed_start`).
 
     Returns
     -------
@@ -319,7 +329,35 @@ def replan(
     if math.isinf(stretch[1]):
         return NoPath("No path: the mission ends inside an obstacle")
     pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
-    return _detour(boat_ne, (route_ne, cum), stretch, packed, p, pad_m=pad)
+    start = committed_start(boat_ne, velocity_ne, packed, p)
+    result = _detour(start, (route_ne, cum), stretch, packed, p, pad_m=pad)
+    if isinstance(result, NoPath) or start == boat_ne:
+        return result
+    # the boat steers from where it is: to the route's first turn if that way is clear
+    first = (float(result.points_ne[1][0]), float(result.points_ne[1][1]))
+    margin = _check_margin(np.asarray(boat_ne), packed, p)
+    head = [boat_ne] if segment_clear(boat_ne, first, packed, margin) else [boat_ne, start]
+    return Replan(np.vstack((head, result.points_ne[1:])), result.rejoin_target, result.cells)
+
+
+def committed_start(
+    boat_ne: tuple[float, float],
+    velocity_ne: tuple[float, float],
+    packed: PackedObstacles,
+    p: ReplanParameters,
+) -> tuple[float, float]:
+    """Where a replan's search starts (north_m, east_m) [m]: ``COMMIT_S`` on along the
+    velocity over ground ``velocity_ne`` [m/s] from ``boat_ne`` [m] if the way there keeps
+    the clearance the boat has now (up to the pruned segments'), else the boat itself."""
+    speed = math.hypot(*velocity_ne)
+    if speed < COMMIT_MIN_SPEED_MPS:
+        return boat_ne
+    ahead = (
+        boat_ne[0] + COMMIT_S * velocity_ne[0],
+        boat_ne[1] + COMMIT_S * velocity_ne[1],
+    )
+    margin = _check_margin(np.asarray(boat_ne), packed, p)
+    return ahead if segment_clear(boat_ne, ahead, packed, margin) else boat_ne
 
 
 def _detour(

@@ -231,3 +231,25 @@ def test_a_moving_obstacle_crossing_the_route_before_its_end_is_still_passed_whe
     moving = np.array([[45.0, -12.0, 2.0, 0.0, 0.5]])
     discs = predicted_circles(moving, (20.0, 0.0), 1.0, PARAMS.plan_margin_m, end_ne=(120.0, 0.0))
     assert len(discs) > 1 and discs[-1, 1] > 0.0
+
+
+def test_a_replan_keeps_to_the_side_the_boat_is_already_turning_to():
+    # A 2.5 m obstacle a little west of the route north, the boat 6 m short of it and already
+    # veering west (its detour round the west side). From a standing start the east side is
+    # the shorter way; the boat at 1.3 m/s would have to turn across the obstacle's front to
+    # take it, so the replan keeps to the west.
+    route = np.array([[0.0, 0.0], [60.0, 0.0]])
+    circles = np.array([[15.0, -1.0, 2.5, 0.0, 0.0]])
+    boat = (9.0, -2.0)
+
+    def side(velocity_ne):
+        plan = replan(
+            boat, route, speed_mps=1.5, circles=circles, params=ReplanParameters(),
+            horizon_m=40.0, velocity_ne=velocity_ne,
+        )  # fmt: skip
+        assert isinstance(plan, Replan)
+        assert tuple(plan.points_ne[0]) == boat  # the route starts where the boat is
+        return "west" if plan.points_ne[:, 1].min() < circles[0, 1] - circles[0, 2] else "east"
+
+    assert side((0.0, 0.0)) == "east"
+    assert side((1.2, -0.6)) == "west"
