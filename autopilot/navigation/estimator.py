@@ -53,6 +53,10 @@ _ATT_FROM_GRAVITY = kf.ATT_FROM_GRAVITY
 _ATT_PROPAGATE = kf.ATT_PROPAGATE
 _ATT_PROPAGATE_STALE = kf.ATT_PROPAGATE_STALE
 _STATUS_OK = kf.STATUS_OK
+#: Longest IMU gap [s] the filter dead-reckons across; a longer one restarts it (uninitialized
+#: until the next GNSS fix). Far beyond the ~33 s in which an outage loses NAV_POS_SIGMAX's
+#: trust, and short enough that a clock jump cannot hold the autopilot in sub-steps.
+MAX_DEAD_RECKONING_S = 120.0
 
 
 class NavigationParameterError(ValueError):
@@ -288,6 +292,21 @@ class NavigationFilter:
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Forget everything: uninitialized, no samples, counters zero."""
+        self._forget_state()
+        self.ignored_imu_count = 0
+        """IMU samples ignored as duplicate or out of order."""
+        self.ignored_gnss_count = 0
+        """GNSS fixes ignored as duplicate, out of order or older than the latency bound."""
+        self.ignored_attitude_count = 0
+        """Attitude samples ignored as duplicate or out of order."""
+        self.ignored_position_fix_count = 0
+        """Position fixes (dock camera) ignored as early, late or not finite."""
+        self.imu_gap_count = 0
+        """IMU intervals longer than ``imu_dt_max_s`` (propagated in sub-steps, or longer
+        than ``MAX_DEAD_RECKONING_S``: the filter started again)."""
+
+    def _forget_state(self) -> None:
+        """Uninitialized, no samples; the counters stay."""
         self._initialized = False
         self._have_attitude = False
         self._t = -math.inf
@@ -298,16 +317,6 @@ class NavigationFilter:
         self._buf[:] = 0.0
         self._d_list: list[float] | None = None
         self._estimate: NavigationEstimate | None = None
-        self.ignored_imu_count = 0
-        """IMU samples ignored as duplicate or out of order."""
-        self.ignored_gnss_count = 0
-        """GNSS fixes ignored as duplicate, out of order or older than the latency bound."""
-        self.ignored_attitude_count = 0
-        """Attitude samples ignored as duplicate or out of order."""
-        self.ignored_position_fix_count = 0
-        """Position fixes (dock camera) ignored as early, late or not finite."""
-        self.imu_gap_count = 0
-        """IMU intervals longer than ``imu_dt_max_s`` (propagated in sub-steps)."""
 
     @property
     def initialized(self) -> bool:
@@ -351,6 +360,16 @@ class NavigationFilter:
             self._t = max(self._t, t)
             return
         dt = t - self._t
+        if dt > MAX_DEAD_RECKONING_S:
+            # a sensor clock that jumped (or a plant silent for minutes) is not integrated
+            # across in imu_dt_max_s sub-steps: the position would have lost its trust long
+            # before. The filter starts again from the next GNSS fix.
+            self.imu_gap_count += 1
+            self._forget_state()
+            self._t_imu = t
+            self._last_imu = sample
+            self._t = t
+            return
         self._last_imu = sample
         if dt > 0.0:
             self._propagate(sample, dt)

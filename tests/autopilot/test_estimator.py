@@ -289,6 +289,23 @@ def test_long_gap_loses_and_regains_trust():
     assert trust[t >= 35.0].all()
 
 
+def test_a_sensor_clock_that_jumps_a_year_ahead_restarts_the_filter_at_once():
+    # dead-reckoning a year in 0.1 s sub-steps would hold the autopilot for hours; the
+    # filter starts again and waits for the next fix
+    nav = NavigationFilter()
+    level = np.array([0.0, 0.0, -G_MPS2])
+    nav.handle_imu(ImuSample(1.0, level, np.zeros(3)))
+    nav.handle_gnss(GnssSample(1.0, 3.0, 4.0, 0.0, np.zeros(3), 0.0))
+    nav.handle_imu(ImuSample(1.02, level, np.zeros(3)))
+    assert nav.initialized and nav.trustworthy
+    year_s = 365.0 * 86400.0
+    nav.handle_imu(ImuSample(year_s, level, np.zeros(3)))
+    assert not nav.initialized and not nav.trustworthy and nav.t_s == year_s
+    assert nav.imu_gap_count == 1 and nav.ignored_imu_count == 0  # counters kept
+    nav.handle_gnss(GnssSample(year_s + 0.02, 5.0, 6.0, 0.0, np.zeros(3), 0.0))
+    assert nav.initialized and (nav.estimate().north_m, nav.estimate().east_m) == (5.0, 6.0)
+
+
 def test_heading_wraps_crossing_south():
     # start at 170 deg, turn to starboard through 180 deg (psi goes +pi -> -pi)
     run = simulate_run(seed=4, duration_s=30.0, psi0=math.radians(170.0), turns=((5.0, 10.0, 0.1),))
