@@ -390,7 +390,9 @@ class Vehicle:
         self._failsafe_mission_seq: int | None = None  # the item AUTO was flying to, if any
         self._failsafe_mode: Mode | None = None  # the mode the latest failsafe chose
         self._plant_lost = False
-        self._plant_restart_failsafe = False  # held until navigation is ready on a new plant
+        # the restart that holds the boat until navigation is ready again ("Plant restart",
+        # "Navigation restart"), "" when none
+        self._restart_failsafe = ""
 
     def _init_avoidance_state(self) -> None:
         """The avoidance and the route state it reads."""
@@ -424,8 +426,24 @@ class Vehicle:
     # ------------------------------------------------------------------ sensors
     def handle_imu(self, sample: ImuSample) -> None:
         """Predict the filter with an IMU sample; the control step follows at this time."""
-        self.nav.handle_imu(sample)
+        nav = self.nav
+        was_initialized = nav.initialized
+        nav.handle_imu(sample)
+        if was_initialized and not nav.initialized:
+            self._navigation_restarted(self.t_s, sample.t_s)
         self.t_s = sample.t_s
+
+    def _navigation_restarted(self, last_s: float, now_s: float) -> None:
+        """The filter started again: the sensors' time jumped from ``last_s`` to ``now_s``
+        [s], beyond what it dead-reckons across. The boat holds until navigation is ready
+        (then FS_CLEAR_ACTION), as after a plant restart."""
+        self._say(
+            f"Navigation restarted: sensor time jumped from {last_s:.2f} s to {now_s:.2f} s, HOLD",
+            SEVERITY_CRITICAL,
+        )
+        if self.armed:
+            self._restart_failsafe = "Navigation restart"
+            self._failsafe_acts(Mode.HOLD, "Navigation restart")
 
     def handle_gnss(
         self,
@@ -504,7 +522,7 @@ class Vehicle:
             self._gcs_failsafe
             or self._ekf_failsafe
             or self._plant_lost
-            or self._plant_restart_failsafe
+            or bool(self._restart_failsafe)
         )
 
     @property
@@ -624,7 +642,8 @@ class Vehicle:
         if self.home is None:
             self.home = self.position_geodetic()
         self.armed = True
-        self._gcs_failsafe = self._ekf_failsafe = self._plant_restart_failsafe = False
+        self._gcs_failsafe = self._ekf_failsafe = False
+        self._restart_failsafe = ""
         self._hold_heading_rad = self._failsafe_mission_seq = None
         self._say("Armed")
         self.events.append(TimeMark())
@@ -784,7 +803,7 @@ class Vehicle:
             SEVERITY_CRITICAL,
         )
         if self.armed:
-            self._plant_restart_failsafe = True
+            self._restart_failsafe = "Plant restart"
             self._failsafe_acts(Mode.HOLD, "Plant restart")
 
     def _failsafe_acts(self, action: Mode, cause: str) -> None:
@@ -1099,12 +1118,12 @@ class Vehicle:
         if not self.armed or not nav.initialized:
             self.commands = _STOPPED
             return _STOPPED
-        if self._plant_restart_failsafe:
+        if self._restart_failsafe:
             if not self.nav_ready:
                 self.commands = _STOPPED
                 return _STOPPED
-            self._plant_restart_failsafe = False
-            self._failsafe_cleared("Plant restart failsafe cleared: navigation ready")
+            restart, self._restart_failsafe = self._restart_failsafe, ""
+            self._failsafe_cleared(f"{restart} failsafe cleared: navigation ready")
         if self._entering is not None:
             self._enter_now()
         if t >= self._avoid_next_s:

@@ -111,3 +111,32 @@ def test_a_restarted_plant_resets_navigation_holds_then_loiters_once_ready():
     assert "Plant restart failsafe cleared: navigation ready, LOITER" in texts
     assert node.vehicle.mode is Mode.LOITER and not node.vehicle.in_failsafe
     assert node.vehicle.nav_ready
+
+
+def test_a_sensor_clock_that_jumps_an_hour_ahead_restarts_navigation_holds_then_loiters():
+    node, plant, out, _ = _armed_node_and_plant()
+    hour_us = 3_600_000_000
+
+    def later(out):
+        gnss = (
+            None if out.gnss is None else out.gnss._replace(time_usec=out.gnss.time_usec + hour_us)
+        )
+        return sensor_messages(out.imu._replace(time_usec=out.imu.time_usec + hour_us), gnss)
+
+    last_s = plant.time_s - 0.02
+    answer = node.handle_plant_messages(later(out))
+    texts = _texts(node)
+    assert (
+        f"Navigation restarted: sensor time jumped from {last_s:.2f} s to "
+        f"{last_s + 3600.02:.2f} s, HOLD" in texts
+    )
+    assert node.vehicle.mode is Mode.HOLD and node.vehicle.in_failsafe
+    assert answer is not None and answer.controls[:2] == [0.0, 0.0]
+    for _ in range(50):
+        out = plant.step_commands(answer.controls[0], answer.controls[1])
+        answer = node.handle_plant_messages(later(out))
+        texts += _texts(node)
+        if node.vehicle.mode is Mode.LOITER:
+            break
+    assert "Navigation restart failsafe cleared: navigation ready, LOITER" in texts
+    assert not node.vehicle.in_failsafe and node.vehicle.nav_ready
