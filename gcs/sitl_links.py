@@ -171,7 +171,13 @@ class MemoryLink:
         if gnss is not None and any(a <= out.time_usec < b for a, b in self._gnss_off):
             gnss = None
         return self.node.handle_plant_messages(
-            sensor_messages(out.imu, gnss, pressure_alt_m=self._pressure_alt_m)
+            sensor_messages(
+                out.imu,
+                gnss,
+                pressure_alt_m=self._pressure_alt_m,
+                radar=out.radar,
+                camera=out.camera,
+            )
         )
 
     def send(self, messages: Iterable[mavlink.MAVLink_message], step: Step) -> None:

@@ -275,3 +275,15 @@ def test_restart_plant_needs_the_udp_plant(tmp_path) -> None:
         pytest.raises(SitlError, match="restart_plant needs plant='udp'"),
     ):
         boat.restart_plant()
+
+
+def test_the_internal_plant_gives_the_radar_and_the_camera_to_the_autopilot(tmp_path) -> None:
+    # thesis_case1's obstacle on the last leg is seen, avoided and the berth's markers guide
+    # the docking, as over UDP
+    with Sitl(CASE1, out_dir=tmp_path, plots=False) as boat:
+        _started(boat)
+        boat.wait_docked(within_s=300)
+        texts = [text for _, text in boat.statustexts]
+    assert any(text.startswith("Avoid: obstacle at 15") for text in texts), texts
+    assert any(text.startswith("Replan 1:") for text in texts)
+    assert not any("markers lost" in text for text in texts)
