@@ -30,7 +30,6 @@ import select
 import signal
 import struct
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -423,7 +422,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if internal is None:
             process.step_once(0.0)  # the first HEARTBEATs leave before the kernels load
-            _load_kernels_meanwhile()
             while keep_going():
                 process.step_once()
         else:
@@ -436,21 +434,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(sig, handler)
         _report(node, plant, gcs, internal)
     return 0
-
-
-def _load_kernels_meanwhile() -> None:
-    """Load numba and the avoidance's compiled functions in a thread beside the event loop.
-
-    With its own plant process the autopilot has nothing to compute until the plant's first
-    sensors; the plant loads its own kernels meanwhile, on another core. Loaded here, the
-    autopilot's kernels are ready when those sensors come instead of making the lockstep wait
-    for them after. The event loop answers ground stations meanwhile (the loading releases the
-    interpreter lock at every switch interval and in LLVM's calls); a step that needs a
-    kernel still loading waits for numba's compiler lock, so the flight is the same.
-    """
-    from autopilot.avoidance.obstacle_avoidance import warm_up
-
-    threading.Thread(target=warm_up, name="kernel loading", daemon=True).start()
 
 
 def _report(
