@@ -329,13 +329,13 @@ def replan(
     if math.isinf(stretch[1]):
         return NoPath("No path: the mission ends inside an obstacle")
     pad = 2.0 * p.spacing_m + inflate + float(discs[:, 2].max(initial=0.0)) + 10.0
-    start = committed_start(boat_ne, velocity_ne, packed, p)
+    margin = _check_margin(np.asarray(boat_ne), packed, p)
+    start = committed_start(boat_ne, velocity_ne, packed, margin)
     result = _detour(start, (route_ne, cum), stretch, packed, p, pad_m=pad)
     if isinstance(result, NoPath) or start == boat_ne:
         return result
     # the boat steers from where it is: to the route's first turn if that way is clear
     first = (float(result.points_ne[1][0]), float(result.points_ne[1][1]))
-    margin = _check_margin(np.asarray(boat_ne), packed, p)
     head = [boat_ne] if segment_clear(boat_ne, first, packed, margin) else [boat_ne, start]
     return Replan(np.vstack((head, result.points_ne[1:])), result.rejoin_target, result.cells)
 
@@ -344,11 +344,12 @@ def committed_start(
     boat_ne: tuple[float, float],
     velocity_ne: tuple[float, float],
     packed: PackedObstacles,
-    p: ReplanParameters,
+    margin_m: float,
 ) -> tuple[float, float]:
     """Where a replan's search starts (north_m, east_m) [m]: ``COMMIT_S`` on along the
     velocity over ground ``velocity_ne`` [m/s] from ``boat_ne`` [m] if the way there keeps
-    the clearance the boat has now (up to the pruned segments'), else the boat itself."""
+    ``margin_m`` [m] (the clearance the boat has now, up to the pruned segments'), else the
+    boat itself."""
     speed = math.hypot(*velocity_ne)
     if speed < COMMIT_MIN_SPEED_MPS:
         return boat_ne
@@ -356,8 +357,7 @@ def committed_start(
         boat_ne[0] + COMMIT_S * velocity_ne[0],
         boat_ne[1] + COMMIT_S * velocity_ne[1],
     )
-    margin = _check_margin(np.asarray(boat_ne), packed, p)
-    return ahead if segment_clear(boat_ne, ahead, packed, margin) else boat_ne
+    return ahead if segment_clear(boat_ne, ahead, packed, margin_m) else boat_ne
 
 
 def _detour(
