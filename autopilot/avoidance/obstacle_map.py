@@ -3,37 +3,47 @@ and the fence's exclusion zones and inclusion boundary, in local NED metres.
 
 Radar (OBSTACLE_DISTANCE, MAV_FRAME_BODY_FRD): sector i is centred on the bearing i * increment
 clockwise from the bow, distances in metres here (the node converts from cm); a distance at or
-beyond the maximum range means nothing seen. A scan becomes detections:
+beyond the maximum range means nothing seen. Each sector reports the nearest surface within it
+(``plant/radar.py``), so a nearer object hides what is behind it. A scan becomes objects:
 
 1. runs of adjacent sectors (the run may wrap past the bow) whose returns differ by less than
    ``GAP_M`` (or ``GAP_FRACTION`` of the range) are one object; a run wider than
-   ``MAX_RUN_SECTORS`` (half the horizon) is cut into pieces (a wall as a row of circles);
-2. a run of n sectors of width w seen at nearest range d gives a first circle whose edges lie
-   inside its outer sectors: half-angle alpha = (n - 1) w / 2 (the midpoint of what the run
-   allows; w / 4 for a single sector), radius r = d sin(alpha) / (1 - sin(alpha)) (the circle
-   tangent to both edge rays with its near side at d), centre at d + r along the run's mean
-   bearing; and its returns are points on the object's surface, each placed at its sector's
-   centre bearing (outside a circle whose nearest point in the sector lies on the ray closest
-   to its centre: a bias to the safe side) and converted to NED with the estimated pose.
+   ``MAX_RUN_SECTORS`` (half the horizon) is cut into pieces (a wall as a row of circles). A
+   one-sector run beside a nearer run, within the tangent range of the circle the two would
+   give, is that circle's edge grazed by the sector, and joins it;
+2. a run's edge is hidden when the sector beyond it holds a nearer object. Two runs either side
+   of nearer sectors, each hidden on the side facing the other and at ranges that one circle
+   behind the nearer object can give, are one object partly hidden;
+3. an object spanning n sectors of width w (hidden ones between its runs included) seen at
+   nearest range d gives a first circle whose edges lie inside its outer sectors: half-angle
+   alpha = (n - 1) w / 2 (the midpoint of what the span allows; w / 4 for a single sector),
+   radius r = d sin(alpha) / (1 - sin(alpha)) (the circle tangent to both edge rays with its
+   near side at d), centre at d + r along the span's mean bearing; when its near side is hidden,
+   its nearest returns lie near the tangent points: r = d tan(alpha), centre at d / cos(alpha);
+4. its returns are points on the object's surface: the nearest surface in a sector lies on the
+   sector's ray closest to the circle's centre, so each return is placed on its sector's edge
+   toward the nearest return (or, when that return is beside a hidden edge, toward the hidden
+   side), the nearest at its sector's centre, and converted to NED with the estimated pose.
 
 Detections are associated with the nearest track whose circle they overlap (with ``GATE_M``
 to spare). A track keeps the surface points of its last ``POINT_SCANS`` scans, moved to the
 present with its velocity, and fits a circle to them by least squares (the algebraic fit, then
 Gauss-Newton on the geometric distances). The fit is the estimate once the points span an arc
 of ``FIT_MIN_ARC_RAD`` about its centre, lie on it to ``FIT_MAX_RMS_M`` and it subtends, seen
-from the boat, no more than the latest run's sectors (plus one each side) from near enough that
+from the boat, no more than the latest object's span allows (plus one sector each side, and
+the sectors of a nearer object hiding an edge) from near enough that
 half a sector there is at most ``FIT_SECTOR_FRACTION`` of its radius; otherwise the running
 means of the first circles are. The radius is never less than half the chord of the
-latest run (its two ends lie on the object) and carries ``RADIUS_MARGIN_M`` for the bearing
+latest object's returns (its two ends lie on it) and carries ``RADIUS_MARGIN_M`` for the bearing
 quantisation: a circle seen up close fills many sectors, and its estimate must not shrink as
 the boat nears it. The velocity is the least-squares slope of the centres of the last
 ``VELOCITY_WINDOW`` detections (a fitted centre drifts as its points change), zero below
-``STATIC_SPEED_MPS`` (so that bearing noise does not make a rock drift) and zero when the
-centres lie off their line by more than ``VELOCITY_MAX_RMS_M`` (an estimate that jumped is no
+``STATIC_SPEED_MPS`` (so that bearing noise does not make a rock drift) or below
+``VELOCITY_SIGNIFICANCE`` standard errors of the slope, and zero when the centres lie off
+their line by more than ``VELOCITY_MAX_RMS_M`` (an estimate that jumped is no
 motion); the confidence is 1 - 2^-hits. A track whose centre lies inside a larger track's
 circle is the same object seen in pieces (unless both were seen apart in the latest scan): its
-points join the other's; tracks not seen for
-``FORGET_S`` are dropped.
+points join the other's; tracks not seen for ``FORGET_S`` are dropped.
 """
 
 from __future__ import annotations
@@ -41,7 +51,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -55,16 +64,19 @@ MAX_RUN_SECTORS = 36
 GATE_M = 2.0
 #: Weight of a new detection in the running means of centre and radius.
 GAIN = 0.3
-#: Centres kept for the velocity estimate, and the fewest used.
-VELOCITY_WINDOW = 20
-VELOCITY_MIN_SAMPLES = 10
-#: A track slower than this is static [m/s]: the estimated centre of a rock wanders by some
-#: tenths of a m/s as its range and the sectors it fills change; slower movers are caught by
-#: the replans of a route that became blocked.
-STATIC_SPEED_MPS = 0.5
+#: Centres kept for the velocity estimate, and the fewest used: a first circle's centre jumps
+#: by up to a metre as the sectors it fills change, so the slope needs some seconds of them.
+VELOCITY_WINDOW = 50
+VELOCITY_MIN_SAMPLES = 25
+#: A track slower than this is static [m/s]: the estimated centre of a rock wanders by up to
+#: a few tenths of a m/s while it is seen from afar; slower movers are caught by the replans of
+#: a route that became blocked.
+STATIC_SPEED_MPS = 0.2
+#: A velocity counts when it is this many standard errors of its slope.
+VELOCITY_SIGNIFICANCE = 3.0
 #: Centres further than this RMS [m] from their straight line are an estimate that jumped
 #: (two objects seen as one, then apart), not a motion: the velocity stays zero.
-VELOCITY_MAX_RMS_M = 0.5
+VELOCITY_MAX_RMS_M = 1.0
 #: Scans whose surface points a track keeps for its circle fit.
 POINT_SCANS = 25
 #: A fit counts once its points span this arc about its centre [rad] and lie on it to this
@@ -97,9 +109,9 @@ class Track:
     v_east_mps: float = 0.0
     #: running mean of the detections' first circles (the estimate until a fit counts) [m]
     mean_radius_m: float = 0.0
-    #: half the chord of the latest run [m], a lower bound of the radius
+    #: half the chord of the latest object's returns [m], a lower bound of the radius
     half_chord_m: float = 0.0
-    #: the latest run: the boat (north_m, east_m) and the widest half-angle [rad] a single
+    #: the latest scan of it: the boat (north_m, east_m) and the widest half-angle [rad] a single
     #: circle filling its sectors can subtend, the sector width [rad]
     view: tuple[float, float, float, float] = (0.0, 0.0, math.pi, 0.0)
     history: deque = field(default_factory=lambda: deque(maxlen=VELOCITY_WINDOW))
@@ -112,71 +124,202 @@ class Track:
         return 1.0 - 0.5**self.hits
 
 
-class Detection(NamedTuple):
-    """One run of a scan: its first circle (bearing from the bow [rad, clockwise], range of
-    the centre [m], radius [m]) and its returns (bearing from the bow [rad], range [m])."""
-
-    bearing_rad: float
-    range_m: float
-    radius_m: float
-    returns: np.ndarray
-
-
-def detections(
-    distances_m: np.ndarray,
+@njit(cache=True)
+def _detect(
+    d: np.ndarray,
     increment_rad: float,
     angle_offset_rad: float,
     max_range_m: float,
     min_range_m: float,
-) -> list[Detection]:
-    """The runs of one scan (see the module docstring); an empty ``distances_m`` is a scan
-    that saw nothing."""
-    if len(distances_m) == 0:
-        return []
-    d = np.asarray(distances_m, dtype=np.float64)
-    n = len(d)
-    valid = (d >= min_range_m) & (d < max_range_m)
-    if not valid.any():
-        return []
-    full_circle = abs(n * increment_rad - 2.0 * math.pi) < 1e-6
-    # start the walk after an empty sector so that a run across the bow stays whole
+) -> tuple[np.ndarray, np.ndarray]:
+    """The objects of one scan (see the module docstring).
+
+    Returns ``objects`` (k, 6) and ``returns`` (m, 2). Per object: its first circle (bearing
+    of the centre from the bow [rad, clockwise], range of the centre [m], radius [m]); the
+    half-angle [rad] of the widest circle the scan allows it (its span and one sector each
+    side, and the sectors of a nearer object hiding an outer edge); the first row and the
+    number of its rows in ``returns``, its surface points (bearing from the bow [rad], range
+    [m])."""
+    n = d.shape[0]
+    valid = np.empty(n, dtype=np.bool_)
+    n_valid = 0
+    for i in range(n):
+        valid[i] = min_range_m <= d[i] < max_range_m
+        n_valid += valid[i]
+    if n_valid == 0:
+        return np.empty((0, 6)), np.empty((0, 2))
+    # walk the sectors from an empty one, so that a run across the bow stays whole
     start = 0
-    if full_circle and valid.all():
-        start = 0
-    elif full_circle:
-        start = int(np.flatnonzero(~valid)[0])
-    runs: list[list[int]] = []
-    current: list[int] = []
-    for k in range(n):
-        i = (start + k) % n if full_circle else k
-        if not valid[i]:
-            if current:
-                runs.append(current)
-            current = []
+    if abs(n * increment_rad - 2.0 * math.pi) < 1e-6 and n_valid < n:
+        while valid[start]:
+            start += 1
+    dp = np.empty(n)  # range at walk position p, inf where empty
+    for p in range(n):
+        i = (start + p) % n
+        dp[p] = d[i] if valid[i] else math.inf
+    # runs of walk positions [lo, hi]
+    lo = np.empty(n, dtype=np.int64)
+    hi = np.empty(n, dtype=np.int64)
+    runs = 0
+    for p in range(n):
+        if dp[p] == math.inf:
             continue
-        if current:
-            prev = d[current[-1]]
-            near = (
-                abs(d[i] - prev) <= max(GAP_M, GAP_FRACTION * min(d[i], prev))
-                and len(current) < MAX_RUN_SECTORS
-            )
-            if not near:
-                runs.append(current)
-                current = []
-        current.append(i)
-    if current:
-        runs.append(current)
-    out = []
-    for run in runs:
-        d_near = float(min(d[i] for i in run))
-        bearings = [angle_offset_rad + i * increment_rad for i in run]
-        mean = math.atan2(sum(math.sin(b) for b in bearings), sum(math.cos(b) for b in bearings))
-        alpha = min(max(len(run) - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
+        if runs > 0 and hi[runs - 1] == p - 1:
+            near = abs(dp[p] - dp[p - 1]) <= _gap(dp[p], dp[p - 1])
+            if near and p - lo[runs - 1] < MAX_RUN_SECTORS:
+                hi[runs - 1] = p
+                continue
+        lo[runs] = p
+        hi[runs] = p
+        runs += 1
+    runs = _join_grazing_returns(dp, lo, hi, runs, increment_rad)
+    # an edge is hidden when the sector beyond it holds a nearer object (nearer by the gap):
+    # the object may go on behind it; the sectors of that nearer run
+    hidden_lo = np.zeros(runs, dtype=np.int64)
+    hidden_hi = np.zeros(runs, dtype=np.int64)
+    for k in range(runs):
+        if k > 0 and hi[k - 1] == lo[k] - 1 and _in_front(dp[lo[k] - 1], dp[lo[k]]):
+            hidden_lo[k] = hi[k - 1] - lo[k - 1] + 1
+        if k + 1 < runs and lo[k + 1] == hi[k] + 1 and _in_front(dp[hi[k] + 1], dp[hi[k]]):
+            hidden_hi[k] = hi[k + 1] - lo[k + 1] + 1
+    # a run whose near edge is hidden, and the run before the nearer sectors whose far edge
+    # is hidden, at ranges one circle behind them can give, are one object partly hidden
+    joined_to = np.full(runs, -1, dtype=np.int64)
+    first = np.arange(runs)  # first run of each run's object
+    free_hi = hidden_hi > 0
+    for k in range(runs):
+        if hidden_lo[k] == 0:
+            continue
+        j = k - 1
+        while j >= 0 and not free_hi[j]:
+            j -= 1
+        if j < 0:
+            continue
+        a, b = dp[hi[j]], dp[lo[k]]
+        behind = True
+        for p in range(hi[j] + 1, lo[k]):
+            if not _in_front(dp[p], min(a, b)):
+                behind = False
+                break
+        gap_rad = (lo[k] - hi[j]) * increment_rad
+        if (
+            behind
+            and hi[k] - lo[first[j]] < MAX_RUN_SECTORS
+            and abs(a - b) <= _gap(a, b) + min(a, b) * gap_rad
+        ):
+            joined_to[k] = j
+            first[k] = first[j]
+            free_hi[j] = False
+    objects = np.empty((runs, 6))
+    returns = np.empty((n, 2))
+    n_objects = 0
+    n_returns = 0
+    for k in range(runs):
+        # the object ends at run k when no later run joins it
+        last = True
+        for m in range(k + 1, runs):
+            if joined_to[m] == k:
+                last = False
+                break
+        if not last:
+            continue
+        p_lo, p_hi = lo[first[k]], hi[k]
+        # the nearest return; the circle's centre lies in its sector, or beyond the edge
+        # of a nearer object hiding it
+        p_near = -1
+        for m in range(first[k], k + 1):
+            if first[m] != first[k]:
+                continue
+            for p in range(lo[m], hi[m] + 1):
+                if p_near < 0 or dp[p] < dp[p_near]:
+                    p_near = p
+        q = float(p_near)
+        for m in range(first[k], k + 1):
+            if first[m] == first[k] and p_near == hi[m] and hidden_hi[m] > 0:
+                q += 0.5
+            if first[m] == first[k] and p_near == lo[m] and hidden_lo[m] > 0:
+                q -= 0.5
+        row0 = n_returns
+        b_lo = angle_offset_rad + ((start + p_lo) % n) * increment_rad
+        for m in range(first[k], k + 1):
+            if first[m] != first[k]:
+                continue
+            for p in range(lo[m], hi[m] + 1):
+                # the nearest surface in a sector lies on its ray closest to the centre
+                side = 0.0 if p == q else (0.5 if p < q else -0.5)
+                returns[n_returns, 0] = b_lo + (p - p_lo + side) * increment_rad
+                returns[n_returns, 1] = dp[p]
+                n_returns += 1
+        span = p_hi - p_lo + 1
+        alpha = min(max(span - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
         s = math.sin(alpha)
-        radius = d_near * s / (1.0 - s)
-        returns = np.column_stack((bearings, d[run]))
-        out.append(Detection(mean, d_near + radius, radius, returns))
-    return out
+        if first[k] != k and q != p_near:
+            # seen either side of a nearer object, its near side hidden: the nearest returns
+            # are near the tangent points of the span's edge rays
+            radius = dp[p_near] * math.tan(alpha)
+            centre = dp[p_near] / math.cos(alpha)
+        else:  # tangent to the edge rays, its near side at the nearest return
+            radius = dp[p_near] * s / (1.0 - s)
+            centre = dp[p_near] + radius
+        objects[n_objects, 0] = b_lo + 0.5 * (span - 1) * increment_rad
+        objects[n_objects, 1] = centre
+        objects[n_objects, 2] = radius
+        hidden = hidden_lo[first[k]] + hidden_hi[k]
+        objects[n_objects, 3] = (span + 2 + hidden) * 0.5 * increment_rad
+        objects[n_objects, 4] = row0
+        objects[n_objects, 5] = n_returns - row0
+        n_objects += 1
+    return objects[:n_objects], returns[:n_returns]
+
+
+@njit(cache=True)
+def _join_grazing_returns(
+    dp: np.ndarray, lo: np.ndarray, hi: np.ndarray, runs: int, increment_rad: float
+) -> int:
+    """Join to its neighbour a one-sector run beside a nearer run that is that run's grazing
+    edge: a sector that only touches a circle sees it near the tangent, further than the gap
+    beyond its neighbour, and within the tangent range of the circle the joined run gives.
+    Edits the runs ``lo``, ``hi`` (walk positions) in place; returns their number."""
+    keep = np.ones(runs, dtype=np.bool_)
+    for k in range(runs):
+        if hi[k] != lo[k]:
+            continue
+        for j in (k - 1, k + 1):
+            if j < 0 or j >= runs or not keep[j] or hi[j] - lo[j] + 1 >= MAX_RUN_SECTORS:
+                continue
+            if not (hi[j] == lo[k] - 1 or lo[j] == hi[k] + 1):
+                continue
+            d_near = dp[lo[j]]
+            for p in range(lo[j], hi[j] + 1):
+                d_near = min(d_near, dp[p])
+            if not _in_front(d_near, dp[lo[k]]):
+                continue
+            alpha = min((hi[j] - lo[j] + 1) * 0.5 * increment_rad, math.radians(80.0))
+            s = math.sin(alpha)
+            r = d_near * s / (1.0 - s)
+            if dp[lo[k]] <= math.sqrt((d_near + r) ** 2 - r * r):
+                lo[j] = min(lo[j], lo[k])
+                hi[j] = max(hi[j], hi[k])
+                keep[k] = False
+                break
+    m = 0
+    for k in range(runs):
+        if keep[k]:
+            lo[m], hi[m] = lo[k], hi[k]
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def _gap(a: float, b: float) -> float:
+    """Returns at ranges a and b [m] closer than this [m] belong to one object."""
+    return max(GAP_M, GAP_FRACTION * min(a, b))
+
+
+@njit(cache=True)
+def _in_front(near: float, far: float) -> bool:
+    """A return at ``near`` [m] is of an object in front of one at ``far`` [m]."""
+    return near < far - _gap(near, far)
 
 
 def fit_circle(points_ne: np.ndarray) -> tuple[float, float, float, float, float] | None:
@@ -191,10 +334,7 @@ def fit_circle(points_ne: np.ndarray) -> tuple[float, float, float, float, float
 
 @njit(cache=True)
 def _fit_circle(p: np.ndarray) -> tuple[float, float, float, float, float]:
-    """:func:`fit_circle` of at least 3 points (k, 2) [m], radius NaN when degenerate. Each
-    sum and least-squares solve is numpy's own (means as ``mean``: the columns in order, a
-    vector pairwise; the solves by LAPACK's SVD with numpy's default cut-off), so the fit is
-    the same to the last bit as numpy's."""
+    """:func:`fit_circle` of at least 3 points (k, 2) [m], radius NaN when degenerate."""
     k = p.shape[0]
     none = (0.0, 0.0, np.nan, 0.0, 0.0)
     mean_n = 0.0
@@ -204,20 +344,21 @@ def _fit_circle(p: np.ndarray) -> tuple[float, float, float, float, float]:
         mean_e += p[i, 1]
     mean_n /= k
     mean_e /= k
+    # centred, so that the algebraic fit's columns are well scaled
     x = p[:, 0] - mean_n
     y = p[:, 1] - mean_e
     a = np.empty((k, 3))
     a[:, 0] = x
     a[:, 1] = y
     a[:, 2] = 1.0
-    rcond = np.finfo(np.float64).eps * max(k, 3)
-    sol = np.linalg.lstsq(a, x * x + y * y, rcond)[0]
+    sol = np.empty(3)
+    if not _least_squares_3(a, x * x + y * y, sol):
+        return none
     cx, cy = 0.5 * sol[0], 0.5 * sol[1]
     r2 = sol[2] + cx * cx + cy * cy
     if not (math.isfinite(r2) and r2 > 0.0):
         return none
     r = math.sqrt(r2)
-    j = np.empty((k, 3))
     residual = np.empty(k)
     for _ in range(5):
         for i in range(k):
@@ -226,81 +367,65 @@ def _fit_circle(p: np.ndarray) -> tuple[float, float, float, float, float]:
             rho = math.hypot(dx, dy)
             if rho < 1e-9:
                 return none
-            j[i, 0] = -dx / rho
-            j[i, 1] = -dy / rho
-            j[i, 2] = -1.0
+            a[i, 0] = -dx / rho
+            a[i, 1] = -dy / rho
+            a[i, 2] = -1.0
             residual[i] = -(rho - r)
-        step = np.linalg.lstsq(j, residual, rcond)[0]
-        cx, cy, r = cx + step[0], cy + step[1], r + step[2]
+        if not _least_squares_3(a, residual, sol):
+            return none
+        cx, cy, r = cx + sol[0], cy + sol[1], r + sol[2]
         if not (math.isfinite(r) and r > 0.0 and math.isfinite(cx) and math.isfinite(cy)):
             return none
     angles = np.empty(k)
+    sum_squares = 0.0
     for i in range(k):
         dx = x[i] - cx
         dy = y[i] - cy
         d = math.hypot(dx, dy) - r
-        residual[i] = d * d
+        sum_squares += d * d
         angles[i] = math.atan2(dy, dx)
-    rms = math.sqrt(_pairwise_sum(residual) / k)
     angles.sort()
     widest = angles[0] + 2.0 * math.pi - angles[k - 1]
     for i in range(1, k):
         widest = max(widest, angles[i] - angles[i - 1])
-    return cx + mean_n, cy + mean_e, r, rms, 2.0 * math.pi - widest
+    return cx + mean_n, cy + mean_e, r, math.sqrt(sum_squares / k), 2.0 * math.pi - widest
 
 
 @njit(cache=True)
-def _pairwise_sum(a: np.ndarray) -> float:
-    """The sum of the vector ``a`` as numpy adds a contiguous vector, so that a mean here
-    equals ``numpy.mean``: blocks of at most 128 in eight running sums, a longer stretch
-    halved (at a multiple of 8) and its halves' sums added. The halving runs on an explicit
-    stack: a cached recursive kernel does not load back."""
-    lo = np.empty(64, dtype=np.int64)
-    n = np.empty(64, dtype=np.int64)
-    left_done = np.zeros(64, dtype=np.bool_)
-    left = np.empty(64)
-    top = 0
-    lo[0], n[0], left_done[0] = 0, a.shape[0], False
-    while True:
-        if n[top] > 128:  # descend into the left half
-            half = n[top] // 2
-            half -= half % 8
-            lo[top + 1], n[top + 1], left_done[top + 1] = lo[top], half, False
-            top += 1
-            continue
-        total = _block_sum(a, lo[top], n[top])
-        top -= 1
-        while top >= 0 and left_done[top]:  # both halves of this stretch are summed
-            total = left[top] + total
-            top -= 1
-        if top < 0:
-            return total
-        left[top], left_done[top] = total, True  # now its right half
-        half = n[top] // 2
-        half -= half % 8
-        lo[top + 1], n[top + 1], left_done[top + 1] = lo[top] + half, n[top] - half, False
-        top += 1
-
-
-@njit(cache=True)
-def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's sum of a[lo:lo + n] for n <= 128: eight running sums from n = 8 on."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[lo + i]
-        return res
-    r = a[lo : lo + 8].copy()
-    i = 8
-    while i < n - n % 8:
-        for q in range(8):
-            r[q] += a[lo + i + q]
-        i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    while i < n:
-        res += a[lo + i]
-        i += 1
-    return res
+def _least_squares_3(a: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
+    """x (3,) minimising |a x - b| for a (k, 3), k >= 3, by a QR factorisation (modified
+    Gram-Schmidt; ``a`` is overwritten by Q). False when a column is, to 1e-10 of its
+    length, a combination of the ones before it (the points do not fix a circle)."""
+    k = a.shape[0]
+    r = np.zeros((3, 3))
+    for j in range(3):
+        length = 0.0
+        for i in range(k):
+            length += a[i, j] * a[i, j]
+        for m in range(j):
+            dot = 0.0
+            for i in range(k):
+                dot += a[i, m] * a[i, j]
+            r[m, j] = dot
+            for i in range(k):
+                a[i, j] -= dot * a[i, m]
+        norm = 0.0
+        for i in range(k):
+            norm += a[i, j] * a[i, j]
+        norm = math.sqrt(norm)
+        if not norm > 1e-10 * math.sqrt(length):
+            return False
+        r[j, j] = norm
+        for i in range(k):
+            a[i, j] /= norm
+    for j in range(2, -1, -1):
+        s = 0.0
+        for i in range(k):
+            s += a[i, j] * b[i]
+        for m in range(j + 1, 3):
+            s -= r[j, m] * x[m]
+        x[j] = s / r[j, j]
+    return True
 
 
 class ObstacleMap:
@@ -349,36 +474,37 @@ class ObstacleMap:
         """One radar scan from the boat at (north_m, east_m) with heading psi_rad [rad];
         True when it saw something."""
         self.scans += 1
-        found = detections(distances_m, increment_rad, angle_offset_rad, max_range_m, min_range_m)
+        d = np.ascontiguousarray(distances_m, dtype=np.float64)
+        objects, returns = _detect(d, increment_rad, angle_offset_rad, max_range_m, min_range_m)
         updated: list[Track] = []
-        for det in found:
-            b = psi_rad + det.bearing_rad
-            bearings = psi_rad + det.returns[:, 0]
+        for bearing, range_m, radius_m, half_rad, row0, rows in objects:
+            b = psi_rad + bearing
+            seen = returns[int(row0) : int(row0 + rows)]
+            bearings = psi_rad + seen[:, 0]
             points = np.column_stack(
                 (
                     np.full(len(bearings), t_s),
-                    north_m + det.returns[:, 1] * np.cos(bearings),
-                    east_m + det.returns[:, 1] * np.sin(bearings),
+                    north_m + seen[:, 1] * np.cos(bearings),
+                    east_m + seen[:, 1] * np.sin(bearings),
                 )
             )
             track = self._associate(
                 t_s,
-                north_m + det.range_m * math.cos(b),
-                east_m + det.range_m * math.sin(b),
-                det.radius_m,
+                north_m + range_m * math.cos(b),
+                east_m + range_m * math.sin(b),
+                radius_m,
                 points,
                 updated,
             )
-            half = (len(det.returns) + 2) * 0.5 * increment_rad
-            track.view = (north_m, east_m, half, increment_rad)
+            track.view = (north_m, east_m, half_rad, increment_rad)
             updated.append(track)
         for track in updated:
             _estimate(track, t_s)
-        if found:
+        if len(objects):
             self._merge_overlapping(t_s, updated)
         if self.tracks:
             self.tracks = [tr for tr in self.tracks if t_s - tr.t_s <= FORGET_S]
-        return bool(found)
+        return len(objects) > 0
 
     def _merge_overlapping(self, t_s: float, seen: list[Track]) -> None:
         """A track whose centre lies inside a larger track's circle is the same object seen
@@ -465,38 +591,94 @@ class ObstacleMap:
 
 
 def _estimate(tr: Track, t_s: float) -> None:
-    """The track's circle and velocity after the scan at ``t_s`` [s]: the fit of its points
-    moved to ``t_s`` with its velocity once it counts, else the running means; then the
-    velocity from the centres."""
-    pts = np.concatenate(tr.points)
-    age = t_s - pts[:, 0]
-    ne = np.column_stack((pts[:, 1] + tr.v_north_mps * age, pts[:, 2] + tr.v_east_mps * age))
-    fit = fit_circle(ne) if len(ne) >= FIT_MIN_POINTS else None
-    radius = tr.mean_radius_m
-    if fit is not None and fit[3] <= FIT_MAX_RMS_M and fit[4] >= FIT_MIN_ARC_RAD:
-        # the fit must look from the boat no wider than the latest run (two objects seen as
-        # one from afar and apart up close fit one large circle that the scan contradicts)
-        # and be near enough that a sector is narrow beside the circle
-        d = math.hypot(fit[0] - tr.view[0], fit[1] - tr.view[1])
-        if (
-            d > fit[2]
-            and math.asin(fit[2] / d) <= tr.view[2]
-            and d * math.sin(0.5 * tr.view[3]) <= FIT_SECTOR_FRACTION * fit[2]
-        ):
-            tr.north_m, tr.east_m, radius = fit[0], fit[1], fit[2]
-    tr.radius_m = max(radius, tr.half_chord_m) + RADIUS_MARGIN_M
-    if len(tr.history) >= VELOCITY_MIN_SAMPLES:
-        h = np.array(tr.history)
-        t = h[:, 0] - h[:, 0].mean()
-        denominator = float(t @ t)
-        if denominator > 0.0:
-            vn = float(t @ (h[:, 1] - h[:, 1].mean())) / denominator
-            ve = float(t @ (h[:, 2] - h[:, 2].mean())) / denominator
-            off_n = h[:, 1] - h[:, 1].mean() - vn * t
-            off_e = h[:, 2] - h[:, 2].mean() - ve * t
+    """The track's circle and velocity after the scan at ``t_s`` [s] (:func:`_estimate_circle`)."""
+    tr.north_m, tr.east_m, tr.radius_m, tr.v_north_mps, tr.v_east_mps = _estimate_circle(
+        np.concatenate(tr.points),
+        np.array(tr.history).reshape(-1, 3),
+        t_s,
+        tr.north_m,
+        tr.east_m,
+        tr.v_north_mps,
+        tr.v_east_mps,
+        tr.mean_radius_m,
+        tr.half_chord_m,
+        *tr.view,
+    )
+
+
+@njit(cache=True)
+def _estimate_circle(
+    points: np.ndarray,
+    history: np.ndarray,
+    t_s: float,
+    north_m: float,
+    east_m: float,
+    v_north_mps: float,
+    v_east_mps: float,
+    mean_radius_m: float,
+    half_chord_m: float,
+    view_north_m: float,
+    view_east_m: float,
+    view_half_rad: float,
+    sector_rad: float,
+) -> tuple[float, float, float, float, float]:
+    """A track's (north_m, east_m, radius_m, v_north_mps, v_east_mps) after the scan at
+    ``t_s`` [s]: the fit of its surface points (k, 3) (t_s, north_m, east_m), moved to ``t_s``
+    with its velocity, once it counts, else the running means (its centre, ``mean_radius_m``);
+    then the velocity from its centres ``history`` (h, 3) (t_s, north_m, east_m)."""
+    k = points.shape[0]
+    radius = mean_radius_m
+    if k >= FIT_MIN_POINTS:
+        ne = np.empty((k, 2))
+        for i in range(k):
+            age = t_s - points[i, 0]
+            ne[i, 0] = points[i, 1] + v_north_mps * age
+            ne[i, 1] = points[i, 2] + v_east_mps * age
+        fn, fe, fr, rms, arc = _fit_circle(ne)
+        if not math.isnan(fr) and rms <= FIT_MAX_RMS_M and arc >= FIT_MIN_ARC_RAD:
+            # the fit must look from the boat no wider than the latest scan allows (two
+            # objects seen as one from afar and apart up close fit one large circle that the
+            # scan contradicts) and be near enough that a sector is narrow beside the circle
+            d = math.hypot(fn - view_north_m, fe - view_east_m)
             if (
-                math.hypot(vn, ve) < STATIC_SPEED_MPS
-                or float(np.sqrt(np.mean(off_n**2 + off_e**2))) > VELOCITY_MAX_RMS_M
+                d > fr
+                and math.asin(fr / d) <= view_half_rad
+                and d * math.sin(0.5 * sector_rad) <= FIT_SECTOR_FRACTION * fr
+            ):
+                north_m, east_m, radius = fn, fe, fr
+    radius = max(radius, half_chord_m) + RADIUS_MARGIN_M
+    h = history.shape[0]
+    if h >= VELOCITY_MIN_SAMPLES:
+        mt = mn = me = 0.0
+        for i in range(h):
+            mt += history[i, 0]
+            mn += history[i, 1]
+            me += history[i, 2]
+        mt /= h
+        mn /= h
+        me /= h
+        tt = tn = te = 0.0
+        for i in range(h):
+            t = history[i, 0] - mt
+            tt += t * t
+            tn += t * (history[i, 1] - mn)
+            te += t * (history[i, 2] - me)
+        if tt > 0.0:
+            vn, ve = tn / tt, te / tt
+            off = 0.0
+            for i in range(h):
+                t = history[i, 0] - mt
+                off_n = history[i, 1] - mn - vn * t
+                off_e = history[i, 2] - me - ve * t
+                off += off_n * off_n + off_e * off_e
+            speed = math.hypot(vn, ve)
+            # the slope's standard error per axis, from the centres' scatter about the line
+            se = math.sqrt(off / (2.0 * (h - 2)) / tt)
+            if (
+                speed < STATIC_SPEED_MPS
+                or speed < VELOCITY_SIGNIFICANCE * se
+                or math.sqrt(off / h) > VELOCITY_MAX_RMS_M
             ):
                 vn = ve = 0.0
-            tr.v_north_mps, tr.v_east_mps = vn, ve
+            v_north_mps, v_east_mps = vn, ve
+    return north_m, east_m, radius, v_north_mps, v_east_mps

@@ -108,6 +108,60 @@ def test_a_circle_passed_up_close_keeps_its_size():
             assert circle[2] <= r < circle[2] + 2.0
 
 
+def test_a_buoy_up_close_is_estimated_at_its_size():
+    # each sector reports the nearest surface within it, which lies on the sector's edge
+    # toward the buoy's centre: placed at the sector's centre, the returns spread wider than
+    # the buoy, and a 2.5 m buoy fitted as one of 4-5 m closed a 16 m fence corridor
+    buoy = (40.0, 1.5, 2.5)
+    m = ObstacleMap()
+    tracks = []
+    for k in range(175):  # 1 m/s north at 5 Hz, to 1.5 m before it
+        north = 0.2 * k
+        _scan(m, k, north, 0.0, 0.0, [buoy])
+        est = m.circles(k * 0.2)
+        tracks.append(len(est))
+        if buoy[0] - north < 14.0:
+            n, e, r = est[0][:3]
+            assert math.dist((n, e), buoy[:2]) < 0.2
+            assert buoy[2] <= r <= buoy[2] + 0.5
+    # the sector that grazes its edge, further than its neighbours by more than the gap, is
+    # the same buoy, not a second object beside it
+    assert set(tracks) == {0, 1} or set(tracks) == {1}
+
+
+def test_an_obstacle_half_hidden_behind_another_is_one_circle():
+    near, far = (30.0, 0.0, 2.5), (40.0, 0.0, 4.5)  # far peeks out on both sides of near
+    m = ObstacleMap()
+    for k in range(50):  # 1 m/s north at 5 Hz, from 20 m before near
+        north = 0.2 * k
+        _scan(m, k, north, 0.0, 0.0, [near, far])
+    est = m.circles(10.0)
+    assert len(est) == 2
+    behind = max(est, key=lambda row: row[0])
+    n, e, r = behind[:3]
+    # one circle across the sectors either side (not two small ones with a gap between,
+    # through which a plan would go), holding the far object's side toward the boat
+    assert abs(e) < 0.5 and abs(n - far[0]) < 3.0
+    assert r >= far[2]
+    assert n - r <= far[0] - far[2] + 0.1
+
+
+def test_an_obstacle_crossing_slowly_is_tracked_with_its_velocity():
+    # a boat at 0.3 m/s across the path, seen from 45 m in: the replans must know where it
+    # will be, so its velocity must come out of the centres' jumps between sectors
+    m = ObstacleMap()
+    v_east = []
+    for k in range(200):  # 1 m/s north at 5 Hz
+        t = 0.2 * k
+        crossing = (95.0, 50.0 - 0.3 * t, 2.5)
+        _scan(m, k, 40.0 + t, 20.0, 0.0, [crossing])
+        est = m.circles(t)
+        if t >= 25.0:
+            assert len(est) == 1
+            v_east.append(est[0][5])
+    assert abs(float(np.median(v_east)) + 0.3) < 0.05
+
+
 class Bench:
     """Plant core + node stepped like the SITL, with a synthetic radar at 5 Hz."""
 

@@ -192,3 +192,21 @@ def test_an_obstacle_moving_across_the_path_is_avoided(tmp_path: Path) -> None:
     assert s["replans"] >= 1
     obs = load_obstacle_log(tmp_path / "run" / "obstacles.csv")
     assert obs[:, 3].min() < 20.0 - 2.5  # it crossed the leg's line
+
+
+def test_the_thesis_fence_corridor_is_flown_round_case_2s_buoy_to_the_berth(
+    tmp_path: Path,
+) -> None:
+    # the 16 m corridor of the thesis fence, the strong current of case 2 and its 2.5 m buoy
+    # on the last leg, seen by the radar: the detour must fit between the buoy and the fence
+    s = run_sitl(
+        "missions/thesis_fence.plan",
+        "missions/thesis_case2.toml",
+        "stc",
+        tmp_path / "run",
+        quiet=True,
+        plots=False,
+    )
+    assert s["completed"] and s["docked"], s["reason"]
+    assert s["replans"] >= 1
+    assert s["collisions"] == 0 and _true_clearance(tmp_path / "run").min() > 0.0
