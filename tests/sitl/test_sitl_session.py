@@ -287,3 +287,37 @@ def test_the_internal_plant_gives_the_radar_and_the_camera_to_the_autopilot(tmp_
     assert any(text.startswith("Avoid: obstacle at 15") for text in texts), texts
     assert any(text.startswith("Replan 1:") for text in texts)
     assert not any("markers lost" in text for text in texts)
+
+
+@pytest.mark.slow
+def test_a_plant_restarted_during_a_gnss_outage_leaves_no_failsafe_behind(tmp_path) -> None:
+    # the EKF failsafe holds the boat through a long outage; the plant then crashes and a new
+    # one (with its GNSS) starts: navigation restarts on the new plant's fixes, and both the
+    # restart and the EKF failsafe clear, so FS_CLEAR_ACTION acts as after either alone
+    with Sitl(CASE1, plant="udp", out_dir=tmp_path / "udp", plots=False) as boat:
+        _started(boat)
+        boat.step(10.0)
+        assert boat.gnss_outage(120.0) == (10.0, 130.0)
+        boat.wait_until(
+            lambda b: any(text.startswith("EKF failsafe:") for _, text in b.statustexts),
+            within_s=60,
+        )
+        assert boat.mode == "HOLD"
+        boat.restart_plant()
+        assert boat.mode == "HOLD" and boat.sim_time_s == 0.0
+        boat.wait_mode("LOITER", within_s=5)
+        texts = [text for _, text in boat.statustexts]
+        restart = texts.index(
+            next(t for t in texts if t.startswith("Plant restarted: time went back"))
+        )
+        # the restart failsafe clears first; the EKF one, last, lets FS_CLEAR_ACTION act
+        assert texts[restart + 1 :] == [
+            "Plant restart failsafe cleared: navigation ready",
+            "EKF failsafe cleared: position trusted, LOITER",
+        ]
+        boat.step(20.0)
+        assert boat.mode == "LOITER"
+        # the new plant's GNSS is on: the boat is navigated and stays where it was put
+        assert boat.gnss_outages == [(10.0, 130.0)]
+        rows = boat.truth.rows
+        assert np.hypot(*(rows[:, 7:9] - rows[0, 7:9]).T).max() < 4.0
