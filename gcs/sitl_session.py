@@ -659,7 +659,9 @@ class SitlBoat:
         navigation is ready again, then acts as FS_CLEAR_ACTION says (LOITER, or AUTO from
         the item it was flying to). Afterwards :attr:`sim_time_s` and :attr:`truth` are the
         new plant's (``truth-before-restart-N.csv`` in the run's folder keeps the old one);
-        :attr:`reached` and :attr:`statustexts` keep their times of the first plant.
+        :attr:`reached`, :attr:`statustexts` and :attr:`gnss_outages` keep their times of the
+        first plant. A GNSS outage ends with the plant it was given to: the new one starts
+        with its GNSS, as a new world would (call :meth:`gnss_outage` again for one there).
 
         Raises
         ------
