@@ -5,9 +5,8 @@ from gcs.mission_file import read_mission_file
 
 def test_boat_stays_inside_the_fence(sitl):
     plan = read_mission_file("missions/thesis_fence.plan")
-    # case 2's strong current, without its obstacle on the last leg: the 16 m corridor is
-    # about the fence, not about avoiding
-    with sitl("missions/thesis_case2.toml", obstacles=[]) as boat:
+    # case 2's strong current, and its buoy on the last leg, inside the 16 m corridor
+    with sitl("missions/thesis_case2.toml") as boat:
         boat.upload(plan)  # mission and fence
         assert boat.download().fence == plan.fence  # the vehicle stored the fence
         boat.arm()
