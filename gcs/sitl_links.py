@@ -4,8 +4,9 @@ Both carry real MAVLink message objects between the ground station's cores and t
 autopilot node; they differ in who owns simulated time:
 
 - :class:`MemoryLink` (``plant="internal"``): the plant core and the autopilot node in this
-  process, wired as :mod:`gcs.inprocess` wires them (the plant's HIL message objects rounded
-  as on the wire; ground-station messages packed and parsed). The link steps the plant itself,
+  process, wired as :mod:`gcs.inprocess` wires them (the plant's sensors as the fields of
+  their HIL messages, rounded as on the wire, and the node's two commands; ground-station
+  messages packed and parsed). The link steps the plant itself,
   one h at a time, and looks at the ground station's condition after every step, so a wait
   ends on the very step its condition became true and ``step(seconds)`` stops exactly there.
   The link clock is simulated time, plus 1 ms for every exchange while the simulation is
@@ -54,7 +55,7 @@ from gcs.mavlink_wire import as_received
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
-from plant.hil import sensor_messages
+from plant.hil import sensor_records
 from plant.hil_wire import drop_partial_frame
 from plant.scenario import Scenario
 from plant.sim import PlantSim
@@ -166,12 +167,15 @@ class MemoryLink:
         return window
 
     # ------------------------------------------------------------------ exchange
-    def _deliver(self, out) -> mavlink.MAVLink_message | None:
+    def _deliver(self, out) -> tuple[float, float] | None:
+        """The step's sensors to the node as the fields of their messages (as the in-process
+        plant of ``otter-autopilot --sim`` gives them); its commands, or None while it
+        withholds them."""
         gnss = out.gnss
         if gnss is not None and any(a <= out.time_usec < b for a, b in self._gnss_off):
             gnss = None
-        return self.node.handle_plant_messages(
-            sensor_messages(
+        return self.node.handle_plant_step(
+            sensor_records(
                 out.imu,
                 gnss,
                 pressure_alt_m=self._pressure_alt_m,
@@ -246,8 +250,7 @@ class MemoryLink:
                 paused = 0
                 if deadline_usec is not None and plant.time_usec >= deadline_usec:
                     return False
-                controls = self._answer.controls
-                out = plant.step_commands(controls[0], controls[1])
+                out = plant.step_commands(*self._answer)
                 self.rows.append(plant.truth_row())
                 self._answer = self._deliver(out)
                 now = self.link_time_s()
@@ -258,11 +261,11 @@ class MemoryLink:
                     self._to_ground(node.tick(now), step, now)
                 self.send(step(None, now), step)
                 if self._answer is None:
-                    self._answer = node.release_actuator()
+                    self._answer = node.release_commands()
                     self._to_ground(node.drain(), step, now)
                 continue
             # an armed boat releases the step it held (the arm came in between)
-            self._answer = node.release_actuator()
+            self._answer = node.release_commands()
             if self._answer is not None:
                 self._to_ground(node.drain(), step, self.link_time_s())
                 continue
@@ -278,7 +281,7 @@ class MemoryLink:
             now = self.link_time_s()
             self._to_ground(node.tick(now), step, now)
             self.send(step(None, now), step)
-            self._answer = node.release_actuator()
+            self._answer = node.release_commands()
             self._to_ground(node.drain(), step, now)
         return True
 
