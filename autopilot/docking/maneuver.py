@@ -104,8 +104,12 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple
 
-from autopilot.angles import ssa
-from autopilot.guidance.speed_profile import surge_ramp
+import numpy as np
+from numba import njit
+
+from autopilot.angles import ssa_jit
+from autopilot.guidance.speed_profile import surge_ramp_jit
+from autopilot.hypot import hypot_jit
 
 #: ALIGN, FINAL: slower than this over ground [m/s] (at most half the touch speed) for STALL_S
 #: [s] means something stops the boat short of the berth (a berth charted inside the quay, an
@@ -140,13 +144,62 @@ SLOW_M = 1.0
 RHO_MAX = 4.0
 
 
-def gain_ratio(s_dot_mps: float, u_water_mps: float, params: DockingParameters) -> float:
+@njit(cache=True)
+def _py_max(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` in a kernel: ``a`` unless ``b > a`` (the same choice of zero's
+    sign and of NaN as the interpreter's)."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _py_min(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` in a kernel: ``a`` unless ``b < a``."""
+    return b if b < a else a
+
+
+@njit(cache=True)
+def gain_ratio(s_dot_mps: float, u_water_mps: float, touch_speed_mps: float) -> float:
     """rho >= 1 [-]: how much faster the cross-track error answers the heading than at the
     speed over ground, from the speed over ground along the line ``s_dot_mps`` and the water
     velocity's component along the line ``u_water_mps`` [m/s] (module docstring), clipped to
-    [1, RHO_MAX]; the speed over ground counts as at least the touch speed."""
-    u_g = max(abs(s_dot_mps), params.touch_speed_mps)
-    return min(RHO_MAX, max(1.0, abs(u_water_mps) / u_g))
+    [1, RHO_MAX]; the speed over ground counts as at least the touch speed
+    ``touch_speed_mps`` [m/s]."""
+    u_g = _py_max(abs(s_dot_mps), touch_speed_mps)
+    return _py_min(RHO_MAX, _py_max(1.0, abs(u_water_mps) / u_g))
+
+
+@njit(cache=True)
+def _line_clear(
+    berth_n: float,
+    berth_e: float,
+    c: float,
+    s_: float,
+    line_m: float,
+    circles: np.ndarray,
+    margin_m: float,
+) -> tuple[float, int]:
+    """:func:`clear_line_m` on the berth (north, east) [m] with heading cosine ``c`` and sine
+    ``s_``, circles of shape (k, 3); (clear_m, index of the blocker or -1)."""
+    clear, blocker = line_m, -1
+    for k in range(circles.shape[0]):
+        dn, de = circles[k, 0] - berth_n, circles[k, 1] - berth_e
+        to_go = -(dn * c + de * s_)  # of the centre, along the line toward B
+        off = -dn * s_ + de * c
+        reach = circles[k, 2] + margin_m
+        if abs(off) >= reach:
+            continue
+        half = math.sqrt(reach * reach - off * off)
+        if to_go + half <= 0.0:
+            continue  # beyond the berth
+        near = _py_max(0.0, to_go - half)
+        if near < clear:
+            clear, blocker = near, k
+    return clear, blocker
+
+
+def _circles_array(circles: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """Circles (north_m, east_m, radius_m) as the kernels take them: float64, (k, 3), C order."""
+    return np.ascontiguousarray(np.asarray(circles, dtype=np.float64).reshape(-1, 3))
 
 
 def clear_line_m(
@@ -173,22 +226,20 @@ def clear_line_m(
     blocker : (north_m, east_m, radius_m) or None
         The circle that shortens the line, None when the whole line is clear.
     """
-    c, s_ = math.cos(berth.heading_rad), math.sin(berth.heading_rad)
-    clear, blocker = line_m, None
-    for n, e, r in circles:
-        dn, de = n - berth.north_m, e - berth.east_m
-        to_go = -(dn * c + de * s_)  # of the centre, along the line toward B
-        off = -dn * s_ + de * c
-        reach = r + margin_m
-        if abs(off) >= reach:
-            continue
-        half = math.sqrt(reach * reach - off * off)
-        if to_go + half <= 0.0:
-            continue  # beyond the berth
-        near = max(0.0, to_go - half)
-        if near < clear:
-            clear, blocker = near, (float(n), float(e), float(r))
-    return clear, blocker
+    circles = _circles_array(circles)
+    clear, k = _line_clear(
+        berth.north_m,
+        berth.east_m,
+        math.cos(berth.heading_rad),
+        math.sin(berth.heading_rad),
+        line_m,
+        circles,
+        margin_m,
+    )
+    if k < 0:
+        return clear, None
+    n, e, r = circles[k].tolist()
+    return clear, (n, e, r)
 
 
 class DockPhase(IntEnum):
@@ -348,8 +399,374 @@ class DockEvent(NamedTuple):
     text: str
 
 
+# The manoeuvre's state and tuning in one float64 buffer, so that its step is one compiled
+# call (:func:`docking_step`); "None" is NaN.
+(
+    K_PHASE,
+    K_ATTEMPTS,
+    K_PHASE_T,
+    K_MOVING_T,
+    K_SETTLED_SINCE,
+    K_CRAB,
+    K_CRAB_ASTERN,
+    K_CRAB_T,
+    K_RHO,
+    K_LAST_FIX,
+    K_UNSEEN,
+    K_STEP_T,
+    K_LINE_M,
+    K_ENTRY_N,
+    K_ENTRY_E,
+    K_START_N,
+    K_START_E,
+    K_MARGIN,
+    K_BLOCKED,
+    K_BERTH_N,
+    K_BERTH_E,
+    K_PSI_B,
+    K_COS,
+    K_SIN,
+    K_BLOCKER_N,
+    K_BLOCKER_E,
+    K_BLOCKER_R,
+) = range(27)
+#: Where the tuning (DockingParameters, in the order of its fields) starts in the buffer.
+K_PARAMS = 27
+(
+    _RADIUS,
+    _SPEED,
+    _RETRIES,
+    _LINE_LEN,
+    _FINAL,
+    _XTE_MAX,
+    _HDG_MAX,
+    _LOST,
+    _POS_TOL,
+    _HDG_TOL,
+    _SETTLE,
+    _HOLD_TIMEOUT,
+    _LOOKAHEAD,
+    _APPROACH_LOOKAHEAD,
+    _TOUCH,
+    _STOP,
+    _HOLD_GAIN,
+    _SETTLE_SPEED,
+    _PRESS,
+    _FOV,
+) = range(K_PARAMS, K_PARAMS + 20)
+#: Length of the buffer.
+K_SIZE = K_PARAMS + 20
+
+# What a step tells the user (rows of the events array: code and up to three numbers); the
+# texts are made in Python (DockingManeuver.step) from the numbers.
+(
+    EV_FAILED_BLOCKED,  # the approach line is blocked (see_obstacles' blocker)
+    EV_ABORT_OFF_LINE,  # |e| [m]
+    EV_ABORT_HEADING,  # |heading error| [rad]
+    EV_ABORT_MARKERS,  # time unseen [s]
+    EV_ABORT_STOPPED,  # distance to go [m]
+    EV_ABORT_NOT_SETTLED,  # distance from the berth [m]
+    EV_DOCKED,  # distance [m], |heading error| [rad], attempt
+    EV_FAILED,  # retries used up: the last abort's reason
+    EV_RETRY,  # the attempt beginning
+) = range(9)
+#: Most events one step can give (an abort, then the back-off's end), with room to spare.
+EVENTS_MAX = 4
+
+_APPROACH = 0
+_ALIGN = 1
+_FINAL_PHASE = 2
+_HOLD_ON_BERTH = 3
+_DOCKED = 4
+_BACK_OFF = 5
+_FAILED = 6
+
+
+@njit(cache=True)
+def _go(buf: np.ndarray, phase: int, t_s: float) -> int:
+    buf[K_PHASE] = phase
+    buf[K_PHASE_T] = t_s
+    buf[K_MOVING_T] = t_s
+    buf[K_SETTLED_SINCE] = math.nan
+    return phase
+
+
+@njit(cache=True)
+def _event(ev: np.ndarray, n: int, code: int, a: float, b: float, c: float) -> int:
+    ev[n, 0] = code
+    ev[n, 1] = a
+    ev[n, 2] = b
+    ev[n, 3] = c
+    return n + 1
+
+
+@njit(cache=True)
+def _abort(buf: np.ndarray, ev: np.ndarray, n: int, t_s: float, code: int, a: float) -> int:
+    """An abort (its reason: ``code`` and ``a``), the back-off begins; the events' count."""
+    buf[K_CRAB_ASTERN] = -buf[K_CRAB]
+    n = _event(ev, n, code, a, 0.0, 0.0)
+    _go(buf, _BACK_OFF, t_s)
+    return n
+
+
+@njit(cache=True)
+def _check_line(
+    buf: np.ndarray, ev: np.ndarray, n: int, t_s: float, e: float, heading_error: float
+) -> int:
+    """Abort when off the approach line close in; the events' count (unchanged on the line)."""
+    if abs(e) > buf[_XTE_MAX]:
+        return _abort(buf, ev, n, t_s, EV_ABORT_OFF_LINE, abs(e))
+    if abs(heading_error) > buf[_HDG_MAX]:
+        return _abort(buf, ev, n, t_s, EV_ABORT_HEADING, abs(heading_error))
+    return n
+
+
+@njit(cache=True)
+def _markers_lost(buf: np.ndarray) -> bool:
+    return not math.isnan(buf[K_LAST_FIX]) and buf[K_UNSEEN] > buf[_LOST]
+
+
+@njit(cache=True)
+def _markers_expected(buf: np.ndarray, e: float, to_go: float, heading_error: float) -> bool:
+    """True when the board should be in the camera's view: its bearing from the bow, from the
+    line coordinates e, to_go [m] and the heading error [rad], inside the field of view less
+    the margin."""
+    bearing = math.atan2(-e, _py_max(to_go, 0.0) + MARKER_AHEAD_M) - heading_error
+    return abs(bearing) <= buf[_FOV] - VIEW_MARGIN_RAD
+
+
+@njit(cache=True)
+def _near_obstacle(circles: np.ndarray, margin_m: float, north_m: float, east_m: float) -> bool:
+    """The boat is within the margin of an obstacle's edge."""
+    for k in range(circles.shape[0]):
+        d = hypot_jit(north_m - circles[k, 0], east_m - circles[k, 1])
+        if d - circles[k, 2] < margin_m:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _see(buf: np.ndarray, circles: np.ndarray, margin_m: float) -> None:
+    """The obstacles known now (see :meth:`DockingManeuver.see_obstacles`): the line's
+    length and entry, and whether it is blocked (by the circle ``K_BLOCKER_*``)."""
+    buf[K_MARGIN] = margin_m
+    c, s_ = buf[K_COS], buf[K_SIN]
+    line_m, k = _line_clear(
+        buf[K_BERTH_N], buf[K_BERTH_E], c, s_, buf[_LINE_LEN], circles, margin_m
+    )
+    if line_m != buf[K_LINE_M]:
+        _set_line(buf, line_m)
+    buf[K_BLOCKED] = 0.0
+    if k >= 0 and line_m < buf[_FINAL]:
+        buf[K_BLOCKED] = 1.0
+        buf[K_BLOCKER_N] = circles[k, 0]
+        buf[K_BLOCKER_E] = circles[k, 1]
+        buf[K_BLOCKER_R] = circles[k, 2]
+
+
+@njit(cache=True)
+def _set_line(buf: np.ndarray, line_m: float) -> None:
+    """The approach line ``line_m`` [m] long before the berth, and its entry A."""
+    buf[K_LINE_M] = line_m
+    buf[K_ENTRY_N] = buf[K_BERTH_N] - line_m * buf[K_COS]
+    buf[K_ENTRY_E] = buf[K_BERTH_E] - line_m * buf[K_SIN]
+
+
+@njit(cache=True)
+def _references(
+    buf: np.ndarray,
+    phase: int,
+    north_m: float,
+    east_m: float,
+    s: float,
+    e: float,
+    to_go: float,
+    cruise_mps: float,
+) -> tuple[float, float, bool]:
+    """(chi_r [rad], u_r [m/s], heading) of ``phase`` (DockCommand's fields)."""
+    psi_b = buf[K_PSI_B]
+    speed = buf[_SPEED]
+    if phase == _APPROACH:
+        a0, a1 = buf[K_START_N], buf[K_START_E]
+        b0, b1 = buf[K_ENTRY_N], buf[K_ENTRY_E]
+        if hypot_jit(a0 - b0, a1 - b1) < 1e-3:
+            a0, a1 = b0 - buf[K_COS], b1 - buf[K_SIN]
+        alpha = math.atan2(b1 - a1, b0 - a0)
+        e_leg = -(north_m - a0) * math.sin(alpha) + (east_m - a1) * math.cos(alpha)
+        chi_r = alpha + math.atan(-e_leg / buf[_APPROACH_LOOKAHEAD])  # (3.31a)
+        d = hypot_jit(s, e)
+        u_r = surge_ramp_jit(cruise_mps, _py_min(speed, cruise_mps), buf[_RADIUS], d)
+        if buf[K_ATTEMPTS] > 1.0:
+            u_r = _py_min(u_r, speed)  # a retry starts close in: no speeding up
+        return ssa_jit(chi_r), u_r, False
+    if phase in (_ALIGN, _FINAL_PHASE):
+        # Heading, not course: at walking speed the course over ground is as noisy as the
+        # velocity over the speed (0.03 / 0.1 m/s: 17 deg), and the course controllers
+        # answer that noise with full differential thrust, whose net forward thrust
+        # (reverse is weaker) drives the boat into the quay. The heading reference is the
+        # LOS course plus the crab angle learnt on the line (its course, filtered over
+        # rho CRAB_TAU_S, is good where a single sample is not); the lookahead is scaled
+        # by rho (module docstring: the cross-track loop).
+        chi_r = psi_b + math.atan(-e / (buf[_LOOKAHEAD] * buf[K_RHO])) + buf[K_CRAB]
+        # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
+        # SLOW_M metres, then linear to the touch speed at the berth
+        u_r = speed
+        if phase == _FINAL_PHASE:
+            u_r = _py_max(buf[_TOUCH], _py_min(speed, speed * to_go / SLOW_M))
+        return ssa_jit(chi_r), u_r, True
+    if phase == _BACK_OFF:
+        # Astern the cross-track error answers the heading with the opposite sign,
+        # e_dot = -U_w sin(psi - psi_b) + v_c: the LOS term turns the bow toward the error
+        # and the current is met by delta = asin(v_c / U_w) = -beta, learnt astern from
+        # the forward crab angle (module docstring), so the boat backs off along the line
+        # as it approached, rather than drifting off it with the current.
+        chi_r = psi_b + math.atan(e / (buf[_LOOKAHEAD] * buf[K_RHO])) + buf[K_CRAB_ASTERN]
+        return ssa_jit(chi_r), -speed, True
+    if phase == _FAILED:
+        return psi_b, 0.0, True
+    # HOLD_ON_BERTH, DOCKED: heading psi_b, along-line position hold aimed press_m into
+    # the quay face (fender friction then holds the boat against a cross current), astern
+    # when carried past the berth
+    u_r = _py_max(-speed, _py_min(speed, buf[_HOLD_GAIN] * (to_go + buf[_PRESS])))
+    return psi_b, u_r, True
+
+
+@njit(cache=True)
+def docking_step(
+    buf: np.ndarray,
+    circles: np.ndarray,
+    see: bool,
+    margin_m: float,
+    ev: np.ndarray,
+    t_s: float,
+    north_m: float,
+    east_m: float,
+    psi_rad: float,
+    chi_rad: float,
+    u_mps: float,
+    sog_mps: float,
+    cruise_mps: float,
+    u_water_mps: float,
+) -> tuple[float, float, bool, int]:
+    """One control step of the manoeuvre on its buffer ``buf`` (layout ``K_*``): phase
+    transitions, then the references (see :meth:`DockingManeuver.step` for the inputs;
+    ``u_water_mps`` NaN: taken as ``u_mps``). ``circles`` (k, 3) are the obstacles known,
+    seen now (``see``, kept ``margin_m`` [m] clear) or last seen. Returns (chi_r [rad],
+    u_r [m/s], heading, the number of events written to the rows of ``ev``, codes ``EV_*``).
+    """
+    n_ev = 0
+    if see:
+        _see(buf, circles, margin_m)
+    dn, de = north_m - buf[K_BERTH_N], east_m - buf[K_BERTH_E]
+    c, s_ = buf[K_COS], buf[K_SIN]
+    s, e = dn * c + de * s_, -dn * s_ + de * c
+    to_go = -s
+    psi_b = buf[K_PSI_B]
+    heading_error = ssa_jit(psi_rad - psi_b)
+    phase = int(buf[K_PHASE])
+    # the cross-track error answers the heading with the water velocity's component
+    # along the line, U_w cos(psi - psi_b); the loop is tuned for the ground's, s_dot
+    u_w = u_mps if math.isnan(u_water_mps) else u_water_mps
+    s_dot = sog_mps * math.cos(chi_rad - psi_b)
+    rho = gain_ratio(s_dot, u_w * math.cos(heading_error), buf[_TOUCH])
+    buf[K_RHO] = rho
+    if phase in (_ALIGN, _FINAL_PHASE) and sog_mps >= CRAB_MIN_SPEED_MPS:
+        # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
+        dt = _py_max(0.0, t_s - buf[K_CRAB_T])
+        tau = (FINAL_CRAB_TAU_S if phase == _FINAL_PHASE else CRAB_TAU_S) * rho
+        crab = buf[K_CRAB]
+        buf[K_CRAB] = crab + _py_min(1.0, dt / tau) * ssa_jit(ssa_jit(psi_rad - chi_rad) - crab)
+    elif phase == _BACK_OFF and sog_mps >= CRAB_MIN_SPEED_MPS and math.cos(chi_rad - psi_b) < 0.0:
+        # astern along the line the track is chi = psi_b + pi: delta = psi - chi + pi
+        dt = _py_max(0.0, t_s - buf[K_CRAB_T])
+        tau = CRAB_TAU_S * rho
+        delta = ssa_jit(psi_rad - chi_rad + math.pi)
+        astern = buf[K_CRAB_ASTERN]
+        buf[K_CRAB_ASTERN] = astern + _py_min(1.0, dt / tau) * ssa_jit(delta - astern)
+    buf[K_CRAB_T] = t_s
+    if buf[K_BLOCKED] != 0.0 and phase in (_APPROACH, _ALIGN, _BACK_OFF):
+        phase = _go(buf, _FAILED, t_s)
+        n_ev = _event(ev, n_ev, EV_FAILED_BLOCKED, 0.0, 0.0, 0.0)
+        chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+        return chi_r, u_r, heading, n_ev
+    if not math.isnan(buf[K_LAST_FIX]) and _markers_expected(buf, e, to_go, heading_error):
+        buf[K_UNSEEN] += _py_max(0.0, t_s - buf[K_STEP_T])
+    buf[K_STEP_T] = t_s
+    line_m = buf[K_LINE_M]
+    final_m = buf[_FINAL]
+    stop_m = buf[_STOP]
+    if phase == _APPROACH:
+        entry_dist = hypot_jit(north_m - buf[K_ENTRY_N], east_m - buf[K_ENTRY_E])
+        on_line = abs(e) <= buf[_XTE_MAX] and 0.0 < to_go <= line_m + 1.0
+        if -stop_m < to_go <= final_m and not on_line:
+            n_ev = _check_line(buf, ev, n_ev, t_s, e, 0.0)
+            phase = int(buf[K_PHASE])
+        elif entry_dist <= buf[_LOOKAHEAD] or on_line:
+            phase = _go(buf, _ALIGN, t_s)
+    if phase == _ALIGN and to_go <= final_m:
+        before = n_ev
+        n_ev = _check_line(buf, ev, n_ev, t_s, e, heading_error)
+        phase = int(buf[K_PHASE]) if n_ev != before else _go(buf, _FINAL_PHASE, t_s)
+    if phase == _FINAL_PHASE:
+        if abs(e) > buf[_XTE_MAX] or abs(heading_error) > buf[_HDG_MAX]:
+            n_ev = _check_line(buf, ev, n_ev, t_s, e, heading_error)
+            phase = int(buf[K_PHASE])
+        elif _markers_lost(buf):
+            n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
+            phase = _BACK_OFF
+        elif to_go <= stop_m or (to_go <= 3.0 * stop_m and abs(u_mps) < 0.02):
+            phase = _go(buf, _HOLD_ON_BERTH, t_s)
+    if phase in (_ALIGN, _FINAL_PHASE):
+        if sog_mps >= _py_min(STALL_SPEED_MPS, 0.5 * buf[_TOUCH]):
+            buf[K_MOVING_T] = t_s
+        elif t_s - buf[K_MOVING_T] > STALL_S:
+            n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_STOPPED, to_go)
+            phase = _BACK_OFF
+    if phase == _HOLD_ON_BERTH:
+        dist = hypot_jit(s, e)
+        if (
+            dist <= buf[_POS_TOL]
+            and abs(heading_error) <= buf[_HDG_TOL]
+            and (sog_mps <= buf[_SETTLE_SPEED])
+        ):
+            if math.isnan(buf[K_SETTLED_SINCE]):
+                buf[K_SETTLED_SINCE] = t_s
+            if t_s - buf[K_SETTLED_SINCE] >= buf[_SETTLE]:
+                phase = _go(buf, _DOCKED, t_s)
+                n_ev = _event(ev, n_ev, EV_DOCKED, dist, abs(heading_error), buf[K_ATTEMPTS])
+        else:
+            buf[K_SETTLED_SINCE] = math.nan
+            if _markers_lost(buf):
+                n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
+                phase = _BACK_OFF
+            elif t_s - buf[K_PHASE_T] > buf[_HOLD_TIMEOUT]:
+                n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_NOT_SETTLED, dist)
+                phase = _BACK_OFF
+    if phase == _BACK_OFF and (
+        to_go >= line_m or _near_obstacle(circles, buf[K_MARGIN], north_m, east_m)
+    ):
+        if buf[K_ATTEMPTS] > buf[_RETRIES]:
+            phase = _go(buf, _FAILED, t_s)
+            n_ev = _event(ev, n_ev, EV_FAILED, 0.0, 0.0, 0.0)
+        else:
+            buf[K_ATTEMPTS] += 1.0
+            buf[K_START_N] = north_m
+            buf[K_START_E] = east_m
+            buf[K_LAST_FIX] = math.nan
+            buf[K_UNSEEN] = 0.0
+            phase = _go(buf, _APPROACH, t_s)
+            n_ev = _event(ev, n_ev, EV_RETRY, buf[K_ATTEMPTS], 0.0, 0.0)
+    chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+    return chi_r, u_r, heading, n_ev
+
+
+_new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
+
+
 class DockingManeuver:
-    """The manoeuvre for one berth, stepped with the navigation estimate.
+    """The manoeuvre for one berth, stepped with the navigation estimate: its state machine
+    is :func:`docking_step` on the buffer this class owns; the texts of its events are made
+    here.
 
     Parameters
     ----------
@@ -368,76 +785,71 @@ class DockingManeuver:
     ) -> None:
         self.berth = berth
         self.params = params
-        self.phase = DockPhase.APPROACH
-        self.attempts = 1
         self.t_start_s = t_s
         self.events: list[DockEvent] = []
-        self._c, self._s = math.cos(berth.heading_rad), math.sin(berth.heading_rad)
-        self._line_m = params.line_m
-        self._entry = self._entry_at(params.line_m)
-        self._circles: Sequence[Sequence[float]] = ()
-        self._margin_m = 0.0
-        self._blocked = ""
-        self._start = start_ne
-        self._phase_t = t_s
-        self._moving_t = t_s
-        self._settled_since: float | None = None
-        self._crab = 0.0
-        self._crab_astern = 0.0
-        self._crab_t = t_s
-        self._rho = 1.0
-        self._last_fix_s: float | None = None
-        self._unseen_s = 0.0
-        self._step_t = t_s
+        buf = self._buf = np.zeros(K_SIZE)
+        buf[K_PARAMS:] = [float(getattr(params, f)) for f in params.__dataclass_fields__]
+        buf[K_PHASE] = DockPhase.APPROACH
+        buf[K_ATTEMPTS] = 1.0
+        buf[K_BERTH_N] = berth.north_m
+        buf[K_BERTH_E] = berth.east_m
+        buf[K_PSI_B] = berth.heading_rad
+        buf[K_COS] = math.cos(berth.heading_rad)
+        buf[K_SIN] = math.sin(berth.heading_rad)
+        _set_line(buf, params.line_m)
+        buf[K_START_N], buf[K_START_E] = start_ne
+        buf[K_PHASE_T] = buf[K_MOVING_T] = buf[K_CRAB_T] = buf[K_STEP_T] = t_s
+        buf[K_SETTLED_SINCE] = buf[K_LAST_FIX] = math.nan
+        buf[K_RHO] = 1.0
+        self._circles = _circles_array(())
+        self._events = np.zeros((EVENTS_MAX, 4))
         self._abort_reason = ""
 
     # ------------------------------------------------------------------ geometry
     def line_coordinates(self, north_m: float, east_m: float) -> tuple[float, float]:
         """(s, e) [m]: along-line coordinate (negative before B) and cross-track error."""
+        b = self._buf
+        c, s_ = b[K_COS], b[K_SIN]
         dn, de = north_m - self.berth.north_m, east_m - self.berth.east_m
-        return dn * self._c + de * self._s, -dn * self._s + de * self._c
-
-    def _entry_at(self, line_m: float) -> tuple[float, float]:
-        return (self.berth.north_m - line_m * self._c, self.berth.east_m - line_m * self._s)
+        return float(dn * c + de * s_), float(-dn * s_ + de * c)
 
     @property
     def line_m(self) -> float:
         """Length of the approach line in use [m]: DOCK_LINE_LEN, or less where an obstacle
         crosses it (:func:`clear_line_m`)."""
-        return self._line_m
+        return float(self._buf[K_LINE_M])
+
+    @property
+    def phase(self) -> DockPhase:
+        """The phase (module diagram)."""
+        return DockPhase(int(self._buf[K_PHASE]))
+
+    @phase.setter
+    def phase(self, phase: DockPhase) -> None:
+        self._buf[K_PHASE] = phase
+
+    @property
+    def attempts(self) -> int:
+        """Attempts begun, this one included."""
+        return int(self._buf[K_ATTEMPTS])
 
     def see_obstacles(self, circles: Sequence[Sequence[float]], margin_m: float) -> None:
         """The obstacles known now: circles (north_m, east_m, radius_m) [m], local NED, kept
         ``margin_m`` [m] clear of their edges; the approach line ends short of them. A line
-        clear for less than ``final_m`` makes the next step fail (module docstring)."""
-        self._circles = circles
-        self._margin_m = margin_m
-        line_m, blocker = clear_line_m(self.berth, self.params.line_m, circles, margin_m)
-        if line_m != self._line_m:
-            self._line_m = line_m
-            self._entry = self._entry_at(line_m)
-        self._blocked = ""
-        if blocker is not None and line_m < self.params.final_m:
-            self._blocked = (
-                f"approach line blocked by an obstacle at {blocker[0]:.0f},{blocker[1]:.0f} m "
-                f"r {blocker[2]:.1f} m, {line_m:.1f} m before the berth"
-            )
-
-    def _near_obstacle(self, north_m: float, east_m: float) -> bool:
-        """The boat is within the margin of an obstacle's edge."""
-        return any(
-            math.hypot(north_m - n, east_m - e) - r < self._margin_m for n, e, r in self._circles
-        )
+        clear for less than ``final_m`` makes the next step fail (module docstring).
+        :meth:`step` takes them too, in the same call."""
+        self._circles = circles = _circles_array(circles)
+        _see(self._buf, circles, margin_m)
 
     def camera_fix(self, t_s: float) -> None:
         """The dock camera saw the markers at ``t_s`` [s]."""
-        self._last_fix_s = t_s
-        self._unseen_s = 0.0
+        self._buf[K_LAST_FIX] = t_s
+        self._buf[K_UNSEEN] = 0.0
 
     @property
     def active(self) -> bool:
         """False once FAILED."""
-        return self.phase is not DockPhase.FAILED
+        return self._buf[K_PHASE] != _FAILED
 
     # ------------------------------------------------------------------ the step
     def step(
@@ -451,6 +863,8 @@ class DockingManeuver:
         sog_mps: float,
         cruise_mps: float,
         u_water_mps: float | None = None,
+        circles: np.ndarray | None = None,
+        margin_m: float = 0.0,
     ) -> DockCommand:
         """One control step: phase transitions, then the references.
 
@@ -469,197 +883,62 @@ class DockingManeuver:
         u_water_mps : float or None
             Estimated surge speed through the water U_w [m/s] (None: taken as ``u_mps``); it
             sets the gain of the cross-track loop (:func:`gain_ratio`).
+        circles : ndarray, shape (k, 3), optional
+            The obstacles known now (north_m, east_m, radius_m) [m], float64 in C order, as
+            :meth:`see_obstacles` takes them, kept ``margin_m`` [m] clear; None: those last
+            seen.
         """
-        p = self.params
-        s, e = self.line_coordinates(north_m, east_m)
-        to_go = -s
-        heading_error = ssa(psi_rad - self.berth.heading_rad)
-        phase = self.phase
-        # the cross-track error answers the heading with the water velocity's component
-        # along the line, U_w cos(psi - psi_b); the loop is tuned for the ground's, s_dot
-        u_w = u_mps if u_water_mps is None else u_water_mps
-        s_dot = sog_mps * math.cos(chi_rad - self.berth.heading_rad)
-        self._rho = gain_ratio(s_dot, u_w * math.cos(heading_error), p)
-        if phase in (DockPhase.ALIGN, DockPhase.FINAL) and sog_mps >= CRAB_MIN_SPEED_MPS:
-            # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
-            dt = max(0.0, t_s - self._crab_t)
-            tau = (FINAL_CRAB_TAU_S if phase is DockPhase.FINAL else CRAB_TAU_S) * self._rho
-            self._crab += min(1.0, dt / tau) * ssa(ssa(psi_rad - chi_rad) - self._crab)
-        elif (
-            phase is DockPhase.BACK_OFF
-            and sog_mps >= CRAB_MIN_SPEED_MPS
-            and math.cos(chi_rad - self.berth.heading_rad) < 0.0
-        ):
-            # astern along the line the track is chi = psi_b + pi: delta = psi - chi + pi
-            dt = max(0.0, t_s - self._crab_t)
-            tau = CRAB_TAU_S * self._rho
-            delta = ssa(psi_rad - chi_rad + math.pi)
-            self._crab_astern += min(1.0, dt / tau) * ssa(delta - self._crab_astern)
-        self._crab_t = t_s
-        if self._blocked and phase in (DockPhase.APPROACH, DockPhase.ALIGN, DockPhase.BACK_OFF):
-            phase = self._go(DockPhase.FAILED, t_s)
-            self.events.append(DockEvent("failed", f"Dock failed: {self._blocked}"))
-            return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
-        if self._last_fix_s is not None and self._markers_expected(e, to_go, heading_error):
-            self._unseen_s += max(0.0, t_s - self._step_t)
-        self._step_t = t_s
-        if phase is DockPhase.APPROACH:
-            entry_dist = math.dist((north_m, east_m), self._entry)
-            on_line = abs(e) <= p.xte_max_m and 0.0 < to_go <= self._line_m + 1.0
-            if -p.stop_m < to_go <= p.final_m and not on_line:
-                phase = self._check_line(t_s, e, 0.0) or phase
-            elif entry_dist <= p.lookahead_m or on_line:
-                phase = self._go(DockPhase.ALIGN, t_s)
-        if phase is DockPhase.ALIGN and to_go <= p.final_m:
-            phase = self._check_line(t_s, e, heading_error) or self._go(DockPhase.FINAL, t_s)
-        if phase is DockPhase.FINAL:
-            if abs(e) > p.xte_max_m or abs(heading_error) > p.heading_max_rad:
-                phase = self._check_line(t_s, e, heading_error)
-            elif self._markers_lost():
-                phase = self._abort(t_s, f"markers lost for {self._unseen_s:.1f} s")
-            elif to_go <= p.stop_m or (to_go <= 3.0 * p.stop_m and abs(u_mps) < 0.02):
-                phase = self._go(DockPhase.HOLD_ON_BERTH, t_s)
-        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
-            if sog_mps >= min(STALL_SPEED_MPS, 0.5 * p.touch_speed_mps):
-                self._moving_t = t_s
-            elif t_s - self._moving_t > STALL_S:
-                phase = self._abort(t_s, f"stopped {to_go:.2f} m short of the berth")
-        if phase is DockPhase.HOLD_ON_BERTH:
-            dist = math.hypot(s, e)
-            if (
-                dist <= p.pos_tol_m
-                and abs(heading_error) <= p.heading_tol_rad
-                and (sog_mps <= p.settle_speed_mps)
-            ):
-                if self._settled_since is None:
-                    self._settled_since = t_s
-                if t_s - self._settled_since >= p.settle_s:
-                    phase = self._go(DockPhase.DOCKED, t_s)
-                    self.events.append(
-                        DockEvent(
-                            "docked",
-                            f"Docked: {dist:.2f} m, {math.degrees(abs(heading_error)):.1f} deg,"
-                            f" attempt {self.attempts}",
-                        )
-                    )
-            else:
-                self._settled_since = None
-                if self._markers_lost():
-                    phase = self._abort(t_s, f"markers lost for {self._unseen_s:.1f} s")
-                elif t_s - self._phase_t > p.hold_timeout_s:
-                    phase = self._abort(
-                        t_s, f"not settled on the berth in {p.hold_timeout_s:g} s ({dist:.2f} m)"
-                    )
-        if phase is DockPhase.BACK_OFF and (
-            to_go >= self._line_m or self._near_obstacle(north_m, east_m)
-        ):
-            if self.attempts > p.retries:
-                phase = self._go(DockPhase.FAILED, t_s)
+        see = circles is not None
+        if see:
+            self._circles = circles
+        chi_r, u_r, heading, n_events = docking_step(
+            self._buf, self._circles, see, margin_m, self._events, t_s, north_m, east_m,
+            psi_rad, chi_rad, u_mps, sog_mps, cruise_mps,
+            math.nan if u_water_mps is None else u_water_mps,
+        )  # fmt: skip
+        if n_events:
+            self._tell(n_events)
+        return _new_tuple(DockCommand, (chi_r, u_r, heading))
+
+    def _tell(self, n_events: int) -> None:
+        """The texts of the step's events (codes ``EV_*`` with their numbers)."""
+        for code, a, b, c in self._events[:n_events].tolist():
+            if code == EV_FAILED_BLOCKED:
+                self.events.append(DockEvent("failed", f"Dock failed: {self._blocked()}"))
+            elif code == EV_DOCKED:
+                text = f"Docked: {a:.2f} m, {math.degrees(b):.1f} deg, attempt {int(c)}"
+                self.events.append(DockEvent("docked", text))
+            elif code == EV_FAILED:
                 self.events.append(DockEvent("failed", f"Dock failed: {self._abort_reason}"))
+            elif code == EV_RETRY:
+                self.events.append(DockEvent("retry", f"Dock: attempt {int(a)}"))
             else:
-                self.attempts += 1
-                self._start = (north_m, east_m)
-                self._last_fix_s = None
-                self._unseen_s = 0.0
-                phase = self._go(DockPhase.APPROACH, t_s)
-                self.events.append(DockEvent("retry", f"Dock: attempt {self.attempts}"))
-        return self._references(phase, north_m, east_m, s, e, to_go, cruise_mps)
+                self._abort_reason = self._abort_text(int(code), a)
+                self.events.append(DockEvent("abort", f"Dock abort: {self._abort_reason}"))
+
+    def _blocked(self) -> str:
+        n, e, r, line_m = self._buf[[K_BLOCKER_N, K_BLOCKER_E, K_BLOCKER_R, K_LINE_M]].tolist()
+        return (
+            f"approach line blocked by an obstacle at {n:.0f},{e:.0f} m r {r:.1f} m, "
+            f"{line_m:.1f} m before the berth"
+        )
+
+    def _abort_text(self, code: int, a: float) -> str:
+        if code == EV_ABORT_OFF_LINE:
+            return f"{a:.2f} m off the approach line"
+        if code == EV_ABORT_HEADING:
+            return f"heading {math.degrees(a):.0f} deg off the berth"
+        if code == EV_ABORT_MARKERS:
+            return f"markers lost for {a:.1f} s"
+        if code == EV_ABORT_STOPPED:
+            return f"stopped {a:.2f} m short of the berth"
+        timeout = self.params.hold_timeout_s
+        return f"not settled on the berth in {timeout:g} s ({a:.2f} m)"
 
     @property
     def crab_rad(self) -> float:
         """Filtered crab angle beta = psi - chi on the approach line [rad]."""
-        return self._crab
-
-    def _references(
-        self,
-        phase: DockPhase,
-        north_m: float,
-        east_m: float,
-        s: float,
-        e: float,
-        to_go: float,
-        cruise_mps: float,
-    ) -> DockCommand:
-        p = self.params
-        psi_b = self.berth.heading_rad
-        if phase is DockPhase.APPROACH:
-            a = self._start
-            b = self._entry
-            if math.dist(a, b) < 1e-3:
-                a = (b[0] - self._c, b[1] - self._s)
-            alpha = math.atan2(b[1] - a[1], b[0] - a[0])
-            e_leg = -(north_m - a[0]) * math.sin(alpha) + (east_m - a[1]) * math.cos(alpha)
-            chi_r = alpha + math.atan(-e_leg / p.approach_lookahead_m)  # (3.31a)
-            d = math.hypot(s, e)
-            u_r = surge_ramp(cruise_mps, min(p.speed_mps, cruise_mps), p.radius_m, d)
-            if self.attempts > 1:
-                u_r = min(u_r, p.speed_mps)  # a retry starts close in: no speeding up
-            return DockCommand(ssa(chi_r), u_r, False)
-        if phase in (DockPhase.ALIGN, DockPhase.FINAL):
-            # Heading, not course: at walking speed the course over ground is as noisy as the
-            # velocity over the speed (0.03 / 0.1 m/s: 17 deg), and the course controllers
-            # answer that noise with full differential thrust, whose net forward thrust
-            # (reverse is weaker) drives the boat into the quay. The heading reference is the
-            # LOS course plus the crab angle learnt on the line (its course, filtered over
-            # rho CRAB_TAU_S, is good where a single sample is not); the lookahead is scaled
-            # by rho (module docstring: the cross-track loop).
-            chi_r = psi_b + math.atan(-e / (p.lookahead_m * self._rho)) + self._crab
-            # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
-            # SLOW_M metres, then linear to the touch speed at the berth
-            u_r = p.speed_mps
-            if phase is DockPhase.FINAL:
-                u_r = max(p.touch_speed_mps, min(p.speed_mps, p.speed_mps * to_go / SLOW_M))
-            return DockCommand(ssa(chi_r), u_r, True)
-        if phase is DockPhase.BACK_OFF:
-            # Astern the cross-track error answers the heading with the opposite sign,
-            # e_dot = -U_w sin(psi - psi_b) + v_c: the LOS term turns the bow toward the error
-            # and the current is met by delta = asin(v_c / U_w) = -beta, learnt astern from
-            # the forward crab angle (module docstring), so the boat backs off along the line
-            # as it approached, rather than drifting off it with the current.
-            chi_r = psi_b + math.atan(e / (p.lookahead_m * self._rho)) + self._crab_astern
-            return DockCommand(ssa(chi_r), -p.speed_mps, True)
-        if phase is DockPhase.FAILED:
-            return DockCommand(psi_b, 0.0, True)
-        # HOLD_ON_BERTH, DOCKED: heading psi_b, along-line position hold aimed press_m into
-        # the quay face (fender friction then holds the boat against a cross current), astern
-        # when carried past the berth
-        u_r = max(-p.speed_mps, min(p.speed_mps, p.hold_gain_ps * (to_go + p.press_m)))
-        return DockCommand(psi_b, u_r, True)
-
-    # ------------------------------------------------------------------ transitions
-    def _go(self, phase: DockPhase, t_s: float) -> DockPhase:
-        self.phase = phase
-        self._phase_t = t_s
-        self._moving_t = t_s
-        self._settled_since = None
-        return phase
-
-    def _abort(self, t_s: float, reason: str) -> DockPhase:
-        self._abort_reason = reason
-        self._crab_astern = -self._crab
-        self.events.append(DockEvent("abort", f"Dock abort: {reason}"))
-        return self._go(DockPhase.BACK_OFF, t_s)
-
-    def _check_line(self, t_s: float, e: float, heading_error: float) -> DockPhase | None:
-        """Abort when off the approach line close in; None when on it."""
-        p = self.params
-        if abs(e) > p.xte_max_m:
-            return self._abort(t_s, f"{abs(e):.2f} m off the approach line")
-        if abs(heading_error) > p.heading_max_rad:
-            return self._abort(
-                t_s, f"heading {math.degrees(abs(heading_error)):.0f} deg off the berth"
-            )
-        return None
-
-    def _markers_lost(self) -> bool:
-        return self._last_fix_s is not None and self._unseen_s > self.params.lost_s
-
-    def _markers_expected(self, e: float, to_go: float, heading_error: float) -> bool:
-        """True when the board should be in the camera's view: its bearing from the bow,
-        from the line coordinates e, to_go [m] and the heading error [rad], inside the field
-        of view less the margin."""
-        bearing = math.atan2(-e, max(to_go, 0.0) + MARKER_AHEAD_M) - heading_error
-        return abs(bearing) <= self.params.camera_fov_rad - VIEW_MARGIN_RAD
+        return float(self._buf[K_CRAB])
 
     def drain_events(self) -> list[DockEvent]:
         """Events since the last call, oldest first."""

@@ -1234,39 +1234,34 @@ class Vehicle:
         # DOCK_SPEED): crabbing into a current at that speed it would jump by the crab angle,
         # so the manoeuvre (its crab angle) and the approach take the course from the velocity
         # down to DOCK_COURSE_MIN_MPS.
-        course = nav.psi_rad
-        if nav.sog_mps >= DOCK_COURSE_MIN_MPS:
+        psi, sog = nav.psi_rad, nav.sog_mps
+        course = psi
+        if sog >= DOCK_COURSE_MIN_MPS:
             course = math.atan2(nav.vel_e, nav.vel_n)
-        if not self.avoidance.map.empty:
-            docking.see_obstacles(self._obstacle_circles(), self._dock_margin_m)
+        circles = None if self.avoidance.map.empty else self._obstacle_circles()
         cmd = docking.step(
-            self.t_s,
-            nav.north_m,
-            nav.east_m,
-            nav.psi_rad,
-            course,
-            nav.u_mps,
-            nav.sog_mps,
-            self.cruise_speed_mps,
-            self._water_speed_mps(),
-        )
-        for event in docking.drain_events():
-            if event.kind == "docked":
-                self._say(event.text)
-                self.events.append(ItemReached(docking.berth.seq))
-                self._finish_mission()
-            elif event.kind == "failed":
-                self._say(event.text, SEVERITY_WARNING)
-                self._change_mode(Mode.HOLD, _ANNOUNCED)
-                self._docking = None
-                self.mission_state = MissionState.PAUSED
-                self.events.append(MissionCurrentChanged())
-                self.commands = _STOPPED
-                return _STOPPED
-            else:
-                self._say(event.text, SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO)
+            self.t_s, nav.north_m, nav.east_m, psi, course, nav.u_mps, sog,
+            self.cruise_speed_mps, self._water_speed_mps(), circles, self._dock_margin_m,
+        )  # fmt: skip
+        if docking.events:
+            for event in docking.drain_events():
+                if event.kind == "docked":
+                    self._say(event.text)
+                    self.events.append(ItemReached(docking.berth.seq))
+                    self._finish_mission()
+                elif event.kind == "failed":
+                    self._say(event.text, SEVERITY_WARNING)
+                    self._change_mode(Mode.HOLD, _ANNOUNCED)
+                    self._docking = None
+                    self.mission_state = MissionState.PAUSED
+                    self.events.append(MissionCurrentChanged())
+                    self.commands = _STOPPED
+                    return _STOPPED
+                else:
+                    severity = SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO
+                    self._say(event.text, severity)
         # Course over ground on the way in, heading on the berth and astern.
-        chi = nav.psi_rad if cmd.heading else course
+        chi = psi if cmd.heading else course
         r, u = nav.r_radps, nav.u_mps
         if not self._engaged or cmd.heading != self._dock_heading_mode:
             self.loop.engage(chi, r, u)
