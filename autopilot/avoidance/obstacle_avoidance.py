@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from autopilot.avoidance import replanner
 from autopilot.avoidance.clearance import PackedObstacles, clearance_m
@@ -42,7 +43,8 @@ from autopilot.avoidance.replanner import (
     predicted_circles,
     replan,
 )
-from autopilot.avoidance.set_based_switching import in_tangent_cone, sigma_and_rate
+from autopilot.avoidance.set_based_switching import first_conflict, mode_change_radius
+from autopilot.kernel_math import hypot_jit, py_max, py_min
 
 #: Added to the speeds when bounding how fast a gap can close [m/s].
 CLOSING_MARGIN_MPS = 1.0
@@ -88,7 +90,7 @@ class AvoidanceParameters:
 
     def mode_change_radius_m(self, r_o: float) -> float:
         """R_m [m] for an obstacle of radius R_o [m]."""
-        return max(self.rm_factor * r_o, r_o + self.replan.plan_margin_m + self.lookahead_m)
+        return mode_change_radius(r_o, self.rm_factor, self.replan.plan_margin_m, self.lookahead_m)
 
 
 @functools.cache
@@ -193,20 +195,25 @@ class ObstacleAvoidance:
             hold=f"Fence breach: {reason}" if self.params.fence_hold else "",
         )
 
-    def quiet_s(self, t_s: float, boat_ne: tuple[float, float], speed_mps: float) -> float:
+    def quiet_s(
+        self,
+        t_s: float,
+        boat_ne: tuple[float, float],
+        speed_mps: float,
+        *,
+        circles: np.ndarray | None = None,
+    ) -> float:
         """How long [s] (>= check_period_s) nothing known can trigger a check: the smallest
         gap to a trigger distance over the fastest closing speed; check_period_s while
-        avoiding."""
+        avoiding. ``circles``: the map's at ``t_s`` if the caller has them."""
         p = self.params
         if self.avoiding:
             return p.check_period_s
-        m = self.map
-        circles = m.circles(t_s)
-        gap = math.inf
-        v_obstacles = 0.0
-        for n, e, r, _, vn, ve in circles:
-            gap = min(gap, math.hypot(boat_ne[0] - n, boat_ne[1] - e) - p.mode_change_radius_m(r))
-            v_obstacles = max(v_obstacles, math.hypot(vn, ve))
+        if circles is None:
+            circles = self.map.circles(t_s)
+        gap, v_obstacles = _circle_gap(
+            circles, boat_ne[0], boat_ne[1], p.rm_factor, p.replan.plan_margin_m, p.lookahead_m
+        )
         for packed in (self._fence_exclusion, self._fence_inclusion):
             if len(packed.starts) > 1:
                 edges = PackedObstacles(
@@ -234,6 +241,7 @@ class ObstacleAvoidance:
         speed_mps: float,
         route_ne: np.ndarray,
         on_replanned_points: bool,
+        circles: np.ndarray | None = None,
     ) -> AvoidanceStep:
         """One check in AUTO.
 
@@ -252,18 +260,21 @@ class ObstacleAvoidance:
             the mission beyond its rejoin point.
         on_replanned_points : bool, keyword-only
             The boat still steers to a replanned waypoint.
+        circles : ndarray, shape (k, 6), keyword-only, optional
+            The map's circles at ``t_s`` (``ObstacleMap.circles``), if the caller has them.
         """
         p = self.params
         if not p.enabled:
             self.avoiding = False
             return _NOTHING
-        circles = self.map.circles(t_s)
+        if circles is None:
+            circles = self.map.circles(t_s)
         worst = _first_conflict(p, circles, boat_ne, velocity_ne)
         polygons = self.map.exclusion_polygons or self.map.inclusion_polygons
         if not self.avoiding:
             if worst is None and not (
                 polygons
-                and self._blocked(t_s, boat_ne, speed_mps, route_ne, p.replan.check_margin_m)
+                and self._blocked(circles, boat_ne, speed_mps, route_ne, p.replan.check_margin_m)
             ):
                 return _NOTHING
             self.avoiding = True
@@ -278,7 +289,7 @@ class ObstacleAvoidance:
                 self.avoiding = False
                 return AvoidanceStep(((SEVERITY_INFO, "Avoid: clear, following the path"),))
             if t_s - self._last_replan_s < p.replan_period_s or not self._blocked(
-                t_s, boat_ne, speed_mps, route_ne, p.replan.replan_margin_m
+                circles, boat_ne, speed_mps, route_ne, p.replan.replan_margin_m
             ):
                 return _NOTHING
             texts = []
@@ -335,15 +346,15 @@ class ObstacleAvoidance:
 
     def _blocked(
         self,
-        t_s: float,
+        circles: np.ndarray,
         boat_ne: tuple[float, float],
         speed_mps: float,
         path_ne: np.ndarray,
         margin_m: float,
     ) -> bool:
-        """The route being flown is not clear by ``margin_m`` [m] within the horizon."""
+        """The route being flown is not clear by ``margin_m`` [m] within the horizon of the
+        map's ``circles`` now."""
         p = self.params
-        circles = self.map.circles(t_s)
         if len(path_ne) < 2:
             return False
         path_ne = np.asarray(path_ne, dtype=np.float64)
@@ -376,9 +387,46 @@ def _first_conflict(
     velocity_ne: tuple[float, float],
 ) -> tuple[float, float, float] | None:
     """The first obstacle (north_m, east_m, radius_m) whose relative motion leaves the tangent
-    cone of its mode-change radius (set-based switching); None while following is safe."""
-    for n, e, r, _, vn, ve in circles:
-        sigma, rate = sigma_and_rate(boat_ne, velocity_ne, (n, e), (vn, ve))
-        if not in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r)):
-            return (n, e, r)
-    return None
+    cone of its mode-change radius (set-based switching); None while following is safe.
+
+    Raises
+    ------
+    ValueError
+        If an obstacle's radius or its sigma is not valid (``in_tangent_cone``).
+    """
+    k = first_conflict(
+        circles, boat_ne[0], boat_ne[1], velocity_ne[0], velocity_ne[1], p.rm_factor,
+        p.replan.plan_margin_m, p.lookahead_m,
+    )  # fmt: skip
+    if k == -1:
+        return None
+    if k < -1:
+        n, e, r = circles[-2 - k, :3].tolist()
+        raise ValueError(
+            f"expected 0 < R_o < R_m and finite sigma, sigma_dot; got R_o={r!r}, "
+            f"R_m={p.mode_change_radius_m(r)!r} for the obstacle at {n!r}, {e!r}, boat at "
+            f"{boat_ne!r} moving {velocity_ne!r}"
+        )
+    n, e, r = circles[k, :3].tolist()
+    return (n, e, r)
+
+
+@njit(cache=True)
+def _circle_gap(
+    circles: np.ndarray,
+    north_m: float,
+    east_m: float,
+    rm_factor: float,
+    margin_m: float,
+    lookahead_m: float,
+) -> tuple[float, float]:
+    """(gap [m], speed [m/s]): the smallest distance from the boat at (north_m, east_m) [m]
+    to a mode-change radius of ``circles`` (k, 6, ``ObstacleMap.circles``; inf if none), and
+    the fastest obstacle's speed (0 if none)."""
+    gap = math.inf
+    v_obstacles = 0.0
+    for k in range(circles.shape[0]):
+        r_m = mode_change_radius(circles[k, 2], rm_factor, margin_m, lookahead_m)
+        gap = py_min(gap, hypot_jit(north_m - circles[k, 0], east_m - circles[k, 1]) - r_m)
+        v_obstacles = py_max(v_obstacles, hypot_jit(circles[k, 4], circles[k, 5]))
+    return gap, v_obstacles

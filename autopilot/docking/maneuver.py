@@ -109,7 +109,7 @@ from numba import njit
 
 from autopilot.angles import ssa_jit
 from autopilot.guidance.speed_profile import surge_ramp_jit
-from autopilot.hypot import hypot_jit
+from autopilot.kernel_math import hypot_jit, py_max, py_min
 
 #: ALIGN, FINAL: slower than this over ground [m/s] (at most half the touch speed) for STALL_S
 #: [s] means something stops the boat short of the berth (a berth charted inside the quay, an
@@ -145,27 +145,14 @@ RHO_MAX = 4.0
 
 
 @njit(cache=True)
-def _py_max(a: float, b: float) -> float:
-    """Python's ``max(a, b)`` in a kernel: ``a`` unless ``b > a`` (the same choice of zero's
-    sign and of NaN as the interpreter's)."""
-    return b if b > a else a
-
-
-@njit(cache=True)
-def _py_min(a: float, b: float) -> float:
-    """Python's ``min(a, b)`` in a kernel: ``a`` unless ``b < a``."""
-    return b if b < a else a
-
-
-@njit(cache=True)
 def gain_ratio(s_dot_mps: float, u_water_mps: float, touch_speed_mps: float) -> float:
     """rho >= 1 [-]: how much faster the cross-track error answers the heading than at the
     speed over ground, from the speed over ground along the line ``s_dot_mps`` and the water
     velocity's component along the line ``u_water_mps`` [m/s] (module docstring), clipped to
     [1, RHO_MAX]; the speed over ground counts as at least the touch speed
     ``touch_speed_mps`` [m/s]."""
-    u_g = _py_max(abs(s_dot_mps), touch_speed_mps)
-    return _py_min(RHO_MAX, _py_max(1.0, abs(u_water_mps) / u_g))
+    u_g = py_max(abs(s_dot_mps), touch_speed_mps)
+    return py_min(RHO_MAX, py_max(1.0, abs(u_water_mps) / u_g))
 
 
 @njit(cache=True)
@@ -191,7 +178,7 @@ def _line_clear(
         half = math.sqrt(reach * reach - off * off)
         if to_go + half <= 0.0:
             continue  # beyond the berth
-        near = _py_max(0.0, to_go - half)
+        near = py_max(0.0, to_go - half)
         if near < clear:
             clear, blocker = near, k
     return clear, blocker
@@ -531,7 +518,7 @@ def _markers_expected(buf: np.ndarray, e: float, to_go: float, heading_error: fl
     """True when the board should be in the camera's view: its bearing from the bow, from the
     line coordinates e, to_go [m] and the heading error [rad], inside the field of view less
     the margin."""
-    bearing = math.atan2(-e, _py_max(to_go, 0.0) + MARKER_AHEAD_M) - heading_error
+    bearing = math.atan2(-e, py_max(to_go, 0.0) + MARKER_AHEAD_M) - heading_error
     return abs(bearing) <= buf[_FOV] - VIEW_MARGIN_RAD
 
 
@@ -595,9 +582,9 @@ def _references(
         e_leg = -(north_m - a0) * math.sin(alpha) + (east_m - a1) * math.cos(alpha)
         chi_r = alpha + math.atan(-e_leg / buf[_APPROACH_LOOKAHEAD])  # (3.31a)
         d = hypot_jit(s, e)
-        u_r = surge_ramp_jit(cruise_mps, _py_min(speed, cruise_mps), buf[_RADIUS], d)
+        u_r = surge_ramp_jit(cruise_mps, py_min(speed, cruise_mps), buf[_RADIUS], d)
         if buf[K_ATTEMPTS] > 1.0:
-            u_r = _py_min(u_r, speed)  # a retry starts close in: no speeding up
+            u_r = py_min(u_r, speed)  # a retry starts close in: no speeding up
         return ssa_jit(chi_r), u_r, False
     if phase in (_ALIGN, _FINAL_PHASE):
         # Heading, not course: at walking speed the course over ground is as noisy as the
@@ -612,7 +599,7 @@ def _references(
         # SLOW_M metres, then linear to the touch speed at the berth
         u_r = speed
         if phase == _FINAL_PHASE:
-            u_r = _py_max(buf[_TOUCH], _py_min(speed, speed * to_go / SLOW_M))
+            u_r = py_max(buf[_TOUCH], py_min(speed, speed * to_go / SLOW_M))
         return ssa_jit(chi_r), u_r, True
     if phase == _BACK_OFF:
         # Astern the cross-track error answers the heading with the opposite sign,
@@ -627,7 +614,7 @@ def _references(
     # HOLD_ON_BERTH, DOCKED: heading psi_b, along-line position hold aimed press_m into
     # the quay face (fender friction then holds the boat against a cross current), astern
     # when carried past the berth
-    u_r = _py_max(-speed, _py_min(speed, buf[_HOLD_GAIN] * (to_go + buf[_PRESS])))
+    u_r = py_max(-speed, py_min(speed, buf[_HOLD_GAIN] * (to_go + buf[_PRESS])))
     return psi_b, u_r, True
 
 
@@ -672,17 +659,17 @@ def docking_step(
     buf[K_RHO] = rho
     if phase in (_ALIGN, _FINAL_PHASE) and sog_mps >= CRAB_MIN_SPEED_MPS:
         # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
-        dt = _py_max(0.0, t_s - buf[K_CRAB_T])
+        dt = py_max(0.0, t_s - buf[K_CRAB_T])
         tau = (FINAL_CRAB_TAU_S if phase == _FINAL_PHASE else CRAB_TAU_S) * rho
         crab = buf[K_CRAB]
-        buf[K_CRAB] = crab + _py_min(1.0, dt / tau) * ssa_jit(ssa_jit(psi_rad - chi_rad) - crab)
+        buf[K_CRAB] = crab + py_min(1.0, dt / tau) * ssa_jit(ssa_jit(psi_rad - chi_rad) - crab)
     elif phase == _BACK_OFF and sog_mps >= CRAB_MIN_SPEED_MPS and math.cos(chi_rad - psi_b) < 0.0:
         # astern along the line the track is chi = psi_b + pi: delta = psi - chi + pi
-        dt = _py_max(0.0, t_s - buf[K_CRAB_T])
+        dt = py_max(0.0, t_s - buf[K_CRAB_T])
         tau = CRAB_TAU_S * rho
         delta = ssa_jit(psi_rad - chi_rad + math.pi)
         astern = buf[K_CRAB_ASTERN]
-        buf[K_CRAB_ASTERN] = astern + _py_min(1.0, dt / tau) * ssa_jit(delta - astern)
+        buf[K_CRAB_ASTERN] = astern + py_min(1.0, dt / tau) * ssa_jit(delta - astern)
     buf[K_CRAB_T] = t_s
     if buf[K_BLOCKED] != 0.0 and phase in (_APPROACH, _ALIGN, _BACK_OFF):
         phase = _go(buf, _FAILED, t_s)
@@ -690,7 +677,7 @@ def docking_step(
         chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
         return chi_r, u_r, heading, n_ev
     if not math.isnan(buf[K_LAST_FIX]) and _markers_expected(buf, e, to_go, heading_error):
-        buf[K_UNSEEN] += _py_max(0.0, t_s - buf[K_STEP_T])
+        buf[K_UNSEEN] += py_max(0.0, t_s - buf[K_STEP_T])
     buf[K_STEP_T] = t_s
     line_m = buf[K_LINE_M]
     final_m = buf[_FINAL]
@@ -717,7 +704,7 @@ def docking_step(
         elif to_go <= stop_m or (to_go <= 3.0 * stop_m and abs(u_mps) < 0.02):
             phase = _go(buf, _HOLD_ON_BERTH, t_s)
     if phase in (_ALIGN, _FINAL_PHASE):
-        if sog_mps >= _py_min(STALL_SPEED_MPS, 0.5 * buf[_TOUCH]):
+        if sog_mps >= py_min(STALL_SPEED_MPS, 0.5 * buf[_TOUCH]):
             buf[K_MOVING_T] = t_s
         elif t_s - buf[K_MOVING_T] > STALL_S:
             n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_STOPPED, to_go)

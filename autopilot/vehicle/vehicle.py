@@ -1439,6 +1439,7 @@ class Vehicle:
         """The checks of ``autopilot.avoidance.obstacle_avoidance`` at their period."""
         avoid = self.avoidance
         here = self.position_ne()
+        circles = avoid.map.circles(t)
         step = avoid.check_fence(*here)
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
             los = self._los
@@ -1453,11 +1454,12 @@ class Vehicle:
                 speed_mps=self.cruise_speed_mps,
                 route_ne=path,
                 on_replanned_points=detour_left > 0,
+                circles=circles,
             )
             if step.route is not None and self.replan_timer is not None:
                 self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
         speed = max(self.cruise_speed_mps, self.nav.sog_mps)
-        self._avoid_next_s = t + avoid.quiet_s(t, here, speed)
+        self._avoid_next_s = t + avoid.quiet_s(t, here, speed, circles=circles)
         for severity, text in step.texts:
             self._say(text, severity)
         if step.hold:

@@ -1,13 +1,16 @@
-"""The Euclidean norm of a 2-vector in numba kernels, bit for bit CPython's ``math.hypot``.
+"""Python's float built-ins that numba kernels use, bit for bit the interpreter's: ``math.hypot``
+(:func:`hypot_jit`), ``min`` and ``max`` (:func:`py_min`, :func:`py_max`), so that a rule moved
+from Python into a kernel keeps its flights (tests/autopilot/test_kernel_math.py compares them
+with the built-ins).
 
 numba's ``math.hypot`` is the C library's, which rounds differently from CPython's (since 3.8
 CPython computes the norm with extended precision, Neumaier-style compensated sums of the
 split squares, and one Newton correction of the square root, ``vector_norm`` in
 ``Modules/mathmodule.c``). The two disagree in the last bit for about one argument pair in
 two hundred, and a distance that feeds a reference (the docking speed ramp) then gives another
-flight. :func:`hypot_jit` is that algorithm, in the same order of operations, so that a rule
-moved from Python into a kernel keeps its flights (tests/autopilot/test_hypot.py compares it
-with ``math.hypot``).
+flight. :func:`hypot_jit` is that algorithm, in the same order of operations. numba's ``min``
+and ``max`` of two floats may pick the other zero or NaN than the interpreter's, which keeps
+its first argument unless the second is strictly smaller (larger).
 """
 
 from __future__ import annotations
@@ -86,3 +89,15 @@ def hypot_jit(x: float, y: float) -> float:
         csum += w
         frac1 += (old - csum) + w
     return big * math.sqrt(csum - 1.0 + frac1)
+
+
+@njit(cache=True)
+def py_max(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` of two floats: ``a`` unless ``b > a``."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def py_min(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` of two floats: ``a`` unless ``b < a``."""
+    return b if b < a else a
