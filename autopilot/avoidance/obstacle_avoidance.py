@@ -46,6 +46,9 @@ from autopilot.avoidance.replanner import (
 from autopilot.avoidance.set_based_switching import first_conflict, mode_change_radius
 from autopilot.kernel_math import hypot_jit, py_max, py_min
 
+#: The columns of the map's circles (``ObstacleMap.circles``) the replanner takes: north_m,
+#: east_m, radius_m, v_north_mps, v_east_mps (``circles.take(MOVING_CIRCLE_COLUMNS, axis=1)``).
+MOVING_CIRCLE_COLUMNS = np.array([0, 1, 2, 4, 5])
 #: Added to the speeds when bounding how fast a gap can close [m/s].
 CLOSING_MARGIN_MPS = 1.0
 #: Longest wait between two checks [s] (a speed change cannot outrun it for long).
@@ -311,7 +314,7 @@ class ObstacleAvoidance:
             boat_ne,
             route_ne,
             speed_mps=speed_mps,
-            circles=circles[:, [0, 1, 2, 4, 5]],
+            circles=circles.take(MOVING_CIRCLE_COLUMNS, axis=1),
             exclusion_polygons=self.map.exclusion_polygons,
             inclusion_polygons=self.map.inclusion_polygons,
             params=p.replan,
@@ -359,7 +362,7 @@ class ObstacleAvoidance:
             return False
         path_ne = np.asarray(path_ne, dtype=np.float64)
         discs = predicted_circles(
-            circles[:, [0, 1, 2, 4, 5]], boat_ne, speed_mps, p.replan.plan_margin_m,
+            circles.take(MOVING_CIRCLE_COLUMNS, axis=1), boat_ne, speed_mps, p.replan.plan_margin_m,
             tuple(path_ne[-1]),
         )  # fmt: skip
         packed = PackedObstacles.build(

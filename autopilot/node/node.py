@@ -535,7 +535,8 @@ class AutopilotNode:
             self._outbox.append(
                 Outgoing(telemetry_messages.system_time(self.vehicle, self.node_state()), None)
             )
-        self._stream(self.time_usec)
+        if self.time_usec >= self.schedule.next_due_usec:  # most steps have none due
+            self._stream(self.time_usec)
         return commands
 
     def _answer_message(self) -> mavlink.MAVLink_hil_actuator_controls_message:

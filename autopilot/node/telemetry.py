@@ -59,6 +59,12 @@ class TelemetrySchedule:
         self._next_due: dict[int, int] = {}
         self._earliest = 0
 
+    @property
+    def next_due_usec(self) -> int:
+        """The earliest time [us] at which a stream is due (2**62 when none is): before it,
+        :meth:`due` has nothing."""
+        return self._earliest
+
     def interval_us(self, msg_id: int) -> int:
         """Current interval of a stream [us]; -1 when stopped or not streamed."""
         return self._intervals.get(msg_id, -1)

@@ -64,7 +64,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance, warm_up
+from autopilot.avoidance.obstacle_avoidance import (
+    MOVING_CIRCLE_COLUMNS,
+    ObstacleAvoidance,
+    warm_up,
+)
 from autopilot.avoidance.replanner import Replan
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
@@ -1010,7 +1014,7 @@ class Vehicle:
         replan = self.config.avoidance.replan
         return approach_clear(
             here, self._berth(target, start), self.config.docking.line_m,
-            m.circles(self.t_s)[:, [0, 1, 2, 4, 5]], self.cruise_speed_mps,
+            m.circles(self.t_s).take(MOVING_CIRCLE_COLUMNS, axis=1), self.cruise_speed_mps,
             replan.plan_margin_m, replan.check_margin_m, m.exclusion_polygons,
             m.inclusion_polygons,
         )  # fmt: skip
