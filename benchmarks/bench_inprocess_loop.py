@@ -11,8 +11,9 @@ the fastest of ``--repeat`` rounds, microseconds per simulated step of:
   dock camera);
 - the autopilot's step (``InternalPlant._deliver``: the sensors as message fields, the node's
   handlers, the filter, guidance, the controller, modes and failsafes, telemetry due);
-- the parts of that step: the filter, the control step (path following, docking, avoidance
-  checks), the radar scans into the obstacle map, the telemetry streams;
+- the parts of that step: the filter, the control step (path following, docking and the
+  manoeuvre's compiled step in it, avoidance checks), the radar scans into the obstacle map,
+  the telemetry streams;
 - the combined in-process loop (``run_one``'s wall and CPU time over its steps: the two
   above, the ground station's sequence, the truth rows, the summary), and its real-time
   factor (simulated time from arming to completion over wall time, as the study's rows give
@@ -30,6 +31,7 @@ import argparse
 import time
 from pathlib import Path
 
+from autopilot.docking.maneuver import DockingManeuver
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import AutopilotNode
@@ -79,6 +81,7 @@ AUTOPILOT_PARTS = (
     (Vehicle, "control_step", "control step (modes, guidance, control)"),
     (Vehicle, "_follow_path", "  of which path following"),
     (Vehicle, "_docking_step", "  of which docking"),
+    (DockingManeuver, "step", "    of which the manoeuvre's compiled step"),
     (Vehicle, "_avoidance_check", "  of which avoidance checks"),
     (Vehicle, "handle_obstacle_distance", "radar scans into the obstacle map"),
     (AutopilotNode, "_stream", "telemetry streams due"),
