@@ -97,9 +97,9 @@ COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 _FLOAT32 = struct.Struct("<ff")
 #: A radar scan that saw nothing (every sector beyond max_distance or not covered).
 _NOTHING_SEEN = np.zeros(0)
-#: HIL_GPS fixes beyond this latitude [deg] or this distance from the origin [m] are refused.
+#: HIL_GPS fixes beyond this latitude [deg] are refused (and those far from the origin,
+#: ``autopilot.vehicle.vehicle.GNSS_RANGE_M``).
 _GNSS_LAT_LIMIT_DEG = 89.0
-_GNSS_RANGE_M = 100_000.0
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
 #: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
@@ -386,25 +386,23 @@ class AutopilotNode:
             return
         lat_deg, lon_deg = msg.lat * 1e-7, msg.lon * 1e-7
         # The local flat-Earth frame holds within +-89 deg latitude; a fix far from the
-        # origin (the far side of the Earth) is a broken or hostile sensor, not a boat.
-        far = not (abs(lat_deg) <= _GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0)
-        origin = self.vehicle.origin
-        if not far and origin is not None:
-            far = math.hypot(*origin.to_ned(lat_deg, lon_deg)) > _GNSS_RANGE_M
-        if far:
+        # origin (the far side of the Earth, the vehicle's range check) is a broken or hostile
+        # sensor, not a boat.
+        heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
+        if not (abs(lat_deg) <= _GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0) or not (
+            self.vehicle.handle_gnss(
+                msg.time_usec * 1e-6,
+                math.radians(lat_deg),
+                math.radians(lon_deg),
+                msg.alt * 1e-3,
+                np.array((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)),
+                heading,
+            )
+        ):
             self.counters.bad_sensor += 1
             return
-        heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
         self._last_gps = msg
         self.counters.gnss_fixes += 1
-        self.vehicle.handle_gnss(
-            msg.time_usec * 1e-6,
-            math.radians(msg.lat * 1e-7),
-            math.radians(msg.lon * 1e-7),
-            msg.alt * 1e-3,
-            np.array((msg.vn * 0.01, msg.ve * 0.01, msg.vd * 0.01)),
-            heading,
-        )
 
     def _on_obstacle_distance(self, msg: mavlink.MAVLink_message) -> None:
         """Radar scan: BODY_FRD sectors of increment_f (or increment) deg from angle_offset,

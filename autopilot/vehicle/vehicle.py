@@ -170,6 +170,10 @@ UNTRUSTED_SPEED_MAX_MPS = 0.5
 #: Docking approach: slower than this over ground the course is taken as the heading [m/s].
 DOCK_COURSE_MIN_MPS = 0.05
 
+#: A GNSS fix farther than this from the local NED origin [m] is refused (the far side of the
+#: Earth is a broken or hostile sensor, not a boat).
+GNSS_RANGE_M = 100_000.0
+
 #: A GUIDED/RTL target closer than this is "there" [m] (the waypoint acceptance radius is used
 #: when larger).
 ARRIVAL_RADIUS_M = 2.0
@@ -457,8 +461,10 @@ class Vehicle:
         alt_m: float,
         vel_ned: np.ndarray,
         heading_rad: float | None,
-    ) -> None:
-        """A GNSS fix; the first one sets the local NED origin (and home if none)."""
+    ) -> bool:
+        """A GNSS fix (latitude, longitude [rad], altitude [m], NED velocity [m/s], heading
+        [rad] or None); the first one sets the local NED origin (and home if none). False,
+        nothing done, for a fix farther than GNSS_RANGE_M from the origin."""
         if self.origin is None:
             self.origin = Origin(lat_rad, lon_rad, alt_m)
             if self.home is None:
@@ -466,9 +472,11 @@ class Vehicle:
             self._install_fence()
         o = self.origin
         north, east, down = geodetic_to_ned(lat_rad, lon_rad, alt_m, o.lat_rad, o.lon_rad, o.alt_m)
-        self.nav.handle_gnss(
-            GnssSample(t_s, float(north), float(east), float(down), vel_ned, heading_rad)
-        )
+        north, east = float(north), float(east)
+        if math.hypot(north, east) > GNSS_RANGE_M:
+            return False
+        self.nav.handle_gnss(GnssSample(t_s, north, east, float(down), vel_ned, heading_rad))
+        return True
 
     def handle_attitude(self, sample: AttitudeSample) -> None:
         """Roll/pitch of the INS."""
