@@ -166,7 +166,8 @@ def _line_clear(
     margin_m: float,
 ) -> tuple[float, int]:
     """:func:`clear_line_m` on the berth (north, east) [m] with heading cosine ``c`` and sine
-    ``s_``, circles of shape (k, 3); (clear_m, index of the blocker or -1)."""
+    ``s_``, circles of shape (k, >= 3) (north_m, east_m, radius_m first); (clear_m, index of
+    the blocker or -1)."""
     clear, blocker = line_m, -1
     for k in range(circles.shape[0]):
         dn, de = circles[k, 0] - berth_n, circles[k, 1] - berth_e
@@ -637,7 +638,7 @@ def docking_step(
 ) -> tuple[float, float, bool, int]:
     """One control step of the manoeuvre on its buffer ``buf`` (layout ``K_*``): phase
     transitions, then the references (see :meth:`DockingManeuver.step` for the inputs;
-    ``u_water_mps`` NaN: taken as ``u_mps``). ``circles`` (k, 3) are the obstacles known,
+    ``u_water_mps`` NaN: taken as ``u_mps``). ``circles`` (k, >= 3) are the obstacles known,
     seen now (``see``, kept ``margin_m`` [m] clear) or last seen. Returns (chi_r [rad],
     u_r [m/s], heading, the number of events written to the rows of ``ev``, codes ``EV_*``).
     """
@@ -870,10 +871,10 @@ class DockingManeuver:
         u_water_mps : float or None
             Estimated surge speed through the water U_w [m/s] (None: taken as ``u_mps``); it
             sets the gain of the cross-track loop (:func:`gain_ratio`).
-        circles : ndarray, shape (k, 3), optional
-            The obstacles known now (north_m, east_m, radius_m) [m], float64 in C order, as
-            :meth:`see_obstacles` takes them, kept ``margin_m`` [m] clear; None: those last
-            seen.
+        circles : ndarray, shape (k, >= 3), optional
+            The obstacles known now, float64 in C order, rows beginning (north_m, east_m,
+            radius_m) [m] (the rows of ``ObstacleMap.circles`` will do), kept ``margin_m``
+            [m] clear; None: those last seen.
         """
         see = circles is not None
         if see:

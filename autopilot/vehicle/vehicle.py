@@ -1033,10 +1033,6 @@ class Vehicle:
         (half width + safety)."""
         return self.config.avoidance.replan.plan_margin_m
 
-    def _obstacle_circles(self) -> np.ndarray:
-        """The obstacle map's circles now, shape (k, 3): (north_m, east_m, radius_m) [m]."""
-        return np.ascontiguousarray(self.avoidance.map.circles(self.t_s)[:, :3])
-
     @staticmethod
     def _berth(target: Target, start: tuple[float, float]) -> Berth:
         """The berth of ``target``; one without a heading (NAV_LAND param4 NaN) is approached
@@ -1250,7 +1246,8 @@ class Vehicle:
         course = psi
         if sog >= DOCK_COURSE_MIN_MPS:
             course = math.atan2(nav.vel_e, nav.vel_n)
-        circles = None if self.avoidance.map.empty else self._obstacle_circles()
+        m = self.avoidance.map
+        circles = None if m.empty else m.circles(self.t_s)
         cmd = docking.step(
             self.t_s, nav.north_m, nav.east_m, psi, course, nav.u_mps, sog,
             self.cruise_speed_mps, self._water_speed_mps(), circles, self._dock_margin_m,
