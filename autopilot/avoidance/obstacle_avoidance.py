@@ -49,6 +49,7 @@ from autopilot.kernel_math import hypot_jit, py_max, py_min
 #: The columns of the map's circles (``ObstacleMap.circles``) the replanner takes: north_m,
 #: east_m, radius_m, v_north_mps, v_east_mps (``circles.take(MOVING_CIRCLE_COLUMNS, axis=1)``).
 MOVING_CIRCLE_COLUMNS = np.array([0, 1, 2, 4, 5])
+MOVING_CIRCLE_COLUMNS.setflags(write=False)
 #: Added to the speeds when bounding how fast a gap can close [m/s].
 CLOSING_MARGIN_MPS = 1.0
 #: Longest wait between two checks [s] (a speed change cannot outrun it for long).
