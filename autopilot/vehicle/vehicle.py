@@ -64,7 +64,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.avoidance.obstacle_avoidance import ObstacleAvoidance, warm_up
+from autopilot.avoidance.obstacle_avoidance import (
+    MOVING_CIRCLE_COLUMNS,
+    ObstacleAvoidance,
+    warm_up,
+)
 from autopilot.avoidance.replanner import Replan
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
@@ -165,6 +169,10 @@ CURRENT_GNSS_MAX_AGE_S = 0.5
 UNTRUSTED_SPEED_MAX_MPS = 0.5
 #: Docking approach: slower than this over ground the course is taken as the heading [m/s].
 DOCK_COURSE_MIN_MPS = 0.05
+
+#: A GNSS fix farther than this from the local NED origin [m] is refused (the far side of the
+#: Earth is a broken or hostile sensor, not a boat).
+GNSS_RANGE_M = 100_000.0
 
 #: A GUIDED/RTL target closer than this is "there" [m] (the waypoint acceptance radius is used
 #: when larger).
@@ -453,8 +461,10 @@ class Vehicle:
         alt_m: float,
         vel_ned: np.ndarray,
         heading_rad: float | None,
-    ) -> None:
-        """A GNSS fix; the first one sets the local NED origin (and home if none)."""
+    ) -> bool:
+        """A GNSS fix (latitude, longitude [rad], altitude [m], NED velocity [m/s], heading
+        [rad] or None); the first one sets the local NED origin (and home if none). False,
+        nothing done, for a fix farther than GNSS_RANGE_M from the origin."""
         if self.origin is None:
             self.origin = Origin(lat_rad, lon_rad, alt_m)
             if self.home is None:
@@ -462,9 +472,11 @@ class Vehicle:
             self._install_fence()
         o = self.origin
         north, east, down = geodetic_to_ned(lat_rad, lon_rad, alt_m, o.lat_rad, o.lon_rad, o.alt_m)
-        self.nav.handle_gnss(
-            GnssSample(t_s, float(north), float(east), float(down), vel_ned, heading_rad)
-        )
+        north, east = float(north), float(east)
+        if math.hypot(north, east) > GNSS_RANGE_M:
+            return False
+        self.nav.handle_gnss(GnssSample(t_s, north, east, float(down), vel_ned, heading_rad))
+        return True
 
     def handle_attitude(self, sample: AttitudeSample) -> None:
         """Roll/pitch of the INS."""
@@ -1010,7 +1022,7 @@ class Vehicle:
         replan = self.config.avoidance.replan
         return approach_clear(
             here, self._berth(target, start), self.config.docking.line_m,
-            m.circles(self.t_s)[:, [0, 1, 2, 4, 5]], self.cruise_speed_mps,
+            m.circles(self.t_s).take(MOVING_CIRCLE_COLUMNS, axis=1), self.cruise_speed_mps,
             replan.plan_margin_m, replan.check_margin_m, m.exclusion_polygons,
             m.inclusion_polygons,
         )  # fmt: skip
@@ -1020,10 +1032,6 @@ class Vehicle:
         """Clearance the docking keeps from obstacle edges [m]: the avoidance's plan margin
         (half width + safety)."""
         return self.config.avoidance.replan.plan_margin_m
-
-    def _obstacle_circles(self) -> np.ndarray:
-        """The obstacle map's circles now, shape (k, 3): (north_m, east_m, radius_m) [m]."""
-        return np.ascontiguousarray(self.avoidance.map.circles(self.t_s)[:, :3])
 
     @staticmethod
     def _berth(target: Target, start: tuple[float, float]) -> Berth:
@@ -1234,39 +1242,35 @@ class Vehicle:
         # DOCK_SPEED): crabbing into a current at that speed it would jump by the crab angle,
         # so the manoeuvre (its crab angle) and the approach take the course from the velocity
         # down to DOCK_COURSE_MIN_MPS.
-        course = nav.psi_rad
-        if nav.sog_mps >= DOCK_COURSE_MIN_MPS:
+        psi, sog = nav.psi_rad, nav.sog_mps
+        course = psi
+        if sog >= DOCK_COURSE_MIN_MPS:
             course = math.atan2(nav.vel_e, nav.vel_n)
-        if not self.avoidance.map.empty:
-            docking.see_obstacles(self._obstacle_circles(), self._dock_margin_m)
+        m = self.avoidance.map
+        circles = None if m.empty else m.circles(self.t_s)
         cmd = docking.step(
-            self.t_s,
-            nav.north_m,
-            nav.east_m,
-            nav.psi_rad,
-            course,
-            nav.u_mps,
-            nav.sog_mps,
-            self.cruise_speed_mps,
-            self._water_speed_mps(),
-        )
-        for event in docking.drain_events():
-            if event.kind == "docked":
-                self._say(event.text)
-                self.events.append(ItemReached(docking.berth.seq))
-                self._finish_mission()
-            elif event.kind == "failed":
-                self._say(event.text, SEVERITY_WARNING)
-                self._change_mode(Mode.HOLD, _ANNOUNCED)
-                self._docking = None
-                self.mission_state = MissionState.PAUSED
-                self.events.append(MissionCurrentChanged())
-                self.commands = _STOPPED
-                return _STOPPED
-            else:
-                self._say(event.text, SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO)
+            self.t_s, nav.north_m, nav.east_m, psi, course, nav.u_mps, sog,
+            self.cruise_speed_mps, self._water_speed_mps(), circles, self._dock_margin_m,
+        )  # fmt: skip
+        if docking.events:
+            for event in docking.drain_events():
+                if event.kind == "docked":
+                    self._say(event.text)
+                    self.events.append(ItemReached(docking.berth.seq))
+                    self._finish_mission()
+                elif event.kind == "failed":
+                    self._say(event.text, SEVERITY_WARNING)
+                    self._change_mode(Mode.HOLD, _ANNOUNCED)
+                    self._docking = None
+                    self.mission_state = MissionState.PAUSED
+                    self.events.append(MissionCurrentChanged())
+                    self.commands = _STOPPED
+                    return _STOPPED
+                else:
+                    severity = SEVERITY_WARNING if event.kind == "abort" else SEVERITY_INFO
+                    self._say(event.text, severity)
         # Course over ground on the way in, heading on the berth and astern.
-        chi = nav.psi_rad if cmd.heading else course
+        chi = psi if cmd.heading else course
         r, u = nav.r_radps, nav.u_mps
         if not self._engaged or cmd.heading != self._dock_heading_mode:
             self.loop.engage(chi, r, u)
@@ -1444,6 +1448,7 @@ class Vehicle:
         """The checks of ``autopilot.avoidance.obstacle_avoidance`` at their period."""
         avoid = self.avoidance
         here = self.position_ne()
+        circles = avoid.map.circles(t)
         step = avoid.check_fence(*here)
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
             los = self._los
@@ -1458,11 +1463,12 @@ class Vehicle:
                 speed_mps=self.cruise_speed_mps,
                 route_ne=path,
                 on_replanned_points=detour_left > 0,
+                circles=circles,
             )
             if step.route is not None and self.replan_timer is not None:
                 self.replan_ms_max = max(self.replan_ms_max, 1e3 * (self.replan_timer() - t0))
         speed = max(self.cruise_speed_mps, self.nav.sog_mps)
-        self._avoid_next_s = t + avoid.quiet_s(t, here, speed)
+        self._avoid_next_s = t + avoid.quiet_s(t, here, speed, circles=circles)
         for severity, text in step.texts:
             self._say(text, severity)
         if step.hold:
