@@ -80,7 +80,7 @@ VELOCITY_MAX_RMS_M = 1.0
 #: Scans whose surface points a track keeps for its circle fit.
 POINT_SCANS = 25
 #: A fit counts once its points span this arc about its centre [rad] and lie on it to this
-#: RMS [m] (the radar's range noise is a tenth of that).
+#: RMS [m] (three times the radar's default 1-sigma range noise, plant.radar).
 FIT_MIN_ARC_RAD = math.radians(60.0)
 FIT_MAX_RMS_M = 0.3
 FIT_MIN_POINTS = 6
