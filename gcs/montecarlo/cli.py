@@ -43,8 +43,6 @@ from gcs.montecarlo.study import (
     describe_timeouts,
 )
 from gcs.param_option import add_param_option
-from gcs.summary import result_line
-from plant.scenario import ScenarioError, load_scenario
 
 __all__ = [
     "add_montecarlo_parsers",
@@ -86,6 +84,8 @@ def build_study(
             f"--scenario: expected 1 file or one per mission ({len(mission_paths)}), "
             f"got {len(scenario_paths)}"
         )
+    from plant.scenario import load_scenario  # numba with it: not for the other commands
+
     missions = []
     for k, path in enumerate(mission_paths):
         scenario_path = scenario_paths[0 if len(scenario_paths) == 1 else k]
@@ -215,6 +215,7 @@ def _timeouts(args: argparse.Namespace) -> tuple[float | None, tuple[float, ...]
 def _cmd_run(args: argparse.Namespace) -> int:
     from gcs.montecarlo.progress import ProgressBar, final_table
     from gcs.montecarlo.runner import WorkerCodeError, default_workers, run_study
+    from plant.scenario import ScenarioError
 
     if not args.missions:
         print("otter-gcs montecarlo: --missions FILES is required", file=sys.stderr)
@@ -306,6 +307,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
+    from gcs.summary import result_line
+    from plant.scenario import ScenarioError
+
     out = args.out or f"replay-run{args.run}-{args.controller}"
     try:
         summary = replay_run(args.db, args.run, args.controller, out, mission=args.mission)

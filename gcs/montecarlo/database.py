@@ -34,9 +34,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 
 from autopilot.vehicle.mission_items import MissionItem
-from gcs.montecarlo.scenarios import scenario_to_toml
 from gcs.montecarlo.study import MissionSpec, Study, StudyDistributions, StudyError
-from plant.scenario import load_scenario
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -164,6 +162,10 @@ def study_definition(study: Study) -> dict:
     when the study changes some, ``obstacles_as`` only in fence mode (a database written
     before studies had them stays resumable).
     """
+    # Imported here, as in study_from_definition: the scenario modules load numba, which
+    # the ground station's other commands do without.
+    from gcs.montecarlo.scenarios import scenario_to_toml
+
     definition = {
         "seed": study.seed,
         "controllers": list(study.controllers),
@@ -193,6 +195,8 @@ def study_definition(study: Study) -> dict:
 
 def study_from_definition(definition: Mapping, runs: int) -> Study:
     """The :class:`Study` of a stored definition (inverse of :func:`study_definition`)."""
+    from plant.scenario import load_scenario
+
     missions = []
     with tempfile.TemporaryDirectory() as tmp:
         for m in definition["missions"]:

@@ -26,10 +26,13 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
-from plant.scenario import Scenario
+
+if TYPE_CHECKING:  # the plant's scenario (and numba with it) only once a study is built
+    from plant.scenario import Scenario
 
 __all__ = [
     "OBSTACLE_MODES",
@@ -158,6 +161,8 @@ class MissionSpec:
     rally: tuple[MissionItem, ...] = ()
 
     def __post_init__(self) -> None:
+        from plant.scenario import Scenario
+
         if not isinstance(self.name, str) or not self.name:
             raise StudyError(f"MissionSpec.name: expected a non-empty string, got {self.name!r}")
         for key in ("mission", "fence", "rally"):
