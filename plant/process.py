@@ -66,6 +66,7 @@ from pymavlink import mavutil
 from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_records
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
+from plant.numba_blas import provide_blas_modules
 from plant.obstacles import ObstacleLog
 from plant.program_exit import exit_program
 from plant.scenario import ScenarioError, load_scenario
@@ -603,6 +604,7 @@ def main(argv: list[str] | None = None) -> int:
         source_component=args.component_id,
         dialect="common",
     )
+    provide_blas_modules()  # before the core's kernels load: see plant.numba_blas
     from plant.sim import PlantSim
 
     sim = PlantSim(scenario)

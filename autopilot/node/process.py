@@ -52,6 +52,7 @@ from plant.link_faults import (
     faults_per_link,
     named_links,
 )
+from plant.numba_blas import provide_blas_modules
 from plant.program_exit import exit_program
 
 if TYPE_CHECKING:
@@ -385,6 +386,7 @@ def _open_links(
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
     args = _parse_args(argv)
+    provide_blas_modules()  # before the first kernel loads: see plant.numba_blas
     from autopilot.vehicle.parameters import ParameterError
 
     try:
