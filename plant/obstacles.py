@@ -123,6 +123,12 @@ def centres_at(
     return north, east, radius
 
 
+def open_obstacle_log(path: Path | None, world: ObstacleWorld) -> ObstacleLog | None:
+    """The obstacle log of ``--obstacle-log`` at ``path``, or None without the option (both
+    plants, ``otter-plant`` and ``otter-autopilot --sim``)."""
+    return None if path is None else ObstacleLog(path, world)
+
+
 class ObstacleLog:
     """The obstacle log file (see the module docstring); rows written as the plant steps.
 

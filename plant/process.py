@@ -67,7 +67,7 @@ from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_re
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 from plant.numba_blas import provide_blas_modules
-from plant.obstacles import ObstacleLog
+from plant.obstacles import open_obstacle_log
 from plant.program_exit import exit_program
 from plant.scenario import ScenarioError, load_scenario
 from plant.sim_control import ControlUrlError, SimControl
@@ -85,21 +85,12 @@ RESEND_PERIOD_S = 0.1
 RESEND_MIN_S = 0.005
 """Shortest wall time before a resend [s]: a few times what an autopilot step takes with its
 telemetry, so that an answer that is merely late is seldom resent for."""
-STALE_COMMAND_S = 0.5
-"""Real-time mode: simulated time without a command before thrust is zeroed [s]."""
-_STALE_COMMAND_US = round(STALE_COMMAND_S * 1e6)
 _POLL_S = 0.05
 RECV_TIMEOUT_S = 0.004
 """Lockstep, udpin: longest blocking read [s] before the stop flag and the resend deadline
 are looked at again. The kernel rounds it up to its timer ticks (Linux: two ticks, 8 ms at
 250 Hz), which is how late a resend may be."""
 _RECV_TIMEOUT = struct.pack("ll", 0, round(RECV_TIMEOUT_S * 1e6))  # struct timeval
-
-
-def command_is_stale(command_usec: int | None, now_usec: int) -> bool:
-    """Real-time mode: True when no command came yet, or the last one is older than
-    ``STALE_COMMAND_S`` of simulated time (times in us): the plant then uses zero thrust."""
-    return command_usec is None or now_usec - command_usec > _STALE_COMMAND_US
 
 
 class _StopRequested:
@@ -434,6 +425,8 @@ class PlantLink:
 
     def run_realtime(self, out: StepOutput, speed: float, end_usec: int | None) -> None:
         """Step on the wall clock at ``speed`` x real time until stopped or ``end_usec``."""
+        from plant.sim import command_is_stale  # the core, loaded once the socket was bound
+
         sim = self.sim
         wall_per_step = sim.h_s / speed
         start = time.monotonic()
@@ -473,11 +466,6 @@ class PlantLink:
             ignored = ",".join(f"{k}:{v}" for k, v in sorted(self.ignored_types.items()))
             parts.append(f"ignored_types={ignored}")
         return f"otter-plant: t={self.sim.time_s:.3f} s " + " ".join(parts)
-
-
-def obstacle_log(path: Path | None, sim: PlantSim) -> ObstacleLog | None:
-    """The obstacle log of ``--obstacle-log`` (None without the option)."""
-    return None if path is None else ObstacleLog(path, sim.world)
 
 
 def open_control(args: argparse.Namespace) -> SimControl | None:
@@ -614,7 +602,7 @@ def main(argv: list[str] | None = None) -> int:
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     truth = TruthLogWriter(
         args.truth_log,
-        obstacle_log=obstacle_log(args.obstacle_log, sim),
+        obstacle_log=open_obstacle_log(args.obstacle_log, sim.world),
         impact=scenario.dock is not None,
     )
     link = PlantLink(

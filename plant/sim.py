@@ -79,10 +79,13 @@ from plant.sensors import (
 from plant.thrusters import ThrusterParameters, command_to_shaft_speed
 from plant.truth_log import TRUTH_COLUMNS
 
-__all__ = ["BLOCK_STEPS", "PlantSim", "StepOutput"]
+__all__ = ["BLOCK_STEPS", "STALE_COMMAND_S", "PlantSim", "StepOutput", "command_is_stale"]
 
 BLOCK_STEPS = 256
 """Steps per output block [-] (a kept reading keeps its block alive: 256 x 296 B = 74 kB)."""
+STALE_COMMAND_S = 0.5
+"""Real-time mode: simulated time without a command before thrust is zeroed [s]."""
+_STALE_COMMAND_US = round(STALE_COMMAND_S * 1e6)
 
 _SEED_CURRENT, _SEED_IMU, _SEED_GNSS, _SEED_RADAR = 0, 1, 2, 3
 _N_STREAMS = 4
@@ -271,6 +274,13 @@ class StepOutput(NamedTuple):
     gnss: GnssReading | None
     radar: RadarScan | None = None
     camera: DockCameraReading | None = None
+
+
+def command_is_stale(command_usec: int | None, now_usec: int) -> bool:
+    """Real-time mode (``otter-plant --speed``, ``otter-autopilot --sim --speed``): True when
+    no command came yet, or the last one is older than ``STALE_COMMAND_S`` of simulated time
+    (times in us): the plant then uses zero thrust."""
+    return command_usec is None or now_usec - command_usec > _STALE_COMMAND_US
 
 
 class PlantSim:

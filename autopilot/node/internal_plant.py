@@ -32,9 +32,9 @@ from pathlib import Path
 from autopilot.node.node import AutopilotNode
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
 from plant.hil import sensor_records
-from plant.process import command_is_stale, obstacle_log
+from plant.obstacles import open_obstacle_log
 from plant.scenario import Scenario
-from plant.sim import PlantSim, StepOutput
+from plant.sim import PlantSim, StepOutput, command_is_stale
 from plant.truth_log import TruthLogWriter
 
 #: The node's answer to a step: the propeller commands (left, right) in [-1, 1].
@@ -81,7 +81,7 @@ class InternalPlant:
         self.node = node
         self.truth = TruthLogWriter(
             truth_path,
-            obstacle_log=obstacle_log(obstacle_path, self.sim),
+            obstacle_log=open_obstacle_log(obstacle_path, self.sim.world),
             impact=scenario.dock is not None,
             formatter_process=True,  # the plant never waits here: format on another core
         )

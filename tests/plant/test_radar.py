@@ -11,8 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from plant.hil import sensor_messages
 from plant.hil_wire import HilDecoder, encode
-from plant.obstacles import ObstacleWorld, centres_at, load_obstacle_log
-from plant.process import obstacle_log
+from plant.obstacles import ObstacleWorld, centres_at, load_obstacle_log, open_obstacle_log
 from plant.radar import Radar, RadarParameters, sector_ranges_m
 from plant.scenario import Obstacle, Scenario, ScenarioError, load_scenario
 from plant.sim import PlantSim
@@ -134,7 +133,7 @@ def test_moving_obstacles_move_at_their_velocity_and_are_logged(tmp_path: Path):
     scenario = Scenario(obstacles=(Obstacle(0.0, 50.0, 3.0), moving), radar=EXACT)
     sim = PlantSim(scenario)
     path = tmp_path / "obstacles.csv"
-    log = TruthLogWriter(None, obstacle_log=obstacle_log(path, sim))
+    log = TruthLogWriter(None, obstacle_log=open_obstacle_log(path, sim.world))
     log.write(sim)
     out = None
     for _ in range(250):  # 5 s
