@@ -17,6 +17,10 @@ $(STAMP): pyproject.toml
 	rm -f $(VENV)/compile-run.sqlite
 	$(BIN)/otter-gcs montecarlo --missions missions/thesis.waypoints --runs 1 --workers 1 \
 	  --obstacles-as radar --db $(VENV)/compile-run.sqlite > /dev/null
+	# The sources' bytecode too: an editable install leaves it to the first import, which
+	# does not write it where PYTHONDONTWRITEBYTECODE is set, and every start then compiles
+	# the programs' modules from source again.
+	$(BIN)/python -m compileall -q plant autopilot gcs
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -15,7 +15,13 @@ venv's console scripts, as a user starts them, on free UDP ports of 127.0.0.1:
   internal|udp --no-plots``: the whole thesis mission, start to exit.
 
 For the four "first message" figures it also prints the program's CPU time at that moment,
-which a machine busy with other work inflates far less than the wall time.
+which a machine busy with other work inflates far less than the wall time; the header gives
+the machine's load average when the benchmark started.
+
+Warm means what ``make``'s install leaves: numba's cache and the sources' bytecode. The
+benchmark byte-compiles ``plant``, ``autopilot`` and ``gcs`` first, as the install does (an
+editable install leaves that to the first import, which does not write it where
+``PYTHONDONTWRITEBYTECODE`` is set, and every start would compile the modules from source).
 
 ``--cold`` gives every process an empty numba cache (``NUMBA_CACHE_DIR``): what the first run
 after an install costs, when every kernel is compiled.
@@ -24,6 +30,7 @@ after an install costs, when every kernel is compiled.
 from __future__ import annotations
 
 import argparse
+import compileall
 import contextlib
 import math
 import os
@@ -200,11 +207,14 @@ def main() -> None:
         "--only", default="", help="comma-separated words; run the figures whose name has one"
     )
     args = parser.parse_args()
+    for package in ("plant", "autopilot", "gcs"):
+        compileall.compile_dir(ROOT / package, quiet=1)
     words = [w for w in args.only.split(",") if w]
     cases = {k: f for k, f in CASES.items() if not words or any(w in k for w in words)}
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"{'what':42s} {'median':>7s} {'min':>7s} {'max':>7s} {'cpu':>7s}  [s wall; cpu: "
           f"median CPU time of the program; {args.repeat} runs"
-          f"{', cold numba cache' if args.cold else ''}]")  # fmt: skip
+          f"{', cold numba cache' if args.cold else ''}; load average {load}]")  # fmt: skip
     for name, case in cases.items():
         times = []
         CPU_SECONDS.clear()
