@@ -345,12 +345,32 @@ def _open_links(
     None, said on stderr, when one cannot be opened."""
     sysid = node.system_id
     plant = internal = None
+    gcs: list[UdpLink] = []
     try:
+        streams = None if key is None else new_signing_state(key)
+        for i, url in enumerate(args.gcs or ["udpout:127.0.0.1:14550"]):
+            gcs.append(
+                UdpLink(
+                    url,
+                    source_system=sysid,
+                    source_component=1,
+                    faults=args.faults.get("gcs"),
+                    fault_stream=1 + i,
+                    signing_key=key,
+                    signing_link_id=i,
+                    signing_streams=streams,
+                )
+            )
         if args.sim is None:
             plant = UdpLink(
                 args.plant, source_system=sysid, source_component=1, faults=args.faults.get("plant")
             )
         else:
+            # The ground stations hear the boat before the plant core (which loads its
+            # compiled step when imported) and the kernels of its first step load, as they do
+            # from an autopilot whose plant is still starting.
+            for link in gcs:
+                link.send_bytes(link.pack(node.heartbeat()))
             from autopilot.node.internal_plant import build_internal_plant
             from plant.scenario import ScenarioError
 
@@ -360,23 +380,13 @@ def _open_links(
                 )
             except ScenarioError as err:
                 print(f"otter-autopilot: {err}", file=sys.stderr)
+                for link in gcs:
+                    link.close()
                 return None
-        streams = None if key is None else new_signing_state(key)
-        gcs = [
-            UdpLink(
-                url,
-                source_system=sysid,
-                source_component=1,
-                faults=args.faults.get("gcs"),
-                fault_stream=1 + i,
-                signing_key=key,
-                signing_link_id=i,
-                signing_streams=streams,
-            )
-            for i, url in enumerate(args.gcs or ["udpout:127.0.0.1:14550"])
-        ]
     except (LinkUrlError, OSError) as err:
         print(f"otter-autopilot: {err}", file=sys.stderr)
+        for link in gcs:
+            link.close()
         if internal is not None:
             internal.close()
         return None
