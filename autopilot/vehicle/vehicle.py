@@ -449,9 +449,14 @@ class Vehicle:
             f"Navigation restarted: sensor time jumped from {last_s:.2f} s to {now_s:.2f} s, HOLD",
             SEVERITY_CRITICAL,
         )
+        self._hold_until_navigation("Navigation restart")
+
+    def _hold_until_navigation(self, cause: str) -> None:
+        """An armed boat holds until navigation is ready again, then FS_CLEAR_ACTION acts:
+        the ``cause`` failsafe ("Plant restart", "Navigation restart")."""
         if self.armed:
-            self._restart_failsafe = "Navigation restart"
-            self._failsafe_acts(Mode.HOLD, "Navigation restart")
+            self._restart_failsafe = cause
+            self._failsafe_acts(Mode.HOLD, cause)
 
     def handle_gnss(
         self,
@@ -814,9 +819,7 @@ class Vehicle:
             "navigation reset, HOLD",
             SEVERITY_CRITICAL,
         )
-        if self.armed:
-            self._restart_failsafe = "Plant restart"
-            self._failsafe_acts(Mode.HOLD, "Plant restart")
+        self._hold_until_navigation("Plant restart")
 
     def _failsafe_acts(self, action: Mode, cause: str) -> None:
         """The ``cause`` failsafe ("EKF", "GCS") switches to ``action``: the mission item AUTO
