@@ -184,14 +184,13 @@ def _detect(
             hidden_hi[k] = hi[k + 1] - lo[k + 1] + 1
     # a run whose near edge is hidden, and the run before the nearer sectors whose far edge
     # is hidden, at ranges one circle behind them can give, are one object partly hidden
-    joined_to = np.full(runs, -1, dtype=np.int64)
     first = np.arange(runs)  # first run of each run's object
-    free_hi = hidden_hi > 0
+    continued = np.zeros(runs, dtype=np.bool_)  # a later run is of the same object
     for k in range(runs):
         if hidden_lo[k] == 0:
             continue
         j = k - 1
-        while j >= 0 and not free_hi[j]:
+        while j >= 0 and (hidden_hi[j] == 0 or continued[j]):
             j -= 1
         if j < 0:
             continue
@@ -207,22 +206,15 @@ def _detect(
             and hi[k] - lo[first[j]] < MAX_RUN_SECTORS
             and abs(a - b) <= _gap(a, b) + min(a, b) * gap_rad
         ):
-            joined_to[k] = j
             first[k] = first[j]
-            free_hi[j] = False
+            continued[j] = True
     objects = np.empty((runs, 6))
     returns = np.empty((n, 2))
     n_objects = 0
     n_returns = 0
     for k in range(runs):
-        # the object ends at run k when no later run joins it
-        last = True
-        for m in range(k + 1, runs):
-            if joined_to[m] == k:
-                last = False
-                break
-        if not last:
-            continue
+        if continued[k]:
+            continue  # the object ends at its last run
         p_lo, p_hi = lo[first[k]], hi[k]
         # the nearest return; the circle's centre lies in its sector, or beyond the edge
         # of a nearer object hiding it
@@ -251,16 +243,13 @@ def _detect(
                 returns[n_returns, 1] = dp[p]
                 n_returns += 1
         span = p_hi - p_lo + 1
-        alpha = min(max(span - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
-        s = math.sin(alpha)
+        alpha, radius = _first_circle(dp[p_near], span, increment_rad)
+        centre = dp[p_near] + radius
         if first[k] != k and q != p_near:
             # seen either side of a nearer object, its near side hidden: the nearest returns
             # are near the tangent points of the span's edge rays
             radius = dp[p_near] * math.tan(alpha)
             centre = dp[p_near] / math.cos(alpha)
-        else:  # tangent to the edge rays, its near side at the nearest return
-            radius = dp[p_near] * s / (1.0 - s)
-            centre = dp[p_near] + radius
         objects[n_objects, 0] = b_lo + 0.5 * (span - 1) * increment_rad
         objects[n_objects, 1] = centre
         objects[n_objects, 2] = radius
@@ -294,9 +283,7 @@ def _join_grazing_returns(
                 d_near = min(d_near, dp[p])
             if not _in_front(d_near, dp[lo[k]]):
                 continue
-            alpha = min((hi[j] - lo[j] + 1) * 0.5 * increment_rad, math.radians(80.0))
-            s = math.sin(alpha)
-            r = d_near * s / (1.0 - s)
+            r = _first_circle(d_near, hi[j] - lo[j] + 2, increment_rad)[1]
             if dp[lo[k]] <= math.sqrt((d_near + r) ** 2 - r * r):
                 lo[j] = min(lo[j], lo[k])
                 hi[j] = max(hi[j], hi[k])
@@ -308,6 +295,16 @@ def _join_grazing_returns(
             lo[m], hi[m] = lo[k], hi[k]
             m += 1
     return m
+
+
+@njit(cache=True)
+def _first_circle(d_near_m: float, span: int, increment_rad: float) -> tuple[float, float]:
+    """(half-angle [rad], radius [m]) of the first circle of ``span`` sectors seen at nearest
+    range ``d_near_m`` [m]: tangent to the edge rays, its near side at d_near_m (see the
+    module docstring)."""
+    alpha = min(max(span - 1, 0.5) * 0.5 * increment_rad, math.radians(80.0))
+    s = math.sin(alpha)
+    return alpha, d_near_m * s / (1.0 - s)
 
 
 @njit(cache=True)
