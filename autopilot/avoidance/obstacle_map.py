@@ -10,7 +10,9 @@ beyond the maximum range means nothing seen. Each sector reports the nearest sur
    ``GAP_M`` (or ``GAP_FRACTION`` of the range) are one object; a run wider than
    ``MAX_RUN_SECTORS`` (half the horizon) is cut into pieces (a wall as a row of circles). A
    one-sector run beside a nearer run, within the tangent range of the circle the two would
-   give, is that circle's edge grazed by the sector, and joins it;
+   give, is that circle's edge grazed by the sector, and joins it. A run whose returns no
+   circle fits, and two circles either side of a cut do, is two objects (side by side, or one
+   partly behind the other with no step of the gap between): it is cut there;
 2. a run's edge is hidden when the sector beyond it holds a nearer object. Two runs either side
    of nearer sectors, each hidden on the side facing the other and at ranges that one circle
    behind the nearer object can give, are one object partly hidden;
@@ -60,6 +62,13 @@ GAP_M = 1.0
 GAP_FRACTION = 0.15
 #: Widest run of sectors taken as one circle (half the horizon).
 MAX_RUN_SECTORS = 36
+#: A run is cut in two when one circle leaves its returns off by more than this RMS [m]
+#: (one and a half times the radar's default range noise) and two circles, each through at
+#: least ``CUT_MIN_POINTS`` returns, leave at most this fraction of its squared residuals (one
+#: circle's returns split in two keep most of theirs: only the noise is left to fit).
+CUT_MIN_RMS_M = 0.15
+CUT_RSS_RATIO = 0.1
+CUT_MIN_POINTS = 4
 #: Association gate beyond the two circles' radii [m].
 GATE_M = 2.0
 #: Weight of a new detection in the running means of centre and radius.
@@ -173,15 +182,21 @@ def _detect(
         hi[runs] = p
         runs += 1
     runs = _join_grazing_returns(dp, lo, hi, runs, increment_rad)
-    # an edge is hidden when the sector beyond it holds a nearer object (nearer by the gap):
-    # the object may go on behind it; the sectors of that nearer run
+    cut = np.zeros(n, dtype=np.bool_)  # run k begins where a run of two objects was cut
+    runs = _cut_runs_of_two(dp, lo, hi, runs, increment_rad, cut)
+    # an edge is hidden when the sector beyond it holds a nearer object (nearer by the gap, or
+    # at all across a cut): the object may go on behind it; the sectors of that nearer run
     hidden_lo = np.zeros(runs, dtype=np.int64)
     hidden_hi = np.zeros(runs, dtype=np.int64)
     for k in range(runs):
-        if k > 0 and hi[k - 1] == lo[k] - 1 and _in_front(dp[lo[k] - 1], dp[lo[k]]):
-            hidden_lo[k] = hi[k - 1] - lo[k - 1] + 1
-        if k + 1 < runs and lo[k + 1] == hi[k] + 1 and _in_front(dp[hi[k] + 1], dp[hi[k]]):
-            hidden_hi[k] = hi[k + 1] - lo[k + 1] + 1
+        if k > 0 and hi[k - 1] == lo[k] - 1:
+            a, b = dp[lo[k] - 1], dp[lo[k]]
+            if _in_front(a, b) or (cut[k] and a < b):
+                hidden_lo[k] = hi[k - 1] - lo[k - 1] + 1
+        if k + 1 < runs and lo[k + 1] == hi[k] + 1:
+            a, b = dp[hi[k] + 1], dp[hi[k]]
+            if _in_front(a, b) or (cut[k + 1] and a < b):
+                hidden_hi[k] = hi[k + 1] - lo[k + 1] + 1
     # a run whose near edge is hidden, and the run before the nearer sectors whose far edge
     # is hidden, at ranges one circle behind them can give, are one object partly hidden
     first = np.arange(runs)  # first run of each run's object
@@ -205,6 +220,7 @@ def _detect(
             behind
             and hi[k] - lo[first[j]] < MAX_RUN_SECTORS
             and abs(a - b) <= _gap(a, b) + min(a, b) * gap_rad
+            and _hidden_behind(dp, lo, hi, first, j, k, increment_rad)
         ):
             first[k] = first[j]
             continued[j] = True
@@ -262,6 +278,38 @@ def _detect(
 
 
 @njit(cache=True)
+def _hidden_behind(
+    dp: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    first: np.ndarray,
+    j: int,
+    k: int,
+    increment_rad: float,
+) -> bool:
+    """The circle that runs ``j`` (with its object's earlier runs) and ``k`` would give as
+    one object partly hidden (step 3 of the module docstring: tangent points at the nearest
+    of their returns) lies behind the nearer returns between them: else the nearer object
+    would not hide it, and the runs are two objects."""
+    p_lo = lo[first[j]]
+    d_near = math.inf
+    for m in range(first[j], k + 1):
+        if m == k or (m <= j and first[m] == first[j]):
+            for p in range(lo[m], hi[m] + 1):
+                d_near = min(d_near, dp[p])
+    alpha = _first_circle(d_near, hi[k] - p_lo + 1, increment_rad)[0]
+    r = d_near * math.tan(alpha)
+    centre = d_near / math.cos(alpha)
+    middle = p_lo + 0.5 * (hi[k] - p_lo)
+    for p in range(hi[j] + 1, lo[k]):
+        off = abs(p - middle) * increment_rad
+        across = centre * math.sin(off)
+        if across < r and dp[p] >= centre * math.cos(off) - math.sqrt(r * r - across * across):
+            return False
+    return True
+
+
+@njit(cache=True)
 def _join_grazing_returns(
     dp: np.ndarray, lo: np.ndarray, hi: np.ndarray, runs: int, increment_rad: float
 ) -> int:
@@ -295,6 +343,74 @@ def _join_grazing_returns(
             lo[m], hi[m] = lo[k], hi[k]
             m += 1
     return m
+
+
+@njit(cache=True)
+def _cut_runs_of_two(
+    dp: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    runs: int,
+    increment_rad: float,
+    cut: np.ndarray,
+) -> int:
+    """Cut in two every run that is two objects side by side (or one partly behind the
+    other with no step of the gap between them): its returns lie off one circle by more than
+    ``CUT_MIN_RMS_M`` and two circles, one either side of a cut, leave at most
+    ``CUT_RSS_RATIO`` of the one circle's squared residuals; each piece is tested again.
+    Edits the runs ``lo``, ``hi`` (walk positions) in place and marks ``cut[k]`` where run k
+    begins at a cut; returns their number."""
+    k = 0
+    while k < runs:
+        a, b = lo[k], hi[k]
+        s = _best_cut(dp, a, b, increment_rad)
+        if s < 0:
+            k += 1
+            continue
+        for m in range(runs, k + 1, -1):
+            lo[m], hi[m], cut[m] = lo[m - 1], hi[m - 1], cut[m - 1]
+        hi[k] = s - 1
+        lo[k + 1], hi[k + 1], cut[k + 1] = s, b, True
+        runs += 1
+    return runs
+
+
+@njit(cache=True)
+def _best_cut(dp: np.ndarray, a: int, b: int, increment_rad: float) -> int:
+    """The walk position where run [a, b] is cut into two objects, or -1 (see
+    :func:`_cut_runs_of_two`)."""
+    n = b - a + 1
+    if n < 2 * CUT_MIN_POINTS:
+        return -1
+    one = _arc_rss(dp, a, b, increment_rad)
+    if not (n * CUT_MIN_RMS_M**2 < one < math.inf):
+        return -1
+    best = math.inf
+    s_best = -1
+    for s in range(a + CUT_MIN_POINTS, b - CUT_MIN_POINTS + 2):
+        two = _arc_rss(dp, a, s - 1, increment_rad) + _arc_rss(dp, s, b, increment_rad)
+        if two < best:
+            best, s_best = two, s
+    return s_best if best <= CUT_RSS_RATIO * one else -1
+
+
+@njit(cache=True)
+def _arc_rss(dp: np.ndarray, a: int, b: int, increment_rad: float) -> float:
+    """Sum of squared distances [m^2] of the returns of walk positions [a, b] (placed on their
+    sectors' edges toward the nearest, step 4 of the module docstring) from the circle fitted
+    to them; inf when they fix no circle."""
+    q = a
+    for p in range(a, b + 1):
+        if dp[p] < dp[q]:
+            q = p
+    xy = np.empty((b - a + 1, 2))
+    for p in range(a, b + 1):
+        side = 0.0 if p == q else (0.5 if p < q else -0.5)
+        bearing = (p + side) * increment_rad
+        xy[p - a, 0] = dp[p] * math.cos(bearing)
+        xy[p - a, 1] = dp[p] * math.sin(bearing)
+    fit = _fit_circle(xy)
+    return math.inf if math.isnan(fit[2]) else fit[3] ** 2 * (b - a + 1)
 
 
 @njit(cache=True)

@@ -146,6 +146,53 @@ def test_an_obstacle_half_hidden_behind_another_is_one_circle():
     assert n - r <= far[0] - far[2] + 0.1
 
 
+def _passing(circles, north_range_m: tuple[float, float], steps: int):
+    """A map fed scans of a boat going north at 1 m/s along east 0 at 5 Hz; yields (north
+    [m], the estimates) while north is in ``north_range_m``."""
+    m = ObstacleMap()
+    for k in range(steps):
+        north = 0.2 * k
+        _scan(m, k, north, 0.0, 0.0, circles)
+        if north_range_m[0] <= north <= north_range_m[1]:
+            yield north, m.circles(k * 0.2)
+
+
+def test_two_obstacles_side_by_side_are_two_circles_not_one_round_both():
+    # touching, passed 1.9 m off: from the side their returns make one wide run with no step,
+    # whose single circle grows as the boat nears it until it closes the way to the berth
+    pair = [(20.0, 4.5, 2.6), (25.2, 4.5, 2.55)]
+    for north, est in _passing(pair, (17.0, 28.0), 150):
+        assert len(est) >= 2, north
+        assert max(est[:, 2]) < 4.5, (north, est)
+        for centre in pair:
+            assert min(math.dist(centre[:2], row[:2]) for row in est) < 1.5, (north, est)
+
+
+def test_three_obstacles_in_a_row_seen_from_the_side_stay_three():
+    # the outer two either side of the nearer middle one are not one circle hidden behind it:
+    # that circle would have to lie in front of the middle one, which hides nothing then
+    row = [(22.4, 4.5, 2.56), (28.2, 4.5, 2.05), (34.5, 4.5, 2.65)]
+    for north, est in _passing(row, (5.0, 38.0), 200):
+        assert max(est[:, 2]) < 6.0, (north, est)
+
+
+def test_noisy_returns_of_one_obstacle_are_not_cut_into_two():
+    circle = (30.0, 4.0, 2.5)
+    rng = np.random.default_rng(7)
+    m = ObstacleMap()
+    for k in range(175):
+        north = 0.2 * k
+        msg = radar_message(k * 200_000, north, 0.0, 0.0, [circle])
+        d = np.array(msg.distances) * 0.01
+        far = msg.max_distance * 0.01
+        d = np.where(d < far, d + rng.normal(0.0, 0.1, d.size), d)  # the radar's default noise
+        m.add_scan(k * 0.2, north, 0.0, 0.0, d, math.radians(5.0), 0.0, far, 0.5)
+        est = m.circles(k * 0.2)
+        if 18.0 <= north <= 34.0:  # within 12 m and alongside: the runs are wide
+            assert len(est) == 1, (north, est)
+            assert math.dist(est[0][:2], circle[:2]) < 1.0
+
+
 def test_an_obstacle_crossing_slowly_is_tracked_with_its_velocity():
     # a boat at 0.3 m/s across the path, seen from 45 m in: the replans must know where it
     # will be, so its velocity must come out of the centres' jumps between sectors
