@@ -73,7 +73,7 @@ from autopilot.avoidance.replanner import Replan
 from autopilot.control.control_loop import ControlLoop, ControlOutput
 from autopilot.control.design import ControllerInputError
 from autopilot.docking.handover import approach_clear
-from autopilot.docking.maneuver import Berth, DockingManeuver
+from autopilot.docking.maneuver import Berth, DockingManeuver, DockPhase
 from autopilot.guidance.los import LosGuidance, LosOutput, PathError
 from autopilot.navigation.berth_fix import berth_fix, is_consistent
 from autopilot.navigation.estimator import NavigationFilter
@@ -1016,19 +1016,54 @@ class Vehicle:
         (``autopilot.docking.handover``)."""
         target, start = self._berth_leg
         radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
-        here = self.position_ne()
-        if math.dist(here, (target.north_m, target.east_m)) > radius:
+        if math.dist(self.position_ne(), (target.north_m, target.east_m)) > radius:
             return False
+        return self._approach_clear(
+            self._berth(target, start), self.config.avoidance.replan.check_margin_m
+        )
+
+    def _approach_clear(self, berth: Berth, margin_m: float) -> bool:
+        """The straight way from the boat to the approach line's entry of ``berth`` keeps
+        ``margin_m`` [m] from every known obstacle's edge (``autopilot.docking.handover``)."""
         m = self.avoidance.map
         if m.empty:
             return True
-        replan = self.config.avoidance.replan
         return approach_clear(
-            here, self._berth(target, start), self.config.docking.line_m,
+            self.position_ne(), berth, self.config.docking.line_m,
             m.circles(self.t_s).take(MOVING_CIRCLE_COLUMNS, axis=1), self.cruise_speed_mps,
-            replan.plan_margin_m, replan.check_margin_m, m.exclusion_polygons,
+            self.config.avoidance.replan.plan_margin_m, margin_m, m.exclusion_polygons,
             m.inclusion_polygons,
         )  # fmt: skip
+
+    def _approach_blocked(self) -> bool:
+        """In AUTO, the docking's APPROACH has its straight way to the approach line blocked
+        by an obstacle seen since it began: within the replan margin, as a detour is planned
+        again, below the clearance the handover asks, so that the two do not alternate."""
+        docking = self._docking
+        return (
+            docking is not None
+            and self.mode is Mode.AUTO
+            and docking.phase is DockPhase.APPROACH
+            and bool(self._route)
+            and not self._approach_clear(
+                docking.berth, self.config.avoidance.replan.replan_margin_m
+            )
+        )
+
+    def _resume_berth_leg(self) -> None:
+        """Path following takes the berth leg back from a blocked APPROACH: its avoidance
+        plans round the obstacle, and the docking takes over again once the straight way to
+        the approach line is clear (:meth:`_docking_due`)."""
+        self._docking = None
+        target = self._route[self._route_index]
+        self._route = self._route[self._route_index :]
+        self._route_offset = 1
+        self._los = LosGuidance(
+            [self.position_ne(), (target.north_m, target.east_m)], self.config.los
+        )
+        self._engaged = False
+        self._activate(0)
+        self._say("Dock: way to the approach line blocked, avoiding", SEVERITY_WARNING)
 
     @property
     def _dock_margin_m(self) -> float:
@@ -1452,6 +1487,8 @@ class Vehicle:
         avoid = self.avoidance
         here = self.position_ne()
         circles = avoid.map.circles(t)
+        if self._approach_blocked():
+            self._resume_berth_leg()
         step = avoid.check_fence(*here)
         if not step.hold and self.mode is Mode.AUTO and self._route and self._los is not None:
             los = self._los
