@@ -150,27 +150,65 @@ def _detect(
     number of its rows in ``returns``, its surface points (bearing from the bow [rad], range
     [m])."""
     n = d.shape[0]
+    start, dp = _walk(d, increment_rad, max_range_m, min_range_m)
+    if start < 0:
+        return np.empty((0, 6)), np.empty((0, 2))
+    lo = np.empty(n, dtype=np.int64)
+    hi = np.empty(n, dtype=np.int64)
+    runs = _runs(dp, lo, hi)
+    runs = _join_grazing_returns(dp, lo, hi, runs, increment_rad)
+    cut = np.zeros(n, dtype=np.bool_)  # run k begins where a run of two objects was cut
+    runs = _cut_runs_of_two(dp, lo, hi, runs, increment_rad, cut)
+    hidden_lo, hidden_hi = _hidden_edges(dp, lo, hi, runs, cut)
+    first, continued = _join_partly_hidden(dp, lo, hi, runs, hidden_lo, hidden_hi, increment_rad)
+    objects = np.empty((runs, 6))
+    returns = np.empty((n, 2))
+    n_objects = 0
+    n_returns = 0
+    for k in range(runs):
+        if continued[k]:
+            continue  # the object ends at its last run
+        b_lo = angle_offset_rad + ((start + lo[first[k]]) % n) * increment_rad
+        n_returns = _object(
+            dp, lo, hi, first, hidden_lo, hidden_hi, k, b_lo, increment_rad,
+            objects[n_objects], returns, n_returns,
+        )  # fmt: skip
+        n_objects += 1
+    return objects[:n_objects], returns[:n_returns]
+
+
+@njit(cache=True)
+def _walk(
+    d: np.ndarray, increment_rad: float, max_range_m: float, min_range_m: float
+) -> tuple[int, np.ndarray]:
+    """(start, ranges): the sectors walked from an empty one ``start`` (so that a run across
+    the bow stays whole), the range at each walk position [m], inf where nothing is seen;
+    start -1 when nothing is."""
+    n = d.shape[0]
     valid = np.empty(n, dtype=np.bool_)
     n_valid = 0
     for i in range(n):
         valid[i] = min_range_m <= d[i] < max_range_m
         n_valid += valid[i]
+    dp = np.empty(n)
     if n_valid == 0:
-        return np.empty((0, 6)), np.empty((0, 2))
-    # walk the sectors from an empty one, so that a run across the bow stays whole
+        return -1, dp
     start = 0
     if abs(n * increment_rad - 2.0 * math.pi) < 1e-6 and n_valid < n:
         while valid[start]:
             start += 1
-    dp = np.empty(n)  # range at walk position p, inf where empty
     for p in range(n):
         i = (start + p) % n
         dp[p] = d[i] if valid[i] else math.inf
-    # runs of walk positions [lo, hi]
-    lo = np.empty(n, dtype=np.int64)
-    hi = np.empty(n, dtype=np.int64)
+    return start, dp
+
+
+@njit(cache=True)
+def _runs(dp: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
+    """Runs [lo, hi] of adjacent walk positions whose returns lie within the gap of each other
+    (at most ``MAX_RUN_SECTORS`` wide), written to ``lo``, ``hi``; returns their number."""
     runs = 0
-    for p in range(n):
+    for p in range(dp.shape[0]):
         if dp[p] == math.inf:
             continue
         if runs > 0 and hi[runs - 1] == p - 1:
@@ -181,11 +219,16 @@ def _detect(
         lo[runs] = p
         hi[runs] = p
         runs += 1
-    runs = _join_grazing_returns(dp, lo, hi, runs, increment_rad)
-    cut = np.zeros(n, dtype=np.bool_)  # run k begins where a run of two objects was cut
-    runs = _cut_runs_of_two(dp, lo, hi, runs, increment_rad, cut)
-    # an edge is hidden when the sector beyond it holds a nearer object (nearer by the gap, or
-    # at all across a cut): the object may go on behind it; the sectors of that nearer run
+    return runs
+
+
+@njit(cache=True)
+def _hidden_edges(
+    dp: np.ndarray, lo: np.ndarray, hi: np.ndarray, runs: int, cut: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per run, the sectors of the nearer run hiding its low and its high edge (0: not
+    hidden). An edge is hidden when the sector beyond it holds a nearer object (nearer by the
+    gap, or at all across a cut): the object may go on behind it."""
     hidden_lo = np.zeros(runs, dtype=np.int64)
     hidden_hi = np.zeros(runs, dtype=np.int64)
     for k in range(runs):
@@ -197,10 +240,25 @@ def _detect(
             a, b = dp[hi[k] + 1], dp[hi[k]]
             if _in_front(a, b) or (cut[k + 1] and a < b):
                 hidden_hi[k] = hi[k + 1] - lo[k + 1] + 1
-    # a run whose near edge is hidden, and the run before the nearer sectors whose far edge
-    # is hidden, at ranges one circle behind them can give, are one object partly hidden
-    first = np.arange(runs)  # first run of each run's object
-    continued = np.zeros(runs, dtype=np.bool_)  # a later run is of the same object
+    return hidden_lo, hidden_hi
+
+
+@njit(cache=True)
+def _join_partly_hidden(
+    dp: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    runs: int,
+    hidden_lo: np.ndarray,
+    hidden_hi: np.ndarray,
+    increment_rad: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(first, continued): per run, the first run of its object, and whether a later run is
+    of the same object. A run whose near edge is hidden, and the run before the nearer
+    sectors whose far edge is hidden, at ranges one circle behind them can give, are one
+    object partly hidden."""
+    first = np.arange(runs)
+    continued = np.zeros(runs, dtype=np.bool_)
     for k in range(runs):
         if hidden_lo[k] == 0:
             continue
@@ -224,57 +282,68 @@ def _detect(
         ):
             first[k] = first[j]
             continued[j] = True
-    objects = np.empty((runs, 6))
-    returns = np.empty((n, 2))
-    n_objects = 0
-    n_returns = 0
-    for k in range(runs):
-        if continued[k]:
-            continue  # the object ends at its last run
-        p_lo, p_hi = lo[first[k]], hi[k]
-        # the nearest return; the circle's centre lies in its sector, or beyond the edge
-        # of a nearer object hiding it
-        p_near = -1
-        for m in range(first[k], k + 1):
-            if first[m] != first[k]:
-                continue
-            for p in range(lo[m], hi[m] + 1):
-                if p_near < 0 or dp[p] < dp[p_near]:
-                    p_near = p
-        q = float(p_near)
-        for m in range(first[k], k + 1):
-            if first[m] == first[k] and p_near == hi[m] and hidden_hi[m] > 0:
-                q += 0.5
-            if first[m] == first[k] and p_near == lo[m] and hidden_lo[m] > 0:
-                q -= 0.5
-        row0 = n_returns
-        b_lo = angle_offset_rad + ((start + p_lo) % n) * increment_rad
-        for m in range(first[k], k + 1):
-            if first[m] != first[k]:
-                continue
-            for p in range(lo[m], hi[m] + 1):
-                # the nearest surface in a sector lies on its ray closest to the centre
-                side = 0.0 if p == q else (0.5 if p < q else -0.5)
-                returns[n_returns, 0] = b_lo + (p - p_lo + side) * increment_rad
-                returns[n_returns, 1] = dp[p]
-                n_returns += 1
-        span = p_hi - p_lo + 1
-        alpha, radius = _first_circle(dp[p_near], span, increment_rad)
-        centre = dp[p_near] + radius
-        if first[k] != k and q != p_near:
-            # seen either side of a nearer object, its near side hidden: the nearest returns
-            # are near the tangent points of the span's edge rays
-            radius = dp[p_near] * math.tan(alpha)
-            centre = dp[p_near] / math.cos(alpha)
-        objects[n_objects, 0] = b_lo + 0.5 * (span - 1) * increment_rad
-        objects[n_objects, 1] = centre
-        objects[n_objects, 2] = radius
-        hidden = hidden_lo[first[k]] + hidden_hi[k]
-        objects[n_objects, 3] = (span + 2 + hidden) * 0.5 * increment_rad
-        objects[n_objects, 4] = row0
-        objects[n_objects, 5] = n_returns - row0
-        n_objects += 1
-    return objects[:n_objects], returns[:n_returns]
+    return first, continued
+
+
+@njit(cache=True)
+def _object(
+    dp: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    first: np.ndarray,
+    hidden_lo: np.ndarray,
+    hidden_hi: np.ndarray,
+    k: int,
+    b_lo: float,
+    increment_rad: float,
+    row: np.ndarray,
+    returns: np.ndarray,
+    n_returns: int,
+) -> int:
+    """The object whose last run is ``k`` (its first sector at bearing ``b_lo`` [rad]):
+    its row of ``_detect``'s objects written to ``row``, its returns to ``returns`` from row
+    ``n_returns`` on; returns the rows of ``returns`` then filled."""
+    p_lo, p_hi = lo[first[k]], hi[k]
+    # the nearest return; the circle's centre lies in its sector, or beyond the edge
+    # of a nearer object hiding it
+    p_near = -1
+    for m in range(first[k], k + 1):
+        if first[m] != first[k]:
+            continue
+        for p in range(lo[m], hi[m] + 1):
+            if p_near < 0 or dp[p] < dp[p_near]:
+                p_near = p
+    q = float(p_near)
+    for m in range(first[k], k + 1):
+        if first[m] == first[k] and p_near == hi[m] and hidden_hi[m] > 0:
+            q += 0.5
+        if first[m] == first[k] and p_near == lo[m] and hidden_lo[m] > 0:
+            q -= 0.5
+    row0 = n_returns
+    for m in range(first[k], k + 1):
+        if first[m] != first[k]:
+            continue
+        for p in range(lo[m], hi[m] + 1):
+            # the nearest surface in a sector lies on its ray closest to the centre
+            side = 0.0 if p == q else (0.5 if p < q else -0.5)
+            returns[n_returns, 0] = b_lo + (p - p_lo + side) * increment_rad
+            returns[n_returns, 1] = dp[p]
+            n_returns += 1
+    span = p_hi - p_lo + 1
+    alpha, radius = _first_circle(dp[p_near], span, increment_rad)
+    centre = dp[p_near] + radius
+    if first[k] != k and q != p_near:
+        # seen either side of a nearer object, its near side hidden: the nearest returns
+        # are near the tangent points of the span's edge rays
+        radius = dp[p_near] * math.tan(alpha)
+        centre = dp[p_near] / math.cos(alpha)
+    row[0] = b_lo + 0.5 * (span - 1) * increment_rad
+    row[1] = centre
+    row[2] = radius
+    row[3] = (span + 2 + hidden_lo[first[k]] + hidden_hi[k]) * 0.5 * increment_rad
+    row[4] = row0
+    row[5] = n_returns - row0
+    return n_returns
 
 
 @njit(cache=True)

@@ -657,6 +657,43 @@ def docking_step(
     psi_b = buf[K_PSI_B]
     heading_error = ssa_jit(psi_rad - psi_b)
     phase = int(buf[K_PHASE])
+    _learn_crab(buf, phase, t_s, psi_rad, chi_rad, u_mps, sog_mps, u_water_mps, heading_error)
+    if buf[K_BLOCKED] != 0.0 and phase in (_APPROACH, _ALIGN, _BACK_OFF):
+        phase = _go(buf, _FAILED, t_s)
+        n_ev = _event(ev, n_ev, EV_FAILED_BLOCKED, 0.0, 0.0, 0.0)
+        chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+        return chi_r, u_r, heading, n_ev
+    if not math.isnan(buf[K_LAST_FIX]) and _markers_expected(buf, e, to_go, heading_error):
+        buf[K_UNSEEN] += py_max(0.0, t_s - buf[K_STEP_T])
+    buf[K_STEP_T] = t_s
+    phase, n_ev = _on_the_way(
+        buf, ev, n_ev, phase, t_s, north_m, east_m, e, to_go, heading_error, u_mps, sog_mps
+    )
+    if phase == _HOLD_ON_BERTH:
+        phase, n_ev = _on_berth(buf, ev, n_ev, t_s, s, e, heading_error, sog_mps)
+    if phase == _BACK_OFF and (
+        to_go >= buf[K_LINE_M] or _near_obstacle(circles, buf[K_MARGIN], north_m, east_m)
+    ):
+        phase, n_ev = _backed_off(buf, ev, n_ev, t_s, north_m, east_m)
+    chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+    return chi_r, u_r, heading, n_ev
+
+
+@njit(cache=True)
+def _learn_crab(
+    buf: np.ndarray,
+    phase: int,
+    t_s: float,
+    psi_rad: float,
+    chi_rad: float,
+    u_mps: float,
+    sog_mps: float,
+    u_water_mps: float,
+    heading_error: float,
+) -> None:
+    """The gain ratio rho, and the crab angle (ahead) or its astern twin (backing off)
+    learnt from psi - chi at way on with the track along the line (module docstring)."""
+    psi_b = buf[K_PSI_B]
     # the cross-track error answers the heading with the water velocity's component
     # along the line, U_w cos(psi - psi_b); the loop is tuned for the ground's, s_dot
     u_w = u_mps if math.isnan(u_water_mps) else u_water_mps
@@ -682,20 +719,29 @@ def docking_step(
         astern = buf[K_CRAB_ASTERN]
         buf[K_CRAB_ASTERN] = astern + py_min(1.0, dt / tau) * ssa_jit(delta - astern)
     buf[K_CRAB_T] = t_s
-    if buf[K_BLOCKED] != 0.0 and phase in (_APPROACH, _ALIGN, _BACK_OFF):
-        phase = _go(buf, _FAILED, t_s)
-        n_ev = _event(ev, n_ev, EV_FAILED_BLOCKED, 0.0, 0.0, 0.0)
-        chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
-        return chi_r, u_r, heading, n_ev
-    if not math.isnan(buf[K_LAST_FIX]) and _markers_expected(buf, e, to_go, heading_error):
-        buf[K_UNSEEN] += py_max(0.0, t_s - buf[K_STEP_T])
-    buf[K_STEP_T] = t_s
-    line_m = buf[K_LINE_M]
+
+
+@njit(cache=True)
+def _on_the_way(
+    buf: np.ndarray,
+    ev: np.ndarray,
+    n_ev: int,
+    phase: int,
+    t_s: float,
+    north_m: float,
+    east_m: float,
+    e: float,
+    to_go: float,
+    heading_error: float,
+    u_mps: float,
+    sog_mps: float,
+) -> tuple[int, int]:
+    """The transitions of APPROACH, ALIGN and FINAL (module diagram); (phase, events)."""
     final_m = buf[_FINAL]
     stop_m = buf[_STOP]
     if phase == _APPROACH:
         entry_dist = hypot_jit(north_m - buf[K_ENTRY_N], east_m - buf[K_ENTRY_E])
-        on_line = abs(e) <= buf[_XTE_MAX] and 0.0 < to_go <= line_m + 1.0
+        on_line = abs(e) <= buf[_XTE_MAX] and 0.0 < to_go <= buf[K_LINE_M] + 1.0
         if -stop_m < to_go <= final_m and not on_line:
             n_ev = _check_line(buf, ev, n_ev, t_s, e, 0.0)
             phase = int(buf[K_PHASE])
@@ -720,42 +766,61 @@ def docking_step(
         elif t_s - buf[K_MOVING_T] > STALL_S:
             n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_STOPPED, to_go)
             phase = _BACK_OFF
-    if phase == _HOLD_ON_BERTH:
-        dist = hypot_jit(s, e)
-        if (
-            dist <= buf[_POS_TOL]
-            and abs(heading_error) <= buf[_HDG_TOL]
-            and (sog_mps <= buf[_SETTLE_SPEED])
-        ):
-            if math.isnan(buf[K_SETTLED_SINCE]):
-                buf[K_SETTLED_SINCE] = t_s
-            if t_s - buf[K_SETTLED_SINCE] >= buf[_SETTLE]:
-                phase = _go(buf, _DOCKED, t_s)
-                n_ev = _event(ev, n_ev, EV_DOCKED, dist, abs(heading_error), buf[K_ATTEMPTS])
-        else:
-            buf[K_SETTLED_SINCE] = math.nan
-            if _markers_lost(buf):
-                n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
-                phase = _BACK_OFF
-            elif t_s - buf[K_PHASE_T] > buf[_HOLD_TIMEOUT]:
-                n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_NOT_SETTLED, dist)
-                phase = _BACK_OFF
-    if phase == _BACK_OFF and (
-        to_go >= line_m or _near_obstacle(circles, buf[K_MARGIN], north_m, east_m)
+    return phase, n_ev
+
+
+@njit(cache=True)
+def _on_berth(
+    buf: np.ndarray,
+    ev: np.ndarray,
+    n_ev: int,
+    t_s: float,
+    s: float,
+    e: float,
+    heading_error: float,
+    sog_mps: float,
+) -> tuple[int, int]:
+    """HOLD_ON_BERTH: DOCKED once settled for settle_s, an abort when the markers are lost or
+    the hold times out; (phase, events)."""
+    phase = _HOLD_ON_BERTH
+    dist = hypot_jit(s, e)
+    if (
+        dist <= buf[_POS_TOL]
+        and abs(heading_error) <= buf[_HDG_TOL]
+        and (sog_mps <= buf[_SETTLE_SPEED])
     ):
-        if buf[K_ATTEMPTS] > buf[_RETRIES]:
-            phase = _go(buf, _FAILED, t_s)
-            n_ev = _event(ev, n_ev, EV_FAILED, 0.0, 0.0, 0.0)
-        else:
-            buf[K_ATTEMPTS] += 1.0
-            buf[K_START_N] = north_m
-            buf[K_START_E] = east_m
-            buf[K_LAST_FIX] = math.nan
-            buf[K_UNSEEN] = 0.0
-            phase = _go(buf, _APPROACH, t_s)
-            n_ev = _event(ev, n_ev, EV_RETRY, buf[K_ATTEMPTS], 0.0, 0.0)
-    chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
-    return chi_r, u_r, heading, n_ev
+        if math.isnan(buf[K_SETTLED_SINCE]):
+            buf[K_SETTLED_SINCE] = t_s
+        if t_s - buf[K_SETTLED_SINCE] >= buf[_SETTLE]:
+            phase = _go(buf, _DOCKED, t_s)
+            n_ev = _event(ev, n_ev, EV_DOCKED, dist, abs(heading_error), buf[K_ATTEMPTS])
+    else:
+        buf[K_SETTLED_SINCE] = math.nan
+        if _markers_lost(buf):
+            n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
+            phase = _BACK_OFF
+        elif t_s - buf[K_PHASE_T] > buf[_HOLD_TIMEOUT]:
+            n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_NOT_SETTLED, dist)
+            phase = _BACK_OFF
+    return phase, n_ev
+
+
+@njit(cache=True)
+def _backed_off(
+    buf: np.ndarray, ev: np.ndarray, n_ev: int, t_s: float, north_m: float, east_m: float
+) -> tuple[int, int]:
+    """BACK_OFF at the entry (or stopped short of an obstacle): the next attempt from here,
+    or FAILED after DOCK_RETRIES; (phase, events)."""
+    if buf[K_ATTEMPTS] > buf[_RETRIES]:
+        phase = _go(buf, _FAILED, t_s)
+        return phase, _event(ev, n_ev, EV_FAILED, 0.0, 0.0, 0.0)
+    buf[K_ATTEMPTS] += 1.0
+    buf[K_START_N] = north_m
+    buf[K_START_E] = east_m
+    buf[K_LAST_FIX] = math.nan
+    buf[K_UNSEEN] = 0.0
+    phase = _go(buf, _APPROACH, t_s)
+    return phase, _event(ev, n_ev, EV_RETRY, buf[K_ATTEMPTS], 0.0, 0.0)
 
 
 _new_tuple = tuple.__new__  # builds a NamedTuple without its slower Python-level __new__
