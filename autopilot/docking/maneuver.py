@@ -60,7 +60,7 @@ stays near 1. U_w comes from the surge force of the control chain: at a steady s
 tau_1 = d_u U_w (4.8), the PI's integral carrying the current's share. Where the hull's real
 damping at walking speed is below the linear model's, rho comes out low, toward the
 still-water tuning. beta_hat is the crab angle psi - chi low-pass filtered over tau_beta,
-learnt at way on (CRAB_MIN_SPEED_MPS) with the track along the line (CRAB_TRACK_COS); chi
+learnt at way on (CRAB_MIN_SPEED_MPS) with the track ahead along the line; chi
 must be the course of the velocity over ground (the filter's course turns into the heading
 at walking speed, which would hide the crab angle).
 
@@ -123,10 +123,8 @@ STALL_S = 10.0
 #: first-order filter of time constant rho CRAB_TAU_S [s] (module docstring).
 CRAB_MIN_SPEED_MPS = 0.15
 CRAB_TAU_S = 5.0
-#: ... and while the track runs along the line, ahead (or astern, backing off) within
-#: acos(CRAB_TRACK_COS): turning onto the line, and slowing from astern to ahead at a retry,
-#: psi - chi is the turn's sideslip and the reversal's course flip, not the crab angle.
-CRAB_TRACK_COS = math.cos(math.radians(30.0))
+#: ... and while the track runs ahead along the line (astern, backing off): a retry begins
+#: with the boat still going astern, and its psi - chi then is the reversal, not the crab angle.
 
 #: FINAL: the crab angle's filter time constant there, over rho [s]. Inside the final
 #: distance the crab angle keeps changing (the current weakens toward the quay, the boat slows
@@ -701,17 +699,13 @@ def _learn_crab(
     rho = gain_ratio(s_dot, u_w * math.cos(heading_error), buf[_TOUCH])
     buf[K_RHO] = rho
     along = math.cos(chi_rad - psi_b)
-    if (
-        phase in (_ALIGN, _FINAL_PHASE)
-        and sog_mps >= CRAB_MIN_SPEED_MPS
-        and along >= CRAB_TRACK_COS
-    ):
+    if phase in (_ALIGN, _FINAL_PHASE) and sog_mps >= CRAB_MIN_SPEED_MPS and along > 0.0:
         # the crab angle beta = psi - chi, low-pass filtered (time constant rho CRAB_TAU_S)
         dt = py_max(0.0, t_s - buf[K_CRAB_T])
         tau = (FINAL_CRAB_TAU_S if phase == _FINAL_PHASE else CRAB_TAU_S) * rho
         crab = buf[K_CRAB]
         buf[K_CRAB] = crab + py_min(1.0, dt / tau) * ssa_jit(ssa_jit(psi_rad - chi_rad) - crab)
-    elif phase == _BACK_OFF and sog_mps >= CRAB_MIN_SPEED_MPS and along <= -CRAB_TRACK_COS:
+    elif phase == _BACK_OFF and sog_mps >= CRAB_MIN_SPEED_MPS and along < 0.0:
         # astern along the line the track is chi = psi_b + pi: delta = psi - chi + pi
         dt = py_max(0.0, t_s - buf[K_CRAB_T])
         tau = CRAB_TAU_S * rho
