@@ -43,7 +43,12 @@ from autopilot.avoidance.replanner import (
     predicted_circles,
     replan,
 )
-from autopilot.avoidance.set_based_switching import first_conflict, mode_change_radius
+from autopilot.avoidance.set_based_switching import (
+    first_conflict,
+    in_tangent_cone,
+    mode_change_radius,
+    sigma_and_rate,
+)
 from autopilot.kernel_math import hypot_jit, py_max, py_min
 
 #: The columns of the map's circles (``ObstacleMap.circles``) the replanner takes: north_m,
@@ -404,14 +409,17 @@ def _first_conflict(
     )  # fmt: skip
     if k == -1:
         return None
+    row = circles[k if k >= 0 else -2 - k].tolist()
+    n, e, r = row[:3]
     if k < -1:
-        n, e, r = circles[-2 - k, :3].tolist()
-        raise ValueError(
-            f"expected 0 < R_o < R_m and finite sigma, sigma_dot; got R_o={r!r}, "
-            f"R_m={p.mode_change_radius_m(r)!r} for the obstacle at {n!r}, {e!r}, boat at "
-            f"{boat_ne!r} moving {velocity_ne!r}"
-        )
-    n, e, r = circles[k, :3].tolist()
+        sigma, rate = sigma_and_rate(boat_ne, velocity_ne, (n, e), (row[4], row[5]))
+        try:
+            in_tangent_cone(sigma, rate, r, p.mode_change_radius_m(r))
+        except ValueError as exc:
+            raise ValueError(
+                f"{exc}, for the obstacle at {n!r}, {e!r}, boat at {boat_ne!r} moving "
+                f"{velocity_ne!r}"
+            ) from exc
     return (n, e, r)
 
 

@@ -70,3 +70,19 @@ def test_a_fence_zone_on_a_later_leg_is_not_avoided_before_that_leg():
         texts += step.texts
         assert step.route is None and not step.hold and not a.avoiding
     assert texts == []
+
+
+def test_an_obstacle_of_no_size_is_refused_naming_it():
+    a = ObstacleAvoidance(PARAMS)
+    route = np.array([[0.0, 0.0], [60.0, 0.0]])
+    circles = np.array([[20.0, 0.0, 0.0, 1.0, 0.0, 0.0]])  # R_o = 0
+    with pytest.raises(ValueError, match=r"expected 0 < R_o < R_m .* obstacle at 20\.0, 0\.0"):
+        a.check(
+            0.0,
+            boat_ne=(0.0, 0.0),
+            velocity_ne=(1.0, 0.0),
+            speed_mps=1.0,
+            route_ne=route,
+            on_replanned_points=False,
+            circles=circles,
+        )
