@@ -39,14 +39,16 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from autopilot.vehicle.configuration import VesselModel
-from gcs.mavlink_wire import as_received
+from gcs.mavlink_wire import as_received, with_header
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID, RunPlan, RunSequence
 from plant.link_faults import LinkFaults
 from plant.scenario import Scenario
 
 #: Exchanges allowed while the simulation is paused before the run is declared stuck.
 MAX_PAUSED_EXCHANGES = 200_000
-_PAUSE_TICK_S = 1e-3
+#: Link-clock advance of one exchange while the simulation is paused [s]: the link clock is
+#: simulated time plus this for every such exchange (the in-memory links' protocol timers).
+PAUSE_TICK_S = 1e-3
 
 
 class InProcessError(RuntimeError):
@@ -83,14 +85,42 @@ class InProcessRun:
     impacts: np.ndarray | None = None
 
 
-def _with_header(
-    msg: mavlink.MAVLink_message, system: int, component: int
-) -> mavlink.MAVLink_message:
-    msg._header = mavlink.MAVLink_header(msg.get_msgId(), 0, 0, 0, 0, system, component)
-    return msg
+class _MemoryWire:
+    """Both directions of the in-memory link: the vehicle's messages get a header, the
+    ground station's are packed and parsed (``gcs.mavlink_wire``)."""
+
+    #: Nothing arrives later than it was sent: steps without an event may be run through.
+    quiet = True
+
+    def __init__(self, node: AutopilotNode, sequence: RunSequence) -> None:
+        self._node = node
+        self._sequence = sequence
+        self._vehicle_id = (node.system_id, COMPONENT_ID)
+
+    def to_gcs(self, outgoing: list, link_t: float) -> None:
+        """Vehicle output to the ground station, its answers back, until both are quiet."""
+        node, sequence, vehicle_id = self._node, self._sequence, self._vehicle_id
+        while outgoing:
+            replies: list = []
+            for item in outgoing:
+                replies += sequence.handle(with_header(item.message, *vehicle_id), link_t)
+            outgoing = []
+            for msg in replies:
+                outgoing += node.handle_gcs(
+                    as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
+                )
+
+    def to_vehicle(self, messages: list, link_t: float) -> None:
+        """Ground-station messages to the vehicle, and what follows from them."""
+        outgoing: list = []
+        for msg in messages:
+            outgoing += self._node.handle_gcs(
+                as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
+            )
+        self.to_gcs(outgoing, link_t)
 
 
-class _FaultyWire:
+class _FaultyChannel:
     """One direction of the in-memory link through a faulty channel: pack, fault, parse."""
 
     def __init__(self, faults: LinkFaults, stream: int, sender: tuple[int, int]) -> None:
@@ -107,6 +137,46 @@ class _FaultyWire:
         for data in self._channel.due(link_t):
             out += [m for m in self._parser.parse_buffer(data) or () if m.get_type() != "BAD_DATA"]
         return out
+
+
+class _FaultyWire:
+    """Both directions through seeded faulty channels (vehicle to ground station: stream 0,
+    back: stream 1): datagrams delayed and reordered are delivered as the link clock
+    reaches them, so every step looks at the link."""
+
+    quiet = False
+
+    def __init__(self, node: AutopilotNode, sequence: RunSequence, faults: LinkFaults) -> None:
+        self._node = node
+        self._sequence = sequence
+        self._down = _FaultyChannel(faults, 0, (node.system_id, COMPONENT_ID))
+        self._up = _FaultyChannel(faults, 1, (GCS_SYSTEM_ID, GCS_COMPONENT_ID))
+
+    def _pump(self, link_t: float) -> None:
+        """Deliver what both channels have due, and the answers, until both are quiet."""
+        down, up = self._down, self._up
+        while True:
+            to_station, to_node = down.due(link_t), up.due(link_t)
+            if not to_station and not to_node:
+                return
+            for msg in to_station:
+                for reply in self._sequence.handle(msg, link_t):
+                    up.send(reply, link_t)
+            for msg in to_node:
+                for item in self._node.handle_gcs(msg, link_t):
+                    down.send(item.message, link_t)
+
+    def to_gcs(self, outgoing: list, link_t: float) -> None:
+        """Vehicle output into the channel; what is due delivered."""
+        for item in outgoing:
+            self._down.send(item.message, link_t)
+        self._pump(link_t)
+
+    def to_vehicle(self, messages: list, link_t: float) -> None:
+        """Ground-station messages into the channel; what is due delivered."""
+        for msg in messages:
+            self._up.send(msg, link_t)
+        self._pump(link_t)
 
 
 def run_in_process(
@@ -144,108 +214,89 @@ def run_in_process(
     """
     wall0 = time.perf_counter()
     node = AutopilotNode(vessel, pause_when_disarmed=True)
-    # the plant's first sensors reach the node here; no truth file, the rows are kept below
-    internal = InternalPlant(scenario, node, None, seed=seed)
-    plant = internal.sim
+    # the plant's first sensors reach the node here; no truth file, the rows kept in memory
+    internal = InternalPlant(scenario, node, None, seed=seed, keep_truth=True)
     sequence = RunSequence(plan)
-    limit_usec = round(((plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s) * 1e6)
-    rows = [plant.truth_row()]
-    impacts = [plant.impact_mps]
+    if link_faults is None or link_faults.is_clean:
+        wire: _MemoryWire | _FaultyWire = _MemoryWire(node, sequence)
+    else:
+        wire = _FaultyWire(node, sequence, link_faults)
+    limit_s = (plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s
+    _fly(internal, sequence, wire, round(limit_s * 1e6))
+    truth = np.array(internal.truth_rows)
+    return InProcessRun(
+        sequence,
+        truth,
+        time.perf_counter() - wall0,
+        node,
+        internal.sim.world.track(truth[:, 0]),
+        np.array(internal.impacts) if scenario.dock is not None else None,
+    )
+
+
+def _fly(
+    internal: InternalPlant,
+    sequence: RunSequence,
+    wire: _MemoryWire | _FaultyWire,
+    limit_usec: int,
+) -> None:
+    """Step the plant until the sequence has finished, the simulation stays paused, or
+    simulated time reaches ``limit_usec`` [us]; the ground station is served between steps
+    on the link clock (simulated time plus PAUSE_TICK_S for every exchange while paused)."""
+    node, plant = internal.node, internal.sim
+    quiet = wire.quiet
     pause_offset = 0.0
-    vehicle_id = (node.system_id, COMPONENT_ID)
-
-    def to_gcs(outgoing: list, link_t: float) -> None:
-        """Vehicle output to the ground station, its answers back, until both are quiet."""
-        while outgoing:
-            replies: list = []
-            for item in outgoing:
-                replies += sequence.handle(_with_header(item.message, *vehicle_id), link_t)
-            outgoing = []
-            for msg in replies:
-                outgoing += node.handle_gcs(
-                    as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
-                )
-
-    def to_vehicle(messages: list, link_t: float) -> None:
-        outgoing: list = []
-        for msg in messages:
-            outgoing += node.handle_gcs(as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t)
-        to_gcs(outgoing, link_t)
-
-    # a faulty link delivers delayed datagrams on its clock: every step looks at it
-    quiet_link = link_faults is None or link_faults.is_clean
-    if not quiet_link:
-        down = _FaultyWire(link_faults, 0, vehicle_id)
-        up = _FaultyWire(link_faults, 1, (GCS_SYSTEM_ID, GCS_COMPONENT_ID))
-
-        def pump(link_t: float) -> None:
-            """Deliver what both channels have due, and the answers, until both are quiet."""
-            while True:
-                to_station, to_node = down.due(link_t), up.due(link_t)
-                if not to_station and not to_node:
-                    return
-                for msg in to_station:
-                    for reply in sequence.handle(msg, link_t):
-                        up.send(reply, link_t)
-                for msg in to_node:
-                    for item in node.handle_gcs(msg, link_t):
-                        down.send(item.message, link_t)
-
-        def to_gcs(outgoing: list, link_t: float) -> None:
-            for item in outgoing:
-                down.send(item.message, link_t)
-            pump(link_t)
-
-        def to_vehicle(messages: list, link_t: float) -> None:
-            for msg in messages:
-                up.send(msg, link_t)
-            pump(link_t)
-
     while not sequence.finished:
         link_t = plant.time_s + pause_offset
-        to_gcs(node.drain(), link_t)  # also delivers what a faulty link delayed
-        to_vehicle(sequence.tick(link_t), link_t)
-        paused = 0
-        while not internal.answer_due and not sequence.finished:
-            paused += 1
-            if paused > MAX_PAUSED_EXCHANGES:
-                raise InProcessError(
-                    f"simulation paused at t={plant.time_s:.2f} s and the ground station is "
-                    f"stuck in phase {sequence.phase.value}"
-                )
-            pause_offset += _PAUSE_TICK_S
-            link_t = plant.time_s + pause_offset
-            to_gcs(node.tick(link_t), link_t)
-            to_vehicle(sequence.tick(link_t), link_t)
-            internal.accept(node.release_commands())
-            to_gcs(node.drain(), link_t)
+        wire.to_gcs(node.drain(), link_t)  # also delivers what a faulty link delayed
+        wire.to_vehicle(sequence.tick(link_t), link_t)
+        pause_offset = _serve_while_paused(internal, sequence, wire, pause_offset)
         if sequence.finished or not internal.answer_due:
             break
         if plant.time_usec >= limit_usec:
             sequence.result.reason = sequence.result.reason or "simulation time limit"
             break
         internal.step_lockstep()  # the step, then its sensors to the node
-        rows.append(plant.truth_row())
-        impacts.append(plant.impact_mps)
         # Steps without an event for the ground station: nothing from the vehicle, no timer of
         # the sequence, the answer given. The exchanges above would find nothing to do.
         while (
-            quiet_link
+            quiet
             and sequence.waiting
             and internal.answer_due
             and not node.has_output
             and plant.time_usec < limit_usec
         ):
             internal.step_lockstep()
-            rows.append(plant.truth_row())
-            impacts.append(plant.impact_mps)
-    truth = np.array(rows)
-    obstacles = plant.world.track(truth[:, 0])
-    return InProcessRun(
-        sequence,
-        truth,
-        time.perf_counter() - wall0,
-        node,
-        obstacles,
-        np.array(impacts) if scenario.dock is not None else None,
-    )
+
+
+def _serve_while_paused(
+    internal: InternalPlant,
+    sequence: RunSequence,
+    wire: _MemoryWire | _FaultyWire,
+    pause_offset: float,
+) -> float:
+    """Exchanges with the ground station while the node withholds its answer (the lockstep
+    pause), each advancing the link clock by PAUSE_TICK_S, until the node answers or the
+    sequence has finished; the pause offset after them [s].
+
+    Raises
+    ------
+    InProcessError
+        Still paused after MAX_PAUSED_EXCHANGES exchanges.
+    """
+    node, plant = internal.node, internal.sim
+    paused = 0
+    while not internal.answer_due and not sequence.finished:
+        paused += 1
+        if paused > MAX_PAUSED_EXCHANGES:
+            raise InProcessError(
+                f"simulation paused at t={plant.time_s:.2f} s and the ground station is "
+                f"stuck in phase {sequence.phase.value}"
+            )
+        pause_offset += PAUSE_TICK_S
+        link_t = plant.time_s + pause_offset
+        wire.to_gcs(node.tick(link_t), link_t)
+        wire.to_vehicle(sequence.tick(link_t), link_t)
+        internal.accept(node.release_commands())
+        wire.to_gcs(node.drain(), link_t)
+    return pause_offset

@@ -5,6 +5,9 @@ A message built in Python has no header until it is packed; a core that reads
 in-memory link of the one-process Monte-Carlo and the tests therefore send every message
 through the real wire format: packed by a sender with the given ids, parsed back by a
 receiver, exactly as over UDP (CRC, MAVLink 2 payload truncation, param_id padding).
+The other way, from the vehicle to the ground station, a message only gets the header it
+would carry (:func:`with_header`): the ground station reads it, the flight does not depend
+on it, and there are many.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import os
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["as_received"]
+__all__ = ["as_received", "with_header"]
 
 
 def as_received(
@@ -56,3 +59,13 @@ def as_received(
             f" got {len(parsed)}"
         )
     return parsed[0]
+
+
+def with_header(
+    msg: mavlink.MAVLink_message, src_system: int, src_component: int
+) -> mavlink.MAVLink_message:
+    """``msg`` itself with the header ``src_system/src_component`` would send it with
+    (sequence number 0), so that ``get_srcSystem()`` and ``get_srcComponent()`` answer;
+    its fields are left as they are."""
+    msg._header = mavlink.MAVLink_header(msg.get_msgId(), 0, 0, 0, 0, src_system, src_component)
+    return msg

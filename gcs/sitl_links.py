@@ -4,9 +4,10 @@ Both carry real MAVLink message objects between the ground station's cores and t
 autopilot node; they differ in who owns simulated time:
 
 - :class:`MemoryLink` (``plant="internal"``): the plant core and the autopilot node in this
-  process, wired as :mod:`gcs.inprocess` wires them (the plant's sensors as the fields of
+  process, composed as for ``otter-autopilot --sim`` and the Monte-Carlo
+  (:class:`autopilot.node.internal_plant.InternalPlant`: the plant's sensors as the fields of
   their HIL messages, rounded as on the wire, and the node's two commands; ground-station
-  messages packed and parsed). The link steps the plant itself,
+  messages packed and parsed, as :mod:`gcs.inprocess` does). The link steps the plant itself,
   one h at a time, and looks at the ground station's condition after every step, so a wait
   ends on the very step its condition became true and ``step(seconds)`` stops exactly there.
   The link clock is simulated time, plus 1 ms for every exchange while the simulation is
@@ -49,25 +50,21 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from gcs.connection import VehicleConnection
-from gcs.mavlink_wire import as_received
+from gcs.inprocess import MAX_PAUSED_EXCHANGES, PAUSE_TICK_S
+from gcs.mavlink_wire import as_received, with_header
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
-from plant.hil import sensor_records
 from plant.hil_wire import drop_partial_frame
 from plant.scenario import Scenario
-from plant.sim import PlantSim
 from plant.sim_control import SIM_CMD_RUN_UNTIL
 
 #: What the ground station does with a vehicle message (or None: a timer tick).
 Step = Callable[[mavlink.MAVLink_message | None, float], list]
 
-#: Exchanges allowed while the simulation is paused before an operation counts as stuck.
-MAX_PAUSED_EXCHANGES = 200_000
-#: Link-clock advance of one exchange while the simulation is paused [s].
-PAUSE_TICK_S = 1e-3
 #: Plant steps between two node timer ticks while the simulation runs (0.1 s at 50 Hz).
 NODE_TICK_STEPS = 5
 #: Ground-station timer period over UDP [s of wall clock].
@@ -104,11 +101,6 @@ class LinkDown(RuntimeError):  # noqa: N818
     """The vehicle stopped talking (a program died, or the in-memory exchange is stuck)."""
 
 
-def _with_header(msg: mavlink.MAVLink_message, system: int) -> mavlink.MAVLink_message:
-    msg._header = mavlink.MAVLink_header(msg.get_msgId(), 0, 0, 0, 0, system, COMPONENT_ID)
-    return msg
-
-
 class MemoryLink:
     """Plant core and autopilot node in this process (see the module docstring).
 
@@ -122,19 +114,18 @@ class MemoryLink:
         self.scenario = scenario
         #: The HEARTBEAT the link waited for before it was ready (None: the session hears it).
         self.first_heartbeat: mavlink.MAVLink_message | None = None
-        self.plant = PlantSim(scenario)
         self.node = AutopilotNode(None, pause_when_disarmed=True)
+        # the plant's first sensors reach the node here
+        self._internal = InternalPlant(scenario, self.node, None, keep_truth=True)
+        self.plant = self._internal.sim
         self._vehicle = self.node.system_id
-        self.rows: list[np.ndarray] = [self.plant.truth_row()]
-        self._row_buffer = np.empty((4096, len(self.rows[0])))
+        self._row_buffer = np.empty((4096, len(self._internal.truth_rows[0])))
         self._rows_copied = 0
         #: (link time [us], message) of every message either way, packed when saved.
         self.log: list[tuple[int, mavlink.MAVLink_message]] = []
         self._pause_offset_s = 0.0
-        self._pressure_alt_m = scenario.origin_alt_m
-        self._gnss_off: list[tuple[int, int]] = []
+        self._gnss_windows: list[tuple[int, int]] = []
         self._steps_since_tick = 0
-        self._answer = self._deliver(self.plant.initial_output)
         self._started = False
 
     # ------------------------------------------------------------------ clocks
@@ -155,34 +146,18 @@ class MemoryLink:
     @property
     def paused(self) -> bool:
         """True while the autopilot withholds its answer (lockstep pause)."""
-        return self._answer is None
+        return not self._internal.answer_due
 
     # ------------------------------------------------------------------ faults
     def gnss_outage(self, duration_usec: int, step: Step) -> tuple[int, int]:
         """No GNSS/INS message reaches the autopilot from the next step for ``duration_usec``
-        [us of simulated time] (HIL_GPS and ATTITUDE dropped, as in a scenario outage);
+        [us of simulated time] (the plant's SIM_GPS_DISABLE, as :meth:`UdpLink.gnss_outage`);
         returns the window (start, end) [us], start <= t < end."""
         window = (self.plant.time_usec, self.plant.time_usec + duration_usec)
-        self._gnss_off.append(window)
+        self._gnss_windows.append(window)
         return window
 
     # ------------------------------------------------------------------ exchange
-    def _deliver(self, out) -> tuple[float, float] | None:
-        """The step's sensors to the node as the fields of their messages (as the in-process
-        plant of ``otter-autopilot --sim`` gives them); its commands, or None while it
-        withholds them."""
-        gnss = out.gnss
-        if gnss is not None and any(a <= out.time_usec < b for a, b in self._gnss_off):
-            gnss = None
-        return self.node.handle_plant_step(
-            sensor_records(
-                out.imu,
-                gnss,
-                pressure_alt_m=self._pressure_alt_m,
-                radar=out.radar,
-                camera=out.camera,
-            )
-        )
 
     def send(self, messages: Iterable[mavlink.MAVLink_message], step: Step) -> None:
         """Ground-station messages to the vehicle; its answers go back through ``step``."""
@@ -198,7 +173,7 @@ class MemoryLink:
         while outgoing:
             replies: list = []
             for item in outgoing:
-                msg = _with_header(item.message, self._vehicle)
+                msg = with_header(item.message, self._vehicle, COMPONENT_ID)
                 self.log.append((round(now * 1e6), msg))
                 replies += step(msg, now)
             outgoing = []
@@ -244,15 +219,17 @@ class MemoryLink:
             self._started = True
             self._to_ground(self.node.drain(), step, self.link_time_s())
         paused = 0
-        plant, node = self.plant, self.node
+        internal, plant, node = self._internal, self.plant, self.node
+        h_usec = self.scenario.h_usec
         while not until():
-            if self._answer is not None:
+            if internal.answer_due:
                 paused = 0
                 if deadline_usec is not None and plant.time_usec >= deadline_usec:
                     return False
-                out = plant.step_commands(*self._answer)
-                self.rows.append(plant.truth_row())
-                self._answer = self._deliver(out)
+                if self._gnss_windows:  # SIM_GPS_DISABLE for the step about to be made
+                    t_next = plant.time_usec + h_usec
+                    internal.gps_disabled = _in_gnss_outage(self._gnss_windows, t_next)
+                internal.step_lockstep()
                 now = self.link_time_s()
                 self._to_ground(node.drain(), step, now)
                 self._steps_since_tick += 1
@@ -260,13 +237,13 @@ class MemoryLink:
                     self._steps_since_tick = 0
                     self._to_ground(node.tick(now), step, now)
                 self.send(step(None, now), step)
-                if self._answer is None:
-                    self._answer = node.release_commands()
+                if not internal.answer_due:
+                    internal.accept(node.release_commands())
                     self._to_ground(node.drain(), step, now)
                 continue
             # an armed boat releases the step it held (the arm came in between)
-            self._answer = node.release_commands()
-            if self._answer is not None:
+            internal.accept(node.release_commands())
+            if internal.answer_due:
                 self._to_ground(node.drain(), step, self.link_time_s())
                 continue
             if not busy():
@@ -281,20 +258,21 @@ class MemoryLink:
             now = self.link_time_s()
             self._to_ground(node.tick(now), step, now)
             self.send(step(None, now), step)
-            self._answer = node.release_commands()
+            internal.accept(node.release_commands())
             self._to_ground(node.drain(), step, now)
         return True
 
     def truth_rows(self) -> np.ndarray:
         """The true state of every step so far, (N, 17) in TRUTH_COLUMNS order (a view of a
         buffer that grows by doubling: a call costs the rows added since the last one)."""
-        n, done = len(self.rows), self._rows_copied
+        rows = self._internal.truth_rows
+        n, done = len(rows), self._rows_copied
         if n > len(self._row_buffer):
             grown = np.empty((max(2 * len(self._row_buffer), n), self._row_buffer.shape[1]))
             grown[:done] = self._row_buffer[:done]
             self._row_buffer = grown
         if n > done:
-            self._row_buffer[done:n] = self.rows[done:n]
+            self._row_buffer[done:n] = rows[done:n]
             self._rows_copied = n
         return self._row_buffer[:n]
 
@@ -380,20 +358,7 @@ class UdpLink:
         self.processes: list[subprocess.Popen] = []
         self._logs = []
         self._closed = False
-        try:
-            for cmd, log_name in commands:
-                log = open(run_dir / log_name, "w")  # noqa: SIM115 - closed in close()
-                self._logs.append(log)
-                self.processes.insert(
-                    0,
-                    subprocess.Popen(
-                        cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
-                    ),
-                )
-            self.first_heartbeat = self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
-        except Exception as err:
-            self.close()
-            raise LinkDown(f"SITL programs did not start: {err} (logs in {run_dir})") from err
+        self.first_heartbeat = self._start_programs(commands)
         self.sim_time_usec = 0
         self._last_heard = time.monotonic()
         self._next_tick = time.monotonic()
@@ -401,6 +366,33 @@ class UdpLink:
         self._barrier_acked = False
         self._restart_seen = False
         self._started = False
+
+    def _start_programs(
+        self, commands: list[tuple[list[str], str]]
+    ) -> mavlink.MAVLink_heartbeat_message:
+        """Start the programs (each with its log in the run's folder; the autopilot first in
+        :attr:`processes`, so that it is stopped first) and wait for the first HEARTBEAT.
+
+        Raises
+        ------
+        LinkDown
+            A program did not start, or no HEARTBEAT within UDP_START_TIMEOUT_S (the link
+            is then closed).
+        """
+        try:
+            for cmd, log_name in commands:
+                log = open(self.run_dir / log_name, "w")  # noqa: SIM115 - closed in close()
+                self._logs.append(log)
+                self.processes.insert(
+                    0,
+                    subprocess.Popen(
+                        cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
+                    ),
+                )
+            return self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
+        except Exception as err:
+            self.close()
+            raise LinkDown(f"SITL programs did not start: {err} (logs in {self.run_dir})") from err
 
     @property
     def sim_time_s(self) -> float:
@@ -422,8 +414,7 @@ class UdpLink:
 
     def _apply_gnss(self, step: Step) -> None:
         """SIM_GPS_DISABLE as the outages want it for the step after the hold."""
-        t_next = self.sim_time_usec + self.h_usec
-        off = any(a <= t_next < b for a, b in self._gnss_windows)
+        off = _in_gnss_outage(self._gnss_windows, self.sim_time_usec + self.h_usec)
         if off != self._gps_disabled:
             self._set_sim_parameter("SIM_GPS_DISABLE", 1.0 if off else 0.0, step)
             self._gps_disabled = off
@@ -754,6 +745,12 @@ class UdpLink:
             log.close()
         self.conn.close()
         self._ctl.close()
+
+
+def _in_gnss_outage(windows: list[tuple[int, int]], t_usec: int) -> bool:
+    """True when the step at ``t_usec`` [us] falls in one of the GNSS outage windows (start,
+    end) [us], start <= t < end."""
+    return any(a <= t_usec < b for a, b in windows)
 
 
 def _never() -> bool:

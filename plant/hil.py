@@ -39,6 +39,7 @@ import functools
 import math
 import struct
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -47,6 +48,9 @@ from plant.dock_camera import DockCameraReading
 from plant.geodesy import wrap_pi
 from plant.radar import RadarScan, obstacle_distance_message
 from plant.sensors import GnssReading, ImuReading
+
+if TYPE_CHECKING:
+    from plant.sim import StepOutput
 
 HIL_SENSOR_FIELDS_UPDATED = (
     mavlink2.HIL_SENSOR_UPDATED_XACC
@@ -366,6 +370,31 @@ def sensor_records(
     if radar is not None:
         out.append(obstacle_distance_message(radar))
     return out
+
+
+def step_records(
+    out: StepOutput, *, pressure_alt_m: float = 0.0, gps_disabled: bool = False
+) -> list[SensorRecord]:
+    """Every message due for the plant step ``out``, in sending order, as the fields it
+    carries (:func:`sensor_records`), the one way every plant hands a step's sensors on.
+
+    Parameters
+    ----------
+    out : plant.sim.StepOutput
+        What the step (or the reset) produced.
+    pressure_alt_m : float
+        Altitude of the barometer fields [m] (the scenario's origin altitude).
+    gps_disabled : bool
+        SIM_GPS_DISABLE: the GNSS/INS messages (HIL_GPS, ATTITUDE) are dropped, as a
+        scenario outage drops them.
+    """
+    return sensor_records(
+        out.imu,
+        None if gps_disabled else out.gnss,
+        pressure_alt_m=pressure_alt_m,
+        radar=out.radar,
+        camera=out.camera,
+    )
 
 
 def sensor_messages(

@@ -63,7 +63,7 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 from pymavlink import mavutil
 
-from plant.hil import ActuatorControlsError, decode_actuator_controls, sensor_records
+from plant.hil import ActuatorControlsError, decode_actuator_controls, step_records
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
 from plant.numba_blas import provide_blas_modules
@@ -166,15 +166,10 @@ class PlantLink:
         """Encode the messages due for ``out`` once (each takes the next sequence number),
         from the fields of each: no message object."""
         bufs = []
-        gnss = out.gnss
-        if gnss is not None and self.control is not None and self.control.gps_disabled:
-            gnss = None  # SIM_GPS_DISABLE: dropped as a scenario outage drops it
-        for msg in sensor_records(
-            out.imu,
-            gnss,
+        for msg in step_records(
+            out,
             pressure_alt_m=self._pressure_alt_m,
-            radar=out.radar,
-            camera=out.camera,
+            gps_disabled=self.control is not None and self.control.gps_disabled,
         ):
             bufs.append(
                 encode(msg, seq=self._seq, system_id=self._own[0], component_id=self._own[1])

@@ -9,7 +9,7 @@ MAVLink for the ground stations only; this is the same arrangement, opt-in:
 
 - the plant core (:class:`plant.sim.PlantSim`, the scenario, its seed) steps inside this
   process, and its sensors reach the node as the fields of the HIL messages, without the
-  message objects (:func:`plant.hil.sensor_records`: floats rounded to float32 as on the
+  message objects (:func:`plant.hil.step_records`: floats rounded to float32 as on the
   wire); the node's handlers of those messages take them, and answer with the two float32
   commands instead of a HIL_ACTUATOR_CONTROLS. The node, vehicle, filter, guidance and
   controllers run exactly as over UDP and the flight is bit for bit the one of the three
@@ -31,7 +31,7 @@ from pathlib import Path
 
 from autopilot.node.node import AutopilotNode
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
-from plant.hil import sensor_records
+from plant.hil import step_records
 from plant.obstacles import open_obstacle_log
 from plant.scenario import Scenario
 from plant.sim import PlantSim, StepOutput, command_is_stale
@@ -49,8 +49,11 @@ GCS_POLL_S = 0.002
 
 class InternalPlant:
     """The plant core wired to an :class:`AutopilotNode` by the fields of the HIL messages:
-    the one lockstep composition of the two, used by ``otter-autopilot --sim`` and the
-    in-process Monte-Carlo (``gcs.inprocess``).
+    the one lockstep composition of the two, used by ``otter-autopilot --sim``, the
+    in-process Monte-Carlo (``gcs.inprocess``) and the ``Sitl`` API's internal plant
+    (``gcs.sitl_links.MemoryLink``). A step is the plant's advance with the node's answer,
+    then the new sensors to the node; the callers differ only in when they stop and in how
+    they serve the ground station between steps.
 
     Parameters
     ----------
@@ -66,6 +69,19 @@ class InternalPlant:
     seed : int, optional
         Restart the plant with this seed (:meth:`plant.sim.PlantSim.reset`) instead of the
         scenario's.
+    keep_truth : bool
+        Keep every state in memory as well: :attr:`truth_rows` and :attr:`impacts` (the
+        in-process runs, which read the truth back after the flight).
+
+    Attributes
+    ----------
+    gps_disabled : bool
+        SIM_GPS_DISABLE: from the next step on, no GNSS/INS message reaches the node, as in a
+        scenario outage (the UDP plant's control link sets the same parameter).
+    truth_rows : list of ndarray, shape (17,), or None
+        With ``keep_truth``: the true state of every step, TRUTH_COLUMNS order, t = 0 first.
+    impacts : list of float or None
+        With ``keep_truth``: the plant's ``impact_mps`` of every row [m/s].
     """
 
     def __init__(
@@ -76,9 +92,12 @@ class InternalPlant:
         obstacle_path: Path | None = None,
         *,
         seed: int | None = None,
+        keep_truth: bool = False,
     ) -> None:
         self.sim = PlantSim(scenario)
         self.node = node
+        self.gps_disabled = False
+        self._out: StepOutput = self.sim.initial_output if seed is None else self.sim.reset(seed)
         self.truth = TruthLogWriter(
             truth_path,
             obstacle_log=open_obstacle_log(obstacle_path, self.sim.world),
@@ -86,8 +105,9 @@ class InternalPlant:
             formatter_process=True,  # the plant never waits here: format on another core
         )
         self.truth.write(self.sim)
+        self.truth_rows = [self.sim.truth_row()] if keep_truth else None
+        self.impacts = [self.sim.impact_mps] if keep_truth else None
         self._pressure_alt_m = scenario.origin_alt_m
-        self._out: StepOutput = self.sim.initial_output if seed is None else self.sim.reset(seed)
         self._answer = self._deliver()
         self._command = (0.0, 0.0)
         self._command_usec: int | None = None
@@ -102,14 +122,9 @@ class InternalPlant:
     def _deliver(self) -> _Answer | None:
         """The current step's sensors to the node, in the UDP plant's sending order; the
         node's commands, or None while it withholds them."""
-        out = self._out
         return self.node.handle_plant_step(
-            sensor_records(
-                out.imu,
-                out.gnss,
-                pressure_alt_m=self._pressure_alt_m,
-                radar=out.radar,
-                camera=out.camera,
+            step_records(
+                self._out, pressure_alt_m=self._pressure_alt_m, gps_disabled=self.gps_disabled
             )
         )
 
@@ -146,6 +161,9 @@ class InternalPlant:
         self._out = self.sim.step_commands(c_left, c_right)
         self.steps += 1
         self.truth.write(self.sim)
+        if self.truth_rows is not None:
+            self.truth_rows.append(self.sim.truth_row())
+            self.impacts.append(self.sim.impact_mps)
         self._answer = self._deliver()
 
     def close(self) -> None:
