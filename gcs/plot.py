@@ -644,15 +644,25 @@ def plot_run(
     reported = tlog is not None and (tlog.routes or tlog.estimated_obstacles)
     if obstacle_rows is not None or reported:
         avoidance = _avoidance(tlog, obstacle_rows, origin_rad, mode_change_factor)
-    written = [_plot_track(out / "track.png", title, tracks, wp, obs, avoidance)]
-    for p in (
+    track = _plot_track(out / "track.png", title, tracks, wp, obs, avoidance)
+    return [track, *_plot_time_series(out, title, tlog, metrics, truth)]
+
+
+def _plot_time_series(
+    out: Path,
+    title: str,
+    tlog: TlogSeries | None,
+    metrics: RunMetrics | None,
+    truth: TruthLog | None,
+) -> list[Path]:
+    """The course/surge, propeller and cross-track figures into ``out``, each that has data
+    (from the true state where there is one, else from the tlog); their paths."""
+    figures = (
         _plot_course_surge(out / "course_surge.png", title, tlog, metrics, truth),
         _plot_propellers(out / "propellers.png", title, tlog, truth),
         _plot_cross_track(out / "cross_track.png", title, tlog, metrics),
-    ):
-        if p is not None:
-            written.append(p)
-    return written
+    )
+    return [p for p in figures if p is not None]
 
 
 def _avoidance(
@@ -747,21 +757,12 @@ def plot_tlog(
         # the autopilot's estimates and routes, from home into this plot's frame; no true
         # obstacles (a tlog does not know them), so no safety circles either
         avoidance = _avoidance(tlog, None, (lat0, lon0), 0.0)
-    written = [
-        _plot_track(
-            out / "track.png",
-            title,
-            [(north, east, "track (GLOBAL_POSITION_INT)", "-")],
-            wp,
-            _check_obstacles(obstacles),
-            avoidance,
-        )
-    ]
-    for p in (
-        _plot_course_surge(out / "course_surge.png", title, tlog, None, None),
-        _plot_propellers(out / "propellers.png", title, tlog, None),
-        _plot_cross_track(out / "cross_track.png", title, tlog, None),
-    ):
-        if p is not None:
-            written.append(p)
-    return written
+    track = _plot_track(
+        out / "track.png",
+        title,
+        [(north, east, "track (GLOBAL_POSITION_INT)", "-")],
+        wp,
+        _check_obstacles(obstacles),
+        avoidance,
+    )
+    return [track, *_plot_time_series(out, title, tlog, None, None)]
