@@ -130,6 +130,35 @@ def describe_command_result(result: int) -> str:
     return f"{entry.name} ({first})"
 
 
+def _open_link(url: str, system_id: int, component_id: int) -> mavutil.mavfile:
+    """pymavlink's link for ``url`` under our ids, with a receive buffer of
+    RECEIVE_BUFFER_BYTES on a socket.
+
+    Raises
+    ------
+    LinkError
+        ``url`` cannot be opened.
+    """
+    try:
+        link = mavutil.mavlink_connection(
+            url,
+            source_system=system_id,
+            source_component=component_id,
+            dialect="common",
+            autoreconnect=False,
+        )
+    except (OSError, ValueError, AttributeError, IndexError) as err:
+        # pymavlink raises whatever its URL split or socket call raised
+        raise LinkError(f"cannot open link {url!r}: {err}") from err
+    port = getattr(link, "port", None)
+    if isinstance(port, socket.socket):
+        # Lockstep telemetry comes many times faster than real time, and some of the run's
+        # figures (chi_d) are computed from it: a ground station that loses the CPU for a
+        # moment must find it still queued, not dropped (the kernel caps this at rmem_max).
+        port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+    return link
+
+
 class VehicleConnection:
     """A MAVLink 2 link from this ground station to one vehicle.
 
@@ -193,31 +222,9 @@ class VehicleConnection:
         self.last_statustext: str | None = None
         self._statustexts = StatusTextAssembler()
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
-        try:
-            self._link = mavutil.mavlink_connection(
-                url,
-                source_system=system_id,
-                source_component=component_id,
-                dialect="common",
-                autoreconnect=False,
-            )
-        except (OSError, ValueError, AttributeError, IndexError) as err:
-            # pymavlink raises whatever its URL split or socket call raised
-            raise LinkError(f"cannot open link {url!r}: {err}") from err
-        port = getattr(self._link, "port", None)
-        if isinstance(port, socket.socket):
-            # Lockstep telemetry comes many times faster than real time, and some of the run's
-            # figures (chi_d) are computed from it: a ground station that loses the CPU for a
-            # moment must find it still queued, not dropped (the kernel caps this at rmem_max).
-            port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        self._link = _open_link(url, system_id, component_id)
         if signing_key is not None:
-            self._link.setup_signing(
-                signing_key,
-                sign_outgoing=True,
-                allow_unsigned_callback=lambda _mav, msg_id: msg_id in _GCS_UNSIGNED_ALLOWED,
-                link_id=0,
-            )
-            use_checked_signatures(self._link.mav)
+            self._sign(signing_key)
         self._faults = None
         if link_faults is not None and not link_faults.is_clean:
             self._install_faults(link_faults)
@@ -233,6 +240,17 @@ class VehicleConnection:
                 raise LinkError(f"cannot create tlog {tlog_path}: {err}") from err
         self._next_heartbeat_s = time.monotonic()
         self._closed = False
+
+    def _sign(self, key: bytes) -> None:
+        """MAVLink 2 signing with ``key`` (32 bytes): every message out signed, only the
+        _GCS_UNSIGNED_ALLOWED ones taken unsigned."""
+        self._link.setup_signing(
+            key,
+            sign_outgoing=True,
+            allow_unsigned_callback=lambda _mav, msg_id: msg_id in _GCS_UNSIGNED_ALLOWED,
+            link_id=0,
+        )
+        use_checked_signatures(self._link.mav)
 
     def _install_faults(self, faults: LinkFaults) -> None:
         """Put the faulty channels between pymavlink and its socket (its recv and write)."""

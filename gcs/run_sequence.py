@@ -277,19 +277,27 @@ class RunSequence:
         return []
 
     def handle(self, msg: mavlink.MAVLink_message, now_s: float) -> list[mavlink.MAVLink_message]:
-        """One message from the vehicle."""
+        """One message from the vehicle: what the result records of it, then the current
+        phase's answer to it."""
         if msg.get_srcSystem() != self.target[0] or msg.get_srcComponent() != self.target[1]:
             return []
         kind = msg.get_type()
-        out: list[mavlink.MAVLink_message] = []
         time_ms = getattr(msg, "time_boot_ms", None)
         if time_ms is not None:
             self.sim_time_s = time_ms * 1e-3
+        out = self._record(kind, msg, now_s)
+        return out + self._phase_answer(kind, msg, now_s)
+
+    def _record(
+        self, kind: str, msg: mavlink.MAVLink_message, now_s: float
+    ) -> list[mavlink.MAVLink_message]:
+        """Into the result: texts, the start and completion times, reached items, the
+        avoidance's figures and routes, home; the answer to a docking text."""
         if kind == "STATUSTEXT":
             text = self._statustexts.add(msg)
             if text is not None:
                 self.result.statustexts.append(text)
-                out += self._on_dock_text(text, now_s)
+                return self._on_dock_text(text, now_s)
         elif kind == "SYSTEM_TIME" and self._time_mark_pending is not None:
             if self._time_mark_pending == "start" and self.result.t_start_s is None:
                 self.result.t_start_s = self.sim_time_s
@@ -313,35 +321,40 @@ class RunSequence:
             self.result.home = (
                 msg.latitude * 1e-7, msg.longitude * 1e-7, _float32(msg.x), _float32(msg.y)
             )  # fmt: skip
+        return []
+
+    def _phase_answer(
+        self, kind: str, msg: mavlink.MAVLink_message, now_s: float
+    ) -> list[mavlink.MAVLink_message]:
+        """What the current phase sends on ``msg``, and its change of phase."""
         if self.phase is Phase.CONNECT:
             if kind == "HEARTBEAT":
                 self.phase = Phase.PARAMS
-                out += self._next(now_s)
-            return out
+                return self._next(now_s)
+            return []
         if self.phase is Phase.PARAMS and kind == "PARAM_VALUE":
-            return out + self._param_progress(self._params.handle(msg, now_s), now_s)
+            return self._param_progress(self._params.handle(msg, now_s), now_s)
         if self.phase is Phase.UPLOAD and kind.startswith("MISSION_"):
-            return out + self._upload_progress(self._missions.handle(msg, now_s), now_s)
+            return self._upload_progress(self._missions.handle(msg, now_s), now_s)
         if (
             kind == "COMMAND_ACK"
             and self._command is not None
             and msg.command == self._command.command
         ):
-            out += self._on_ack(msg, now_s)
-            return out
+            return self._on_ack(msg, now_s)
         if self.phase is Phase.RUNNING:
             if kind == "MISSION_CURRENT" and msg.mission_state == MISSION_STATE_COMPLETE:
                 self.result.completed = True
                 self.result.reason = "docked" if self.result.docked else "mission complete"
                 self._time_mark_pending = "complete"
                 self.phase = Phase.DISARM
-                out += self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, now_s=now_s)
-            elif (
+                return self._send_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, now_s=now_s)
+            if (
                 self.result.t_start_s is not None
                 and self.sim_time_s - self.result.t_start_s > self.plan.timeout_s
             ):
-                out += self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
-        return out
+                return self._fail(f"timeout after {self.plan.timeout_s:g} s", now_s)
+        return []
 
     def _named_value(self, kind: str, msg: mavlink.MAVLink_message) -> None:
         """Record the named values the run's figures use (see :class:`RunResult`)."""
