@@ -21,6 +21,10 @@ the same summary for the same seed (``tests/sitl/test_sitl_runs.py`` checks it a
   datagrams, passed through the seeded faulty channels of :mod:`plant.link_faults` on the
   link clock and parsed back (what ``--link-faults gcs:...`` does over UDP); delayed and
   reordered datagrams are delivered as the link clock reaches them.
+
+The ``Sitl`` API's internal plant (:class:`gcs.sitl_links.MemoryLink`) takes the same wire
+(:class:`MemoryWire`) and the same exchange while paused (:func:`exchange_while_paused`); it
+differs in when it stops (on the step a test's condition turns true).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import copy
 import os
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,39 +90,64 @@ class InProcessRun:
     impacts: np.ndarray | None = None
 
 
-class _MemoryWire:
-    """Both directions of the in-memory link: the vehicle's messages get a header, the
-    ground station's are packed and parsed (``gcs.mavlink_wire``)."""
+class MemoryWire:
+    """Both directions of an in-memory link between the node and a ground station: the
+    vehicle's messages get a header, the ground station's are packed and parsed
+    (``gcs.mavlink_wire``), and every exchange runs until both sides are quiet.
+
+    Parameters
+    ----------
+    node : AutopilotNode
+        The vehicle.
+    station : callable (message, link time [s]) -> list of messages
+        The ground station: what it sends on a message from the vehicle.
+    log : list, optional
+        Where every message either way goes as (link time [us], message), the vehicle's
+        unpacked (a tlog is written from it).
+    """
 
     #: Nothing arrives later than it was sent: steps without an event may be run through.
     quiet = True
 
-    def __init__(self, node: AutopilotNode, sequence: RunSequence) -> None:
+    def __init__(
+        self,
+        node: AutopilotNode,
+        station: Callable[[mavlink.MAVLink_message, float], list],
+        log: list[tuple[int, mavlink.MAVLink_message]] | None = None,
+    ) -> None:
         self._node = node
-        self._sequence = sequence
+        self._station = station
+        self._log = log
         self._vehicle_id = (node.system_id, COMPONENT_ID)
 
     def to_gcs(self, outgoing: list, link_t: float) -> None:
-        """Vehicle output to the ground station, its answers back, until both are quiet."""
-        node, sequence, vehicle_id = self._node, self._sequence, self._vehicle_id
+        """Vehicle output (the node's ``Outgoing`` items) to the ground station, its answers
+        back, until both are quiet."""
+        station, vehicle_id, log = self._station, self._vehicle_id, self._log
         while outgoing:
             replies: list = []
             for item in outgoing:
-                replies += sequence.handle(with_header(item.message, *vehicle_id), link_t)
+                msg = with_header(item.message, *vehicle_id)
+                if log is not None:
+                    log.append((round(link_t * 1e6), msg))
+                replies += station(msg, link_t)
             outgoing = []
             for msg in replies:
-                outgoing += node.handle_gcs(
-                    as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
-                )
+                outgoing += self._received(msg, link_t)
 
-    def to_vehicle(self, messages: list, link_t: float) -> None:
+    def to_vehicle(self, messages: Iterable[mavlink.MAVLink_message], link_t: float) -> None:
         """Ground-station messages to the vehicle, and what follows from them."""
         outgoing: list = []
         for msg in messages:
-            outgoing += self._node.handle_gcs(
-                as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID), link_t
-            )
+            outgoing += self._received(msg, link_t)
         self.to_gcs(outgoing, link_t)
+
+    def _received(self, msg: mavlink.MAVLink_message, link_t: float) -> list:
+        """A ground-station message as the node receives it; the node's output."""
+        received = as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        if self._log is not None:
+            self._log.append((round(link_t * 1e6), received))
+        return self._node.handle_gcs(received, link_t)
 
 
 class _FaultyChannel:
@@ -218,7 +248,7 @@ def run_in_process(
     internal = InternalPlant(scenario, node, None, seed=seed, keep_truth=True)
     sequence = RunSequence(plan)
     if link_faults is None or link_faults.is_clean:
-        wire: _MemoryWire | _FaultyWire = _MemoryWire(node, sequence)
+        wire: MemoryWire | _FaultyWire = MemoryWire(node, sequence.handle)
     else:
         wire = _FaultyWire(node, sequence, link_faults)
     limit_s = (plan.timeout_s + 60.0) if max_sim_s is None else max_sim_s
@@ -237,7 +267,7 @@ def run_in_process(
 def _fly(
     internal: InternalPlant,
     sequence: RunSequence,
-    wire: _MemoryWire | _FaultyWire,
+    wire: MemoryWire | _FaultyWire,
     limit_usec: int,
 ) -> None:
     """Step the plant until the sequence has finished, the simulation stays paused, or
@@ -272,7 +302,7 @@ def _fly(
 def _serve_while_paused(
     internal: InternalPlant,
     sequence: RunSequence,
-    wire: _MemoryWire | _FaultyWire,
+    wire: MemoryWire | _FaultyWire,
     pause_offset: float,
 ) -> float:
     """Exchanges with the ground station while the node withholds its answer (the lockstep
@@ -284,7 +314,7 @@ def _serve_while_paused(
     InProcessError
         Still paused after MAX_PAUSED_EXCHANGES exchanges.
     """
-    node, plant = internal.node, internal.sim
+    plant = internal.sim
     paused = 0
     while not internal.answer_due and not sequence.finished:
         paused += 1
@@ -294,9 +324,34 @@ def _serve_while_paused(
                 f"stuck in phase {sequence.phase.value}"
             )
         pause_offset += PAUSE_TICK_S
-        link_t = plant.time_s + pause_offset
-        wire.to_gcs(node.tick(link_t), link_t)
-        wire.to_vehicle(sequence.tick(link_t), link_t)
-        internal.accept(node.release_commands())
-        wire.to_gcs(node.drain(), link_t)
+        exchange_while_paused(internal, wire, sequence.tick, plant.time_s + pause_offset)
     return pause_offset
+
+
+def exchange_while_paused(
+    internal: InternalPlant,
+    wire: MemoryWire | _FaultyWire,
+    station_tick: Callable[[float], list],
+    link_t: float,
+) -> None:
+    """One exchange with the ground station while the node withholds its answer (the
+    lockstep pause), at link time ``link_t`` [s]: the node's timers, the ground station's,
+    then the node's answer if it now gives one (an arm came in), and what it said.
+
+    Parameters
+    ----------
+    internal : InternalPlant
+        The plant and its node.
+    wire : MemoryWire or _FaultyWire
+        The link to the ground station.
+    station_tick : callable (link time [s]) -> list of messages
+        The ground station's timer.
+    link_t : float
+        The link clock [s]: simulated time plus PAUSE_TICK_S for every exchange while
+        paused.
+    """
+    node = internal.node
+    wire.to_gcs(node.tick(link_t), link_t)
+    wire.to_vehicle(station_tick(link_t), link_t)
+    internal.accept(node.release_commands())
+    wire.to_gcs(node.drain(), link_t)

@@ -53,8 +53,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from gcs.connection import VehicleConnection
-from gcs.inprocess import MAX_PAUSED_EXCHANGES, PAUSE_TICK_S
-from gcs.mavlink_wire import as_received, with_header
+from gcs.inprocess import (
+    MAX_PAUSED_EXCHANGES,
+    PAUSE_TICK_S,
+    MemoryWire,
+    exchange_while_paused,
+)
 from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
@@ -161,26 +165,11 @@ class MemoryLink:
 
     def send(self, messages: Iterable[mavlink.MAVLink_message], step: Step) -> None:
         """Ground-station messages to the vehicle; its answers go back through ``step``."""
-        now = self.link_time_s()
-        outgoing: list = []
-        for msg in messages:
-            received = as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
-            self.log.append((round(now * 1e6), received))
-            outgoing += self.node.handle_gcs(received, now)
-        self._to_ground(outgoing, step, now)
+        self._wire(step).to_vehicle(messages, self.link_time_s())
 
-    def _to_ground(self, outgoing: list, step: Step, now: float) -> None:
-        while outgoing:
-            replies: list = []
-            for item in outgoing:
-                msg = with_header(item.message, self._vehicle, COMPONENT_ID)
-                self.log.append((round(now * 1e6), msg))
-                replies += step(msg, now)
-            outgoing = []
-            for msg in replies:
-                received = as_received(msg, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
-                self.log.append((round(now * 1e6), received))
-                outgoing += self.node.handle_gcs(received, now)
+    def _wire(self, step: Step) -> MemoryWire:
+        """The in-memory link to the ground station ``step``, logging every message."""
+        return MemoryWire(self.node, step, self.log)
 
     def run(
         self,
@@ -215,9 +204,10 @@ class MemoryLink:
         LinkDown
             Paused for MAX_PAUSED_EXCHANGES exchanges with the ground station still busy.
         """
+        wire = self._wire(step)
         if not self._started:
             self._started = True
-            self._to_ground(self.node.drain(), step, self.link_time_s())
+            wire.to_gcs(self.node.drain(), self.link_time_s())
         paused = 0
         internal, plant, node = self._internal, self.plant, self.node
         h_usec = self.scenario.h_usec
@@ -231,20 +221,20 @@ class MemoryLink:
                     internal.gps_disabled = _in_gnss_outage(self._gnss_windows, t_next)
                 internal.step_lockstep()
                 now = self.link_time_s()
-                self._to_ground(node.drain(), step, now)
+                wire.to_gcs(node.drain(), now)
                 self._steps_since_tick += 1
                 if self._steps_since_tick >= NODE_TICK_STEPS:
                     self._steps_since_tick = 0
-                    self._to_ground(node.tick(now), step, now)
-                self.send(step(None, now), step)
+                    wire.to_gcs(node.tick(now), now)
+                wire.to_vehicle(step(None, now), now)
                 if not internal.answer_due:
                     internal.accept(node.release_commands())
-                    self._to_ground(node.drain(), step, now)
+                    wire.to_gcs(node.drain(), now)
                 continue
             # an armed boat releases the step it held (the arm came in between)
             internal.accept(node.release_commands())
             if internal.answer_due:
-                self._to_ground(node.drain(), step, self.link_time_s())
+                wire.to_gcs(node.drain(), self.link_time_s())
                 continue
             if not busy():
                 raise LinkPaused(f"simulation paused at t={plant.time_s:.2f} s")
@@ -256,10 +246,7 @@ class MemoryLink:
                 )
             self._pause_offset_s += PAUSE_TICK_S
             now = self.link_time_s()
-            self._to_ground(node.tick(now), step, now)
-            self.send(step(None, now), step)
-            internal.accept(node.release_commands())
-            self._to_ground(node.drain(), step, now)
+            exchange_while_paused(internal, wire, lambda t: step(None, t), now)
         return True
 
     def truth_rows(self) -> np.ndarray:
