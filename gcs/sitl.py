@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
-from gcs.mission_file import MissionFileError, read_mission_file
+from gcs.mission_file import MissionFile, MissionFileError, read_mission_file
 from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
 from gcs.parent_death import die_with_parent
@@ -63,6 +63,7 @@ from plant.program_exit import exit_program
 if TYPE_CHECKING:
     import numpy as np
 
+    from gcs.run_sequence import RunPlan, RunResult
     from plant.scenario import Scenario
 
 #: Wall-clock grace for a subprocess to stop after SIGTERM [s].
@@ -244,36 +245,14 @@ def run_sitl(
     SitlError
         Bad controller, file or scenario, or a program that would not start.
     """
-    if controller not in COURSE_CONTROLLER_VALUES:
-        raise SitlError(
-            f"controller {controller!r}: expected one of {', '.join(COURSE_CONTROLLER_VALUES)}"
-        )
-    try:
-        mission = read_mission_file(mission_path)
-    except (MissionFileError, OSError) as err:
-        raise SitlError(str(err)) from err
-    if not mission.mission:
-        raise SitlError(f"{mission_path}: no mission items to fly")
-    if seed is not None and seed < 0:
-        raise SitlError(f"seed {seed!r}: expected an integer >= 0")
-    if plant not in PLANT_MODES:
-        raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
-    try:
-        faults_per_link(list(link_faults), ("plant", "gcs"))  # a bad spec fails here
-        key = load_signing_key(signing_key_file, signing_passphrase_file)
-    except (LinkFaultsError, SigningKeyError) as err:
-        raise SitlError(str(err)) from err
-    if plant == "internal" and "plant" in named_links(list(link_faults)):
-        raise SitlError("--link-faults plant: --plant internal has no plant link")
+    mission = _checked_mission(mission_path, controller, seed, plant)
+    autopilot_args, key = _link_options(
+        link_faults, plant, signing_key_file, signing_passphrase_file
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
-    autopilot_args = [f"--link-faults={spec}" for spec in link_faults]
-    if signing_key_file is not None:
-        autopilot_args += ["--signing-key", str(signing_key_file)]
-    if signing_passphrase_file is not None:
-        autopilot_args += ["--signing-passphrase-file", str(signing_passphrase_file)]
     obstacles_path = out / "obstacles.csv"
     programs = program_commands(
         scenario,
@@ -304,26 +283,8 @@ def run_sitl(
             # While the programs start: the scenario (the programs read the same file and
             # stop on the same error) and the ground-station driver.
             from gcs.run_mission import open_vehicle_link, run_mission_on
-            from gcs.run_sequence import RunPlan
-            from plant.scenario import ScenarioError, load_scenario
 
-            try:
-                scen = load_scenario(scenario)
-            except (ScenarioError, OSError) as err:
-                raise SitlError(str(err)) from err
-            if seed is not None:
-                scen = scen.with_overrides(seed=seed)
-            if timeout_s is None:
-                timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
-            plan = RunPlan(
-                tuple(mission.mission),
-                tuple(mission.fence),
-                tuple(mission.rally),
-                parameters=parameters,
-                timeout_s=timeout_s,
-                arm_retry_s=ARM_RETRY_S,
-                arm_attempts=math.ceil(READY_TIMEOUT_S / ARM_RETRY_S),
-            )
+            scen, plan = _scenario_and_plan(scenario, seed, mission, parameters, timeout_s)
             # Bound before the autopilot is ready: its first HEARTBEAT waits in the socket
             # rather than being lost, which would cost the run a heartbeat period.
             link = logs.enter_context(
@@ -339,30 +300,145 @@ def run_sitl(
         finally:
             for process in processes:  # the autopilot first: the plant waits for it
                 stop_program(process)
+    return _write_outputs(
+        out, Path(mission_path).name, mission, scen, controller, result, wall, plots=plots
+    )
+
+
+def _checked_mission(
+    mission_path: str | os.PathLike[str], controller: str, seed: int | None, plant: str
+) -> MissionFile:
+    """The mission file to fly, once the controller, seed and plant mode are known good
+    (:func:`run_sitl`'s arguments).
+
+    Raises
+    ------
+    SitlError
+        A bad controller, an unreadable mission or one without items, a negative seed, an
+        unknown plant mode.
+    """
+    if controller not in COURSE_CONTROLLER_VALUES:
+        raise SitlError(
+            f"controller {controller!r}: expected one of {', '.join(COURSE_CONTROLLER_VALUES)}"
+        )
+    try:
+        mission = read_mission_file(mission_path)
+    except (MissionFileError, OSError) as err:
+        raise SitlError(str(err)) from err
+    if not mission.mission:
+        raise SitlError(f"{mission_path}: no mission items to fly")
+    if seed is not None and seed < 0:
+        raise SitlError(f"seed {seed!r}: expected an integer >= 0")
+    if plant not in PLANT_MODES:
+        raise SitlError(f"plant {plant!r}: expected one of {', '.join(PLANT_MODES)}")
+    return mission
+
+
+def _link_options(
+    link_faults: Sequence[str],
+    plant: str,
+    signing_key_file: Path | None,
+    signing_passphrase_file: Path | None,
+) -> tuple[list[str], bytes | None]:
+    """The autopilot's options for its links' faults and signing, and the signing key of
+    this ground station (None: unsigned); :func:`run_sitl`'s arguments.
+
+    Raises
+    ------
+    SitlError
+        A bad fault spec, an unreadable key, or plant faults without a plant link.
+    """
+    try:
+        faults_per_link(list(link_faults), ("plant", "gcs"))  # a bad spec fails here
+        key = load_signing_key(signing_key_file, signing_passphrase_file)
+    except (LinkFaultsError, SigningKeyError) as err:
+        raise SitlError(str(err)) from err
+    if plant == "internal" and "plant" in named_links(list(link_faults)):
+        raise SitlError("--link-faults plant: --plant internal has no plant link")
+    autopilot_args = [f"--link-faults={spec}" for spec in link_faults]
+    if signing_key_file is not None:
+        autopilot_args += ["--signing-key", str(signing_key_file)]
+    if signing_passphrase_file is not None:
+        autopilot_args += ["--signing-passphrase-file", str(signing_passphrase_file)]
+    return autopilot_args, key
+
+
+def _scenario_and_plan(
+    scenario: str | os.PathLike[str],
+    seed: int | None,
+    mission: MissionFile,
+    parameters: dict[str, float],
+    timeout_s: float | None,
+) -> tuple[Scenario, RunPlan]:
+    """The scenario as the programs read it (the same file, the same seed) and the ground
+    station's plan (:func:`run_sitl`'s arguments; the timeout from the mission when None).
+
+    Raises
+    ------
+    SitlError
+        An unreadable or invalid scenario (the programs stop on the same error).
+    """
+    from gcs.run_sequence import RunPlan
+    from plant.scenario import ScenarioError, load_scenario
+
+    try:
+        scen = load_scenario(scenario)
+    except (ScenarioError, OSError) as err:
+        raise SitlError(str(err)) from err
+    if seed is not None:
+        scen = scen.with_overrides(seed=seed)
+    if timeout_s is None:
+        timeout_s = mission_timeout_s(mission.mission, parameters, scenario=scen)
+    plan = RunPlan(
+        tuple(mission.mission),
+        tuple(mission.fence),
+        tuple(mission.rally),
+        parameters=parameters,
+        timeout_s=timeout_s,
+        arm_retry_s=ARM_RETRY_S,
+        arm_attempts=math.ceil(READY_TIMEOUT_S / ARM_RETRY_S),
+    )
+    return scen, plan
+
+
+def _write_outputs(
+    out: Path,
+    mission_name: str,
+    mission: MissionFile,
+    scen: Scenario,
+    controller: str,
+    result: RunResult,
+    wall_s: float,
+    *,
+    plots: bool,
+) -> dict[str, object]:
+    """The run's summary (also ``summary.json``) and figures into ``out``, from the truth
+    and obstacle logs the plant wrote there, both cut at the mission's completion."""
     from gcs.docking_metrics import load_impacts
     from gcs.log_end import end_logs_at
     from gcs.summary import summarize
     from plant.obstacles import load_obstacle_log
 
+    truth_path, obstacles_path = out / "truth.csv", out / "obstacles.csv"
     if result.completed and result.t_complete_s is not None:
         end_logs_at((truth_path, obstacles_path), result.t_complete_s)
     rows = truth_rows(truth_path)
     obstacle_rows = load_obstacle_log(obstacles_path)
     summary = summarize(
         impacts_mps=load_impacts(truth_path),
-        mission_name=Path(mission_path).name,
+        mission_name=mission_name,
         mission_items=mission.mission,
         scenario=scen,
         controller=controller,
         seed=scen.seed,
         result=result,
         truth_rows=rows,
-        wall_s=wall,
+        wall_s=wall_s,
         obstacle_rows=obstacle_rows,
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if plots:
-        plot_outputs(out, mission.mission, scen, rows, result, tlog_path, obstacle_rows)
+        plot_outputs(out, mission.mission, scen, rows, result, out / "run.tlog", obstacle_rows)
     return summary
 
 
