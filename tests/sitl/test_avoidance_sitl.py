@@ -1,6 +1,7 @@
-"""Obstacle avoidance in SITL over UDP: the thesis mission with obstacles known only as
-fence exclusion circles (a QGroundControl .plan), an inclusion boundary, and a way blocked
-entirely; judged from the plant's true track."""
+"""Obstacle avoidance in SITL over UDP, each controller: the thesis mission with obstacles
+known only as fence exclusion circles (a QGroundControl .plan) or only by the radar, an
+inclusion boundary, an obstacle moving across the path, and a way blocked entirely; judged
+from the plant's true track."""
 
 from __future__ import annotations
 
@@ -83,10 +84,14 @@ def _texts_and_modes(out: Path) -> tuple[list[str], list[int]]:
     return texts, modes
 
 
-@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+CONTROLLERS = ["pid", "pidsmc", "stc"]
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
 def test_thesis_mission_around_three_fence_circles(tmp_path: Path, controller: str) -> None:
     plan = _plan(tmp_path / "thesis.plan", [_circle(k, *o) for k, o in enumerate(OBSTACLES)])
-    s = run_sitl(plan, SCENARIO, controller, tmp_path / "run", quiet=True, plots=False)
+    empty = _radar_scenario(tmp_path / "no_obstacles.toml", [])  # known only as fence circles
+    s = run_sitl(plan, empty, controller, tmp_path / "run", quiet=True, plots=False)
     assert s["completed"], s["reason"]
     assert s["waypoints_reached"] == [1, 2, 3, 4, 5, 6]
     track = _track(tmp_path / "run")
@@ -97,7 +102,8 @@ def test_thesis_mission_around_three_fence_circles(tmp_path: Path, controller: s
     assert sum(t.startswith("Replan ") for t in texts) >= 3
 
 
-def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path) -> None:
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path, controller: str) -> None:
     # a corridor around the first legs, with an obstacle that leaves a detour only on its
     # west side; the mission ends at seq 3 (70, 20), inside the corridor
     corridor = [(-5.0, 23.0), (-5.0, 36.0), (40.0, 33.0), (75.0, 27.0), (75.0, 12.0),
@@ -106,9 +112,8 @@ def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path) -> None:
     mission = read_mission_file(MISSION).mission[:4]
     write_mission_file(tmp_path / "c.plan", MissionFile(mission=mission, fence=tuple(fence)))
     s = run_sitl(
-        tmp_path / "c.plan", SCENARIO, "stc", tmp_path / "run", quiet=True, plots=False,
-        plant="internal",
-    )  # fmt: skip
+        tmp_path / "c.plan", SCENARIO, controller, tmp_path / "run", quiet=True, plots=False
+    )
     assert s["completed"], s["reason"]
     track = _track(tmp_path / "run")
     inside = PackedObstacles.build((), (), (np.array(corridor),))
@@ -117,7 +122,10 @@ def test_the_inclusion_boundary_is_never_crossed(tmp_path: Path) -> None:
     assert np.hypot(track[:, 0] - 45.0, track[:, 1] - 26.0).min() > 2.5
 
 
-def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(tmp_path: Path) -> None:
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(
+    tmp_path: Path, controller: str
+) -> None:
     # a wall across a corridor, between the second and the third waypoint
     corridor = [(-5.0, 15.0), (-5.0, 40.0), (80.0, 40.0), (80.0, 15.0)]
     wall = [(40.0, 10.0), (40.0, 45.0), (43.0, 45.0), (43.0, 10.0)]
@@ -125,8 +133,8 @@ def test_a_way_blocked_entirely_ends_in_hold_with_the_reason(tmp_path: Path) -> 
     mission = read_mission_file(MISSION).mission[:4]
     write_mission_file(tmp_path / "b.plan", MissionFile(mission=mission, fence=tuple(fence)))
     s = run_sitl(
-        tmp_path / "b.plan", SCENARIO, "pid", tmp_path / "run", quiet=True, plots=False,
-        plant="internal", timeout_s=60.0,
+        tmp_path / "b.plan", SCENARIO, controller, tmp_path / "run", quiet=True, plots=False,
+        timeout_s=60.0,
     )  # fmt: skip
     assert not s["completed"]
     # the run ends when the vehicle says the mission will not go on, not at its timeout
@@ -162,7 +170,7 @@ def _true_clearance(out: Path) -> np.ndarray:
     return (np.hypot(x[:, None] - north, y[:, None] - east) - radius).min(axis=0)
 
 
-@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+@pytest.mark.parametrize("controller", CONTROLLERS)
 def test_thesis_mission_around_three_radar_obstacles(tmp_path: Path, controller: str) -> None:
     scenario = _radar_scenario(
         tmp_path / "radar.toml",
@@ -177,14 +185,17 @@ def test_thesis_mission_around_three_radar_obstacles(tmp_path: Path, controller:
     assert s["replans"] >= 3
 
 
-def test_an_obstacle_moving_across_the_path_is_avoided(tmp_path: Path) -> None:
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_an_obstacle_moving_across_the_path_is_avoided(tmp_path: Path, controller: str) -> None:
     # on the third leg (70, 20) -> (110, 20): from the east at 0.3 m/s, on the path at about
     # the time the boat comes by
     crossing = {"north_m": 95.0, "east_m": 50.0, "radius_m": 2.5, "east_mps": -0.3}
     scenario = _radar_scenario(tmp_path / "moving.toml", [crossing])
     mission = read_mission_file(MISSION).mission[:5]
     write_mission_file(tmp_path / "m.plan", MissionFile(mission=mission))
-    s = run_sitl(tmp_path / "m.plan", scenario, "stc", tmp_path / "run", quiet=True, plots=False)
+    s = run_sitl(
+        tmp_path / "m.plan", scenario, controller, tmp_path / "run", quiet=True, plots=False
+    )
     assert s["completed"], s["reason"]
     assert s["collisions"] == 0 and s["min_clearance_m"] > 0.0
     assert _true_clearance(tmp_path / "run").min() > 0.0
