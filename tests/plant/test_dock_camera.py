@@ -134,3 +134,14 @@ def test_scenario_dock_camera_and_quay_keys(tmp_path):
     path.write_text("[dock]\nnorth_m = 1.0\neast_m = 0.0\nquay_offset_m = 0.0\n")
     with pytest.raises(ScenarioError, match=r"dock: .*quay_offset_m: expected > 0"):
         load_scenario(path)
+
+
+def test_frames_lost_at_random_at_the_dropout_rate_the_same_for_a_seed():
+    params = DockCameraParameters(dropout_probability=0.3)
+
+    def lost(seed: int) -> list[bool]:
+        camera = DockCamera(params, DOCK, np.random.default_rng(seed))
+        return [camera.observe(3_000_000, 170.0, 10.0, 0.0, 0.0) is None for _ in range(2000)]
+
+    assert sum(lost(5)) / 2000 == pytest.approx(0.3, abs=0.03)
+    assert lost(5) == lost(5) and lost(5) != lost(6)
