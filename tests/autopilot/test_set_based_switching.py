@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.avoidance.set_based_switching import in_tangent_cone, sigma_and_rate
+from autopilot.avoidance.set_based_switching import (
+    first_conflict,
+    in_tangent_cone,
+    mode_change_radius,
+    sigma_and_rate,
+)
 
 R_O, R_M = 2.5, 10.0
 
@@ -43,3 +48,30 @@ def test_bad_radii_are_refused():
         in_tangent_cone(5.0, 0.0, 3.0, 3.0)
     with pytest.raises(ValueError, match="sigma="):
         in_tangent_cone(math.nan, 0.0, R_O, R_M)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_compiled_check_picks_the_first_obstacle_the_law_says_to_avoid(seed):
+    # first_conflict is what the autopilot runs at every check: for random boats and moving
+    # obstacles it names the first row for which in_tangent_cone says leave path following
+    rng = np.random.default_rng(seed)
+    rm_factor, margin, lookahead = 4.0, 1.29, 2.5
+    for _ in range(500):
+        k = int(rng.integers(1, 5))
+        circles = np.zeros((k, 6))
+        circles[:, 0:2] = rng.uniform(-25.0, 25.0, (k, 2))
+        circles[:, 2] = rng.uniform(1.0, 4.0, k)
+        circles[:, 3] = 1.0
+        circles[:, 4:6] = rng.uniform(-0.5, 0.5, (k, 2))
+        boat, velocity = rng.uniform(-5.0, 5.0, 2), rng.uniform(-1.5, 1.5, 2)
+        expected = -1
+        for row, (n, e, r, _, vn, ve) in enumerate(circles):
+            sigma, rate = sigma_and_rate(tuple(boat), tuple(velocity), (n, e), (vn, ve))
+            r_m = mode_change_radius(r, rm_factor, margin, lookahead)
+            if not in_tangent_cone(sigma, rate, r, r_m):
+                expected = row
+                break
+        got = first_conflict(circles, *boat, *velocity, rm_factor, margin, lookahead)
+        assert got == expected
+    bad = np.array([[10.0, 0.0, 0.0, 1.0, 0.0, 0.0]])  # R_o = 0
+    assert first_conflict(bad, 0.0, 0.0, 1.0, 0.0, rm_factor, margin, lookahead) == -2
