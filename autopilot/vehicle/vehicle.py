@@ -1428,6 +1428,14 @@ class Vehicle:
                 route_index = path_index - self._route_offset
                 if 0 <= route_index < len(self._route):
                     target = self._route[route_index]
+                    if target.berth and self._berth_leg is not None:
+                        # a berth leg ends docked, not at the acceptance radius: an obstacle
+                        # kept the docking from taking over on the way, so it does here
+                        _, start = self._berth_leg
+                        self._berth_leg = None
+                        self.avoidance.reset()
+                        self._begin_docking(target, start)
+                        return
                     self.events.append(ItemReached(target.seq))
                     if route_index + 1 < len(self._route):
                         self._activate(route_index + 1)

@@ -433,6 +433,35 @@ def test_study_run_5_replans_past_an_obstacle_seen_too_large_before_the_berth_an
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize(
+    ("run", "controller", "V_c0_mps", "beta_c0_deg"),
+    [
+        # two touching obstacles 14-19 m before the berth, seen from the side as one circle
+        # growing to r 19.7 m: 'Dock failed: approach line blocked', HOLD
+        (618, "pidsmc", 0.161, -160.6),
+        # three in a row beside the path joined into one circle of r 43 m behind the middle
+        # one: 'No path: the boat is enclosed by obstacles', HOLD
+        (643, "stc", 0.434, -69.1),
+        # an obstacle 16-17 m before the berth, 0.44-0.49 m/s from ahead: each retry began
+        # going astern, learnt the reversal as a crab angle of 20-35 deg and aborted
+        (335, "pidsmc", 0.489, 147.9),
+        (590, "stc", 0.436, -156.1),
+        # two obstacles 10-13 m before the berth: the way in, found blocked, went back to
+        # path following, which reached the berth at the acceptance radius and ended the
+        # mission 4 m short of it, undocked
+        (284, "pidsmc", 0.242, -117.6),
+    ],
+)
+def test_study_runs_with_obstacles_near_the_berth_dock_without_touching_them(
+    run, controller, V_c0_mps, beta_c0_deg
+):
+    row = _study_run(run, controller, V_c0_mps, beta_c0_deg)
+    assert row["collisions"] == 0 and row["min_clearance_m"] > 1.0
+    assert row["docked"] == 1, row["reason"]
+    assert row["dock_position_error_m"] <= 0.2 and row["dock_heading_error_deg"] <= 5.0
+
+
+@pytest.mark.slow
 def test_the_path_following_errors_end_where_the_docking_begins():
     # Table B.1 measures path following: two flights that differ only in their docking
     # (DOCK_SPEED) give the same errors; the docking's slow crabbing approach is left out
