@@ -616,6 +616,17 @@ class UdpLink:
         self.conn.send_all(step(msg, time.monotonic()))
         return True
 
+    def _await_plant(self, step: Step, until_s: float) -> None:
+        """While the plant runs a slice: sleep until its control link reports or ``until_s``
+        [monotonic] passes, then take in every vehicle message that came meanwhile (and the
+        timer tick). Not woken by each of the vehicle's datagrams, the ground station leaves
+        both cores to the lockstep, and the autopilot's sends to it wake nobody."""
+        wait = max(0.0, min(until_s, self._next_tick) - time.monotonic())
+        if select.select([self._ctl], [], [], wait)[0]:
+            self._control_read()
+        while self._serve_once(step, 0.0):
+            pass
+
     def _advance_to(self, target_usec: int, step: Step, busy: Callable[[], bool]) -> bool:
         """Let the plant run until it has sent the step at or after ``target_usec`` and holds,
         then make sure every message of that stretch is in; False if the autopilot paused
@@ -659,7 +670,7 @@ class UdpLink:
             if now - sent > CONTROL_RESEND_S * 5:
                 self._control_send(request)  # lost on the way (it is idempotent)
                 sent = now
-            self._serve_once(step, now + UDP_TICK_S)
+            self._await_plant(step, now + UDP_TICK_S)
         self._barrier(step)
         self.sim_time_usec = held
         return True
