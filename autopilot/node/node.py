@@ -95,6 +95,11 @@ from plant.hil import (
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 _FLOAT32 = struct.Struct("<ff")
+#: The most silence of the plant one check of FS_PLANT_TIMEOUT counts, as a fraction of that
+#: timeout: a longer gap between two checks is the autopilot's own stall (a loaded machine, a
+#: paused VM), in which the plant may have been held up as long as we were and its keep-alive
+#: may be waiting to be sent; a lost plant is reported after several checks of our own.
+PLANT_SILENCE_PER_CHECK = 0.25
 #: A radar scan that saw nothing (every sector beyond max_distance or not covered).
 _NOTHING_SEEN = np.zeros(0)
 #: HIL_GPS fixes beyond this latitude [deg] are refused (and those far from the origin,
@@ -266,8 +271,12 @@ class AutopilotNode:
         self._link_schedule = TelemetrySchedule()
         self._time_usec_at_tick = -2
         # plant link: a current sensor step since the last tick; the link time of the last
+        # tick that found one, of the last check, and the silence counted since (see
+        # _check_plant)
         self._plant_stepped = False
         self._plant_heard_s: float | None = None
+        self._plant_checked_s = 0.0
+        self._plant_silence_s = 0.0
         self._plant_lost = False
         self._time_mark_due = False
         self._statustext_id = 0
@@ -485,21 +494,26 @@ class AutopilotNode:
 
     def _check_plant(self, link_time_s: float) -> None:
         """FS_PLANT_TIMEOUT on the link clock: no sensor step while the plant does not wait
-        for an answer of ours (lockstep pause) is a lost plant link."""
+        for an answer of ours (lockstep pause) is a lost plant link. The silence is counted
+        on our own running time: each check while the plant owes us a step adds the link
+        time since the last check, but at most PLANT_SILENCE_PER_CHECK of the timeout (a
+        held plant's keep-alive, one every ``plant.process.RESEND_PERIOD_S``, does not come
+        while the machine starves us both)."""
+        timeout_s = self.vehicle.config.failsafe.plant_timeout_s
+        gap_s = link_time_s - self._plant_checked_s
+        self._plant_checked_s = link_time_s
         if self._plant_stepped or self._plant_heard_s is None:
             self._plant_stepped = False
+            self._plant_silence_s = 0.0
             if self.time_usec >= 0:
                 self._plant_heard_s = link_time_s
             return
-        withheld = self._answered_usec != self.time_usec
-        silent = link_time_s - self._plant_heard_s
-        if (
-            not self._plant_lost
-            and not withheld
-            and silent > self.vehicle.config.failsafe.plant_timeout_s
-        ):
+        if self._answered_usec != self.time_usec:
+            return  # withheld: the plant waits for us, its silence is ours
+        self._plant_silence_s += min(max(gap_s, 0.0), PLANT_SILENCE_PER_CHECK * timeout_s)
+        if not self._plant_lost and self._plant_silence_s > timeout_s:
             self._plant_lost = True
-            self.vehicle.plant_lost(silent)
+            self.vehicle.plant_lost(link_time_s - self._plant_heard_s)
 
     def _plant_runs_free(self) -> None:
         """The plant stepped on without the answer we withheld: it does not wait for us."""

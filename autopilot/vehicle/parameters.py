@@ -1004,8 +1004,9 @@ def _failsafe_specs() -> list[ParameterSpec]:
         ),
         ParameterSpec(
             "FS_PLANT_TIMEOUT", _R, 0.5, 0.1, 10.0, "s",
-            "Plant link failsafe: no sensor step from the plant for this long (link clock),"
-            " while it is not waiting for our answer, is reported as a lost plant link. A"
+            "Plant link failsafe: no sensor step from the plant for this long (link clock,"
+            " counted on the autopilot's own running time: a check adds at most a quarter of"
+            " it), while it is not waiting for our answer, is reported as a lost plant link. A"
             " plant whose time then goes back has restarted: navigation is reset and the boat"
             " holds until navigation is ready again (then FS_CLEAR_ACTION).",
             config="failsafe.plant_timeout_s",

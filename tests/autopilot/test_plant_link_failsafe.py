@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from autopilot.node.node import AutopilotNode
+from autopilot.node.process import TICK_S
 from autopilot.vehicle.modes import Mode
 from plant.hil import sensor_messages
 from plant.scenario import load_scenario
@@ -22,6 +23,18 @@ def _texts(node: AutopilotNode, outgoing: list | None = None) -> list[str]:
             else:
                 texts.append(o.message.text)
     return texts
+
+
+def _ticks(node: AutopilotNode, start_s: float, end_s: float) -> list[tuple[float, str]]:
+    """(link time, text) of the STATUSTEXTs of the node's timer, called every TICK_S (as
+    otter-autopilot calls it) from ``start_s`` to ``end_s`` [s of link clock] with nothing
+    from the plant."""
+    out: list[tuple[float, str]] = []
+    k = 0
+    while (t := start_s + k * TICK_S) <= end_s + 1e-9:
+        out += [(t, text) for text in _texts(node, node.tick(t))]
+        k += 1
+    return out
 
 
 def _armed_node_and_plant(steps: int = 100) -> tuple[AutopilotNode, PlantSim, object, list[str]]:
@@ -46,18 +59,40 @@ def test_a_silent_plant_is_reported_lost_after_fs_plant_timeout_and_regained():
     node, plant, out, texts = _armed_node_and_plant()
     now = plant.time_s
     assert not any("Plant" in text for text in texts)
-    assert _texts(node, node.tick(now + 0.3)) == [] and not node.vehicle.in_failsafe
-    # FS_PLANT_TIMEOUT 0.5 s of link clock without a sensor step (the last at now - 0.02)
-    assert _texts(node, node.tick(now + 0.55)) == ["Plant link lost: no sensor data for 0.6 s"]
+    assert _ticks(node, now, now + 0.45) == [] and not node.vehicle.in_failsafe
+    # FS_PLANT_TIMEOUT 0.5 s of link clock without a sensor step (the last tick that heard
+    # one at now - 0.02), within one tick of the timer
+    assert _ticks(node, now + 0.5, now + 0.55) == [
+        (now + 0.5, "Plant link lost: no sensor data for 0.5 s")
+    ]
     assert node.plant_link_lost and node.vehicle.in_failsafe
     assert node.heartbeat().system_status == 5  # MAV_STATE_CRITICAL
-    assert _texts(node, node.tick(now + 5.0)) == []  # said once
+    assert _ticks(node, now + 0.6, now + 5.0) == []  # said once
     # the same plant goes on (its time continues): regained, the mode stays as it was
     answer = node.handle_plant_messages(sensor_messages(out.imu, out.gnss))
     assert answer is not None and answer.time_usec == plant.time_usec
     assert "Plant link regained" in _texts(node)
     assert not node.plant_link_lost and not node.vehicle.in_failsafe
     assert node.vehicle.mode is Mode.HOLD
+
+
+def test_a_stall_of_the_autopilot_itself_does_not_make_a_late_plant_lost():
+    # A loaded machine (or a paused VM) holds up the autopilot and the plant alike: the next
+    # check of the timer comes 2 s after the last, before the plant's step that was due
+    node, plant, out, _ = _armed_node_and_plant()
+    now = plant.time_s
+    assert _ticks(node, now + 2.0, now + 2.2) == []
+    assert not node.plant_link_lost
+    # the plant's step comes in then: answered, nothing reported
+    assert node.handle_plant_messages(sensor_messages(out.imu, out.gnss)) is not None
+    assert _ticks(node, now + 2.25, now + 2.6) == [] and not node.plant_link_lost
+    # a plant that stays silent while the autopilot runs is lost FS_PLANT_TIMEOUT later
+    # (0.5 s), however long the stall before: within 1 s
+    node, plant, out, _ = _armed_node_and_plant()
+    now = plant.time_s
+    lost = _ticks(node, now + 2.0, now + 3.0)
+    assert [text for _, text in lost] == ["Plant link lost: no sensor data for 2.4 s"]
+    assert 2.3 < lost[0][0] - now < 2.5
 
 
 def test_a_plant_waiting_for_our_answer_is_not_lost():
@@ -87,7 +122,7 @@ def test_a_restarted_plant_resets_navigation_holds_then_loiters_once_ready():
     node, plant, _, _ = _armed_node_and_plant()
     node.vehicle.set_mode(Mode.AUTO)  # no mission: refused, the boat stays in HOLD
     last_s = plant.time_s
-    assert _texts(node, node.tick(last_s + 0.6))[-1].startswith("Plant link lost")
+    assert _ticks(node, last_s, last_s + 0.6)[-1][1].startswith("Plant link lost")
     # a new plant process: the same world from t = 0
     plant = PlantSim(load_scenario(SCENARIO))
     out = plant.initial_output
