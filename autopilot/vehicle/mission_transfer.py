@@ -12,7 +12,7 @@ States (all transitions are in :meth:`MissionTransfer.handle` and :meth:`Mission
 
     IDLE --COUNT(n>0)--> RECEIVING --last item, valid--> IDLE (plan swapped, ACK ACCEPTED)
                                    --last item, invalid--> IDLE (old plan, ACK <error>)
-                                   --5 retries timed out--> IDLE (ACK OPERATION_CANCELLED)
+                                   --item_max_retries re-requests timed out--> IDLE (ACK CANCELLED)
                                    --error ACK from partner--> IDLE (partner cancelled)
     IDLE --REQUEST_LIST(n>0)--> SENDING --last item sent / ACK / idle timeout--> IDLE
 
@@ -81,17 +81,19 @@ class TransferTiming:
     ----------
     default_timeout_s : float
         Wait for a reply to a non-item message (MISSION_COUNT, MISSION_REQUEST_LIST,
-        MISSION_CLEAR_ALL, and the first item after MISSION_COUNT) [s], > 0. Default 1.5
-        (spec).
+        MISSION_CLEAR_ALL) [s], > 0. Default 1.5 (spec).
     item_timeout_s : float
-        Wait for the next item (or request) once items flow [s], > 0. Default 0.25 (spec).
+        Wait for an item (the first after MISSION_COUNT too: the vehicle waits for a
+        MISSION_ITEM_INT it requested) or for the next request once items flow [s], > 0.
+        Default 0.25 (spec).
     max_retries : int
         Re-sends of a non-item message before the operation is given up, >= 0. Default 5
         (spec).
     item_max_retries : int
-        Re-sends while items flow, >= 0. Default 20, i.e. 5 s of silence, which is what PX4
-        does (re-request every 250 ms until its 5 s protocol timeout): 5 retries of 250 ms
-        give up after 1.5 s, which loses about 3 % of 20-item uploads at 30 % packet loss.
+        Re-sends of an item request, the first item's too, >= 0. Default 20, i.e. 5 s of
+        silence, which is what PX4 does (re-request every 250 ms until its 5 s protocol
+        timeout): 5 retries of 250 ms give up after 1.5 s, which loses about 3 % of 20-item
+        uploads at 30 % packet loss.
     """
 
     default_timeout_s: float = 1.5
@@ -295,7 +297,7 @@ class MissionTransfer:
         """
         state = self._state
         if isinstance(state, Receiving) and now_s >= state.deadline_s:
-            if state.retries >= self.timing.retries(item=state.next_seq > 0):
+            if state.retries >= self.timing.item_max_retries:
                 self._state = Idle()
                 return [
                     self._ack(
@@ -303,7 +305,7 @@ class MissionTransfer:
                     )
                 ]
             self._state = replace(
-                state, retries=state.retries + 1, deadline_s=now_s + self._item_wait(state)
+                state, retries=state.retries + 1, deadline_s=now_s + self.timing.item_timeout_s
             )
             return [self._request(state.partner, state.mission_type, state.next_seq)]
         if isinstance(state, Sending) and now_s >= state.deadline_s:
@@ -311,10 +313,6 @@ class MissionTransfer:
         return []
 
     # ------------------------------------------------------------------ upload
-    def _item_wait(self, state: Receiving) -> float:
-        # The first item may take the ground station a while; later ones come fast.
-        return self.timing.timeout_s(item=state.next_seq > 0)
-
     def _start_upload(
         self, count: int, mission_type: int, sender: tuple[int, int], now_s: float
     ) -> list[Outgoing]:
@@ -335,7 +333,7 @@ class MissionTransfer:
             count=count,
             next_seq=0,
             partner=sender,
-            deadline_s=now_s + self.timing.default_timeout_s,
+            deadline_s=now_s + self.timing.item_timeout_s,
             retries=0,
         )
         return [self._request(sender, mission_type, 0)]
@@ -368,7 +366,7 @@ class MissionTransfer:
         if msg.seq != state.next_seq:
             # Out of order or a duplicate: drop it and ask again for the expected one
             # (spec). The partner is evidently alive, so the retry budget starts afresh.
-            self._state = replace(state, retries=0, deadline_s=now_s + self._item_wait(state))
+            self._state = replace(state, retries=0, deadline_s=now_s + self.timing.item_timeout_s)
             return [self._request(sender, state.mission_type, state.next_seq)]
         try:
             item = MissionItem.from_message(msg)

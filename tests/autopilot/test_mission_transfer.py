@@ -240,16 +240,16 @@ def test_item_timeouts_rerequest_then_cancel_and_keep_the_old_plan(vehicle):
     gcs = Gcs(vehicle)
     gcs.now = 100.0
     gcs.count(3)  # at t = 100.01
-    # first item: re-requested every 1.5 s, 5 times (spec defaults)
+    # first item: a mission item, re-requested every 250 ms (spec), 20 times (5 s)
     resent = []
     t = 100.0
     while isinstance(vehicle.state, Receiving) and vehicle.state.next_seq == 0 and t < 120:
         t += 0.001
         resent += [(t, o.message) for o in vehicle.tick(t)]
     times = [when for when, _ in resent]
-    assert [m.get_type() for _, m in resent] == ["MISSION_REQUEST_INT"] * 5 + ["MISSION_ACK"]
-    assert times[0] == pytest.approx(100.01 + 1.5, abs=0.003)
-    assert times[-1] - times[0] == pytest.approx(5 * 1.5, abs=0.006)
+    assert [m.get_type() for _, m in resent] == ["MISSION_REQUEST_INT"] * 20 + ["MISSION_ACK"]
+    assert times[0] == pytest.approx(100.01 + 0.25, abs=0.003)
+    assert times[-1] - times[0] == pytest.approx(20 * 0.25, abs=0.03)
     assert resent[-1][1].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert vehicle.plan(MISSION) == old and isinstance(vehicle.state, Idle)
 

@@ -21,12 +21,17 @@ from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
 
 REPO = Path(__file__).resolve().parents[2]
 ROUNDS = 20
-#: MAVProxy needs its commands typed again after a lost MISSION_COUNT or REQUEST_LIST (some
-#: 30 s of wall time a round on a loaded machine): fewer rounds keep the suite's time.
-MAVPROXY_ROUNDS = 10
+MAVPROXY_ROUNDS = 20
 #: ``wp load`` typed at most this often a round: a try gets through with a probability of
 #: about 0.4 (count, last item or list lost), so 10 tries lose a round 0.6 % of the time.
 MAVPROXY_TRIES = 20
+#: Wall time for MAVProxy's "Requesting N waypoints" after ``wp list`` [s]: it sends
+#: MISSION_REQUEST_LIST once, so without it the request or the vehicle's MISSION_COUNT was
+#: lost and the command is typed again.
+LIST_START_S = 1.5
+#: Wall time for the items once MAVProxy has the count [s]: it re-requests missing items
+#: itself, every 2 s; typing ``wp list`` again would throw away the items it has.
+LIST_ITEMS_S = 20.0
 FAULTS = "gcs:loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
 START_TIMEOUT_S = 30.0
 #: The autopilots run without a state directory: the protocols over a poor link are what is
@@ -131,15 +136,19 @@ def _close(got, expected) -> bool:
 
 
 def _listed(console: MavproxyConsole, path: Path) -> list | None:
-    """``wp list`` (typed again while nothing comes back): the plan as MAVProxy got it and
-    saved it (``way.txt`` in its directory, copied to ``path``), None if it got none."""
+    """``wp list`` (typed again while MAVProxy gets no MISSION_COUNT): the plan as MAVProxy
+    got it and saved it (``way.txt`` in its directory, copied to ``path``), None if it got
+    none."""
     for _attempt in range(10):
         console.send("wp list")
-        match = _quietly(console, r"Saved (\d+) waypoints to (\S+)|Requesting 0 ", 4.0)
-        if match is None:
+        started = _quietly(console, r"Requesting (\d+) ", LIST_START_S)
+        if started is None:
             continue
-        if match.group(1) is None:
+        if started.group(1) == "0":
             return []
-        path.write_bytes(Path(match.group(2)).read_bytes())
+        saved = _quietly(console, r"Saved \d+ waypoints to (\S+)", LIST_ITEMS_S)
+        if saved is None:
+            continue
+        path.write_bytes(Path(saved.group(1)).read_bytes())
         return list(read_mission_file(path).mission)
     return None
