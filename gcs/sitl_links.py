@@ -12,7 +12,8 @@ autopilot node; they differ in who owns simulated time:
   The link clock is simulated time, plus 1 ms for every exchange while the simulation is
   paused (the autopilot's lockstep pause while disarmed), as in the Monte-Carlo.
 - :class:`UdpLink` (``plant="udp"``): ``otter-plant`` and ``otter-autopilot`` as their own
-  processes (the plant's HIL link over UDP, docs/design.md's three programs), the ground station a
+  processes, forked from this one with their modules loaded (:mod:`gcs.forked_program`;
+  the plant's HIL link over UDP, docs/design.md's three programs), the ground station a
   :class:`gcs.connection.VehicleConnection` on a free port. The plant runs in lockstep with
   its control link open (:mod:`plant.sim_control`), held from its first step, and the link
   owns simulated time as the memory link does: the plant holds between two waits (and while
@@ -51,8 +52,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from gcs.connection import VehicleConnection
+from gcs.forked_program import ForkedProgram, start_program
 from gcs.mavlink_wire import as_received
-from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
 from plant.hil import sensor_records
@@ -377,19 +378,14 @@ class UdpLink:
         )
         commands[0][0].append("--hold")  # simulated time runs only within waits
         self._plant_cmd = [arg for arg in commands[0][0] if arg != "--hold"]
-        self.processes: list[subprocess.Popen] = []
+        self.processes: list[ForkedProgram | subprocess.Popen] = []
         self._logs = []
         self._closed = False
         try:
             for cmd, log_name in commands:
                 log = open(run_dir / log_name, "w")  # noqa: SIM115 - closed in close()
                 self._logs.append(log)
-                self.processes.insert(
-                    0,
-                    subprocess.Popen(
-                        cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
-                    ),
-                )
+                self.processes.insert(0, start_program(cmd, log))
             self.first_heartbeat = self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
         except Exception as err:
             self.close()
@@ -736,9 +732,7 @@ class UdpLink:
         cmd[cmd.index("--control") + 1] = f"udpin:127.0.0.1:{self._ctl_port}"
         log = open(self.run_dir / f"plant-{self.restarts + 1}.log", "w")  # noqa: SIM115
         self._logs.append(log)
-        self.processes[-1] = subprocess.Popen(
-            [*cmd, "--hold"], stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
-        )
+        self.processes[-1] = start_program([*cmd, "--hold"], log)
         self._restart_seen = False
         self._gnss_windows.clear()
         self._gps_disabled = False
