@@ -13,7 +13,8 @@ autopilot node; they differ in who owns simulated time:
   The link clock is simulated time, plus 1 ms for every exchange while the simulation is
   paused (the autopilot's lockstep pause while disarmed), as in the Monte-Carlo.
 - :class:`UdpLink` (``plant="udp"``): ``otter-plant`` and ``otter-autopilot`` as their own
-  processes (the plant's HIL link over UDP, docs/design.md's three programs), the ground station a
+  processes, forked from this one with their modules loaded (:mod:`gcs.forked_program`;
+  the plant's HIL link over UDP, docs/design.md's three programs), the ground station a
   :class:`gcs.connection.VehicleConnection` on a free port. The plant runs in lockstep with
   its control link open (:mod:`plant.sim_control`), held from its first step, and the link
   owns simulated time as the memory link does: the plant holds between two waits (and while
@@ -53,13 +54,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import COMPONENT_ID, AutopilotNode
 from gcs.connection import VehicleConnection
+from gcs.forked_program import ForkedProgram, start_program
 from gcs.inprocess import (
     MAX_PAUSED_EXCHANGES,
     PAUSE_TICK_S,
     MemoryWire,
     exchange_while_paused,
 )
-from gcs.parent_death import die_with_parent
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
 from plant.hil_wire import drop_partial_frame
@@ -342,7 +343,7 @@ class UdpLink:
         )
         commands[0][0].append("--hold")  # simulated time runs only within waits
         self._plant_cmd = [arg for arg in commands[0][0] if arg != "--hold"]
-        self.processes: list[subprocess.Popen] = []
+        self.processes: list[ForkedProgram | subprocess.Popen] = []
         self._logs = []
         self._closed = False
         self.first_heartbeat = self._start_programs(commands)
@@ -370,12 +371,7 @@ class UdpLink:
             for cmd, log_name in commands:
                 log = open(self.run_dir / log_name, "w")  # noqa: SIM115 - closed in close()
                 self._logs.append(log)
-                self.processes.insert(
-                    0,
-                    subprocess.Popen(
-                        cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
-                    ),
-                )
+                self.processes.insert(0, start_program(cmd, log))
             return self.conn.wait_heartbeat(UDP_START_TIMEOUT_S)
         except Exception as err:
             self.close()
@@ -594,6 +590,17 @@ class UdpLink:
         self.conn.send_all(step(msg, time.monotonic()))
         return True
 
+    def _await_plant(self, step: Step, until_s: float) -> None:
+        """While the plant runs a slice: sleep until its control link reports or ``until_s``
+        [monotonic] passes, then take in every vehicle message that came meanwhile (and the
+        timer tick). Not woken by each of the vehicle's datagrams, the ground station leaves
+        both cores to the lockstep, and the autopilot's sends to it wake nobody."""
+        wait = max(0.0, min(until_s, self._next_tick) - time.monotonic())
+        if select.select([self._ctl], [], [], wait)[0]:
+            self._control_read()
+        while self._serve_once(step, 0.0):
+            pass
+
     def _advance_to(self, target_usec: int, step: Step, busy: Callable[[], bool]) -> bool:
         """Let the plant run until it has sent the step at or after ``target_usec`` and holds,
         then make sure every message of that stretch is in; False if the autopilot paused
@@ -637,7 +644,7 @@ class UdpLink:
             if now - sent > CONTROL_RESEND_S * 5:
                 self._control_send(request)  # lost on the way (it is idempotent)
                 sent = now
-            self._serve_once(step, now + UDP_TICK_S)
+            self._await_plant(step, now + UDP_TICK_S)
         self._barrier(step)
         self.sim_time_usec = held
         return True
@@ -703,9 +710,7 @@ class UdpLink:
         cmd[cmd.index("--control") + 1] = f"udpin:127.0.0.1:{self._ctl_port}"
         log = open(self.run_dir / f"plant-{self.restarts + 1}.log", "w")  # noqa: SIM115
         self._logs.append(log)
-        self.processes[-1] = subprocess.Popen(
-            [*cmd, "--hold"], stdout=log, stderr=subprocess.STDOUT, preexec_fn=die_with_parent
-        )
+        self.processes[-1] = start_program([*cmd, "--hold"], log)
         self._restart_seen = False
         self._gnss_windows.clear()
         self._gps_disabled = False
