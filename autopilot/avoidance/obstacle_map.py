@@ -324,9 +324,7 @@ def _object(
         if first[m] != first[k]:
             continue
         for p in range(lo[m], hi[m] + 1):
-            # the nearest surface in a sector lies on its ray closest to the centre
-            side = 0.0 if p == q else (0.5 if p < q else -0.5)
-            returns[n_returns, 0] = b_lo + (p - p_lo + side) * increment_rad
+            returns[n_returns, 0] = b_lo + (p - p_lo + _toward_centre(p, q)) * increment_rad
             returns[n_returns, 1] = dp[p]
             n_returns += 1
     span = p_hi - p_lo + 1
@@ -474,12 +472,19 @@ def _arc_rss(dp: np.ndarray, a: int, b: int, increment_rad: float) -> float:
             q = p
     xy = np.empty((b - a + 1, 2))
     for p in range(a, b + 1):
-        side = 0.0 if p == q else (0.5 if p < q else -0.5)
-        bearing = (p + side) * increment_rad
+        bearing = (p + _toward_centre(p, q)) * increment_rad
         xy[p - a, 0] = dp[p] * math.cos(bearing)
         xy[p - a, 1] = dp[p] * math.sin(bearing)
     fit = _fit_circle(xy)
     return math.inf if math.isnan(fit[2]) else fit[3] ** 2 * (b - a + 1)
+
+
+@njit(cache=True)
+def _toward_centre(p: int, q: float) -> float:
+    """Where in sector ``p`` its return lies [sectors from its centre bearing], the circle's
+    centre lying in sector ``q`` (a half for the edge of a hidden side): the nearest surface
+    in a sector lies on its ray closest to the centre, its edge toward ``q``."""
+    return 0.0 if p == q else (0.5 if p < q else -0.5)
 
 
 @njit(cache=True)

@@ -1092,6 +1092,14 @@ class Vehicle:
             return None
         return route[-1] if route[-1].berth else None
 
+    def _dock_berth_leg(self) -> None:
+        """The berth leg path following flew becomes the docking manoeuvre: a detour handed
+        over ends with it, the docking keeping its own clearance."""
+        target, start = self._berth_leg
+        self._berth_leg = None
+        self.avoidance.reset()
+        self._begin_docking(target, start)
+
     def _begin_docking(self, target: Target, start: tuple[float, float]) -> None:
         """Hand the boat to the docking manoeuvre for the berth ``target``; a berth without
         a heading (NAV_LAND param4 NaN) is approached along the line from ``start``."""
@@ -1197,10 +1205,7 @@ class Vehicle:
         if loiter is not None:
             return self._loiter_step(loiter, dt)
         if docking is None and self._berth_leg is not None and self._docking_due():
-            target, start = self._berth_leg
-            self._berth_leg = None
-            self.avoidance.reset()  # a detour handed over: the docking keeps its own clearance
-            self._begin_docking(target, start)
+            self._dock_berth_leg()
             docking = self._docking
         if docking is not None:
             return self._docking_step(docking, dt)
@@ -1431,10 +1436,7 @@ class Vehicle:
                     if target.berth and self._berth_leg is not None:
                         # a berth leg ends docked, not at the acceptance radius: an obstacle
                         # kept the docking from taking over on the way, so it does here
-                        _, start = self._berth_leg
-                        self._berth_leg = None
-                        self.avoidance.reset()
-                        self._begin_docking(target, start)
+                        self._dock_berth_leg()
                         return
                     self.events.append(ItemReached(target.seq))
                     if route_index + 1 < len(self._route):
