@@ -57,7 +57,7 @@ FS_CLEAR_ACTION acts, as for the other failsafes.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 from typing import NamedTuple
@@ -1055,14 +1055,8 @@ class Vehicle:
         plans round the obstacle, and the docking takes over again once the straight way to
         the approach line is clear (:meth:`_docking_due`)."""
         self._docking = None
-        target = self._route[self._route_index]
-        self._route = self._route[self._route_index :]
-        self._route_offset = 1
-        self._los = LosGuidance(
-            [self.position_ne(), (target.north_m, target.east_m)], self.config.los
-        )
         self._engaged = False
-        self._activate(0)
+        self._fly_route(self._route[self._route_index :], [self.position_ne()])
         self._say("Dock: way to the approach line blocked, avoiding", SEVERITY_WARNING)
 
     @property
@@ -1551,9 +1545,14 @@ class Vehicle:
         flown = tuple(points)  # the detour as flown, its last point on the mission's route
         if len(points) > 1 and math.dist(points[-1], (route[0].north_m, route[0].east_m)) < 1e-3:
             points.pop()
-        path = [*points, *((g.north_m, g.east_m) for g in route)]
+        self._fly_route(route, points)
+        self.events.append(Replanned(self.avoidance.replans, flown))
+
+    def _fly_route(self, route: Sequence[Target], lead_ne: list[tuple[float, float]]) -> None:
+        """Guidance on the points ``lead_ne`` (north, east) [m], then on the mission targets
+        ``route``, the first of them active."""
         self._route = route
-        self._route_offset = len(points)
+        self._route_offset = len(lead_ne)
+        path = [*lead_ne, *((g.north_m, g.east_m) for g in route)]
         self._los = LosGuidance(path, self.config.los)
         self._activate(0)
-        self.events.append(Replanned(self.avoidance.replans, flown))
