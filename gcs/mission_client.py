@@ -2,8 +2,9 @@
 
 Follows https://mavlink.io/en/services/mission.html: every message that needs an answer
 has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (12 times, or for
-10 s once items flow, see :data:`GROUND_STATION_TIMING`);
-vehicle requests are answered in whatever order they come; a download re-requests the
+10 s once items flow, see :data:`GROUND_STATION_TIMING`); a vehicle request is answered
+unless it is further ahead than the item after the furthest one requested (a late copy
+from an earlier upload: vehicles ask in order from 0); a download re-requests the
 expected item when one is lost or out of order and ends with MISSION_ACK ACCEPTED; an
 error MISSION_ACK ends the operation with a :class:`MissionTransferError` naming the
 MAV_MISSION_RESULT in words (and the vehicle's STATUSTEXT, if one came with it).
@@ -45,11 +46,12 @@ __all__ = [
 ]
 
 
-GROUND_STATION_TIMING = TransferTiming(max_retries=12, item_max_retries=40)
-"""The spec's timeouts, and 12 re-sends of MISSION_COUNT, MISSION_REQUEST_LIST and
-MISSION_CLEAR_ALL instead of its 5: at 30 % loss each way a round trip fails half the time,
-and 6 tries lose about 2 % of the transfers, 13 tries 0.02 % (the 19.5 s until a silent
-vehicle is given up stay below the operations' backstops). Once items flow, 40 re-sends
+GROUND_STATION_TIMING = TransferTiming(max_retries=20, item_max_retries=40)
+"""The spec's timeouts, and 20 re-sends of MISSION_COUNT, MISSION_REQUEST_LIST and
+MISSION_CLEAR_ALL instead of its 5: at 30 % loss each way (and 2 % corrupted) a round trip
+fails 54 % of the time, so 6 tries lose 2.5 % of the transfers, 13 tries 0.03 % (one
+script of 40 transfers in 80) and 21 tries 2e-6 (the 31.5 s until a silent vehicle is given
+up stay below the operations' backstops). Once items flow, 40 re-sends
 (10 s) instead of the vehicle's 20: a vehicle answers the last item only after it has
 stored the plan (written and synced), which a busy disk can hold up for seconds."""
 
@@ -108,8 +110,11 @@ class _Idle:
 class _Uploading:
     mission_type: int
     items: tuple[MissionItem, ...]
-    last_sent: int | None  # seq of the last item sent, None while waiting for the 1st request
-    sent: frozenset[int]  # seqs sent at least once
+    #: Highest seq the vehicle has requested, None before its first request. The vehicle asks
+    #: in order, so a lower request that arrives later is a late or duplicated copy: it is
+    #: answered, but a timeout re-sends this item, the one a vehicle that has stored the plan
+    #: answers with its ACK again (re-sending the lower one would go unanswered).
+    furthest: int | None
     deadline_s: float
     retries: int
 
@@ -229,7 +234,7 @@ class MissionClient:
                 )
         self._statustext = None
         self._state = _Uploading(
-            mission_type, items, None, frozenset(), now_s + self.timing.default_timeout_s, 0
+            mission_type, items, None, now_s + self.timing.default_timeout_s, 0
         )
         return [self._count(mission_type, len(items))]
 
@@ -291,7 +296,7 @@ class MissionClient:
             return []
         if now_s < state.deadline_s:
             return []
-        flowing = (isinstance(state, _Uploading) and state.last_sent is not None) or (
+        flowing = (isinstance(state, _Uploading) and state.furthest is not None) or (
             isinstance(state, _Downloading) and state.count is not None
         )
         if state.retries >= self.timing.retries(item=flowing):
@@ -304,12 +309,12 @@ class MissionClient:
             )
             return []
         if isinstance(state, _Uploading):
-            if state.last_sent is None:
+            if state.furthest is None:
                 out = self._count(state.mission_type, len(state.items))
                 wait = self.timing.default_timeout_s
             else:
-                # The vehicle's next request was lost: re-send the last item (spec).
-                out = self._item(state.items[state.last_sent])
+                # The vehicle's next request was lost: re-send the furthest item asked for (spec).
+                out = self._item(state.items[state.furthest])
                 wait = self.timing.item_timeout_s
         elif isinstance(state, _Downloading):
             if state.count is None:
@@ -330,7 +335,12 @@ class MissionClient:
     ) -> list[Outgoing]:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             seq = msg.seq
-            if not 0 <= seq < len(state.items):
+            furthest = -1 if state.furthest is None else state.furthest
+            if seq > furthest + 1:
+                # A vehicle asks from seq 0 in order, for the next item only once it has the
+                # one before: a request further ahead is a late copy from an earlier upload.
+                return []
+            if seq >= len(state.items):
                 self._fail(
                     MissionTransferError(
                         f"{self._describe(state)}: vehicle requested seq {seq} of "
@@ -340,15 +350,14 @@ class MissionClient:
                 return []
             self._state = replace(
                 state,
-                last_sent=seq,
-                sent=state.sent | {seq},
+                furthest=max(furthest, seq),
                 retries=0,
                 deadline_s=now_s + self.timing.item_timeout_s,
             )
             return [self._item(state.items[seq])]
         if kind == "MISSION_ACK":
             result = msg.type
-            complete = len(state.sent) == len(state.items)
+            complete = state.furthest == len(state.items) - 1
             if result == mavlink.MAV_MISSION_ACCEPTED and not complete:
                 return []  # a stale ACK of an earlier transfer, not ours
             self._finish_ack(result, UploadDone(state.mission_type, len(state.items)), "upload")

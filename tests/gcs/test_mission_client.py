@@ -6,7 +6,8 @@ framing), and can drop, duplicate and delay (so reorder) messages from a seeded 
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from autopilot.vehicle.mission_items import MissionItem
 from autopilot.vehicle.mission_transfer import MissionTransfer
 from gcs.mavlink_wire import as_received
 from gcs.mission_client import (
+    GROUND_STATION_TIMING,
     ClearDone,
     DownloadDone,
     MissionClient,
@@ -25,7 +27,11 @@ from gcs.mission_client import (
     UploadDone,
     describe_mission_result,
 )
+from gcs.mission_file import read_mission_file
+from plant.hil_wire import drop_partial_frame
+from plant.link_faults import LinkFaults
 
+REPO = Path(__file__).resolve().parents[2]
 VEHICLE = (1, 1)
 GCS = (255, 190)
 MISSION, FENCE, RALLY = 0, 1, 2
@@ -94,6 +100,53 @@ class Bench:
         self.start(client, start_fn())
         self.run(lambda: client.finished, duration_s)
         return client.result()
+
+
+class FaultyBench:
+    """A vehicle core and one client talking datagrams (packed and parsed by pymavlink)
+    through the seeded channels of ``--link-faults``, one each way, on a virtual clock."""
+
+    def __init__(self, spec: str, dt: float = 0.002):
+        faults = LinkFaults.parse(spec)
+        self.up, self.down = faults.channel(0), faults.channel(1)
+        self.gcs_out = mavlink.MAVLink(None, srcSystem=GCS[0], srcComponent=GCS[1])
+        self.vehicle_out = mavlink.MAVLink(None, srcSystem=VEHICLE[0], srcComponent=VEHICLE[1])
+        self.vehicle_in, self.gcs_in = mavlink.MAVLink(None), mavlink.MAVLink(None)
+        for parser in (self.vehicle_in, self.gcs_in):
+            parser.robust_parsing = True  # corrupted bytes are dropped, as over UDP
+        self.vehicle = MissionTransfer(*VEHICLE)
+        self.now, self.dt = 0.0, dt
+
+    @staticmethod
+    def _parse(parser, data):
+        """The messages of one datagram: a frame it cuts short goes with it, as over UDP."""
+        messages = parser.parse_buffer(data) or []
+        drop_partial_frame(parser)
+        return messages
+
+    def _send(self, channel, packer, outgoing):
+        for out in outgoing:
+            channel.push(out.message.pack(packer), self.now)
+
+    def operate(self, start, duration_s=60.0):
+        """Run one operation of a new client; its result, or the MissionTransferError."""
+        client = MissionClient(*GCS, *VEHICLE)
+        self._send(self.up, self.gcs_out, start(client, self.now))
+        end = self.now + duration_s
+        while not client.finished and self.now < end:
+            self.now += self.dt
+            for data in self.up.due(self.now):
+                for msg in self._parse(self.vehicle_in, data):
+                    self._send(self.down, self.vehicle_out, self.vehicle.handle(msg, self.now))
+            for data in self.down.due(self.now):
+                for msg in self._parse(self.gcs_in, data):
+                    self._send(self.up, self.gcs_out, client.handle(msg, self.now))
+            self._send(self.down, self.vehicle_out, self.vehicle.tick(self.now))
+            self._send(self.up, self.gcs_out, client.tick(self.now))
+        try:
+            return client.result()
+        except MissionTransferError as error:
+            return error
 
 
 def mavproxy_mission():
@@ -248,21 +301,25 @@ def test_clear_one_type_and_all_types():
     )
 
 
-def test_no_vehicle_means_a_timeout_after_12_retries_of_1_5_s():
+def test_no_vehicle_means_a_timeout_after_20_retries_of_1_5_s():
     client = MissionClient(*GCS, *VEHICLE)
     sent = client.start_upload(mavsdk_mission(), MISSION, 0.0)
     t = 0.0
     while not client.finished:
         t += 0.001
         sent += client.tick(t)
-    assert [o.message.get_type() for o in sent] == ["MISSION_COUNT"] * 13
-    assert t == pytest.approx(13 * 1.5, abs=0.01)
-    with pytest.raises(MissionTransferError, match="no answer from vehicle 1/1 after 12 retries"):
+    assert [o.message.get_type() for o in sent] == ["MISSION_COUNT"] * 21
+    assert t == pytest.approx(21 * 1.5, abs=0.01)
+    with pytest.raises(MissionTransferError, match="no answer from vehicle 1/1 after 20 retries"):
         client.result()
 
 
 def vehicle_says(msg):
     return as_received(msg, *VEHICLE)
+
+
+def request(seq, mission_type=MISSION):
+    return vehicle_says(mavlink.MAVLink_mission_request_int_message(*GCS, seq, mission_type))
 
 
 def test_requests_are_answered_in_any_order_and_a_stale_ack_is_ignored():
@@ -271,23 +328,72 @@ def test_requests_are_answered_in_any_order_and_a_stale_ack_is_ignored():
     client.start_upload(items, MISSION, 0.0)
     ack = vehicle_says(mavlink.MAVLink_mission_ack_message(*GCS, 0, MISSION))
     assert client.handle(ack, 0.1) == [] and client.busy  # nothing sent yet: not ours
-    for seq in (2, 0, 5, 1):
-        (out,) = client.handle(
-            vehicle_says(mavlink.MAVLink_mission_request_int_message(*GCS, seq, MISSION)), 0.2
-        )
+    for seq in (0, 1, 0, 2, 1, 3):
+        (out,) = client.handle(request(seq), 0.2)
         assert out.message.get_type() == "MISSION_ITEM_INT" and out.message.seq == seq
         assert MissionItem.from_message(vehicle_says(out.message)) == items[seq]
-    assert client.handle(ack, 0.3) == [] and client.busy  # seq 5 went out, but 3 and 4 not
+    assert client.handle(ack, 0.3) == [] and client.busy  # 4 and 5 not asked for yet
     # a reply of another mission type or from another system is ignored
-    wrong_type = mavlink.MAVLink_mission_request_int_message(*GCS, 3, FENCE)
-    assert client.handle(vehicle_says(wrong_type), 0.4) == []
-    other = as_received(mavlink.MAVLink_mission_request_int_message(*GCS, 3, 0), 7, 1)
+    assert client.handle(request(4, FENCE), 0.4) == []
+    other = as_received(mavlink.MAVLink_mission_request_int_message(*GCS, 4, 0), 7, 1)
     assert client.handle(other, 0.4) == []
-    for seq in (4, 3):
-        client.handle(
-            vehicle_says(mavlink.MAVLink_mission_request_int_message(*GCS, seq, MISSION)), 0.35
-        )
+    for seq in (4, 5):
+        client.handle(request(seq), 0.35)
     assert client.handle(ack, 0.4) == [] and client.result() == UploadDone(MISSION, 6)
+
+
+def test_a_request_further_ahead_than_the_next_item_is_a_late_copy_and_not_answered():
+    """The vehicle never got this upload's MISSION_COUNT, and a late request for the last item
+    of the upload before arrives: answering it would take the client past its COUNT, and the
+    vehicle, holding the earlier plan, would ACK each item again until the client gave up."""
+    client = MissionClient(*GCS, *VEHICLE)
+    client.start_upload(mavsdk_mission(), MISSION, 0.0)
+    assert client.handle(request(5), 0.1) == []
+    accepted = vehicle_says(mavlink.MAVLink_mission_ack_message(*GCS, 0, MISSION))
+    assert client.handle(accepted, 0.1) == [] and client.busy  # the earlier upload's ACK
+    assert [o.message.get_type() for o in client.tick(1.5)] == ["MISSION_COUNT"]
+    (out,) = client.handle(request(0), 1.6)
+    assert out.message.seq == 0
+    assert client.handle(request(2), 1.7) == []  # item 1 not asked for yet
+    (out,) = client.handle(request(1), 1.7)
+    assert out.message.seq == 1
+
+
+def test_a_late_request_for_an_earlier_item_is_answered_but_the_furthest_is_resent():
+    """Requests for 4 and a late copy of the one for 3 arrive; the vehicle stores the plan and
+    its ACK is lost: the re-send on the timeout is item 4, which the vehicle ACKs again."""
+    client = MissionClient(*GCS, *VEHICLE)
+    items = mavsdk_mission()[:5]
+    client.start_upload(items, MISSION, 0.0)
+    for seq in range(5):
+        client.handle(request(seq), 0.1 * (seq + 1))
+    (out,) = client.handle(request(3), 0.55)
+    assert out.message.seq == 3
+    (resent,) = client.tick(0.55 + GROUND_STATION_TIMING.item_timeout_s)
+    assert resent.message.get_type() == "MISSION_ITEM_INT" and resent.message.seq == 4
+
+
+#: The link of tests/gcs/test_lossy_transfers.py (``--link-faults gcs:...``).
+LOSSY_RADIO = "loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_lossy_radio_of_the_udp_test_loses_no_round_trip_in_200(seed):
+    """Twenty seeds of ten upload-download rounds of two alternating five-item plans, one
+    after another as the ground-station script sends them; every upload is accepted and
+    every download is the plan just uploaded."""
+    first = tuple(read_mission_file(REPO / "missions" / "thesis.waypoints").mission)[:5]
+    plans = (first, tuple(replace(i, x=i.x + 1000, y=i.y - 700) for i in first))
+    failed = []
+    for sub in range(seed * 20, seed * 20 + 20):
+        bench = FaultyBench(LOSSY_RADIO.format(seed=sub))
+        for k in range(10):
+            plan = plans[k % 2]
+            up = bench.operate(lambda c, now, plan=plan: c.start_upload(plan, MISSION, now))
+            down = bench.operate(lambda c, now: c.start_download(MISSION, now))
+            if up != UploadDone(MISSION, 5) or getattr(down, "items", None) != plan:
+                failed.append((sub, k, up, down))
+    assert failed == []
 
 
 def test_download_rerequests_missing_items_and_sends_the_final_ack():
