@@ -9,7 +9,7 @@ received messages and by :meth:`ParameterClient.tick` with the time passed in:
   one by one with PARAM_REQUEST_READ (or the whole list again if nothing arrived yet).
   Each silent interval costs one of ``list_retries``; any progress restores them.
 - ``get NAME``: PARAM_REQUEST_READ by name (param_index -1), re-sent every
-  ``retry_interval_s`` up to ``retries`` times (8 at 1 s; MAVProxy: 3 at 1 s).
+  ``retry_interval_s`` up to ``retries`` times (12 at 1 s; MAVProxy: 3 at 1 s).
 - ``set NAME VALUE``: PARAM_SET, re-sent likewise until the PARAM_VALUE echo arrives; an
   echo with a different value means the vehicle refused and reports its current value. If
   the parameter's type is not known yet (no list or get before), it is read first.
@@ -205,12 +205,13 @@ class ParameterClient:
         Time without an answer before a request is re-sent [s], > 0 (MAVProxy: 1 s).
     retries : int
         Get and set: re-sends after the first request before giving up, >= 0 (MAVProxy: 3;
-        8 here, so that at 30 % loss each way, where half the round trips fail, a set
-        fails 2 times in 1000 instead of 7 in 100).
+        12 here: at 30 % loss each way and 2 % corrupted, where 54 % of the round trips
+        fail, 4 tries lose 8 sets in 100 and 13 tries 3 in 10,000).
     list_retries : int
         List: silent intervals (no new value) tolerated before giving up, >= 0. More than
         for a get because the last missing value of a long list is as likely to be lost
-        as any other, and a GCS cannot use the vehicle before the list is complete.
+        as any other, and a GCS cannot use the vehicle before the list is complete: 21
+        tries lose 2 in a million of the values still missing at the end, 11 tries 1 in 1000.
     """
 
     def __init__(
@@ -219,8 +220,8 @@ class ParameterClient:
         target_system: int = 1,
         target_component: int = mavlink.MAV_COMP_ID_AUTOPILOT1,
         retry_interval_s: float = 1.0,
-        retries: int = 8,
-        list_retries: int = 10,
+        retries: int = 12,
+        list_retries: int = 20,
     ) -> None:
         if not 1 <= target_system <= 255:
             raise ParameterClientError(f"target_system: expected 1..255, got {target_system}")

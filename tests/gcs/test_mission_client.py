@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 os.environ["MAVLINK20"] = "1"
+from lossy_radio import LOSSY_RADIO, LossyRadio
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.mission_items import MissionItem
@@ -28,8 +29,6 @@ from gcs.mission_client import (
     describe_mission_result,
 )
 from gcs.mission_file import read_mission_file
-from plant.hil_wire import drop_partial_frame
-from plant.link_faults import LinkFaults
 
 REPO = Path(__file__).resolve().parents[2]
 VEHICLE = (1, 1)
@@ -100,53 +99,6 @@ class Bench:
         self.start(client, start_fn())
         self.run(lambda: client.finished, duration_s)
         return client.result()
-
-
-class FaultyBench:
-    """A vehicle core and one client talking datagrams (packed and parsed by pymavlink)
-    through the seeded channels of ``--link-faults``, one each way, on a virtual clock."""
-
-    def __init__(self, spec: str, dt: float = 0.002):
-        faults = LinkFaults.parse(spec)
-        self.up, self.down = faults.channel(0), faults.channel(1)
-        self.gcs_out = mavlink.MAVLink(None, srcSystem=GCS[0], srcComponent=GCS[1])
-        self.vehicle_out = mavlink.MAVLink(None, srcSystem=VEHICLE[0], srcComponent=VEHICLE[1])
-        self.vehicle_in, self.gcs_in = mavlink.MAVLink(None), mavlink.MAVLink(None)
-        for parser in (self.vehicle_in, self.gcs_in):
-            parser.robust_parsing = True  # corrupted bytes are dropped, as over UDP
-        self.vehicle = MissionTransfer(*VEHICLE)
-        self.now, self.dt = 0.0, dt
-
-    @staticmethod
-    def _parse(parser, data):
-        """The messages of one datagram: a frame it cuts short goes with it, as over UDP."""
-        messages = parser.parse_buffer(data) or []
-        drop_partial_frame(parser)
-        return messages
-
-    def _send(self, channel, packer, outgoing):
-        for out in outgoing:
-            channel.push(out.message.pack(packer), self.now)
-
-    def operate(self, start, duration_s=60.0):
-        """Run one operation of a new client; its result, or the MissionTransferError."""
-        client = MissionClient(*GCS, *VEHICLE)
-        self._send(self.up, self.gcs_out, start(client, self.now))
-        end = self.now + duration_s
-        while not client.finished and self.now < end:
-            self.now += self.dt
-            for data in self.up.due(self.now):
-                for msg in self._parse(self.vehicle_in, data):
-                    self._send(self.down, self.vehicle_out, self.vehicle.handle(msg, self.now))
-            for data in self.down.due(self.now):
-                for msg in self._parse(self.gcs_in, data):
-                    self._send(self.up, self.gcs_out, client.handle(msg, self.now))
-            self._send(self.down, self.vehicle_out, self.vehicle.tick(self.now))
-            self._send(self.up, self.gcs_out, client.tick(self.now))
-        try:
-            return client.result()
-        except MissionTransferError as error:
-            return error
 
 
 def mavproxy_mission():
@@ -373,10 +325,6 @@ def test_a_late_request_for_an_earlier_item_is_answered_but_the_furthest_is_rese
     assert resent.message.get_type() == "MISSION_ITEM_INT" and resent.message.seq == 4
 
 
-#: The link of tests/gcs/test_lossy_transfers.py (``--link-faults gcs:...``).
-LOSSY_RADIO = "loss=0.3,dup=0.1,reorder=0.1,delay_ms=10,corrupt=0.02,seed={seed}"
-
-
 @pytest.mark.parametrize("seed", range(3))
 def test_the_lossy_radio_of_the_udp_test_loses_no_round_trip_in_200(seed):
     """Twenty seeds of ten upload-download rounds of two alternating five-item plans, one
@@ -386,14 +334,29 @@ def test_the_lossy_radio_of_the_udp_test_loses_no_round_trip_in_200(seed):
     plans = (first, tuple(replace(i, x=i.x + 1000, y=i.y - 700) for i in first))
     failed = []
     for sub in range(seed * 20, seed * 20 + 20):
-        bench = FaultyBench(LOSSY_RADIO.format(seed=sub))
+        radio = LossyRadio(LOSSY_RADIO.format(seed=sub), MissionTransfer(*VEHICLE))
         for k in range(10):
             plan = plans[k % 2]
-            up = bench.operate(lambda c, now, plan=plan: c.start_upload(plan, MISSION, now))
-            down = bench.operate(lambda c, now: c.start_download(MISSION, now))
+            up = over_the_radio(radio, lambda c, t, plan=plan: c.start_upload(plan, MISSION, t))
+            down = over_the_radio(radio, lambda c, now: c.start_download(MISSION, now))
             if up != UploadDone(MISSION, 5) or getattr(down, "items", None) != plan:
                 failed.append((sub, k, up, down))
     assert failed == []
+
+
+def over_the_radio(radio, start):
+    """One operation of a new client over ``radio``: its result, or its MissionTransferError."""
+    client = MissionClient(*GCS, *VEHICLE)
+
+    def step(msg, now_s):
+        out = client.tick(now_s) if msg is None else client.handle(msg, now_s)
+        return [o.message for o in out]
+
+    radio.operate([o.message for o in start(client, radio.now_s)], step, lambda: client.finished)
+    try:
+        return client.result()
+    except MissionTransferError as error:
+        return error
 
 
 def test_download_rerequests_missing_items_and_sends_the_final_ack():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 os.environ["MAVLINK20"] = "1"
+from lossy_radio import LOSSY_RADIO, LossyRadio
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.vehicle.parameter_protocol import ParameterProtocol
@@ -146,9 +147,9 @@ def test_unknown_name_times_out_after_retries():
     link = Link(loss=0.0, seed=0)
     result = link.run(link.client.start_get("NO_SUCH", 0.0))
     assert result.outcome is Outcome.TIMEOUT
-    assert result.reason == "no PARAM_VALUE for NO_SUCH after 9 PARAM_REQUEST_READ"
-    assert link.sent_to_vehicle == 9
-    assert 9.0 <= link.now_s < 9.3  # 1 s retry interval, 8 retries (link steps of 0.25 s)
+    assert result.reason == "no PARAM_VALUE for NO_SUCH after 13 PARAM_REQUEST_READ"
+    assert link.sent_to_vehicle == 13
+    assert 13.0 <= link.now_s < 13.3  # 1 s retry interval, 12 retries
 
 
 def test_retry_schedule_of_a_get_is_one_second():
@@ -162,8 +163,8 @@ def test_retry_schedule_of_a_get_is_one_second():
         if step.send:
             sends.append((t, len(step.send)))
         finished = step.finished
-    assert [s[0] for s in sends] == [float(k) for k in range(9)]
-    assert finished.outcome is Outcome.TIMEOUT and t == 9.0
+    assert [s[0] for s in sends] == [float(k) for k in range(13)]
+    assert finished.outcome is Outcome.TIMEOUT and t == 13.0
 
 
 def test_busy_and_invalid_starts_refused():
@@ -250,8 +251,8 @@ def test_list_get_set_with_30_percent_loss():
 
 
 def test_loss_statistics_over_seeds():
-    """Lists always complete; with 8 retries a get fails only when 9 round trips are lost
-    (0.51**9 = 0.2 %); a set never leaves the vehicle with a value the client did not
+    """Lists always complete; with 12 retries a get fails only when 13 round trips are lost
+    (0.51**13 = 2e-4); a set never leaves the vehicle with a value the client did not
     see."""
     lists_done = gets_done = sets_done = 0
     runs = 40
@@ -270,3 +271,37 @@ def test_loss_statistics_over_seeds():
     assert lists_done == runs
     assert gets_done >= runs - 1
     assert sets_done >= runs - 1
+
+
+def test_the_lossy_radio_of_the_udp_test_loses_no_list_and_no_set_in_200():
+    """The lossy UDP test's script in memory: twenty seeds of ten rounds, each a full list
+    and a set, as ``otter-gcs param set`` does them. Among these seeds is a list whose last
+    missing value 11 tries lose."""
+    failed = []
+    for seed in range(40, 60):
+        vehicle = ParameterProtocol(ParameterTable(default_parameter_specs({})), system_id=1)
+        radio = LossyRadio(LOSSY_RADIO.format(seed=seed), vehicle)
+        for k in range(10):
+            client = ParameterClient()
+            listed = over_the_radio(radio, client, client.start_list(radio.now_s))
+            value = 1.0 + 0.1 * k
+            done = over_the_radio(radio, client, client.start_set("WP_SPEED", value, radio.now_s))
+            if listed.outcome is not Outcome.DONE or done.outcome is not Outcome.DONE:
+                failed.append((seed, k, listed.reason, done.reason))
+            elif vehicle.table.get("WP_SPEED") != pytest.approx(value):
+                failed.append((seed, k, "vehicle holds", vehicle.table.get("WP_SPEED")))
+    assert failed == []
+
+
+def over_the_radio(radio, client, start):
+    """Run the client's operation begun by ``start`` over ``radio`` to its result."""
+    result = []
+
+    def step(msg, now_s):
+        taken = client.tick(now_s) if msg is None else client.handle(msg, now_s)
+        if taken.finished is not None:
+            result.append(taken.finished)
+        return taken.send
+
+    radio.operate(start.send, step, lambda: bool(result) or not client.busy)
+    return result[0]
