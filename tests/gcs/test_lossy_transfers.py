@@ -1,8 +1,11 @@
 """Mission transfers over a poor radio: 30 % loss each way, duplicates, reordering, corrupt
 bytes (``otter-autopilot --link-faults gcs:...``), with otter-gcs and with MAVProxy.
 
-Each of the 20 rounds uploads one of two plans and downloads it again; the download must be
-the plan just uploaded, item for item. Real processes, real UDP on 127.0.0.1.
+Each round uploads one of two plans and downloads it again; the download must be the plan
+just uploaded, item for item (20 rounds with otter-gcs, 10 with MAVProxy). Real processes,
+real UDP on 127.0.0.1. The same radio in memory, where hundreds of rounds take seconds,
+tests the clients' retries statistically (tests/gcs/test_mission_client.py and
+test_parameter_client.py).
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
 
 REPO = Path(__file__).resolve().parents[2]
 ROUNDS = 20
-MAVPROXY_ROUNDS = 20
+#: A MAVProxy round takes about 20 s, paced by its own 2 s re-requests of a lost item: ten
+#: rounds keep this test under the suite's other work on two cores.
+MAVPROXY_ROUNDS = 10
 #: ``wp load`` typed at most this often a round: a try gets through with a probability of
 #: about 0.4 (count, last item or list lost), so 10 tries lose a round 0.6 % of the time.
 MAVPROXY_TRIES = 20
