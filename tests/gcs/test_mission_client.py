@@ -344,6 +344,28 @@ def test_the_lossy_radio_of_the_udp_test_loses_no_round_trip_in_200(seed):
     assert failed == []
 
 
+def test_uploads_back_to_back_over_a_worse_radio_store_each_plan_whole():
+    """Four plan types in turn (14-item MAVProxy mission, fence, rally, 6-item MAVSDK
+    mission), uploaded one straight after another through 30 % duplicates and reordering
+    with up to 50 ms of delay: after every upload the vehicle holds exactly that plan, never
+    a late item of the one before."""
+    cases = [(MISSION, mavproxy_mission()), (FENCE, fence()), (RALLY, rally())]
+    cases.append((MISSION, mavsdk_mission()))
+    spec = "loss=0.3,dup=0.3,reorder=0.3,delay_ms=50,corrupt=0.05,seed={seed}"
+    wrong = []
+    for seed in range(10):
+        radio = LossyRadio(spec.format(seed=seed), MissionTransfer(*VEHICLE))
+        for k in range(8):
+            mission_type, items = cases[k % 4]
+            up = over_the_radio(
+                radio, lambda c, t, i=items, m=mission_type: c.start_upload(i, m, t)
+            )
+            stored = radio.vehicle.plan(mission_type).items
+            if up != UploadDone(mission_type, len(items)) or stored != tuple(items):
+                wrong.append((seed, k, up))
+    assert wrong == []
+
+
 def over_the_radio(radio, start):
     """One operation of a new client over ``radio``: its result, or its MissionTransferError."""
     client = MissionClient(*GCS, *VEHICLE)
