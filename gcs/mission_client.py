@@ -49,9 +49,9 @@ __all__ = [
 GROUND_STATION_TIMING = TransferTiming(max_retries=20, item_max_retries=40)
 """The spec's timeouts, and 20 re-sends of MISSION_COUNT, MISSION_REQUEST_LIST and
 MISSION_CLEAR_ALL instead of its 5: at 30 % loss each way (and 2 % corrupted) a round trip
-fails 54 % of the time, so 6 tries lose 2.5 % of the transfers, 13 tries 0.03 % (one
-script of 40 transfers in 80) and 21 tries 2e-6 (the 31.5 s until a silent vehicle is given
-up stay below the operations' backstops). Once items flow, 40 re-sends
+fails 53 % of the time, so 6 tries lose 2.2 % of the transfers, 13 tries 0.025 % (one
+script of 40 transfers in 100) and 21 tries 2 in a million (the 31.5 s until a silent
+vehicle is given up stay below the operations' backstops). Once items flow, 40 re-sends
 (10 s) instead of the vehicle's 20: a vehicle answers the last item only after it has
 stored the plan (written and synced), which a busy disk can hold up for seconds."""
 

@@ -205,8 +205,8 @@ class ParameterClient:
         Time without an answer before a request is re-sent [s], > 0 (MAVProxy: 1 s).
     retries : int
         Get and set: re-sends after the first request before giving up, >= 0 (MAVProxy: 3;
-        12 here: at 30 % loss each way and 2 % corrupted, where 54 % of the round trips
-        fail, 4 tries lose 8 sets in 100 and 13 tries 3 in 10,000).
+        12 here: at 30 % loss each way and 2 % corrupted, where 53 % of the round trips
+        fail, 4 tries lose 8 sets in 100 and 13 tries 2.5 in 10,000).
     list_retries : int
         List: silent intervals (no new value) tolerated before giving up, >= 0. More than
         for a get because the last missing value of a long list is as likely to be lost
