@@ -380,7 +380,13 @@ def parse_plan(text: str, *, source: str = "<string>") -> MissionFile:
     if file_type.string() != "Plan":
         raise file_type.error(f"fileType must be 'Plan', got {file_type.value!r}")
     root.version(_PLAN_FILE_VERSION)
+    return MissionFile(
+        mission=_plan_mission(root), fence=_plan_fence(root), rally=_plan_rally(root)
+    )
 
+
+def _plan_mission(root: _Json) -> tuple[MissionItem, ...]:
+    """The ``mission`` of a .plan: the planned home as item 0, then its SimpleItems."""
     mission_node = root.key("mission")
     assert mission_node is not None
     mission_node.version(_PLAN_MISSION_VERSION)
@@ -434,7 +440,11 @@ def parse_plan(text: str, *, source: str = "<string>") -> MissionFile:
     if mission:
         # QGroundControl marks the first item (home for ArduPilot) current when it uploads.
         mission[0] = dataclasses.replace(mission[0], current=1)
+    return tuple(mission)
 
+
+def _plan_fence(root: _Json) -> tuple[MissionItem, ...]:
+    """The ``geoFence`` of a .plan: its polygons' vertices, then its circles."""
     fence: list[MissionItem] = []
     fence_node = root.key("geoFence", optional=True)
     if fence_node is not None:
@@ -479,7 +489,11 @@ def parse_plan(text: str, *, source: str = "<string>") -> MissionFile:
                     mission_type=MAV_MISSION_TYPE_FENCE,
                 )
             )
+    return tuple(fence)
 
+
+def _plan_rally(root: _Json) -> tuple[MissionItem, ...]:
+    """The ``rallyPoints`` of a .plan."""
     rally: list[MissionItem] = []
     rally_node = root.key("rallyPoints", optional=True)
     if rally_node is not None:
@@ -499,7 +513,7 @@ def parse_plan(text: str, *, source: str = "<string>") -> MissionFile:
                     mission_type=MAV_MISSION_TYPE_RALLY,
                 )
             )
-    return MissionFile(mission=tuple(mission), fence=tuple(fence), rally=tuple(rally))
+    return tuple(rally)
 
 
 def _json_number(value: float) -> float | int | None:

@@ -303,7 +303,26 @@ def write_study_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     table = table_b1(rows)
-    with open(out / "table_b1.csv", "w", newline="", encoding="utf-8") as fh:
+    _write_table_csv(out / "table_b1.csv", table)
+    lines = _intro_lines(study, versions, rows, db_name)
+    missions = sorted({t.mission for t in table})
+    for mission in missions:
+        mrows = [t for t in table if t.mission == mission]
+        lines += _table_b1_lines(mission, mrows)
+        lines += _rates_lines(rows, mission, mrows)
+        lines += _obstacle_lines(mrows)
+        controllers = sorted({t.controller for t in mrows}, key=controller_key)
+        lines += docking_lines(rows, mission, controllers, LABELS)
+        suffix = "" if len(missions) == 1 else f"_{mission}"
+        lines += _figure_lines(_figures(rows, mission, controllers, out, suffix))
+    report = out / "report.md"
+    report.write_text("\n".join(lines), encoding="utf-8")
+    return report
+
+
+def _write_table_csv(path: Path, table: Sequence[TableB1Row]) -> None:
+    """Table B.1 as CSV, floats as repr (every digit), None as an empty cell."""
+    with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         fields = list(TableB1Row.__dataclass_fields__)
         writer.writerow(fields)
@@ -313,8 +332,13 @@ def write_study_report(
                     getattr(t, f), float) else getattr(t, f) for f in fields]
             )  # fmt: skip
 
+
+def _intro_lines(
+    study: Study, versions: Sequence[str], rows: Sequence[Mapping[str, object]], db_name: str
+) -> list[str]:
+    """The report's head: the database, the code, the scenario draws and the aggregation."""
     d = study.distributions
-    lines = [
+    return [
         "# Monte-Carlo study report",
         "",
         f"Database `{db_name}`: {len(rows)} rows; study seed {study.seed}, "
@@ -344,91 +368,103 @@ def write_study_report(
         "Energy and time cover the whole run.",
         "",
     ]
-    missions = sorted({t.mission for t in table})
-    for mission in missions:
-        mrows = [t for t in table if t.mission == mission]
-        lines += [
-            f"## Mission `{mission}`",
-            "",
-            "### Table B.1 (ours beside the thesis')",
-            "",
-            "| Controller | runs (completed) | Total median e | thesis | e to the uploaded path | "
-            "Total median chi~ | thesis | chi - chi_LOS | Median energy | thesis |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for t in mrows:
-            th = THESIS_TABLE_B1.get(t.controller)
-            lines.append(
-                f"| {LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
-                f"{format_value(t.median_route_cross_track_m, '.4f', ' m')} | "
-                f"{'' if th is None else f'{th[0]:.3f} m'} | "
-                f"{format_value(t.median_cross_track_m, '.4f', ' m')} | "
-                f"{format_value(t.median_course_error_deg, '.3f', '°')} | "
-                f"{'' if th is None else f'{th[1]:.2f}°'} | "
-                f"{format_value(t.median_los_course_error_deg, '.3f', '°')} | "
-                f"{format_energy(t.median_energy)} | "
-                f"{'' if th is None else format_energy(th[2])} |"
-            )
-        lines += [
-            "",
-            "### Rates",
-            "",
-            "| Controller | success | failed | errors | collision | docking | median time |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for t in mrows:
-            collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
-            rate = docking_rate([r for r in rows if (r["mission"], r["controller"]) == (
-                mission, t.controller)])  # fmt: skip
-            docking = "n/a" if rate is None else f"{100 * rate:.1f} %"
-            lines.append(
-                f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
-                f"{t.failed} | {t.errors} | {collision} | {docking} | "
-                f"{format_value(t.median_duration_s, '.1f', ' s')} |"
-            )
-        lines += [
-            "",
-            "Collision: the TRUE track entered an obstacle's safe circle R_o (where the "
-            "obstacle really was). Docking: the runs of a mission with a berth (NAV_LAND) "
-            "that docked.",
-            "",
-            "### Obstacles",
-            "",
-            "| Controller | collisions | min clearance | median extra length | most replans |",
-            "|---|---|---|---|---|",
-        ]
-        for t in mrows:
-            lines.append(
-                f"| {LABELS.get(t.controller, t.controller)} | {t.collisions} | "
-                f"{format_value(t.min_clearance_m, '.2f', ' m')} | "
-                f"{format_value(t.median_extra_length_m, '.1f', ' m')} | {t.replans_max} |"
-            )
-        lines += [
-            "",
-            "e: the cross-track error against the route flown, the replanned waypoints while "
-            "they are flown and the mission's from the rejoin point on (the thesis' listing "
-            "measures it against its active waypoints); 'e to the uploaded path' against the "
-            "mission's own legs throughout. "
-            "chi~ = chi - chi_d, chi_d the output of the autopilot's course reference model "
-            "(the thesis' definition, Table B.1 and its listing); chi - chi_LOS is against the "
-            "LOS course from the true position instead.",
-            "",
-        ]
-        controllers = sorted({t.controller for t in mrows}, key=controller_key)
-        lines += docking_lines(rows, mission, controllers, LABELS)
-        paths = _figures(
-            rows, mission, controllers, out, "" if len(missions) == 1 else f"_{mission}"
+
+
+def _table_b1_lines(mission: str, mrows: Sequence[TableB1Row]) -> list[str]:
+    """A mission's heading and its Table B.1 beside the thesis'."""
+    lines = [
+        f"## Mission `{mission}`",
+        "",
+        "### Table B.1 (ours beside the thesis')",
+        "",
+        "| Controller | runs (completed) | Total median e | thesis | e to the uploaded path | "
+        "Total median chi~ | thesis | chi - chi_LOS | Median energy | thesis |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for t in mrows:
+        th = THESIS_TABLE_B1.get(t.controller)
+        lines.append(
+            f"| {LABELS.get(t.controller, t.controller)} | {t.runs} ({t.completed}) | "
+            f"{format_value(t.median_route_cross_track_m, '.4f', ' m')} | "
+            f"{'' if th is None else f'{th[0]:.3f} m'} | "
+            f"{format_value(t.median_cross_track_m, '.4f', ' m')} | "
+            f"{format_value(t.median_course_error_deg, '.3f', '°')} | "
+            f"{'' if th is None else f'{th[1]:.2f}°'} | "
+            f"{format_value(t.median_los_course_error_deg, '.3f', '°')} | "
+            f"{format_energy(t.median_energy)} | "
+            f"{'' if th is None else format_energy(th[2])} |"
         )
-        lines += [
-            "### Figures",
-            "",
-            f"![Fig. 5.12]({paths['fig_5_12'].name})",
-            "",
-            f"![Fig. 5.13]({paths['fig_5_13'].name})",
-            "",
-            f"![Fig. 5.14]({paths['fig_5_14'].name})",
-            "",
-        ]
-    report = out / "report.md"
-    report.write_text("\n".join(lines), encoding="utf-8")
-    return report
+    return lines
+
+
+def _rates_lines(
+    rows: Sequence[Mapping[str, object]], mission: str, mrows: Sequence[TableB1Row]
+) -> list[str]:
+    """A mission's success, failure, error, collision and docking rates per controller."""
+    lines = [
+        "",
+        "### Rates",
+        "",
+        "| Controller | success | failed | errors | collision | docking | median time |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in mrows:
+        collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
+        rate = docking_rate([r for r in rows if (r["mission"], r["controller"]) == (
+            mission, t.controller)])  # fmt: skip
+        docking = "n/a" if rate is None else f"{100 * rate:.1f} %"
+        lines.append(
+            f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
+            f"{t.failed} | {t.errors} | {collision} | {docking} | "
+            f"{format_value(t.median_duration_s, '.1f', ' s')} |"
+        )
+    lines += [
+        "",
+        "Collision: the TRUE track entered an obstacle's safe circle R_o (where the "
+        "obstacle really was). Docking: the runs of a mission with a berth (NAV_LAND) "
+        "that docked.",
+        "",
+    ]
+    return lines
+
+
+def _obstacle_lines(mrows: Sequence[TableB1Row]) -> list[str]:
+    """A mission's obstacle table and what its errors measure."""
+    lines = [
+        "### Obstacles",
+        "",
+        "| Controller | collisions | min clearance | median extra length | most replans |",
+        "|---|---|---|---|---|",
+    ]
+    for t in mrows:
+        lines.append(
+            f"| {LABELS.get(t.controller, t.controller)} | {t.collisions} | "
+            f"{format_value(t.min_clearance_m, '.2f', ' m')} | "
+            f"{format_value(t.median_extra_length_m, '.1f', ' m')} | {t.replans_max} |"
+        )
+    lines += [
+        "",
+        "e: the cross-track error against the route flown, the replanned waypoints while "
+        "they are flown and the mission's from the rejoin point on (the thesis' listing "
+        "measures it against its active waypoints); 'e to the uploaded path' against the "
+        "mission's own legs throughout. "
+        "chi~ = chi - chi_d, chi_d the output of the autopilot's course reference model "
+        "(the thesis' definition, Table B.1 and its listing); chi - chi_LOS is against the "
+        "LOS course from the true position instead.",
+        "",
+    ]
+    return lines
+
+
+def _figure_lines(paths: Mapping[str, Path]) -> list[str]:
+    """Links to a mission's Figs. 5.12-5.14."""
+    return [
+        "### Figures",
+        "",
+        f"![Fig. 5.12]({paths['fig_5_12'].name})",
+        "",
+        f"![Fig. 5.13]({paths['fig_5_13'].name})",
+        "",
+        f"![Fig. 5.14]({paths['fig_5_14'].name})",
+        "",
+    ]
