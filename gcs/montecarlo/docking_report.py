@@ -8,6 +8,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from gcs.montecarlo.percentiles import percentiles
+
 #: (column, heading, unit, format) of the distributions in the report.
 DOCK_COLUMNS = (
     ("dock_position_error_m", "position error", " m", ".3f"),
@@ -28,10 +30,8 @@ def docking_rate(rows: Sequence[Mapping[str, object]]) -> float | None:
 
 def distribution(values: Sequence[object]) -> tuple[float, float, float] | None:
     """(median, 95th percentile, max) of the values that are not None; None if none are."""
-    kept = np.asarray([float(v) for v in values if v is not None])
-    if kept.size == 0:
-        return None
-    return float(np.median(kept)), float(np.percentile(kept, 95.0)), float(kept.max())
+    found = percentiles(values, (50.0, 95.0, 100.0))
+    return None if found is None else (found[0], found[1], found[2])
 
 
 def docking_lines(

@@ -38,6 +38,7 @@ from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
 from gcs.montecarlo.docking_report import docking_lines, docking_rate
+from gcs.montecarlo.obstacle_report import obstacle_lines
 from gcs.montecarlo.study import Study, describe_timeouts
 
 __all__ = [
@@ -310,8 +311,9 @@ def write_study_report(
         mrows = [t for t in table if t.mission == mission]
         lines += _table_b1_lines(mission, mrows)
         lines += _rates_lines(rows, mission, mrows)
-        lines += _obstacle_lines(mrows)
         controllers = sorted({t.controller for t in mrows}, key=controller_key)
+        lines += obstacle_lines(rows, mission, controllers, LABELS)
+        lines += _error_note_lines()
         lines += docking_lines(rows, mission, controllers, LABELS)
         suffix = "" if len(missions) == 1 else f"_{mission}"
         lines += _figure_lines(_figures(rows, mission, controllers, out, suffix))
@@ -428,22 +430,9 @@ def _rates_lines(
     return lines
 
 
-def _obstacle_lines(mrows: Sequence[TableB1Row]) -> list[str]:
-    """A mission's obstacle table and what its errors measure."""
-    lines = [
-        "### Obstacles",
-        "",
-        "| Controller | collisions | min clearance | median extra length | most replans |",
-        "|---|---|---|---|---|",
-    ]
-    for t in mrows:
-        lines.append(
-            f"| {LABELS.get(t.controller, t.controller)} | {t.collisions} | "
-            f"{format_value(t.min_clearance_m, '.2f', ' m')} | "
-            f"{format_value(t.median_extra_length_m, '.1f', ' m')} | {t.replans_max} |"
-        )
-    lines += [
-        "",
+def _error_note_lines() -> list[str]:
+    """What Table B.1's errors measure."""
+    return [
         "e: the cross-track error against the route flown, the replanned waypoints while "
         "they are flown and the mission's from the rejoin point on (the thesis' listing "
         "measures it against its active waypoints); 'e to the uploaded path' against the "
@@ -453,7 +442,6 @@ def _obstacle_lines(mrows: Sequence[TableB1Row]) -> list[str]:
         "LOS course from the true position instead.",
         "",
     ]
-    return lines
 
 
 def _figure_lines(paths: Mapping[str, Path]) -> list[str]:
