@@ -1,7 +1,7 @@
 """Ground-station side of the MAVLink mission protocol: upload, download and clear.
 
 Follows https://mavlink.io/en/services/mission.html: every message that needs an answer
-has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (12 times, or for
+has a timeout (1500 ms default, 250 ms once items flow) and is re-sent (20 times, or for
 10 s once items flow, see :data:`GROUND_STATION_TIMING`); a vehicle request is answered
 unless it is further ahead than the item after the furthest one requested (a late copy
 from an earlier upload: vehicles ask in order from 0); a download re-requests the
