@@ -3,8 +3,8 @@
 Every message is packed by its sender's pymavlink and parsed by the receiver's, one
 datagram at a time (a frame a datagram cuts short goes with it, as over UDP), and crosses
 the seeded channels of ``--link-faults`` (:mod:`plant.link_faults`), one each way, on a
-virtual clock: the protocols of the UDP tests' lossy link, a thousand times faster and
-the same on every run.
+virtual clock: the protocols of the UDP tests' lossy link, over hundreds of rounds in
+seconds, the same on every run.
 """
 
 from __future__ import annotations
