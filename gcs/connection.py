@@ -36,7 +36,6 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 import math
 import socket
 import time
-from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -51,6 +50,7 @@ from gcs.statustext import StatusTextAssembler
 from gcs.tlog import TlogWriter
 from plant.hil_wire import drop_partial_frame, use_checked_signatures
 from plant.link_faults import LinkFaults
+from plant.repeated_frames import RepeatedFrames
 
 __all__ = [
     "CommandRefusedError",
@@ -67,9 +67,6 @@ HEARTBEAT_PERIOD_S = 1.0
 TICK_PERIOD_S = 0.02
 #: Receive buffer asked for on a UDP link [bytes] (the kernel grants at most net.core.rmem_max).
 RECEIVE_BUFFER_BYTES = 8 << 20
-#: Frames remembered to drop repeats (a repeat comes within a few frames; a sender's
-#: sequence number wraps after 256).
-RECENT_FRAMES = 64
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that overrides the pre-arm checks (ArduPilot, PX4).
 FORCE_ARM_MAGIC = 21196.0
 
@@ -217,8 +214,7 @@ class VehicleConnection:
         self.heartbeat_period_s = heartbeat_period_s
         self.received = 0
         self.bad_data = 0
-        self.duplicates = 0
-        self._recent_frames: deque[tuple[int, ...]] = deque(maxlen=RECENT_FRAMES)
+        self._repeated = RepeatedFrames()
         self.last_statustext: str | None = None
         self._statustexts = StatusTextAssembler()
         self.last_heartbeat: mavlink.MAVLink_heartbeat_message | None = None
@@ -378,10 +374,16 @@ class VehicleConnection:
             # no burst after a long pause: the next one is a period from now
             self._next_heartbeat_s = max(self._next_heartbeat_s + self.heartbeat_period_s, now)
 
+    @property
+    def duplicates(self) -> int:
+        """Copies of the vehicle's frames that the link repeated, dropped by :meth:`recv`."""
+        return self._repeated.repeats
+
     def recv(self, timeout_s: float) -> mavlink.MAVLink_message | None:
         """The next message from any sender, or None after ``timeout_s`` [s] of wall clock.
 
-        Corrupt packets (pymavlink's BAD_DATA) are counted in ``bad_data`` and skipped.
+        Corrupt packets (pymavlink's BAD_DATA) are counted in ``bad_data`` and skipped, and
+        so are copies of a frame just heard (``duplicates``, :mod:`plant.repeated_frames`).
         Our HEARTBEAT keeps going out while waiting.
         """
         deadline = time.monotonic() + max(timeout_s, 0.0)
@@ -392,20 +394,8 @@ class VehicleConnection:
                 if msg.get_type() == "BAD_DATA":
                     self.bad_data += 1
                     continue
-                frame = (
-                    msg.get_srcSystem(),
-                    msg.get_srcComponent(),
-                    msg.get_seq(),
-                    msg.get_msgId(),
-                    msg.get_crc(),
-                )
-                if frame in self._recent_frames:
-                    # The same frame twice (sequence number and checksum alike) is the
-                    # link repeating itself; answering it twice would confuse the
-                    # protocols (a second PARAM_VALUE echo, a second MISSION_ACK).
-                    self.duplicates += 1
+                if self._repeated.heard_before(msg):
                     continue
-                self._recent_frames.append(frame)
                 self.received += 1
                 if self._tlog is not None:
                     self._tlog.write(msg, time.time_ns() // 1000)

@@ -54,6 +54,7 @@ from plant.link_faults import (
 )
 from plant.numba_blas import provide_blas_modules
 from plant.program_exit import exit_program
+from plant.repeated_frames import RepeatedFrames
 
 if TYPE_CHECKING:
     # The node, its vehicle and their compiled kernels are imported once the command line
@@ -185,11 +186,18 @@ class AutopilotProcess:
         self.plant = plant
         self.internal = internal
         self.gcs = gcs
+        # one per ground-station link: a copy the radio repeated is dropped before the node
+        self._repeated = [RepeatedFrames() for _ in gcs]
         self.store = store
         self._plant_heard = False
         self._last_tick = -1.0
         self._last_plant_hello = -10.0
         self.unsendable = 0
+
+    @property
+    def repeated_gcs_frames(self) -> int:
+        """Copies of ground-station frames dropped (see :mod:`plant.repeated_frames`)."""
+        return sum(repeated.repeats for repeated in self._repeated)
 
     def route(self, outgoing: list[Outgoing]) -> None:
         """Send node output: replies to the link that knows the target, the rest to all.
@@ -282,9 +290,11 @@ class AutopilotProcess:
     def serve_gcs(self, readable: list) -> None:
         """Handle what the ``readable`` ground-station links brought, and the link timers."""
         now = time.monotonic()
-        for link in self.gcs:
+        for link, repeated in zip(self.gcs, self._repeated, strict=True):
             if link in readable or link.faults_pending:
                 for msg, _address in link.receive():
+                    if repeated.heard_before(msg):
+                        continue
                     self.route(self.node.handle_gcs(msg, now))
                 for address in link.take_new_peers():
                     link.send_bytes(link.pack(self.node.heartbeat()), address=address)
@@ -444,12 +454,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         process.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        _report(node, plant, gcs, internal)
+        _report(node, plant, gcs, internal, process.repeated_gcs_frames)
     return 0
 
 
 def _report(
-    node: AutopilotNode, plant: UdpLink | None, gcs: list[UdpLink], internal: InternalPlant | None
+    node: AutopilotNode,
+    plant: UdpLink | None,
+    gcs: list[UdpLink],
+    internal: InternalPlant | None,
+    repeated_gcs_frames: int,
 ) -> None:
     """The closing diagnostics on stderr: where simulated time stopped, what was ignored."""
     c = node.counters
@@ -459,7 +473,8 @@ def _report(
         f"fixes, first pause at {c.first_pause_usec} us, plant on its own clock from "
         f"{c.free_running_usec} us; ignored: {c.stale_sensor} stale, "
         f"{c.bad_sensor} bad sensor, {c.foreign} foreign plant messages, "
-        f"{c.unsupported_commands} unsupported commands, filter {nav.ignored_imu_count} IMU "
+        f"{c.unsupported_commands} unsupported commands, {repeated_gcs_frames} repeated "
+        f"ground-station frames, filter {nav.ignored_imu_count} IMU "
         f"/ {nav.ignored_gnss_count} GNSS samples; bad packets: "
         + ("" if plant is None else f"plant {plant.bad_packets}, ")
         + f"gcs {sum(link.bad_packets for link in gcs)}",

@@ -11,6 +11,7 @@ test_parameter_client.py).
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import pytest
 import sitl_support as _sitl
 from mavproxy_console import MAVPROXY, MavproxyConsole, same_items
 
-from gcs.cli import download_items, set_parameter, upload_items
+from gcs.cli import clear_items, download_items, set_parameter, upload_items
 from gcs.connection import VehicleConnection
 from gcs.mission_file import MissionFile, read_mission_file, write_mission_file
 
@@ -157,3 +158,27 @@ def _listed(console: MavproxyConsole, path: Path) -> list | None:
         path.write_bytes(Path(saved.group(1)).read_bytes())
         return list(read_mission_file(path).mission)
     return None
+
+
+def test_a_repeated_clear_all_does_not_clear_the_plan_uploaded_after_it(start_autopilot):
+    """A radio that delivers every datagram twice, the copy up to 50 ms late: the copy of a
+    MISSION_CLEAR_ALL lands in or after the upload that follows it. The vehicle drops a
+    frame it has just heard (same sender, sequence number and checksum), so every round ends
+    with the uploaded plan stored, and the autopilot counts the repeats it dropped."""
+    gcs_url, client_url = _sitl.gcs_listen_link()
+    autopilot = start_autopilot(
+        gcs_urls=[gcs_url],
+        duration_s=AUTOPILOT_LIFETIME_S,
+        extra_args=["--link-faults=gcs:dup=1.0,delay_ms=50,seed=5"],
+    )
+    plans = _plans()
+    with VehicleConnection(client_url) as link:
+        link.wait_heartbeat(START_TIMEOUT_S)
+        for k in range(6):
+            clear_items(link, 0)
+            plan = plans[k % 2]
+            assert upload_items(link, plan, 0) == len(plan)
+            time.sleep(0.1)  # every late copy is in
+            assert _key(download_items(link, 0)) == _key(plan), k
+    autopilot.stop()
+    assert re.search(r"[1-9]\d* repeated ground-station frames", autopilot.log_text())

@@ -88,3 +88,4 @@ class LossyRadio:
     def _send(self, channel, packer: mavlink.MAVLink, messages) -> None:
         for msg in messages:
             channel.push(msg.pack(packer), self.now_s)
+            packer.seq = (packer.seq + 1) % 256  # as MAVLink.send numbers each frame
