@@ -700,9 +700,23 @@ def test_progress_on_a_terminal_redraws_one_line():
         bar = ProgressBar(3, stream=terminal, min_interval_s=0.0)
         _feed(bar, ["completed"] * 3)
         bar.close()
-    drawn = os.read(master, 4096).decode()
+    drawn = _read_all(master).decode()
     os.close(master)
     assert drawn.count("\r[") == 3 and drawn.rstrip().endswith("ok 3 failed 0 error 0")
+
+
+def _read_all(master: int) -> bytes:
+    """Everything the closed terminal side wrote: one read may return only part of it."""
+    chunks = []
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the other side is closed and all of it has been read
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
+    return b"".join(chunks)
 
 
 def _free_port() -> int:
