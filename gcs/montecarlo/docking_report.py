@@ -8,8 +8,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gcs.montecarlo.percentiles import percentiles
+from gcs.montecarlo.percentiles import percentile_cell, percentiles
 
+#: The percentiles of a docking figure in the report: median, 95th, worst.
+_DISTRIBUTION = (50.0, 95.0, 100.0)
 #: (column, heading, unit, format) of the distributions in the report.
 DOCK_COLUMNS = (
     ("dock_position_error_m", "position error", " m", ".3f"),
@@ -30,7 +32,7 @@ def docking_rate(rows: Sequence[Mapping[str, object]]) -> float | None:
 
 def distribution(values: Sequence[object]) -> tuple[float, float, float] | None:
     """(median, 95th percentile, max) of the values that are not None; None if none are."""
-    found = percentiles(values, (50.0, 95.0, 100.0))
+    found = percentiles(values, _DISTRIBUTION)
     return None if found is None else (found[0], found[1], found[2])
 
 
@@ -58,8 +60,7 @@ def docking_lines(
         cells = []
         for column, _, unit, spec in DOCK_COLUMNS:
             source = group if column == "impact_speed_mps" else docked
-            d = distribution([r[column] for r in source])
-            cells.append("n/a" if d is None else " / ".join(f"{format(v, spec)}" for v in d) + unit)
+            cells.append(percentile_cell([r[column] for r in source], _DISTRIBUTION, spec, unit))
         rate_text = "n/a" if rate is None else f"{100 * rate:.1f} %"
         mean_attempts = f"{np.mean(attempts):.2f}" if attempts else "n/a"
         name = labels.get(controller, controller)

@@ -6,14 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from gcs.montecarlo.percentiles import percentiles
-
-
-def _cell(values: Sequence[object], qs: Sequence[float], spec: str, unit: str) -> str:
-    found = percentiles(values, qs)
-    if found is None:
-        return "n/a"
-    return " / ".join(format(v, spec) for v in found) + unit
+from gcs.montecarlo.percentiles import percentile_cell
 
 
 def obstacle_lines(
@@ -39,12 +32,16 @@ def obstacle_lines(
         seen = [r for r in group if r["collisions"] is not None]
         completed = [r for r in group if r["status"] == "completed"]
         collisions = sum(int(r["collisions"]) for r in seen)
+        cells = (
+            percentile_cell([r["min_clearance_m"] for r in seen], (0, 1, 50), ".2f", " m"),
+            percentile_cell([r["extra_length_m"] for r in completed], (50, 95, 100), ".1f", " m"),
+            percentile_cell([r["replans"] for r in group], (50, 100), ".0f", ""),
+            percentile_cell([r["replan_ms_max"] for r in group], (50, 99, 100), ".1f", " ms"),
+        )
         lines.append(
             f"| {labels.get(controller, controller)} | {collisions if seen else 'n/a'} | "
-            f"{_cell([r['min_clearance_m'] for r in seen], (0, 1, 50), '.2f', ' m')} | "
-            f"{_cell([r['extra_length_m'] for r in completed], (50, 95, 100), '.1f', ' m')} | "
-            f"{_cell([r['replans'] for r in group], (50, 100), '.0f', '')} | "
-            f"{_cell([r['replan_ms_max'] for r in group], (50, 99, 100), '.1f', ' ms')} |"
+            + " | ".join(cells)
+            + " |"
         )
     lines.append("")
     return lines

@@ -1,4 +1,5 @@
-"""Percentiles of a study's per-run figures, skipping the runs that lack the figure."""
+"""Percentiles of a study's per-run figures, skipping the runs that lack the figure, and
+the report's cell of them."""
 
 from __future__ import annotations
 
@@ -14,3 +15,12 @@ def percentiles(values: Sequence[object], qs: Sequence[float]) -> tuple[float, .
     if kept.size == 0:
         return None
     return tuple(float(np.percentile(kept, q)) for q in qs)
+
+
+def percentile_cell(values: Sequence[object], qs: Sequence[float], spec: str, unit: str) -> str:
+    """The report's cell of the ``qs`` percentiles: each formatted with ``spec``, joined by
+    " / ", then ``unit`` (e.g. "0.03 / 0.09 / 0.15 m"); "n/a" if no value is there."""
+    found = percentiles(values, qs)
+    if found is None:
+        return "n/a"
+    return " / ".join(format(v, spec) for v in found) + unit
