@@ -394,7 +394,7 @@ class VehicleConnection:
                 if msg.get_type() == "BAD_DATA":
                     self.bad_data += 1
                     continue
-                if self._repeated.heard_before(msg):
+                if self._repeated.heard_before(msg, time.monotonic()):
                     continue
                 self.received += 1
                 if self._tlog is not None:

@@ -293,7 +293,7 @@ class AutopilotProcess:
         for link, repeated in zip(self.gcs, self._repeated, strict=True):
             if link in readable or link.faults_pending:
                 for msg, _address in link.receive():
-                    if repeated.heard_before(msg):
+                    if repeated.heard_before(msg, now):
                         continue
                     self.route(self.node.handle_gcs(msg, now))
                 for address in link.take_new_peers():

@@ -7,7 +7,7 @@ import os
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
-from plant.repeated_frames import RECENT_FRAMES, RepeatedFrames
+from plant.repeated_frames import RECENT_FRAMES, REPEAT_WINDOW_S, RepeatedFrames
 
 
 def _frames(count: int, system_id: int = 255):
@@ -24,11 +24,11 @@ def _frames(count: int, system_id: int = 255):
 def test_a_copy_is_dropped_and_a_resent_request_is_not():
     repeated = RepeatedFrames()
     first, resent = _frames(2)  # the same request sent twice: two sequence numbers
-    assert not repeated.heard_before(first)
-    assert repeated.heard_before(first)  # the radio's copy of it
-    assert not repeated.heard_before(resent)
+    assert not repeated.heard_before(first, 0.0)
+    assert repeated.heard_before(first, 0.1)  # the radio's copy of it
+    assert not repeated.heard_before(resent, 0.1)
     (other_sender,) = _frames(1, system_id=254)  # sequence number 0 too, another sender
-    assert not repeated.heard_before(other_sender)
+    assert not repeated.heard_before(other_sender, 0.1)
     assert repeated.repeats == 1
 
 
@@ -36,6 +36,18 @@ def test_a_copy_is_recognised_within_the_last_frames_only():
     repeated = RepeatedFrames()
     frames = _frames(RECENT_FRAMES + 1)
     for frame in frames:
-        assert not repeated.heard_before(frame)
-    assert repeated.heard_before(frames[1])  # RECENT_FRAMES frames back
-    assert not repeated.heard_before(frames[0])  # forgotten: a sequence number comes back
+        assert not repeated.heard_before(frame, 0.0)
+    assert repeated.heard_before(frames[1], 0.0)  # RECENT_FRAMES frames back
+    assert not repeated.heard_before(frames[0], 0.0)  # forgotten: a sequence number comes back
+
+
+def test_the_same_frame_later_is_a_sender_started_again():
+    """A ground station that connects again numbers its frames from 0 again: its request,
+    identical to one of its first connection's, is a new one once REPEAT_WINDOW_S has
+    passed."""
+    repeated = RepeatedFrames()
+    (request,) = _frames(1)
+    assert not repeated.heard_before(request, 10.0)
+    assert repeated.heard_before(request, 10.0 + REPEAT_WINDOW_S)
+    assert not repeated.heard_before(request, 10.0 + 2.0 * REPEAT_WINDOW_S + 0.01)
+    assert repeated.repeats == 1
