@@ -713,6 +713,11 @@ class ObstacleMap:
                 kept.append(tr)
                 continue
             into.points.extend(tr.points)
+            if tr.hits > into.hits:
+                # the centres of the track seen longer give the velocity: a piece's few
+                # centres, off the object's by up to its radius and seconds apart, would
+                # make a rock drift
+                into.history = tr.history
             into.hits += tr.hits
             into.t_s = max(into.t_s, tr.t_s)
             _estimate(into, t_s)

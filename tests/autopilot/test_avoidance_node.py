@@ -13,7 +13,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from autopilot.avoidance.obstacle_map import ObstacleMap
+from autopilot.avoidance.obstacle_map import ObstacleMap, Track
 from autopilot.node.node import AutopilotNode
 from autopilot.vehicle.mission_items import MAV_MISSION_TYPE_FENCE, MissionItem, MissionPlan
 from autopilot.vehicle.modes import Mode
@@ -207,6 +207,26 @@ def test_an_obstacle_crossing_slowly_is_tracked_with_its_velocity():
             assert len(est) == 1
             v_east.append(est[0][5])
     assert abs(float(np.median(v_east)) + 0.3) < 0.05
+
+
+def test_a_rock_joined_by_a_piece_of_itself_stays_still():
+    # a rock seen for 10 s, then a larger circle round a piece of it that appeared 3 s ago
+    # 3 m to the side (one scan): merged, the rock must not inherit the piece's one centre
+    # as a start of its track, which drifts it 0.2 m/s sideways into the route round it
+    rock = (30.0, 6.0, 2.5)
+    m = ObstacleMap()
+    for k in range(50):
+        _scan(m, k, 0.2 * k, 0.0, 0.0, [rock])
+    piece = Track(30.5, 9.0, 4.0, 7.0, hits=1, mean_radius_m=4.0)
+    piece.history.append((7.0, 30.5, 9.0))
+    m.tracks.append(piece)
+    speeds = []
+    for k in range(50, 110):
+        _scan(m, k, 0.2 * k, 0.0, 0.0, [rock])
+        est = m.circles(0.2 * k)
+        assert len(est) == 1, (k, est)
+        speeds.append(math.hypot(est[0][4], est[0][5]))
+    assert max(speeds) == 0.0
 
 
 class Bench:
