@@ -39,6 +39,7 @@ from gcs.montecarlo.report import (
     table_b1,
     write_study_report,
 )
+from gcs.montecarlo.share_cell import share_cell
 from gcs.montecarlo.study import Study
 
 __all__ = [
@@ -357,7 +358,7 @@ def write_comparison(db_paths: Sequence[str | Path], out_dir: str | Path) -> Pat
                     cells += [formatted(value), change]
                 lines.append(
                     f"| {LABELS.get(c, c)} | `{study.label}` | {t.runs} ({t.completed}) | "
-                    f"{' | '.join(cells)} | {100 * t.success_rate:.1f} % |"
+                    f"{' | '.join(cells)} | {share_cell(t.completed, t.runs)} |"
                 )
         lines.append("")
         for s in studies[1:]:

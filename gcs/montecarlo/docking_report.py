@@ -9,6 +9,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from gcs.montecarlo.percentiles import percentile_cell, percentiles
+from gcs.montecarlo.share_cell import share_cell
 
 #: The percentiles of a docking figure in the report: median, 95th, worst.
 _DISTRIBUTION = (50.0, 95.0, 100.0)
@@ -22,12 +23,10 @@ DOCK_COLUMNS = (
 )
 
 
-def docking_rate(rows: Sequence[Mapping[str, object]]) -> float | None:
-    """Share of the runs with a berth that docked, None when no run has a berth."""
+def docking_counts(rows: Sequence[Mapping[str, object]]) -> tuple[int, int]:
+    """(runs that docked, runs with a berth) of the rows."""
     with_berth = [r for r in rows if r["docked"] is not None]
-    if not with_berth:
-        return None
-    return sum(int(r["docked"]) for r in with_berth) / len(with_berth)
+    return sum(int(r["docked"]) for r in with_berth), len(with_berth)
 
 
 def distribution(values: Sequence[object]) -> tuple[float, float, float] | None:
@@ -54,18 +53,16 @@ def docking_lines(
     ]
     for controller in controllers:
         group = [r for r in rows if r["mission"] == mission and r["controller"] == controller]
-        rate = docking_rate(group)
         docked = [r for r in group if r["docked"]]
         attempts = [int(r["dock_attempts"]) for r in group if r["dock_attempts"] is not None]
         cells = []
         for column, _, unit, spec in DOCK_COLUMNS:
             source = group if column == "impact_speed_mps" else docked
             cells.append(percentile_cell([r[column] for r in source], _DISTRIBUTION, spec, unit))
-        rate_text = "n/a" if rate is None else f"{100 * rate:.1f} %"
         mean_attempts = f"{np.mean(attempts):.2f}" if attempts else "n/a"
         name = labels.get(controller, controller)
         lines.append(
-            f"| {name} | {rate_text} ({len(docked)}/{len(group)}) | {mean_attempts} | "
+            f"| {name} | {share_cell(*docking_counts(group))} | {mean_attempts} | "
             + " | ".join(cells)
             + " |"
         )

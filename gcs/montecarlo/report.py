@@ -37,8 +37,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gcs.montecarlo.database import ResultsDatabase
-from gcs.montecarlo.docking_report import docking_lines, docking_rate
+from gcs.montecarlo.docking_report import docking_counts, docking_lines
 from gcs.montecarlo.obstacle_report import obstacle_lines
+from gcs.montecarlo.share_cell import share_cell
 from gcs.montecarlo.study import Study, describe_timeouts
 
 __all__ = [
@@ -101,6 +102,8 @@ class TableB1Row:
         Median over completed runs of the length sailed beyond the mission path [m].
     replans_max : int
         Most replans in one run.
+    collided_runs, obstacle_runs : int
+        Runs with a collision, and runs with obstacles (flown, not error).
     """
 
     mission: str
@@ -121,6 +124,8 @@ class TableB1Row:
     median_extra_length_m: float | None = None
     replans_max: int = 0
     median_route_cross_track_m: float | None = None
+    collided_runs: int = 0
+    obstacle_runs: int = 0
 
 
 def _median(values: Sequence[object]) -> float | None:
@@ -145,6 +150,7 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
         ok = [r for r in group if r["status"] == "completed"]
         with_obstacles = [r for r in group if r["collisions"] is not None]
         clearances = [r["min_clearance_m"] for r in with_obstacles]
+        collided = sum(int(r["collisions"]) > 0 for r in with_obstacles)
         table.append(
             TableB1Row(
                 mission=mission,
@@ -158,11 +164,7 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
                 median_energy=_median([r["energy"] for r in ok]),
                 median_duration_s=_median([r["duration_s"] for r in ok]),
                 success_rate=len(ok) / len(group),
-                collision_rate=(
-                    sum(int(r["collisions"]) > 0 for r in with_obstacles) / len(with_obstacles)
-                    if with_obstacles
-                    else None
-                ),
+                collision_rate=collided / len(with_obstacles) if with_obstacles else None,
                 median_los_course_error_deg=_median([r["los_course_error_median_deg"] for r in ok]),
                 collisions=sum(int(r["collisions"]) for r in with_obstacles),
                 min_clearance_m=min((c for c in clearances if c is not None), default=None),
@@ -171,6 +173,8 @@ def table_b1(rows: Sequence[Mapping[str, object]]) -> list[TableB1Row]:
                 median_route_cross_track_m=_median(
                     [r.get("route_cross_track_median_m") for r in ok]
                 ),
+                collided_runs=collided,
+                obstacle_runs=len(with_obstacles),
             )
         )
     return table
@@ -411,13 +415,11 @@ def _rates_lines(
         "|---|---|---|---|---|---|---|",
     ]
     for t in mrows:
-        collision = "n/a" if t.collision_rate is None else f"{100 * t.collision_rate:.1f} %"
-        rate = docking_rate([r for r in rows if (r["mission"], r["controller"]) == (
-            mission, t.controller)])  # fmt: skip
-        docking = "n/a" if rate is None else f"{100 * rate:.1f} %"
+        group = [r for r in rows if (r["mission"], r["controller"]) == (mission, t.controller)]
         lines.append(
-            f"| {LABELS.get(t.controller, t.controller)} | {100 * t.success_rate:.1f} % | "
-            f"{t.failed} | {t.errors} | {collision} | {docking} | "
+            f"| {LABELS.get(t.controller, t.controller)} | {share_cell(t.completed, t.runs)} | "
+            f"{t.failed} | {t.errors} | {share_cell(t.collided_runs, t.obstacle_runs)} | "
+            f"{share_cell(*docking_counts(group))} | "
             f"{format_value(t.median_duration_s, '.1f', ' s')} |"
         )
     lines += [

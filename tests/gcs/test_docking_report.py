@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcs.docking_metrics import DOCK_KEYS, dock_metrics
-from gcs.montecarlo.docking_report import distribution, docking_lines, docking_rate
+from gcs.montecarlo.docking_report import distribution, docking_counts, docking_lines
 
 
 def _row(controller: str, docked, d=None, h=None, impact=0.1, attempts=1) -> dict:
@@ -24,14 +24,14 @@ def _row(controller: str, docked, d=None, h=None, impact=0.1, attempts=1) -> dic
 def test_rate_and_distributions_per_controller():
     rows = [_row("pid", 1, 0.05, 1.0), _row("pid", 1, 0.15, 2.0), _row("pid", 0, attempts=3)]
     rows += [_row("stc", None, impact=None, attempts=None)]  # a mission without a berth
-    assert docking_rate(rows[:3]) == pytest.approx(2 / 3)
-    assert docking_rate(rows[3:]) is None
+    assert docking_counts(rows[:3]) == (2, 3)
+    assert docking_counts(rows[3:]) == (0, 0)
     assert distribution([0.05, None, 0.15]) == pytest.approx((0.1, 0.145, 0.15))
     lines = docking_lines(rows, "m", ["pid", "stc"], {"pid": "PID"})
     (pid,) = [line for line in lines if line.startswith("| PID |")]
-    assert pid.startswith("| PID | 66.7 % (2/3) | 1.67 | 0.100 / 0.145 / 0.150 m | ")
+    assert pid.startswith("| PID | 66.67 % (2/3) | 1.67 | 0.100 / 0.145 / 0.150 m | ")
     (stc,) = [line for line in lines if line.startswith("| stc |")]
-    assert stc.startswith("| stc | n/a (0/1) | n/a | n/a |")
+    assert stc.startswith("| stc | n/a | n/a | n/a |")
 
 
 def test_dock_metrics_at_the_docked_time():
