@@ -78,9 +78,11 @@ GAIN = 0.3
 VELOCITY_WINDOW = 50
 VELOCITY_MIN_SAMPLES = 25
 #: A track slower than this is static [m/s]: the estimated centre of a rock wanders by up to
-#: a few tenths of a m/s while it is seen from afar; slower movers are caught by the replans of
-#: a route that became blocked.
-STATIC_SPEED_MPS = 0.2
+#: a few tenths of a m/s while it is seen from afar, and that of two rocks overlapping, whose
+#: run of returns is cut in two and joined again as the boat nears them, jumps between the
+#: pair and one of them at 0.2 m/s; slower movers are caught by the replans of a route that
+#: became blocked.
+STATIC_SPEED_MPS = 0.25
 #: A velocity counts when it is this many standard errors of its slope.
 VELOCITY_SIGNIFICANCE = 3.0
 #: Centres further than this RMS [m] from their straight line are an estimate that jumped

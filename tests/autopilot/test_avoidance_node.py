@@ -8,6 +8,7 @@ import math
 import os
 
 import numpy as np
+import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -227,6 +228,26 @@ def test_a_rock_joined_by_a_piece_of_itself_stays_still():
         assert len(est) == 1, (k, est)
         speeds.append(math.hypot(est[0][4], est[0][5]))
     assert max(speeds) == 0.0
+
+
+@pytest.mark.parametrize("seed", [2, 3, 4, 5])
+def test_two_overlapping_rocks_whose_estimate_jumps_between_them_stay_still(seed: int):
+    # study run 841's pair, 1.7 m apart, approached head on: its circle's centre jumps
+    # between the pair and its western rock as the run of returns is cut in two and joined
+    # again; a slope through those jumps drifted the rocks 0.2 m/s west, and the replan swept
+    # them across the detour, to the other side of them
+    pair = [(26.06, -1.21, 2.96), (24.36, -0.87, 2.11)]
+    rng = np.random.default_rng(seed)
+    m = ObstacleMap()
+    for k in range(90):
+        north = 0.2 * k
+        msg = radar_message(k * 200_000, north, 0.0, 0.0, pair)
+        d = np.array(msg.distances) * 0.01
+        far = msg.max_distance * 0.01
+        d = np.where(d < far, d + rng.normal(0.0, 0.1, d.size), d)  # the radar's default noise
+        m.add_scan(k * 0.2, north, 0.0, 0.0, d, math.radians(5.0), 0.0, far, 0.5)
+        est = m.circles(k * 0.2)
+        assert not np.any(est[:, 4:6]), (north, est)
 
 
 class Bench:
