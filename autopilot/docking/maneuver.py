@@ -19,7 +19,8 @@ e = -(P - B)_N sin psi_b + (P - B)_E cos psi_b (> 0 to starboard of the line).
      BACK_OFF <------- abort (off the line    HOLD_ON_BERTH  (heading psi_b, along-line hold,
      (reverse along    close in, markers lost        |        reverse thrust as needed)
       the line)        too long, stalled short       | on the berth for settle_s
-                       of B, no settle)              |
+                       of B, at rest beside B,       |
+                       no settle)                    |
         |                                            v
         | attempts > DOCK_RETRIES                  DOCKED  (keeps holding)
         v
@@ -56,12 +57,18 @@ constant are both scaled by rho = U_w cos(psi - psi_b) / s_dot (:func:`gain_rati
     Delta = rho lookahead_m,   tau_beta = rho CRAB_TAU_S,   so  T_e ~= lookahead_m / s_dot
 
 whatever the current; in a cross current the crab angle makes U_w cos beta about s_dot and rho
-stays near 1. U_w comes from the surge force of the control chain: at a steady speed
-tau_1 = d_u U_w (4.8), the PI's integral carrying the current's share. Where the hull's real
-damping at walking speed is below the linear model's, rho comes out low, toward the
-still-water tuning. beta_hat is the crab angle psi - chi low-pass filtered over tau_beta,
-learnt at way on (CRAB_MIN_SPEED_MPS) with the track ahead along the line; chi
-must be the course of the velocity over ground (the filter's course turns into the heading
+stays near 1. The LOS term takes e + T_d e_dot (T_d = XTE_LEAD_S, e_dot = SOG sin(chi - psi_b)
+from the course over ground), a lead that stands in for the heading loop's lag: a crab angle
+that lags the current, which weakens toward the quay as the boat slows, shows in e_dot seconds
+before it shows in e, and the boat would otherwise reach the quay beside the berth by the
+tenths of a metre the lag lets it drift.
+
+U_w comes from the surge force of the control chain: at a steady speed tau_1 = d_u U_w (4.8),
+the PI's integral carrying the current's share. Where the hull's real damping at walking
+speed is below the linear model's, rho comes out low, toward the still-water tuning.
+beta_hat is the crab angle psi - chi low-pass filtered over tau_beta, learnt at way on
+(CRAB_MIN_SPEED_MPS) with the track ahead along the line; chi must be the course of the
+velocity over ground (the filter's course turns into the heading
 at walking speed, which would hide the crab angle).
 
 Backing off, the loop runs astern: e_dot = -U_w sin(psi - psi_b) + v_c, so psi_r = psi_b +
@@ -117,6 +124,12 @@ from autopilot.kernel_math import hypot_jit, py_max, py_min
 #: obstruction).
 STALL_SPEED_MPS = 0.05
 STALL_S = 10.0
+#: HOLD_ON_BERTH: at rest for BESIDE_S [s], square to the quay and at the line's end but beside
+#: the berth by more than DOCK_POS_TOL, is an abort: the hold cannot move the boat sideways (it
+#: is underactuated, and the fenders hold it), so waiting out DOCK_HOLD_TIME gains nothing.
+BESIDE_S = 5.0
+#: ALIGN, FINAL: the cross-track loop steers on e + XTE_LEAD_S e_dot [s] (module docstring).
+XTE_LEAD_S = 3.0
 
 
 #: ALIGN, FINAL: the crab angle is learnt while faster than CRAB_MIN_SPEED_MPS [m/s], with a
@@ -460,7 +473,8 @@ K_SIZE = K_PARAMS + 20
     EV_DOCKED,  # distance [m], |heading error| [rad], attempt
     EV_FAILED,  # retries used up: the last abort's reason
     EV_RETRY,  # the attempt beginning
-) = range(9)
+    EV_ABORT_BESIDE,  # distance from the berth [m]
+) = range(10)
 #: Most events one step can give (an abort, then the back-off's end), with room to spare.
 EVENTS_MAX = 4
 
@@ -573,8 +587,10 @@ def _references(
     e: float,
     to_go: float,
     cruise_mps: float,
+    e_dot: float,
 ) -> tuple[float, float, bool]:
-    """(chi_r [rad], u_r [m/s], heading) of ``phase`` (DockCommand's fields)."""
+    """(chi_r [rad], u_r [m/s], heading) of ``phase`` (DockCommand's fields); ``e_dot`` the
+    cross-track error's rate [m/s]."""
     psi_b = buf[K_PSI_B]
     speed = buf[_SPEED]
     if phase == _APPROACH:
@@ -597,8 +613,9 @@ def _references(
         # (reverse is weaker) drives the boat into the quay. The heading reference is the
         # LOS course plus the crab angle learnt on the line (its course, filtered over
         # rho CRAB_TAU_S, is good where a single sample is not); the lookahead is scaled
-        # by rho (module docstring: the cross-track loop).
-        chi_r = psi_b + math.atan(-e / (buf[_LOOKAHEAD] * buf[K_RHO])) + buf[K_CRAB]
+        # by rho and led by e_dot (module docstring: the cross-track loop).
+        e_led = e + XTE_LEAD_S * e_dot
+        chi_r = psi_b + math.atan(-e_led / (buf[_LOOKAHEAD] * buf[K_RHO])) + buf[K_CRAB]
         # DOCK_SPEED (the crab angle into a cross current needs way on) until the last
         # SLOW_M metres, then linear to the touch speed at the berth
         u_r = speed
@@ -653,13 +670,16 @@ def docking_step(
     s, e = dn * c + de * s_, -dn * s_ + de * c
     to_go = -s
     psi_b = buf[K_PSI_B]
+    e_dot = sog_mps * math.sin(chi_rad - psi_b)
     heading_error = ssa_jit(psi_rad - psi_b)
     phase = int(buf[K_PHASE])
     _learn_crab(buf, phase, t_s, psi_rad, chi_rad, u_mps, sog_mps, u_water_mps, heading_error)
     if buf[K_BLOCKED] != 0.0 and phase in (_APPROACH, _ALIGN, _BACK_OFF):
         phase = _go(buf, _FAILED, t_s)
         n_ev = _event(ev, n_ev, EV_FAILED_BLOCKED, 0.0, 0.0, 0.0)
-        chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+        chi_r, u_r, heading = _references(
+            buf, phase, north_m, east_m, s, e, to_go, cruise_mps, e_dot
+        )
         return chi_r, u_r, heading, n_ev
     if not math.isnan(buf[K_LAST_FIX]) and _markers_expected(buf, e, to_go, heading_error):
         buf[K_UNSEEN] += py_max(0.0, t_s - buf[K_STEP_T])
@@ -673,7 +693,7 @@ def docking_step(
         to_go >= buf[K_LINE_M] or _near_obstacle(circles, buf[K_MARGIN], north_m, east_m)
     ):
         phase, n_ev = _backed_off(buf, ev, n_ev, t_s, north_m, east_m)
-    chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps)
+    chi_r, u_r, heading = _references(buf, phase, north_m, east_m, s, e, to_go, cruise_mps, e_dot)
     return chi_r, u_r, heading, n_ev
 
 
@@ -774,8 +794,8 @@ def _on_berth(
     heading_error: float,
     sog_mps: float,
 ) -> tuple[int, int]:
-    """HOLD_ON_BERTH: DOCKED once settled for settle_s, an abort when the markers are lost or
-    the hold times out; (phase, events)."""
+    """HOLD_ON_BERTH: DOCKED once settled for settle_s, an abort when the markers are lost, the
+    boat rests beside the berth (BESIDE_S) or the hold times out; (phase, events)."""
     phase = _HOLD_ON_BERTH
     dist = hypot_jit(s, e)
     if (
@@ -783,6 +803,7 @@ def _on_berth(
         and abs(heading_error) <= buf[_HDG_TOL]
         and (sog_mps <= buf[_SETTLE_SPEED])
     ):
+        buf[K_MOVING_T] = t_s  # not beside it (BESIDE_S)
         if math.isnan(buf[K_SETTLED_SINCE]):
             buf[K_SETTLED_SINCE] = t_s
         if t_s - buf[K_SETTLED_SINCE] >= buf[_SETTLE]:
@@ -790,8 +811,17 @@ def _on_berth(
             n_ev = _event(ev, n_ev, EV_DOCKED, dist, abs(heading_error), buf[K_ATTEMPTS])
     else:
         buf[K_SETTLED_SINCE] = math.nan
+        if not (
+            abs(s) <= buf[_POS_TOL]
+            and abs(heading_error) <= buf[_HDG_TOL]
+            and sog_mps <= buf[_SETTLE_SPEED]
+        ):
+            buf[K_MOVING_T] = t_s  # not at rest beside the berth (BESIDE_S)
         if _markers_lost(buf):
             n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
+            phase = _BACK_OFF
+        elif t_s - buf[K_MOVING_T] > BESIDE_S:
+            n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_BESIDE, dist)
             phase = _BACK_OFF
         elif t_s - buf[K_PHASE_T] > buf[_HOLD_TIMEOUT]:
             n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_NOT_SETTLED, dist)
@@ -989,6 +1019,8 @@ class DockingManeuver:
             return f"markers lost for {a:.1f} s"
         if code == EV_ABORT_STOPPED:
             return f"stopped {a:.2f} m short of the berth"
+        if code == EV_ABORT_BESIDE:
+            return f"at rest {a:.2f} m beside the berth"
         timeout = self.params.hold_timeout_s
         return f"not settled on the berth in {timeout:g} s ({a:.2f} m)"
 

@@ -18,6 +18,8 @@ import pytest
 
 from autopilot.docking.handover import approach_clear, line_entry
 from autopilot.docking.maneuver import (
+    BESIDE_S,
+    XTE_LEAD_S,
     Berth,
     DockingError,
     DockingManeuver,
@@ -246,6 +248,51 @@ def test_the_phases_to_docked_and_the_hold_astern_past_the_berth():
     m.step(5.5, 180.0, 10.02, 0.01, 0.01, 0.0, 0.0, 1.0)
     assert m.phase is DockPhase.DOCKED
     assert [e.kind for e in m.drain_events()] == ["docked"]
+
+
+def test_at_rest_beside_the_berth_aborts_at_once_not_after_the_hold_time():
+    # at the quay 0.25 m to starboard of the berth, square to it and stopped: the hold cannot
+    # move the boat sideways, so the abort comes after BESIDE_S, not DOCK_HOLD_TIME (30 s)
+    m = _maneuver()
+    m.phase = DockPhase.FINAL
+    m.step(0.0, 179.9, 10.25, 0.0, 0.0, 0.05, 0.05, 1.0)
+    assert m.phase is DockPhase.HOLD_ON_BERTH
+    t = 0.0
+    while t < BESIDE_S - 0.1:
+        t += 0.02
+        m.step(t, 180.0, 10.25, 0.0, 0.0, 0.0, 0.0, 1.0)
+    assert m.phase is DockPhase.HOLD_ON_BERTH
+    while t < BESIDE_S + 0.1:
+        t += 0.02
+        m.step(t, 180.0, 10.25, 0.0, 0.0, 0.0, 0.0, 1.0)
+    assert m.phase is DockPhase.BACK_OFF
+    assert [e.text for e in m.drain_events()] == ["Dock abort: at rest 0.25 m beside the berth"]
+
+
+def test_beside_the_berth_but_still_moving_waits_for_the_hold_time():
+    # still creeping along the quay face (0.1 m/s, above the settle speed): not at rest
+    m = _maneuver()
+    m.phase = DockPhase.FINAL
+    m.step(0.0, 179.9, 10.25, 0.0, 0.0, 0.05, 0.05, 1.0)
+    t = 0.0
+    while t < 2.0 * BESIDE_S:
+        t += 0.02
+        m.step(t, 180.0, 10.25, 0.0, math.pi / 2, 0.0, 0.1, 1.0)
+    assert m.phase is DockPhase.HOLD_ON_BERTH and not m.drain_events()
+
+
+def test_a_drift_off_the_line_turns_the_heading_reference_before_the_error_grows():
+    # on the line in ALIGN (e = 0), the track 0.1 rad to starboard of it: the lead term
+    # XTE_LEAD_S e_dot turns the reference to port at once
+    steady, drifting = _maneuver(), _maneuver()
+    on_line = steady.step(0.0, 172.0, 10.0, 0.0, 0.0, 0.2, 0.2, 1.0, 0.2)
+    drift = drifting.step(0.0, 172.0, 10.0, 0.0, 0.1, 0.2, 0.2, 1.0, 0.2)
+    assert steady.phase is drifting.phase is DockPhase.ALIGN
+    e_dot = 0.2 * math.sin(0.1)
+    rho = 0.2 / (0.2 * math.cos(0.1))  # gain_ratio: through the water over along the line
+    lead = math.atan(-XTE_LEAD_S * e_dot / (steady.params.lookahead_m * rho))
+    assert drift.chi_r - on_line.chi_r == pytest.approx(lead, abs=1e-9)
+    assert drift.chi_r < on_line.chi_r < 1e-12
 
 
 def test_the_back_off_turns_the_bow_toward_the_line_and_meets_the_current_astern():

@@ -4,7 +4,10 @@ through the real run of the study: each must dock without touching an obstacle.
 
 - run 2695, PID: two obstacles overlapping each other beside the second leg;
 - run 3327, STC: three obstacles along the second leg, the first passed close on its west
-  side while the second comes into view.
+  side while the second comes into view;
+- run 841, STC: two obstacles overlapping on the first leg, approached head on;
+- run 1882, PID-SMC: a 0.49 m/s current from ahead and across the berth, whose approach line
+  an obstacle shortens to 6.4 m; every attempt met the quay 0.16-0.21 m beside the berth.
 """
 
 from __future__ import annotations
@@ -34,7 +37,9 @@ def thesis_study():
     )
 
 
-@pytest.mark.parametrize(("controller", "run"), [("pid", 2695), ("stc", 3327)])
+@pytest.mark.parametrize(
+    ("controller", "run"), [("pid", 2695), ("stc", 3327), ("stc", 841), ("pidsmc", 1882)]
+)
 def test_a_hard_draw_of_the_thesis_study_docks_without_a_collision(
     thesis_study, controller: str, run: int
 ) -> None:
