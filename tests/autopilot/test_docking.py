@@ -250,34 +250,38 @@ def test_the_phases_to_docked_and_the_hold_astern_past_the_berth():
     assert [e.kind for e in m.drain_events()] == ["docked"]
 
 
-def test_at_rest_beside_the_berth_aborts_at_once_not_after_the_hold_time():
-    # at the quay 0.25 m to starboard of the berth, square to it and stopped: the hold cannot
-    # move the boat sideways, so the abort comes after BESIDE_S, not DOCK_HOLD_TIME (30 s)
+def _on_the_quay_beside_the_berth() -> DockingManeuver:
+    """A manoeuvre whose boat has reached the quay 0.25 m to starboard of the berth."""
     m = _maneuver()
     m.phase = DockPhase.FINAL
     m.step(0.0, 179.9, 10.25, 0.0, 0.0, 0.05, 0.05, 1.0)
     assert m.phase is DockPhase.HOLD_ON_BERTH
-    t = 0.0
-    while t < BESIDE_S - 0.1:
+    return m
+
+
+def _stay(m: DockingManeuver, t: float, until_s: float, chi: float, sog: float) -> float:
+    """Steps at 50 Hz at the quay beside the berth, heading psi_b, until ``until_s``."""
+    while t < until_s:
         t += 0.02
-        m.step(t, 180.0, 10.25, 0.0, 0.0, 0.0, 0.0, 1.0)
+        m.step(t, 180.0, 10.25, 0.0, chi, 0.0, sog, 1.0)
+    return t
+
+
+def test_at_rest_beside_the_berth_aborts_at_once_not_after_the_hold_time():
+    # square to the quay and stopped: the hold cannot move the boat sideways, so the abort
+    # comes after BESIDE_S, not DOCK_HOLD_TIME (30 s)
+    m = _on_the_quay_beside_the_berth()
+    t = _stay(m, 0.0, BESIDE_S - 0.1, 0.0, 0.0)
     assert m.phase is DockPhase.HOLD_ON_BERTH
-    while t < BESIDE_S + 0.1:
-        t += 0.02
-        m.step(t, 180.0, 10.25, 0.0, 0.0, 0.0, 0.0, 1.0)
+    _stay(m, t, BESIDE_S + 0.1, 0.0, 0.0)
     assert m.phase is DockPhase.BACK_OFF
     assert [e.text for e in m.drain_events()] == ["Dock abort: at rest 0.25 m beside the berth"]
 
 
 def test_beside_the_berth_but_still_moving_waits_for_the_hold_time():
     # still creeping along the quay face (0.1 m/s, above the settle speed): not at rest
-    m = _maneuver()
-    m.phase = DockPhase.FINAL
-    m.step(0.0, 179.9, 10.25, 0.0, 0.0, 0.05, 0.05, 1.0)
-    t = 0.0
-    while t < 2.0 * BESIDE_S:
-        t += 0.02
-        m.step(t, 180.0, 10.25, 0.0, math.pi / 2, 0.0, 0.1, 1.0)
+    m = _on_the_quay_beside_the_berth()
+    _stay(m, 0.0, 2.0 * BESIDE_S, math.pi / 2, 0.1)
     assert m.phase is DockPhase.HOLD_ON_BERTH and not m.drain_events()
 
 
