@@ -643,7 +643,8 @@ def _berth_specs() -> list[ParameterSpec]:
         ),
         ParameterSpec(
             "DOCK_HOLD_TIME", _R, 30.0, 5.0, 600.0, "s",
-            "Longest time on the berth without settling before an abort. More than"
+            "Longest time on the berth without settling before an abort (a boat at rest"
+            " beside the berth, beyond DOCK_POS_TOL, aborts after 5 s). More than"
             " DOCK_SETTLE_S.",
             config="docking.hold_timeout_s",
         ),
