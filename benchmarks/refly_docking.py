@@ -64,6 +64,9 @@ def _fly(study, stored: list[dict]) -> tuple[list[dict], collections.Counter]:
 
 
 def _compare(label: str, study, stored: list[dict]) -> None:
+    if not stored:
+        print(f"{label}: no runs")
+        return
     t0 = time.perf_counter()
     flown, aborts = _fly(study, stored)
     failed = [f"{r['controller']}:{r['run_index']}" for r in flown if not r["docked"]]

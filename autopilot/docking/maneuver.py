@@ -798,12 +798,13 @@ def _on_berth(
     boat rests beside the berth (BESIDE_S) or the hold times out; (phase, events)."""
     phase = _HOLD_ON_BERTH
     dist = hypot_jit(s, e)
-    if (
-        dist <= buf[_POS_TOL]
-        and abs(heading_error) <= buf[_HDG_TOL]
-        and (sog_mps <= buf[_SETTLE_SPEED])
-    ):
-        buf[K_MOVING_T] = t_s  # not beside it (BESIDE_S)
+    # at rest and square to the quay: on the berth that is settled, beside it (at the line's
+    # end) it is the end of what the hold can do (BESIDE_S)
+    at_rest = abs(heading_error) <= buf[_HDG_TOL] and sog_mps <= buf[_SETTLE_SPEED]
+    settled = at_rest and dist <= buf[_POS_TOL]
+    if not (at_rest and abs(s) <= buf[_POS_TOL] and not settled):
+        buf[K_MOVING_T] = t_s  # not at rest beside the berth
+    if settled:
         if math.isnan(buf[K_SETTLED_SINCE]):
             buf[K_SETTLED_SINCE] = t_s
         if t_s - buf[K_SETTLED_SINCE] >= buf[_SETTLE]:
@@ -811,12 +812,6 @@ def _on_berth(
             n_ev = _event(ev, n_ev, EV_DOCKED, dist, abs(heading_error), buf[K_ATTEMPTS])
     else:
         buf[K_SETTLED_SINCE] = math.nan
-        if not (
-            abs(s) <= buf[_POS_TOL]
-            and abs(heading_error) <= buf[_HDG_TOL]
-            and sog_mps <= buf[_SETTLE_SPEED]
-        ):
-            buf[K_MOVING_T] = t_s  # not at rest beside the berth (BESIDE_S)
         if _markers_lost(buf):
             n_ev = _abort(buf, ev, n_ev, t_s, EV_ABORT_MARKERS, buf[K_UNSEEN])
             phase = _BACK_OFF
