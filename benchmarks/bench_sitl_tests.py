@@ -7,7 +7,9 @@ Prints:
 
 1. the test in a warm process (imports done, numba cache loaded), internal and UDP plant;
 2. the first test of a process (what a one-test pytest run pays: imports, first run);
-3. 20 such tests (seeds 0..19) under ``pytest -n 2``, whole command;
+3. 20 such tests (seeds 0..19) under ``pytest -n 2``, whole command, per plant
+   (``--sitl-plant``; over UDP the two workers' SITLs run at once, each pair on its own CPU:
+   :mod:`gcs.lockstep_cpu`);
 4. whether three runs of one seed give the same truth, bit for bit (both plants: over UDP
    the plant holds between the test's calls, so every command lands at a defined step).
 
@@ -86,14 +88,18 @@ def first_test_in_a_process(plant: str) -> float:
     return time.perf_counter() - t0
 
 
-def twenty_under_xdist() -> tuple[float, str]:
-    """Wall time of ``pytest -n 2`` on 20 copies of the test [s], and pytest's last line."""
+def twenty_under_xdist(plant: str) -> tuple[float, str]:
+    """Wall time of ``pytest -n 2 --sitl-plant PLANT`` on 20 copies of the test [s], and
+    pytest's last line."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "test_twenty.py"
         path.write_text(USER_TEST)
         t0 = time.perf_counter()
         done = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider", str(path)],
+            [
+                *(sys.executable, "-m", "pytest", "-q", "-n", "2", "-p", "no:cacheprovider"),
+                *("--sitl-plant", plant, str(path)),
+            ],
             cwd=tmp,
             capture_output=True,
             text=True,
@@ -127,8 +133,9 @@ def main() -> int:
         wall = first_test_in_a_process(plant)
         print(f"example test, {plant:8s} plant, fresh process: {wall:.2f} s")
     if not args.skip_pytest:
-        wall, last = twenty_under_xdist()
-        print(f"20 example tests under pytest -n 2: {wall:.1f} s ({last})")
+        for plant in plants:
+            wall, last = twenty_under_xdist(plant)
+            print(f"20 example tests under pytest -n 2, {plant:8s} plant: {wall:.1f} s ({last})")
     return 0
 
 

@@ -10,13 +10,13 @@ zygote starts Android's apps, and as ``multiprocessing``'s fork start method sta
 workers. The numba kernels are the same machine code either way, so the flight is the same.
 
 The child, before ``main``: its stdin from /dev/null, stdout and stderr to the program's log
-(and Python's streams on them, none of the parent's buffers), the default SIGINT and SIGTERM
-(``main`` installs its own), SIGTERM when the parent dies
-(:func:`gcs.parent_death.die_with_parent`), and the garbage collector told to leave the
-parent's objects alone (``gc.freeze``), so that no object of the parent's (a socket among
-them) is finalised in the child. It ends with ``os._exit`` and ``main``'s status, as the
-programs end (:mod:`plant.program_exit`): nothing of the parent's (atexit handlers, buffered
-files, pytest's fixtures) runs in it.
+(and Python's streams on them, none of the parent's buffers), none of the parent's other
+files (as ``Popen`` closes them), the default SIGINT and SIGTERM (``main`` installs its own),
+SIGTERM when the parent dies (:func:`gcs.parent_death.die_with_parent`), and the garbage
+collector told to leave the parent's objects alone (``gc.freeze``), so that no object of the
+parent's (a socket among them) is finalised in the child. It ends with ``os._exit`` and
+``main``'s status, as the programs end (:mod:`plant.program_exit`): nothing of the parent's
+(atexit handlers, buffered files, pytest's fixtures) runs in it.
 
 :class:`ForkedProgram` answers as much of ``subprocess.Popen`` as the links use: ``args``,
 ``pid``, ``returncode``, ``poll``, ``wait``, ``send_signal``, ``terminate``, ``kill``.
@@ -118,6 +118,9 @@ def _run_child(module: str, argv: list[str], log_fd: int) -> NoReturn:
         sys.stdin = open(0, closefd=False)  # noqa: SIM115 - the child never closes them
         sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
         sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
+        # None of the parent's files, as ``Popen(close_fds=True)``: its sockets and the CPU
+        # claims of its other SITLs (gcs.lockstep_cpu) must not live on in this child.
+        os.closerange(3, os.sysconf("SC_OPEN_MAX"))
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD):
             signal.signal(sig, signal.SIG_DFL)
         die_with_parent()

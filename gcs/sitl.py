@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 from autopilot.node.signing import SigningKeyError, add_signing_options, load_signing_key
 from autopilot.vehicle.parameters import COURSE_CONTROLLER_VALUES
+from gcs.lockstep_cpu import claim_lockstep_cpu
 from gcs.mission_file import MissionFile, MissionFileError, read_mission_file
 from gcs.mission_timeout import TIMEOUT_HELP, mission_timeout_s
 from gcs.param_option import add_param_option
@@ -114,6 +115,7 @@ def program_commands(
     extra_gcs: Sequence[str] = (),
     autopilot_args: Sequence[str] = (),
     plant_control_port: int | None = None,
+    cpu: int | None = None,
 ) -> list[tuple[list[str], str]]:
     """The command lines of the SITL programs and their log names, in start order.
 
@@ -123,6 +125,8 @@ def program_commands(
     ``autopilot_args`` (link faults, signing) added to its command line. The plant
     writes its true state to ``truth_path`` and, if given, its obstacles to ``obstacle_path``;
     with ``plant_control_port`` it opens its control link there (:mod:`plant.sim_control`).
+    With ``cpu`` (``plant="udp"``) both programs run on that CPU only: they take turns in
+    lockstep (:mod:`plant.cpu_pinning`, :mod:`gcs.lockstep_cpu`).
     """
     plant_cmd = [
         sys.executable, "-m", "plant.process",
@@ -151,6 +155,9 @@ def program_commands(
     autopilot_cmd += autopilot_args
     programs = [(autopilot_cmd, "autopilot.log")]
     if plant == "udp":
+        if cpu is not None:
+            autopilot_cmd += ["--cpu", str(cpu)]
+            plant_cmd += ["--cpu", str(cpu)]
         if plant_control_port is not None:
             plant_cmd += ["--control", f"udpin:127.0.0.1:{plant_control_port}"]
         programs.insert(0, (plant_cmd, "plant.log"))
@@ -254,20 +261,22 @@ def run_sitl(
     plant_port, gcs_port = free_udp_port(), free_udp_port()
     truth_path, tlog_path = out / "truth.csv", out / "run.tlog"
     obstacles_path = out / "obstacles.csv"
-    programs = program_commands(
-        scenario,
-        seed=seed,
-        plant_port=plant_port,
-        gcs_port=gcs_port,
-        truth_path=truth_path,
-        obstacle_path=obstacles_path,
-        plant=plant,
-        speed=speed,
-        extra_gcs=extra_gcs,
-        autopilot_args=autopilot_args,
-    )
     parameters = {"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller]), **(params or {})}
     with ExitStack() as logs:
+        lockstep = logs.enter_context(claim_lockstep_cpu()) if plant == "udp" else None
+        programs = program_commands(
+            scenario,
+            seed=seed,
+            plant_port=plant_port,
+            gcs_port=gcs_port,
+            truth_path=truth_path,
+            obstacle_path=obstacles_path,
+            plant=plant,
+            speed=speed,
+            extra_gcs=extra_gcs,
+            autopilot_args=autopilot_args,
+            cpu=None if lockstep is None else lockstep.cpu,
+        )
 
         def start(cmd: list[str], log_name: str) -> subprocess.Popen:
             log = logs.enter_context(open(out / log_name, "w"))

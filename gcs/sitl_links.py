@@ -61,6 +61,7 @@ from gcs.inprocess import (
     MemoryWire,
     exchange_while_paused,
 )
+from gcs.lockstep_cpu import claim_lockstep_cpu
 from gcs.run_sequence import GCS_COMPONENT_ID, GCS_SYSTEM_ID
 from gcs.tlog import TlogWriter
 from plant.hil_wire import drop_partial_frame
@@ -331,6 +332,7 @@ class UdpLink:
             heartbeat_period_s=1e9,  # the session sends its own, so that it can fall silent
         )
         gcs_port = self.conn.local_port
+        self._lockstep_cpu = claim_lockstep_cpu()
         commands = program_commands(
             scenario_path,
             seed=seed,
@@ -340,6 +342,7 @@ class UdpLink:
             obstacle_path=run_dir / "obstacles.csv",
             plant="udp",
             plant_control_port=self._ctl_port,
+            cpu=self._lockstep_cpu.cpu,
         )
         commands[0][0].append("--hold")  # simulated time runs only within waits
         self._plant_cmd = [arg for arg in commands[0][0] if arg != "--hold"]
@@ -737,6 +740,7 @@ class UdpLink:
             log.close()
         self.conn.close()
         self._ctl.close()
+        self._lockstep_cpu.release()
 
 
 def _in_gnss_outage(windows: list[tuple[int, int]], t_usec: int) -> bool:

@@ -63,6 +63,7 @@ os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 from pymavlink import mavutil
 
+from plant.cpu_pinning import CpuPinningError, add_cpu_option, pin_to_cpu
 from plant.hil import ActuatorControlsError, decode_actuator_controls, step_records
 from plant.hil_wire import HilDecoder, encode
 from plant.link_faults import LinkFaults, LinkFaultsError, add_link_faults_option
@@ -541,6 +542,7 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         "simulated time",
     )
     add_link_faults_option(parser, links=())
+    add_cpu_option(parser)
     args = parser.parse_args(argv)
     try:
         args.faults = LinkFaults.parse(args.link_faults[-1]) if args.link_faults else None
@@ -568,6 +570,11 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """Run the plant; returns the exit status (0 clean stop, 2 bad arguments/scenario)."""
     args = _parse_args(argv)
+    try:
+        pin_to_cpu(args.cpu)
+    except CpuPinningError as exc:
+        print(f"otter-plant: {exc}", file=sys.stderr)
+        return 2
     try:
         scenario = load_scenario(args.scenario)
         if args.seed is not None:

@@ -46,6 +46,7 @@ from autopilot.node.signing import (
 from autopilot.node.udp_link import LinkUrlError, UdpLink
 from autopilot.vehicle.outgoing import Outgoing
 from autopilot.vehicle.state_store import StateStore, StateStoreError, load_state
+from plant.cpu_pinning import CpuPinningError, add_cpu_option, pin_to_cpu
 from plant.link_faults import (
     LinkFaultsError,
     add_link_faults_option,
@@ -142,6 +143,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     add_link_faults_option(parser, links=("plant", "gcs"))
     add_signing_options(parser)
+    add_cpu_option(parser)
     return parser
 
 
@@ -406,6 +408,11 @@ def _open_links(
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the autopilot; 0 on a clean stop, 2 for bad arguments or state."""
     args = _parse_args(argv)
+    try:
+        pin_to_cpu(args.cpu)
+    except CpuPinningError as err:
+        print(f"otter-autopilot: {err}", file=sys.stderr)
+        return 2
     provide_blas_modules()  # before the first kernel loads: see plant.numba_blas
     from autopilot.vehicle.parameters import ParameterError
 

@@ -4,10 +4,14 @@ same run bit for bit (internal plant; one UDP run with the three programs at the
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import numpy as np
 import pytest
 
 from autopilot.vehicle.mission_items import MissionItem
+from gcs.lockstep_cpu import claim_lockstep_cpu
 from gcs.sitl_session import CommandFailed, Sitl, SitlError, WaitTimeout
 from plant.geodesy import ned_to_geodetic
 
@@ -234,6 +238,32 @@ def test_udp_plant_flies_the_internal_flight_bit_for_bit_with_a_gnss_outage(tmp_
     assert {p.name for p in out.iterdir()} >= {"run.tlog", "truth.csv", "plant.log"}
 
 
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: nothing to claim")
+def test_two_udp_sitls_at_once_run_their_lockstep_pairs_on_a_cpu_each(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the claims of this test only
+    cpus = sorted(os.sched_getaffinity(0))
+    first = Sitl(CASE1, plant="udp", out_dir=tmp_path / "a", plots=False)
+    second = Sitl(CASE1, plant="udp", out_dir=tmp_path / "b", plots=False)
+    boats = [first.__enter__()]
+    try:
+        boats.append(second.__enter__())
+        pairs = [[os.sched_getaffinity(p.pid) for p in boat._link.processes] for boat in boats]
+        assert pairs == [[{cpus[0]}, {cpus[0]}], [{cpus[1]}, {cpus[1]}]]
+        for boat in boats:
+            _started(boat)
+            boat.step(2.0)
+            assert boat.mode == "AUTO" and boat.sim_time_s == 2.0
+        first.__exit__(None, None, None)
+        # Free again while the second runs: its programs, forked while the first held the
+        # claim, hold nothing of it.
+        with claim_lockstep_cpu() as claim:
+            assert claim.cpu == cpus[0]
+    finally:
+        first.__exit__(None, None, None)
+        if len(boats) == 2:
+            second.__exit__(None, None, None)
+
+
 @pytest.mark.slow
 def test_a_restarted_udp_plant_is_reported_and_the_boat_does_not_fly_on(tmp_path) -> None:
     out = tmp_path / "udp"
@@ -251,6 +281,9 @@ def test_a_restarted_udp_plant_is_reported_and_the_boat_does_not_fly_on(tmp_path
             in texts
         )
         assert boat.mode == "HOLD" and boat.sim_time_s == 0.0
+        autopilot, new_plant = boat._link.processes
+        # the new plant shares the autopilot's CPU as the first did
+        assert os.sched_getaffinity(new_plant.pid) == os.sched_getaffinity(autopilot.pid)
         # FS_CLEAR_ACTION 0 (default): once navigation is ready on the new plant, LOITER
         boat.wait_mode("LOITER", within_s=5)
         assert "Plant restart failsafe cleared: navigation ready, LOITER" in [
