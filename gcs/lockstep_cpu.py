@@ -37,10 +37,6 @@ class LockstepCpu:
         self.cpu = cpu
         self._lock_file = lock_file
 
-    def program_args(self) -> list[str]:
-        """``["--cpu", N]`` for the plant's and the autopilot's command lines, or nothing."""
-        return [] if self.cpu is None else ["--cpu", str(self.cpu)]
-
     def release(self) -> None:
         """Give the CPU back (closing the lock file drops the lock); idempotent."""
         if self._lock_file is not None:

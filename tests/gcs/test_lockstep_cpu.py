@@ -23,11 +23,11 @@ def test_claims_take_distinct_cpus_until_none_is_left_and_a_release_frees_one(tm
     claims = [claim_lockstep_cpu(tmp_path) for _ in CPUS]
     assert [claim.cpu for claim in claims] == CPUS
     extra = claim_lockstep_cpu(tmp_path)
-    assert extra.cpu is None and extra.program_args() == []  # every CPU taken: unpinned
+    assert extra.cpu is None  # every CPU taken: unpinned
     claims[1].release()
     claims[1].release()  # idempotent
     again = claim_lockstep_cpu(tmp_path)
-    assert again.cpu == CPUS[1] and again.program_args() == ["--cpu", str(CPUS[1])]
+    assert again.cpu == CPUS[1]
     for claim in (*claims, again):
         claim.release()
 
