@@ -43,7 +43,9 @@ the boat nears it. The velocity is the least-squares slope of the centres of the
 ``STATIC_SPEED_MPS`` (so that bearing noise does not make a rock drift) or below
 ``VELOCITY_SIGNIFICANCE`` standard errors of the slope, and zero when the centres lie off
 their line by more than ``VELOCITY_MAX_RMS_M`` (an estimate that jumped is no
-motion); the confidence is 1 - 2^-hits. A track whose centre lies inside a larger track's
+motion), and zero when the track's surface points, moved to the present with it, fit a circle
+worse than left still (once they span ``FIT_MIN_ARC_RAD``: a centre that drifts only because
+the view changes); the confidence is 1 - 2^-hits. A track whose centre lies inside a larger track's
 circle is the same object seen in pieces (unless both were seen apart in the latest scan): its
 points join the other's; tracks not seen for ``FORGET_S`` are dropped.
 """
@@ -823,12 +825,7 @@ def _estimate_circle(
     k = points.shape[0]
     radius = mean_radius_m
     if k >= FIT_MIN_POINTS:
-        ne = np.empty((k, 2))
-        for i in range(k):
-            age = t_s - points[i, 0]
-            ne[i, 0] = points[i, 1] + v_north_mps * age
-            ne[i, 1] = points[i, 2] + v_east_mps * age
-        fn, fe, fr, rms, arc = _fit_circle(ne)
+        fn, fe, fr, rms, arc = _fit_moved(points, t_s, v_north_mps, v_east_mps)
         if not math.isnan(fr) and rms <= FIT_MAX_RMS_M and arc >= FIT_MIN_ARC_RAD:
             # the fit must look from the boat no wider than the latest scan allows (two
             # objects seen as one from afar and apart up close fit one large circle that the
@@ -874,5 +871,29 @@ def _estimate_circle(
                 or math.sqrt(off / h) > VELOCITY_MAX_RMS_M
             ):
                 vn = ve = 0.0
+            elif k >= FIT_MIN_POINTS:
+                # a centre biased by the view drifts as the boat nears a rock (two rocks
+                # overlapping above all) and its slope passes every test above; but the
+                # surface points, moved to now with that velocity, smear what they fit still
+                still = _fit_moved(points, t_s, 0.0, 0.0)
+                if not math.isnan(still[2]) and still[4] >= FIT_MIN_ARC_RAD:
+                    moved = _fit_moved(points, t_s, vn, ve)
+                    if math.isnan(moved[2]) or still[3] <= moved[3]:
+                        vn = ve = 0.0
             v_north_mps, v_east_mps = vn, ve
     return north_m, east_m, radius, v_north_mps, v_east_mps
+
+
+@njit(cache=True)
+def _fit_moved(
+    points: np.ndarray, t_s: float, v_north_mps: float, v_east_mps: float
+) -> tuple[float, float, float, float, float]:
+    """:func:`_fit_circle` of surface points (k, 3) (t_s, north_m, east_m), k >= 3, each
+    moved to ``t_s`` [s] with the velocity (v_north_mps, v_east_mps) [m/s]."""
+    k = points.shape[0]
+    ne = np.empty((k, 2))
+    for i in range(k):
+        age = t_s - points[i, 0]
+        ne[i, 0] = points[i, 1] + v_north_mps * age
+        ne[i, 1] = points[i, 2] + v_east_mps * age
+    return _fit_circle(ne)

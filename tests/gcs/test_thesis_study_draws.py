@@ -7,7 +7,10 @@ through the real run of the study: each must dock without touching an obstacle.
   side while the second comes into view;
 - run 841, STC: two obstacles overlapping on the first leg, approached head on;
 - run 1882, PID-SMC: a 0.49 m/s current from ahead and across the berth, whose approach line
-  an obstacle shortens to 6.4 m; every attempt met the quay 0.16-0.21 m beside the berth.
+  an obstacle shortens to 6.4 m; every attempt met the quay 0.16-0.21 m beside the berth;
+- run 6904, PID: two obstacles overlapping across the last leg, passed on their east side:
+  the centre of their circle, biased by the view, drifted east as the boat turned past them,
+  and its slope, taken for a velocity, swept them across that detour, to their west side.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ def thesis_study():
 
 
 @pytest.mark.parametrize(
-    ("controller", "run"), [("pid", 2695), ("stc", 3327), ("stc", 841), ("pidsmc", 1882)]
+    ("controller", "run"),
+    [("pid", 2695), ("stc", 3327), ("stc", 841), ("pidsmc", 1882), ("pid", 6904)],
 )
 def test_a_hard_draw_of_the_thesis_study_docks_without_a_collision(
     thesis_study, controller: str, run: int
