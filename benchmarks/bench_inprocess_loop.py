@@ -7,10 +7,12 @@ Flies runs of missions/thesis.waypoints in the thesis world (the Monte-Carlo's d
 2020, PID, PID-SMC and STC in turn) through ``gcs.montecarlo.runner.run_one`` and prints, for
 the fastest of ``--repeat`` rounds, microseconds per simulated step of:
 
-- the plant core (``PlantSim.step_commands``: dynamics, thrusters, current, sensors, radar,
-  dock camera);
-- the autopilot's step (``InternalPlant._deliver``: the sensors as message fields, the node's
-  handlers, the filter, guidance, the controller, modes and failsafes, telemetry due);
+- the quiet steps, the steps without an event that plant and autopilot make in one
+  compiled loop (``autopilot.node.quiet_steps``), and their share of the steps;
+- of the other steps, the plant core (``PlantSim.step_commands``: dynamics, thrusters,
+  current, sensors, radar, dock camera) and the autopilot's step (``InternalPlant._deliver``:
+  the sensors as message fields, the node's handlers, the filter, guidance, the controller,
+  modes and failsafes, telemetry due), both per step of all steps;
 - the parts of that step: the filter, the control step (path following, docking and the
   manoeuvre's compiled step in it, avoidance checks), the radar scans into the obstacle map,
   the telemetry streams;
@@ -35,6 +37,7 @@ from autopilot.docking.maneuver import DockingManeuver
 from autopilot.navigation.estimator import NavigationFilter
 from autopilot.node.internal_plant import InternalPlant
 from autopilot.node.node import AutopilotNode
+from autopilot.node.quiet_steps import QuietSteps
 from autopilot.vehicle.vehicle import Vehicle
 from gcs.montecarlo.cli import DEFAULT_SCENARIO, build_study
 from gcs.montecarlo.runner import run_one
@@ -93,12 +96,30 @@ def _one_run(study: Study, run_index: int, controller: str) -> dict[str, float]:
     w0, c0 = time.perf_counter(), time.process_time()
     row = run_one(study, 0, run_index, controller)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-    with _Timed(PlantSim, "step_commands") as plant, _Timed(InternalPlant, "_deliver") as step:
-        run_one(study, 0, run_index, controller)
-    steps = plant.calls
+    made = []
+    quiet_run = QuietSteps.run
+
+    def counted(self, limit_usec):
+        result = quiet_run(self, limit_usec)
+        made.append(result[0])
+        return result
+
+    QuietSteps.run = counted
+    try:
+        with (
+            _Timed(PlantSim, "step_commands") as plant,
+            _Timed(InternalPlant, "_deliver") as step,
+            _Timed(QuietSteps, "run") as quiet,
+        ):
+            run_one(study, 0, run_index, controller)
+    finally:
+        QuietSteps.run = quiet_run
+    steps = plant.calls + sum(made)
     figures = {
-        "plant core": plant.seconds / steps * 1e6,
-        "autopilot step (sensors in, commands out)": step.seconds / steps * 1e6,
+        "plant core (steps with an event)": plant.seconds / steps * 1e6,
+        "autopilot step (steps with an event)": step.seconds / steps * 1e6,
+        "quiet steps, plant and autopilot in one loop": quiet.seconds / steps * 1e6,
+        "share of the steps quiet [%]": 100.0 * sum(made) / steps,
     }
     for cls, name, label in AUTOPILOT_PARTS:
         with _Timed(cls, name) as part:
@@ -142,7 +163,7 @@ def main() -> None:
     print("the run of least CPU time per step:")
     for name, value in best.items():
         if name != "steps":
-            unit = "x" if name == "real-time factor" else " us/step"
+            unit = "x" if name == "real-time factor" else "" if "%" in name else " us/step"
             print(f"  {name:<46} {value:8.1f}{unit}")
     print(f"  (1000x real time is {BUDGET_US:.0f} us/step)")
 

@@ -296,7 +296,7 @@ def _fly(
             and not node.has_output
             and plant.time_usec < limit_usec
         ):
-            internal.step_lockstep()
+            internal.step_quietly(limit_usec)
 
 
 def _serve_while_paused(

@@ -93,3 +93,20 @@ def quay_contact(s: np.ndarray, q: np.ndarray) -> float:
     s[0] = cp * vn + sp * ve
     s[1] = -sp * vn + cp * ve
     return into
+
+
+@njit(cache=True)
+def contact_step(
+    s: np.ndarray, q: np.ndarray, in_contact: bool, truth: np.ndarray
+) -> tuple[float, bool]:
+    """The quay contact of one plant step, in place: :func:`quay_contact` of the state ``s``
+    (14,), the corrected state copied into ``truth`` [1:15] (the step's truth row) while in
+    contact. Returns (impact_mps, in_contact): the speed into the quay [m/s] at the step a
+    contact begins (``in_contact`` False before it), else 0.0; and whether ``s`` touches it."""
+    into = quay_contact(s, q)
+    impact = into if into > 0.0 and not in_contact else 0.0
+    touching = into >= 0.0
+    if touching:
+        for i in range(s.shape[0]):
+            truth[1 + i] = s[i]
+    return impact, touching

@@ -60,7 +60,7 @@ from plant.environment import (
 from plant.integrator import N_STATE, RK4_WORK, rk4_step_into
 from plant.obstacles import ObstacleWorld
 from plant.otter import OtterModel
-from plant.quay import quay_constants, quay_contact
+from plant.quay import contact_step, quay_constants
 from plant.radar import Radar, RadarScan
 from plant.scenario import Scenario
 from plant.sensors import (
@@ -497,10 +497,12 @@ class PlantSim:
             raise ValueError(
                 f"n_cmd: expected finite shaft speeds [rad/s], got {a_left!r}, {a_right!r}"
             )
-        self._k = k
-        self._truth = self._truth_pool[j]
-        if code >= _REFILL_IMU:  # any of the _REFILL_* bits
-            self._refill(code)
+        return self._step_done(k, j, code)
+
+    def _step_done(self, k: int, j: int, code: int) -> StepOutput:
+        """Step k after its kernel (row ``j`` of the block, ``code`` the kernel's bits): the
+        readings due, the quay contact, the radar scan."""
+        self._kernel_steps_done(k, j, code)
         gnss = None
         if code & _GNSS_DUE:
             lat, lon, alt, sog, cog, psi, phi, theta = self._gnss_floats[j].tolist()
@@ -516,6 +518,14 @@ class PlantSim:
             radar = self._radar_scan(k)
         # the pool holds the IMU reading of every step the IMU samples at, None elsewhere
         return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss, radar, camera))
+
+    def _kernel_steps_done(self, k: int, j: int, code: int) -> None:
+        """The plant's time after kernel steps up to step k (row ``j``), the noise blocks the
+        last of them (``code``) used up drawn again."""
+        self._k = k
+        self._truth = self._truth_pool[j]
+        if code >= _REFILL_IMU:  # any of the _REFILL_* bits
+            self._refill(code)
 
     def _radar_scan(self, k: int) -> RadarScan:
         """The radar scan of step k from the true pose among the obstacles where they are."""
@@ -534,11 +544,9 @@ class PlantSim:
         """The quay contact of step k (the truth row follows the corrected state) and the
         dock camera frame due at it."""
         s = self._work[W_S : W_S + N_STATE]
-        into = quay_contact(s, self._quay)
-        self.impact_mps = into if into > 0.0 and not self._in_contact else 0.0
-        self._in_contact = into >= 0.0
-        if self._in_contact:
-            self._truth[1 : 1 + N_STATE] = s
+        self.impact_mps, self._in_contact = contact_step(
+            s, self._quay, self._in_contact, self._truth
+        )
         if k % self._camera_every != 0:
             return None
         v = s.tolist()

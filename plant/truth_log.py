@@ -114,6 +114,11 @@ class TruthLogWriter:
             self._flush_row = _FLUSH_MARK * len(columns)
 
     @property
+    def discards(self) -> bool:
+        """True when the rows go nowhere (no path, no obstacle log)."""
+        return self._fh is None and self._formatter is None and self._obstacles is None
+
+    @property
     def pending(self) -> int:
         """Rows taken but not yet formatted."""
         return len(self._pending)

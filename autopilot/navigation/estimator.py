@@ -622,7 +622,7 @@ class NavigationFilter:
     @property
     def trustworthy(self) -> bool:
         """Initialized and the 1-sigma position uncertainty within ``pos_sigma_max_m``."""
-        return self._initialized and self.pos_sigma_m <= self.params.pos_sigma_max_m
+        return self._initialized and kf.position_trusted(self._d, self.params.pos_sigma_max_m)
 
     @property
     def time_since_gnss_s(self) -> float:

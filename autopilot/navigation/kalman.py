@@ -672,6 +672,13 @@ def state_views(
 
 
 @njit(cache=True)
+def position_trusted(d: NDArray[np.float64], pos_sigma_max_m: float) -> bool:
+    """True when the derived values ``d`` (ND,) give a 1-sigma position uncertainty within
+    ``pos_sigma_max_m`` [m]: the filter's trust in its position (FS_EKF_ACTION)."""
+    return d[D_POS_SIGMA] <= pos_sigma_max_m
+
+
+@njit(cache=True)
 def _propagate_attitude(
     att: NDArray[np.float64],
     model: NDArray[np.float64],

@@ -31,6 +31,7 @@ from pathlib import Path
 
 from autopilot.node.node import AutopilotNode
 from autopilot.node.process import SELECT_TIMEOUT_S, AutopilotProcess
+from autopilot.node.quiet_steps import AFTER_PLANT, QuietSteps
 from plant.hil import step_records
 from plant.obstacles import open_obstacle_log
 from plant.scenario import Scenario
@@ -105,6 +106,8 @@ class InternalPlant:
             formatter_process=True,  # the plant never waits here: format on another core
         )
         self.truth.write(self.sim)
+        # rows that go nowhere leave the quiet steps to one compiled loop
+        self._quiet = QuietSteps(self.sim, node) if self.truth.discards else None
         self.truth_rows = [self.sim.truth_row()] if keep_truth else None
         self.impacts = [self.sim.impact_mps] if keep_truth else None
         self._pressure_alt_m = scenario.origin_alt_m
@@ -157,8 +160,41 @@ class InternalPlant:
             self.stale_command_steps += 1
         self._advance(*((0.0, 0.0) if stale else self._command))
 
+    def step_quietly(self, limit_usec: int) -> None:
+        """Lockstep steps, at least one while the simulated time is below ``limit_usec``
+        [us]: the quiet ones that follow (``autopilot.node.quiet_steps``) in one compiled
+        loop, then the step that ends them as :meth:`step_lockstep` makes it. For a loop of
+        steps with no exchange with the ground station between them.
+
+        Raises
+        ------
+        RuntimeError
+            If called without an answer (see :attr:`answer_due`).
+        """
+        if self._answer is None:
+            raise RuntimeError("lockstep step without the autopilot's answer")
+        quiet = self._quiet
+        if quiet is not None:
+            made, how = quiet.run(limit_usec)
+            if made:
+                self.steps += made
+                if self.truth_rows is not None:
+                    self.truth_rows.extend(quiet.truth_rows)
+                    self.impacts.extend(quiet.impacts)
+                self._answer = self.node.answered_commands
+                self._out = quiet.step_output()
+            if how == AFTER_PLANT:
+                self._stepped(quiet.finish_plant_step())
+                return
+        if self.sim.time_usec < limit_usec:
+            self._advance(*self._answer)
+
     def _advance(self, c_left: float, c_right: float) -> None:
-        self._out = self.sim.step_commands(c_left, c_right)
+        self._stepped(self.sim.step_commands(c_left, c_right))
+
+    def _stepped(self, out: StepOutput) -> None:
+        """The step that gave ``out``: its truth row, its sensors to the node."""
+        self._out = out
         self.steps += 1
         self.truth.write(self.sim)
         if self.truth_rows is not None:

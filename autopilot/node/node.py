@@ -551,6 +551,12 @@ class AutopilotNode:
             self._stream(self.time_usec)
         return commands
 
+    @property
+    def answered_commands(self) -> tuple[float, float] | None:
+        """The propeller commands (left, right) of the last step answered, float32 as
+        HIL_ACTUATOR_CONTROLS carries them; None before the first."""
+        return self._commands
+
     def _answer_message(self) -> mavlink.MAVLink_hil_actuator_controls_message:
         """HIL_ACTUATOR_CONTROLS of the last answered step (:meth:`release_commands`)."""
         if self._answer is None:

@@ -1008,16 +1008,26 @@ class Vehicle:
                 return (mission[k - 1].north_m, mission[k - 1].east_m)
         return self.position_ne()
 
+    @property
+    def docking_radius_ne(self) -> tuple[float, float, float] | None:
+        """On a berth leg: the berth (north_m, east_m) [m], local NED, and the radius [m]
+        inside which the leg becomes the docking manoeuvre (:meth:`_docking_due`); else None."""
+        if self._berth_leg is None:
+            return None
+        target = self._berth_leg[0]
+        radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
+        return target.north_m, target.east_m, radius
+
     def _docking_due(self) -> bool:
         """The berth leg becomes the docking manoeuvre inside the docking radius (at least one
         acceptance radius beyond the waypoint's, so that path following never reaches the berth
         itself), once the straight way from the boat to the approach line's entry is clear:
         also in the middle of an avoidance detour, whose rejoin point can lie past the entry
         (``autopilot.docking.handover``)."""
-        target, start = self._berth_leg
-        radius = max(self.config.docking.radius_m, self.config.los.acceptance_radius_m + 1.0)
-        if math.dist(self.position_ne(), (target.north_m, target.east_m)) > radius:
+        north, east, radius = self.docking_radius_ne
+        if math.dist(self.position_ne(), (north, east)) > radius:
             return False
+        target, start = self._berth_leg
         return self._approach_clear(
             self._berth(target, start), self.config.avoidance.replan.check_margin_m
         )

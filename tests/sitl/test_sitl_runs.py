@@ -109,12 +109,16 @@ def test_same_seed_gives_identical_logs_however_late_the_ground_station_disarms(
     assert comparable(sitl_runs["stc_slow_gcs"]) == comparable(s)
 
 
-def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
+@pytest.mark.parametrize("controller", ["pid", "pidsmc", "stc"])
+def test_in_process_run_gives_the_udp_flight(sitl_runs: dict, controller: str) -> None:
+    # in process, the steps without an event run in one compiled loop
+    # (autopilot.node.quiet_steps); over UDP every step is the node's handlers: the same
+    # flight, obstacle, replans and docking included, bit for bit
     scenario = load_scenario(SCENARIO)
     mission = read_mission_file(MISSION)
     plan = RunPlan(
         tuple(mission.mission),
-        parameters={"CRS_CTRL": float(COURSE_CONTROLLER_VALUES["stc"])},
+        parameters={"CRS_CTRL": float(COURSE_CONTROLLER_VALUES[controller])},
         timeout_s=600.0,
     )
     run = run_in_process(scenario, plan)
@@ -122,14 +126,18 @@ def test_in_process_run_gives_the_udp_summary(sitl_runs: dict) -> None:
         mission_name=MISSION.name,
         mission_items=mission.mission,
         scenario=scenario,
-        controller="stc",
+        controller=controller,
         seed=scenario.seed,
         result=run.sequence.result,
         truth_rows=run.truth,
         wall_s=run.wall_s,
         impacts_mps=run.impacts,
     )
-    assert comparable(summary) == comparable(sitl_runs["stc"])
+    udp = sitl_runs[controller]
+    assert udp["replans"] > 0 and udp["docked"]
+    assert comparable(summary) == comparable(udp)
+    rows_udp = truth_rows(sitl_runs["_dir"] / controller / "truth.csv")
+    np.testing.assert_array_equal(run.truth[: len(rows_udp)], rows_udp)
 
 
 def test_plant_inside_the_autopilot_flies_the_udp_flight(sitl_runs: dict) -> None:

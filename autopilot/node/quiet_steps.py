@@ -1,0 +1,370 @@
+"""Lockstep steps of the internal plant with nothing for Python to do, in one compiled loop.
+
+Most 50 Hz steps of a run that follows its path are alike: the plant steps, its IMU
+reading reaches the node, the filter predicts, guidance and the control chain give the
+commands of the next step, and nothing else happens: no GNSS fix, no radar scan or camera
+frame, no telemetry due, no waypoint reached, no timer of the vehicle due. Each of those
+steps costs far more in the Python that carries its values from one kernel to the next than
+in the kernels. :func:`quiet_steps` runs such steps back to back in one compiled call: the
+plant's step kernel (``plant.sim._plant_step``), the quay contact (``plant.quay``), the
+filter's prediction (``kalman.imu_predict``) and path following (``path_following_step``),
+with the values each hands on rounded as the wire rounds them (the IMU fields and the
+commands to float32), so that every step is bit for bit the step the node would make of the
+same sensors. It stops before the first step that has an event, which Python then makes in
+full, and after a step whose autopilot side needs Python (a waypoint reached, a sensor value
+not finite, navigation no longer trusted under FS_EKF_ACTION HOLD): that step's autopilot
+state is put back as it was before it, and Python gives the step its sensors.
+
+:class:`QuietSteps` decides when the loop may run (:meth:`QuietSteps.run`): the vehicle
+armed and following a path with no docking, loiter, failsafe or mode change pending, the
+node answering in lockstep with nothing waiting to be sent, the truth rows kept in memory
+only. Everything the loop changed is written back into the node, the vehicle, the filter and
+the plant as the steps left it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from autopilot.navigation import kalman as kf
+from autopilot.navigation.estimator import MAX_DEAD_RECKONING_S
+from autopilot.navigation.measurements import ImuSample
+from autopilot.vehicle.modes import Mode
+from autopilot.vehicle.path_following import (
+    I_CHI,
+    I_DT,
+    I_EAST,
+    I_NORTH,
+    I_R,
+    I_U,
+    I_U_CRUISE,
+    OK,
+    path_following_step,
+)
+from plant import sim as plant_sim
+from plant.quay import contact_step
+
+#: How the loop stopped: before a step Python makes in full, or after a step whose plant part
+#: it made (and whose autopilot part Python makes).
+BEFORE_STEP, AFTER_PLANT = 0, 1
+#: The steps of a berth leg stop this far [m] outside the radius of its handover to the
+#: docking manoeuvre (a step moves the boat a few centimetres).
+BERTH_SLACK_M = 1.0
+
+# Layout of the loop's scalar inputs and outputs (one float64 array).
+(
+    S_K, S_K0, S_H_USEC, S_IMU_EVERY, S_GNSS_EVERY, S_RADAR_EVERY, S_CAMERA_EVERY,
+    S_IN_CONTACT, S_STOP_USEC, S_LIMIT_USEC, S_AVOID_NEXT_S, S_CURRENT_NEXT_S,
+    S_NAV_T, S_T_IMU, S_T_ATT, S_HAVE_ATTITUDE, S_INS_STALE_S, S_IMU_DT_MAX_S,
+    S_MIN_SPEED, S_MODEL_KEY, S_TRUST_CHECKED, S_POS_SIGMA_MAX, S_LAST_CONTROL_T,
+    S_C_LEFT, S_C_RIGHT, S_V_LEFT, S_V_RIGHT, S_CODE, S_BERTH_N, S_BERTH_E, S_BERTH_NEAR_M,
+) = range(31)  # fmt: skip
+S_IMU = 31  # the last step's accel_b, gyro_b (float32 values), 6 entries
+S_SIZE = S_IMU + 6
+
+
+@njit(cache=True)
+def _float32(x: float) -> float:
+    return float(np.float32(x))
+
+
+@njit(cache=True)
+def quiet_steps(
+    s: np.ndarray,
+    plant_work: np.ndarray,
+    plant_consts: np.ndarray,
+    plant_noise: np.ndarray,
+    block: np.ndarray,
+    quay: np.ndarray,
+    nav_buf: np.ndarray,
+    nav_work: np.ndarray,
+    model: np.ndarray,
+    los_b: np.ndarray,
+    legs: np.ndarray,
+    chain: np.ndarray,
+    follow_in: np.ndarray,
+    follow_out: np.ndarray,
+    impacts: np.ndarray,
+) -> tuple[int, int]:
+    """Quiet steps from step ``s[S_K]`` on; (steps made, BEFORE_STEP or AFTER_PLANT).
+
+    ``s`` (S_SIZE,) holds the scalars of the plant, the filter, the vehicle and the node
+    (layout ``S_*``) and is updated to the last step made in full; ``impacts`` receives the
+    speed into the quay of each step made [m/s]. The other arrays are those of the plant
+    (``plant.sim``), the filter (``kalman``) and path following, changed in place.
+    """
+    h_usec = s[S_H_USEC]
+    k = int(s[S_K])
+    k0 = int(s[S_K0])
+    imu_every = int(s[S_IMU_EVERY])
+    gnss_every = int(s[S_GNSS_EVERY])
+    radar_every = int(s[S_RADAR_EVERY])
+    camera_every = int(s[S_CAMERA_EVERY])
+    in_contact = s[S_IN_CONTACT] != 0.0
+    has_quay = quay.shape[0] > 0
+    nav_t = s[S_NAV_T]
+    t_imu = s[S_T_IMU]
+    c_left, c_right = s[S_C_LEFT], s[S_C_RIGHT]
+    ps = plant_work[plant_sim.W_S : plant_sim.W_S + plant_sim.N_STATE]
+    nav_saved = np.empty_like(nav_buf)
+    los_saved = np.empty_like(los_b)
+    out_saved = np.empty_like(follow_out)
+    imu = np.empty(6)
+    made = 0
+    while True:
+        # -- what makes step k + 1 an event, known before it is made
+        kn = k + 1
+        j = kn - k0
+        t_usec = kn * h_usec  # exact: integers below 2^53
+        if (
+            j >= block.shape[0]
+            or kn % imu_every != 0
+            or kn % gnss_every == 0
+            or (radar_every > 0 and kn % radar_every == 0)
+            or (has_quay and kn % camera_every == 0)
+            or t_usec >= s[S_STOP_USEC]
+            or k * h_usec >= s[S_LIMIT_USEC]
+        ):
+            return made, BEFORE_STEP
+        t = t_usec * 1e-6
+        dt_nav = t - nav_t
+        d = nav_buf[kf.B_D : kf.B_D + kf.ND]
+        near = s[S_BERTH_NEAR_M]
+        if near > 0.0 and math.hypot(d[kf.D_N] - s[S_BERTH_N], d[kf.D_E] - s[S_BERTH_E]) <= near:
+            return made, BEFORE_STEP
+        if (
+            t >= s[S_AVOID_NEXT_S]
+            or t >= s[S_CURRENT_NEXT_S]
+            or not t > t_imu
+            or not dt_nav > 0.0
+            or dt_nav > MAX_DEAD_RECKONING_S
+            or dt_nav > s[S_IMU_DT_MAX_S]
+            or np.rint(dt_nav * 1e6) != s[S_MODEL_KEY]
+        ):
+            return made, BEFORE_STEP
+        # -- the plant's step
+        code = plant_sim._plant_step(
+            plant_work, plant_consts, plant_noise, block, kn, j, c_left, c_right, True
+        )
+        if code < 0:
+            return made, BEFORE_STEP  # never: the commands were finite
+        # -- the node: HIL_SENSOR's fields, float32 on the wire
+        row = block[j, plant_sim.O_IMU : plant_sim.O_IMU + 6]
+        total = 0.0
+        for i in range(6):
+            imu[i] = _float32(row[i])
+            total += imu[i]
+        if not math.isfinite(total):
+            s[S_K] = kn
+            s[S_CODE] = code
+            return made, AFTER_PLANT
+        # -- the filter's prediction, then path following; put back if Python is needed
+        nav_saved[:] = nav_buf
+        los_saved[:] = los_b
+        out_saved[:] = follow_out
+        mode = kf.ATT_PROPAGATE
+        if s[S_HAVE_ATTITUDE] == 0.0:
+            mode = kf.ATT_FROM_GRAVITY
+        elif nav_t - s[S_T_ATT] > s[S_INS_STALE_S]:
+            mode = kf.ATT_PROPAGATE_STALE
+        status = kf.imu_predict(
+            nav_buf, nav_work, model, imu[0:3], imu[3:6], dt_nav, mode, s[S_MIN_SPEED]
+        )
+        ok = status == kf.STATUS_OK and (
+            s[S_TRUST_CHECKED] == 0.0 or kf.position_trusted(d, s[S_POS_SIGMA_MAX])
+        )
+        if ok:
+            last = s[S_LAST_CONTROL_T]
+            follow_in[I_NORTH] = d[kf.D_N]
+            follow_in[I_EAST] = d[kf.D_E]
+            follow_in[I_CHI] = d[kf.D_CHI]
+            follow_in[I_R] = d[kf.D_R]
+            follow_in[I_U] = d[kf.D_U]
+            follow_in[I_DT] = t - last if t > last else 0.0
+            status, v_left, v_right = path_following_step(los_b, legs, chain, follow_in, follow_out)
+            ok = status == OK
+        if not ok:
+            nav_buf[:] = nav_saved
+            los_b[:] = los_saved
+            follow_out[:] = out_saved
+            s[S_K] = kn
+            s[S_CODE] = code
+            return made, AFTER_PLANT
+        # -- the rest of the plant's step: its quay contact
+        impact = 0.0
+        if has_quay:
+            impact, in_contact = contact_step(
+                ps, quay, in_contact, block[j, plant_sim.O_TRUTH : plant_sim.O_TRUTH + 17]
+            )
+        impacts[made] = impact
+        made += 1
+        k = kn
+        nav_t = t_imu = t
+        c_left, c_right = _float32(v_left), _float32(v_right)
+        s[S_K] = k
+        s[S_IN_CONTACT] = 1.0 if in_contact else 0.0
+        s[S_NAV_T] = nav_t
+        s[S_T_IMU] = t_imu
+        s[S_LAST_CONTROL_T] = t
+        s[S_C_LEFT], s[S_C_RIGHT] = c_left, c_right
+        s[S_V_LEFT], s[S_V_RIGHT] = v_left, v_right
+        s[S_CODE] = code
+        for i in range(6):
+            s[S_IMU + i] = imu[i]
+        if code >= plant_sim._REFILL_IMU:
+            return made, BEFORE_STEP  # a noise block to draw again before the next step
+
+
+class QuietSteps:
+    """The quiet steps of one internal plant and its node (:func:`quiet_steps`).
+
+    Parameters
+    ----------
+    sim : plant.sim.PlantSim
+        The plant core.
+    node : AutopilotNode
+        The node it is composed with in lockstep.
+    """
+
+    def __init__(self, sim: plant_sim.PlantSim, node) -> None:
+        self.sim = sim
+        self.node = node
+        self._s = np.zeros(S_SIZE)
+        self._impacts = np.zeros(plant_sim.BLOCK_STEPS)
+        self._no_quay = np.zeros(0)
+
+    def _ready(self) -> bool:
+        """True when the next steps may be quiet: the vehicle armed and following its path
+        (``Vehicle.control_step`` goes straight to path following) with nothing pending, the
+        node answering in lockstep with nothing to send."""
+        node = self.node
+        vehicle = node.vehicle
+        nav = vehicle.nav
+        return (
+            node.time_usec >= 0
+            and node.plant_waits
+            and not node.plant_link_lost
+            and not node._time_mark_due
+            and not node.has_output
+            and vehicle.armed
+            and not vehicle.events
+            and nav.initialized
+            and not vehicle._restart_failsafe
+            and vehicle._entering is None
+            and vehicle.mode is not Mode.MANUAL
+            and vehicle.mode is not Mode.HOLD
+            and not vehicle._ekf_failsafe
+            and vehicle._los is not None
+            and vehicle._docking is None
+            and vehicle._loiter is None
+            and vehicle._engaged
+            and vehicle._last_control_t is not None
+        )
+
+    def run(self, limit_usec: int) -> tuple[int, int]:
+        """Quiet steps while the simulated time before a step is below ``limit_usec`` [us];
+        (steps made in full, BEFORE_STEP or AFTER_PLANT), everything they changed written
+        back (:attr:`truth_rows` and :attr:`impacts` theirs). After AFTER_PLANT the plant has
+        made the kernel part of the step after them: :meth:`finish_plant_step` makes the
+        rest, and the node is given its sensors."""
+        self.truth_rows: list = []
+        self.impacts: list = []
+        if not self._ready():
+            return 0, BEFORE_STEP
+        sim, node = self.sim, self.node
+        vehicle = node.vehicle
+        nav = vehicle.nav
+        model = nav._models.get(sim._h_usec)
+        if model is None:
+            return 0, BEFORE_STEP
+        s = self._s
+        s[S_K] = sim._k
+        s[S_K0] = sim._k0
+        s[S_H_USEC] = sim._h_usec
+        s[S_IMU_EVERY] = sim._imu_every
+        s[S_GNSS_EVERY] = sim._gnss_every
+        s[S_RADAR_EVERY] = sim._radar_every
+        s[S_CAMERA_EVERY] = sim._camera_every if sim._quay is not None else 0
+        s[S_IN_CONTACT] = 1.0 if sim._in_contact else 0.0
+        s[S_STOP_USEC] = node.schedule.next_due_usec
+        s[S_LIMIT_USEC] = limit_usec
+        s[S_AVOID_NEXT_S] = vehicle._avoid_next_s
+        s[S_CURRENT_NEXT_S] = vehicle._current_next_s
+        s[S_NAV_T] = nav._t
+        s[S_T_IMU] = nav._t_imu
+        s[S_T_ATT] = nav._t_att
+        s[S_HAVE_ATTITUDE] = 1.0 if nav._have_attitude else 0.0
+        s[S_INS_STALE_S] = nav._ins_stale_s
+        s[S_IMU_DT_MAX_S] = nav._imu_dt_max_s
+        s[S_MIN_SPEED] = nav._min_speed
+        s[S_MODEL_KEY] = sim._h_usec
+        s[S_TRUST_CHECKED] = 1.0 if vehicle._ekf_action_hold else 0.0
+        s[S_POS_SIGMA_MAX] = nav.params.pos_sigma_max_m
+        s[S_LAST_CONTROL_T] = vehicle._last_control_t
+        s[S_C_LEFT], s[S_C_RIGHT] = node._commands
+        s[S_BERTH_NEAR_M] = 0.0
+        berth = vehicle.docking_radius_ne
+        if berth is not None:
+            # the berth leg's handover to the docking manoeuvre is Python's
+            # (Vehicle._docking_due): the steps stop a metre before its radius
+            s[S_BERTH_N], s[S_BERTH_E], radius = berth
+            s[S_BERTH_NEAR_M] = radius + BERTH_SLACK_M
+        los_b, legs = vehicle._los.kernel_arrays
+        follow_in = vehicle._follow_in
+        follow_in[I_U_CRUISE] = vehicle.cruise_speed_mps
+        j_first = sim._k + 1 - sim._k0
+        made, how = quiet_steps(
+            s, sim._work, sim._consts, sim._noise, sim._block,
+            self._no_quay if sim._quay is None else sim._quay,
+            nav._buf, nav._work, model, los_b, legs, vehicle.loop.buffer, follow_in,
+            vehicle._follow_out, self._impacts,
+        )  # fmt: skip
+        if made:
+            self._write_back(made, j_first)
+            self.truth_rows = sim._truth_pool[j_first : j_first + made]
+            self.impacts = self._impacts[:made].tolist()
+        return made, how
+
+    def finish_plant_step(self) -> plant_sim.StepOutput:
+        """The rest of the plant's step that the loop stopped after (AFTER_PLANT)."""
+        k = int(self._s[S_K])
+        return self.sim._step_done(k, k - self.sim._k0, int(self._s[S_CODE]))
+
+    def step_output(self) -> plant_sim.StepOutput:
+        """What the last quiet step produced: its IMU reading and no other."""
+        sim = self.sim
+        return plant_sim.StepOutput(
+            sim.time_usec, sim._imu_pool[sim._k - sim._k0], None, None, None
+        )
+
+    def _write_back(self, made: int, j_first: int) -> None:
+        """The node, the vehicle, the filter and the plant as ``made`` quiet steps left them,
+        the first in row ``j_first`` of the plant's block."""
+        s, sim, node = self._s, self.sim, self.node
+        vehicle = node.vehicle
+        nav = vehicle.nav
+        k = sim._k + made
+        j = j_first + made - 1
+        sim._kernel_steps_done(k, j, int(s[S_CODE]))
+        sim.impact_mps = float(self._impacts[made - 1])
+        sim._in_contact = s[S_IN_CONTACT] != 0.0
+        t_usec = k * sim._h_usec
+        t = t_usec * 1e-6
+        imu = np.array(s[S_IMU : S_IMU + 6])
+        nav._t_imu = nav._t = t
+        nav._last_imu = ImuSample(t, imu[0:3], imu[3:6])
+        nav._estimate = None
+        nav._d_list = None
+        vehicle.t_s = t
+        vehicle._last_control_t = t
+        vehicle._output_in_out = vehicle._los_in_out = True
+        vehicle._last_output = None
+        vehicle.commands = (float(s[S_V_LEFT]), float(s[S_V_RIGHT]))
+        node.time_usec = t_usec
+        node._plant_stepped = True
+        node._commands = (float(s[S_C_LEFT]), float(s[S_C_RIGHT]))
+        node._answer = None
+        node._answered_usec = t_usec
