@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from plant.obstacles import ObstacleLog
     from plant.sim import PlantSim
 
@@ -125,18 +127,23 @@ class TruthLogWriter:
 
     def write(self, sim: PlantSim) -> None:
         """Take the current state of ``sim`` as the next row."""
+        self.write_step(sim.time_s, sim.truth_row(), sim.impact_mps)
+
+    def write_step(self, t_s: float, truth: np.ndarray, impact_mps: float) -> None:
+        """Take the plant's step at ``t_s`` [s] as the next row: its truth row (17,) float64
+        (``PlantSim.truth_row``) and its speed into the quay [m/s] (``PlantSim.impact_mps``)."""
         if self._obstacles is not None:
-            self._obstacles.write(sim.time_s)
+            self._obstacles.write(t_s)
         if self._formatter is not None:
-            self._formatter.stdin.write(sim.truth_row().tobytes())
+            self._formatter.stdin.write(truth.tobytes())
             if self._impact:
-                self._formatter.stdin.write(array("d", (sim.impact_mps,)).tobytes())
+                self._formatter.stdin.write(array("d", (impact_mps,)).tobytes())
             return
         if self._fh is None:
             return
-        row = sim.truth_row().tolist()
+        row = truth.tolist()
         if self._impact:
-            row.append(sim.impact_mps)
+            row.append(impact_mps)
         self._pending.append(row)
         if len(self._pending) > self._max_pending:
             self.write_pending(len(self._pending))

@@ -46,6 +46,11 @@ _Answer = tuple[float, float]
 #: a mode switch say, arrive at a wall-clock instant in any SITL); a look is a system call, so
 #: it is made every 2 ms of wall time, not every 20 ms step (a step lasts far less at speed).
 GCS_POLL_S = 0.002
+#: Quiet steps (``autopilot.node.quiet_steps``) in one call between two looks at the clock:
+#: a fraction of GCS_POLL_S at the loop's speed.
+QUIET_STEPS_PER_CALL = 40
+_NO_LIMIT_USEC = 1 << 62
+_NO_LIMIT = 1 << 62
 
 
 class InternalPlant:
@@ -106,8 +111,7 @@ class InternalPlant:
             formatter_process=True,  # the plant never waits here: format on another core
         )
         self.truth.write(self.sim)
-        # rows that go nowhere leave the quiet steps to one compiled loop
-        self._quiet = QuietSteps(self.sim, node) if self.truth.discards else None
+        self._quiet = QuietSteps(self.sim, node)
         self.truth_rows = [self.sim.truth_row()] if keep_truth else None
         self.impacts = [self.sim.impact_mps] if keep_truth else None
         self._pressure_alt_m = scenario.origin_alt_m
@@ -160,11 +164,12 @@ class InternalPlant:
             self.stale_command_steps += 1
         self._advance(*((0.0, 0.0) if stale else self._command))
 
-    def step_quietly(self, limit_usec: int) -> None:
+    def step_quietly(self, limit_usec: int = _NO_LIMIT_USEC, max_steps: int = _NO_LIMIT) -> None:
         """Lockstep steps, at least one while the simulated time is below ``limit_usec``
-        [us]: the quiet ones that follow (``autopilot.node.quiet_steps``) in one compiled
-        loop, then the step that ends them as :meth:`step_lockstep` makes it. For a loop of
-        steps with no exchange with the ground station between them.
+        [us]: the quiet ones that follow (``autopilot.node.quiet_steps``, at most
+        ``max_steps``) in one compiled loop, then the step that ends them as
+        :meth:`step_lockstep` makes it. For a loop of steps with no exchange with the ground
+        station between them.
 
         Raises
         ------
@@ -174,20 +179,31 @@ class InternalPlant:
         if self._answer is None:
             raise RuntimeError("lockstep step without the autopilot's answer")
         quiet = self._quiet
-        if quiet is not None:
-            made, how = quiet.run(limit_usec)
-            if made:
-                self.steps += made
-                if self.truth_rows is not None:
-                    self.truth_rows.extend(quiet.truth_rows)
-                    self.impacts.extend(quiet.impacts)
-                self._answer = self.node.answered_commands
-                self._out = quiet.step_output()
-            if how == AFTER_PLANT:
-                self._stepped(quiet.finish_plant_step())
+        made, how = quiet.run(limit_usec, max_steps)
+        if made:
+            self._quiet_steps_made(made)
+            if made >= max_steps:
                 return
-        if self.sim.time_usec < limit_usec:
+        if how == AFTER_PLANT:
+            self._stepped(quiet.finish_plant_step())
+        elif self.sim.time_usec < limit_usec:
             self._advance(*self._answer)
+
+    def _quiet_steps_made(self, made: int) -> None:
+        """The truth rows of ``made`` quiet steps; the node's answer to the last."""
+        quiet, truth = self._quiet, self.truth
+        self.steps += made
+        if not truth.discards:
+            h_usec = self.sim.scenario.h_usec
+            t_usec = self.sim.time_usec - made * h_usec
+            for row, impact in zip(quiet.truth_rows, quiet.impacts, strict=True):
+                t_usec += h_usec
+                truth.write_step(t_usec * 1e-6, row, impact)
+        if self.truth_rows is not None:
+            self.truth_rows.extend(quiet.truth_rows)
+            self.impacts.extend(quiet.impacts)
+        self._answer = self.node.answered_commands
+        self._out = quiet.step_output()
 
     def _advance(self, c_left: float, c_right: float) -> None:
         self._stepped(self.sim.step_commands(c_left, c_right))
@@ -243,7 +259,7 @@ def run_internal(
         now = time.monotonic()
         if wall_per_step is None:
             if plant.answer_due:
-                plant.step_lockstep()
+                plant.step_quietly(max_steps=QUIET_STEPS_PER_CALL)
                 process.route(plant.node.drain())
                 if now < next_poll:
                     continue

@@ -61,8 +61,9 @@ BERTH_SLACK_M = 1.0
     S_NAV_T, S_T_IMU, S_T_ATT, S_HAVE_ATTITUDE, S_INS_STALE_S, S_IMU_DT_MAX_S,
     S_MIN_SPEED, S_MODEL_KEY, S_TRUST_CHECKED, S_POS_SIGMA_MAX, S_LAST_CONTROL_T,
     S_C_LEFT, S_C_RIGHT, S_V_LEFT, S_V_RIGHT, S_CODE, S_BERTH_N, S_BERTH_E, S_BERTH_NEAR_M,
-) = range(31)  # fmt: skip
-S_IMU = 31  # the last step's accel_b, gyro_b (float32 values), 6 entries
+    S_MAX_STEPS,
+) = range(32)  # fmt: skip
+S_IMU = 32  # the last step's accel_b, gyro_b (float32 values), 6 entries
 S_SIZE = S_IMU + 6
 
 
@@ -127,6 +128,7 @@ def quiet_steps(
             or (has_quay and kn % camera_every == 0)
             or t_usec >= s[S_STOP_USEC]
             or k * h_usec >= s[S_LIMIT_USEC]
+            or made >= s[S_MAX_STEPS]
         ):
             return made, BEFORE_STEP
         t = t_usec * 1e-6
@@ -264,8 +266,9 @@ class QuietSteps:
             and vehicle._last_control_t is not None
         )
 
-    def run(self, limit_usec: int) -> tuple[int, int]:
-        """Quiet steps while the simulated time before a step is below ``limit_usec`` [us];
+    def run(self, limit_usec: int, max_steps: int) -> tuple[int, int]:
+        """At most ``max_steps`` quiet steps while the simulated time before a step is below
+        ``limit_usec`` [us];
         (steps made in full, BEFORE_STEP or AFTER_PLANT), everything they changed written
         back (:attr:`truth_rows` and :attr:`impacts` theirs). After AFTER_PLANT the plant has
         made the kernel part of the step after them: :meth:`finish_plant_step` makes the
@@ -291,6 +294,7 @@ class QuietSteps:
         s[S_IN_CONTACT] = 1.0 if sim._in_contact else 0.0
         s[S_STOP_USEC] = node.schedule.next_due_usec
         s[S_LIMIT_USEC] = limit_usec
+        s[S_MAX_STEPS] = max_steps
         s[S_AVOID_NEXT_S] = vehicle._avoid_next_s
         s[S_CURRENT_NEXT_S] = vehicle._current_next_s
         s[S_NAV_T] = nav._t
