@@ -769,21 +769,41 @@ class ObstacleMap:
         """Obstacles now, shape (k, 6): (north_m, east_m, radius_m, confidence, v_north_mps,
         v_east_mps); the fence's exclusion discs first (confidence 1), then the radar tracks
         with confidence >= MIN_CONFIDENCE, their centres moved to ``t_s`` [s]."""
+        rows, seen_s, n_fence = self.circle_rows()
+        out = np.empty_like(rows)
+        circles_at(rows, seen_s, n_fence, t_s, out)
+        return out
+
+    def circle_rows(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """The rows of :meth:`circles` where each obstacle was last seen: (rows (k, 6), the
+        time each was seen [s] (k,), the number of fence rows first), for
+        :func:`circles_at`."""
         rows = [(n, e, r, 1.0, 0.0, 0.0) for n, e, r in self.fence_circles]
+        seen_s = [0.0] * len(rows)
+        n_fence = len(rows)
         for tr in self.tracks:
             if tr.confidence >= MIN_CONFIDENCE:
-                dt = t_s - tr.t_s
                 rows.append(
-                    (
-                        tr.north_m + tr.v_north_mps * dt,
-                        tr.east_m + tr.v_east_mps * dt,
-                        tr.radius_m,
-                        tr.confidence,
-                        tr.v_north_mps,
-                        tr.v_east_mps,
-                    )
-                )
-        return np.array(rows, dtype=np.float64).reshape(-1, 6)
+                    (tr.north_m, tr.east_m, tr.radius_m, tr.confidence, tr.v_north_mps,
+                     tr.v_east_mps)
+                )  # fmt: skip
+                seen_s.append(tr.t_s)
+        return np.array(rows, dtype=np.float64).reshape(-1, 6), np.array(seen_s), n_fence
+
+
+@njit(cache=True)
+def circles_at(
+    rows: np.ndarray, seen_s: np.ndarray, n_fence: int, t_s: float, out: np.ndarray
+) -> None:
+    """:meth:`ObstacleMap.circles` at ``t_s`` [s] into ``out`` (k, 6) from
+    :meth:`ObstacleMap.circle_rows`: the radar tracks' centres moved along their velocity."""
+    for i in range(rows.shape[0]):
+        for c in range(6):
+            out[i, c] = rows[i, c]
+    for i in range(n_fence, rows.shape[0]):
+        dt = t_s - seen_s[i]
+        out[i, 0] = rows[i, 0] + rows[i, 4] * dt
+        out[i, 1] = rows[i, 1] + rows[i, 5] * dt
 
 
 def _estimate(tr: Track, t_s: float) -> None:

@@ -934,6 +934,17 @@ class DockingManeuver:
         return self._buf[K_PHASE] != _FAILED
 
     # ------------------------------------------------------------------ the step
+    @property
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(buffer, events, circles last seen): the arrays :func:`docking_step` takes, for a
+        caller that compiles the manoeuvre's step into a larger one
+        (``autopilot.node.quiet_steps``); it reports what it saw with :meth:`saw`."""
+        return self._buf, self._events, self._circles
+
+    def saw(self, circles: np.ndarray) -> None:
+        """The obstacles seen by the last step made outside :meth:`step` (rows as there)."""
+        self._circles = circles
+
     def step(
         self,
         t_s: float,

@@ -1,25 +1,27 @@
 """Lockstep steps of the internal plant with nothing for Python to do, in one compiled loop.
 
-Most 50 Hz steps of a run that follows its path are alike: the plant steps, its IMU
-reading reaches the node, the filter predicts, guidance and the control chain give the
-commands of the next step, and nothing else happens: no GNSS fix, no radar scan or camera
-frame, no telemetry due, no waypoint reached, no timer of the vehicle due. Each of those
-steps costs far more in the Python that carries its values from one kernel to the next than
-in the kernels. :func:`quiet_steps` runs such steps back to back in one compiled call: the
-plant's step kernel (``plant.sim._plant_step``), the quay contact (``plant.quay``), the
-filter's prediction (``kalman.imu_predict``) and path following (``path_following_step``),
-with the values each hands on rounded as the wire rounds them (the IMU fields and the
-commands to float32), so that every step is bit for bit the step the node would make of the
-same sensors. It stops before the first step that has an event, which Python then makes in
-full, and after a step whose autopilot side needs Python (a waypoint reached, a sensor value
-not finite, navigation no longer trusted under FS_EKF_ACTION HOLD): that step's autopilot
-state is put back as it was before it, and Python gives the step its sensors.
+Most 50 Hz steps of a run are alike: the plant steps, its IMU reading reaches the node, the
+filter predicts, guidance (path following, or the docking manoeuvre) and the control chain
+give the commands of the next step, and nothing else happens: no GNSS fix, no radar scan or
+camera frame, no telemetry due, no waypoint reached or phase of the manoeuvre changed, no
+timer of the vehicle due. Each of those steps costs far more in the Python that carries its
+values from one kernel to the next than in the kernels. :func:`quiet_steps` runs such steps
+back to back in one compiled call: the plant's step kernel (``plant.sim._plant_step``), the
+quay contact (``plant.quay``), the filter's prediction (``kalman.imu_predict``), then path
+following (``path_following_step``) or the manoeuvre's step and the control chain
+(``docking_step``, ``control_chain_step``), with the values each hands on rounded as the wire
+rounds them (the IMU fields and the commands to float32), so that every step is bit for bit
+the step the node would make of the same sensors. It stops before the first step that has an
+event, which Python then makes in full, and after a step whose autopilot side needs Python (a
+waypoint reached, an event of the manoeuvre, a sensor value not finite, navigation no longer
+trusted under FS_EKF_ACTION HOLD): that step's autopilot state is put back as it was before
+it, and Python gives the step its sensors.
 
 :class:`QuietSteps` decides when the loop may run (:meth:`QuietSteps.run`): the vehicle
-armed and following a path with no docking, loiter, failsafe or mode change pending, the
-node answering in lockstep with nothing waiting to be sent, the truth rows kept in memory
-only. Everything the loop changed is written back into the node, the vehicle, the filter and
-the plant as the steps left it.
+armed and following a path or docking, with no loiter, failsafe or mode change pending, the
+node answering in lockstep with nothing waiting to be sent. Everything the loop changed is
+written back into the node, the vehicle, the manoeuvre, the filter and the plant as the steps
+left it; the caller takes their truth rows (:attr:`QuietSteps.truth_rows`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.avoidance.obstacle_map import circles_at
+from autopilot.control.control_loop import ControlOutput, control_chain_step
+from autopilot.docking.maneuver import docking_step
 from autopilot.navigation import kalman as kf
 from autopilot.navigation.estimator import MAX_DEAD_RECKONING_S
 from autopilot.navigation.measurements import ImuSample
@@ -43,7 +48,9 @@ from autopilot.vehicle.path_following import (
     I_U_CRUISE,
     OK,
     path_following_step,
+    shaft_speed_command_jit,
 )
+from autopilot.vehicle.vehicle import DOCK_COURSE_MIN_MPS
 from plant import sim as plant_sim
 from plant.quay import contact_step
 
@@ -61,9 +68,11 @@ BERTH_SLACK_M = 1.0
     S_NAV_T, S_T_IMU, S_T_ATT, S_HAVE_ATTITUDE, S_INS_STALE_S, S_IMU_DT_MAX_S,
     S_MIN_SPEED, S_MODEL_KEY, S_TRUST_CHECKED, S_POS_SIGMA_MAX, S_LAST_CONTROL_T,
     S_C_LEFT, S_C_RIGHT, S_V_LEFT, S_V_RIGHT, S_CODE, S_BERTH_N, S_BERTH_E, S_BERTH_NEAR_M,
-    S_MAX_STEPS,
-) = range(32)  # fmt: skip
-S_IMU = 32  # the last step's accel_b, gyro_b (float32 values), 6 entries
+    S_MAX_STEPS, S_DOCKING, S_SEE, S_N_FENCE, S_MARGIN_M, S_TAU_1, S_D_U, S_HEADING_MODE,
+    S_CRUISE, S_INV_N_MAX, S_INV_N_MIN_ABS,
+) = range(42)  # fmt: skip
+S_OUT = 42  # the docking step's ControlOutput (n1, n2, tau_1, tau_6, chi_d, u_d, saturated)
+S_IMU = S_OUT + 7  # the last step's accel_b, gyro_b (float32 values), 6 entries
 S_SIZE = S_IMU + 6
 
 
@@ -89,6 +98,11 @@ def quiet_steps(
     follow_in: np.ndarray,
     follow_out: np.ndarray,
     impacts: np.ndarray,
+    dock_buf: np.ndarray,
+    dock_events: np.ndarray,
+    dock_circles: np.ndarray,
+    circle_rows: np.ndarray,
+    circle_seen_s: np.ndarray,
 ) -> tuple[int, int]:
     """Quiet steps from step ``s[S_K]`` on; (steps made, BEFORE_STEP or AFTER_PLANT).
 
@@ -113,6 +127,10 @@ def quiet_steps(
     nav_saved = np.empty_like(nav_buf)
     los_saved = np.empty_like(los_b)
     out_saved = np.empty_like(follow_out)
+    dock_saved = np.empty_like(dock_buf)
+    docking = s[S_DOCKING] != 0.0
+    see = s[S_SEE] != 0.0
+    circles = np.empty_like(circle_rows)
     imu = np.empty(6)
     made = 0
     while True:
@@ -178,20 +196,59 @@ def quiet_steps(
         ok = status == kf.STATUS_OK and (
             s[S_TRUST_CHECKED] == 0.0 or kf.position_trusted(d, s[S_POS_SIGMA_MAX])
         )
+        v_left = v_right = 0.0
         if ok:
             last = s[S_LAST_CONTROL_T]
-            follow_in[I_NORTH] = d[kf.D_N]
-            follow_in[I_EAST] = d[kf.D_E]
-            follow_in[I_CHI] = d[kf.D_CHI]
-            follow_in[I_R] = d[kf.D_R]
-            follow_in[I_U] = d[kf.D_U]
-            follow_in[I_DT] = t - last if t > last else 0.0
-            status, v_left, v_right = path_following_step(los_b, legs, chain, follow_in, follow_out)
-            ok = status == OK
+            dt = t - last if t > last else 0.0
+            if docking:
+                # Vehicle._docking_step: the manoeuvre's step, then the chain
+                dock_saved[:] = dock_buf
+                psi, sog = d[kf.D_PSI], d[kf.D_SOG]
+                course = psi
+                if sog >= DOCK_COURSE_MIN_MPS:
+                    course = math.atan2(d[kf.D_VE], d[kf.D_VN])
+                if see:
+                    circles_at(circle_rows, circle_seen_s, int(s[S_N_FENCE]), t, circles)
+                chi_r, u_r, heading, n_events = docking_step(
+                    dock_buf, circles if see else dock_circles, see, s[S_MARGIN_M],
+                    dock_events, t, d[kf.D_N], d[kf.D_E], psi, course, d[kf.D_U], sog,
+                    s[S_CRUISE], s[S_TAU_1] / s[S_D_U],
+                )  # fmt: skip
+                ok = n_events == 0 and heading == (s[S_HEADING_MODE] != 0.0)
+                if ok:
+                    chi = psi if heading else course
+                    ok, n1, n2, tau_1, tau_6, chi_d, u_d, saturated = control_chain_step(
+                        chain, chi, d[kf.D_R], d[kf.D_U], chi_r, u_r, dt
+                    )
+                    if ok:
+                        v_left = shaft_speed_command_jit(n1, s[S_INV_N_MAX], s[S_INV_N_MIN_ABS])
+                        v_right = shaft_speed_command_jit(n2, s[S_INV_N_MAX], s[S_INV_N_MIN_ABS])
+                        s[S_TAU_1] = tau_1
+                        s[S_OUT] = n1
+                        s[S_OUT + 1] = n2
+                        s[S_OUT + 2] = tau_1
+                        s[S_OUT + 3] = tau_6
+                        s[S_OUT + 4] = chi_d
+                        s[S_OUT + 5] = u_d
+                        s[S_OUT + 6] = 1.0 if saturated else 0.0
+            else:
+                follow_in[I_NORTH] = d[kf.D_N]
+                follow_in[I_EAST] = d[kf.D_E]
+                follow_in[I_CHI] = d[kf.D_CHI]
+                follow_in[I_R] = d[kf.D_R]
+                follow_in[I_U] = d[kf.D_U]
+                follow_in[I_DT] = dt
+                status, v_left, v_right = path_following_step(
+                    los_b, legs, chain, follow_in, follow_out
+                )
+                ok = status == OK
         if not ok:
             nav_buf[:] = nav_saved
-            los_b[:] = los_saved
-            follow_out[:] = out_saved
+            if docking:
+                dock_buf[:] = dock_saved
+            else:
+                los_b[:] = los_saved
+                follow_out[:] = out_saved
             s[S_K] = kn
             s[S_CODE] = code
             return made, AFTER_PLANT
@@ -237,6 +294,9 @@ class QuietSteps:
         self._s = np.zeros(S_SIZE)
         self._impacts = np.zeros(plant_sim.BLOCK_STEPS)
         self._no_quay = np.zeros(0)
+        self._no_los = (np.zeros(1), np.zeros((1, 1)))
+        self._no_dock = (np.zeros(1), np.zeros((1, 4)), np.zeros((0, 3)))
+        self._no_circles = (np.zeros((0, 6)), np.zeros(0))
 
     def _ready(self) -> bool:
         """True when the next steps may be quiet: the vehicle armed and following its path
@@ -259,9 +319,11 @@ class QuietSteps:
             and vehicle.mode is not Mode.MANUAL
             and vehicle.mode is not Mode.HOLD
             and not vehicle._ekf_failsafe
-            and vehicle._los is not None
-            and vehicle._docking is None
             and vehicle._loiter is None
+            and (
+                (vehicle._docking is None and vehicle._los is not None)
+                or (vehicle._docking is not None and vehicle._dock_tau_1 is not None)
+            )
             and vehicle._engaged
             and vehicle._last_control_t is not None
         )
@@ -316,18 +378,47 @@ class QuietSteps:
             # (Vehicle._docking_due): the steps stop a metre before its radius
             s[S_BERTH_N], s[S_BERTH_E], radius = berth
             s[S_BERTH_NEAR_M] = radius + BERTH_SLACK_M
-        los_b, legs = vehicle._los.kernel_arrays
         follow_in = vehicle._follow_in
         follow_in[I_U_CRUISE] = vehicle.cruise_speed_mps
+        docking = vehicle._docking
+        s[S_DOCKING] = 0.0 if docking is None else 1.0
+        obstacles = vehicle.avoidance.map
+        see = docking is not None and not obstacles.empty
+        s[S_SEE] = 1.0 if see else 0.0
+        if docking is None:
+            los_b, legs = vehicle._los.kernel_arrays
+            dock_buf, dock_events, dock_circles = self._no_dock
+            rows, seen_s = self._no_circles
+        else:
+            los_b, legs = self._no_los
+            dock_buf, dock_events, dock_circles = docking.kernel_arrays
+            rows, seen_s, n_fence = obstacles.circle_rows()
+            s[S_N_FENCE] = n_fence
+            s[S_MARGIN_M] = vehicle._dock_margin_m
+            s[S_TAU_1] = vehicle._dock_tau_1
+            s[S_D_U] = vehicle.config.surge.d_u
+            s[S_HEADING_MODE] = 1.0 if vehicle._dock_heading_mode else 0.0
+            s[S_CRUISE] = vehicle.cruise_speed_mps
+            s[S_INV_N_MAX] = vehicle._inv_n_max
+            s[S_INV_N_MIN_ABS] = vehicle._inv_n_min_abs
         j_first = sim._k + 1 - sim._k0
         made, how = quiet_steps(
             s, sim._work, sim._consts, sim._noise, sim._block,
             self._no_quay if sim._quay is None else sim._quay,
             nav._buf, nav._work, model, los_b, legs, vehicle.loop.buffer, follow_in,
-            vehicle._follow_out, self._impacts,
+            vehicle._follow_out, self._impacts, dock_buf, dock_events, dock_circles, rows,
+            seen_s,
         )  # fmt: skip
         if made:
             self._write_back(made, j_first)
+            if docking is not None:
+                out = s[S_OUT : S_OUT + 7].tolist()
+                out[6] = out[6] != 0.0
+                vehicle._last_output = ControlOutput(*out)
+                vehicle._dock_tau_1 = out[2]
+                vehicle._output_in_out = False
+                if see:
+                    docking.saw(obstacles.circles(vehicle.t_s))
             self.truth_rows = sim._truth_pool[j_first : j_first + made]
             self.impacts = self._impacts[:made].tolist()
         return made, how
@@ -364,8 +455,9 @@ class QuietSteps:
         nav._d_list = None
         vehicle.t_s = t
         vehicle._last_control_t = t
-        vehicle._output_in_out = vehicle._los_in_out = True
-        vehicle._last_output = None
+        if vehicle._docking is None:
+            vehicle._output_in_out = vehicle._los_in_out = True
+            vehicle._last_output = None
         vehicle.commands = (float(s[S_V_LEFT]), float(s[S_V_RIGHT]))
         node.time_usec = t_usec
         node._plant_stepped = True

@@ -73,7 +73,8 @@ def shaft_speed_to_command(n: float, inv_n_max: float, inv_n_min_abs: float) -> 
     return 1.0 if c > 1.0 else (-1.0 if c < -1.0 else c)
 
 
-_command = njit(cache=True)(shaft_speed_to_command)
+#: :func:`shaft_speed_to_command` compiled, for the kernels that give HIL commands.
+shaft_speed_command_jit = njit(cache=True)(shaft_speed_to_command)
 
 
 @njit(cache=True)
@@ -152,4 +153,8 @@ def path_following_step(
     out[F_SATURATED] = 1.0 if saturated else 0.0
     inv_n_max = inp[I_INV_N_MAX]
     inv_n_min_abs = inp[I_INV_N_MIN_ABS]
-    return OK, _command(n1, inv_n_max, inv_n_min_abs), _command(n2, inv_n_max, inv_n_min_abs)
+    return (
+        OK,
+        shaft_speed_command_jit(n1, inv_n_max, inv_n_min_abs),
+        shaft_speed_command_jit(n2, inv_n_max, inv_n_min_abs),
+    )
