@@ -99,8 +99,8 @@ def _one_run(study: Study, run_index: int, controller: str) -> dict[str, float]:
     made = []
     quiet_run = QuietSteps.run
 
-    def counted(self, limit_usec):
-        result = quiet_run(self, limit_usec)
+    def counted(self, *args):
+        result = quiet_run(self, *args)
         made.append(result[0])
         return result
 
@@ -127,6 +127,8 @@ def _one_run(study: Study, run_index: int, controller: str) -> dict[str, float]:
         figures[f"  {label}"] = part.seconds / steps * 1e6
     figures["combined in-process loop"] = wall / steps * 1e6
     figures["combined in-process loop, CPU time"] = cpu / steps * 1e6
+    if row["status"] != "completed":
+        raise SystemExit(f"run {run_index} {controller}: {row['status']}, {row['reason']}")
     figures["real-time factor"] = row["duration_s"] / row["wall_s"]
     figures["steps"] = steps
     return figures
