@@ -261,3 +261,28 @@ def test_a_killed_otter_sitl_takes_its_programs_with_it(tmp_path: Path, plant: s
     size = truth.stat().st_size
     time.sleep(0.5)
     assert truth.stat().st_size == size
+
+
+def test_the_ekf_failsafe_trips_in_process_at_the_step_it_trips_over_udp(tmp_path: Path) -> None:
+    # 120 s without GNSS: the filter's position loses its trust in the middle of the steps
+    # that run in one compiled loop in process; the failsafe must trip at the same step as
+    # over UDP, where the node's handlers make every step: the same flight, HOLD included.
+    # (The run ends when the ground station has read the stop, a few steps later over UDP.)
+    text = SCENARIO.read_text()
+    assert "outages_s = []" in text
+    scenario_path = tmp_path / "outage.toml"
+    scenario_path.write_text(text.replace("outages_s = []", "outages_s = [[60.0, 180.0]]"))
+    udp = run_sitl(MISSION, scenario_path, "pid", tmp_path / "udp", quiet=True, plots=False)
+    assert "EKF failsafe" in udp["reason"]
+    plan = RunPlan(
+        tuple(read_mission_file(MISSION).mission),
+        parameters={"CRS_CTRL": float(COURSE_CONTROLLER_VALUES["pid"])},
+        timeout_s=600.0,
+    )
+    run = run_in_process(load_scenario(scenario_path), plan)
+    texts = run.sequence.result.statustexts
+    assert "EKF failsafe: position not trustworthy, HOLD" in texts
+    assert run.sequence.result.reason == udp["reason"]
+    rows_udp = truth_rows(tmp_path / "udp" / "truth.csv")
+    assert 90.0 < run.truth[-1, 0] <= rows_udp[-1, 0]  # past the trip, 33 s into the outage
+    np.testing.assert_array_equal(run.truth, rows_udp[: len(run.truth)])
