@@ -28,8 +28,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
-from plant.geodesy import wrap_pi
+from plant.geodesy import wrap_pi, wrap_pi_kernel
 
 __all__ = ["DockCamera", "DockCameraParameters", "DockCameraReading"]
 
@@ -149,19 +150,35 @@ class DockCamera:
         c, s = math.cos(dock.heading_rad), math.sin(dock.heading_rad)
         self._board = (dock.north_m + dock.quay_offset_m * c, dock.east_m + dock.quay_offset_m * s)
         self._normal = (c, s)  # into the quay
+        self._view = self.view
         self._outages = tuple((round(a * 1e6), round(b * 1e6)) for a, b in params.outages_s)
+
+    @property
+    def view(self) -> np.ndarray:
+        """(board north_m, east_m, the face's normal into the quay (north, east), range_m,
+        fov_half_rad): what :func:`board_in_view` takes."""
+        return np.array(
+            (*self._board, *self._normal, self.params.range_m, self.params.fov_half_rad)
+        )
 
     def in_view(self, north_m: float, east_m: float, psi_rad: float) -> bool:
         """True when the board is within range and field of view of a camera at (north, east)
         [m] with heading psi [rad], on the water side of the quay face."""
-        bn, be = self._board
-        dn, de = bn - north_m, be - east_m
-        if dn * self._normal[0] + de * self._normal[1] <= 0.0:
-            return False  # at or behind the face
-        if math.hypot(dn, de) > self.params.range_m:
-            return False
-        bearing = wrap_pi(math.atan2(de, dn) - psi_rad)
-        return abs(bearing) <= self.params.fov_half_rad
+        return board_in_view(self._view, north_m, east_m, psi_rad)
+
+    def _draws(self) -> tuple[float, list[float] | None]:
+        """The numbers every frame time draws, seen or not: the dropout's uniform and the
+        four normals of the noise."""
+        rng = self._rng
+        if rng is None:
+            return 1.0, None
+        return rng.random(), rng.standard_normal(4).tolist()
+
+    def skip_frames(self, frames: int) -> None:
+        """``frames`` frame times at which the board was not in view, made elsewhere
+        (``autopilot.node.quiet_steps``): their draws."""
+        for _ in range(frames):
+            self._draws()
 
     def observe(
         self, time_usec: int, north_m: float, east_m: float, down_m: float, psi_rad: float
@@ -178,9 +195,7 @@ class DockCamera:
             True heading [rad].
         """
         p = self.params
-        rng = self._rng
-        dropout = rng.random() if rng is not None else 1.0
-        g = rng.standard_normal(4).tolist() if rng is not None else None
+        dropout, g = self._draws()
         if any(a <= time_usec < b for a, b in self._outages):
             return None
         if dropout < p.dropout_probability:
@@ -201,3 +216,17 @@ class DockCamera:
             z += sigma_p * g[2]
             yaw = wrap_pi(yaw + sigma_psi * g[3])
         return DockCameraReading(int(time_usec), x, y, z, yaw, math.sqrt(x * x + y * y + z * z))
+
+
+@njit(cache=True)
+def board_in_view(view: np.ndarray, north_m: float, east_m: float, psi_rad: float) -> bool:
+    """True when the board of ``view`` (:attr:`DockCamera.view`) is within range and field of
+    view of a camera at (north, east) [m] with heading psi [rad], on the water side of the
+    quay face."""
+    dn, de = view[0] - north_m, view[1] - east_m
+    if dn * view[2] + de * view[3] <= 0.0:
+        return False  # at or behind the face
+    if math.hypot(dn, de) > view[4]:
+        return False
+    bearing = wrap_pi_kernel(math.atan2(de, dn) - psi_rad)
+    return abs(bearing) <= view[5]

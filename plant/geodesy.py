@@ -75,6 +75,12 @@ def _scales(lat0_rad: float, lon0_rad: float, h0_m: float) -> tuple[float, float
     return R_M + h0_m, (R_N + h0_m) * math.cos(lat0_rad)
 
 
+def metres_per_radian(lat0_rad: float, lon0_rad: float, h0_m: float) -> tuple[float, float]:
+    """Metres per radian of latitude and of longitude [m/rad] at the origin (latitude,
+    longitude [rad], height [m]): the scales :func:`geodetic_to_ned` multiplies by."""
+    return _scales(lat0_rad, lon0_rad, h0_m)
+
+
 def _wrap_pi_scalar(angle: float) -> float:
     if -math.pi < angle <= math.pi:
         return angle

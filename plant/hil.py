@@ -81,7 +81,7 @@ _FLOAT32_X6 = struct.Struct("<6f")
 _ISA_P0_HPA = 1013.25
 _ISA_T0_DEGC = 15.0
 _UINT16_MAX = 65535
-_INT16_MAX = 32767
+INT16_MAX = 32767
 
 
 class ActuatorControlsError(ValueError):
@@ -218,9 +218,9 @@ def _cdeg_0_35999(angle_rad: float) -> int:
 def _clamp_int16(value_cm: float) -> int:
     # Comparisons, not min(max()): this runs three times per fix and the builtins cost more.
     c = round(value_cm)
-    if c > _INT16_MAX:
-        return _INT16_MAX
-    return c if c >= -_INT16_MAX else -_INT16_MAX
+    if c > INT16_MAX:
+        return INT16_MAX
+    return c if c >= -INT16_MAX else -INT16_MAX
 
 
 def hil_gps_fields(

@@ -503,13 +503,7 @@ class PlantSim:
         """Step k after its kernel (row ``j`` of the block, ``code`` the kernel's bits): the
         readings due, the quay contact, the radar scan."""
         self._kernel_steps_done(k, j, code)
-        gnss = None
-        if code & _GNSS_DUE:
-            lat, lon, alt, sog, cog, psi, phi, theta = self._gnss_floats[j].tolist()
-            gnss = _tuple_new(
-                GnssReading,
-                (k * self._h_usec, lat, lon, alt, self._gnss_vel[j], sog, cog, psi, phi, theta),
-            )
+        gnss = self._gnss_reading(k, j) if code & _GNSS_DUE else None
         camera = None
         if self._quay is not None:
             camera = self._dock_step(k)
@@ -518,6 +512,14 @@ class PlantSim:
             radar = self._radar_scan(k)
         # the pool holds the IMU reading of every step the IMU samples at, None elsewhere
         return _tuple_new(StepOutput, (k * self._h_usec, self._imu_pool[j], gnss, radar, camera))
+
+    def _gnss_reading(self, k: int, j: int) -> GnssReading:
+        """The GNSS/INS reading of step k (row ``j`` of the block), which had one."""
+        lat, lon, alt, sog, cog, psi, phi, theta = self._gnss_floats[j].tolist()
+        return _tuple_new(
+            GnssReading,
+            (k * self._h_usec, lat, lon, alt, self._gnss_vel[j], sog, cog, psi, phi, theta),
+        )
 
     def _kernel_steps_done(self, k: int, j: int, code: int) -> None:
         """The plant's time after kernel steps up to step k (row ``j``), the noise blocks the

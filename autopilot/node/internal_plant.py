@@ -179,7 +179,7 @@ class InternalPlant:
         if self._answer is None:
             raise RuntimeError("lockstep step without the autopilot's answer")
         quiet = self._quiet
-        made, how = quiet.run(limit_usec, max_steps)
+        made, how = quiet.run(limit_usec, max_steps, not self.gps_disabled)
         if made:
             self._quiet_steps_made(made)
             if made >= max_steps:

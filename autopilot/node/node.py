@@ -104,7 +104,7 @@ PLANT_SILENCE_PER_CHECK = 0.25
 _NOTHING_SEEN = np.zeros(0)
 #: HIL_GPS fixes beyond this latitude [deg] are refused (and those far from the origin,
 #: ``autopilot.vehicle.vehicle.GNSS_RANGE_M``).
-_GNSS_LAT_LIMIT_DEG = 89.0
+GNSS_LAT_LIMIT_DEG = 89.0
 _UINT16_MAX = 65535
 _INT16_MAX = 32767
 #: Legacy request commands and the message each asks for (others: REQUEST_MESSAGE param1).
@@ -398,7 +398,7 @@ class AutopilotNode:
         # origin (the far side of the Earth, the vehicle's range check) is a broken or hostile
         # sensor, not a boat.
         heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
-        if not (abs(lat_deg) <= _GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0) or not (
+        if not (abs(lat_deg) <= GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0) or not (
             self.vehicle.handle_gnss(
                 msg.time_usec * 1e-6,
                 math.radians(lat_deg),

@@ -1,27 +1,31 @@
 """Lockstep steps of the internal plant with nothing for Python to do, in one compiled loop.
 
 Most 50 Hz steps of a run are alike: the plant steps, its IMU reading reaches the node, the
-filter predicts, guidance (path following, or the docking manoeuvre) and the control chain
-give the commands of the next step, and nothing else happens: no GNSS fix, no radar scan or
-camera frame, no telemetry due, no waypoint reached or phase of the manoeuvre changed, no
-timer of the vehicle due. Each of those steps costs far more in the Python that carries its
-values from one kernel to the next than in the kernels. :func:`quiet_steps` runs such steps
-back to back in one compiled call: the plant's step kernel (``plant.sim._plant_step``), the
-quay contact (``plant.quay``), the filter's prediction (``kalman.imu_predict``), then path
-following (``path_following_step``) or the manoeuvre's step and the control chain
-(``docking_step``, ``control_chain_step``), with the values each hands on rounded as the wire
-rounds them (the IMU fields and the commands to float32), so that every step is bit for bit
-the step the node would make of the same sensors. It stops before the first step that has an
+filter predicts, guidance (path following, or the docking manoeuvre) and the control chain give
+the commands of the next step, perhaps a GNSS/INS fix updates the filter, and nothing else
+happens: no radar scan, no dock camera frame that sees the board, no telemetry due, no waypoint
+reached or phase of the manoeuvre changed, no timer of the vehicle due. Each of those steps
+costs far more in the Python that carries its values from one kernel to the next than in the
+kernels. :func:`quiet_steps` runs such steps back to back in one compiled call: the plant's step
+kernel (``plant.sim._plant_step``), the quay contact (``plant.quay``), the filter's prediction
+(``kalman.imu_predict``), then path following (``path_following_step``) or the manoeuvre's step
+and the control chain (``docking_step``, ``control_chain_step``), then a fix's HIL_GPS and
+ATTITUDE (``kalman.gnss_update``, ``kalman.attitude_update``), with the values each hands on
+rounded as the wire rounds them (the IMU and attitude fields and the commands to float32, the
+fix to HIL_GPS' integers), so that every step is bit for bit the step the node would make of the
+same sensors. A camera frame that does not see the board (``dock_camera.board_in_view``) only
+draws its numbers, which Python draws after the loop. It stops before the first step that has an
 event, which Python then makes in full, and after a step whose autopilot side needs Python (a
-waypoint reached, an event of the manoeuvre, a sensor value not finite, navigation no longer
-trusted under FS_EKF_ACTION HOLD): that step's autopilot state is put back as it was before
-it, and Python gives the step its sensors.
+waypoint reached, an event of the manoeuvre, a camera frame that sees the board, a sensor value
+not finite or a fix a handler would refuse, navigation no longer trusted under FS_EKF_ACTION
+HOLD): that step's autopilot state is put back as it was before it, and Python gives the step
+its sensors.
 
-:class:`QuietSteps` decides when the loop may run (:meth:`QuietSteps.run`): the vehicle
-armed and following a path or docking, with no loiter, failsafe or mode change pending, the
-node answering in lockstep with nothing waiting to be sent. Everything the loop changed is
-written back into the node, the vehicle, the manoeuvre, the filter and the plant as the steps
-left it; the caller takes their truth rows (:attr:`QuietSteps.truth_rows`).
+:class:`QuietSteps` decides when the loop may run (:meth:`QuietSteps.run`): the vehicle armed
+and following a path or docking, with no loiter, failsafe or mode change pending, the node
+answering in lockstep with nothing waiting to be sent. Everything the loop changed is written
+back into the node, the vehicle, the manoeuvre, the filter and the plant as the steps left it;
+the caller takes their truth rows (:attr:`QuietSteps.truth_rows`).
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from autopilot.docking.maneuver import docking_step
 from autopilot.navigation import kalman as kf
 from autopilot.navigation.estimator import MAX_DEAD_RECKONING_S
 from autopilot.navigation.measurements import ImuSample
+from autopilot.node.node import GNSS_LAT_LIMIT_DEG
 from autopilot.vehicle.modes import Mode
 from autopilot.vehicle.path_following import (
     I_CHI,
@@ -50,9 +55,13 @@ from autopilot.vehicle.path_following import (
     path_following_step,
     shaft_speed_command_jit,
 )
-from autopilot.vehicle.vehicle import DOCK_COURSE_MIN_MPS
+from autopilot.vehicle.vehicle import DOCK_COURSE_MIN_MPS, GNSS_RANGE_M
 from plant import sim as plant_sim
+from plant.dock_camera import board_in_view
+from plant.geodesy import metres_per_radian, wrap_pi_kernel
+from plant.hil import INT16_MAX, hil_gps_fields
 from plant.quay import contact_step
+from plant.sensors import GNSS_OUT_VEL
 
 #: How the loop stopped: before a step Python makes in full, or after a step whose plant part
 #: it made (and whose autopilot part Python makes).
@@ -69,9 +78,11 @@ BERTH_SLACK_M = 1.0
     S_MIN_SPEED, S_MODEL_KEY, S_TRUST_CHECKED, S_POS_SIGMA_MAX, S_LAST_CONTROL_T,
     S_C_LEFT, S_C_RIGHT, S_V_LEFT, S_V_RIGHT, S_CODE, S_BERTH_N, S_BERTH_E, S_BERTH_NEAR_M,
     S_MAX_STEPS, S_DOCKING, S_SEE, S_N_FENCE, S_MARGIN_M, S_TAU_1, S_D_U, S_HEADING_MODE,
-    S_CRUISE, S_INV_N_MAX, S_INV_N_MIN_ABS,
-) = range(42)  # fmt: skip
-S_OUT = 42  # the docking step's ControlOutput (n1, n2, tau_1, tau_6, chi_d, u_d, saturated)
+    S_CRUISE, S_INV_N_MAX, S_INV_N_MIN_ABS, S_GNSS_OK, S_T_GNSS, S_GNSS_LATENCY_S,
+    S_LAT0, S_LON0, S_H0, S_M_PER_RAD_LAT, S_M_PER_RAD_LON, S_ATT_VAR, S_GPS_STAMP,
+    S_ATT_STAMP, S_N_GNSS, S_K_GNSS, S_CAMERA_OK, S_CAMERA_SKIPPED, S_CODE_AFTER,
+) = range(58)  # fmt: skip
+S_OUT = 58  # the docking step's ControlOutput (n1, n2, tau_1, tau_6, chi_d, u_d, saturated)
 S_IMU = S_OUT + 7  # the last step's accel_b, gyro_b (float32 values), 6 entries
 S_SIZE = S_IMU + 6
 
@@ -79,6 +90,66 @@ S_SIZE = S_IMU + 6
 @njit(cache=True)
 def _float32(x: float) -> float:
     return float(np.float32(x))
+
+
+@njit(cache=True)
+def _gnss_and_attitude(
+    s: np.ndarray,
+    reading: np.ndarray,
+    t_usec: float,
+    nav_buf: np.ndarray,
+    nav_work: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+) -> bool:
+    """The HIL_GPS and ATTITUDE of a step with a GNSS/INS reading (row ``reading`` of the
+    plant's block, layout ``plant.sensors.GNSS_OUT_*``) through the node, the vehicle and
+    the filter as their handlers take them (``plant.hil.hil_gps_fields`` and
+    ``attitude_fields`` on the wire, ``AutopilotNode._on_gps``, ``Vehicle.handle_gnss``,
+    ``NavigationFilter.handle_gnss`` and ``handle_attitude``); False, with the filter not yet
+    changed, where a handler would refuse or count the message."""
+    # HIL_GPS on the wire: 1e-7 deg, mm, cm/s, centidegrees (north sent as 36000)
+    lat_i = round(math.degrees(reading[0]) * 1e7)
+    lon_i = round(math.degrees(reading[1]) * 1e7)
+    alt_i = round(reading[2] * 1e3)
+    v_i = np.empty(3)
+    for i in range(3):
+        c = round(reading[GNSS_OUT_VEL + i] * 100.0)
+        v_i[i] = INT16_MAX if c > INT16_MAX else (c if c >= -INT16_MAX else -INT16_MAX)
+    yaw = round(math.degrees(reading[5]) % 360.0 * 100.0) % 36000
+    if yaw == 0:
+        yaw = 36000
+    lat_deg, lon_deg = lat_i * 1e-7, lon_i * 1e-7
+    if not (abs(lat_deg) <= GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0):
+        return False
+    heading = math.radians((yaw % 36000) / 100.0)
+    # Vehicle.handle_gnss: geodesy.geodetic_to_ned about the vehicle's origin
+    north = (math.radians(lat_deg) - s[S_LAT0]) * s[S_M_PER_RAD_LAT]
+    east = wrap_pi_kernel(math.radians(lon_deg) - s[S_LON0]) * s[S_M_PER_RAD_LON]
+    down = s[S_H0] - alt_i * 1e-3
+    vn, ve, vd = v_i[0] * 0.01, v_i[1] * 0.01, v_i[2] * 0.01
+    if math.hypot(north, east) > GNSS_RANGE_M or not math.isfinite(
+        north + east + down + vn + ve + vd + heading
+    ):
+        return False
+    t = t_usec * 1e-6
+    nav_t = t  # the filter's time: this step's IMU sample came first
+    if t <= s[S_T_GNSS] or t < nav_t - s[S_GNSS_LATENCY_S] or t > nav_t:
+        return False
+    if t_usec <= s[S_GPS_STAMP]:
+        return False
+    # ATTITUDE, float32 on the wire, stamped in ms
+    t_ms = (int(t_usec) // 1000) & 0xFFFFFFFF
+    roll, pitch = _float32(reading[6]), _float32(reading[7])
+    if t_ms <= s[S_ATT_STAMP] or not t_ms * 1e-3 > s[S_T_ATT] or not math.isfinite(roll + pitch):
+        return False
+    kf.gnss_update(nav_buf, nav_work, H, R, north, east, vn, ve, heading, s[S_MIN_SPEED])
+    kf.attitude_update(nav_buf[kf.B_ATT : kf.B_ATT + kf.NA], roll, pitch, s[S_ATT_VAR])
+    s[S_T_GNSS] = t
+    s[S_GPS_STAMP] = t_usec
+    s[S_ATT_STAMP] = t_ms
+    s[S_T_ATT] = t_ms * 1e-3
+    return True
 
 
 @njit(cache=True)
@@ -103,6 +174,9 @@ def quiet_steps(
     dock_circles: np.ndarray,
     circle_rows: np.ndarray,
     circle_seen_s: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    camera_view: np.ndarray,
 ) -> tuple[int, int]:
     """Quiet steps from step ``s[S_K]`` on; (steps made, BEFORE_STEP or AFTER_PLANT).
 
@@ -128,6 +202,14 @@ def quiet_steps(
     los_saved = np.empty_like(los_b)
     out_saved = np.empty_like(follow_out)
     dock_saved = np.empty_like(dock_buf)
+    chain_saved = np.empty_like(chain)
+    gnss_ok = s[S_GNSS_OK] != 0.0
+    s[S_N_GNSS] = 0.0
+    s[S_CAMERA_SKIPPED] = 0.0
+    out = np.zeros(7)  # the docking step's ControlOutput, kept once the step is made
+    camera_ok = s[S_CAMERA_OK] != 0.0
+    seen_state = np.empty_like(ps)
+    seen_truth = np.empty(17)
     docking = s[S_DOCKING] != 0.0
     see = s[S_SEE] != 0.0
     circles = np.empty_like(circle_rows)
@@ -141,9 +223,9 @@ def quiet_steps(
         if (
             j >= block.shape[0]
             or kn % imu_every != 0
-            or kn % gnss_every == 0
+            or (kn % gnss_every == 0 and not gnss_ok)
             or (radar_every > 0 and kn % radar_every == 0)
-            or (has_quay and kn % camera_every == 0)
+            or (has_quay and kn % camera_every == 0 and not camera_ok)
             or t_usec >= s[S_STOP_USEC]
             or k * h_usec >= s[S_LIMIT_USEC]
             or made >= s[S_MAX_STEPS]
@@ -171,6 +253,16 @@ def quiet_steps(
         )
         if code < 0:
             return made, BEFORE_STEP  # never: the commands were finite
+        # a dock camera frame: Python's (its draws and its reading) where the board is seen
+        # from the state the quay contact leaves
+        frame = has_quay and kn % camera_every == 0
+        if frame:
+            seen_state[:] = ps
+            contact_step(seen_state, quay, in_contact, seen_truth)
+            if board_in_view(camera_view, seen_state[6], seen_state[7], seen_state[11]):
+                s[S_K] = kn
+                s[S_CODE_AFTER] = code
+                return made, AFTER_PLANT
         # -- the node: HIL_SENSOR's fields, float32 on the wire
         row = block[j, plant_sim.O_IMU : plant_sim.O_IMU + 6]
         total = 0.0
@@ -179,12 +271,15 @@ def quiet_steps(
             total += imu[i]
         if not math.isfinite(total):
             s[S_K] = kn
-            s[S_CODE] = code
+            s[S_CODE_AFTER] = code
             return made, AFTER_PLANT
         # -- the filter's prediction, then path following; put back if Python is needed
         nav_saved[:] = nav_buf
         los_saved[:] = los_b
         out_saved[:] = follow_out
+        gnss_due = code & plant_sim._GNSS_DUE != 0
+        if gnss_due:
+            chain_saved[:] = chain
         mode = kf.ATT_PROPAGATE
         if s[S_HAVE_ATTITUDE] == 0.0:
             mode = kf.ATT_FROM_GRAVITY
@@ -223,14 +318,10 @@ def quiet_steps(
                     if ok:
                         v_left = shaft_speed_command_jit(n1, s[S_INV_N_MAX], s[S_INV_N_MIN_ABS])
                         v_right = shaft_speed_command_jit(n2, s[S_INV_N_MAX], s[S_INV_N_MIN_ABS])
-                        s[S_TAU_1] = tau_1
-                        s[S_OUT] = n1
-                        s[S_OUT + 1] = n2
-                        s[S_OUT + 2] = tau_1
-                        s[S_OUT + 3] = tau_6
-                        s[S_OUT + 4] = chi_d
-                        s[S_OUT + 5] = u_d
-                        s[S_OUT + 6] = 1.0 if saturated else 0.0
+                        out[0], out[1], out[2], out[3], out[4], out[5] = (
+                            n1, n2, tau_1, tau_6, chi_d, u_d
+                        )  # fmt: skip
+                        out[6] = 1.0 if saturated else 0.0
             else:
                 follow_in[I_NORTH] = d[kf.D_N]
                 follow_in[I_EAST] = d[kf.D_E]
@@ -242,15 +333,20 @@ def quiet_steps(
                     los_b, legs, chain, follow_in, follow_out
                 )
                 ok = status == OK
+        if ok and gnss_due:
+            reading = block[j, plant_sim.O_GNSS :]
+            ok = _gnss_and_attitude(s, reading, t_usec, nav_buf, nav_work, H, R)
         if not ok:
             nav_buf[:] = nav_saved
+            if gnss_due:
+                chain[:] = chain_saved
             if docking:
                 dock_buf[:] = dock_saved
             else:
                 los_b[:] = los_saved
                 follow_out[:] = out_saved
             s[S_K] = kn
-            s[S_CODE] = code
+            s[S_CODE_AFTER] = code
             return made, AFTER_PLANT
         # -- the rest of the plant's step: its quay contact
         impact = 0.0
@@ -259,6 +355,14 @@ def quiet_steps(
                 ps, quay, in_contact, block[j, plant_sim.O_TRUTH : plant_sim.O_TRUTH + 17]
             )
         impacts[made] = impact
+        if docking:
+            s[S_TAU_1] = out[2]  # the next step's estimate of the speed through the water
+            s[S_OUT : S_OUT + 7] = out
+        if frame:
+            s[S_CAMERA_SKIPPED] += 1.0
+        if gnss_due:
+            s[S_N_GNSS] += 1.0
+            s[S_K_GNSS] = kn
         made += 1
         k = kn
         nav_t = t_imu = t
@@ -294,6 +398,7 @@ class QuietSteps:
         self._s = np.zeros(S_SIZE)
         self._impacts = np.zeros(plant_sim.BLOCK_STEPS)
         self._no_quay = np.zeros(0)
+        self._camera_view = np.zeros(6) if sim._camera is None else sim._camera.view
         self._no_los = (np.zeros(1), np.zeros((1, 1)))
         self._no_dock = (np.zeros(1), np.zeros((1, 4)), np.zeros((0, 3)))
         self._no_circles = (np.zeros((0, 6)), np.zeros(0))
@@ -328,13 +433,13 @@ class QuietSteps:
             and vehicle._last_control_t is not None
         )
 
-    def run(self, limit_usec: int, max_steps: int) -> tuple[int, int]:
+    def run(self, limit_usec: int, max_steps: int, gnss: bool = True) -> tuple[int, int]:
         """At most ``max_steps`` quiet steps while the simulated time before a step is below
-        ``limit_usec`` [us];
-        (steps made in full, BEFORE_STEP or AFTER_PLANT), everything they changed written
-        back (:attr:`truth_rows` and :attr:`impacts` theirs). After AFTER_PLANT the plant has
-        made the kernel part of the step after them: :meth:`finish_plant_step` makes the
-        rest, and the node is given its sensors."""
+        ``limit_usec`` [us]; (steps made in full, BEFORE_STEP or AFTER_PLANT), everything
+        they changed written back (:attr:`truth_rows` and :attr:`impacts` theirs). ``gnss``:
+        the plant's GNSS/INS readings reach the node (no SIM_GPS_DISABLE). After AFTER_PLANT
+        the plant has made the kernel part of the step after them: :meth:`finish_plant_step`
+        makes the rest, and the node is given its sensors."""
         self.truth_rows: list = []
         self.impacts: list = []
         if not self._ready():
@@ -401,16 +506,35 @@ class QuietSteps:
             s[S_CRUISE] = vehicle.cruise_speed_mps
             s[S_INV_N_MAX] = vehicle._inv_n_max
             s[S_INV_N_MIN_ABS] = vehicle._inv_n_min_abs
+        origin = vehicle.origin
+        s[S_GNSS_OK] = 0.0
+        if gnss and origin is not None and nav._have_attitude:
+            stamps = node._plant_stamps
+            s[S_GNSS_OK] = 1.0
+            s[S_T_GNSS] = nav._t_gnss
+            s[S_GNSS_LATENCY_S] = nav.params.gnss_max_latency_s
+            s[S_LAT0], s[S_LON0], s[S_H0] = origin.lat_rad, origin.lon_rad, origin.alt_m
+            s[S_M_PER_RAD_LAT], s[S_M_PER_RAD_LON] = metres_per_radian(
+                origin.lat_rad, origin.lon_rad, origin.alt_m
+            )
+            s[S_ATT_VAR] = nav.params.ins_roll_pitch_sigma_rad**2
+            s[S_GPS_STAMP] = stamps.get("HIL_GPS", -1)
+            s[S_ATT_STAMP] = stamps.get("ATTITUDE", -1)
+        s[S_CAMERA_OK] = 1.0 if sim._camera is not None else 0.0
         j_first = sim._k + 1 - sim._k0
         made, how = quiet_steps(
             s, sim._work, sim._consts, sim._noise, sim._block,
             self._no_quay if sim._quay is None else sim._quay,
             nav._buf, nav._work, model, los_b, legs, vehicle.loop.buffer, follow_in,
             vehicle._follow_out, self._impacts, dock_buf, dock_events, dock_circles, rows,
-            seen_s,
+            seen_s, nav._H_full, nav._R_full, self._camera_view,
         )  # fmt: skip
         if made:
             self._write_back(made, j_first)
+            if s[S_CAMERA_SKIPPED]:
+                sim._camera.skip_frames(int(s[S_CAMERA_SKIPPED]))
+            if s[S_N_GNSS]:
+                self._gnss_written_back(int(s[S_N_GNSS]), int(s[S_K_GNSS]))
             if docking is not None:
                 out = s[S_OUT : S_OUT + 7].tolist()
                 out[6] = out[6] != 0.0
@@ -423,10 +547,22 @@ class QuietSteps:
             self.impacts = self._impacts[:made].tolist()
         return made, how
 
+    def _gnss_written_back(self, fixes: int, k: int) -> None:
+        """The node and the filter after ``fixes`` GNSS/INS readings of quiet steps, the last
+        at step ``k``."""
+        s, sim, node = self._s, self.sim, self.node
+        nav = node.vehicle.nav
+        node._plant_stamps["HIL_GPS"] = int(s[S_GPS_STAMP])
+        node._plant_stamps["ATTITUDE"] = int(s[S_ATT_STAMP])
+        node._last_gps = hil_gps_fields(sim._gnss_reading(k, k - sim._k0))
+        node.counters.gnss_fixes += fixes
+        nav._t_gnss = s[S_T_GNSS]
+        nav._t_att = s[S_T_ATT]
+
     def finish_plant_step(self) -> plant_sim.StepOutput:
         """The rest of the plant's step that the loop stopped after (AFTER_PLANT)."""
         k = int(self._s[S_K])
-        return self.sim._step_done(k, k - self.sim._k0, int(self._s[S_CODE]))
+        return self.sim._step_done(k, k - self.sim._k0, int(self._s[S_CODE_AFTER]))
 
     def step_output(self) -> plant_sim.StepOutput:
         """What the last quiet step produced: its IMU reading and no other."""
