@@ -27,10 +27,10 @@ station) may cost on average. The radar scans into the obstacle map are timed by
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
+from bench_step_floor import _best_us  # the fastest round's microseconds per call
 from numba import njit
 
 from autopilot.navigation import kalman as kf
@@ -129,16 +129,6 @@ def _follow_loop(n, los_b, legs, chain, inp, out):
         path_following_step(los_b, legs, chain, inp, out)
 
 
-def _per_call_us(fn, n: int, repeat: int) -> float:
-    """Fastest of ``repeat`` rounds of ``fn(n)`` [us per call]."""
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn(n)
-        best = min(best, time.perf_counter() - t0)
-    return best / n * 1e6
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="calls per round")
@@ -202,8 +192,8 @@ def main() -> None:
     total_c = total_p = 0.0
     for name, make, per in rows:
         make(True)(10)  # compile and load before timing
-        c = _per_call_us(make(True), n, repeat) / per
-        p = _per_call_us(make(False), n // 4, repeat) / per
+        c = _best_us(make(True), n, repeat) / per
+        p = _best_us(make(False), n // 4, repeat) / per
         total_c += c
         total_p += p
         print(f"{name:38s} {c:11.2f} us {p:9.2f} us")
