@@ -183,7 +183,11 @@ def quiet_steps(
     ``s`` (S_SIZE,) holds the scalars of the plant, the filter, the vehicle and the node
     (layout ``S_*``) and is updated to the last step made in full; ``impacts`` receives the
     speed into the quay of each step made [m/s]. The other arrays are those of the plant
-    (``plant.sim``), the filter (``kalman``) and path following, changed in place.
+    (``plant.sim``, its quay), the filter (``kalman``: state, scratch, the process model of a
+    step, H and R of a fix with heading), path following, the docking manoeuvre (its buffer,
+    events and the circles it last saw), the obstacles where last seen
+    (``ObstacleMap.circle_rows``) and the dock camera's view (``DockCamera.view``); those of
+    the guidance not flown are placeholders. All are changed in place.
     """
     h_usec = s[S_H_USEC]
     k = int(s[S_K])
