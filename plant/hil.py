@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 from pymavlink.dialects.v20 import common as mavlink2
 
 from plant.dock_camera import DockCameraReading
@@ -81,7 +82,7 @@ _FLOAT32_X6 = struct.Struct("<6f")
 _ISA_P0_HPA = 1013.25
 _ISA_T0_DEGC = 15.0
 _UINT16_MAX = 65535
-INT16_MAX = 32767
+_INT16_MAX = 32767
 
 
 class ActuatorControlsError(ValueError):
@@ -218,9 +219,28 @@ def _cdeg_0_35999(angle_rad: float) -> int:
 def _clamp_int16(value_cm: float) -> int:
     # Comparisons, not min(max()): this runs three times per fix and the builtins cost more.
     c = round(value_cm)
-    if c > INT16_MAX:
-        return INT16_MAX
-    return c if c >= -INT16_MAX else -INT16_MAX
+    if c > _INT16_MAX:
+        return _INT16_MAX
+    return c if c >= -_INT16_MAX else -_INT16_MAX
+
+
+def _deg_e7(angle_rad: float) -> int:
+    """HIL_GPS' lat and lon: degrees times 1e7, rounded."""
+    return round(math.degrees(angle_rad) * 1e7)
+
+
+def _gps_yaw(cdeg_0_35999: int) -> int:
+    """HIL_GPS' yaw of a heading in centidegrees 0..35999: north sent as 36000, since 0 means
+    not available."""
+    return cdeg_0_35999 if cdeg_0_35999 != 0 else 36000
+
+
+#: The scalar encodings of :func:`hil_gps_fields` compiled, for a kernel that makes the same
+#: fields (``autopilot.node.quiet_steps``): the same source, the same integers.
+clamp_int16_jit = njit(cache=True)(_clamp_int16)
+deg_e7_jit = njit(cache=True)(_deg_e7)
+cdeg_0_35999_jit = njit(cache=True)(_cdeg_0_35999)
+gps_yaw_jit = njit(cache=True)(_gps_yaw)
 
 
 def hil_gps_fields(
@@ -252,14 +272,13 @@ def hil_gps_fields(
     ``cog`` is in centidegrees 0..35999; ``yaw`` (the dual-antenna heading) likewise, except
     that north is sent as 36000 because 0 means "not available".
     """
-    yaw_cdeg = _cdeg_0_35999(reading.heading_rad)
     # Python floats: round() of a numpy scalar costs ten times more (same result).
     v = reading.vel_ned.tolist()
     return HilGpsFields(
         int(reading.time_usec),  # time_usec
         fix_type,
-        round(math.degrees(reading.lat_rad) * 1e7),  # lat
-        round(math.degrees(reading.lon_rad) * 1e7),  # lon
+        _deg_e7(reading.lat_rad),  # lat
+        _deg_e7(reading.lon_rad),  # lon
         round(reading.alt_m * 1e3),  # alt
         eph,
         epv,
@@ -270,7 +289,7 @@ def hil_gps_fields(
         _cdeg_0_35999(reading.cog_rad),  # cog
         satellites_visible,
         gps_id,  # id
-        yaw_cdeg if yaw_cdeg != 0 else 36000,  # yaw
+        _gps_yaw(_cdeg_0_35999(reading.heading_rad)),  # yaw
     )
 
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -129,6 +130,16 @@ _FTP_NAK = 129
 _FTP_ERR_FILE_NOT_FOUND = 10
 _FTP_ERR_UNKNOWN_COMMAND = 7
 _FTP_OPEN_OPCODES = {4, 6, 7, 11}  # OpenFileRO, CreateFile, OpenFileWO, ... (mavlink FTP)
+
+
+def heading_of_gps_yaw(yaw_cdeg: int) -> float:
+    """The heading [rad] of HIL_GPS' yaw [cdeg], 1..36000 (36000 = north; 0, not available,
+    is the caller's)."""
+    return math.radians((yaw_cdeg % 36000) / 100.0)
+
+
+#: :func:`heading_of_gps_yaw` compiled, for a kernel that takes fixes as the node does.
+heading_of_gps_yaw_jit = njit(cache=True)(heading_of_gps_yaw)
 
 
 def _float32_pair(a: float, b: float) -> tuple[float, float]:
@@ -397,7 +408,7 @@ class AutopilotNode:
         # The local flat-Earth frame holds within +-89 deg latitude; a fix far from the
         # origin (the far side of the Earth, the vehicle's range check) is a broken or hostile
         # sensor, not a boat.
-        heading = None if msg.yaw == 0 else math.radians((msg.yaw % 36000) / 100.0)
+        heading = None if msg.yaw == 0 else heading_of_gps_yaw(msg.yaw)
         if not (abs(lat_deg) <= GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0) or not (
             self.vehicle.handle_gnss(
                 msg.time_usec * 1e-6,

@@ -41,7 +41,7 @@ from autopilot.docking.maneuver import docking_step
 from autopilot.navigation import kalman as kf
 from autopilot.navigation.estimator import MAX_DEAD_RECKONING_S
 from autopilot.navigation.measurements import ImuSample
-from autopilot.node.node import GNSS_LAT_LIMIT_DEG
+from autopilot.node.node import GNSS_LAT_LIMIT_DEG, heading_of_gps_yaw_jit
 from autopilot.vehicle.modes import Mode
 from autopilot.vehicle.path_following import (
     I_CHI,
@@ -59,7 +59,13 @@ from autopilot.vehicle.vehicle import DOCK_COURSE_MIN_MPS, GNSS_RANGE_M
 from plant import sim as plant_sim
 from plant.dock_camera import board_in_view
 from plant.geodesy import metres_per_radian, wrap_pi_kernel
-from plant.hil import INT16_MAX, hil_gps_fields
+from plant.hil import (
+    cdeg_0_35999_jit,
+    clamp_int16_jit,
+    deg_e7_jit,
+    gps_yaw_jit,
+    hil_gps_fields,
+)
 from plant.quay import contact_step
 from plant.sensors import GNSS_OUT_VEL
 
@@ -109,20 +115,16 @@ def _gnss_and_attitude(
     ``NavigationFilter.handle_gnss`` and ``handle_attitude``); False, with the filter not yet
     changed, where a handler would refuse or count the message."""
     # HIL_GPS on the wire: 1e-7 deg, mm, cm/s, centidegrees (north sent as 36000)
-    lat_i = round(math.degrees(reading[0]) * 1e7)
-    lon_i = round(math.degrees(reading[1]) * 1e7)
+    lat_i = deg_e7_jit(reading[0])
+    lon_i = deg_e7_jit(reading[1])
     alt_i = round(reading[2] * 1e3)
     v_i = np.empty(3)
     for i in range(3):
-        c = round(reading[GNSS_OUT_VEL + i] * 100.0)
-        v_i[i] = INT16_MAX if c > INT16_MAX else (c if c >= -INT16_MAX else -INT16_MAX)
-    yaw = round(math.degrees(reading[5]) % 360.0 * 100.0) % 36000
-    if yaw == 0:
-        yaw = 36000
+        v_i[i] = clamp_int16_jit(reading[GNSS_OUT_VEL + i] * 100.0)
     lat_deg, lon_deg = lat_i * 1e-7, lon_i * 1e-7
     if not (abs(lat_deg) <= GNSS_LAT_LIMIT_DEG and abs(lon_deg) <= 180.0):
         return False
-    heading = math.radians((yaw % 36000) / 100.0)
+    heading = heading_of_gps_yaw_jit(gps_yaw_jit(cdeg_0_35999_jit(reading[5])))
     # Vehicle.handle_gnss: geodesy.geodetic_to_ned about the vehicle's origin
     north = (math.radians(lat_deg) - s[S_LAT0]) * s[S_M_PER_RAD_LAT]
     east = wrap_pi_kernel(math.radians(lon_deg) - s[S_LON0]) * s[S_M_PER_RAD_LON]
