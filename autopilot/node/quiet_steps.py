@@ -401,7 +401,14 @@ class QuietSteps:
     def __init__(self, sim: plant_sim.PlantSim, node) -> None:
         self.sim = sim
         self.node = node
-        self._s = np.zeros(S_SIZE)
+        s = self._s = np.zeros(S_SIZE)
+        # the plant's steps and sensor rates, fixed with its scenario
+        s[S_H_USEC] = sim._h_usec
+        s[S_IMU_EVERY] = sim._imu_every
+        s[S_GNSS_EVERY] = sim._gnss_every
+        s[S_RADAR_EVERY] = sim._radar_every
+        s[S_CAMERA_EVERY] = sim._camera_every if sim._quay is not None else 0
+        s[S_MODEL_KEY] = sim._h_usec
         self._impacts = np.zeros(plant_sim.BLOCK_STEPS)
         self._no_quay = np.zeros(0)
         self._camera_view = np.zeros(6) if sim._camera is None else sim._camera.view
@@ -410,9 +417,10 @@ class QuietSteps:
         self._no_circles = (np.zeros((0, 6)), np.zeros(0))
 
     def _ready(self) -> bool:
-        """True when the next steps may be quiet: the vehicle armed and following its path
-        (``Vehicle.control_step`` goes straight to path following) with nothing pending, the
-        node answering in lockstep with nothing to send."""
+        """True when the next steps may be quiet: the vehicle armed and following its path or
+        docking (``Vehicle.control_step`` goes straight to ``_follow_path`` or
+        ``_docking_step``) with nothing pending, the node answering in lockstep with nothing
+        to send."""
         node = self.node
         vehicle = node.vehicle
         nav = vehicle.nav
@@ -459,11 +467,6 @@ class QuietSteps:
         s = self._s
         s[S_K] = sim._k
         s[S_K0] = sim._k0
-        s[S_H_USEC] = sim._h_usec
-        s[S_IMU_EVERY] = sim._imu_every
-        s[S_GNSS_EVERY] = sim._gnss_every
-        s[S_RADAR_EVERY] = sim._radar_every
-        s[S_CAMERA_EVERY] = sim._camera_every if sim._quay is not None else 0
         s[S_IN_CONTACT] = 1.0 if sim._in_contact else 0.0
         s[S_STOP_USEC] = node.schedule.next_due_usec
         s[S_LIMIT_USEC] = limit_usec
@@ -477,7 +480,6 @@ class QuietSteps:
         s[S_INS_STALE_S] = nav._ins_stale_s
         s[S_IMU_DT_MAX_S] = nav._imu_dt_max_s
         s[S_MIN_SPEED] = nav._min_speed
-        s[S_MODEL_KEY] = sim._h_usec
         s[S_TRUST_CHECKED] = 1.0 if vehicle._ekf_action_hold else 0.0
         s[S_POS_SIGMA_MAX] = nav.params.pos_sigma_max_m
         s[S_LAST_CONTROL_T] = vehicle._last_control_t
