@@ -770,9 +770,8 @@ class ObstacleMap:
         v_east_mps); the fence's exclusion discs first (confidence 1), then the radar tracks
         with confidence >= MIN_CONFIDENCE, their centres moved to ``t_s`` [s]."""
         rows, seen_s, n_fence = self.circle_rows()
-        out = np.empty_like(rows)
-        circles_at(rows, seen_s, n_fence, t_s, out)
-        return out
+        circles_at(rows, seen_s, n_fence, t_s, rows)
+        return rows
 
     def circle_rows(self) -> tuple[np.ndarray, np.ndarray, int]:
         """The rows of :meth:`circles` where each obstacle was last seen: (rows (k, 6), the
@@ -796,7 +795,8 @@ def circles_at(
     rows: np.ndarray, seen_s: np.ndarray, n_fence: int, t_s: float, out: np.ndarray
 ) -> None:
     """:meth:`ObstacleMap.circles` at ``t_s`` [s] into ``out`` (k, 6) from
-    :meth:`ObstacleMap.circle_rows`: the radar tracks' centres moved along their velocity."""
+    :meth:`ObstacleMap.circle_rows`: the radar tracks' centres moved along their velocity.
+    ``out`` may be ``rows`` itself."""
     for i in range(rows.shape[0]):
         for c in range(6):
             out[i, c] = rows[i, c]
