@@ -194,11 +194,8 @@ class InternalPlant:
         quiet, truth = self._quiet, self.truth
         self.steps += made
         if not truth.discards:
-            h_usec = self.sim.scenario.h_usec
-            t_usec = self.sim.time_usec - made * h_usec
             for row, impact in zip(quiet.truth_rows, quiet.impacts, strict=True):
-                t_usec += h_usec
-                truth.write_step(t_usec * 1e-6, row, impact)
+                truth.write_step(float(row[0]), row, impact)  # row[0]: the step's PlantSim.time_s
         if self.truth_rows is not None:
             self.truth_rows.extend(quiet.truth_rows)
             self.impacts.extend(quiet.impacts)
